@@ -1,0 +1,36 @@
+# hrsg-ftc: two commands do everything on a fresh machine.
+#   make demo   set up on first use, then run the main job on the default scenario
+#   make test   set up, then run the whole test suite
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+OUT ?= out/demo
+
+.PHONY: help setup demo test lock clean report bench
+
+help:
+	@echo "make demo   - set up (first use) and run the demo on the default Pareh-sar scenario (synthetic)"
+	@echo "make test   - set up and run all tests"
+	@echo "make setup  - only set up (.venv, colcon build, hrsg command); idempotent"
+	@echo "make report - regenerate docs/results (every scenario x controller x formulation)"
+	@echo "make bench  - print benchmark figures as JSON"
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	@bash scripts/demo.sh "$(OUT)"
+
+test: setup
+	@bash scripts/run-tests.sh $(PYTEST_ARGS)
+
+report: setup
+	@. ./env.sh && hrsg report --out docs/results
+
+bench: setup
+	@. ./env.sh && hrsg bench
+
+lock:
+	@.venv/bin/pip freeze --all > /tmp/hrsg-freeze.txt && echo "review /tmp/hrsg-freeze.txt, then update requirements.lock"
+
+clean:
+	rm -rf build install log .colcon out

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Run the whole test suite. ROS traffic stays on loopback: inside a fresh network namespace
+# (`unshare -n`, only `lo`, brought up) where the machine allows it, and always with
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (env.sh). pytest's "no tests collected" (exit 5) is
+# an error here: a suite that runs nothing must not pass.
+set -uo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+. ./env.sh
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export MPLBACKEND=Agg
+cmd=(python -m pytest tests -q -p no:cacheprovider "$@")
+if [ "${HRSG_NO_NETNS:-0}" != "1" ] && unshare -n true 2>/dev/null; then
+  echo "run-tests: running inside a private network namespace (unshare -n, lo only)"
+  unshare -n bash -c 'ip link set lo up && exec "$@"' _ "${cmd[@]}"
+  rc=$?
+else
+  echo "run-tests: unshare -n not permitted here; running on the host loopback (LOCALHOST discovery)"
+  "${cmd[@]}"
+  rc=$?
+fi
+if [ "$rc" -eq 5 ]; then echo "run-tests: ERROR: no tests were collected" >&2; exit 1; fi
+exit "$rc"

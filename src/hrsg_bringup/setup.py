@@ -1,0 +1,36 @@
+import glob
+import os
+
+from setuptools import setup
+
+package_name = "hrsg_bringup"
+_config_root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config")
+
+
+def _config_files():
+    """Install the workspace's config/ tree into share/hrsg_bringup/config (for apt/colcon users)."""
+    out = []
+    for path in glob.glob(os.path.join(_config_root, "**", "*.yaml"), recursive=True):
+        rel = os.path.relpath(os.path.dirname(path), _config_root)
+        dest = os.path.join("share", package_name, "config", rel) if rel != "." else os.path.join(
+            "share", package_name, "config")
+        out.append((dest, [os.path.relpath(path, os.path.dirname(os.path.abspath(__file__)))]))
+    return out
+
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=[package_name],
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ] + _config_files(),
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="hrsg-ftc maintainers",
+    maintainer_email="maintainers@hrsg-ftc.dev",
+    description="hrsg command line, harness, orchestrator, recorder, replay, metrics and report.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": ["hrsg = hrsg_bringup.cli:main"]},
+)

@@ -1,0 +1,29 @@
+"""Where the workspace's config/ directory is (one lookup for every package).
+
+Order: ``$HRSG_CONFIG_DIR`` (set by env.sh), the colcon install share of hrsg_bringup
+(``share/hrsg_bringup/config``, for a ROS apt + colcon user), then the source tree's config/.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def config_dir() -> Path:
+    env = os.environ.get("HRSG_CONFIG_DIR")
+    if env:
+        return Path(env)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("hrsg_bringup")) / "config"
+        if share.is_dir():
+            return share
+    except Exception:  # not installed with colcon, or ament_index not importable
+        pass
+    return Path(__file__).resolve().parents[3] / "config"
+
+
+def config_path(name: str) -> Path:
+    """Path of a file under config/ (e.g. ``plant.yaml``, ``scenarios/healthy.yaml``)."""
+    return config_dir() / name
