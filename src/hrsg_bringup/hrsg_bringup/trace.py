@@ -16,9 +16,10 @@ Row k (t_k = k dt) holds:
 * ``u_cmd_kg_s`` = cmd_k.u_kg_s: the command computed at sample k, applied over
   [t_k, t_{k+1});
 * ``u_eff_kg_s``: the spray that entered the steam over that SAME interval [t_k, t_{k+1}), i.e.
-  truth_{k+1}.u_eff_kg_s. The last row's interval ends after the run: the harness records the
-  closing truth (one extra ``plant.measure()`` after the last ``apply``) when the plant allows
-  it; otherwise the last row's ``u_eff_kg_s`` is NaN (metrics skip it).
+  truth_{k+1}.u_eff_kg_s. The last row's interval ends after the run: the in-process harness
+  records the plant's effective spray after its last ``apply`` (``record_final_u_eff``, or a
+  truth with sample_index n); a recording without it (e.g. a graph run whose plant stops at
+  sample n-1) leaves the last row's ``u_eff_kg_s`` NaN, which the metrics skip.
 
 Extras after the 20 fixed columns: ``sample_index``, ``e1_c`` (SMO output error),
 ``est_valid``, ``learning_active``, ``fault_status``, ``pinn_loss``, ``excitation_kg_s``,
@@ -209,6 +210,10 @@ class TraceBuilder:
         self._phiu[k] = c.phi_hat_used
         self._mode[k] = c.mode
         self._sat[k] = c.saturated
+
+    def record_final_u_eff(self, u_eff_kg_s: float) -> None:
+        """The effective spray over the last row's interval [t_{n-1}, t_n) (closing value)."""
+        self._u_eff_ending[self.n_samples] = u_eff_kg_s
 
     def add(self, meas: Measurement, truth: Truth, est: StateEstimate, fault: FaultEstimate,
             cmd: ValveCommand) -> None:

@@ -135,6 +135,12 @@ def effective_spray_kg_s(u_kg_s: Any, phi: Any, leak_kg_s: Any = 0.0) -> Any:
     return (1.0 - phi) * u_kg_s + leak_kg_s
 
 
+def valve_spray_kg_s(u_cmd_kg_s: float, phi: float, leak_frac: float, u_max_kg_s: float) -> float:
+    """Spray through the faulty valve: (1 - phi) u (eq. 2) plus a stuck-open leak ``leak_frac``
+    of the range (additive, outside the paper's model), the total capped at ``u_max_kg_s``."""
+    return min(u_max_kg_s, (1.0 - phi) * u_cmd_kg_s + leak_frac * u_max_kg_s)
+
+
 def steady_x2_c(p: ModelParams, u_eff_kg_s: float, d: Disturbances) -> float:
     """x2 at which dx2/dt = 0 for a given effective spray (mixing balance)."""
     return (d.d2 * d.d4 + u_eff_kg_s * d.d5 + p.m_in_kg * d.d6) / (d.d2 + u_eff_kg_s)

@@ -1,0 +1,29 @@
+# Shell parameters of the four node processes (ros__parameters layout: handed to every node with
+# --ros-args --params-file, after config/nodes.yaml, which holds the algorithm parameters).
+# Declared names, types, ranges and meanings: hrsg_bringup.graph.COMMON_SHELL_SPECS,
+# PLANT_SHELL_SPECS, CONTROLLER_SHELL_SPECS. `hrsg run` writes a run_params.yaml with
+# node-specific sections (timing mode, scenario, controller, formulation, rate, --set
+# hrsg_<node>.<param>=...), which take precedence over these values.
+# Topics and QoS: docs/graph.md.
+
+/**:
+  ros__parameters:
+    use_sim_time: true          # the nodes take time from /clock (published by the plant)
+    timing_mode: lockstep       # lockstep (deterministic, = in-process harness) | realtime
+    qos_depth: 1000             # KEEP_LAST depth of the reliable data topics, samples: covers
+                                #   any late subscription match in lockstep (transient local)
+    fail_at_sample: -1          # TEST HOOK only: raise at sample k (-1: off)
+
+hrsg_plant_sim:
+  ros__parameters:
+    use_sim_time: false         # the plant IS the clock source: it publishes /clock
+    scenario: pareh_sar_valve_degradation_1h   # file path or name under config/scenarios/
+    model_config: ""            # "" = config/plant.yaml
+    rate: 1.0                   # realtime: simulated seconds per wall-clock second
+    autostart: false            # true: start without the start service once matched (by hand)
+
+hrsg_controller:
+  ros__parameters:
+    scenario: pareh_sar_valve_degradation_1h   # the setpoint schedule x1_ref(t) is read from it
+    controller: smc             # smc | pid | pi | smc-oracle (evaluation only) | smc-nofault
+    formulation: default        # paper | default

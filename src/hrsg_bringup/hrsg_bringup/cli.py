@@ -1,0 +1,78 @@
+"""The single ``hrsg`` command: ``hrsg <subcommand> ...`` (``python -m hrsg_bringup.cli``).
+
+Each subcommand lives in its own module ``hrsg_bringup.cmd_<name>`` listed in
+:data:`COMMAND_MODULES`, which exports:
+
+* ``COMMAND: str`` — the subcommand name (``replay_csv`` -> ``replay-csv``),
+* ``HELP: str`` — one-line help,
+* ``add_arguments(parser: argparse.ArgumentParser) -> None``,
+* ``main(args: argparse.Namespace) -> int`` — the exit code.
+
+A listed module that does not exist (yet) is skipped; any error raised while importing a module
+that DOES exist (including an ImportError of one of its own dependencies) propagates, so a
+broken subcommand is never silently missing.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from types import ModuleType
+from typing import Sequence
+
+#: Subcommand modules, in help order.
+COMMAND_MODULES: tuple[str, ...] = (
+    "hrsg_bringup.cmd_sim",
+    "hrsg_bringup.cmd_run",
+    "hrsg_bringup.cmd_replay",
+    "hrsg_bringup.cmd_replay_csv",
+    "hrsg_bringup.cmd_report",
+    "hrsg_bringup.cmd_bench",
+)
+
+_REQUIRED = ("COMMAND", "HELP", "add_arguments", "main")
+
+
+def load_command_modules(names: Sequence[str] = COMMAND_MODULES) -> list[ModuleType]:
+    """Import the command modules that exist; skip only those whose file is absent."""
+    mods: list[ModuleType] = []
+    for name in names:
+        if importlib.util.find_spec(name) is None:
+            continue
+        mod = importlib.import_module(name)  # real errors inside the module propagate
+        missing = [a for a in _REQUIRED if not hasattr(mod, a)]
+        if missing:
+            raise AttributeError(f"{name} does not define {', '.join(missing)}")
+        mods.append(mod)
+    return mods
+
+
+def build_parser(modules: Sequence[ModuleType] | None = None) -> argparse.ArgumentParser:
+    """The argparse parser with one subparser per available command module."""
+    parser = argparse.ArgumentParser(
+        prog="hrsg",
+        description="hrsg-ftc: fault-tolerant HRSG superheater steam-temperature control "
+                    "(SMO + PINN + one-sided SMC). Simulator results are synthetic data.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for mod in load_command_modules() if modules is None else modules:
+        p = sub.add_parser(mod.COMMAND, help=mod.HELP, description=mod.HELP)
+        mod.add_arguments(p)
+        p.set_defaults(_command_main=mod.main)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hrsg`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._command_main(args))
+    except KeyboardInterrupt:
+        print("hrsg: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

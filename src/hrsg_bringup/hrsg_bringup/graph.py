@@ -1,0 +1,310 @@
+"""What the four nodes and the orchestrator share: names, QoS, shell parameters, buffers, main().
+
+Topics (see docs/graph.md for the full table)::
+
+    hrsg_plant      --/hrsg/measurement-->  hrsg_observer, hrsg_pinn, hrsg_controller
+    hrsg_observer   --/hrsg/state_estimate--> hrsg_pinn, hrsg_controller
+    hrsg_pinn       --/hrsg/fault_estimate--> hrsg_controller, hrsg_observer (phi_hat_{k-1})
+    hrsg_controller --/hrsg/valve_command-->  hrsg_plant
+    hrsg_plant      --/hrsg/truth, /clock, /diagnostics--> evaluation (orchestrator, recorder)
+
+QoS, per role (one choice per mode, justified in docs/graph.md):
+
+* every data publisher offers RELIABLE + TRANSIENT_LOCAL + KEEP_LAST(qos_depth): the strongest
+  offer, so each subscriber picks what it needs (a best-effort or volatile reader matches it),
+  and a reader whose match completes a few milliseconds after the first sample still gets it;
+* lockstep inputs request the same (no sample may be lost: the plant waits for command k and
+  each node waits for its inputs of sample k);
+* realtime inputs of the control nodes request sensor-data QoS (BEST_EFFORT, VOLATILE,
+  KEEP_LAST(5)): a stale measurement is worthless, a retransmitted one arrives too late;
+* the valve command is always RELIABLE (realtime: KEEP_LAST(1), only the newest command matters
+  but it must arrive);
+* evaluation readers (orchestrator, recorder) are RELIABLE with the full depth in both modes.
+"""
+from __future__ import annotations
+
+import sys
+import traceback
+from typing import Any, Callable, Generic, Iterable, Literal, Sequence, TypeVar
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hrsg_plant_sim.config_schema import ParamSpec
+from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.params import unflatten
+
+# --- names ---------------------------------------------------------------------------------
+
+TOPIC_MEASUREMENT = "/hrsg/measurement"
+TOPIC_TRUTH = "/hrsg/truth"
+TOPIC_STATE = "/hrsg/state_estimate"
+TOPIC_FAULT = "/hrsg/fault_estimate"
+TOPIC_COMMAND = "/hrsg/valve_command"
+TOPIC_RECOMMENDATION = "/hrsg/valve_recommendation"
+TOPIC_CLOCK = "/clock"
+TOPIC_DIAGNOSTICS = "/diagnostics"
+
+NODE_PLANT = "hrsg_plant_sim"
+NODE_OBSERVER = "hrsg_observer"
+NODE_PINN = "hrsg_pinn"
+NODE_CONTROLLER = "hrsg_controller"
+NODE_ORCHESTRATOR = "hrsg_orchestrator"
+
+#: std_srvs/Trigger served by the plant: start publishing sample 0 (refused until matched).
+SERVICE_PLANT_START = f"/{NODE_PLANT}/start"
+
+#: DiagnosticStatus.name of the plant's run status on /diagnostics.
+DIAG_PLANT_RUN = f"{NODE_PLANT}: run"
+
+TimingMode = Literal["lockstep", "realtime"]
+TIMING_MODES: tuple[str, ...] = ("lockstep", "realtime")
+LOCKSTEP: TimingMode = "lockstep"
+REALTIME: TimingMode = "realtime"
+
+# --- QoS -----------------------------------------------------------------------------------
+
+#: Depth of the realtime sensor-data inputs (as rclpy.qos.qos_profile_sensor_data).
+SENSOR_DEPTH = 5
+
+
+def publisher_qos(depth: int) -> QoSProfile:
+    """Data publishers, both modes: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST(depth)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def input_qos(mode: str, depth: int) -> QoSProfile:
+    """Inputs of the control nodes: lockstep as :func:`publisher_qos`; realtime sensor data."""
+    if mode == LOCKSTEP:
+        return publisher_qos(depth)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SENSOR_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def command_input_qos(mode: str, depth: int) -> QoSProfile:
+    """The plant's valve-command input: always RELIABLE; realtime keeps only the newest."""
+    if mode == LOCKSTEP:
+        return publisher_qos(depth)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def evaluation_qos(depth: int) -> QoSProfile:
+    """Evaluation readers (orchestrator trace, recorder): every sample, both modes."""
+    return publisher_qos(depth)
+
+
+def clock_qos() -> QoSProfile:
+    """/clock publisher: RELIABLE, VOLATILE, KEEP_LAST(1) (rclpy's TimeSource reads it best-effort)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def diagnostics_qos() -> QoSProfile:
+    """/diagnostics: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST(10) (the 'finished' status is latched)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# --- shell parameters (config/graph.yaml) --------------------------------------------------
+
+#: Parameters every node shell declares (the ``/**`` section of config/graph.yaml).
+COMMON_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("timing_mode", "lockstep: wait for every input of sample k (deterministic); "
+              "realtime: use the latest inputs, never wait", str, choices=TIMING_MODES),
+    ParamSpec("qos_depth", "KEEP_LAST depth of the reliable data topics, samples", int, 1, 100000),
+    ParamSpec("fail_at_sample", "TEST HOOK: raise an error when sample k is processed "
+              "(-1: off); used by the tests of the orchestrator's failure reporting",
+              int, -1, 10**9),
+    ParamSpec("model_config", "plant model file with the nominal coefficients "
+              "(empty: config/plant.yaml)", str),
+)
+
+#: The plant shell's own parameters.
+PLANT_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("scenario", "scenario file path or name under config/scenarios/", str),
+    ParamSpec("rate", "realtime pacing: simulated seconds per wall-clock second (1 = real time)",
+              float, 0.01, 1000.0),
+    ParamSpec("autostart", "start without the start service once every publisher is matched "
+              "and a valve-command publisher exists", bool),
+    ParamSpec("final_command_timeout_s", "realtime: how long to wait for the last sample's "
+              "command after the last tick, wall-clock s", float, 0.0, 60.0),
+)
+
+#: The observer shell's own parameters.
+OBSERVER_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("initial_phi_hat", "phi_hat_{-1} used at sample 0, before any fault estimate "
+              "exists; -1: ask the PINN node for its prior (parameter phi_hat_prior of "
+              "hrsg_pinn), as the in-process harness uses the estimator's initial phi_hat",
+              float, -1.0, 1.0),
+)
+
+#: The controller shell's own parameters.
+CONTROLLER_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("controller", "which controller runs: smc (default), pid, pi, smc-oracle "
+              "(compensates with the TRUE phi from /hrsg/truth: evaluation only), smc-nofault "
+              "(phi_hat = 0)", str, choices=("smc", "pid", "pi", "smc-oracle", "smc-nofault")),
+    ParamSpec("formulation", "paper: eq. 7 as printed; default: our documented variant",
+              str, choices=("paper", "default")),
+)
+
+
+def descriptor_for(spec: ParamSpec, read_only: bool = True) -> ParameterDescriptor:
+    """A ParameterDescriptor with the spec's description, type and range."""
+    kinds = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+             bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING}
+    desc = ParameterDescriptor(name=spec.name, type=kinds[spec.kind], read_only=read_only)
+    text = spec.description
+    if spec.choices is not None:
+        text += f" (one of: {', '.join(spec.choices)})"
+        desc.additional_constraints = f"one of {list(spec.choices)}"
+    desc.description = text
+    if spec.kind is float and spec.min is not None and spec.max is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.min), to_value=float(spec.max), step=0.0)]
+    elif spec.kind is int and spec.min is not None and spec.max is not None:
+        desc.integer_range = [IntegerRange(from_value=int(spec.min), to_value=int(spec.max), step=1)]
+    return desc
+
+
+_PARAM_TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER,
+                bool: Parameter.Type.BOOL, str: Parameter.Type.STRING}
+
+
+def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True) -> dict[str, Any]:
+    """Declare every spec on ``node`` (no default: the value must come from a params file).
+
+    Returns ``{name: value}``. A float parameter written as an integer in the YAML (``k: 2``) is
+    accepted and widened. Raises :class:`ConfigError` naming the node and parameter when a value
+    is missing, of the wrong type or out of range.
+    """
+    values: dict[str, Any] = {}
+    overrides = node._parameter_overrides  # rclpy keeps the --params-file values here
+    where = f"node {node.get_name()}"
+    for spec in specs:
+        override = overrides.get(spec.name)
+        if spec.kind is float and override is not None and override.type_ == Parameter.Type.INTEGER:
+            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(override.value))
+        try:
+            param = node.declare_parameter(spec.name, _PARAM_TYPES[spec.kind],
+                                           descriptor_for(spec, read_only))
+        except Exception as exc:  # rclpy raises several exception types for bad overrides
+            raise ConfigError(where, spec.name, f"must be {spec.allowed()}: {exc}") from None
+        if param.type_ == Parameter.Type.NOT_SET:
+            raise ConfigError(where, spec.name,
+                              f"not set (must be {spec.allowed()}; pass a --params-file)")
+        values[spec.name] = spec.check(param.value, where, spec.name)
+    return values
+
+
+def nested_parameters(values: dict[str, Any]) -> dict[str, Any]:
+    """Dotted names -> the nested mapping the cores' config loaders take."""
+    return unflatten(values)
+
+
+# --- per-sample buffering ------------------------------------------------------------------
+
+T = TypeVar("T")
+
+
+class SampleBuffer(Generic[T]):
+    """The messages of one input, keyed by ``sample_index`` (bounded: oldest dropped first).
+
+    Lockstep nodes never depend on the DDS arrival order ACROSS topics: they put every message
+    here and process sample k once all its inputs for k (or k-1) are present.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        self.capacity = capacity
+        self._items: dict[int, T] = {}
+        self._latest: tuple[int, T] | None = None
+        self.dropped = 0
+
+    def put(self, k: int, item: T) -> None:
+        """Store ``item`` for sample ``k`` (a repeated k overwrites)."""
+        self._items[k] = item
+        if self._latest is None or k >= self._latest[0]:
+            self._latest = (k, item)
+        while len(self._items) > self.capacity:
+            del self._items[min(self._items)]
+            self.dropped += 1
+
+    def get(self, k: int) -> T | None:
+        return self._items.get(k)
+
+    def pop(self, k: int) -> T | None:
+        return self._items.pop(k, None)
+
+    def __contains__(self, k: object) -> bool:
+        return k in self._items
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def latest(self) -> tuple[int, T] | None:
+        """``(k, item)`` with the highest k ever put (kept even after it was popped)."""
+        return self._latest
+
+    def discard_below(self, k: int) -> None:
+        """Forget every sample older than ``k``."""
+        for old in [i for i in self._items if i < k]:
+            del self._items[old]
+
+
+class FailHook:
+    """TEST HOOK (parameter ``fail_at_sample``): raise once sample k is reached.
+
+    Lets the tests check that ``hrsg run`` names a failing node and shows its last log lines.
+    Off (-1) in config/graph.yaml.
+    """
+
+    def __init__(self, node: Node, fail_at_sample: int) -> None:
+        self._node = node
+        self._at = fail_at_sample
+
+    def check(self, k: int) -> None:
+        if self._at >= 0 and k >= self._at:
+            self._node.get_logger().error(f"test hook fail_at_sample={self._at}: failing at sample {k}")
+            raise RuntimeError(f"{self._node.get_name()}: test hook fail_at_sample reached at sample {k}")
+
+
+# --- process entry point -------------------------------------------------------------------
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """``main()`` of every node: init, spin until SIGINT/SIGTERM, clean shutdown.
+
+    Returns the process exit status: 0 after SIGINT/SIGTERM, 2 for a configuration error, 1 if
+    the node raised (the traceback goes to stderr, which the orchestrator shows).
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    node: Node | None = None
+    status = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        status = 0
+    except ConfigError as exc:
+        print(f"configuration error: {exc}", file=sys.stderr, flush=True)
+        status = 2
+    except Exception:  # a core or the node failed: report and exit non-zero
+        traceback.print_exc()
+        sys.stderr.flush()
+        status = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

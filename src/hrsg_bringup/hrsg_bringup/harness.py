@@ -1,0 +1,214 @@
+"""In-process closed loop over the ROS-free cores, in the order of docs/CONTRACTS.md.
+
+At sample k (t_k = k dt_s)::
+
+    meas_k, truth_k = plant.measure()
+    est_k   = smo.step(meas_k, phi_hat_{k-1})             # PINN's phi_hat of the previous sample
+    fault_k = pinn.step(meas_k, est_k)
+    cmd_k   = controller.step(meas_k, est_k, fault_for_controller_k, x1_ref(t_k))
+    plant.apply(cmd_k.u_kg_s)
+
+* ``phi_hat_{-1}`` (for k = 0) is the estimator's initial ``phi_hat``.
+* The observer starts from a guess, never from the truth: :func:`hrsg_observer.smo.make_observer`
+  at the first measurement (x1_hat = the measured x1_0, x2_hat = the steady x2 the NOMINAL model
+  implies for it and the measured disturbances, plus ``x2_init_offset_c``) — the same call the
+  observer node makes, so harness and graph start identically.
+* The controller sees the PINN's FaultEstimate, except ``smc-oracle``, which gets a copy with
+  ``phi_hat = truth_k.phi`` (and confidence 1): the upper bound on what estimation can buy.
+  ``smc-nofault`` gets the PINN's estimate too; the factory's controller ignores it (phi_hat = 0).
+* ``x1_ref(t_k)`` is the scenario's setpoint profile sampled on the sample grid (the same array
+  the plant uses), not read from the truth.
+* The observer and the PINN use the NOMINAL model (config/plant.yaml); only the plant applies
+  the scenario's ``plant_mismatch``.
+
+The loop itself allocates nothing per sample except the cores' own return values; the trace is
+collected into preallocated arrays (:class:`~hrsg_bringup.trace.TraceBuilder`).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from hrsg_bringup.metrics import compute_metrics
+from hrsg_bringup.trace import Trace, TraceBuilder
+from hrsg_plant_sim.model import ConfigError, ModelConfig, load_model_config
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.paths import config_path
+from hrsg_plant_sim.plant import Plant
+from hrsg_plant_sim.scenario import Scenario
+
+#: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
+CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
+#: Formulations: ``paper`` = equations as printed, ``default`` = what we run.
+FORMULATIONS: tuple[str, ...] = ("paper", "default")
+#: Node sections of config/nodes.yaml the harness reads.
+NODE_SECTIONS: tuple[str, ...] = ("hrsg_observer", "hrsg_pinn", "hrsg_controller")
+
+ORACLE = "smc-oracle"
+
+
+def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
+    """``{node: ros__parameters}`` for the observer, PINN and controller (config/nodes.yaml)."""
+    file = Path(path) if path is not None else config_path("nodes.yaml")
+    return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: the trace, its metrics (:func:`compute_metrics`) and wall time.
+
+    ``wall_s`` covers building the cores, the loop and the trace (not the metrics).
+    ``timings_ns`` (only with ``timed=True``): per-sample wall time of each component, ns.
+    """
+
+    trace: Trace
+    metrics: dict[str, Any]
+    wall_s: float
+    scenario: Scenario | None = None
+    controller: str = ""
+    formulation: str = ""
+    timings_ns: dict[str, np.ndarray] | None = field(default=None, repr=False)
+
+
+class ClosedLoop:
+    """A prepared run: every configuration checked and every core built except the observer.
+
+    Building validates the scenario against the model (:class:`Plant`), the node parameters
+    (observer, PINN, controller) and the controller name/formulation, raising
+    :class:`ConfigError` (file, key, allowed range) before anything runs. :meth:`run` runs once.
+    """
+
+    def __init__(self, scenario: Scenario, controller: str, formulation: str = "default", *,
+                 model_cfg: ModelConfig | None = None,
+                 node_params: Mapping[str, Mapping[str, Any]] | None = None,
+                 node_params_file: str | Path | None = None) -> None:
+        from hrsg_controller.factory import make_controller
+        from hrsg_observer.smo import SmoConfig
+        from hrsg_pinn.estimator import make_estimator
+
+        params_file = Path(node_params_file) if node_params_file is not None else config_path(
+            "nodes.yaml")
+        if controller not in CONTROLLERS:
+            raise ConfigError("(command line)", "controller",
+                              f"{controller!r} is not one of {list(CONTROLLERS)}")
+        if formulation not in FORMULATIONS:
+            raise ConfigError("(command line)", "formulation",
+                              f"{formulation!r} is not one of {list(FORMULATIONS)}")
+        self.scenario = scenario
+        self.controller_name = controller
+        self.formulation = formulation
+        self.model_cfg = model_cfg if model_cfg is not None else load_model_config()
+        params = dict(node_params) if node_params is not None else load_node_params(params_file)
+        for node in NODE_SECTIONS:
+            if node not in params:
+                raise ConfigError(params_file, node, "node section missing")
+        self.node_params = params
+        self._params_file = params_file
+        # Validate everything up front; the observer itself needs the first measurement.
+        self._smo_cfg = SmoConfig.from_params(params["hrsg_observer"], params_file)
+        self.plant = Plant(scenario, self.model_cfg)
+        self.pinn = make_estimator(self.model_cfg, params["hrsg_pinn"], formulation=formulation,
+                                   file=params_file)
+        self.ctrl = make_controller(controller, formulation, params["hrsg_controller"],
+                                    self.model_cfg)
+        n = scenario.n_samples
+        self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
+        self._used = False
+
+    def run(self, *, timed: bool = False) -> RunResult:
+        """Run the scenario to the end; ``timed`` also records per-component step times."""
+        if self._used:
+            raise RuntimeError("a ClosedLoop runs once; prepare a new one")
+        self._used = True
+        from hrsg_observer.smo import make_observer
+
+        t_start = time.perf_counter()
+        plant, pinn, ctrl = self.plant, self.pinn, self.ctrl
+        n = self.scenario.n_samples
+        builder = TraceBuilder(n)
+        ref = self._ref
+        oracle = self.controller_name == ORACLE
+        clock = time.perf_counter_ns
+        if timed:
+            tim = {name: np.zeros(n, dtype=np.int64)
+                   for name in ("plant", "smo", "pinn", "controller", "trace")}
+            t_plant, t_smo, t_pinn, t_ctrl, t_trace = (tim[c] for c in
+                                                       ("plant", "smo", "pinn", "controller", "trace"))
+
+        meas0, _ = plant.measure()
+        smo = make_observer(self.model_cfg, meas0, self.node_params["hrsg_observer"],
+                            file=self._params_file)
+        phi_prev = pinn.phi_hat
+        measure, apply, smo_step, pinn_step, ctrl_step = (
+            plant.measure, plant.apply, smo.step, pinn.step, ctrl.step)
+        add = builder.add
+        for k in range(n):
+            if timed:
+                c0 = clock()
+                meas, truth = measure()
+                c1 = clock()
+                est = smo_step(meas, phi_prev)
+                c2 = clock()
+                fault = pinn_step(meas, est)
+                c3 = clock()
+                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k])
+                c4 = clock()
+                apply(cmd.u_kg_s)
+                c5 = clock()
+                add(meas, truth, est, fault, cmd)
+                c6 = clock()
+                t_plant[k] = (c1 - c0) + (c5 - c4)
+                t_smo[k] = c2 - c1
+                t_pinn[k] = c3 - c2
+                t_ctrl[k] = c4 - c3
+                t_trace[k] = c6 - c5
+            else:
+                meas, truth = measure()
+                est = smo_step(meas, phi_prev)
+                fault = pinn_step(meas, est)
+                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k])
+                apply(cmd.u_kg_s)
+                add(meas, truth, est, fault, cmd)
+            phi_prev = fault.phi_hat
+        # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
+        builder.record_final_u_eff(plant.u_eff_kg_s)
+        trace = builder.build()
+        wall = time.perf_counter() - t_start
+        metrics = compute_metrics(trace, self.scenario, wall_s=wall)
+        return RunResult(trace=trace, metrics=metrics, wall_s=wall, scenario=self.scenario,
+                         controller=self.controller_name, formulation=self.formulation,
+                         timings_ns=tim if timed else None)
+
+
+def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "default", *,
+                    model_cfg: ModelConfig | None = None,
+                    node_params: Mapping[str, Mapping[str, Any]] | None = None,
+                    timed: bool = False) -> RunResult:
+    """Run ``scenario`` with ``controller`` (smc|pid|pi|smc-oracle|smc-nofault) in-process.
+
+    ``formulation`` (paper|default) selects the PINN's and the controller's formulation.
+    ``model_cfg`` defaults to config/plant.yaml, ``node_params`` (``{node: ros__parameters}``
+    for hrsg_observer, hrsg_pinn, hrsg_controller) to config/nodes.yaml. Raises
+    :class:`ConfigError` for an invalid configuration before anything runs.
+    """
+    loop = ClosedLoop(scenario, controller, formulation, model_cfg=model_cfg,
+                      node_params=node_params)
+    return loop.run(timed=timed)
+
+
+def percentiles_us(samples_ns: np.ndarray, qs: tuple[float, ...] = (50.0, 99.0)) -> dict[str, float]:
+    """``{"p50_us": .., "p99_us": .., "mean_us": .., "n": ..}`` of a per-sample timing array."""
+    if samples_ns.size == 0:
+        return {**{f"p{q:g}_us": math.nan for q in qs}, "mean_us": math.nan, "n": 0}
+    us = samples_ns.astype(np.float64) / 1e3
+    out = {f"p{q:g}_us": float(np.percentile(us, q)) for q in qs}
+    out["mean_us"] = float(us.mean())
+    out["n"] = int(us.size)
+    return out

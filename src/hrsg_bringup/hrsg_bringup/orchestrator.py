@@ -1,0 +1,514 @@
+"""``hrsg run``: the four nodes as separate processes, supervised, with a trace-building observer.
+
+What :func:`run_graph` does, in order:
+
+1. Loads the scenario (with ``--set`` overrides) to know ``n_samples``; takes a ROS domain
+   (the user's ``ROS_DOMAIN_ID``/``--domain-id``, else a free random one in 1..101, see
+   :class:`~hrsg_bringup.procs.DomainLease`) and keeps DDS on loopback
+   (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set it).
+2. Writes the run's parameter file ``run_params.yaml`` (timing mode, scenario, controller,
+   formulation, rate, node parameter overrides) next to the outputs, and starts
+   ``python -m <pkg>.node --ros-args --params-file config/nodes.yaml --params-file
+   config/graph.yaml --params-file run_params.yaml`` for the plant, SMO, PINN and controller
+   (and the recorder with ``--record``), each in its own process group, their output lines
+   prefixed ``[hrsg_observer] ...``.
+3. Its own rclpy node (``hrsg_orchestrator``) subscribes to every data topic. It waits until the
+   graph is connected: on every topic the expected publisher and subscriber nodes are visible
+   and its own subscriptions are matched; then it calls ``/hrsg_plant_sim/start``, which the
+   plant refuses until its own publishers are matched (retried until the connect timeout).
+   No fixed sleeps: everything is a poll of graph state with a deadline.
+4. It feeds every received message (converted back by :mod:`hrsg_bringup.convert`) into a
+   :class:`~hrsg_bringup.trace.TraceBuilder`, until the plant reports ``finished`` on
+   /diagnostics and (lockstep) every sample of every topic has arrived, or (realtime) a short
+   drain deadline has passed.
+5. Stops the children (SIGINT, grace period, SIGTERM, SIGKILL), and returns the trace, the
+   metrics (:func:`hrsg_bringup.metrics.compute_metrics`) and the plant's run statistics.
+
+Failures raise :class:`GraphError` subclasses with a message naming the node and its last log
+lines: a child that exits (:class:`NodeFailure`), a graph that does not connect
+(:class:`ConnectTimeout`), a run that stalls or exceeds ``timeout_s`` (:class:`RunTimeout`).
+SIGINT/SIGTERM during the run raise :class:`Interrupted` after the children are stopped. In
+every case no child process outlives :func:`run_graph`.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import signal
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import yaml
+
+from hrsg_bringup import graph
+from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
+from hrsg_bringup.trace import Trace, TraceBuilder
+from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.paths import config_path
+from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
+
+CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
+FORMULATIONS: tuple[str, ...] = ("paper", "default")
+
+#: Node name -> python module of its process.
+NODE_MODULES: dict[str, str] = {
+    graph.NODE_PLANT: "hrsg_plant_sim.node",
+    graph.NODE_OBSERVER: "hrsg_observer.node",
+    graph.NODE_PINN: "hrsg_pinn.node",
+    graph.NODE_CONTROLLER: "hrsg_controller.node",
+}
+#: Node name of the recorder process (hrsg_bringup.recorder), when recording.
+RECORDER_NODE = "hrsg_recorder"
+RECORDER_MODULE = "hrsg_bringup.recorder"
+
+#: Topics the recorder records (everything the graph carries).
+RECORDED_TOPICS: tuple[str, ...] = (
+    graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_STATE, graph.TOPIC_FAULT,
+    graph.TOPIC_COMMAND, graph.TOPIC_CLOCK, graph.TOPIC_DIAGNOSTICS,
+)
+
+
+class GraphError(RuntimeError):
+    """``hrsg run`` failed; the message says which node and shows its last log lines."""
+
+
+class NodeFailure(GraphError):
+    """A node process exited before the run finished."""
+
+    def __init__(self, node: str, status: int, tail: Sequence[str], when: str) -> None:
+        self.node = node
+        self.status = status
+        self.tail = list(tail)
+        how = (f"was killed by signal {signal.Signals(-status).name}" if status < 0
+               else f"exited with status {status}")
+        lines = "\n".join(f"  [{node}] {line}" for line in self.tail[-15:]) or "  (no output)"
+        super().__init__(f"node {node} {how} {when}; its last log lines:\n{lines}")
+
+
+class ConnectTimeout(GraphError):
+    """The graph did not connect within the connect timeout."""
+
+
+class RunTimeout(GraphError):
+    """The run stalled or exceeded its time limit."""
+
+
+class Interrupted(GraphError):
+    """SIGINT or SIGTERM arrived; the children were stopped."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"interrupted by {signal.Signals(signum).name}; all nodes stopped")
+
+
+@dataclass(frozen=True)
+class GraphRunConfig:
+    """One ``hrsg run``.
+
+    ``overrides``: ``--set key=value`` items. A key starting with a node name
+    (``hrsg_controller.smc_default.k_kg_s=2``) sets that node's parameter; every other key is a
+    scenario override (``duration_s=120``, ``noise.x1_c=0.2``).
+    """
+
+    scenario: str
+    controller: str = "smc"
+    formulation: str = "default"
+    mode: str = graph.LOCKSTEP
+    rate: float = 1.0
+    overrides: tuple[str, ...] = ()
+    record_dir: Path | None = None
+    out_dir: Path | None = None
+    timeout_s: float | None = None
+    connect_timeout_s: float = 60.0
+    stall_timeout_s: float = 120.0
+    domain_id: int | None = None
+    grace_s: float = 8.0
+    node_parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ConfigError("--controller", self.controller, f"must be one of {list(CONTROLLERS)}")
+        if self.formulation not in FORMULATIONS:
+            raise ConfigError("--formulation", self.formulation, f"must be one of {list(FORMULATIONS)}")
+        if self.mode not in graph.TIMING_MODES:
+            raise ConfigError("--mode", self.mode, f"must be one of {list(graph.TIMING_MODES)}")
+        if not (0.01 <= self.rate <= 1000.0):
+            raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
+
+
+@dataclass
+class GraphRunResult:
+    """What a graph run produced."""
+
+    scenario: Scenario
+    trace: Trace
+    metrics: dict[str, Any]
+    wall_s: float                  # start service accepted -> plant finished (loop time)
+    startup_s: float               # processes started -> plant started
+    plant_stats: dict[str, str]    # the plant's final /diagnostics values
+    received: dict[str, int]       # messages received per topic
+    domain_id: int
+    run_dir: Path
+
+
+def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    """``--set`` items -> (scenario overrides, {node: {param: value}})."""
+    scenario: list[str] = []
+    nodes: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        head, dot, rest = key.strip().partition(".")
+        if sep and dot and head in NODE_MODULES:
+            nodes.setdefault(head, {})[rest] = yaml.safe_load(text)
+        else:
+            scenario.append(item)
+    return scenario, nodes
+
+
+def shell_depth() -> int:
+    """qos_depth of config/graph.yaml (the orchestrator uses the nodes' depth)."""
+    return int(load_ros_parameters("/**", config_path("graph.yaml"))["qos_depth"])
+
+
+def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides: Sequence[str],
+                   node_params: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The run's ros__parameters file (node-specific sections: they win over graph.yaml's)."""
+    common = {"timing_mode": cfg.mode, "scenario": str(scenario_file),
+              "scenario_overrides": list(scenario_overrides)}
+    doc: dict[str, Any] = {
+        graph.NODE_PLANT: dict(common, rate=float(cfg.rate)),
+        graph.NODE_OBSERVER: {"timing_mode": cfg.mode},
+        graph.NODE_PINN: {"timing_mode": cfg.mode, "formulation": cfg.formulation},
+        graph.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
+    }
+    for node, params in list(cfg.node_parameters.items()) + list(node_params.items()):
+        doc.setdefault(node, {}).update(params)
+    out = {}
+    for node, params in doc.items():
+        # An empty list is "unset" for rclpy's parameter parser; drop it.
+        out[node] = {"ros__parameters": {k: v for k, v in params.items() if v != []}}
+    return out
+
+
+def _fmt_duration(s: float) -> str:
+    return f"{s:.1f} s"
+
+
+class _Observer:
+    """The orchestrator's rclpy node: trace subscriptions, graph checks, start client.
+
+    Built lazily inside :func:`run_graph` after the domain is chosen (rclpy imported here so the
+    module imports without a ROS environment for ``--help``).
+    """
+
+    def __init__(self, domain_id: int, scenario: Scenario, depth: int, oracle: bool,
+                 recorder: bool) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from diagnostic_msgs.msg import DiagnosticArray
+        from hrsg_msgs.msg import (FaultEstimate, PlantMeasurement, PlantTruth, StateEstimate,
+                                   ValveCommand)
+        from std_srvs.srv import Trigger
+
+        from hrsg_bringup import convert
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(graph.NODE_ORCHESTRATOR, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        n = scenario.n_samples
+        self.n = n
+        self.builder = TraceBuilder(n)
+        self.seen = {topic: [False] * (n + 1 if topic == graph.TOPIC_TRUTH else n)
+                     for topic in (graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_STATE,
+                                   graph.TOPIC_FAULT, graph.TOPIC_COMMAND)}
+        self.received = {topic: 0 for topic in self.seen}
+        self.last_progress = time.monotonic()
+        self.meas_t: dict[int, float] = {}
+        self.plant_status: dict[str, str] = {}
+        self.finished = False
+        self._trigger = Trigger
+        qos = graph.evaluation_qos(depth)
+
+        def on(topic: str, to_signal: Callable[[Any], Any], record: Callable[[Any], None]):
+            def callback(msg: Any) -> None:
+                sig = to_signal(msg)
+                k = sig.sample_index
+                flags = self.seen[topic]
+                if 0 <= k < len(flags):
+                    if not flags[k]:
+                        flags[k] = True
+                        self.received[topic] += 1
+                        self.last_progress = time.monotonic()
+                    record(sig)
+            return callback
+
+        b = self.builder
+        self._subs = [
+            self.node.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+                                          on(graph.TOPIC_MEASUREMENT, convert.measurement_from_msg,
+                                             b.record_measurement), qos),
+            self.node.create_subscription(PlantTruth, graph.TOPIC_TRUTH,
+                                          on(graph.TOPIC_TRUTH, convert.truth_from_msg,
+                                             b.record_truth), qos),
+            self.node.create_subscription(StateEstimate, graph.TOPIC_STATE,
+                                          on(graph.TOPIC_STATE, convert.state_from_msg,
+                                             b.record_state), qos),
+            self.node.create_subscription(FaultEstimate, graph.TOPIC_FAULT,
+                                          on(graph.TOPIC_FAULT, convert.fault_from_msg,
+                                             b.record_fault), qos),
+            self.node.create_subscription(ValveCommand, graph.TOPIC_COMMAND,
+                                          on(graph.TOPIC_COMMAND, convert.command_from_msg,
+                                             b.record_command), qos),
+            self.node.create_subscription(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+                                          self._on_diagnostics, graph.diagnostics_qos()),
+        ]
+        self.start_client = self.node.create_client(Trigger, graph.SERVICE_PLANT_START)
+        # Expected endpoints: topic -> (publisher nodes, subscriber nodes).
+        evaluation = {graph.NODE_ORCHESTRATOR} | ({RECORDER_NODE} if recorder else set())
+        self.expected: dict[str, tuple[set[str], set[str]]] = {
+            graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT},
+                                      {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}
+                                      | evaluation),
+            graph.TOPIC_TRUTH: ({graph.NODE_PLANT},
+                                evaluation | ({graph.NODE_CONTROLLER} if oracle else set())),
+            graph.TOPIC_STATE: ({graph.NODE_OBSERVER},
+                                {graph.NODE_PINN, graph.NODE_CONTROLLER} | evaluation),
+            graph.TOPIC_FAULT: ({graph.NODE_PINN},
+                                {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | evaluation),
+            graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | evaluation),
+            graph.TOPIC_CLOCK: ({graph.NODE_PLANT},
+                                {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}),
+            graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT}, {graph.NODE_ORCHESTRATOR}),
+        }
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name == graph.DIAG_PLANT_RUN:
+                self.plant_status = {kv.key: kv.value for kv in status.values}
+                if status.message == "finished":
+                    self.finished = True
+                self.last_progress = time.monotonic()
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def missing_endpoints(self) -> list[str]:
+        """What the graph still lacks (empty when every expected endpoint is visible)."""
+        out = []
+        for topic, (pubs, subs) in self.expected.items():
+            have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
+            have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
+            for name in sorted(pubs - have_p):
+                out.append(f"{topic}: no publisher {name}")
+            for name in sorted(subs - have_s):
+                out.append(f"{topic}: no subscriber {name}")
+        for sub in self._subs:
+            if sub.get_publisher_count() < 1:
+                out.append(f"{sub.topic_name}: orchestrator subscription not matched")
+        if not self.start_client.service_is_ready():
+            out.append(f"{graph.SERVICE_PLANT_START}: service not available")
+        return out
+
+    def call_start(self) -> Any:
+        return self.start_client.call_async(self._trigger.Request())
+
+    def complete(self) -> bool:
+        """Every sample of every topic received (closing truth included)."""
+        return all(self.received[t] == len(flags) for t, flags in self.seen.items())
+
+    def progress(self) -> str:
+        return ", ".join(f"{t.rsplit('/', 1)[-1]} {self.received[t]}/{len(self.seen[t])}"
+                         for t in self.seen)
+
+    def stalled_at(self) -> str:
+        """Which node's output is missing for the first incomplete sample."""
+        producers = [(graph.TOPIC_MEASUREMENT, graph.NODE_PLANT), (graph.TOPIC_STATE, graph.NODE_OBSERVER),
+                     (graph.TOPIC_FAULT, graph.NODE_PINN), (graph.TOPIC_COMMAND, graph.NODE_CONTROLLER)]
+        for k in range(self.n):
+            for topic, node in producers:
+                if not self.seen[topic][k]:
+                    return f"sample {k}: no {topic} from {node}"
+        return "all samples received"
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            self._rclpy.try_shutdown(context=self.context)
+
+
+def child_environment(domain_id: int) -> dict[str, str]:
+    """The children's environment: ours + domain, loopback discovery, unbuffered output."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    return env
+
+
+def node_argv(module: str, params_files: Sequence[Path]) -> list[str]:
+    argv = [sys.executable, "-m", module, "--ros-args"]
+    for f in params_files:
+        argv += ["--params-file", str(f)]
+    return argv
+
+
+def recorder_available() -> bool:
+    return importlib.util.find_spec(RECORDER_MODULE) is not None
+
+
+class _Signals:
+    """SIGINT/SIGTERM -> a flag the supervision loop checks (main thread only)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> "_Signals":
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.received = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) -> GraphRunResult:
+    """Run the node graph once (module docstring). Raises :class:`GraphError` subclasses."""
+    say = echo if echo is not None else (lambda line: print(line, file=sys.stderr, flush=True))
+    scen_over, node_over = split_overrides(cfg.overrides)
+    scenario_file = resolve_scenario(cfg.scenario).resolve()
+    scenario = load_scenario(scenario_file, scen_over)
+    if cfg.record_dir is not None and not recorder_available():
+        raise GraphError(f"--record needs {RECORDER_MODULE}, which is not installed in this tree")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env_domain = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    requested = cfg.domain_id if cfg.domain_id is not None else (int(env_domain) if env_domain else None)
+    depth = shell_depth()
+    oracle = cfg.controller == "smc-oracle"
+    with DomainLease.acquire(requested) as lease, _Signals() as sigs, \
+            tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
+        run_dir = Path(cfg.out_dir) if cfg.out_dir is not None else Path(tmp)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        params_file = run_dir / "run_params.yaml"
+        params_file.write_text(
+            "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"
+            + yaml.safe_dump(run_parameters(cfg, scenario_file, scen_over, node_over), sort_keys=False))
+        files = [config_path("nodes.yaml"), config_path("graph.yaml"), params_file]
+        env = child_environment(lease.domain_id)
+        say(f"hrsg run: scenario {scenario.name} ({scenario.n_samples} samples of {scenario.dt_s} s), "
+            f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"
+            + (f" at rate {cfg.rate}" if cfg.mode == graph.REALTIME else "")
+            + f", ROS_DOMAIN_ID={lease.domain_id}")
+        procs = [ManagedProcess(name, node_argv(module, files), env, echo=say)
+                 for name, module in NODE_MODULES.items()]
+        if cfg.record_dir is not None:
+            procs.append(ManagedProcess(RECORDER_NODE, [
+                sys.executable, "-m", RECORDER_MODULE, "--out", str(cfg.record_dir),
+                "--topics", *RECORDED_TOPICS], env, echo=say))
+        obs: _Observer | None = None
+        try:
+            t0 = time.monotonic()
+            obs = _Observer(lease.domain_id, scenario, depth, oracle, cfg.record_dir is not None)
+            for p in procs:
+                p.start()
+            _supervise_connect(cfg, obs, procs, sigs, say)
+            t_started = time.monotonic()
+            say(f"hrsg run: graph connected, plant started after {_fmt_duration(t_started - t0)}")
+            _supervise_run(cfg, obs, procs, sigs, t_started, scenario)
+            t_done = time.monotonic()
+        finally:
+            stop_all(procs, grace_s=cfg.grace_s)
+            if obs is not None:
+                obs.close()
+        trace = obs.builder.build()
+        wall_s = float(obs.plant_status.get("loop_wall_s", t_done - t_started))
+        from hrsg_bringup.metrics import compute_metrics
+        metrics = compute_metrics(trace, scenario, wall_s)
+        return GraphRunResult(scenario=scenario, trace=trace, metrics=metrics, wall_s=wall_s,
+                              startup_s=t_started - t0, plant_stats=dict(obs.plant_status),
+                              received=dict(obs.received), domain_id=lease.domain_id,
+                              run_dir=run_dir)
+
+
+def _check_children(procs: Sequence[ManagedProcess], when: str) -> None:
+    for p in procs:
+        status = p.poll()
+        if status is not None:
+            raise NodeFailure(p.name, status, p.tail(), when)
+
+
+def _check_signal(sigs: _Signals) -> None:
+    if sigs.received is not None:
+        raise Interrupted(sigs.received)
+
+
+def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
+                       sigs: _Signals, say: Callable[[str], None]) -> None:
+    """Wait for every expected endpoint, then call the plant's start service until accepted."""
+    deadline = time.monotonic() + cfg.connect_timeout_s
+    future = None
+    last_reply = ""
+    while True:
+        obs.spin_once(0.05)
+        _check_signal(sigs)
+        _check_children(procs, "while the graph was connecting")
+        if future is None:
+            missing = obs.missing_endpoints()
+            if not missing:
+                future = obs.call_start()
+        elif future.done():
+            reply = future.result()
+            if reply.success:
+                return
+            last_reply = reply.message
+            future = None
+            missing = [f"plant: {last_reply}"]
+        if time.monotonic() > deadline:
+            detail = "\n".join(f"  {m}" for m in (obs.missing_endpoints() or [f"plant: {last_reply}"]))
+            raise ConnectTimeout(f"the graph did not connect within {cfg.connect_timeout_s:g} s:\n{detail}")
+
+
+def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
+                   sigs: _Signals, t_started: float, scenario: Scenario) -> None:
+    """Spin until the run is complete; watch children, signals, stall and total timeouts."""
+    realtime = cfg.mode == graph.REALTIME
+    drain_s = max(2.0, 5.0 * scenario.dt_s / cfg.rate)
+    finished_at: float | None = None
+    while True:
+        obs.spin_once(0.05)
+        _check_signal(sigs)
+        now = time.monotonic()
+        if obs.finished and finished_at is None:
+            finished_at = now
+        if obs.finished and (obs.complete() or (realtime and now - finished_at > drain_s)):
+            return
+        _check_children(procs, f"during the run ({obs.progress()})")
+        if cfg.timeout_s is not None and now - t_started > cfg.timeout_s:
+            raise RunTimeout(f"the run exceeded --timeout {cfg.timeout_s:g} s ({obs.progress()}; "
+                             f"{obs.stalled_at()})")
+        stall = cfg.stall_timeout_s if not realtime else max(cfg.stall_timeout_s,
+                                                              10.0 * scenario.dt_s / cfg.rate)
+        if now - obs.last_progress > stall:
+            raise RunTimeout(f"the graph stalled for {stall:g} s ({obs.progress()}; {obs.stalled_at()})")

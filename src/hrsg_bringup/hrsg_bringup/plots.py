@@ -1,0 +1,165 @@
+"""The paper's six result figures (section 5) as PNG files, from traces. Synthetic data only.
+
+======================  =======================================================  ===========
+file                    content                                                   paper fig.
+======================  =======================================================  ===========
+phi_hat.png             PINN estimate phi_hat(t) vs the true fault phi(t)        fig:phi_hat
+x2_hat.png              SMO estimate x2_hat(t) vs the true x2(t)                 fig:SMO
+x2_error.png            |x2 - x2_hat|                                            fig:est_error
+x1_tracking.png         x1 with the controller (and the PID, if given) vs x1_ref fig:SMC_output
+tracking_error.png      e = x1 - x1_ref (and the PID's), +-1 degC band           fig:tracking_error
+valve_command.png       spray command u(t), controller vs PID                    fig:control_input
+======================  =======================================================  ===========
+
+All tracking curves use the TRUE x1 (``x1_c``). Every title says "synthetic". The PID curves
+appear only when a PID trace is passed (``hrsg sim`` runs a PID comparison by default).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from hrsg_bringup.trace import Trace
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+FIGURE_FILES: tuple[str, ...] = (
+    "phi_hat.png", "x2_hat.png", "x2_error.png", "x1_tracking.png", "tracking_error.png",
+    "valve_command.png",
+)
+
+_SYNTH = "synthetic data (hrsg_plant_sim)"
+
+
+def _time_scale(trace: Trace) -> tuple[float, str]:
+    """Seconds per plotted time unit and the axis label (minutes for runs over 30 min)."""
+    t = trace["t_s"]
+    if len(t) and t[-1] > 1800.0:
+        return 60.0, "time, min"
+    return 1.0, "time, s"
+
+
+def _title(ax: plt.Axes, what: str, subtitle: str) -> None:
+    ax.set_title(f"{what} — {_SYNTH}\n{subtitle}", fontsize=9)
+
+
+def _shade_warmup(ax: plt.Axes, t_scale: float, warmup_s: float | None) -> None:
+    if warmup_s and warmup_s > 0:
+        ax.axvspan(0.0, warmup_s / t_scale, color="0.9", zorder=0, label="warm-up")
+
+
+def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
+                       subtitle: str = "", pid_trace: Trace | None = None,
+                       warmup_s: float | None = None, u_max_kg_s: float | None = None,
+                       dpi: int = 110) -> list[Path]:
+    """Write the six figures for ``trace`` (run with ``controller``) into ``out_dir``.
+
+    ``pid_trace`` (same scenario, PID controller) adds the baseline to the x1, error and valve
+    figures. Returns the written paths in :data:`FIGURE_FILES` order.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    scale, tlabel = _time_scale(trace)
+    t = trace["t_s"] / scale
+    tp = pid_trace["t_s"] / scale if pid_trace is not None else t
+    paths: list[Path] = []
+
+    def save(fig: plt.Figure, name: str) -> None:
+        fig.tight_layout()
+        p = out / name
+        fig.savefig(p, dpi=dpi)
+        plt.close(fig)
+        paths.append(p)
+
+    # 1. phi_hat vs phi
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    ax.plot(t, trace["phi"], color="k", lw=1.4, label="phi (true)")
+    ax.plot(t, trace["phi_hat"], color="tab:red", lw=1.0, label="phi_hat (PINN)")
+    if "phi_confidence" in trace:
+        ax.plot(t, trace["phi_confidence"], color="tab:gray", lw=0.7, ls=":", label="confidence")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("loss of effectiveness")
+    ax.legend(loc="best", fontsize=8)
+    _title(ax, f"PINN fault estimate ({controller})", subtitle)
+    save(fig, FIGURE_FILES[0])
+
+    # 2. x2_hat vs x2
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    ax.plot(t, trace["x2_c"], color="k", lw=1.4, label="x2 (true)")
+    ax.plot(t, trace["x2_hat_c"], color="tab:blue", lw=1.0, ls="--", label="x2_hat (SMO)")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("attemperator outlet temperature, degC")
+    ax.legend(loc="best", fontsize=8)
+    _title(ax, f"SMO estimate of x2 ({controller})", subtitle)
+    save(fig, FIGURE_FILES[1])
+
+    # 3. |x2 - x2_hat|
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    ax.plot(t, np.abs(trace["x2_c"] - trace["x2_hat_c"]), color="tab:blue", lw=1.0)
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("|x2 - x2_hat|, degC")
+    _title(ax, f"Observer estimation error ({controller})", subtitle)
+    save(fig, FIGURE_FILES[2])
+
+    # 4. x1 vs reference (+ PID)
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    ax.plot(t, trace["x1_ref_c"], color="k", lw=1.2, ls="--", label="x1_ref")
+    if pid_trace is not None:
+        ax.plot(tp, pid_trace["x1_c"], color="tab:orange", lw=1.0, label="x1 (PID)")
+    ax.plot(t, trace["x1_c"], color="tab:green", lw=1.0, label=f"x1 ({controller})")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("outlet steam temperature, degC")
+    ax.legend(loc="best", fontsize=8)
+    _title(ax, "Controlled outlet temperature", subtitle)
+    save(fig, FIGURE_FILES[3])
+
+    # 5. tracking error
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="+-1 degC")
+    if pid_trace is not None:
+        ax.plot(tp, pid_trace["x1_c"] - pid_trace["x1_ref_c"], color="tab:orange", lw=0.9,
+                label="e (PID)")
+    ax.plot(t, trace["x1_c"] - trace["x1_ref_c"], color="tab:green", lw=1.0,
+            label=f"e ({controller})")
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("e = x1 - x1_ref, degC")
+    ax.legend(loc="best", fontsize=8)
+    _title(ax, "Tracking error", subtitle)
+    save(fig, FIGURE_FILES[4])
+
+    # 6. valve command
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    _shade_warmup(ax, scale, warmup_s)
+    if pid_trace is not None:
+        ax.step(tp, pid_trace["u_cmd_kg_s"], where="post", color="tab:orange", lw=0.9,
+                label="u (PID)")
+    ax.step(t, trace["u_cmd_kg_s"], where="post", color="tab:green", lw=1.0,
+            label=f"u ({controller})")
+    if u_max_kg_s is not None:
+        ax.axhline(u_max_kg_s, color="0.4", lw=0.7, ls=":", label="valve range")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("spray command, kg/s")
+    ax.legend(loc="best", fontsize=8)
+    _title(ax, "Control input", subtitle)
+    save(fig, FIGURE_FILES[5])
+    return paths
+
+
+def expected_figures(out_dir: str | Path) -> Sequence[Path]:
+    """The paths :func:`plot_paper_figures` writes into ``out_dir``."""
+    return [Path(out_dir) / f for f in FIGURE_FILES]

@@ -1,0 +1,185 @@
+"""Child processes of ``hrsg run``: start, log prefixing, supervision, clean stop; ROS domain leases.
+
+ROS-free. :class:`ManagedProcess` runs one command in its own session (so the terminal's Ctrl-C
+reaches only the orchestrator, which then stops the children in order), merges its stdout and
+stderr into one pipe, and a reader thread prints every line prefixed with the child's name while
+keeping the last lines for error reports. :meth:`ManagedProcess.stop` sends SIGINT to the
+child's process group, waits, then SIGTERM, then SIGKILL, so no child outlives the run.
+
+:class:`DomainLease` picks a ROS_DOMAIN_ID no other ``hrsg run`` on this machine holds, using
+``flock`` on ``/tmp/hrsg-ros-domain-<id>.lock`` (released automatically if the process dies).
+"""
+from __future__ import annotations
+
+import collections
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import IO, Callable, Mapping, Sequence
+
+#: Domain ids handed out (ROS 2's portable range for Fast DDS' default port mapping).
+DOMAIN_RANGE = range(1, 102)
+LOCK_DIR = Path("/tmp")
+
+
+class DomainLease:
+    """An exclusive claim on a ROS_DOMAIN_ID among the hrsg processes of this machine."""
+
+    def __init__(self, domain_id: int, handle: IO[str] | None) -> None:
+        self.domain_id = domain_id
+        self._handle = handle
+
+    @staticmethod
+    def lock_path(domain_id: int) -> Path:
+        return LOCK_DIR / f"hrsg-ros-domain-{domain_id}.lock"
+
+    @classmethod
+    def _try(cls, domain_id: int) -> IO[str] | None:
+        path = cls.lock_path(domain_id)
+        try:
+            handle = open(path, "a+")
+        except OSError:
+            return None
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.close()
+            return None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
+        return handle
+
+    @classmethod
+    def acquire(cls, requested: int | None = None) -> "DomainLease":
+        """``requested`` as given (locked if free, used anyway if not: the user chose it), else a
+        random free id in 1..101. Raises RuntimeError when every id is taken."""
+        if requested is not None:
+            if not 0 <= requested <= 232:
+                raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {requested}")
+            return cls(requested, cls._try(requested))
+        ids = list(DOMAIN_RANGE)
+        random.SystemRandom().shuffle(ids)
+        for domain_id in ids:
+            handle = cls._try(domain_id)
+            if handle is not None:
+                return cls(domain_id, handle)
+        raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} "
+                           f"(lock files {LOCK_DIR}/hrsg-ros-domain-*.lock)")
+
+    def release(self) -> None:
+        if self._handle is not None:
+            try:
+                fcntl.flock(self._handle.fileno(), fcntl.LOCK_UN)
+            finally:
+                self._handle.close()
+                self._handle = None
+
+    def __enter__(self) -> "DomainLease":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+class ManagedProcess:
+    """One child process with a name, prefixed log lines and a tail of its output."""
+
+    def __init__(self, name: str, argv: Sequence[str], env: Mapping[str, str],
+                 echo: Callable[[str], None] | None = None, tail_lines: int = 40,
+                 cwd: str | Path | None = None) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self.env = dict(env)
+        self.cwd = cwd
+        self._echo = echo if echo is not None else _print_line
+        self._tail: collections.deque[str] = collections.deque(maxlen=tail_lines)
+        self._tail_lock = threading.Lock()
+        self.popen: subprocess.Popen[str] | None = None
+        self._reader: threading.Thread | None = None
+
+    @property
+    def pid(self) -> int | None:
+        return self.popen.pid if self.popen is not None else None
+
+    def start(self) -> None:
+        """Start the child in a new session (own process group), output piped to the reader."""
+        self.popen = subprocess.Popen(
+            self.argv, env=self.env, cwd=self.cwd, stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
+            errors="replace", start_new_session=True)
+        self._reader = threading.Thread(target=self._read, name=f"log-{self.name}", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.popen is not None and self.popen.stdout is not None
+        for line in self.popen.stdout:
+            line = line.rstrip("\n")
+            with self._tail_lock:
+                self._tail.append(line)
+            self._echo(f"[{self.name}] {line}")
+        self.popen.stdout.close()
+
+    def poll(self) -> int | None:
+        """Exit status if the child has exited (negative: killed by that signal), else None."""
+        return self.popen.poll() if self.popen is not None else None
+
+    def tail(self, wait_s: float = 2.0) -> list[str]:
+        """The child's last output lines (waits up to ``wait_s`` for the pipe to drain)."""
+        if self._reader is not None and self.poll() is not None:
+            self._reader.join(timeout=wait_s)
+        with self._tail_lock:
+            return list(self._tail)
+
+    def send(self, sig: int) -> None:
+        """Send ``sig`` to the child's process group (no-op once it has exited)."""
+        if self.popen is None or self.popen.poll() is not None:
+            return
+        try:
+            os.killpg(self.popen.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    def wait(self, timeout_s: float) -> int | None:
+        if self.popen is None:
+            return None
+        try:
+            return self.popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+
+def stop_all(procs: Sequence[ManagedProcess], grace_s: float = 8.0, term_s: float = 3.0) -> None:
+    """SIGINT to every child, wait up to ``grace_s``; then SIGTERM, ``term_s``; then SIGKILL.
+
+    Afterwards every child has been reaped. Signals go to a child's process group only while
+    the child itself is alive (its pid, the group id, cannot have been reused then).
+    """
+    live = [p for p in procs if p.popen is not None]
+    for p in live:
+        p.send(signal.SIGINT)
+    for sig, budget in ((signal.SIGTERM, grace_s), (signal.SIGKILL, term_s)):
+        deadline = time.monotonic() + budget
+        for p in live:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        rest = [p for p in live if p.poll() is None]
+        if not rest:
+            break
+        for p in rest:
+            p._echo(f"[{p.name}] (no exit after {budget:.0f} s, sending {signal.Signals(sig).name})")
+            p.send(sig)
+    for p in live:
+        p.wait(5.0)
+        if p._reader is not None:
+            p._reader.join(timeout=2.0)
+
+
+def _print_line(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)

@@ -1,0 +1,304 @@
+"""Sliding mode observer of the superheater/desuperheater states (paper eq. 3).
+
+Continuous-time law (paper eq. 3 with the second injection driven by ``e1``, see below)::
+
+    e1        = y - x1h                                   (y = measured x1)
+    dx1h/dt   = K2 (K1 d1 + d7 (x2h - x1h) - d3)                     + lam1 sat(e1 / delta1)
+    dx2h/dt   = K3 [ d2 (d4 - x2h) + (1 - phih) u (d5 - x2h) + m_in d6 ] + lam2 sat(e1 / delta2)
+
+``sat(z) = max(-1, min(1, z))``. The printed eq. 3 injects ``sat(e2/delta2)`` in the second
+line, but ``e2 = x2 - x2h`` is not measurable; the paper's text says the second injection uses
+``e1`` and so do we (docs/method-notes.md, "SMO e2 -> e1"). The plant terms are evaluated by
+:mod:`hrsg_plant_sim.model` (the one home of the physics).
+
+Discretisation (what :meth:`SlidingModeObserver.step` does at sample k, docs/CONTRACTS.md step 2):
+
+* The interval is [t_{k-1}, t_k] with length ``h_k = t_k - t_{k-1}`` (``meas.dt_s`` if the time
+  stamps are not increasing). It is split into ``n`` equal RK4 substeps,
+  ``n = max(substeps, ceil(h_k * rho / max_h_rho))`` where ``rho`` is the spectral radius of the
+  observer's linearised error dynamics inside the boundary layer (``[[-(K2 d7 + lam1/delta1),
+  K2 d7], [-lam2/delta2, -K3 (d2 + u)]]``), so the stiff injection gains never make RK4 unstable.
+* ``u = meas_k.u_cmd_kg_s`` (the command the valve held over the interval: exact zero-order hold)
+  and ``phih = phi_hat_{k-1}`` (held), clipped to [0, 1].
+* Disturbances d1..d7 and the measured output ``y`` are linearly interpolated between sample k-1
+  and sample k (first-order hold, ``disturbance_interp: foh``): both samples are known when step k
+  runs, and the FOH is the most accurate causal reconstruction of signals the plant sees as
+  continuous. ``previous`` (hold sample k-1's values) and ``current`` (hold sample k's) are the
+  alternatives; ``y`` is interpolated in every case. On the first call there is no interval: the
+  observer only reports its initial state.
+* The reported ``e1_c`` is the output error at t_k after the propagation, ``y_k - x1h(t_k)``: the
+  error that drives the injection at the start of the next interval (in this continuous-injection
+  observer the "update" is the propagation itself).
+
+Invalid input (non-finite ``x1`` or disturbance): the interval is propagated open loop (no
+injection, previous valid disturbances held) and the estimate is marked ``valid=False``.
+
+Gain conditions of the paper's section 4 are evaluated by :func:`check_gain_conditions`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from hrsg_plant_sim.config_schema import ParamSpec, validate
+from hrsg_plant_sim.model import (DISTURBANCE_NAMES, Disturbances, ModelConfig, ModelParams,
+                                  steady_x1_c, x1_rate_c_s, x2_rate_c_s)
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.signals import Measurement, StateEstimate
+
+NODE_NAME = "hrsg_observer"
+
+#: Parameters of the ``hrsg_observer`` section of config/nodes.yaml (values live there only).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("lam1_c_s", "SMO injection gain on the x1 line (eq. 3), degC/s", float, 1e-4, 100.0),
+    ParamSpec("delta1_c", "boundary layer of the x1 injection sat(e1/delta1), degC", float, 1e-3, 50.0),
+    ParamSpec("lam2_c_s", "SMO injection gain on the x2 line, driven by e1 (eq. 3), degC/s", float, 0.0, 500.0),
+    ParamSpec("delta2_c", "boundary layer of the x2 injection sat(e1/delta2), degC", float, 1e-3, 50.0),
+    ParamSpec("substeps", "minimum RK4 substeps per sample interval", int, 1, 1000),
+    ParamSpec("max_h_rho", "largest substep length times spectral radius of the error dynamics "
+              "(more substeps are taken automatically above it), dimensionless", float, 0.05, 2.5),
+    ParamSpec("disturbance_interp", "disturbances over [t_k-1, t_k]: foh = linear between the two "
+              "samples, previous = hold sample k-1, current = hold sample k", str,
+              choices=("foh", "previous", "current")),
+    ParamSpec("x2_init_offset_c", "initial x2_hat minus the steady x2 implied by the first x1 "
+              "sample (used by make_observer), degC", float, -200.0, 200.0),
+)
+
+
+@dataclass(frozen=True)
+class SmoConfig:
+    """Observer parameters (see :data:`PARAMETER_SPECS` for meaning and units)."""
+
+    lam1_c_s: float
+    delta1_c: float
+    lam2_c_s: float
+    delta2_c: float
+    substeps: int
+    max_h_rho: float
+    disturbance_interp: str
+    x2_init_offset_c: float
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> "SmoConfig":
+        """Validated config from a ``hrsg_observer`` ros__parameters mapping (nested or flat)."""
+        return cls(**validate(PARAMETER_SPECS, params, file, NODE_NAME))
+
+
+def load_smo_config(path: str | Path | None = None) -> SmoConfig:
+    """The observer config from config/nodes.yaml (or ``path``)."""
+    from hrsg_plant_sim.paths import config_path
+
+    file = Path(path) if path is not None else config_path("nodes.yaml")
+    return SmoConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
+
+
+def sat(z: float) -> float:
+    """Saturation: z clipped to [-1, 1] (the boundary-layer approximation of sign)."""
+    return -1.0 if z < -1.0 else (1.0 if z > 1.0 else z)
+
+
+def _finite_disturbances(d: Disturbances) -> bool:
+    return all(math.isfinite(v) for v in d.as_tuple())
+
+
+def _lerp_d(a: Disturbances, b: Disturbances, alpha: float) -> Disturbances:
+    return Disturbances(*(va + alpha * (vb - va) for va, vb in zip(a.as_tuple(), b.as_tuple())))
+
+
+class SlidingModeObserver:
+    """Paper eq. 3 with e1 in both injections; see the module docstring for the discretisation."""
+
+    def __init__(self, cfg: SmoConfig, model: ModelParams, x1_0_c: float, x2_0_c: float) -> None:
+        self.cfg = cfg
+        self.model = model
+        self._x0 = (float(x1_0_c), float(x2_0_c))
+        self.reset(x1_0_c, x2_0_c)
+
+    # -- state -----------------------------------------------------------------------------
+    def reset(self, x1_0_c: float | None = None, x2_0_c: float | None = None) -> None:
+        """Back to the initial state (or the given one); forget the previous sample."""
+        x1 = self._x0[0] if x1_0_c is None else float(x1_0_c)
+        x2 = self._x0[1] if x2_0_c is None else float(x2_0_c)
+        self.x1_hat_c = x1
+        self.x2_hat_c = x2
+        self._prev_t_s: float | None = None
+        self._prev_y_c: float | None = None
+        self._prev_d: Disturbances | None = None
+        self._phi_used = 0.0
+        self.last_substeps = 0
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly (for checkpointing)."""
+        return {"x1_hat_c": self.x1_hat_c, "x2_hat_c": self.x2_hat_c, "prev_t_s": self._prev_t_s,
+                "prev_y_c": self._prev_y_c,
+                "prev_d": None if self._prev_d is None else list(self._prev_d.as_tuple()),
+                "phi_used": self._phi_used}
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        self.x1_hat_c = float(d["x1_hat_c"])
+        self.x2_hat_c = float(d["x2_hat_c"])
+        self._prev_t_s = None if d["prev_t_s"] is None else float(d["prev_t_s"])
+        self._prev_y_c = None if d["prev_y_c"] is None else float(d["prev_y_c"])
+        self._prev_d = None if d["prev_d"] is None else Disturbances(*map(float, d["prev_d"]))
+        self._phi_used = float(d["phi_used"])
+
+    # -- dynamics ----------------------------------------------------------------------------
+    def rhs(self, x1h: float, x2h: float, y_c: float | None, u_kg_s: float, phi_hat: float,
+            d: Disturbances) -> tuple[float, float]:
+        """Right-hand side of eq. 3 (``y_c=None``: no injection, open-loop model)."""
+        p = self.model
+        f1 = x1_rate_c_s(p, x1h, x2h, d)
+        f2 = x2_rate_c_s(p, x2h, (1.0 - phi_hat) * u_kg_s, d)
+        if y_c is not None:
+            e1 = y_c - x1h
+            f1 += self.cfg.lam1_c_s * sat(e1 / self.cfg.delta1_c)
+            f2 += self.cfg.lam2_c_s * sat(e1 / self.cfg.delta2_c)
+        return f1, f2
+
+    def spectral_radius_1_s(self, u_kg_s: float, d: Disturbances) -> float:
+        """Spectral radius of the linearised error dynamics inside the boundary layer, 1/s."""
+        p, c = self.model, self.cfg
+        a11 = -(p.K2 * d.d7 + c.lam1_c_s / c.delta1_c)
+        a12 = p.K2 * d.d7
+        a21 = -c.lam2_c_s / c.delta2_c
+        a22 = -p.K3 * (d.d2 + max(u_kg_s, 0.0))
+        tr, det = a11 + a22, a11 * a22 - a12 * a21
+        disc = tr * tr / 4.0 - det
+        if disc >= 0.0:
+            r = math.sqrt(disc)
+            return max(abs(tr / 2.0 + r), abs(tr / 2.0 - r))
+        return math.sqrt(det)  # complex pair: |lambda|^2 = det
+
+    # -- the per-sample step -----------------------------------------------------------------
+    def step(self, meas: Measurement, phi_hat: float) -> StateEstimate:
+        """Propagate eq. 3 over [t_{k-1}, t_k] (module docstring) and return the estimate at t_k."""
+        phi = float(phi_hat) if math.isfinite(phi_hat) else self._phi_used
+        phi = min(1.0, max(0.0, phi))
+        y_ok = math.isfinite(meas.x1_c)
+        d_ok = _finite_disturbances(meas.d)
+        u = float(meas.u_cmd_kg_s) if math.isfinite(meas.u_cmd_kg_s) else 0.0
+        u = max(0.0, u)
+        d_now = meas.d if d_ok else self._prev_d
+        valid = y_ok and d_ok
+        if self._prev_t_s is not None and d_now is not None:
+            h_total = meas.t_s - self._prev_t_s
+            if not (math.isfinite(h_total) and h_total > 0.0):
+                h_total = meas.dt_s
+            d_prev = self._prev_d if self._prev_d is not None else d_now
+            y_prev = self._prev_y_c if self._prev_y_c is not None else (meas.x1_c if y_ok else None)
+            self._propagate(h_total, u, phi, d_prev, d_now, y_prev, meas.x1_c if y_ok else None)
+        else:
+            self.last_substeps = 0
+        self._prev_t_s = meas.t_s
+        if y_ok:
+            self._prev_y_c = meas.x1_c
+        else:
+            self._prev_y_c = None
+        if d_now is not None:
+            self._prev_d = d_now
+        self._phi_used = phi
+        e1 = meas.x1_c - self.x1_hat_c if y_ok else math.nan
+        return StateEstimate(sample_index=meas.sample_index, x1_hat_c=self.x1_hat_c,
+                             x2_hat_c=self.x2_hat_c, e1_c=e1, phi_hat_used=phi, valid=valid)
+
+    def _propagate(self, h_total: float, u: float, phi: float, d_prev: Disturbances,
+                   d_now: Disturbances, y_prev: float | None, y_now: float | None) -> None:
+        c = self.cfg
+        rho = max(self.spectral_radius_1_s(u, d_prev), self.spectral_radius_1_s(u, d_now))
+        n = max(c.substeps, int(math.ceil(h_total * rho / c.max_h_rho)))
+        h = h_total / n
+        inject = y_prev is not None and y_now is not None
+
+        def d_at(alpha: float) -> Disturbances:
+            if c.disturbance_interp == "foh":
+                return _lerp_d(d_prev, d_now, alpha)
+            return d_prev if c.disturbance_interp == "previous" else d_now
+
+        def y_at(alpha: float) -> float | None:
+            return y_prev + alpha * (y_now - y_prev) if inject else None
+
+        x1, x2 = self.x1_hat_c, self.x2_hat_c
+        for j in range(n):
+            a0, am, a1 = j / n, (j + 0.5) / n, (j + 1) / n
+            d0, dm, d1 = d_at(a0), d_at(am), d_at(a1)
+            k1 = self.rhs(x1, x2, y_at(a0), u, phi, d0)
+            k2 = self.rhs(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1], y_at(am), u, phi, dm)
+            k3 = self.rhs(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1], y_at(am), u, phi, dm)
+            k4 = self.rhs(x1 + h * k3[0], x2 + h * k3[1], y_at(a1), u, phi, d1)
+            x1 += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            x2 += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        if math.isfinite(x1) and math.isfinite(x2):
+            self.x1_hat_c, self.x2_hat_c = x1, x2
+        self.last_substeps = n
+
+
+@dataclass(frozen=True)
+class GainCheck:
+    """Paper section 4 conditions evaluated at one operating point (numbers in config units).
+
+    The paper's inequalities are not dimensionally homogeneous (lam in degC/s against rates in
+    1/s; K2 d7^2 in kg/s^2): they are evaluated numerically in degC, kg, kg/s, s, which is how
+    the paper's numbers would be read (docs/method-notes.md).
+    """
+
+    lam1_c_s: float
+    lam1_min: float            # K2 d7 + K3 L_x
+    lam2_c_s: float
+    lam2_min: float            # K3 L_phi u_max
+    k2_d7_sq: float            # K2 d7^2, must be < 1
+    L_x_kg_s: float            # Lipschitz constant of f in x2: d2 + u_max
+    L_phi_c: float             # Lipschitz constant of f in phi per unit u: max |x2 - d5| = d4 - d5
+    lam1_ok: bool
+    lam2_ok: bool
+    assumption3_ok: bool
+
+    @property
+    def all_ok(self) -> bool:
+        return self.lam1_ok and self.lam2_ok and self.assumption3_ok
+
+
+def check_gain_conditions(cfg: SmoConfig, model: ModelParams, d: Disturbances,
+                          u_max_kg_s: float) -> GainCheck:
+    """Section 4: lam1 > K2 d7 + K3 L_x, lam2 > K3 L_phi u_max, K2 d7^2 < 1 at disturbances ``d``.
+
+    ``f(x2, u, phi) = (d2 + (1-phi) u)(d4 - x2) - (1-phi) u (d4 - d5)`` has
+    ``|df/dx2| = d2 + (1-phi) u <= d2 + u_max = L_x`` and ``|df/dphi| = u |x2 - d5|``; with
+    ``x2`` between the spray water and the inlet steam temperature (a mixture, d5 <= x2 <= d4),
+    ``|f(phi) - f(phi')| <= L_phi u_max |phi - phi'|`` with ``L_phi = d4 - d5``.
+    """
+    L_x = d.d2 + u_max_kg_s
+    L_phi = abs(d.d4 - d.d5)
+    lam1_min = model.K2 * d.d7 + model.K3 * L_x
+    lam2_min = model.K3 * L_phi * u_max_kg_s
+    k2d7 = model.K2 * d.d7 ** 2
+    return GainCheck(lam1_c_s=cfg.lam1_c_s, lam1_min=lam1_min, lam2_c_s=cfg.lam2_c_s,
+                     lam2_min=lam2_min, k2_d7_sq=k2d7, L_x_kg_s=L_x, L_phi_c=L_phi,
+                     lam1_ok=cfg.lam1_c_s > lam1_min, lam2_ok=cfg.lam2_c_s > lam2_min,
+                     assumption3_ok=k2d7 < 1.0)
+
+
+def steady_x2_from_x1_c(model: ModelParams, x1_c: float, d: Disturbances) -> float:
+    """x2 for which dx1/dt = 0 at the measured x1 (inverse of model.steady_x1_c)."""
+    return x1_c - (steady_x1_c(model, 0.0, d))
+
+
+def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
+                  params: Mapping[str, Any] | None = None, model: ModelParams | None = None,
+                  file: str | Path = "config/nodes.yaml") -> SlidingModeObserver:
+    """Observer initialised at the first sample: x1h = y_0, x2h = steady x2 for y_0 + offset.
+
+    ``params``: the hrsg_observer ros__parameters (default: read config/nodes.yaml).
+    ``model``: the observer's model coefficients (default ``model_cfg.params``).
+    """
+    cfg = SmoConfig.from_params(params, file) if params is not None else load_smo_config()
+    p = model if model is not None else model_cfg.params
+    d = first_meas.d if _finite_disturbances(first_meas.d) else model_cfg.nominal
+    x1_0 = first_meas.x1_c if math.isfinite(first_meas.x1_c) else model_cfg.setpoint_c
+    x2_0 = steady_x2_from_x1_c(p, x1_0, d) + cfg.x2_init_offset_c
+    return SlidingModeObserver(cfg, p, x1_0, x2_0)
+
+
+__all__ = ["SmoConfig", "SlidingModeObserver", "GainCheck", "check_gain_conditions",
+           "load_smo_config", "make_observer", "PARAMETER_SPECS", "sat", "DISTURBANCE_NAMES"]

@@ -1,0 +1,524 @@
+"""Online physics-informed neural network estimating the valve loss of effectiveness (eq. 4-6).
+
+Paper eq. 4: ``phih = PINN(x1, x2h, u; W)`` with a sigmoid output; eq. 5: physics loss, the
+residual of the x2 line of eq. 2, plus ``lam_reg ||W||^2``; eq. 6: ``W <- W - eta grad L``, at
+every sample, on a sliding window. Two formulations (config ``formulation``):
+
+``paper`` (as printed)
+    MLP ``(x1, x2h, u) -> tanh -> 1 -> sigmoid``; residual on the last ``window_samples`` samples
+    ``(x2h_k - x2h_{k-1})/dt - K3[(d2 + (1-phih)u)(d4 - x2h) - (1-phih)u(d4 - d5) + m_in d6]``
+    with x2h the SMO's estimate (midpoint of the interval), u the interval's command; plain
+    gradient descent with learning rate ``lr``; ``lam_reg * sum(W^2)`` over all weights and
+    biases; one update every sample whatever the excitation. Its known failure modes (measured
+    in docs/method-notes.md): the residual is the SMO's own right-hand side, so it only sees the
+    injection term (near-tautological); phi is unobservable at u = 0, where the weight decay
+    alone acts and pulls every weight to 0, i.e. phih to sigmoid(0) = 0.5.
+
+``default`` (what we run)
+    Same network shape and sigmoid output, same physics (the x2 line of eq. 2, evaluated by
+    :func:`hrsg_plant_sim.model.x2_rate_c_s`), but:
+
+    * **Residual from measured signals.** x2 and dx2/dt come from the measured x1 via the x1 line
+      of eq. 2 inverted (:func:`hrsg_plant_sim.model.x2_from_x1_rate`)::
+
+          x2_m     = x1 + (x1'/K2 - K1 d1 + d3) / d7
+          x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
+
+      with x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (order ``sg_order``) over the
+      last ``sg_window_samples`` samples, evaluated at the window centre: the training sample of
+      step k describes time ``t_c = t_{k-h}``, ``h = (sg_window_samples-1)/2`` (the filter's
+      delay, handled by pairing it with the disturbances of sample c and the spray
+      ``u_c = (u_cmd(c) + u_cmd(c+1))/2``, the mean of the commands held on the two intervals
+      meeting at t_c). The residual is ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)``, scaled by
+      ``K3 u_max (d4 - d5)`` (its value for phi error 1 at full spray) to be O(1).
+    * **Excitation gate.** phi enters only through ``(1-phi) u``: a sample trains only if every
+      command in its SG window is at least ``u_gate_kg_s`` and their span (max - min) is at most
+      ``u_span_max_kg_s`` (valve transients the polynomial fit cannot follow are skipped). Without
+      a fresh excited sample there is no gradient step and phih is held (status HOLD).
+    * **Sliding window** of excited samples younger than ``window_s``; ``steps_per_sample``
+      Adam steps per excited sample once ``min_samples`` are present.
+    * **Regularisation toward the initial weights** ``lam_reg ||W - W0||^2`` (not toward 0):
+      the network is initialised bias-dominated (input weights ~ ``init_weight_std``, output bias
+      ``logit(phi_init)``), so the regulariser keeps it a smooth, nearly scalar map of the
+      features and has no pull to 0.5.
+    * **Guards.** Non-finite input: rejected (status INVALID_INPUT), not buffered. A non-finite
+      loss or gradient, or a step moving phih by more than ``max_phi_step`` in one sample:
+      weights and optimizer restored to the last good snapshot (status RESTORED).
+    * **Confidence** in [0, 1]: ``min(1, n_window / window_s_samples)`` (how full the window is
+      with excited data) times ``exp(-(t - t_last_excited) / confidence_tau_s)``.
+
+Both formulations normalise the network inputs: ``(x1 - setpoint)/feature_scale_c``,
+``(x2 - x2_nominal)/feature_scale_c``, ``u/u_max``, with setpoint and x2_nominal from
+config/plant.yaml (raw temperatures of ~500 degC would saturate tanh).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
+from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, load_model_config,
+                                  spray_for_setpoint_kg_s, steady_x2_c, x2_from_x1_rate,
+                                  x2_rate_c_s)
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
+                                    STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
+
+NODE_NAME = "hrsg_pinn"
+FORMULATIONS = ("paper", "default")
+
+#: Parameters of the ``hrsg_pinn`` section of config/nodes.yaml (values live there only).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("formulation", "paper = eq. 4-6 as printed; default = measured-signal residual, "
+              "excitation gate, anchored regularisation", str, choices=FORMULATIONS),
+    ParamSpec("seed", "torch seed of the weight initialisation", int, 0, 2 ** 31 - 1),
+    ParamSpec("hidden", "hidden tanh units of the MLP", int, 1, 256),
+    ParamSpec("feature_scale_c", "temperature scale of the normalised x1, x2 inputs, degC", float, 0.1, 1000.0),
+    ParamSpec("paper.lr", "gradient-descent learning rate eta of eq. 6", float, 0.0, 10.0),
+    ParamSpec("paper.lam_reg", "weight decay lambda_reg on ||W||^2 (eq. 5)", float, 0.0, 10.0),
+    ParamSpec("paper.window_samples", "sliding window of recent samples (mini-batch), samples", int, 1, 10000),
+    ParamSpec("paper.steps_per_sample", "gradient steps per sample", int, 1, 100),
+    ParamSpec("default.lr", "Adam learning rate", float, 0.0, 10.0),
+    ParamSpec("default.weight_lr_ratio", "learning rate of the weights (all but the output bias) "
+              "relative to lr: small keeps the net bias-dominated", float, 0.0, 1.0),
+    ParamSpec("default.steps_per_sample", "Adam steps per excited sample", int, 1, 100),
+    ParamSpec("default.lam_reg", "regularisation weight on ||W - W0||^2 (toward the initial "
+              "weights)", float, 0.0, 10.0),
+    ParamSpec("default.window_s", "training window: excited samples younger than this, s", float, 1.0, 1e5),
+    ParamSpec("default.min_samples", "excited samples needed before the first update", int, 1, 10000),
+    ParamSpec("default.sg_window_samples", "Savitzky-Golay window for x1, x1', x1'' (odd), samples", int, 5, 1001),
+    ParamSpec("default.sg_order", "Savitzky-Golay polynomial order (>= 2 for x1'')", int, 2, 6),
+    ParamSpec("default.u_gate_kg_s", "excitation gate: minimum spray command over the SG window, kg/s", float, 0.0, 1e3),
+    ParamSpec("default.u_span_max_kg_s", "excitation gate: largest max-min spray command over the "
+              "SG window, kg/s", float, 0.0, 1e3),
+    ParamSpec("default.phi_init", "initial phi_hat (output bias logit(phi_init)), 0..1", float, 1e-4, 0.9999),
+    ParamSpec("default.init_weight_std", "std of the initial hidden/output weights (bias-dominated "
+              "start)", float, 0.0, 10.0),
+    ParamSpec("default.max_phi_step", "divergence guard: largest phi_hat change per sample", float, 1e-4, 1.0),
+    ParamSpec("default.confidence_tau_s", "confidence decay time after the last excited sample, s", float, 1.0, 1e6),
+)
+
+
+@dataclass(frozen=True)
+class PaperPinnParams:
+    lr: float
+    lam_reg: float
+    window_samples: int
+    steps_per_sample: int
+
+
+@dataclass(frozen=True)
+class DefaultPinnParams:
+    lr: float
+    weight_lr_ratio: float
+    steps_per_sample: int
+    lam_reg: float
+    window_s: float
+    min_samples: int
+    sg_window_samples: int
+    sg_order: int
+    u_gate_kg_s: float
+    u_span_max_kg_s: float
+    phi_init: float
+    init_weight_std: float
+    max_phi_step: float
+    confidence_tau_s: float
+
+
+@dataclass(frozen=True)
+class PinnConfig:
+    """PINN parameters (see :data:`PARAMETER_SPECS`)."""
+
+    formulation: str
+    seed: int
+    hidden: int
+    feature_scale_c: float
+    paper: PaperPinnParams
+    default: DefaultPinnParams
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> "PinnConfig":
+        """Validated config from a ``hrsg_pinn`` ros__parameters mapping (nested or flat)."""
+        v = validate(PARAMETER_SPECS, params, file, NODE_NAME)
+        dflt = DefaultPinnParams(**strip(v, "default."))
+        if dflt.sg_window_samples % 2 == 0 or dflt.sg_order >= dflt.sg_window_samples:
+            from hrsg_plant_sim.model import ConfigError
+            raise ConfigError(file, f"{NODE_NAME}.default.sg_window_samples",
+                              "must be odd and larger than default.sg_order")
+        return cls(formulation=v["formulation"], seed=v["seed"], hidden=v["hidden"],
+                   feature_scale_c=v["feature_scale_c"],
+                   paper=PaperPinnParams(**strip(v, "paper.")), default=dflt)
+
+    def with_formulation(self, formulation: str) -> "PinnConfig":
+        from dataclasses import replace
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        return replace(self, formulation=formulation)
+
+
+def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
+    """The PINN config from config/nodes.yaml (or ``path``)."""
+    from hrsg_plant_sim.paths import config_path
+
+    file = Path(path) if path is not None else config_path("nodes.yaml")
+    return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
+
+
+def savgol_coefficients(window: int, order: int, deriv: int, dt_s: float) -> np.ndarray:
+    """Savitzky-Golay weights giving the ``deriv``-th derivative at the window centre.
+
+    Least-squares polynomial of degree ``order`` through ``window`` equally spaced samples;
+    ``coef @ samples`` (oldest first) is the derivative at the centre sample, in units per s^deriv.
+    """
+    h = (window - 1) // 2
+    j = np.arange(-h, h + 1, dtype=float)
+    vander = np.vander(j, order + 1, increasing=True)
+    pinv = np.linalg.pinv(vander)
+    return pinv[deriv] * math.factorial(deriv) / dt_s ** deriv
+
+
+def _clone_tree(obj: Any) -> Any:
+    """Deep copy of nested dicts/lists of tensors and plain values (tensors cloned)."""
+    if isinstance(obj, torch.Tensor):
+        return obj.detach().clone()
+    if isinstance(obj, dict):
+        return {k: _clone_tree(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_clone_tree(v) for v in obj)
+    return obj
+
+
+class PinnFaultEstimator:
+    """Online PINN fault estimator (paper eq. 4-6); formulation per ``cfg.formulation``.
+
+    The network of eq. 4 is a 3 -> ``hidden`` (tanh) -> 1 MLP whose weights W are held in ONE
+    flat float64 tensor ``theta = [W1 (hidden x 3), b1 (hidden), w2 (hidden), b2]`` and updated
+    by hand-written gradient descent (paper) / Adam (default): at this size torch.optim's
+    per-parameter bookkeeping would cost more than the network itself.
+    """
+
+    def __init__(self, cfg: PinnConfig, model: ModelParams, u_max_kg_s: float,
+                 model_cfg: ModelConfig | None = None) -> None:
+        self.cfg = cfg
+        self.model = model
+        self.u_max_kg_s = float(u_max_kg_s)
+        mc = model_cfg if model_cfg is not None else load_model_config()
+        self._x1_center_c = mc.setpoint_c
+        u_nom = max(0.0, spray_for_setpoint_kg_s(mc.params, mc.setpoint_c, mc.nominal))
+        self._x2_center_c = steady_x2_c(mc.params, u_nom, mc.nominal)
+        n = mc.nominal
+        self._res_scale = model.K3 * self.u_max_kg_s * max(abs(n.d4 - n.d5), 1.0)
+        self.reset()
+
+    # -- set-up ------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Fresh weights (seeded), empty buffers, phi_hat at its initial value."""
+        H = self.cfg.hidden
+        gen = torch.Generator().manual_seed(self.cfg.seed)
+        dp = self.cfg.default
+        theta = torch.zeros(5 * H + 1, dtype=torch.float64)
+        W1, b1, w2, b2 = self._unpack(theta)
+        if self.cfg.formulation == "default":
+            W1.copy_(torch.randn(H, 3, generator=gen, dtype=torch.float64) * dp.init_weight_std)
+            w2.copy_(torch.randn(H, generator=gen, dtype=torch.float64) * dp.init_weight_std)
+            b2.fill_(math.log(dp.phi_init / (1.0 - dp.phi_init)))
+            lr = torch.full_like(theta, dp.lr * dp.weight_lr_ratio)
+            lr[-1] = dp.lr
+            self._lr = lr
+            self._anchor = theta.clone()          # regularise toward the initial weights
+        else:
+            # torch.nn.Linear's default initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in))
+            for t, fan_in in ((W1, 3), (b1, 3), (w2, H), (b2, H)):
+                t.copy_((torch.rand(t.shape, generator=gen, dtype=torch.float64) * 2 - 1)
+                        / math.sqrt(fan_in))
+            self._lr = torch.full_like(theta, self.cfg.paper.lr)
+            self._anchor = torch.zeros_like(theta)  # eq. 5: lam_reg ||W||^2
+        self.theta = theta
+        self._m = torch.zeros_like(theta)
+        self._v = torch.zeros_like(theta)
+        self._t_adam = 0
+        with torch.no_grad():
+            self._phi_hat = float(self.phi_of(self._x1_center_c, self._x2_center_c, 0.0)[0])
+        self._good = self._snapshot()
+        self._raw: deque[tuple[float, ...]] = deque(
+            maxlen=dp.sg_window_samples if self.cfg.formulation == "default" else 2)
+        self._train: deque[tuple[float, ...]] = deque(
+            maxlen=None if self.cfg.formulation == "default" else self.cfg.paper.window_samples)
+        self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._t_last_excited: float | None = None
+        self._dt_guess = math.nan
+        self.n_updates = 0
+        self.n_restored = 0
+        self.n_rejected = 0
+        self.last_loss = math.nan
+
+    def _unpack(self, theta: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        H = self.cfg.hidden
+        return (theta[:3 * H].view(H, 3), theta[3 * H:4 * H], theta[4 * H:5 * H], theta[5 * H])
+
+    def _snapshot(self) -> dict[str, Any]:
+        """Copy of weights, optimizer moments and output (the "last good" state)."""
+        return {"theta": self.theta.detach().clone(), "m": self._m.clone(), "v": self._v.clone(),
+                "t_adam": self._t_adam, "phi_hat": self._phi_hat}
+
+    def _restore(self, snap: Mapping[str, Any]) -> None:
+        """Back to the last good weights. The Adam moments are cleared so the retried steps
+        start small (restoring them too would replay the same rejected step forever)."""
+        self.theta = snap["theta"].clone()
+        self._m.zero_()
+        self._v.zero_()
+        self._t_adam = 0
+        self._phi_hat = float(snap["phi_hat"])
+
+    @property
+    def phi_hat(self) -> float:
+        return self._phi_hat
+
+    # -- checkpointing -----------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Weights, optimizer state, anchor weights, buffers and counters (torch.save-able)."""
+        return {"formulation": self.cfg.formulation, "hidden": self.cfg.hidden,
+                "theta": self.theta.detach().clone(), "m": self._m.clone(), "v": self._v.clone(),
+                "t_adam": self._t_adam, "anchor": self._anchor.clone(),
+                "good": _clone_tree(self._good), "phi_hat": self._phi_hat,
+                "raw": list(self._raw), "train": list(self._train),
+                "t_last_excited": self._t_last_excited, "dt_guess": self._dt_guess,
+                "n_updates": self.n_updates, "n_restored": self.n_restored,
+                "n_rejected": self.n_rejected, "last_loss": self.last_loss}
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        """Inverse of :meth:`state_dict` (formulation and hidden size must match the config)."""
+        if d["formulation"] != self.cfg.formulation or int(d["hidden"]) != self.cfg.hidden:
+            raise ValueError(f"checkpoint ({d['formulation']!r}, hidden {d['hidden']}) does not "
+                             f"match the config ({self.cfg.formulation!r}, hidden "
+                             f"{self.cfg.hidden})")
+        self.theta = d["theta"].detach().clone().to(torch.float64)
+        self._m = d["m"].clone()
+        self._v = d["v"].clone()
+        self._t_adam = int(d["t_adam"])
+        self._anchor = d["anchor"].clone()
+        self._good = _clone_tree(d["good"])
+        self._phi_hat = float(d["phi_hat"])
+        self._raw.clear()
+        self._raw.extend(tuple(r) for r in d["raw"])
+        self._train.clear()
+        self._train.extend(tuple(r) for r in d["train"])
+        self._t_last_excited = d["t_last_excited"]
+        self._dt_guess = float(d["dt_guess"])
+        self.n_updates = int(d["n_updates"])
+        self.n_restored = int(d["n_restored"])
+        self.n_rejected = int(d["n_rejected"])
+        self.last_loss = float(d["last_loss"])
+
+    # -- network -----------------------------------------------------------------------------
+    def features(self, x1_c: Any, x2_c: Any, u_kg_s: Any) -> torch.Tensor:
+        """Normalised network inputs (module docstring) as a (n, 3) float64 tensor."""
+        s = self.cfg.feature_scale_c
+        x1 = torch.as_tensor(x1_c, dtype=torch.float64).reshape(-1)
+        x2 = torch.as_tensor(x2_c, dtype=torch.float64).reshape(-1)
+        u = torch.as_tensor(u_kg_s, dtype=torch.float64).reshape(-1)
+        return torch.stack([(x1 - self._x1_center_c) / s, (x2 - self._x2_center_c) / s,
+                            u / self.u_max_kg_s], dim=-1)
+
+    def logit_of(self, feats: torch.Tensor, theta: torch.Tensor | None = None) -> torch.Tensor:
+        """NN(features; W): tanh hidden layer, linear output (the logit of phi_hat)."""
+        W1, b1, w2, b2 = self._unpack(self.theta if theta is None else theta)
+        return torch.tanh(feats @ W1.T + b1) @ w2 + b2
+
+    def phi_of(self, x1_c: Any, x2_c: Any, u_kg_s: Any) -> torch.Tensor:
+        """Eq. 4: phi_hat = sigmoid(NN(x1, x2, u; W))."""
+        return torch.sigmoid(self.logit_of(self.features(x1_c, x2_c, u_kg_s)))
+
+    # -- the per-sample step -----------------------------------------------------------------
+    def step(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
+        """Buffer sample k, take the gradient step(s) if allowed, return phi_hat_k."""
+        vals = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(), est.x2_hat_c)
+        if not all(math.isfinite(float(v)) for v in vals) or meas.dt_s <= 0.0:
+            self.n_rejected += 1
+            self._raw.clear()  # a derivative / SG window must not span the hole
+            return self._out(meas, False, math.nan, 0.0, STATUS_INVALID_INPUT)
+        if self.cfg.formulation == "paper":
+            return self._step_paper(meas, est)
+        return self._step_default(meas, est)
+
+    def _out(self, meas: Measurement, active: bool, loss: float, excitation: float,
+             status: int) -> FaultEstimate:
+        return FaultEstimate(sample_index=meas.sample_index, phi_hat=self._phi_hat,
+                             confidence=self._confidence(meas.t_s), learning_active=active,
+                             loss=loss, excitation_kg_s=excitation, status=status)
+
+    def _confidence(self, t_s: float) -> float:
+        if self.cfg.formulation == "paper":
+            return 1.0 if self.n_updates > 0 else 0.0
+        if self._t_last_excited is None:
+            return 0.0
+        dp = self.cfg.default
+        fill = min(1.0, len(self._train) / max(1.0, dp.window_s / self._dt_guess))
+        return float(fill * math.exp(-max(0.0, t_s - self._t_last_excited) / dp.confidence_tau_s))
+
+    def _guarded_update(self, loss_fn, steps: int, probe_feats: torch.Tensor) -> tuple[float, int]:
+        """``steps`` descent steps on ``loss_fn(theta)``; restore the last good state on a
+        non-finite loss/gradient or a phi_hat jump larger than ``max_phi_step``."""
+        phi_before = self._phi_hat
+        loss_val = math.nan
+        adam = self.cfg.formulation == "default"
+        for _ in range(steps):
+            theta = self.theta.detach().requires_grad_(True)
+            loss = loss_fn(theta)
+            (grad,) = torch.autograd.grad(loss, theta)
+            if not (torch.isfinite(loss) and torch.isfinite(grad).all()):
+                self._restore(self._good)
+                self.n_restored += 1
+                return math.nan, STATUS_RESTORED
+            with torch.no_grad():
+                if adam:
+                    b1, b2 = self.cfg.default.adam_beta1, self.cfg.default.adam_beta2
+                    self._t_adam += 1
+                    self._m.mul_(b1).add_(grad, alpha=1.0 - b1)
+                    self._v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
+                    m_hat = self._m / (1.0 - b1 ** self._t_adam)
+                    v_hat = self._v / (1.0 - b2 ** self._t_adam)
+                    self.theta = theta.detach() - self._lr * m_hat / (v_hat.sqrt() + ADAM_EPS)
+                else:                                   # eq. 6: W <- W - eta grad L
+                    self.theta = theta.detach() - self._lr * grad
+            loss_val = float(loss.detach())
+        with torch.no_grad():
+            phi_new = float(torch.sigmoid(self.logit_of(probe_feats))[0])
+        max_step = self.cfg.default.max_phi_step if adam else 1.0
+        if not math.isfinite(phi_new) or abs(phi_new - phi_before) > max_step:
+            self._restore(self._good)
+            self.n_restored += 1
+            return loss_val, STATUS_RESTORED
+        self._phi_hat = phi_new
+        self.n_updates += 1
+        self._good = self._snapshot()
+        return loss_val, STATUS_OK
+
+    # paper ----------------------------------------------------------------------------------
+    def _step_paper(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
+        self._dt_guess = meas.dt_s
+        prev = self._raw[-1] if self._raw else None
+        self._raw.append((meas.t_s, est.x2_hat_c))
+        if prev is not None and meas.t_s > prev[0]:
+            d = meas.d
+            self._train.append((meas.x1_c, prev[1], est.x2_hat_c, meas.t_s - prev[0],
+                                meas.u_cmd_kg_s, d.d2, d.d4, d.d5, d.d6))
+        if not self._train:
+            return self._out(meas, False, math.nan, meas.u_cmd_kg_s, STATUS_HOLD)
+        rows = torch.tensor(list(self._train), dtype=torch.float64)
+        x1, x2a, x2b, h, u = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
+        d = Disturbances(d1=0.0, d2=rows[:, 5], d3=0.0, d4=rows[:, 6], d5=rows[:, 7],
+                         d6=rows[:, 8], d7=1.0)
+        x2m = 0.5 * (x2a + x2b)
+        x2dot = (x2b - x2a) / h
+        pc = self.cfg.paper
+
+        def loss_fn() -> torch.Tensor:
+            phi = self.phi_of(x1, x2b, u)
+            res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
+            return (res ** 2).mean() + pc.lam_reg * self._reg()
+
+        def probe() -> torch.Tensor:
+            return self.phi_of(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s)[0]
+
+        loss, status = self._guarded_update(loss_fn, pc.steps_per_sample, probe)
+        self.last_loss = loss
+        self._t_last_excited = meas.t_s
+        return self._out(meas, status == STATUS_OK, loss, meas.u_cmd_kg_s, status)
+
+    # default --------------------------------------------------------------------------------
+    def _coeffs(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self._sg.get(dt_s)
+        if c is None:
+            dp = self.cfg.default
+            c = tuple(savgol_coefficients(dp.sg_window_samples, dp.sg_order, m, dt_s)
+                      for m in (0, 1, 2))
+            self._sg[dt_s] = c
+        return c
+
+    def _derived_sample(self) -> tuple[tuple[float, ...], float, float]:
+        """Training row for the SG window centre, and the window's min command and span."""
+        raw = np.array(self._raw)          # columns: t, dt, x1, u, d1..d7, x2h
+        dt = float(raw[-1, 1])
+        c0, c1, c2 = self._coeffs(dt)
+        p = self.model
+        x1s, x1d, x1dd = float(c0 @ raw[:, 2]), float(c1 @ raw[:, 2]), float(c2 @ raw[:, 2])
+        q = raw[:, 7] - p.K1 * raw[:, 4]                   # d3 - K1 d1
+        d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
+        qs, qd = float(c0 @ q), float(c1 @ q)
+        h = (len(raw) - 1) // 2
+        dc = Disturbances(*map(float, raw[h, 4:11]))
+        x2m = float(x2_from_x1_rate(p, x1s, x1d, dc))
+        x2dot = x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2
+        u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
+        u_win = raw[1:, 3]                 # the commands held on the window's intervals
+        row = (float(raw[h, 0]), x1s, float(raw[h, 11]), x2m, x2dot, u_c,
+               dc.d2, dc.d4, dc.d5, dc.d6)
+        return row, float(u_win.min()), float(u_win.max() - u_win.min())
+
+    def _step_default(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
+        dp = self.cfg.default
+        self._dt_guess = meas.dt_s
+        if self._raw and not math.isclose(meas.t_s - self._raw[-1][0], meas.dt_s,
+                                          rel_tol=1e-6, abs_tol=1e-9):
+            self._raw.clear()              # a gap or a jump in time: restart the SG window
+        self._raw.append((meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
+                          est.x2_hat_c))
+        while self._train and self._train[0][0] < meas.t_s - dp.window_s:
+            self._train.popleft()
+        if len(self._raw) < dp.sg_window_samples:
+            return self._out(meas, False, math.nan, 0.0, STATUS_HOLD)
+        row, u_min, u_span = self._derived_sample()
+        if not all(math.isfinite(v) for v in row):
+            self.n_rejected += 1
+            return self._out(meas, False, math.nan, u_min, STATUS_INVALID_INPUT)
+        excited = u_min >= dp.u_gate_kg_s and u_span <= dp.u_span_max_kg_s
+        if not excited:
+            return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
+        self._train.append(row)
+        self._t_last_excited = meas.t_s
+        if len(self._train) < dp.min_samples:
+            return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
+        rows = torch.tensor(list(self._train), dtype=torch.float64)
+        x1s, x2h, x2m, x2dot, u = rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], rows[:, 5]
+        d = Disturbances(d1=0.0, d2=rows[:, 6], d3=0.0, d4=rows[:, 7], d5=rows[:, 8],
+                         d6=rows[:, 9], d7=1.0)
+
+        def loss_fn() -> torch.Tensor:
+            phi = self.phi_of(x1s, x2h, u)
+            res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
+            return (res ** 2).mean() + dp.lam_reg * self._reg()
+
+        def probe() -> torch.Tensor:
+            return self.phi_of(row[1], row[2], row[5])[0]
+
+        loss, status = self._guarded_update(loss_fn, dp.steps_per_sample, probe)
+        self.last_loss = loss
+        return self._out(meas, status == STATUS_OK, loss, u_min, status)
+
+
+def make_estimator(model_cfg: ModelConfig, params: Mapping[str, Any] | None = None,
+                   formulation: str | None = None, model: ModelParams | None = None,
+                   file: str | Path = "config/nodes.yaml") -> PinnFaultEstimator:
+    """Estimator from the hrsg_pinn ros__parameters (default: config/nodes.yaml).
+
+    ``formulation`` overrides the config's; ``model`` the estimator's model coefficients
+    (default ``model_cfg.params``, i.e. no mismatch).
+    """
+    cfg = PinnConfig.from_params(params, file) if params is not None else load_pinn_config()
+    if formulation is not None:
+        cfg = cfg.with_formulation(formulation)
+    return PinnFaultEstimator(cfg, model if model is not None else model_cfg.params,
+                              model_cfg.valve.u_max_kg_s, model_cfg)
+
+
+__all__ = ["PinnConfig", "PinnFaultEstimator", "PARAMETER_SPECS", "load_pinn_config",
+           "make_estimator", "savgol_coefficients", "FORMULATIONS"]

@@ -1,0 +1,355 @@
+"""Divergence guard and checkpointing around the online PINN (:class:`PinnFaultEstimator`).
+
+ROS-free. :class:`GuardedEstimator` has the estimator's interface (``step(meas, est) ->
+FaultEstimate``) and adds a second line of defence on top of the estimator's own per-step guard
+(which catches a non-finite loss/gradient and too large a phi step inside ``_guarded_update``):
+
+After every ``estimator.step`` the guard judges the result; it is *bad* when
+
+* the step raised an exception (``exception``);
+* ``phi_hat`` is not finite (``phi-non-finite``);
+* a learning step was taken (``learning_active``) and its ``loss`` is not finite
+  (``loss-non-finite``; a NaN loss without learning is the message's "no update" convention);
+* the L2 norm of the network weights is not finite or above ``weight_norm_max``
+  (``weights-exploding``), or grew by more than ``weight_growth_max`` times since the last good
+  sample (``weights-growth``);
+* ``phi_hat`` left the plausible band ``[0, phi_max]`` (``phi-out-of-band``);
+* ``phi_hat`` moved faster than ``max_phi_rate_per_s`` since the last good sample
+  (``phi-rate``), judged over ``max(dt_s, t_s - t_last_good)``.
+
+On a bad result the guard restores the estimator's *complete* state (weights, optimizer,
+buffers) to the copy taken at the last good sample, so the offending sample's data is dropped
+from the training window too (otherwise the same row would make the next steps diverge again),
+and returns the last good estimate with ``status = STATUS_RESTORED``, ``learning_active =
+False`` and the offending ``loss``. After ``max_consecutive_restores`` restores in a row the
+estimate is published with ``confidence = 0`` (the health report turns ERROR) until a good
+sample arrives. A good result is passed through unchanged and becomes the new restore point.
+
+Checkpointing: every ``checkpoint_interval_samples`` good samples, and on :meth:`checkpoint`,
+the last good state plus the guard's own state is written with ``torch.save`` to a temporary file
+in the target directory, flushed, fsync'ed and moved into place with ``os.replace`` (atomic: a
+reader sees the old or the new file, never a torn one). :meth:`resume_from` loads it (with
+``torch.load(weights_only=True)``: a checkpoint cannot execute code) so a restarted PINN
+continues exactly where the checkpoint was taken.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import tempfile
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, Mapping, Protocol
+
+import torch
+
+from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
+from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.paths import config_path
+from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
+from hrsg_plant_sim.validation import SAFETY_FILE
+
+NODE_NAME = "hrsg_pinn"
+CHECKPOINT_KIND = "hrsg_pinn_guard_checkpoint"
+CHECKPOINT_VERSION = 1
+
+#: Declared ROS parameters of the PINN's ``safety`` sub-mapping (config/safety.yaml).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("safety.phi_max", "upper end of the plausible band [0, phi_max] of phi_hat; "
+              "outside it the last good weights are restored, dimensionless", float, 0.0, 1.0),
+    ParamSpec("safety.max_phi_rate_per_s", "largest plausible |d phi_hat / dt|, 1/s", float,
+              1.0e-6, 1.0e3),
+    ParamSpec("safety.weight_norm_max", "largest plausible L2 norm of all network weights and "
+              "biases, dimensionless", float, 1.0e-3, 1.0e9),
+    ParamSpec("safety.weight_growth_max", "largest plausible growth factor of the weight norm "
+              "from one good sample to the next, dimensionless", float, 1.0, 1.0e6),
+    ParamSpec("safety.max_consecutive_restores", "restores in a row after which the estimate is "
+              "published with confidence 0 and the health is ERROR", int, 1, 100000),
+    ParamSpec("safety.checkpoint_interval_samples", "write a checkpoint every this many good "
+              "samples, samples (0: never)", int, 0, 10_000_000),
+    ParamSpec("safety.checkpoint_path", "checkpoint file (torch.save); empty: no checkpoints",
+              str),
+)
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """The PINN's ``safety`` sub-mapping (see :data:`PARAMETER_SPECS`)."""
+
+    phi_max: float
+    max_phi_rate_per_s: float
+    weight_norm_max: float
+    weight_growth_max: float
+    max_consecutive_restores: int
+    checkpoint_interval_samples: int
+    checkpoint_path: str
+
+    def __post_init__(self) -> None:
+        for spec in PARAMETER_SPECS:
+            spec.check(getattr(self, spec.name.split(".", 1)[1]), "GuardConfig", spec.name)
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
+                    node: str = NODE_NAME) -> "GuardConfig":
+        """From the PINN's ros__parameters (nested or flat); reads ``safety.*`` only."""
+        return cls(**strip(validate(PARAMETER_SPECS, params, file, node, prefix="safety."), "safety."))
+
+
+def load_guard_config(path: str | Path | None = None) -> GuardConfig:
+    """The ``hrsg_pinn`` safety section of config/safety.yaml (or ``path``)."""
+    file = Path(path) if path is not None else config_path(SAFETY_FILE)
+    return GuardConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, unreadable, of another kind/version, or does not fit the
+    estimator (other formulation or network size)."""
+
+
+class Estimator(Protocol):
+    """What :class:`hrsg_pinn.estimator.PinnFaultEstimator` provides."""
+
+    def step(self, meas: Measurement, est: StateEstimate) -> FaultEstimate: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None: ...
+
+
+def weight_norm(estimator: Any) -> float:
+    """L2 norm over all parameters of ``estimator.net`` (the PINN's MLP), or over the tensors of
+    ``state_dict()["net"]`` for estimators without a ``net`` attribute."""
+    net = getattr(estimator, "net", None)
+    if net is not None and hasattr(net, "parameters"):
+        tensors = [p.detach() for p in net.parameters()]
+    else:
+        state = estimator.state_dict().get("net", {})
+        tensors = [t for t in state.values() if isinstance(t, torch.Tensor)]
+    total = 0.0
+    for t in tensors:
+        total += float((t.double() ** 2).sum())
+    return math.sqrt(total) if math.isfinite(total) else math.inf
+
+
+def _finite(value: Any) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """``torch.save(obj)`` to ``path`` atomically: temp file in the same directory, flush,
+    fsync, ``os.replace``, fsync of the directory (best effort)."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(obj, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    try:
+        dir_fd = os.open(target.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError:
+        pass
+
+
+class GuardedEstimator:
+    """``estimator`` plus divergence detection, restore and checkpoints (module docstring)."""
+
+    def __init__(self, estimator: Estimator, cfg: GuardConfig) -> None:
+        self.estimator = estimator
+        self.cfg = cfg
+        self._good_state: dict[str, Any] = copy.deepcopy(estimator.state_dict())
+        self._good_norm = weight_norm(estimator)
+        phi0 = float(getattr(estimator, "phi_hat", 0.0))
+        self._last_good: FaultEstimate | None = None
+        self._last_good_phi = phi0 if _finite(phi0) else 0.0
+        self._last_good_t_s: float | None = None
+        self._good_since_checkpoint = 0
+        self.consecutive_restores = 0
+        self.last_bad_reason = ""
+        self.last_checkpoint_error = ""
+        self.counters: dict[str, int] = {
+            "samples": 0, "good": 0, "restores": 0, "exception": 0, "phi-non-finite": 0,
+            "loss-non-finite": 0, "weights-exploding": 0, "weights-growth": 0,
+            "phi-out-of-band": 0, "phi-rate": 0, "checkpoints": 0, "checkpoint_failures": 0,
+            "inner_restores": 0,
+        }
+
+    # -- judging ---------------------------------------------------------------------------
+    def _judge(self, fe: FaultEstimate, meas: Measurement) -> tuple[str, float]:
+        """('' or the bad reason, current weight norm)."""
+        norm = weight_norm(self.estimator)
+        if not _finite(fe.phi_hat):
+            return "phi-non-finite", norm
+        if fe.learning_active and not _finite(fe.loss):
+            return "loss-non-finite", norm
+        if not math.isfinite(norm) or norm > self.cfg.weight_norm_max:
+            return "weights-exploding", norm
+        if self._good_norm > 1e-12 and norm > self.cfg.weight_growth_max * self._good_norm:
+            return "weights-growth", norm
+        phi = float(fe.phi_hat)
+        if not (0.0 <= phi <= self.cfg.phi_max):
+            return "phi-out-of-band", norm
+        dt = float(meas.dt_s) if _finite(meas.dt_s) and meas.dt_s > 0.0 else math.nan
+        if self._last_good_t_s is not None and _finite(meas.t_s):
+            elapsed = float(meas.t_s) - self._last_good_t_s
+            dt = max(dt, elapsed) if math.isfinite(dt) else elapsed
+        if math.isfinite(dt) and dt > 0.0:
+            if abs(phi - self._last_good_phi) > self.cfg.max_phi_rate_per_s * dt:
+                return "phi-rate", norm
+        return "", norm
+
+    def step(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
+        """The estimator's step, guarded (module docstring). Never raises."""
+        self.counters["samples"] += 1
+        try:
+            fe = self.estimator.step(meas, est)
+        except Exception:  # noqa: BLE001 - any failure of the learner is handled as divergence
+            return self._restore(meas, "exception", math.nan, 0.0)
+        if fe.status == STATUS_RESTORED:
+            self.counters["inner_restores"] += 1
+        reason, norm = self._judge(fe, meas)
+        if reason:
+            return self._restore(meas, reason, fe.loss, fe.excitation_kg_s)
+        self._accept(fe, meas, norm)
+        return fe
+
+    def _accept(self, fe: FaultEstimate, meas: Measurement, norm: float) -> None:
+        self.counters["good"] += 1
+        self.consecutive_restores = 0
+        self._good_state = copy.deepcopy(self.estimator.state_dict())
+        self._good_norm = norm
+        self._last_good = fe
+        self._last_good_phi = float(fe.phi_hat)
+        if _finite(meas.t_s):
+            self._last_good_t_s = float(meas.t_s)
+        self._good_since_checkpoint += 1
+        c = self.cfg
+        if c.checkpoint_path and c.checkpoint_interval_samples > 0 \
+                and self._good_since_checkpoint >= c.checkpoint_interval_samples:
+            self.checkpoint(c.checkpoint_path)
+
+    def _restore(self, meas: Measurement, reason: str, loss: float, excitation: float) -> FaultEstimate:
+        self.counters["restores"] += 1
+        self.counters[reason] += 1
+        self.consecutive_restores += 1
+        self.last_bad_reason = reason
+        try:
+            self.estimator.load_state_dict(copy.deepcopy(self._good_state))
+        except Exception:  # noqa: BLE001 - the snapshot came from this estimator; count it
+            self.counters["exception"] += 1
+        last = self._last_good
+        confidence = last.confidence if last is not None else 0.0
+        if self.consecutive_restores >= self.cfg.max_consecutive_restores:
+            confidence = 0.0
+        index = meas.sample_index if isinstance(meas.sample_index, int) else (
+            last.sample_index if last is not None else 0)
+        return FaultEstimate(sample_index=index, phi_hat=self._last_good_phi,
+                             confidence=float(confidence), learning_active=False,
+                             loss=float(loss) if _finite(loss) or loss != loss else math.nan,
+                             excitation_kg_s=float(excitation) if _finite(excitation) else 0.0,
+                             status=STATUS_RESTORED)
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def _guard_state(self) -> dict[str, Any]:
+        last = None if self._last_good is None else asdict(self._last_good)
+        return {"last_good": last, "last_good_phi": self._last_good_phi,
+                "last_good_t_s": self._last_good_t_s, "good_norm": self._good_norm,
+                "consecutive_restores": self.consecutive_restores,
+                "counters": dict(self.counters)}
+
+    def checkpoint(self, path: str | Path | None = None) -> bool:
+        """Write the last good state to ``path`` (default ``cfg.checkpoint_path``) atomically.
+
+        Returns True on success; a failure (disk full, permissions) is counted and kept in
+        :attr:`last_checkpoint_error`, never raised: losing a checkpoint must not stop the PINN.
+        """
+        target = path if path is not None else self.cfg.checkpoint_path
+        if not target:
+            return False
+        payload = {"kind": CHECKPOINT_KIND, "version": CHECKPOINT_VERSION,
+                   "estimator": self._good_state, "guard": self._guard_state()}
+        try:
+            atomic_torch_save(payload, target)
+        except Exception as exc:  # noqa: BLE001
+            self.counters["checkpoint_failures"] += 1
+            self.last_checkpoint_error = f"{type(exc).__name__}: {exc}"
+            return False
+        self.counters["checkpoints"] += 1
+        self._good_since_checkpoint = 0
+        return True
+
+    def resume_from(self, path: str | Path) -> int | None:
+        """Load a checkpoint written by :meth:`checkpoint` into the estimator and the guard.
+
+        Returns the sample_index of the last good estimate in it (None if none yet). Raises
+        :class:`CheckpointError` (the estimator is left untouched) if the file is missing,
+        unreadable, of another kind/version, or does not fit the estimator.
+        """
+        file = Path(path)
+        try:
+            payload = torch.load(file, map_location="cpu", weights_only=True)
+        except FileNotFoundError:
+            raise CheckpointError(f"{file}: checkpoint not found") from None
+        except Exception as exc:  # noqa: BLE001 - torn/corrupt/unsafe file
+            raise CheckpointError(f"{file}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+        if not isinstance(payload, dict) or payload.get("kind") != CHECKPOINT_KIND:
+            raise CheckpointError(f"{file}: not a {CHECKPOINT_KIND}")
+        if payload.get("version") != CHECKPOINT_VERSION:
+            raise CheckpointError(f"{file}: checkpoint version {payload.get('version')!r}, "
+                                  f"expected {CHECKPOINT_VERSION}")
+        before = copy.deepcopy(self.estimator.state_dict())
+        try:
+            self.estimator.load_state_dict(payload["estimator"])
+            guard = payload["guard"]
+            last = guard["last_good"]
+            self._last_good = FaultEstimate(**last) if last is not None else None
+            self._last_good_phi = float(guard["last_good_phi"])
+            self._last_good_t_s = None if guard["last_good_t_s"] is None else float(guard["last_good_t_s"])
+            self._good_norm = float(guard["good_norm"])
+            self.consecutive_restores = int(guard["consecutive_restores"])
+            counters = dict(guard["counters"])
+        except Exception as exc:  # noqa: BLE001 - shape/formulation mismatch, missing keys
+            self.estimator.load_state_dict(before)
+            raise CheckpointError(f"{file}: does not fit this estimator ({type(exc).__name__}: {exc})") from None
+        self.counters.update({k: int(v) for k, v in counters.items() if k in self.counters})
+        self._good_state = copy.deepcopy(self.estimator.state_dict())
+        self._good_since_checkpoint = 0
+        return None if self._last_good is None else self._last_good.sample_index
+
+    # -- passthroughs ----------------------------------------------------------------------
+    @property
+    def phi_hat(self) -> float:
+        """The last good phi_hat."""
+        return self._last_good_phi
+
+    def state_dict(self) -> dict[str, Any]:
+        """The estimator's state (for callers that treat the guard as the estimator)."""
+        return self.estimator.state_dict()
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        self.estimator.load_state_dict(d)
+        self._good_state = copy.deepcopy(self.estimator.state_dict())
+        self._good_norm = weight_norm(self.estimator)
+
+    def with_config(self, **changes: Any) -> "GuardedEstimator":
+        """Change guard parameters in place (e.g. ``checkpoint_path`` set by the node shell);
+        returns self."""
+        self.cfg = replace(self.cfg, **changes)
+        return self

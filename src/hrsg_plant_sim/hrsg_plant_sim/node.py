@@ -1,0 +1,289 @@
+"""hrsg_plant_sim: the simulated plant as a ROS 2 node (thin shell over :class:`~hrsg_plant_sim.plant.Plant`).
+
+Run: ``python -m hrsg_plant_sim.node --ros-args --params-file config/graph.yaml
+[--params-file RUN.yaml]`` (parameters: the ``/**`` and ``hrsg_plant_sim`` sections of
+config/graph.yaml; see :data:`hrsg_bringup.graph.PLANT_SHELL_SPECS`).
+
+Publishes, per sample k (t_k = k dt_s): ``/clock`` = t_k, ``/hrsg/truth`` (evaluation only:
+the observer, PINN and controller never read it, except the documented smc-oracle variant) and
+``/hrsg/measurement`` (what a DCS would give). Subscribes ``/hrsg/valve_command``.
+Serves ``/hrsg_plant_sim/start`` (std_srvs/Trigger). Publishes its run status on ``/diagnostics``.
+
+The plant is the clock source, so it does NOT run on sim time (``use_sim_time: false``); it paces
+itself by a steady (monotonic) ROS clock in realtime mode and by the arrival of commands in
+lockstep mode:
+
+* ``lockstep``: publish sample k, wait until the command for sample k arrived, ``apply`` it
+  (integrate [t_k, t_k+1)), publish sample k+1, ... Deterministic: the numbers are those of the
+  in-process harness (docs/CONTRACTS.md).
+* ``realtime``: a steady timer ticks every ``dt_s / rate`` wall seconds; at tick j it applies the
+  newest command received so far (a late command is used late), integrates and publishes sample
+  j. Loop latency (measurement publish -> command arrival, both on the plant's steady clock) and
+  ticks that had to reuse an older command are reported on /diagnostics at the end.
+
+Start: nothing is published before ``/hrsg_plant_sim/start`` is called (the orchestrator calls it once
+the graph is connected); the call is refused with the list of unmatched topics while any of this
+node's publishers has fewer matched subscriptions than the graph shows subscribers, while
+/hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
+starts on its own as soon as that check passes (for running the nodes by hand).
+
+After the last sample (``n_samples`` commands applied) the plant publishes the closing truth
+(sample index ``n_samples``, the spray over the last interval) and the ``finished`` status, then
+idles until SIGINT/SIGTERM.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand as ValveCommandMsg
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from hrsg_bringup import graph
+from hrsg_bringup.convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
+                                  truth_to_msg)
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.plant import Plant
+from hrsg_plant_sim.scenario import load_scenario
+from hrsg_plant_sim.signals import Truth
+
+
+def closing_truth(plant: Plant) -> Truth:
+    """Truth at sample ``n_samples`` after the last ``apply`` (``Plant.measure`` refuses it).
+
+    Only ``u_eff_kg_s`` (the spray over the last interval) is used, by the trace's last row;
+    the states are the plant's at t_n, phi/leak/setpoint those of the last sample's profile
+    grid point n (the plant samples its profiles on k = 0..n).
+    """
+    n = plant.n_samples
+    return Truth(sample_index=n, t_s=n * plant.dt_s, x1_c=plant.x1_c, x2_c=plant.x2_c,
+                 phi=plant.phi_at(n), leak_frac=plant.leak_at(n), u_eff_kg_s=plant.u_eff_kg_s,
+                 x1_ref_c=plant.setpoint_c)
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """Nearest-rank percentile (q in 0..100) of ``values``; NaN if empty."""
+    if not values:
+        return math.nan
+    ordered = sorted(values)
+    rank = max(1, math.ceil(q / 100.0 * len(ordered)))
+    return ordered[min(rank, len(ordered)) - 1]
+
+
+class PlantNode(Node):
+    """Simulates one scenario and exchanges one measurement/command pair per sample."""
+
+    def __init__(self) -> None:
+        super().__init__(graph.NODE_PLANT)
+        p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
+        overrides = self._declare_scenario_overrides()
+        self._mode: str = p["timing_mode"]
+        self._rate: float = p["rate"]
+        self._fail = graph.FailHook(self, p["fail_at_sample"])
+        self.scenario = load_scenario(p["scenario"], overrides)
+        model_cfg = load_model_config(p["model_config"] or None)
+        self.plant = Plant(self.scenario, model_cfg)
+        self._n = self.plant.n_samples
+        depth = p["qos_depth"]
+
+        self._pub_clock = self.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
+        self._pub_truth = self.create_publisher(PlantTruth, graph.TOPIC_TRUTH, graph.publisher_qos(depth))
+        self._pub_meas = self.create_publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+                                               graph.publisher_qos(depth))
+        self._pub_diag = self.create_publisher(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+                                               graph.diagnostics_qos())
+        self._sub_cmd = self.create_subscription(ValveCommandMsg, graph.TOPIC_COMMAND, self._on_command,
+                                                 graph.command_input_qos(self._mode, depth))
+        self._srv_start = self.create_service(Trigger, "~/start", self._on_start)
+
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._state = "waiting"          # waiting -> running -> finished
+        self._awaiting: int | None = None  # lockstep: sample whose command we wait for
+        self._latest_u: float = self.plant.u_cmd_kg_s  # realtime: newest command (pre-history first)
+        self._latest_cmd_index = -1
+        self._published_ns: dict[int, int] = {}
+        self._latencies_s: list[float] = []
+        self._late_ticks = 0
+        self._commands = 0
+        self._tick_lag_max_s = 0.0
+        self._t_start_ns = 0
+        self._t_end_ns = 0
+        self._tick_timer = None
+        self._autostart_timer = (self.create_timer(0.05, self._try_autostart, clock=self._steady)
+                                 if p["autostart"] else None)
+        self._publish_status()
+        self.get_logger().info(
+            f"scenario {self.scenario.name}: {self._n} samples of {self.plant.dt_s} s, "
+            f"{self._mode} mode" + (f" at rate {self._rate}" if self._mode == graph.REALTIME else "")
+            + "; waiting for start")
+
+    # --- parameters -------------------------------------------------------------------------
+    def _declare_scenario_overrides(self) -> list[str]:
+        desc = ParameterDescriptor(
+            description="scenario overrides key=value (dotted keys, YAML values), as hrsg --set",
+            read_only=True)
+        param = self.declare_parameter("scenario_overrides", Parameter.Type.STRING_ARRAY, desc)
+        # An empty YAML list leaves the parameter unset: no overrides.
+        return list(param.value) if param.type_ == Parameter.Type.STRING_ARRAY else []
+
+    # --- start ------------------------------------------------------------------------------
+    def unmatched(self) -> list[str]:
+        """Why the graph is not ready yet (empty when it is)."""
+        why = []
+        for pub, topic in ((self._pub_meas, graph.TOPIC_MEASUREMENT), (self._pub_truth, graph.TOPIC_TRUTH),
+                           (self._pub_clock, graph.TOPIC_CLOCK)):
+            matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
+            need = max(seen, 1) if topic == graph.TOPIC_MEASUREMENT else seen
+            if matched < need:
+                why.append(f"{topic}: {matched} of {need} subscribers matched")
+        if self._sub_cmd.get_publisher_count() < 1:
+            why.append(f"{graph.TOPIC_COMMAND}: no publisher matched")
+        return why
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._state != "waiting":
+            response.success = True
+            response.message = f"already {self._state}"
+            return response
+        why = self.unmatched()
+        if why:
+            response.success = False
+            response.message = "not connected: " + "; ".join(why)
+            return response
+        self._start()
+        response.success = True
+        response.message = f"started: {self._n} samples, {self._mode}"
+        return response
+
+    def _try_autostart(self) -> None:
+        if self._state == "waiting" and not self.unmatched():
+            self._start()
+        if self._state != "waiting" and self._autostart_timer is not None:
+            self._autostart_timer.cancel()
+            self.destroy_timer(self._autostart_timer)
+            self._autostart_timer = None
+
+    def _start(self) -> None:
+        self._state = "running"
+        self._t_start_ns = self._steady.now().nanoseconds
+        self.get_logger().info("started")
+        self._publish_status()
+        self._publish_sample()
+        if self._mode == graph.REALTIME:
+            period = self.plant.dt_s / self._rate
+            self._tick_timer = self.create_timer(period, self._on_tick, clock=self._steady)
+
+    # --- per sample -------------------------------------------------------------------------
+    def _publish_sample(self) -> None:
+        """Measure sample k and publish /clock, truth, measurement (in that order)."""
+        meas, truth = self.plant.measure()
+        k = meas.sample_index
+        self._fail.check(k)
+        self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
+        self._pub_truth.publish(truth_to_msg(truth))
+        self._pub_meas.publish(measurement_to_msg(meas))
+        if self._mode == graph.LOCKSTEP:
+            self._awaiting = k
+        else:
+            self._published_ns[k] = self._steady.now().nanoseconds
+            self._published_ns.pop(k - 1000, None)
+
+    def _on_command(self, msg: ValveCommandMsg) -> None:
+        cmd = command_from_msg(msg)
+        k = cmd.sample_index
+        if self._mode == graph.LOCKSTEP:
+            if k != self._awaiting:
+                self.get_logger().warning(f"ignoring command for sample {k} (waiting for {self._awaiting})")
+                return
+            self._commands += 1
+            self._awaiting = None
+            self.plant.apply(cmd.u_kg_s)
+            self._advance()
+            return
+        now = self._steady.now().nanoseconds
+        sent = self._published_ns.pop(k, None)
+        if sent is not None:
+            self._latencies_s.append((now - sent) * 1e-9)
+        if k > self._latest_cmd_index:
+            self._commands += 1
+            self._latest_cmd_index = k
+            self._latest_u = cmd.u_kg_s
+
+    def _on_tick(self) -> None:
+        """Realtime: apply the newest command over [t_k, t_k+1), then publish sample k+1."""
+        if self._state != "running":
+            return
+        j = self.plant.k + 1  # the sample this tick produces
+        lag = (self._steady.now().nanoseconds - self._t_start_ns) * 1e-9 - j * self.plant.dt_s / self._rate
+        self._tick_lag_max_s = max(self._tick_lag_max_s, lag)
+        if self._latest_cmd_index != j - 1:
+            self._late_ticks += 1
+        self.plant.apply(self._latest_u)
+        self._advance()
+
+    def _advance(self) -> None:
+        if self.plant.done:
+            self._finish()
+        else:
+            self._publish_sample()
+
+    def _finish(self) -> None:
+        self._t_end_ns = self._steady.now().nanoseconds
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+        self._pub_truth.publish(truth_to_msg(closing_truth(self.plant)))
+        self._state = "finished"
+        self._publish_status()
+        loop_s = (self._t_end_ns - self._t_start_ns) * 1e-9
+        extra = ""
+        if self._mode == graph.REALTIME:
+            extra = (f", loop latency p50 {percentile(self._latencies_s, 50) * 1e3:.2f} ms, "
+                     f"p99 {percentile(self._latencies_s, 99) * 1e3:.2f} ms, "
+                     f"{self._late_ticks} late ticks")
+        self.get_logger().info(f"finished {self._n} samples in {loop_s:.3f} s{extra}")
+
+    # --- status -----------------------------------------------------------------------------
+    def status_values(self) -> dict[str, str]:
+        """The run status as /diagnostics key/values."""
+        values = {
+            "state": self._state, "mode": self._mode, "scenario": self.scenario.name,
+            "n_samples": str(self._n), "sample_index": str(self.plant.k),
+            "commands": str(self._commands), "rate": repr(self._rate),
+        }
+        if self._state == "finished":
+            values["loop_wall_s"] = repr((self._t_end_ns - self._t_start_ns) * 1e-9)
+            if self._mode == graph.REALTIME:
+                lat = self._latencies_s
+                values.update({
+                    "latency_count": str(len(lat)),
+                    "latency_p50_s": repr(percentile(lat, 50)),
+                    "latency_p99_s": repr(percentile(lat, 99)),
+                    "latency_max_s": repr(max(lat) if lat else math.nan),
+                    "late_ticks": str(self._late_ticks),
+                    "tick_lag_max_s": repr(self._tick_lag_max_s),
+                })
+        return values
+
+    def _publish_status(self) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=graph.DIAG_PLANT_RUN,
+                                  message=self._state, hardware_id=self.scenario.name)
+        status.values = [KeyValue(key=k, value=v) for k, v in self.status_values().items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = stamp_from_seconds(self.plant.t_s)
+        self._pub_diag.publish(array)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_plant_sim.node`` and the ``node`` console script)."""
+    return graph.run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

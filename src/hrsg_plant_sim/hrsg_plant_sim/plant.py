@@ -1,0 +1,336 @@
+"""The simulated superheater/desuperheater plant (paper eq. 2) behind a faulty spray valve.
+
+Per sample k (docs/CONTRACTS.md): :meth:`Plant.measure` gives the measurement and the truth at
+t_k; :meth:`Plant.apply` takes the command u_k, moves the valve and integrates eq. 2 over
+[t_k, t_k+1). Decisions (see docs/method-notes.md):
+
+- Valve: command clamped to [0, u_max], then rate-limited (config/plant.yaml ``valve``) against
+  the previous command; the clamped, rate-limited value is what ``Measurement.u_cmd_kg_s``
+  reports (the DCS output block's value), so eq. 2 with ``(1 - phi) u_cmd`` is exact for it.
+- Fault: effective spray ``min(u_max, (1 - phi) u + leak u_max)`` (eq. 2 plus an additive
+  stuck-open leak); ``phi`` and ``leak`` are taken at t_k and held over the interval, so a jump
+  at t_j acts from the interval starting at t_j.
+- Disturbances: first-order hold (linear from their t_k to their t_k+1 values) for d1..d5, d7;
+  ``d6`` is held at its t_k value, which (unless the scenario gives d6) is the slope of d4 over
+  the interval, (d4_k+1 - d4_k)/dt, drift included, so d6 is exactly dd4/dt inside the plant.
+- Drift: exact-discretised Ornstein-Uhlenbeck, starting at 0 at t = 0; d1 multiplied by
+  (1 + w1), d4 plus w4.
+- Integration: fixed-step RK4, ``model_cfg.substeps`` substeps, plain floats, with the
+  MISMATCHED parameters ``params.scaled(**scenario.plant_mismatch)``.
+- Initial state: ``scenario.initial`` or the steady state at t = 0 (d6 from the profile, not
+  the drift's first increment) with the spray that holds the setpoint, clamped to what the
+  valve can give under phi(0) and leak(0). The valve starts at the command of that steady state
+  (also with an explicit ``initial``), and sample 0 reports it as ``u_cmd_kg_s`` (the valve's
+  pre-history; docs/CONTRACTS.md said 0), so a bumpless controller can start from it.
+- :meth:`Plant.measure` also works at k = n_samples, after the last :meth:`Plant.apply` (the
+  closing sample: truth of the last interval's effective spray, for the trace).
+- Randomness: numpy Generators from ``SeedSequence(scenario.seed).spawn(3)``: sensor noise,
+  valve-position noise, drift; all drawn up front, so a run is reproducible sample for sample
+  and :meth:`measure` is idempotent within a sample.
+- Measured valve position = the actual spray-flow equivalent (the effective spray above) plus
+  Gaussian transmitter noise (not clipped, so it is unbiased near 0).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.signal import lfilter
+
+from hrsg_plant_sim.model import (ConfigError, Disturbances, ModelConfig, ModelParams,
+                                  ValveParams, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c,
+                                  valve_spray_kg_s)
+from hrsg_plant_sim.scenario import Scenario, SIGNAL_RANGE
+from hrsg_plant_sim.signals import SOURCE_SIMULATOR, Measurement, Truth
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """Equilibrium of eq. 2 for given disturbances: states, spray, and the valve command."""
+
+    x1_c: float
+    x2_c: float
+    u_eff_kg_s: float
+    u_cmd_kg_s: float
+    saturated: bool          # the spray that holds the setpoint was outside the valve's reach
+
+
+def steady_state(p: ModelParams, d: Disturbances, x1_ref_c: float, valve: ValveParams,
+                 phi: float = 0.0, leak_frac: float = 0.0) -> SteadyState:
+    """Steady state of eq. 2 holding ``x1_ref_c`` if the valve can (else the nearest it can).
+
+    Spray needed from :func:`spray_for_setpoint_kg_s`, clamped to
+    [valve_spray(0), valve_spray(u_max)] under ``phi`` and ``leak_frac``.
+    """
+    u_max = valve.u_max_kg_s
+    lo = valve_spray_kg_s(0.0, phi, leak_frac, u_max)
+    hi = valve_spray_kg_s(u_max, phi, leak_frac, u_max)
+    x2_star = x1_ref_c - (p.K1 * d.d1 - d.d3) / d.d7
+    need = spray_for_setpoint_kg_s(p, x1_ref_c, d) if x2_star > d.d5 else math.inf
+    u_eff = min(max(need, lo), hi)
+    saturated = not (lo <= need <= hi)
+    if phi < 1.0:
+        u_cmd = min(max((u_eff - leak_frac * u_max) / (1.0 - phi), 0.0), u_max)
+    else:
+        u_cmd = 0.0
+    x2 = steady_x2_c(p, u_eff, d)
+    return SteadyState(steady_x1_c(p, x2, d), x2, u_eff, u_cmd, saturated)
+
+
+def nominal_initial_guess(model_cfg: ModelConfig, x1_ref_c: float | None = None,
+                          d: Disturbances | None = None) -> SteadyState:
+    """Observer start: steady state with NOMINAL params, phi = 0, no leak, at the setpoint.
+
+    ``d`` defaults to the nominal disturbances of config/plant.yaml; ``x1_ref_c`` to its setpoint.
+    """
+    return steady_state(model_cfg.params, d if d is not None else model_cfg.nominal,
+                        model_cfg.setpoint_c if x1_ref_c is None else x1_ref_c, model_cfg.valve)
+
+
+def _rk4_foh(K1: float, K2: float, K3: float, m_in: float, x1: float, x2: float, u: float,
+             a1: float, a2: float, a3: float, a4: float, a5: float, a7: float,
+             b1: float, b2: float, b3: float, b4: float, b5: float, b7: float,
+             d6: float, dt: float, n: int) -> tuple[float, float]:
+    """RK4 on eq. 2 over one interval, d linear from a* (start) to b* (end), d6 and u held.
+
+    Eq. 2 is rewritten with s in [0, 1] as dx1 = A(s) + C(s)(x2 - x1), dx2 = F(s) - G(s) x2 with
+    A = K2 (K1 d1 - d3), C = K2 d7, F = K3 (d2 d4 + u d5 + m_in d6), G = K3 (d2 + u)
+    (tests check it against model.x1_rate_c_s / x2_rate_c_s and solve_ivp).
+    """
+    e1, e2, e3, e4, e5, e7 = b1 - a1, b2 - a2, b3 - a3, b4 - a4, b5 - a5, b7 - a7
+    A0, A1 = K2 * (K1 * a1 - a3), K2 * (K1 * e1 - e3)
+    C0, C1 = K2 * a7, K2 * e7
+    F0 = K3 * (a2 * a4 + u * a5 + m_in * d6)
+    F1 = K3 * (a2 * e4 + e2 * a4 + u * e5)
+    F2 = K3 * e2 * e4
+    G0, G1 = K3 * (a2 + u), K3 * e2
+    h = dt / n
+    hh = 0.5 * h
+    h6 = h / 6.0
+    inv_n = 1.0 / n
+    As, Cs, Fs, Gs = A0, C0, F0, G0
+    for i in range(n):
+        sm = (i + 0.5) * inv_n
+        se = (i + 1) * inv_n
+        Am, Cm, Fm, Gm = A0 + A1 * sm, C0 + C1 * sm, F0 + (F1 + F2 * sm) * sm, G0 + G1 * sm
+        Ae, Ce, Fe, Ge = A0 + A1 * se, C0 + C1 * se, F0 + (F1 + F2 * se) * se, G0 + G1 * se
+        k1a = As + Cs * (x2 - x1)
+        k1b = Fs - Gs * x2
+        y1, y2 = x1 + hh * k1a, x2 + hh * k1b
+        k2a = Am + Cm * (y2 - y1)
+        k2b = Fm - Gm * y2
+        y1, y2 = x1 + hh * k2a, x2 + hh * k2b
+        k3a = Am + Cm * (y2 - y1)
+        k3b = Fm - Gm * y2
+        y1, y2 = x1 + h * k3a, x2 + h * k3b
+        k4a = Ae + Ce * (y2 - y1)
+        k4b = Fe - Ge * y2
+        x1 += h6 * (k1a + 2.0 * (k2a + k3a) + k4a)
+        x2 += h6 * (k1b + 2.0 * (k2b + k3b) + k4b)
+        As, Cs, Fs, Gs = Ae, Ce, Fe, Ge
+    return x1, x2
+
+
+def integrate_interval(p: ModelParams, x1_c: float, x2_c: float, u_eff_kg_s: float,
+                       d_start: Disturbances, d_end: Disturbances, dt_s: float,
+                       substeps: int) -> tuple[float, float]:
+    """Eq. 2 over one sample interval by RK4 (``substeps`` steps), the plant's own integrator.
+
+    d1..d5, d7 go linearly from ``d_start`` to ``d_end``; d6 is ``d_start.d6`` held; the
+    effective spray ``u_eff_kg_s`` is held. Returns (x1_c, x2_c) at the end.
+    """
+    a, b = d_start, d_end
+    return _rk4_foh(p.K1, p.K2, p.K3, p.m_in_kg, float(x1_c), float(x2_c), float(u_eff_kg_s),
+                    a.d1, a.d2, a.d3, a.d4, a.d5, a.d7, b.d1, b.d2, b.d3, b.d4, b.d5, b.d7,
+                    a.d6, float(dt_s), int(substeps))
+
+
+def _ou(z: np.ndarray, std: float, dt_s: float, tau_s: float) -> np.ndarray:
+    """Ornstein-Uhlenbeck path w_0 = 0, w_k = a w_k-1 + std sqrt(1-a^2) z_k-1 (len(z) + 1)."""
+    a = math.exp(-dt_s / tau_s)
+    y = lfilter([std * math.sqrt(1.0 - a * a)], [1.0, -a], z)
+    return np.concatenate(([0.0], y))
+
+
+class Plant:
+    """Simulator of one scenario: eq. 2 with mismatched params behind the faulty valve."""
+
+    def __init__(self, scenario: Scenario, model_cfg: ModelConfig) -> None:
+        scenario.check_against(model_cfg)
+        self.scenario = scenario
+        self.model_cfg = model_cfg
+        self.params: ModelParams = model_cfg.params.scaled(**scenario.plant_mismatch)
+        self.nominal_params: ModelParams = model_cfg.params
+        self.valve: ValveParams = model_cfg.valve
+        self.n_samples: int = scenario.n_samples
+        self.dt_s: float = scenario.dt_s
+        self.substeps: int = model_cfg.substeps
+        n, dt = self.n_samples, self.dt_s
+        t = np.arange(n + 1) * dt
+
+        s_noise, s_pos, s_drift = np.random.SeedSequence(scenario.seed).spawn(3)
+        nominal = model_cfg.nominal
+        sig: dict[str, np.ndarray] = {}
+        for name in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"):
+            spec = scenario.disturbances.get(name)
+            nom = getattr(nominal, name)
+            sig[name] = spec.sample(t, nom) if spec is not None else np.full(n + 1, nom)
+        z = np.random.default_rng(s_drift).standard_normal((2, n))
+        dr = scenario.drift
+        self._drift_d1_rel = _ou(z[0], dr.d1_rel, dt, dr.tau_s)
+        self._drift_d4_c = _ou(z[1], dr.d4_c, dt, dr.tau_s)
+        sig["d1"] = sig["d1"] * (1.0 + self._drift_d1_rel)
+        sig["d4"] = sig["d4"] + self._drift_d4_c
+        if "d6" not in scenario.disturbances:
+            slope = np.diff(sig["d4"]) / dt
+            sig["d6"] = np.append(slope, slope[-1])
+        for name in ("d1", "d2", "d4", "d5", "d7"):
+            lo, hi = SIGNAL_RANGE[name]
+            bad = np.flatnonzero((sig[name] < lo) | (sig[name] > hi))
+            if bad.size:
+                k = int(bad[0])
+                raise ConfigError(scenario.source, f"disturbances.{name}",
+                                  f"signal with drift {sig[name][k]:.6g} at t = {t[k]:g} s is "
+                                  f"outside the allowed range [{lo}, {hi}]")
+        self._d1, self._d2, self._d3, self._d4, self._d5, self._d6, self._d7 = (
+            sig[c].tolist() for c in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"))
+        self._phi = scenario.phi.sample(t).tolist()
+        self._leak = scenario.leak.sample(t).tolist()
+        self._setpoint = scenario.setpoint.sample(t).tolist()
+        self._noise = (np.random.default_rng(s_noise).standard_normal(n + 1)
+                       * scenario.noise_x1_c).tolist()
+        self._pos_noise = (np.random.default_rng(s_pos).standard_normal(n + 1)
+                           * self.valve.position_noise_kg_s).tolist()
+
+        # Steady state at t = 0 with d6 from the profile (the drift's first increment is noise).
+        d0 = replace(self.disturbances(0), d6=scenario.disturbances_at(0.0, nominal).d6)
+        ss = steady_state(self.params, d0, self._setpoint[0], self.valve,
+                          self._phi[0], self._leak[0])
+        if scenario.initial is not None:
+            ss = SteadyState(scenario.initial.x1_c, scenario.initial.x2_c, ss.u_eff_kg_s,
+                             ss.u_cmd_kg_s, ss.saturated)
+        self._initial = ss
+        self._x1, self._x2 = ss.x1_c, ss.x2_c
+        self._u_cmd = ss.u_cmd_kg_s          # valve command over the previous interval
+        self._u_eff = ss.u_eff_kg_s          # effective spray over the previous interval
+        self._u_requested = ss.u_cmd_kg_s    # last value passed to apply(), before limits
+        self._k = 0
+
+    # --- state ---------------------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        return self._k
+
+    @property
+    def t_s(self) -> float:
+        return self._k * self.dt_s
+
+    @property
+    def done(self) -> bool:
+        return self._k >= self.n_samples
+
+    @property
+    def x1_c(self) -> float:
+        return self._x1
+
+    @property
+    def x2_c(self) -> float:
+        return self._x2
+
+    @property
+    def u_cmd_kg_s(self) -> float:
+        """Valve command (clamped, rate-limited) over the previous interval."""
+        return self._u_cmd
+
+    @property
+    def u_eff_kg_s(self) -> float:
+        """Effective spray over the previous interval."""
+        return self._u_eff
+
+    @property
+    def u_requested_kg_s(self) -> float:
+        """Last value passed to :meth:`apply`, before clamp and rate limit."""
+        return self._u_requested
+
+    @property
+    def setpoint_c(self) -> float:
+        """x1 reference at the current sample."""
+        return self._setpoint[min(self._k, self.n_samples)]
+
+    def initial_state(self) -> SteadyState:
+        """Initial states and the valve command / effective spray the plant started with."""
+        return self._initial
+
+    def disturbances(self, k: int) -> Disturbances:
+        """d1..d7 at sample k (0 <= k <= n_samples), drift included, as measured."""
+        return Disturbances(self._d1[k], self._d2[k], self._d3[k], self._d4[k], self._d5[k],
+                            self._d6[k], self._d7[k])
+
+    def phi_at(self, k: int) -> float:
+        return self._phi[k]
+
+    def leak_at(self, k: int) -> float:
+        return self._leak[k]
+
+    # --- per-sample contract -------------------------------------------------------------
+    def measure(self) -> tuple[Measurement, Truth]:
+        """Measurement and truth at the current sample k (idempotent within a sample).
+
+        Also allowed once the run is done (k = n_samples): the closing sample, whose truth
+        carries the effective spray of the last interval.
+        """
+        k = self._k
+        if k > self.n_samples:
+            raise RuntimeError(f"scenario {self.scenario.name} is finished ({self.n_samples} samples)")
+        t = k * self.dt_s
+        meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=self._x1 + self._noise[k],
+                           d=self.disturbances(k), u_cmd_kg_s=self._u_cmd,
+                           valve_pos_kg_s=self._u_eff + self._pos_noise[k], valve_pos_valid=True,
+                           source=SOURCE_SIMULATOR)
+        truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=self._phi[k],
+                      leak_frac=self._leak[k], u_eff_kg_s=self._u_eff, x1_ref_c=self._setpoint[k])
+        return meas, truth
+
+    def apply(self, u_cmd_kg_s: float) -> None:
+        """Valve (clamp, rate limit, fault, leak), then eq. 2 by RK4 from t_k to t_k+1; k += 1."""
+        k = self._k
+        if k >= self.n_samples:
+            raise RuntimeError(f"scenario {self.scenario.name} is finished ({self.n_samples} samples)")
+        u = float(u_cmd_kg_s)
+        if not math.isfinite(u):
+            raise ValueError(f"valve command must be finite, got {u_cmd_kg_s!r} at sample {k}")
+        v = self.valve
+        step = v.rate_limit_kg_s2 * self.dt_s
+        u_c = min(max(u, 0.0), v.u_max_kg_s)
+        u_c = min(max(u_c, self._u_cmd - step), self._u_cmd + step)
+        u_eff = valve_spray_kg_s(u_c, self._phi[k], self._leak[k], v.u_max_kg_s)
+        p = self.params
+        j = k + 1
+        self._x1, self._x2 = _rk4_foh(
+            p.K1, p.K2, p.K3, p.m_in_kg, self._x1, self._x2, u_eff,
+            self._d1[k], self._d2[k], self._d3[k], self._d4[k], self._d5[k], self._d7[k],
+            self._d1[j], self._d2[j], self._d3[j], self._d4[j], self._d5[j], self._d7[j],
+            self._d6[k], self.dt_s, self.substeps)
+        self._u_requested = u
+        self._u_cmd = u_c
+        self._u_eff = u_eff
+        self._k = j
+
+    # --- scenario design aid -------------------------------------------------------------
+    def quasi_steady_demand(self) -> dict[str, np.ndarray]:
+        """Per sample: spray that would hold the setpoint in steady state, and the command.
+
+        ``u_eff_needed_kg_s`` from :func:`spray_for_setpoint_kg_s` (true, mismatched params,
+        disturbances with drift); ``u_cmd_needed_kg_s`` = (u_eff_needed - leak u_max)/(1 - phi).
+        """
+        n = self.n_samples
+        d = Disturbances(*(np.asarray(getattr(self, f"_d{i}")[:n]) for i in range(1, 8)))
+        sp = np.asarray(self._setpoint[:n])
+        phi = np.asarray(self._phi[:n])
+        leak_kg_s = np.asarray(self._leak[:n]) * self.valve.u_max_kg_s
+        need = spray_for_setpoint_kg_s(self.params, sp, d)
+        with np.errstate(divide="ignore"):
+            cmd = np.where(phi < 1.0, (need - leak_kg_s) / np.maximum(1.0 - phi, 1e-300), np.inf)
+        return {"t_s": np.arange(n) * self.dt_s, "u_eff_needed_kg_s": need,
+                "u_cmd_needed_kg_s": cmd, "leak_kg_s": leak_kg_s}

@@ -1,0 +1,119 @@
+"""Deterministic, non-default sample messages for the ROS tests (shared by test and helper processes).
+
+:func:`fill` walks ``get_fields_and_field_types()`` of a message class, so a field added to a
+.msg file later is filled (and therefore checked) without touching the tests; a field of a
+type this generator does not know makes it raise, so the tests fail instead of skipping it.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import os
+import uuid
+from typing import Any
+
+# One topic per hrsg_msgs type, plus /clock and /diagnostics (the recorder's --all-hrsg set).
+SAMPLE_TOPICS: dict[str, str] = {
+    "/hrsg/measurement": "hrsg_msgs/msg/PlantMeasurement",
+    "/hrsg/truth": "hrsg_msgs/msg/PlantTruth",
+    "/hrsg/state_estimate": "hrsg_msgs/msg/StateEstimate",
+    "/hrsg/fault_estimate": "hrsg_msgs/msg/FaultEstimate",
+    "/hrsg/valve_command": "hrsg_msgs/msg/ValveCommand",
+    "/hrsg/valve_recommendation": "hrsg_msgs/msg/ValveCommand",
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+HRSG_MSG_TYPES = ("PlantMeasurement", "PlantTruth", "StateEstimate", "FaultEstimate", "ValveCommand")
+
+
+def message_class(type_name: str) -> type:
+    pkg, ns, name = type_name.split("/") if type_name.count("/") == 2 else (
+        type_name.split("/")[0], "msg", type_name.split("/")[1])
+    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+
+
+def _scalar(typ: str, k: int, j: int, name: str) -> Any:
+    """A non-default value of a primitive type; k = sample number, j = field position."""
+    if typ in ("double", "float"):
+        v = 1000.0 * (k + 1) + j + 0.125
+        return -v if j % 2 else v
+    if typ == "boolean":
+        return True
+    if typ == "octet":
+        return bytes([1 + (k + j) % 3])
+    if typ in ("uint8", "char"):
+        return 1 + (k + j) % 250
+    if typ == "int8":
+        return -1 - (k + j) % 100
+    if typ == "uint16":
+        return 40000 + k + j
+    if typ == "int16":
+        return -20000 - k - j
+    if typ == "uint32":
+        return 3_000_000_000 + k + j
+    if typ == "int32":
+        return -2_000_000_000 + k + j
+    if typ == "uint64":
+        return 2**40 + 1000 * k + j
+    if typ == "int64":
+        return -(2**40) - 1000 * k - j
+    if typ == "string":
+        return f"{name}-ü-{k}"
+    raise TypeError(f"msg_samples: no generator for field type {typ!r} ({name}); extend _scalar")
+
+
+def fill(cls: type, k: int) -> Any:
+    """An instance of ``cls`` with a non-default value in every field (recursively)."""
+    msg = cls()
+    fields = cls.get_fields_and_field_types()
+    for j, (name, typ) in enumerate(fields.items()):
+        if typ == "builtin_interfaces/Time":
+            from builtin_interfaces.msg import Time
+            value: Any = Time(sec=1_700_000_000 + k, nanosec=123_456_000 + j)
+        elif typ.startswith("sequence<") or typ.endswith("]"):
+            inner = typ[len("sequence<"):-1] if typ.startswith("sequence<") else typ.split("[")[0]
+            if "/" in inner:
+                value = [fill(message_class(inner), k * 10 + i) for i in range(2)]
+            else:
+                value = [_scalar(inner, k * 10 + i, j, name) for i in range(2)]
+        elif "/" in typ:
+            value = fill(message_class(typ), k)
+        else:
+            value = _scalar(typ, k, j, name)
+        setattr(msg, name, value)
+    return msg
+
+
+def sample(topic: str, k: int) -> Any:
+    """The k-th message published on ``topic`` in the recorder tests.
+
+    Non-default everywhere; in addition a NaN on odd k (FaultEstimate.loss, which is NaN when
+    no update happened; PlantMeasurement.valve_pos_kg_s with valve_pos_valid false) to check
+    NaN survives both readers.
+    """
+    msg = fill(message_class(SAMPLE_TOPICS[topic]), k)
+    if topic == "/hrsg/fault_estimate" and k % 2:
+        msg.loss = math.nan
+    if topic == "/hrsg/measurement" and k % 2:
+        msg.valve_pos_kg_s = math.nan
+        msg.valve_pos_valid = False
+    if hasattr(msg, "sample_index"):
+        msg.sample_index = k
+    return msg
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    """Environment for a helper process: our domain, DDS on loopback, unbuffered output."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def test_domain_id(offset: int) -> int:
+    """A ROS_DOMAIN_ID for one test (0..101 are valid with default ports; stay in 60..99)."""
+    return 60 + (os.getpid() * 7 + offset + uuid.uuid4().int) % 40
+
+
+test_domain_id.__test__ = False  # type: ignore[attr-defined]  # not a pytest test

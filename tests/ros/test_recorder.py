@@ -1,0 +1,234 @@
+"""The recorder as a process in a real graph: record, stop by signal, read back with both readers.
+
+A publisher process publishes every hrsg_msgs type, /clock and /diagnostics at known values
+(tests/ros/msg_samples.py); ``python -m hrsg_bringup.recorder --all-hrsg`` records them. The
+bag is read back with rosbags (typestore from the bag's schemas) and with mcap + mcap_ros2,
+and every field is compared with what was published. A SIGKILLed recorder's bag is recovered
+with ``python -m hrsg_bringup.bagio recover`` and read back up to its last complete chunk.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from msg_samples import SAMPLE_TOPICS, ros_env, sample, test_domain_id  # noqa: E402
+
+from hrsg_bringup import bagio  # noqa: E402
+
+
+class Proc:
+    """A child process whose stdout lines are collected by a thread."""
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, env=env)
+        self.lines: "queue.Queue[str]" = queue.Queue()
+        self.all: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.all.append(line.rstrip("\n"))
+            self.lines.put(line.rstrip("\n"))
+
+    def wait_line(self, prefix: str, timeout_s: float) -> str:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            try:
+                line = self.lines.get(timeout=0.1)
+            except queue.Empty:
+                if self.p.poll() is not None and self.lines.empty():
+                    break
+                continue
+            if line.startswith(prefix):
+                return line
+        raise AssertionError(f"no line {prefix!r} within {timeout_s} s; output:\n" + "\n".join(self.all))
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            return self.p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            raise AssertionError("process did not exit; output:\n" + "\n".join(self.all))
+
+
+def _recorder(out: Path, env: dict[str, str], *extra: str) -> Proc:
+    rec = Proc([sys.executable, "-m", "hrsg_bringup.recorder", "--out", str(out), "--all-hrsg",
+                *extra], env)
+    rec.wait_line("recorder: ready", 30)
+    return rec
+
+
+def _publisher(env: dict[str, str], *args: str) -> Proc:
+    return Proc([sys.executable, str(HERE / "pub_samples.py"), *args], env)
+
+
+def _same(a: Any, b: Any, path: str = "") -> None:
+    """Assert equal, NaN == NaN, floats bit-exact; names the first differing field."""
+    if isinstance(a, float) and isinstance(b, float):
+        assert (math.isnan(a) and math.isnan(b)) or a == b, f"{path}: {a!r} != {b!r}"
+    elif isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), f"{path}: fields {sorted(a)} != {sorted(b)}"
+        for k in a:
+            _same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), f"{path}: length {len(a)} != {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f"{path}[{i}]")
+    else:
+        assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"
+
+
+def _stamp_ns(fields: dict[str, Any]) -> int:
+    t = fields["header"]["stamp"] if "header" in fields else fields["clock"]
+    return t["sec"] * 1_000_000_000 + t["nanosec"]
+
+
+def _check_against_published(bag: Path, counts: dict[str, int] | None, t0_ns: int, t1_ns: int,
+                             expect_prefix: bool = False) -> dict[str, int]:
+    """Both readers return exactly the published messages (or a prefix of them) in order."""
+    by_rosbags = bagio.read_bag_rosbags(bag)
+    by_mcap = bagio.read_bag_mcap(bag)
+    assert set(by_rosbags) == set(SAMPLE_TOPICS), sorted(by_rosbags)
+    assert set(by_mcap) == set(SAMPLE_TOPICS), sorted(by_mcap)
+    got: dict[str, int] = {}
+    for topic in SAMPLE_TOPICS:
+        a, b = by_rosbags[topic], by_mcap[topic]
+        assert len(a) == len(b), topic
+        if counts is not None and not expect_prefix:
+            assert len(a) == counts[topic], f"{topic}: {len(a)} recorded, {counts[topic]} published"
+        for k, (ra, rb) in enumerate(zip(a, b)):
+            expected = bagio.ros_message_to_dict(sample(topic, k))
+            _same(ra.fields, expected, f"rosbags {topic}[{k}]")
+            _same(rb.fields, expected, f"mcap {topic}[{k}]")
+            assert ra.log_time_ns == rb.log_time_ns
+            assert t0_ns <= ra.log_time_ns <= t1_ns, "log time is the (wall-clock) receive time"
+            assert rb.publish_time_ns == _stamp_ns(expected), "publish time is the header stamp"
+        got[topic] = len(a)
+    return got
+
+
+def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
+    raw = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta = raw["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["ros_distro"] == "jazzy"
+    files = meta["relative_file_paths"]
+    assert len(files) == 1 and (bag / files[0]).is_file() and files[0].endswith(".mcap")
+    assert meta["message_count"] == sum(counts.values())
+    assert meta["files"][0]["message_count"] == meta["message_count"]
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert set(topics) == set(SAMPLE_TOPICS)
+    channels = bagio.mcap_channels(bag)
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    for name, entry in topics.items():
+        tm = entry["topic_metadata"]
+        assert tm["type"] == SAMPLE_TOPICS[name]
+        assert entry["message_count"] == counts[name]
+        assert tm["serialization_format"] == "cdr"
+        # version 9: a list of profiles, policies as names; our publisher offers reliable/volatile
+        qos = tm["offered_qos_profiles"]
+        assert isinstance(qos, list) and len(qos) == 1, qos
+        assert qos[0]["reliability"] == "reliable" and qos[0]["durability"] == "volatile"
+        assert qos[0]["liveliness"] == "automatic"
+        assert set(qos[0]["deadline"]) == {"sec", "nsec"}
+        # the type hash is rosidl's, and rosbags computes the same from the bag's own schema
+        assert tm["type_description_hash"] == bagio.type_description_hash(tm["type"])
+        ch = channels[name]
+        assert ch["schema_name"] == tm["type"] and ch["schema_encoding"] == "ros2msg"
+        assert ch["message_encoding"] == "cdr"
+        assert ch["metadata"]["topic_type_hash"] == tm["type_description_hash"]
+        assert bagio.qos_profiles_from_yaml(ch["metadata"]["offered_qos_profiles"]) == \
+            bagio.qos_profiles_from_yaml(qos)
+        store = get_typestore(Stores.EMPTY)
+        store.register(get_types_from_msg(ch["schema_data"], tm["type"]))
+        assert store.hash_rihs01(tm["type"]) == tm["type_description_hash"]
+
+
+def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> None:
+    env = ros_env(test_domain_id(1))
+    bag = tmp_path / "bag"
+    t0 = time.time_ns()
+    rec = _recorder(bag, env, "--chunk-size-bytes", "2048")
+    pub = _publisher(env, "--count", "6")
+    pub.wait_line("publisher: acked", 60)
+    assert pub.wait(20) == 0
+    rec.p.send_signal(signal.SIGINT)
+    assert rec.wait(30) == 0, "\n".join(rec.all)
+    t1 = time.time_ns()
+    assert any(line.startswith("recorder: closed") for line in rec.all), rec.all
+    assert any(line.startswith("recorder: matched /hrsg/measurement publishers=1")
+               for line in rec.all), rec.all
+    counts = {t: 6 for t in SAMPLE_TOPICS}
+    _check_against_published(bag, counts, t0, t1)
+    _check_metadata(bag, counts)
+    ok, text = bagio.readers_agree(bag)
+    assert ok, text
+
+
+def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> None:
+    env = ros_env(test_domain_id(2))
+    bag = tmp_path / "bag"
+    rec = _recorder(bag, env)
+    rec.p.send_signal(signal.SIGTERM)
+    assert rec.wait(30) == 0, "\n".join(rec.all)
+    meta = bagio.read_metadata(bag)
+    assert meta["message_count"] == 0
+    names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
+    assert names == set(SAMPLE_TOPICS)
+    assert all(t["message_count"] == 0 for t in meta["topics_with_message_count"])
+    assert bagio.read_bag_rosbags(bag) == {t: [] for t in SAMPLE_TOPICS}
+    assert bagio.read_bag_mcap(bag) == {t: [] for t in SAMPLE_TOPICS}
+
+
+def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) -> None:
+    env = ros_env(test_domain_id(3))
+    bag = tmp_path / "bag"
+    t0 = time.time_ns()
+    rec = _recorder(bag, env, "--chunk-period-s", "0.2", "--chunk-size-bytes", "1000000")
+    # batch 1 (k = 0..4), pause > chunk period so it is on disk, batch 2 (k = 5..9), then kill
+    pub = _publisher(env, "--count", "5", "--batches", "2", "--pause-s", "1.0", "--period-s", "0.01")
+    pub.wait_line("publisher: acked first=0", 60)
+    pub.wait_line("publisher: acked first=5", 30)
+    rec.p.send_signal(signal.SIGKILL)
+    rec.wait(10)
+    pub.wait(20)
+    t1 = time.time_ns()
+    assert not (bag / "metadata.yaml").exists(), "a killed recorder cannot have closed the bag"
+    with pytest.raises(Exception):
+        bagio.read_bag_rosbags(bag)
+
+    result = subprocess.run([sys.executable, "-m", "hrsg_bringup.bagio", "recover", str(bag)],
+                            capture_output=True, text=True, env=env, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "recovered" in result.stdout
+    assert list(bag.glob("*.mcap.truncated")), "the truncated original is kept"
+    # batch 1 was flushed (chunk period 0.2 s < 1 s pause): all of it is back; of batch 2 a
+    # prefix per topic (what the last complete chunk held), never a gap or a damaged message.
+    got = _check_against_published(bag, None, t0, t1, expect_prefix=True)
+    assert all(n >= 5 for n in got.values()), got
+    assert all(n <= 10 for n in got.values()), got
+    meta = bagio.read_metadata(bag)
+    assert meta["custom_data"]["hrsg_recovered"] == "true"
+    assert meta["message_count"] == sum(got.values())
+    _check_metadata(bag, got)
+    ok, text = bagio.readers_agree(bag)
+    assert ok, text
+    # recovering again is a no-op on a complete bag
+    again = bagio.recover(bag)
+    assert again.already_complete

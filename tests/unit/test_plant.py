@@ -1,0 +1,259 @@
+"""The simulator: RK4 vs solve_ivp, steady state, valve, fault, leak, mismatch, seeding (step time is a benchmark: hrsg bench)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pytest
+import yaml
+from scipy.integrate import solve_ivp
+
+from hrsg_plant_sim.model import (ConfigError, Disturbances, load_model_config, x1_rate_c_s,
+                                  x2_rate_c_s)
+from hrsg_plant_sim.plant import (Plant, integrate_interval, nominal_initial_guess,
+                                  steady_state)
+from hrsg_plant_sim.scenario import list_scenarios, load_scenario
+
+CFG = load_model_config()
+QUIET = dataclasses.replace(CFG, valve=dataclasses.replace(CFG.valve, position_noise_kg_s=0.0))
+U_MAX = CFG.valve.u_max_kg_s
+RATE = CFG.valve.rate_limit_kg_s2
+
+BASE = {"name": "t", "duration_s": 200, "dt_s": 1.0, "warmup_s": 10, "seed": 3,
+        "setpoint_c": 540.0, "noise": {"x1_c": 0.0}}
+
+
+def scenario(tmp_path, **changes):
+    data = dict(BASE)
+    data.update(changes)
+    p = tmp_path / f"s{abs(hash(repr(sorted(data.items())))) % 10**8}.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return load_scenario(p)
+
+
+def lerp(a: Disturbances, b: Disturbances, s: float) -> Disturbances:
+    v = [x + (y - x) * s for x, y in zip(a.as_tuple(), b.as_tuple())]
+    v[5] = a.d6                                    # d6 held over the interval
+    return Disturbances(*v)
+
+
+def test_rk4_matches_solve_ivp_with_fault_leak_drift_and_moving_input(tmp_path):
+    s = scenario(
+        tmp_path, duration_s=150, plant_mismatch={"K1": 1.02, "K3": 0.9},
+        fault={"phi": [[0, 0.0], [40, 0.0], [40, 0.5], [150, 0.8]], "leak": [[0, 0.0], [90, 0.05]]},
+        disturbances={"d1": {"scale": [[0, 1.0], [30, 1.0], [30, 1.05]]},
+                      "d4": {"offset": [[0, 0.0], [50, 0.0], [100, 4.0]]},
+                      "d2": {"scale": [[0, 1.0], [60, 1.0], [80, 1.03]]},
+                      "drift": {"d1_rel": 0.01, "d4_c": 2.0, "tau_s": 50}})
+    plant = Plant(s, CFG)
+    p = plant.params
+    x = np.array([plant.initial_state().x1_c, plant.initial_state().x2_c])
+    worst = 0.0
+    while not plant.done:
+        k = plant.k
+        plant.apply(2.0 + 3.0 * math.sin(0.07 * k) + (4.0 if 60 <= k < 70 else 0.0))
+        u_eff = plant.u_eff_kg_s
+        da, db = plant.disturbances(k), plant.disturbances(k + 1)
+
+        def rhs(t, y):
+            d = lerp(da, db, t / s.dt_s)
+            return [x1_rate_c_s(p, y[0], y[1], d), x2_rate_c_s(p, y[1], u_eff, d)]
+
+        sol = solve_ivp(rhs, (0.0, s.dt_s), x, method="DOP853", rtol=1e-10, atol=1e-10)
+        x = sol.y[:, -1]
+        worst = max(worst, abs(x[0] - plant.x1_c), abs(x[1] - plant.x2_c))
+        x = np.array([plant.x1_c, plant.x2_c])     # compare per interval on the plant's state
+    assert worst < 1e-8          # RK4 with 10 substeps: ~1e-10; 1 substep would give ~1e-6
+    assert plant.x1_c != pytest.approx(540.0, abs=0.5)  # the trajectory really moved
+
+
+def test_integrate_interval_is_the_plant_integrator(tmp_path):
+    s = scenario(tmp_path, disturbances={"d4": {"offset": [[0, 0.0], [200, 5.0]]}})
+    plant = Plant(s, CFG)
+    x1, x2 = plant.x1_c, plant.x2_c
+    plant.apply(3.0)
+    assert (plant.x1_c, plant.x2_c) == integrate_interval(
+        plant.params, x1, x2, plant.u_eff_kg_s, plant.disturbances(0), plant.disturbances(1),
+        s.dt_s, CFG.substeps)
+
+
+@pytest.mark.parametrize("changes", [
+    {},
+    {"plant_mismatch": {"K1": 1.02}, "fault": {"phi": 0.4}},
+    {"fault": {"leak": 0.1}, "disturbances": {"d1": {"scale": 1.05}}},
+])
+def test_steady_state_stays_steady(tmp_path, changes):
+    s = scenario(tmp_path, duration_s=1000, **changes)
+    plant = Plant(s, QUIET)
+    ini = plant.initial_state()
+    assert not ini.saturated
+    while not plant.done:
+        meas, truth = plant.measure()
+        plant.apply(ini.u_cmd_kg_s)
+    assert abs(plant.x1_c - 540.0) < 1e-9 and abs(plant.x2_c - ini.x2_c) < 1e-9
+    assert meas.valve_pos_kg_s == pytest.approx(ini.u_eff_kg_s, abs=1e-12)
+
+
+def test_initial_state_default_and_explicit(tmp_path):
+    plant = Plant(scenario(tmp_path, fault={"phi": 0.5}), CFG)
+    ini = plant.initial_state()
+    assert ini.x1_c == pytest.approx(540.0) and ini.u_eff_kg_s == pytest.approx(2.0)
+    assert ini.u_cmd_kg_s == pytest.approx(4.0)                   # u_eff / (1 - phi)
+    meas, truth = plant.measure()
+    assert meas.u_cmd_kg_s == pytest.approx(4.0)                  # valve pre-history at k = 0
+    assert truth.u_eff_kg_s == pytest.approx(2.0) and truth.phi == 0.5
+    plant = Plant(scenario(tmp_path, initial={"x1_c": 545.0, "x2_c": 500.0}), CFG)
+    assert (plant.x1_c, plant.x2_c) == (545.0, 500.0)
+    assert plant.initial_state().u_cmd_kg_s == pytest.approx(2.0)
+
+
+def test_initial_state_clamped_when_valve_cannot_hold(tmp_path):
+    # phi = 0.8 leaves 1.6 kg/s of spray, less than the 2.0 needed: x1 starts above setpoint
+    plant = Plant(scenario(tmp_path, fault={"phi": 0.8}), CFG)
+    ini = plant.initial_state()
+    assert ini.saturated and ini.u_cmd_kg_s == pytest.approx(U_MAX)
+    assert ini.u_eff_kg_s == pytest.approx(1.6) and ini.x1_c > 541.0
+
+
+def test_nominal_initial_guess_ignores_mismatch_fault_and_scenario():
+    g = nominal_initial_guess(CFG)
+    assert g.x1_c == pytest.approx(540.0) and g.u_eff_kg_s == pytest.approx(2.0)
+    truth_like = steady_state(CFG.params.scaled(K1=1.02), CFG.nominal, 540.0, CFG.valve, 0.5)
+    assert truth_like.x2_c != pytest.approx(g.x2_c, abs=0.5)
+
+
+def test_valve_clamp_and_rate_limit(tmp_path):
+    plant = Plant(scenario(tmp_path), QUIET)
+    u0 = plant.initial_state().u_cmd_kg_s
+    plant.apply(100.0)
+    assert plant.u_cmd_kg_s == pytest.approx(u0 + RATE * 1.0)
+    assert plant.u_requested_kg_s == 100.0
+    for _ in range(30):
+        plant.apply(100.0)
+    assert plant.u_cmd_kg_s == U_MAX
+    seen = []
+    for _ in range(25):
+        plant.apply(-5.0)
+        seen.append(plant.u_cmd_kg_s)
+    assert np.diff(seen).min() >= -RATE - 1e-12 and seen[-1] == 0.0
+    meas, _ = plant.measure()
+    assert meas.u_cmd_kg_s == 0.0 and meas.valve_pos_valid
+    with pytest.raises(ValueError):
+        plant.apply(float("nan"))
+
+
+def test_fault_and_leak_effective_spray(tmp_path):
+    plant = Plant(scenario(tmp_path, fault={"phi": [[0, 0.0], [5, 0.0], [5, 0.25]],
+                                            "leak": [[0, 0.0], [20, 0.0], [20, 0.15]]}), QUIET)
+    u = plant.initial_state().u_cmd_kg_s
+    for _ in range(5):
+        plant.apply(u)
+    assert plant.u_eff_kg_s == pytest.approx(u)                   # interval [4, 5): phi = 0
+    plant.apply(u)
+    assert plant.u_eff_kg_s == pytest.approx(0.75 * u)            # phi jump acts from t = 5
+    while plant.k < 20:
+        plant.apply(0.0)
+    assert plant.u_eff_kg_s == 0.0
+    plant.apply(0.0)
+    assert plant.u_eff_kg_s == pytest.approx(0.15 * U_MAX)        # leak flows with u = 0
+    meas, truth = plant.measure()
+    assert meas.valve_pos_kg_s == pytest.approx(1.2) and truth.leak_frac == 0.15
+    twin = Plant(scenario(tmp_path, fault={"phi": [[0, 0.0], [5, 0.0], [5, 0.25]]}), QUIET)
+    while twin.k < plant.k:
+        twin.apply(u if twin.k < 6 else 0.0)
+    assert twin.x1_c == pytest.approx(plant.x1_c, abs=0.05)       # leak only from t = 20
+    for _ in range(60):
+        plant.apply(0.0)
+        twin.apply(0.0)
+    assert plant.x1_c < twin.x1_c - 1.0                            # the leak cools
+
+
+def test_mismatch_changes_plant_not_nominal(tmp_path):
+    s0 = scenario(tmp_path)
+    s1 = scenario(tmp_path, plant_mismatch={"K1": 1.02})
+    p0, p1 = Plant(s0, CFG), Plant(s1, CFG)
+    assert p1.params.K1 == pytest.approx(1.02 * CFG.params.K1)
+    assert p1.nominal_params == CFG.params == load_model_config().params
+    assert p1.initial_state().x2_c < p0.initial_state().x2_c - 0.5
+    assert p1.initial_state().u_eff_kg_s > p0.initial_state().u_eff_kg_s + 0.1
+    while not p0.done:
+        p0.apply(2.0)
+        p1.apply(2.0)
+    assert p0.x1_c == pytest.approx(540.0, abs=1e-9)
+    assert p1.x1_c - p0.x1_c > 0.5                                 # 2 % more heat, same spray
+
+
+def test_seeded_reproducibility_and_separate_streams(tmp_path):
+    kw = dict(noise={"x1_c": 0.2}, disturbances={"drift": {"d1_rel": 0.005, "d4_c": 1.0, "tau_s": 60}})
+
+    def run(s, cfg=CFG):
+        plant, out = Plant(s, cfg), []
+        while not plant.done:
+            m, t = plant.measure()
+            out.append((m.x1_c, m.valve_pos_kg_s, m.d.d1, m.d.d4, m.d.d6, t.x1_c))
+            plant.apply(2.5)
+        return np.array(out)
+
+    a, b = run(scenario(tmp_path, **kw)), run(scenario(tmp_path, **kw))
+    assert np.array_equal(a, b)
+    c = run(scenario(tmp_path, seed=4, **kw))
+    assert not np.allclose(a[:, 0] - a[:, 5], c[:, 0] - c[:, 5])
+    assert not np.allclose(a[:, 3], c[:, 3])
+    # more sensor noise changes the noise only, not the drift or the position noise
+    kw2 = dict(kw, noise={"x1_c": 0.4})
+    d = run(scenario(tmp_path, **kw2))
+    assert np.array_equal(a[:, 1:], d[:, 1:])
+    assert np.allclose(d[:, 0] - d[:, 5], 2.0 * (a[:, 0] - a[:, 5]))
+    noise = a[:, 0] - a[:, 5]
+    assert 0.15 < noise.std() < 0.25
+    assert 0.02 < (a[:, 1] - 2.5).std() < 0.06                    # position noise 0.04 kg/s
+
+
+def test_measure_idempotent_done_and_d6_from_d4(tmp_path):
+    s = scenario(tmp_path, duration_s=20, disturbances={
+        "d4": {"offset": [[0, 0.0], [10, 2.0]]}, "drift": {"d4_c": 0.5, "tau_s": 30}})
+    plant = Plant(s, CFG)
+    m1, t1 = plant.measure()
+    m2, t2 = plant.measure()
+    assert m1 == m2 and t1 == t2
+    for k in range(s.n_samples):
+        d, dn = plant.disturbances(k), plant.disturbances(k + 1)
+        assert d.d6 == pytest.approx((dn.d4 - d.d4) / s.dt_s)
+        plant.apply(2.0)
+    assert plant.done and plant.k == 20 and plant.t_s == 20.0
+    closing_meas, closing = plant.measure()          # closing sample: truth of the last interval
+    assert closing.sample_index == 20 and closing.u_eff_kg_s == pytest.approx(2.0)
+    with pytest.raises(RuntimeError):
+        plant.apply(1.0)
+
+
+def test_combined_disturbance_out_of_range_is_config_error(tmp_path):
+    s = scenario(tmp_path, disturbances={"d7": {"scale": [[0, 1.0], [100, 0.0]]}})
+    with pytest.raises(ConfigError) as exc:
+        Plant(s, CFG)
+    assert exc.value.key == "disturbances.d7" and s.source in str(exc.value)
+
+
+@pytest.mark.parametrize("name", list_scenarios())
+def test_shipped_scenarios_need_spray_and_valve_can_hold(name):
+    plant = Plant(load_scenario(name), CFG)
+    dem = plant.quasi_steady_demand()
+    assert dem["u_eff_needed_kg_s"].min() > 0.3, "heat input must drive x1 above the setpoint"
+    if name == "leak_15_shutdown":
+        # the honest point: after shutdown the spray needed is below the leak's flow
+        assert dem["u_eff_needed_kg_s"][-1] < 0.6 * dem["leak_kg_s"][-1]
+    else:
+        assert dem["u_cmd_needed_kg_s"].max() < 0.9 * U_MAX, "valve range must hold setpoint"
+    assert not plant.initial_state().saturated
+
+
+def test_leak_shutdown_settles_below_setpoint_with_valve_closed():
+    s = load_scenario("leak_15_shutdown")
+    plant = Plant(s, CFG)
+    n = s.n_samples - 1
+    end = steady_state(plant.params, plant.disturbances(n), s.setpoint_at(n * s.dt_s), CFG.valve,
+                       plant.phi_at(n), plant.leak_at(n))
+    assert end.saturated and end.u_cmd_kg_s == 0.0
+    assert end.x1_c < s.setpoint_at(n * s.dt_s) - 3.0
