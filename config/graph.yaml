@@ -13,14 +13,18 @@
     qos_depth: 1000             # KEEP_LAST depth of the reliable data topics, samples: covers
                                 #   any late subscription match in lockstep (transient local)
     fail_at_sample: -1          # TEST HOOK only: raise at sample k (-1: off)
+    model_config: ""            # nominal plant model file; "" = config/plant.yaml
 
 hrsg_plant_sim:
   ros__parameters:
     use_sim_time: false         # the plant IS the clock source: it publishes /clock
     scenario: pareh_sar_valve_degradation_1h   # file path or name under config/scenarios/
-    model_config: ""            # "" = config/plant.yaml
     rate: 1.0                   # realtime: simulated seconds per wall-clock second
     autostart: false            # true: start without the start service once matched (by hand)
+
+hrsg_observer:
+  ros__parameters:
+    initial_phi_hat: -1.0       # phi_hat_{-1} at sample 0; -1 = ask hrsg_pinn (phi_hat_prior)
 
 hrsg_controller:
   ros__parameters:

@@ -25,11 +25,11 @@ hrsg_observer:
       fuel_flow_max_kg_s: 1000.0    # d1 in [0, this], kg/s
       steam_flow_min_kg_s: 0.1      # d2, d7 in [this, steam_flow_max_kg_s], kg/s (> 0: the
       steam_flow_max_kg_s: 1000.0   #   model divides by d7)
-      d3_abs_max_k_kg_s: 1.0e5      # |d3| (metal heat-storage term), K*kg/s
+      d3_abs_max_k_kg_s: 100000.0     # |d3| (metal heat-storage term), K*kg/s
       d6_abs_max_c_s: 10.0          # |d6| (rate of d4), degC/s
-      dt_min_s: 1.0e-3              # accepted sample period, s
+      dt_min_s: 0.001               # accepted sample period, s
       dt_max_s: 60.0
-      command_tolerance_kg_s: 1.0e-6   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
+      command_tolerance_kg_s: 0.000001   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
       valve_pos_tolerance_kg_s: 0.2    # a valid valve_pos_kg_s may exceed [0, u_max] by this
                                        #   (transmitter noise is 0.04 kg/s, 5 sigma), kg/s
       frozen_samples: 120           # reject x1 once bit-identical for 120 consecutive samples
@@ -56,11 +56,11 @@ hrsg_pinn:
       fuel_flow_max_kg_s: 1000.0    # d1 in [0, this], kg/s
       steam_flow_min_kg_s: 0.1      # d2, d7 in [this, steam_flow_max_kg_s], kg/s (> 0: the
       steam_flow_max_kg_s: 1000.0   #   model divides by d7)
-      d3_abs_max_k_kg_s: 1.0e5      # |d3| (metal heat-storage term), K*kg/s
+      d3_abs_max_k_kg_s: 100000.0     # |d3| (metal heat-storage term), K*kg/s
       d6_abs_max_c_s: 10.0          # |d6| (rate of d4), degC/s
-      dt_min_s: 1.0e-3              # accepted sample period, s
+      dt_min_s: 0.001               # accepted sample period, s
       dt_max_s: 60.0
-      command_tolerance_kg_s: 1.0e-6   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
+      command_tolerance_kg_s: 0.000001   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
       valve_pos_tolerance_kg_s: 0.2    # a valid valve_pos_kg_s may exceed [0, u_max] by this
                                        #   (transmitter noise is 0.04 kg/s, 5 sigma), kg/s
       frozen_samples: 120           # reject x1 once bit-identical for 120 consecutive samples
@@ -76,7 +76,7 @@ hrsg_pinn:
       phi_max: 0.95                 # plausible band of phi_hat is [0, 0.95]; outside: restore
       max_phi_rate_per_s: 0.05      # |d phi_hat/dt| above 0.05 1/s (a 0..1 swing in < 20 s)
                                     #   is a divergence, not a valve: restore
-      weight_norm_max: 1.0e3        # L2 norm of all network weights above this: restore
+      weight_norm_max: 1000.0       # L2 norm of all network weights above this: restore
       weight_growth_max: 2.0        # weight norm more than doubling in one sample: restore
       max_consecutive_restores: 5   # after 5 restores in a row the health turns ERROR and the
                                     #   estimate is published with confidence 0
@@ -96,11 +96,11 @@ hrsg_controller:
       fuel_flow_max_kg_s: 1000.0    # d1 in [0, this], kg/s
       steam_flow_min_kg_s: 0.1      # d2, d7 in [this, steam_flow_max_kg_s], kg/s (> 0: the
       steam_flow_max_kg_s: 1000.0   #   model divides by d7)
-      d3_abs_max_k_kg_s: 1.0e5      # |d3| (metal heat-storage term), K*kg/s
+      d3_abs_max_k_kg_s: 100000.0     # |d3| (metal heat-storage term), K*kg/s
       d6_abs_max_c_s: 10.0          # |d6| (rate of d4), degC/s
-      dt_min_s: 1.0e-3              # accepted sample period, s
+      dt_min_s: 0.001               # accepted sample period, s
       dt_max_s: 60.0
-      command_tolerance_kg_s: 1.0e-6   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
+      command_tolerance_kg_s: 0.000001   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
       valve_pos_tolerance_kg_s: 0.2    # a valid valve_pos_kg_s may exceed [0, u_max] by this
                                        #   (transmitter noise is 0.04 kg/s, 5 sigma), kg/s
       frozen_samples: 120           # reject x1 once bit-identical for 120 consecutive samples
@@ -136,11 +136,11 @@ hrsg_plant_sim:
       fuel_flow_max_kg_s: 1000.0    # d1 in [0, this], kg/s
       steam_flow_min_kg_s: 0.1      # d2, d7 in [this, steam_flow_max_kg_s], kg/s (> 0: the
       steam_flow_max_kg_s: 1000.0   #   model divides by d7)
-      d3_abs_max_k_kg_s: 1.0e5      # |d3| (metal heat-storage term), K*kg/s
+      d3_abs_max_k_kg_s: 100000.0     # |d3| (metal heat-storage term), K*kg/s
       d6_abs_max_c_s: 10.0          # |d6| (rate of d4), degC/s
-      dt_min_s: 1.0e-3              # accepted sample period, s
+      dt_min_s: 0.001               # accepted sample period, s
       dt_max_s: 60.0
-      command_tolerance_kg_s: 1.0e-6   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
+      command_tolerance_kg_s: 0.000001   # u_cmd_kg_s may exceed [0, u_max] by this much, kg/s
       valve_pos_tolerance_kg_s: 0.2    # a valid valve_pos_kg_s may exceed [0, u_max] by this
                                        #   (transmitter noise is 0.04 kg/s, 5 sigma), kg/s
       frozen_samples: 120           # reject x1 once bit-identical for 120 consecutive samples

@@ -9,7 +9,12 @@ from __future__ import annotations
 import importlib
 import math
 import os
+import queue
+import subprocess
+import threading
+import time
 import uuid
+from pathlib import Path
 from typing import Any
 
 # One topic per hrsg_msgs type, plus /clock and /diagnostics (the recorder's --all-hrsg set).
@@ -23,7 +28,10 @@ SAMPLE_TOPICS: dict[str, str] = {
     "/clock": "rosgraph_msgs/msg/Clock",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
-HRSG_MSG_TYPES = ("PlantMeasurement", "PlantTruth", "StateEstimate", "FaultEstimate", "ValveCommand")
+# Every hrsg_msgs message, from the package's .msg files (a new message is covered automatically).
+HRSG_MSG_TYPES: tuple[str, ...] = tuple(sorted(
+    p.stem for p in (Path(__file__).resolve().parents[2] / "src" / "hrsg_msgs" / "msg").glob("*.msg")))
+ROUNDTRIP_TOPICS: dict[str, str] = {f"/roundtrip/{t}": f"hrsg_msgs/msg/{t}" for t in HRSG_MSG_TYPES}
 
 
 def message_class(type_name: str) -> type:
@@ -111,9 +119,73 @@ def ros_env(domain_id: int) -> dict[str, str]:
     return env
 
 
-def test_domain_id(offset: int) -> int:
+def pick_domain_id(offset: int) -> int:
     """A ROS_DOMAIN_ID for one test (0..101 are valid with default ports; stay in 60..99)."""
     return 60 + (os.getpid() * 7 + offset + uuid.uuid4().int) % 40
 
 
-test_domain_id.__test__ = False  # type: ignore[attr-defined]  # not a pytest test
+
+
+class Proc:
+    """A child process whose stdout lines are collected by a thread."""
+
+    started: "list[Proc]" = []
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True, env=env)
+        Proc.started.append(self)
+        self.lines: "queue.Queue[str]" = queue.Queue()
+        self.all: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.all.append(line.rstrip("\n"))
+            self.lines.put(line.rstrip("\n"))
+
+    def wait_line(self, prefix: str, timeout_s: float) -> str:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            try:
+                line = self.lines.get(timeout=0.1)
+            except queue.Empty:
+                if self.p.poll() is not None and self.lines.empty():
+                    break
+                continue
+            if line.startswith(prefix):
+                return line
+        raise AssertionError(f"no line {prefix!r} within {timeout_s} s; output:\n" + "\n".join(self.all))
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            return self.p.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            raise AssertionError("process did not exit; output:\n" + "\n".join(self.all))
+
+    @classmethod
+    def reap(cls) -> None:
+        """Kill (by their own pid) the helper processes a test left running, e.g. on failure."""
+        for proc in cls.started:
+            if proc.p.poll() is None:
+                proc.p.kill()
+                proc.p.wait(timeout=10)
+        cls.started.clear()
+
+
+def assert_same(a: Any, b: Any, path: str = "") -> None:
+    """Assert equal, NaN == NaN, floats bit-exact; names the first differing field."""
+    if isinstance(a, float) and isinstance(b, float):
+        assert (math.isnan(a) and math.isnan(b)) or a == b, f"{path}: {a!r} != {b!r}"
+    elif isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), f"{path}: fields {sorted(a)} != {sorted(b)}"
+        for k in a:
+            assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), f"{path}: length {len(a)} != {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    else:
+        assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"

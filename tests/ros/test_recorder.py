@@ -8,12 +8,9 @@ with ``python -m hrsg_bringup.bagio recover`` and read back up to its last compl
 """
 from __future__ import annotations
 
-import math
-import queue
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -24,46 +21,15 @@ import yaml
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from msg_samples import SAMPLE_TOPICS, ros_env, sample, test_domain_id  # noqa: E402
+from msg_samples import SAMPLE_TOPICS, Proc, assert_same, ros_env, sample, pick_domain_id  # noqa: E402
 
 from hrsg_bringup import bagio  # noqa: E402
 
 
-class Proc:
-    """A child process whose stdout lines are collected by a thread."""
-
-    def __init__(self, args: list[str], env: dict[str, str]) -> None:
-        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True, env=env)
-        self.lines: "queue.Queue[str]" = queue.Queue()
-        self.all: list[str] = []
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self) -> None:
-        assert self.p.stdout is not None
-        for line in self.p.stdout:
-            self.all.append(line.rstrip("\n"))
-            self.lines.put(line.rstrip("\n"))
-
-    def wait_line(self, prefix: str, timeout_s: float) -> str:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                if self.p.poll() is not None and self.lines.empty():
-                    break
-                continue
-            if line.startswith(prefix):
-                return line
-        raise AssertionError(f"no line {prefix!r} within {timeout_s} s; output:\n" + "\n".join(self.all))
-
-    def wait(self, timeout_s: float) -> int:
-        try:
-            return self.p.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.p.kill()
-            raise AssertionError("process did not exit; output:\n" + "\n".join(self.all))
+@pytest.fixture(autouse=True)
+def _reap_helper_processes():
+    yield
+    Proc.reap()
 
 
 def _recorder(out: Path, env: dict[str, str], *extra: str) -> Proc:
@@ -75,22 +41,6 @@ def _recorder(out: Path, env: dict[str, str], *extra: str) -> Proc:
 
 def _publisher(env: dict[str, str], *args: str) -> Proc:
     return Proc([sys.executable, str(HERE / "pub_samples.py"), *args], env)
-
-
-def _same(a: Any, b: Any, path: str = "") -> None:
-    """Assert equal, NaN == NaN, floats bit-exact; names the first differing field."""
-    if isinstance(a, float) and isinstance(b, float):
-        assert (math.isnan(a) and math.isnan(b)) or a == b, f"{path}: {a!r} != {b!r}"
-    elif isinstance(a, dict) and isinstance(b, dict):
-        assert a.keys() == b.keys(), f"{path}: fields {sorted(a)} != {sorted(b)}"
-        for k in a:
-            _same(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, list) and isinstance(b, list):
-        assert len(a) == len(b), f"{path}: length {len(a)} != {len(b)}"
-        for i, (x, y) in enumerate(zip(a, b)):
-            _same(x, y, f"{path}[{i}]")
-    else:
-        assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"
 
 
 def _stamp_ns(fields: dict[str, Any]) -> int:
@@ -113,8 +63,8 @@ def _check_against_published(bag: Path, counts: dict[str, int] | None, t0_ns: in
             assert len(a) == counts[topic], f"{topic}: {len(a)} recorded, {counts[topic]} published"
         for k, (ra, rb) in enumerate(zip(a, b)):
             expected = bagio.ros_message_to_dict(sample(topic, k))
-            _same(ra.fields, expected, f"rosbags {topic}[{k}]")
-            _same(rb.fields, expected, f"mcap {topic}[{k}]")
+            assert_same(ra.fields, expected, f"rosbags {topic}[{k}]")
+            assert_same(rb.fields, expected, f"mcap {topic}[{k}]")
             assert ra.log_time_ns == rb.log_time_ns
             assert t0_ns <= ra.log_time_ns <= t1_ns, "log time is the (wall-clock) receive time"
             assert rb.publish_time_ns == _stamp_ns(expected), "publish time is the header stamp"
@@ -161,7 +111,7 @@ def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
 
 
 def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> None:
-    env = ros_env(test_domain_id(1))
+    env = ros_env(pick_domain_id(1))
     bag = tmp_path / "bag"
     t0 = time.time_ns()
     rec = _recorder(bag, env, "--chunk-size-bytes", "2048")
@@ -182,7 +132,7 @@ def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> Non
 
 
 def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> None:
-    env = ros_env(test_domain_id(2))
+    env = ros_env(pick_domain_id(2))
     bag = tmp_path / "bag"
     rec = _recorder(bag, env)
     rec.p.send_signal(signal.SIGTERM)
@@ -197,7 +147,7 @@ def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> 
 
 
 def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) -> None:
-    env = ros_env(test_domain_id(3))
+    env = ros_env(pick_domain_id(3))
     bag = tmp_path / "bag"
     t0 = time.time_ns()
     rec = _recorder(bag, env, "--chunk-period-s", "0.2", "--chunk-size-bytes", "1000000")

@@ -62,7 +62,7 @@ import threading
 from dataclasses import dataclass, field
 from importlib.metadata import version as _pkg_version
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema

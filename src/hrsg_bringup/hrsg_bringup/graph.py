@@ -23,16 +23,19 @@ QoS, per role (one choice per mode, justified in docs/graph.md):
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import traceback
 from typing import Any, Callable, Generic, Iterable, Literal, Sequence, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from hrsg_plant_sim.config_schema import ParamSpec
 from hrsg_plant_sim.model import ConfigError
@@ -137,8 +140,6 @@ PLANT_SHELL_SPECS: tuple[ParamSpec, ...] = (
               float, 0.01, 1000.0),
     ParamSpec("autostart", "start without the start service once every publisher is matched "
               "and a valve-command publisher exists", bool),
-    ParamSpec("final_command_timeout_s", "realtime: how long to wait for the last sample's "
-              "command after the last tick, wall-clock s", float, 0.0, 60.0),
 )
 
 #: The observer shell's own parameters.
@@ -151,12 +152,28 @@ OBSERVER_SHELL_SPECS: tuple[ParamSpec, ...] = (
 
 #: The controller shell's own parameters.
 CONTROLLER_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("scenario", "scenario file path or name: only its setpoint schedule x1_ref(t) is "
+              "read (the operator's setpoint, which the DCS measurement does not carry)", str),
     ParamSpec("controller", "which controller runs: smc (default), pid, pi, smc-oracle "
               "(compensates with the TRUE phi from /hrsg/truth: evaluation only), smc-nofault "
               "(phi_hat = 0)", str, choices=("smc", "pid", "pi", "smc-oracle", "smc-nofault")),
     ParamSpec("formulation", "paper: eq. 7 as printed; default: our documented variant",
               str, choices=("paper", "default")),
 )
+
+
+#: The PINN shell has no parameters of its own (``formulation`` is the core's).
+PINN_SHELL_SPECS: tuple[ParamSpec, ...] = ()
+
+#: Every shell parameter of each node (config/graph.yaml + the run's parameters), for preflight.
+#: String arrays (``scenario_overrides`` of plant and controller) are declared separately by
+#: :func:`declare_scenario_overrides` (ParamSpec has no array kind).
+SHELL_SPECS_BY_NODE: dict[str, tuple[ParamSpec, ...]] = {
+    NODE_PLANT: COMMON_SHELL_SPECS + PLANT_SHELL_SPECS,
+    NODE_OBSERVER: COMMON_SHELL_SPECS + OBSERVER_SHELL_SPECS,
+    NODE_PINN: COMMON_SHELL_SPECS + PINN_SHELL_SPECS,
+    NODE_CONTROLLER: COMMON_SHELL_SPECS + CONTROLLER_SHELL_SPECS,
+}
 
 
 def descriptor_for(spec: ParamSpec, read_only: bool = True) -> ParameterDescriptor:
@@ -184,7 +201,8 @@ _PARAM_TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER,
 def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True) -> dict[str, Any]:
     """Declare every spec on ``node`` (no default: the value must come from a params file).
 
-    Returns ``{name: value}``. A float parameter written as an integer in the YAML (``k: 2``) is
+    Returns ``{name: value}``. A name declared before (e.g. ``formulation``, in both the
+    controller core's table and the shell's) is not declared again, only read. A float parameter written as an integer in the YAML (``k: 2``) is
     accepted and widened. Raises :class:`ConfigError` naming the node and parameter when a value
     is missing, of the wrong type or out of range.
     """
@@ -192,6 +210,9 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True
     overrides = node._parameter_overrides  # rclpy keeps the --params-file values here
     where = f"node {node.get_name()}"
     for spec in specs:
+        if node.has_parameter(spec.name):  # shared by a core table and a shell table
+            values[spec.name] = spec.check(node.get_parameter(spec.name).value, where, spec.name)
+            continue
         override = overrides.get(spec.name)
         if spec.kind is float and override is not None and override.type_ == Parameter.Type.INTEGER:
             overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE, float(override.value))
@@ -205,6 +226,19 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True
                               f"not set (must be {spec.allowed()}; pass a --params-file)")
         values[spec.name] = spec.check(param.value, where, spec.name)
     return values
+
+
+def declare_scenario_overrides(node: Node) -> list[str]:
+    """Declare ``scenario_overrides`` (string array, read-only) and return its items.
+
+    ``key=value`` strings (dotted keys, YAML values) applied on top of the scenario file, as
+    ``hrsg --set``; an empty YAML list leaves the parameter unset, which means none.
+    """
+    desc = ParameterDescriptor(
+        name="scenario_overrides", type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+        description="scenario overrides key=value (dotted keys, YAML values), as hrsg --set")
+    param = node.declare_parameter("scenario_overrides", Parameter.Type.STRING_ARRAY, desc)
+    return list(param.value) if param.type_ == Parameter.Type.STRING_ARRAY else []
 
 
 def nested_parameters(values: dict[str, Any]) -> dict[str, Any]:
@@ -285,16 +319,29 @@ class FailHook:
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``main()`` of every node: init, spin until SIGINT/SIGTERM, clean shutdown.
 
-    Returns the process exit status: 0 after SIGINT/SIGTERM, 2 for a configuration error, 1 if
-    the node raised (the traceback goes to stderr, which the orchestrator shows).
+    SIGINT and SIGTERM only set a flag (rclpy's own handlers are not installed), so the node is
+    always destroyed and the context shut down in order, whichever signal arrives when. The
+    executor wakes at least every 0.1 s to look at the flag. Returns the process exit status:
+    0 after SIGINT/SIGTERM, 2 for a configuration error, 1 if the node raised (the traceback
+    goes to stderr, which the orchestrator shows).
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
+    executor = SingleThreadedExecutor()
     status = 0
     try:
         node = factory()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         status = 0
     except ConfigError as exc:
         print(f"configuration error: {exc}", file=sys.stderr, flush=True)
@@ -304,7 +351,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         sys.stderr.flush()
         status = 1
     finally:
+        executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return status

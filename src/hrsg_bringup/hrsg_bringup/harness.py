@@ -91,8 +91,12 @@ class ClosedLoop:
         from hrsg_observer.smo import SmoConfig
         from hrsg_pinn.estimator import make_estimator
 
-        params_file = Path(node_params_file) if node_params_file is not None else config_path(
-            "nodes.yaml")
+        if node_params_file is not None:
+            params_file: Path | str = Path(node_params_file)
+        elif node_params is not None:
+            params_file = "(node_params argument)"   # error messages must not blame nodes.yaml
+        else:
+            params_file = config_path("nodes.yaml")
         if controller not in CONTROLLERS:
             raise ConfigError("(command line)", "controller",
                               f"{controller!r} is not one of {list(CONTROLLERS)}")

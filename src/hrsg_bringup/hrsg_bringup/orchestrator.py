@@ -124,7 +124,6 @@ class GraphRunConfig:
     rate: float = 1.0
     overrides: tuple[str, ...] = ()
     record_dir: Path | None = None
-    out_dir: Path | None = None
     timeout_s: float | None = None
     connect_timeout_s: float = 60.0
     stall_timeout_s: float = 120.0
@@ -155,7 +154,8 @@ class GraphRunResult:
     plant_stats: dict[str, str]    # the plant's final /diagnostics values
     received: dict[str, int]       # messages received per topic
     domain_id: int
-    run_dir: Path
+    run_params: dict[str, Any]     # the run's ros__parameters document (run_params.yaml)
+    params_files: list[Path]       # the --params-file list every node got, in order
 
 
 def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str, Any]]]:
@@ -195,6 +195,18 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
         # An empty list is "unset" for rclpy's parameter parser; drop it.
         out[node] = {"ros__parameters": {k: v for k, v in params.items() if v != []}}
     return out
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """YAML without anchors/aliases (rcl's parameter-file parser rejects aliased sequences)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_parameters(doc: Mapping[str, Any]) -> str:
+    """A ros__parameters document as YAML rcl can read."""
+    return yaml.dump(dict(doc), Dumper=_NoAliasDumper, sort_keys=False)
 
 
 def _fmt_duration(s: float) -> str:
@@ -362,6 +374,28 @@ def child_environment(domain_id: int) -> dict[str, str]:
     return env
 
 
+def params_files(run_params_file: Path) -> list[Path]:
+    """The parameter files every node gets, in order (later files win for a node's own keys)."""
+    files = [config_path("nodes.yaml"), config_path("graph.yaml")]
+    safety = config_path("safety.yaml")
+    if safety.is_file():
+        files.append(safety)
+    return files + [run_params_file]
+
+
+def run_preflight(scenario_file: Path, scenario_overrides: Sequence[str],
+                  run_params: Mapping[str, Any]) -> list[str]:
+    """hrsg_bringup.preflight over every file the nodes will read (if that module exists).
+
+    Raises ConfigError for the first problem; returns the warnings.
+    """
+    if importlib.util.find_spec("hrsg_bringup.preflight") is None:
+        return []
+    from hrsg_bringup.preflight import preflight
+
+    return list(preflight(scenario_file, scenario_overrides, run_params=run_params).warnings)
+
+
 def node_argv(module: str, params_files: Sequence[Path]) -> list[str]:
     argv = [sys.executable, "-m", module, "--ros-args"]
     for f in params_files:
@@ -407,26 +441,29 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
     requested = cfg.domain_id if cfg.domain_id is not None else (int(env_domain) if env_domain else None)
     depth = shell_depth()
     oracle = cfg.controller == "smc-oracle"
+    doc = run_parameters(cfg, scenario_file, scen_over, node_over)
+    for warning in run_preflight(scenario_file, scen_over, doc):
+        say(f"hrsg run: warning: {warning}")
     with DomainLease.acquire(requested) as lease, _Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
-        run_dir = Path(cfg.out_dir) if cfg.out_dir is not None else Path(tmp)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        params_file = run_dir / "run_params.yaml"
+        params_file = Path(tmp) / "run_params.yaml"
         params_file.write_text(
             "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"
-            + yaml.safe_dump(run_parameters(cfg, scenario_file, scen_over, node_over), sort_keys=False))
-        files = [config_path("nodes.yaml"), config_path("graph.yaml"), params_file]
+            + dump_parameters(doc))
+        files = params_files(params_file)
         env = child_environment(lease.domain_id)
         say(f"hrsg run: scenario {scenario.name} ({scenario.n_samples} samples of {scenario.dt_s} s), "
             f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"
             + (f" at rate {cfg.rate}" if cfg.mode == graph.REALTIME else "")
             + f", ROS_DOMAIN_ID={lease.domain_id}")
-        procs = [ManagedProcess(name, node_argv(module, files), env, echo=say)
+        nodes = [ManagedProcess(name, node_argv(module, files), env, echo=say)
                  for name, module in NODE_MODULES.items()]
+        extra: list[ManagedProcess] = []
         if cfg.record_dir is not None:
-            procs.append(ManagedProcess(RECORDER_NODE, [
+            extra.append(ManagedProcess(RECORDER_NODE, [
                 sys.executable, "-m", RECORDER_MODULE, "--out", str(cfg.record_dir),
-                "--topics", *RECORDED_TOPICS], env, echo=say))
+                "--node-name", RECORDER_NODE, "--topics", *RECORDED_TOPICS], env, echo=say))
+        procs = nodes + extra
         obs: _Observer | None = None
         try:
             t0 = time.monotonic()
@@ -439,9 +476,14 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             _supervise_run(cfg, obs, procs, sigs, t_started, scenario)
             t_done = time.monotonic()
         finally:
-            stop_all(procs, grace_s=cfg.grace_s)
+            # The graph first, then the recorder, so the bag sees everything the graph sent.
+            stop_all(nodes, grace_s=cfg.grace_s)
+            stop_all(extra, grace_s=cfg.grace_s)
             if obs is not None:
                 obs.close()
+        for p in extra:
+            if p.poll() not in (0, None):
+                raise NodeFailure(p.name, p.poll() or 1, p.tail(), "while closing the bag")
         trace = obs.builder.build()
         wall_s = float(obs.plant_status.get("loop_wall_s", t_done - t_started))
         from hrsg_bringup.metrics import compute_metrics
@@ -449,7 +491,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         return GraphRunResult(scenario=scenario, trace=trace, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(obs.plant_status),
                               received=dict(obs.received), domain_id=lease.domain_id,
-                              run_dir=run_dir)
+                              run_params=doc, params_files=files)
 
 
 def _check_children(procs: Sequence[ManagedProcess], when: str) -> None:

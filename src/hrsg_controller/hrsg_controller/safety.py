@@ -27,18 +27,18 @@ Input handling, in order, at every :meth:`SafeController.step`:
 
 Safe actions (``safety.safe_action``):
 
-* ``fallback-pi``: the plant's tuned PI from :mod:`hrsg_controller.factory`, made by
-  ``fallback_factory()`` at the switch and initialised bumplessly from the last command (its
-  integrator is set so that its first output equals the last command). It needs a usable
-  measurement; without one it holds.
+* ``fallback-pi``: the tuned PI from :mod:`hrsg_controller.factory` (``fallback_factory()``,
+  called once at construction so a bad configuration fails at start-up), engaged bumplessly:
+  ``reset(u_last)`` sets its integrator so that its output equals the last command at zero
+  error. It needs a usable measurement; without one it holds.
 * ``hold``: the last command.
 * ``fixed``: ``fixed_opening_kg_s``.
 
 Hysteresis: once degraded, the controller stays in the safe action until ``recovery_samples``
 consecutive good samples (usable measurement and state estimate) have been seen; the inner
 controller is not stepped meanwhile (a PID inner would wind up on commands it does not apply).
-Then the inner controller is reset, initialised bumplessly from the last command when it supports
-it (see :func:`bumpless_init`), and stepped again; if it fails at once, the safe action resumes
+Then the inner controller is reset bumplessly from the last command (:func:`bumpless_init`)
+and stepped again; if it fails at once, the safe action resumes
 and the count starts over. The rate limit smooths every switch.
 
 ``ValveCommand.mode`` says what produced the command:
@@ -146,27 +146,26 @@ def load_controller_safety_config(path: str | Path | None = None,
 
 
 class Controller(Protocol):
-    """What B's controllers (hrsg_controller.smc / pid) provide."""
+    """What B's controllers provide (hrsg_controller.base.Controller)."""
 
     def step(self, meas: Measurement, est: StateEstimate, phi_hat: float,
              x1_ref_c: float) -> ValveCommand: ...
 
-    def reset(self) -> None: ...
+    def reset(self, u_init_kg_s: float | None = None) -> None: ...
 
 
-def bumpless_init(controller: Any, u_kg_s: float, meas: Measurement | None,
-                  x1_ref_c: float | None) -> bool:
-    """Initialise ``controller`` so its next output continues from ``u_kg_s``.
+def bumpless_init(controller: Any, u_kg_s: float) -> None:
+    """Reset ``controller`` so that its next output continues from ``u_kg_s``.
 
-    Uses the controller's own ``bumpless(u_kg_s, meas, x1_ref_c)`` method when it has one
-    (B's PI sets its integrator from the last command); returns False if it has none (then the
-    rate limiter alone smooths the switch).
+    hrsg_controller's controllers take ``reset(u_init_kg_s)``: the integrator (PI) or the
+    equivalent-control term (default SMC) is set so that the output equals ``u_kg_s`` at zero
+    error. A controller whose ``reset`` takes no argument is reset plainly (then the rate
+    limiter alone smooths the switch).
     """
-    method = getattr(controller, "bumpless", None)
-    if callable(method):
-        method(u_kg_s, meas, x1_ref_c)
-        return True
-    return False
+    try:
+        controller.reset(u_kg_s)
+    except TypeError:
+        controller.reset()
 
 
 def _finite(value: Any) -> bool:
@@ -207,6 +206,10 @@ class SafeController:
             cfg = replace(cfg, validation=replace(cfg.validation, u_max_kg_s=self.u_max_kg_s))
             self.cfg = cfg
         self.validator = MeasurementValidator(cfg.validation)
+        # Built once, here, so a bad fallback configuration fails at start-up, not mid-run.
+        self._fallback_ctrl: Controller | None = (
+            fallback_factory() if s.safe_action == "fallback-pi" and fallback_factory is not None
+            else None)
         self.reset()
 
     # -- state -----------------------------------------------------------------------------
@@ -223,7 +226,6 @@ class SafeController:
         self._good_run = 0
         self._unusable_since_s: float | None = None
         self._fallback: Controller | None = None
-        self._fallback_ok = False
         self.counters: dict[str, int] = {
             "samples": 0, "normal": 0, "degraded": 0, "phi_dropped": 0, "fallback_engaged": 0,
             "recoveries": 0, "inner_failures": 0, "fallback_failures": 0, "rate_limited": 0,
@@ -252,6 +254,7 @@ class SafeController:
 
     @staticmethod
     def _safe_reset(controller: Any) -> None:
+        """``controller.reset()`` (bumpless from the valve's command at its next sample)."""
         try:
             controller.reset()
         except Exception:  # noqa: BLE001 - a broken reset must not break the safety layer
@@ -386,12 +389,12 @@ class SafeController:
         return self._emit(index, u_prev, u_prev, 0.0, f"hold:{reason}", False, dt_s)
 
     def _start_fallback(self, u_prev: float, meas: Measurement, x1_ref_c: float) -> None:
-        if self.fallback_factory is None:
+        """Engage the fallback PI, initialised bumplessly from the last command."""
+        pi = self._fallback_ctrl
+        if pi is None:
             return
         try:
-            pi = self.fallback_factory()
-            pi.reset()
-            bumpless_init(pi, u_prev, meas, x1_ref_c)
+            bumpless_init(pi, u_prev)
         except Exception:  # noqa: BLE001
             self.counters["fallback_failures"] += 1
             return
@@ -458,16 +461,18 @@ class SafeController:
                           inner_cmd.saturated, dt_s)
 
     def _leave_degraded(self, meas: Measurement, x1_ref_c: float) -> None:
+        """Hand back to the inner controller, reset bumplessly from the last command."""
         self._degraded = False
         self._good_run = 0
         self._fallback = None
         self.counters["recoveries"] += 1
-        self._safe_reset(self.inner)
-        if self._u_last is not None:
-            try:
-                bumpless_init(self.inner, self._u_last, meas, x1_ref_c)
-            except Exception:  # noqa: BLE001
-                pass
+        try:
+            if self._u_last is not None:
+                bumpless_init(self.inner, self._u_last)
+            else:
+                self.inner.reset()
+        except Exception:  # noqa: BLE001 - a broken reset shows up as an inner failure next
+            pass
 
     def tick(self, now_s: float) -> ValveCommand | None:
         """Timer check between samples: if the measurement stream is stale (no accepted sample

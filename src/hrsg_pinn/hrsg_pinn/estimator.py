@@ -53,7 +53,6 @@ config/plant.yaml (raw temperatures of ~500 degC would saturate tanh).
 """
 from __future__ import annotations
 
-import copy
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -62,7 +61,6 @@ from typing import Any, Mapping
 
 import numpy as np
 import torch
-from torch import nn
 
 from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
 from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, load_model_config,
@@ -73,6 +71,8 @@ from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK
                                     STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
 
 NODE_NAME = "hrsg_pinn"
+#: Adam's denominator guard (Kingma & Ba 2015); a property of the algorithm, not a tuning knob.
+ADAM_EPS = 1e-8
 FORMULATIONS = ("paper", "default")
 
 #: Parameters of the ``hrsg_pinn`` section of config/nodes.yaml (values live there only).
@@ -90,8 +90,12 @@ PARAMETER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("default.weight_lr_ratio", "learning rate of the weights (all but the output bias) "
               "relative to lr: small keeps the net bias-dominated", float, 0.0, 1.0),
     ParamSpec("default.steps_per_sample", "Adam steps per excited sample", int, 1, 100),
+    ParamSpec("default.adam_beta1", "Adam first-moment decay", float, 0.0, 0.9999),
+    ParamSpec("default.adam_beta2", "Adam second-moment decay", float, 0.0, 0.999999),
     ParamSpec("default.lam_reg", "regularisation weight on ||W - W0||^2 (toward the initial "
               "weights)", float, 0.0, 10.0),
+    ParamSpec("default.lam_reg_bias", "regularisation weight on the output bias's distance from "
+              "its initial value logit(phi_init) (the scalar part of the estimate)", float, 0.0, 10.0),
     ParamSpec("default.window_s", "training window: excited samples younger than this, s", float, 1.0, 1e5),
     ParamSpec("default.min_samples", "excited samples needed before the first update", int, 1, 10000),
     ParamSpec("default.sg_window_samples", "Savitzky-Golay window for x1, x1', x1'' (odd), samples", int, 5, 1001),
@@ -120,7 +124,10 @@ class DefaultPinnParams:
     lr: float
     weight_lr_ratio: float
     steps_per_sample: int
+    adam_beta1: float
+    adam_beta2: float
     lam_reg: float
+    lam_reg_bias: float
     window_s: float
     min_samples: int
     sg_window_samples: int
@@ -234,6 +241,9 @@ class PinnFaultEstimator:
             lr[-1] = dp.lr
             self._lr = lr
             self._anchor = theta.clone()          # regularise toward the initial weights
+            reg = torch.full_like(theta, dp.lam_reg)
+            reg[-1] = dp.lam_reg_bias
+            self._reg_w = reg
         else:
             # torch.nn.Linear's default initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in))
             for t, fan_in in ((W1, 3), (b1, 3), (w2, H), (b2, H)):
@@ -241,6 +251,7 @@ class PinnFaultEstimator:
                         / math.sqrt(fan_in))
             self._lr = torch.full_like(theta, self.cfg.paper.lr)
             self._anchor = torch.zeros_like(theta)  # eq. 5: lam_reg ||W||^2
+            self._reg_w = torch.full_like(theta, self.cfg.paper.lam_reg)
         self.theta = theta
         self._m = torch.zeros_like(theta)
         self._v = torch.zeros_like(theta)
@@ -254,9 +265,10 @@ class PinnFaultEstimator:
             maxlen=None if self.cfg.formulation == "default" else self.cfg.paper.window_samples)
         self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._t_last_excited: float | None = None
-        self._dt_guess = math.nan
+        self._fill = 0.0
         self.n_updates = 0
         self.n_restored = 0
+        self.n_clipped = 0
         self.n_rejected = 0
         self.last_loss = math.nan
 
@@ -290,8 +302,8 @@ class PinnFaultEstimator:
                 "t_adam": self._t_adam, "anchor": self._anchor.clone(),
                 "good": _clone_tree(self._good), "phi_hat": self._phi_hat,
                 "raw": list(self._raw), "train": list(self._train),
-                "t_last_excited": self._t_last_excited, "dt_guess": self._dt_guess,
-                "n_updates": self.n_updates, "n_restored": self.n_restored,
+                "t_last_excited": self._t_last_excited, "fill": self._fill,
+                "n_updates": self.n_updates, "n_restored": self.n_restored, "n_clipped": self.n_clipped,
                 "n_rejected": self.n_rejected, "last_loss": self.last_loss}
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
@@ -312,9 +324,10 @@ class PinnFaultEstimator:
         self._train.clear()
         self._train.extend(tuple(r) for r in d["train"])
         self._t_last_excited = d["t_last_excited"]
-        self._dt_guess = float(d["dt_guess"])
+        self._fill = float(d["fill"])
         self.n_updates = int(d["n_updates"])
         self.n_restored = int(d["n_restored"])
+        self.n_clipped = int(d["n_clipped"])
         self.n_rejected = int(d["n_rejected"])
         self.last_loss = float(d["last_loss"])
 
@@ -361,8 +374,8 @@ class PinnFaultEstimator:
         if self._t_last_excited is None:
             return 0.0
         dp = self.cfg.default
-        fill = min(1.0, len(self._train) / max(1.0, dp.window_s / self._dt_guess))
-        return float(fill * math.exp(-max(0.0, t_s - self._t_last_excited) / dp.confidence_tau_s))
+        return float(self._fill * math.exp(-max(0.0, t_s - self._t_last_excited)
+                                           / dp.confidence_tau_s))
 
     def _guarded_update(self, loss_fn, steps: int, probe_feats: torch.Tensor) -> tuple[float, int]:
         """``steps`` descent steps on ``loss_fn(theta)``; restore the last good state on a
@@ -392,11 +405,26 @@ class PinnFaultEstimator:
             loss_val = float(loss.detach())
         with torch.no_grad():
             phi_new = float(torch.sigmoid(self.logit_of(probe_feats))[0])
-        max_step = self.cfg.default.max_phi_step if adam else 1.0
-        if not math.isfinite(phi_new) or abs(phi_new - phi_before) > max_step:
-            self._restore(self._good)
-            self.n_restored += 1
-            return loss_val, STATUS_RESTORED
+            if not math.isfinite(phi_new):
+                self._restore(self._good)
+                self.n_restored += 1
+                return loss_val, STATUS_RESTORED
+            max_step = self.cfg.default.max_phi_step if adam else math.inf
+            if abs(phi_new - phi_before) > max_step:
+                # trust region: shrink this sample's update until phi_hat moves <= max_step
+                # (sigmoid o NN is monotone along the segment for small steps; bisection)
+                theta_old, theta_new = self._good["theta"], self.theta
+                lo, hi = 0.0, 1.0
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    th = theta_old + mid * (theta_new - theta_old)
+                    if abs(float(torch.sigmoid(self.logit_of(probe_feats, th))[0]) - phi_before) > max_step:
+                        hi = mid
+                    else:
+                        lo = mid
+                self.theta = theta_old + lo * (theta_new - theta_old)
+                phi_new = float(torch.sigmoid(self.logit_of(probe_feats))[0])
+                self.n_clipped += 1
         self._phi_hat = phi_new
         self.n_updates += 1
         self._good = self._snapshot()
@@ -404,7 +432,6 @@ class PinnFaultEstimator:
 
     # paper ----------------------------------------------------------------------------------
     def _step_paper(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
-        self._dt_guess = meas.dt_s
         prev = self._raw[-1] if self._raw else None
         self._raw.append((meas.t_s, est.x2_hat_c))
         if prev is not None and meas.t_s > prev[0]:
@@ -421,14 +448,14 @@ class PinnFaultEstimator:
         x2dot = (x2b - x2a) / h
         pc = self.cfg.paper
 
-        def loss_fn() -> torch.Tensor:
-            phi = self.phi_of(x1, x2b, u)
+        feats = self.features(x1, x2b, u)
+
+        def loss_fn(theta: torch.Tensor) -> torch.Tensor:
+            phi = torch.sigmoid(self.logit_of(feats, theta))
             res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
-            return (res ** 2).mean() + pc.lam_reg * self._reg()
+            return (res ** 2).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
 
-        def probe() -> torch.Tensor:
-            return self.phi_of(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s)[0]
-
+        probe = self.features(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s)
         loss, status = self._guarded_update(loss_fn, pc.steps_per_sample, probe)
         self.last_loss = loss
         self._t_last_excited = meas.t_s
@@ -466,13 +493,13 @@ class PinnFaultEstimator:
 
     def _step_default(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
         dp = self.cfg.default
-        self._dt_guess = meas.dt_s
         if self._raw and not math.isclose(meas.t_s - self._raw[-1][0], meas.dt_s,
                                           rel_tol=1e-6, abs_tol=1e-9):
             self._raw.clear()              # a gap or a jump in time: restart the SG window
         self._raw.append((meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
                           est.x2_hat_c))
-        while self._train and self._train[0][0] < meas.t_s - dp.window_s:
+        h_s = (dp.sg_window_samples - 1) // 2 * meas.dt_s      # the SG filter's delay
+        while self._train and self._train[0][0] < meas.t_s - h_s - dp.window_s:
             self._train.popleft()
         if len(self._raw) < dp.sg_window_samples:
             return self._out(meas, False, math.nan, 0.0, STATUS_HOLD)
@@ -485,6 +512,7 @@ class PinnFaultEstimator:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
         self._train.append(row)
         self._t_last_excited = meas.t_s
+        self._fill = min(1.0, len(self._train) * meas.dt_s / dp.window_s)
         if len(self._train) < dp.min_samples:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
         rows = torch.tensor(list(self._train), dtype=torch.float64)
@@ -492,14 +520,14 @@ class PinnFaultEstimator:
         d = Disturbances(d1=0.0, d2=rows[:, 6], d3=0.0, d4=rows[:, 7], d5=rows[:, 8],
                          d6=rows[:, 9], d7=1.0)
 
-        def loss_fn() -> torch.Tensor:
-            phi = self.phi_of(x1s, x2h, u)
+        feats = self.features(x1s, x2h, u)
+
+        def loss_fn(theta: torch.Tensor) -> torch.Tensor:
+            phi = torch.sigmoid(self.logit_of(feats, theta))
             res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
-            return (res ** 2).mean() + dp.lam_reg * self._reg()
+            return (res ** 2).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
 
-        def probe() -> torch.Tensor:
-            return self.phi_of(row[1], row[2], row[5])[0]
-
+        probe = feats[-1:]
         loss, status = self._guarded_update(loss_fn, dp.steps_per_sample, probe)
         self.last_loss = loss
         return self._out(meas, status == STATUS_OK, loss, u_min, status)

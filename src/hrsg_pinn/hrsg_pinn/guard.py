@@ -119,14 +119,25 @@ class Estimator(Protocol):
 
 
 def weight_norm(estimator: Any) -> float:
-    """L2 norm over all parameters of ``estimator.net`` (the PINN's MLP), or over the tensors of
-    ``state_dict()["net"]`` for estimators without a ``net`` attribute."""
+    """L2 norm of the PINN's network weights and biases.
+
+    Taken from the estimator's flat weight tensor ``theta`` (hrsg_pinn.estimator keeps all of
+    eq. 4's W in one tensor), else from the parameters of an ``nn.Module`` attribute ``net``,
+    else from the ``theta``/``net`` entries of its ``state_dict()``. inf if not finite.
+    """
+    tensors: list[torch.Tensor] = []
+    theta = getattr(estimator, "theta", None)
     net = getattr(estimator, "net", None)
-    if net is not None and hasattr(net, "parameters"):
+    if isinstance(theta, torch.Tensor):
+        tensors = [theta.detach()]
+    elif net is not None and hasattr(net, "parameters"):
         tensors = [p.detach() for p in net.parameters()]
     else:
-        state = estimator.state_dict().get("net", {})
-        tensors = [t for t in state.values() if isinstance(t, torch.Tensor)]
+        state = estimator.state_dict()
+        if isinstance(state.get("theta"), torch.Tensor):
+            tensors = [state["theta"]]
+        elif isinstance(state.get("net"), Mapping):
+            tensors = [t for t in state["net"].values() if isinstance(t, torch.Tensor)]
     total = 0.0
     for t in tensors:
         total += float((t.double() ** 2).sum())

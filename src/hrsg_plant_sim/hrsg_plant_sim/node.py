@@ -39,10 +39,8 @@ from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand as ValveCommandMsg
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
@@ -83,7 +81,7 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__(graph.NODE_PLANT)
         p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
-        overrides = self._declare_scenario_overrides()
+        overrides = graph.declare_scenario_overrides(self)
         self._mode: str = p["timing_mode"]
         self._rate: float = p["rate"]
         self._fail = graph.FailHook(self, p["fail_at_sample"])
@@ -123,15 +121,6 @@ class PlantNode(Node):
             f"scenario {self.scenario.name}: {self._n} samples of {self.plant.dt_s} s, "
             f"{self._mode} mode" + (f" at rate {self._rate}" if self._mode == graph.REALTIME else "")
             + "; waiting for start")
-
-    # --- parameters -------------------------------------------------------------------------
-    def _declare_scenario_overrides(self) -> list[str]:
-        desc = ParameterDescriptor(
-            description="scenario overrides key=value (dotted keys, YAML values), as hrsg --set",
-            read_only=True)
-        param = self.declare_parameter("scenario_overrides", Parameter.Type.STRING_ARRAY, desc)
-        # An empty YAML list leaves the parameter unset: no overrides.
-        return list(param.value) if param.type_ == Parameter.Type.STRING_ARRAY else []
 
     # --- start ------------------------------------------------------------------------------
     def unmatched(self) -> list[str]:

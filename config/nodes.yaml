@@ -1,0 +1,83 @@
+# Algorithm parameters of the observer, the PINN and the controller (ros__parameters layout: the
+# same file is handed to the nodes with --ros-args --params-file and read by the ROS-free cores
+# through hrsg_plant_sim.params.load_ros_parameters). This file is the ONLY home of their default
+# values; the cores validate every key (unknown key, missing key, wrong type or range ->
+# ConfigError naming this file and the key). Declared names, ranges and meanings:
+#   hrsg_observer    hrsg_observer.smo.PARAMETER_SPECS
+#   hrsg_pinn        hrsg_pinn.estimator.PARAMETER_SPECS
+#   hrsg_controller  hrsg_controller.factory.PARAMETER_SPECS
+# Nested mappings are ROS dotted names (smc.default.k_kg_s). Units: degC, kg/s, s.
+# Why these numbers: docs/method-notes.md (measured against config/plant.yaml's nominal model:
+# x1 time constant 80.6 s, mixing time constant 9.7 s, gain -5.23 degC per kg/s of spray).
+
+hrsg_observer:
+  ros__parameters:
+    # Sliding mode observer, paper eq. 3 with e1 = x1 - x1_hat in BOTH injections.
+    # Section-4 conditions at the nominal point (hrsg_observer.smo.check_gain_conditions):
+    #   lam1 > K2 d7 + K3 (d2 + u_max) = 0.126,  lam2 > K3 (d4 - d5) u_max = 4.47,  K2 d7^2 = 0.77 < 1
+    lam1_c_s: 0.3             # x1-line injection gain lambda1, degC/s
+    delta1_c: 0.5             # x1-line boundary layer delta1, degC (linear gain lam1/delta1 = 0.6 1/s)
+    lam2_c_s: 5.0             # x2-line injection gain lambda2 (driven by e1), degC/s
+    delta2_c: 2.0             # x2-line boundary layer delta2, degC (linear gain 2.5 1/s)
+    substeps: 10              # minimum RK4 substeps per sample interval
+    max_h_rho: 1.0            # substep x spectral radius of the error dynamics; more substeps above it
+    disturbance_interp: foh   # d1..d7 over [t_k-1, t_k]: foh (linear) | previous (hold k-1) | current (hold k)
+    x2_init_offset_c: 0.0     # initial x2_hat minus the steady x2 implied by the first x1 sample, degC
+
+hrsg_pinn:
+  ros__parameters:
+    formulation: default      # paper (eq. 4-6 as printed) | default (measured-signal residual, gated)
+    seed: 0                   # torch seed of the weight initialisation
+    hidden: 8                 # hidden tanh units of the 3 -> hidden -> 1 MLP
+    feature_scale_c: 10.0     # inputs (x1 - setpoint)/scale, (x2 - x2_nominal)/scale, u/u_max; degC
+    paper:                    # eq. 4-6 as printed
+      lr: 1.0                 # learning rate eta of plain gradient descent (eq. 6)
+      lam_reg: 1.0e-4         # weight decay lambda_reg on ||W||^2 (eq. 5; pulls phi_hat to 0.5)
+      window_samples: 30      # sliding window (mini-batch) of recent samples, samples
+      steps_per_sample: 1     # gradient steps per sample (every sample, excited or not)
+    default:                  # what we run (docs/method-notes.md "PINN")
+      lr: 0.05                # Adam learning rate of the output bias (the scalar part of phi_hat)
+      weight_lr_ratio: 0.05   # learning rate of all other weights relative to lr (bias-dominated net)
+      steps_per_sample: 2     # Adam steps per excited sample
+      adam_beta1: 0.9         # Adam first-moment decay
+      adam_beta2: 0.999       # Adam second-moment decay
+      lam_reg: 1.0e-3         # weight on ||W - W0||^2 of the hidden/output weights (toward init, not 0)
+      lam_reg_bias: 0.0       # weight on the output bias's distance from logit(phi_init)
+      window_s: 60.0          # training window: excited samples younger than this, s
+      min_samples: 10         # excited samples needed before the first update
+      sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd); delay 15 samples
+      sg_order: 3             # Savitzky-Golay polynomial order
+      u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
+      u_span_max_kg_s: 2.0    # excitation gate: max - min command within the SG window <= this, kg/s
+      phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))
+      init_weight_std: 0.01   # std of the initial hidden/output weights
+      max_phi_step: 0.05      # divergence guard: largest phi_hat change per sample (else restore)
+      confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s
+
+hrsg_controller:
+  ros__parameters:
+    formulation: default      # SMC law: paper (eq. 7 as printed) | default (integral term, SMO x1, lead)
+    apply_rate_limit: true    # limit commands to the valve stroke rate of config/plant.yaml
+    smc:
+      paper:                  # eq. 7 as printed, on the measured x1
+        k_kg_s: 4.0           # gain k: largest effective spray demand (half the valve range), kg/s
+        delta_c: 2.0          # boundary layer delta, degC (steady offset delta*v/k = 1 degC at 2 kg/s)
+        eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
+      default:
+        k_kg_s: 4.0           # gain k of the one-sided switching term, kg/s
+        delta_c: 8.0          # boundary layer, degC: k/delta = 0.5 kg/s per degC on the SMO-filtered x1
+        eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
+        ki_kg_s2_per_c: 0.006 # equivalent-control (integral) rate ki, kg/s per degC per s
+        tau_s_s: 20.0         # lead of the sliding surface s = e + tau_s dx1_hat/dt, s
+        x1_source: estimate   # estimate (SMO x1_hat) | measurement
+    pid:                      # the plant's PID, paper section 5: Kp = 1.5, Ki = 96, Kd = 0
+      kp_pct_per_c: 1.5       # Kp, % of valve range per degC
+      ti_s: 96.0              # the printed 96 read as integral (reset) time Ti, s
+      td_s: 0.0               # derivative time (Kd = 0), s
+      filter_tau_s: 0.0       # filter on the measured x1 (none in the paper), s
+      x1_source: measurement  # measurement | estimate
+    pi:                       # tuned PI: SIMC rules on the identified nominal model
+      tau_c_s: 20.0           # SIMC closed-loop time constant tau_c, s
+      identification_step_kg_s: 0.4   # spray step of the step-response identification (5 % of range), kg/s
+      filter_tau_s: 0.0       # filter on the measured x1, s
+      x1_source: measurement  # measurement | estimate

@@ -1,0 +1,142 @@
+"""``hrsg bench``: benchmark figures as JSON on stdout.
+
+Sections (``--sections``, default all registered, in order):
+
+* ``environment`` — interpreter, torch and numpy versions, CPU count, torch threads;
+* ``components`` — per-sample step time of each core measured over one timed in-process run of
+  the scenario (default: the 1-hour default scenario, SMC, formulation default): plant
+  (measure + apply), SMO, PINN (all samples; update samples = ``learning_active``; held
+  samples), controller, trace recording; p50 / p99 / mean in microseconds;
+* ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
+  factor (simulated s per wall s).
+
+Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS`, or ship
+a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str, callable]`` (loaded
+if the module exists; e.g. the ROS-graph benchmark).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import os
+import platform
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from hrsg_bringup.harness import CONTROLLERS, FORMULATIONS, ClosedLoop, percentiles_us
+from hrsg_bringup.metrics import json_safe
+from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, load_scenario
+
+COMMAND = "bench"
+HELP = "print benchmark figures as JSON (component step times, harness real-time factor)"
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """What a section may read: the scenario (name or path), controller and formulation."""
+
+    scenario: str = DEFAULT_SCENARIO
+    controller: str = "smc"
+    formulation: str = "default"
+    torch_threads: int | None = None
+
+
+def section_environment(opt: BenchOptions) -> dict[str, Any]:
+    import torch
+
+    return {"python": platform.python_version(), "platform": platform.platform(),
+            "cpu_count": os.cpu_count(), "numpy": np.__version__, "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads()}
+
+
+def section_components(opt: BenchOptions) -> dict[str, Any]:
+    """Per-component step times over one timed run (module docstring)."""
+    sc = load_scenario(opt.scenario)
+    res = ClosedLoop(sc, opt.controller, opt.formulation).run(timed=True)
+    t = res.timings_ns
+    assert t is not None
+    learn = res.trace["learning_active"]
+    return {
+        "scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
+        "n_samples": sc.n_samples, "dt_s": sc.dt_s,
+        "plant_us": percentiles_us(t["plant"]),
+        "smo_us": percentiles_us(t["smo"]),
+        "pinn_us": percentiles_us(t["pinn"]),
+        "pinn_update_us": percentiles_us(t["pinn"][learn]),
+        "pinn_hold_us": percentiles_us(t["pinn"][~learn]),
+        "controller_us": percentiles_us(t["controller"]),
+        "trace_us": percentiles_us(t["trace"]),
+        "timed_wall_s": res.wall_s,
+    }
+
+
+def section_harness(opt: BenchOptions) -> dict[str, Any]:
+    """Real-time factor of the plain (un-instrumented) harness."""
+    sc = load_scenario(opt.scenario)
+    res = ClosedLoop(sc, opt.controller, opt.formulation).run()
+    return {"scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
+            "n_samples": sc.n_samples, "dt_s": sc.dt_s, "simulated_s": sc.n_samples * sc.dt_s,
+            "wall_s": res.wall_s, "rtf": res.metrics["rtf"],
+            "per_sample_us": 1e6 * res.wall_s / max(1, sc.n_samples)}
+
+
+#: Registered sections, in output order.
+SECTIONS: dict[str, Callable[[BenchOptions], dict[str, Any]]] = {
+    "environment": section_environment,
+    "components": section_components,
+    "harness": section_harness,
+}
+
+#: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present.
+SECTION_MODULES: tuple[str, ...] = ("hrsg_bringup.bench_graph",)
+
+
+def all_sections() -> dict[str, Callable[[BenchOptions], dict[str, Any]]]:
+    out = dict(SECTIONS)
+    for name in SECTION_MODULES:
+        if importlib.util.find_spec(name) is None:
+            continue
+        out.update(importlib.import_module(name).SECTIONS)
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sections", nargs="+", default=None, metavar="NAME",
+                   help="sections to run (default all: " + ", ".join(all_sections()) + ")")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                   help=f"scenario name or file (default {DEFAULT_SCENARIO})")
+    p.add_argument("--controller", default="smc", choices=CONTROLLERS)
+    p.add_argument("--formulation", default="default", choices=FORMULATIONS)
+    p.add_argument("--torch-threads", type=int, default=None,
+                   help="torch.set_num_threads before running (default: torch's own)")
+
+
+def main(args: argparse.Namespace) -> int:
+    sections = all_sections()
+    chosen = args.sections or list(sections)
+    unknown = [s for s in chosen if s not in sections]
+    if unknown:
+        print(f"hrsg bench: error: unknown section {unknown[0]!r} (known: {', '.join(sections)})",
+              file=sys.stderr)
+        return 2
+    if args.torch_threads is not None:
+        import torch
+
+        torch.set_num_threads(max(1, args.torch_threads))
+    opt = BenchOptions(scenario=args.scenario, controller=args.controller,
+                       formulation=args.formulation, torch_threads=args.torch_threads)
+    try:
+        load_scenario(opt.scenario)
+        out = {name: sections[name](opt) for name in chosen}
+    except ConfigError as exc:
+        print(f"hrsg bench: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(json_safe({"data": "synthetic (hrsg_plant_sim)", **out}), indent=2,
+                     allow_nan=False))
+    return 0

@@ -1,0 +1,304 @@
+"""``hrsg report``: every shipped scenario x controller x formulation, in-process, synthetic data.
+
+Writes into the output directory (default docs/results):
+
+* ``results.md`` — "synthetic data" header, the full metrics table, a paper-vs-default
+  side-by-side of the SMC, and the check of the issue's targets (met / not met, with numbers);
+* ``results.json`` — every run's metrics document (as in ``hrsg sim``'s metrics.json);
+* ``figures/*.png`` — the six paper figures for the default scenario (SMC default vs PID).
+
+Scenarios: config/scenarios/*.yaml except the test-only :data:`TEST_ONLY_SCENARIOS`. Runs are
+spread over at most 2 worker processes (``spawn``; each worker runs torch single-threaded so
+two workers do not oversubscribe the 2 cores).
+
+Target checks (all on the formulation ``default``, controller ``smc`` unless stated):
+
+1. phi RMSE after convergence <= 0.03 (<= 0.06 for a scenario with model mismatch), every
+   scenario; ``phi_rmse`` already leaves out the convergence window after each jump.
+2. Convergence <= 150 s after an abrupt fault (scenarios with a phi jump > 0.05).
+3. phi_hat drift < 0.02 while the valve is commanded closed (scenarios where it closes after
+   warm-up; "not exercised" elsewhere).
+4. x2 RMSE <= 0.5 degC, every scenario.
+5. SMC IAE within 5 % of smc-oracle's (IAE_smc <= 1.05 IAE_oracle), every scenario.
+6. Under faults (phi > 0 or a leak at some time): SMC IAE <= 0.8 x PI's, with valve travel
+   <= 1.5 x PI's (the tuned PI, ``pi``).
+7. 100 % of samples within +-1 degC after warm-up, on scenarios where the valve range allows it:
+   the quasi-steady spray command that holds the setpoint (:meth:`Plant.quasi_steady_demand`)
+   lies inside [0, u_max] at every sample after warm-up. Scenarios where it does not are listed
+   as "not applicable" with the reason.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import multiprocessing as mp
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from hrsg_bringup.harness import CONTROLLERS, FORMULATIONS
+from hrsg_bringup.metrics import DATA_LABEL, json_safe
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, list_scenarios, load_scenario
+
+TEST_ONLY_SCENARIOS: tuple[str, ...] = ("short_test",)
+MAX_WORKERS = 2
+
+TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("iae_c_s", "IAE degC*s"),
+    ("max_abs_err_c", "max err degC"),
+    ("frac_within_1c", "within 1 C"),
+    ("valve_travel_kg_s", "travel kg/s"),
+    ("spray_kg", "spray kg"),
+    ("phi_rmse", "phi RMSE"),
+    ("phi_converge_s", "phi conv s"),
+    ("x2_rmse_c", "x2 RMSE degC"),
+)
+
+
+def report_scenarios() -> list[str]:
+    """Shipped scenarios the report runs (all but the test-only ones)."""
+    return [s for s in list_scenarios() if s not in TEST_ONLY_SCENARIOS]
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: str
+    controller: str
+    formulation: str
+    keep_trace: bool = False
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one job (in a worker): ``{"doc": metrics document, "trace": Trace | None}``."""
+    from hrsg_bringup.harness import run_closed_loop
+    from hrsg_bringup.metrics import metrics_document
+
+    sc = load_scenario(job.scenario)
+    res = run_closed_loop(sc, job.controller, job.formulation)
+    doc = metrics_document(res.metrics, sc, job.controller, job.formulation)
+    return {"doc": doc, "trace": res.trace if job.keep_trace else None}
+
+
+def _fmt(v: Any, digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def valve_range_allows(scenario_name: str) -> tuple[bool, str]:
+    """Whether the quasi-steady command holding the setpoint stays in [0, u_max] after warm-up."""
+    from hrsg_plant_sim.plant import Plant
+
+    sc = load_scenario(scenario_name)
+    cfg = load_model_config()
+    dem = Plant(sc, cfg).quasi_steady_demand()
+    m = dem["t_s"] >= sc.warmup_s
+    u = dem["u_cmd_needed_kg_s"][m]
+    u_max = cfg.valve.u_max_kg_s
+    lo, hi = float(np.min(u)), float(np.max(u))
+    if lo < 0.0:
+        return False, (f"needs a command down to {lo:.2f} kg/s < 0 (spray through the leak / "
+                       f"heat deficit: spray can only cool)")
+    if hi > u_max:
+        return False, f"needs up to {hi:.2f} kg/s > u_max = {u_max:g} kg/s"
+    return True, f"needed command {lo:.2f} .. {hi:.2f} kg/s within [0, {u_max:g}]"
+
+
+def _scenario_facts(name: str) -> dict[str, Any]:
+    sc = load_scenario(name)
+    mismatch = any(abs(v - 1.0) > 1e-12 for v in sc.plant_mismatch.values())
+    faulty = sc.phi.max() > 0.0 or sc.leak.max() > 0.0
+    allows, why = valve_range_allows(name)
+    return {"mismatch": mismatch, "faulty": faulty, "jumps": len(sc.phi_jumps()) > 0,
+            "leak": sc.leak.max() > 0.0, "valve_allows": allows, "valve_why": why,
+            "duration_s": sc.duration_s}
+
+
+def _check(rows: list[tuple[str, str, str, str]], target: str, scenario: str, measured: str,
+           ok: bool | None) -> None:
+    status = "n/a" if ok is None else ("met" if ok else "**not met**")
+    rows.append((target, scenario, measured, status))
+
+
+def target_checks(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
+                  facts: Mapping[str, Mapping[str, Any]]) -> list[tuple[str, str, str, str]]:
+    """Rows ``(target, scenario, measured, met / not met / n/a)`` (module docstring)."""
+    rows: list[tuple[str, str, str, str]] = []
+    for sc, f in facts.items():
+        smc = docs.get((sc, "smc", "default"))
+        if smc is None:
+            continue
+        lim = 0.06 if f["mismatch"] else 0.03
+        v = smc.get("phi_rmse")
+        _check(rows, f"phi RMSE <= {lim:g} after convergence", sc, f"{_fmt(v, 3)}"
+               + (" (leak: outside the multiplicative model)" if f["leak"] else ""),
+               None if v is None else v <= lim)
+        if f["jumps"]:
+            v = smc.get("phi_converge_s")
+            status = smc.get("phi_converge_status")
+            _check(rows, "convergence <= 150 s after an abrupt fault", sc,
+                   f"{_fmt(v, 4)} s" if v is not None else f"never ({status})",
+                   v is not None and v <= 150.0)
+        v = smc.get("phi_drift_closed")
+        _check(rows, "phi_hat drift < 0.02 while valve closed", sc,
+               "valve never closed after warm-up" if v is None else f"{_fmt(v, 3)}",
+               None if v is None else v < 0.02)
+        v = smc.get("x2_rmse_c")
+        _check(rows, "x2 RMSE <= 0.5 degC", sc, f"{_fmt(v, 3)} degC",
+               None if v is None else v <= 0.5)
+        orc = docs.get((sc, "smc-oracle", "default"))
+        if orc is not None:
+            a, b = smc["iae_c_s"], orc["iae_c_s"]
+            ratio = a / b if b > 0 else math.inf
+            _check(rows, "SMC IAE within 5 % of smc-oracle", sc,
+                   f"{_fmt(a)} vs {_fmt(b)} (x{ratio:.3f})", a <= 1.05 * b)
+        pi = docs.get((sc, "pi", "default"))
+        if pi is not None and f["faulty"]:
+            a, b = smc["iae_c_s"], pi["iae_c_s"]
+            ta, tb = smc["valve_travel_kg_s"], pi["valve_travel_kg_s"]
+            ri = a / b if b > 0 else math.inf
+            rt = ta / tb if tb > 0 else math.inf
+            _check(rows, "under faults: SMC IAE <= 0.8 x PI, travel <= 1.5 x PI", sc,
+                   f"IAE x{ri:.3f} ({_fmt(a)} vs {_fmt(b)}), travel x{rt:.3f} "
+                   f"({_fmt(ta)} vs {_fmt(tb)})", ri <= 0.8 and rt <= 1.5)
+        v = smc.get("frac_within_1c")
+        if f["valve_allows"]:
+            _check(rows, "100 % within +-1 degC after warm-up", sc,
+                   f"{_fmt(None if v is None else 100.0 * v, 5)} %", v is not None and v >= 1.0)
+        else:
+            _check(rows, "100 % within +-1 degC after warm-up", sc,
+                   f"{_fmt(None if v is None else 100.0 * v, 5)} %; valve range does not allow: "
+                   f"{f['valve_why']}", None)
+    return rows
+
+
+def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
+                    facts: Mapping[str, Mapping[str, Any]], *, wall_s: float,
+                    figures: Sequence[str], default_scenario: str) -> str:
+    """The results.md text."""
+    scen = list(facts)
+    out: list[str] = [
+        "# Results — synthetic data",
+        "",
+        f"**All numbers below come from the simulator ({DATA_LABEL}); none is plant data.** "
+        "The plant, its disturbances and faults are our documented synthetic reconstruction "
+        "(config/plant.yaml, config/scenarios/*.yaml).",
+        "",
+        f"Generated by `hrsg report` on {_dt.date.today().isoformat()} "
+        f"({len(docs)} runs, {wall_s:.0f} s wall). Metrics after each scenario's warm-up, on the "
+        "true x1; definitions in `hrsg_bringup/metrics.py`. `—` = undefined (e.g. no fault jump).",
+        "",
+        "## All runs",
+        "",
+    ]
+    head = ["scenario", "controller", "formulation"] + [lbl for _, lbl in TABLE_COLUMNS]
+    out.append("| " + " | ".join(head) + " |")
+    out.append("|" + "---|" * len(head))
+    for sc in scen:
+        for c in CONTROLLERS:
+            for fm in FORMULATIONS:
+                d = docs.get((sc, c, fm))
+                if d is None:
+                    continue
+                vals = [_fmt(d.get(k)) for k, _ in TABLE_COLUMNS]
+                out.append("| " + " | ".join([sc, c, fm] + vals) + " |")
+    out += ["", "## SMC: paper formulation vs default, side by side", "",
+            "`paper` = eq. 3-7 as printed; `default` = measured-signal PINN residual, excitation "
+            "gate, anchored regularisation (docs/method-notes.md).", ""]
+    keys = ("iae_c_s", "max_abs_err_c", "frac_within_1c", "valve_travel_kg_s", "phi_rmse",
+            "phi_converge_s", "x2_rmse_c")
+    labels = dict(TABLE_COLUMNS)
+    head = ["scenario"] + [f"{labels[k]} paper / default" for k in keys]
+    out.append("| " + " | ".join(head) + " |")
+    out.append("|" + "---|" * len(head))
+    for sc in scen:
+        p, d = docs.get((sc, "smc", "paper")), docs.get((sc, "smc", "default"))
+        if p is None or d is None:
+            continue
+        out.append("| " + " | ".join([sc] + [f"{_fmt(p.get(k))} / {_fmt(d.get(k))}" for k in keys])
+                   + " |")
+    out += ["", "## Targets of the issue", "",
+            "Checked on `smc`, formulation `default`, honestly: a target not met is marked so.",
+            "", "| target | scenario | measured | status |", "|---|---|---|---|"]
+    for row in target_checks(docs, facts):
+        out.append("| " + " | ".join(row) + " |")
+    n_met = sum(1 for r in target_checks(docs, facts) if r[3] == "met")
+    n_not = sum(1 for r in target_checks(docs, facts) if r[3] != "met" and r[3] != "n/a")
+    out += ["", f"{n_met} checks met, {n_not} not met."]
+    if figures:
+        out += ["", f"## Figures (scenario `{default_scenario}`, SMC default vs PID, synthetic)", ""]
+        for f in figures:
+            out.append(f"![{Path(f).stem}](figures/{Path(f).name})")
+    out.append("")
+    return "\n".join(out)
+
+
+def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
+               controllers: Sequence[str] = CONTROLLERS, formulations: Sequence[str] = FORMULATIONS,
+               workers: int = MAX_WORKERS, default_scenario: str = DEFAULT_SCENARIO,
+               progress: Any = None) -> dict[str, Any]:
+    """Run the grid and write results.md, results.json, figures/ into ``out_dir``.
+
+    Returns ``{"docs": {(scenario, controller, formulation): doc}, "wall_s": ...}``.
+    """
+    import json
+
+    t0 = time.perf_counter()
+    names = list(scenarios) if scenarios is not None else report_scenarios()
+    facts = {n: _scenario_facts(n) for n in names}   # validates every scenario first
+    plots_for = default_scenario if default_scenario in names else None
+    jobs = [Job(s, c, f, keep_trace=(s == plots_for and f == "default" and c in ("smc", "pid")))
+            for s in names for c in controllers for f in formulations]
+    # Longest runs first so the two workers finish together.
+    jobs.sort(key=lambda j: -facts[j.scenario]["duration_s"])
+    workers = max(1, min(int(workers), MAX_WORKERS, len(jobs)))
+    results: list[dict[str, Any]] = []
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker) as pool:
+        for i, r in enumerate(pool.imap_unordered(run_job, jobs), 1):
+            results.append(r)
+            if progress is not None:
+                d = r["doc"]
+                progress(f"[{i}/{len(jobs)}] {d['scenario']} {d['controller']} {d['formulation']}: "
+                         f"IAE {_fmt(d['iae_c_s'])}, wall {_fmt(d['wall_s'], 3)} s")
+    docs = {(r["doc"]["scenario"], r["doc"]["controller"], r["doc"]["formulation"]): r["doc"]
+            for r in results}
+    traces = {(r["doc"]["controller"]): r["trace"] for r in results if r["trace"] is not None}
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figures: list[str] = []
+    if plots_for is not None and "smc" in traces:
+        from hrsg_bringup.plots import plot_paper_figures
+
+        sc = load_scenario(plots_for)
+        paths = plot_paper_figures(traces["smc"], out / "figures", controller="smc",
+                                   subtitle=f"scenario {plots_for}, formulation default",
+                                   pid_trace=traces.get("pid"), warmup_s=sc.warmup_s,
+                                   u_max_kg_s=load_model_config().valve.u_max_kg_s)
+        figures = [str(p) for p in paths]
+    wall = time.perf_counter() - t0
+    ordered = [docs[k] for k in sorted(docs)]
+    (out / "results.json").write_text(json.dumps(
+        json_safe({"data": DATA_LABEL, "runs": ordered}), indent=1, allow_nan=False) + "\n")
+    (out / "results.md").write_text(render_markdown(docs, facts, wall_s=wall, figures=figures,
+                                                    default_scenario=plots_for or ""))
+    return {"docs": docs, "wall_s": wall, "facts": facts}
+
+
+def iter_docs(path: str | Path) -> Iterable[Mapping[str, Any]]:
+    """Run documents of a results.json."""
+    import json
+
+    return json.loads(Path(path).read_text())["runs"]

@@ -1,0 +1,153 @@
+"""hrsg_controller: the valve controller (one-sided SMC of paper eq. 7, or a baseline) as a node.
+
+Run: ``python -m hrsg_controller.node --ros-args --params-file config/nodes.yaml --params-file
+config/graph.yaml``. Algorithm parameters: the ``hrsg_controller`` section of config/nodes.yaml
+(:data:`hrsg_controller.factory.PARAMETER_SPECS`); shell parameters (``controller``,
+``formulation``, ``scenario``): config/graph.yaml.
+
+Subscribes ``/hrsg/measurement``, ``/hrsg/state_estimate``, ``/hrsg/fault_estimate``; publishes
+``/hrsg/valve_command``. docs/CONTRACTS.md step 4:
+``cmd_k = controller.step(meas_k, est_k, fault_k, x1_ref(t_k))``.
+
+Controllers (parameter ``controller``, built by :func:`hrsg_controller.factory.make_controller`):
+``smc`` (default), ``pid`` (the plant's baseline), ``pi``, ``smc-nofault`` (phi_hat = 0) and
+``smc-oracle``, which compensates with the TRUE fault: it additionally subscribes
+``/hrsg/truth`` and replaces phi_hat by ``truth_k.phi`` (confidence 1), exactly as the in-process
+harness does. /hrsg/truth is evaluation-only data; smc-oracle is an evaluation device (the
+upper bound on what fault estimation can buy), never a deployable controller. No other
+controller subscribes to /hrsg/truth.
+
+The setpoint schedule x1_ref(t) is the operator's, which the DCS measurement does not carry: it
+is read from the scenario file (parameter ``scenario``, plus ``scenario_overrides``) and sampled
+on the sample grid, as the harness does. Nothing else of the scenario is used.
+
+* ``lockstep``: every input is buffered by ``sample_index``; sample k is processed once meas_k,
+  est_k and fault_k (and truth_k for smc-oracle) are present, strictly in order.
+* ``realtime``: a fault estimate triggers the step of its sample with that sample's
+  measurement and state estimate (both precede it in the data flow); smc-oracle uses the truth
+  of that sample, or the newest truth when it has not arrived yet. Never goes back in time.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from typing import Any, Sequence
+
+import numpy as np
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement, PlantTruth
+from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
+from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from rclpy.node import Node
+
+from hrsg_bringup import graph
+from hrsg_bringup.convert import (command_to_msg, fault_from_msg, measurement_from_msg,
+                                  state_from_msg, truth_from_msg)
+from hrsg_controller.factory import PARAMETER_SPECS, make_controller
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import load_scenario
+from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, Truth
+
+ORACLE = "smc-oracle"
+
+
+class ControllerNode(Node):
+    """Measurement + state estimate + fault estimate of sample k -> valve command of sample k."""
+
+    def __init__(self) -> None:
+        super().__init__(graph.NODE_CONTROLLER)
+        algo = graph.declare_specs(self, PARAMETER_SPECS)  # controller, formulation included
+        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.CONTROLLER_SHELL_SPECS)
+        overrides = graph.declare_scenario_overrides(self)
+        model_cfg = load_model_config(shell["model_config"] or None)
+        self.controller_name: str = shell["controller"]
+        self._ctrl = make_controller(self.controller_name, shell["formulation"],
+                                     graph.nested_parameters(algo), model_cfg)
+        scenario = load_scenario(shell["scenario"], overrides)
+        n = scenario.n_samples
+        self._ref: list[float] = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
+        self._setpoint = scenario.setpoint
+        self._dt_s = scenario.dt_s
+        self._mode: str = shell["timing_mode"]
+        self._oracle = self.controller_name == ORACLE
+        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        depth = shell["qos_depth"]
+
+        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
+        self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
+        self._fault: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
+        self._truth: graph.SampleBuffer[Truth] = graph.SampleBuffer(depth)
+        self._next = 0
+        self._pub = self.create_publisher(ValveCommandMsg, graph.TOPIC_COMMAND, graph.publisher_qos(depth))
+        qos = graph.input_qos(self._mode, depth)
+        self._subs: list[Any] = [
+            self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+                                     self._input(self._meas, measurement_from_msg), qos),
+            self.create_subscription(StateEstimateMsg, graph.TOPIC_STATE,
+                                     self._input(self._est, state_from_msg), qos),
+            self.create_subscription(FaultEstimateMsg, graph.TOPIC_FAULT,
+                                     self._input(self._fault, fault_from_msg), qos),
+        ]
+        if self._oracle:  # evaluation only: the true phi replaces the estimate
+            self._subs.append(self.create_subscription(
+                PlantTruth, graph.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), qos))
+        self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
+                               f"formulation {shell['formulation']}, scenario setpoint of "
+                               f"{scenario.name}")
+
+    def x1_ref_c(self, k: int) -> float:
+        """Setpoint at sample k (the harness's sampled profile; beyond it the profile itself)."""
+        return self._ref[k] if 0 <= k < len(self._ref) else self._setpoint.at(k * self._dt_s)
+
+    def _input(self, buffer: graph.SampleBuffer[Any], convert: Any):
+        def callback(msg: Any) -> None:
+            item = convert(msg)
+            if item.sample_index >= self._next:
+                buffer.put(item.sample_index, item)
+                self._drain()
+        return callback
+
+    def _drain(self) -> None:
+        if self._mode == graph.REALTIME:
+            latest = self._fault.latest()
+            if latest is None or latest[0] < self._next:
+                return
+            k = latest[0]
+            meas, est = self._meas.get(k), self._est.get(k)
+            if meas is None or est is None:
+                return
+            truth = self._truth.get(k)
+            if self._oracle and truth is None:
+                newest = self._truth.latest()
+                truth = newest[1] if newest is not None else None
+            self._process(meas, est, latest[1], truth)
+            for buf in (self._meas, self._est, self._fault, self._truth):
+                buf.discard_below(k + 1)
+            return
+        while True:
+            k = self._next
+            if k not in self._meas or k not in self._est or k not in self._fault:
+                return
+            if self._oracle and k not in self._truth:
+                return
+            self._process(self._meas.pop(k), self._est.pop(k), self._fault.pop(k), self._truth.pop(k))
+
+    def _process(self, meas: Measurement | None, est: StateEstimate | None,
+                 fault: FaultEstimate | None, truth: Truth | None) -> None:
+        assert meas is not None and est is not None and fault is not None
+        k = meas.sample_index
+        self._fail.check(k)
+        if self._oracle and truth is not None:
+            fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
+        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k))
+        self._pub.publish(command_to_msg(cmd, meas.t_s))
+        self._next = k + 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_controller.node`` and the ``node`` console script)."""
+    return graph.run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""One-sided, fault-compensating sliding mode control of the outlet temperature (paper eq. 7).
+
+``paper`` formulation — eq. 7 exactly as printed, on the measured outlet temperature::
+
+    s = x1 - x1_ref
+    v = k min(1, s / delta)   if s > 0,   else 0
+    u = v / (1 - phih + eps)                  then clamp to the valve range [0, u_max]
+
+One-sided: whenever x1 <= x1_ref the command is exactly 0 (before the valve's rate limit, which
+only slows the closing). Known shortcomings (docs/method-notes.md "SMC integral action"): no
+integral action, so holding x1 needs s = delta v_needed / k > 0, a steady offset; with
+measurement noise the boundary-layer gain k/delta on the raw measurement moves the valve a lot.
+
+``default`` formulation — same one-sided, fault-compensating structure plus what a control
+engineer adds::
+
+    x1f  = x1_hat (SMO, eq. 3; falls back to the measurement if the estimate is invalid)
+    e    = x1f - x1_ref
+    s    = e + tau_s * x1dot_hat,  x1dot_hat = K2 (K1 d1 + d7 (x2_hat - x1_hat) - d3)  (eq. 2 with
+           the SMO's states: a derivative without differentiating noise; relative degree 2 from
+           u to x1, so a surface on e alone would oscillate)
+    v_sw = k min(1, s / delta)  if s > 0,  else 0          (one-sided boundary-layer term)
+    v    = z + v_sw                                        (effective spray demand, kg/s)
+    u    = v / (1 - phih + eps),  clamp to [0, u_max], valve rate limit
+    z   <- z + ki dt e    (equivalent-control / integral term, effective kg/s), with conditional
+           anti-windup: frozen while the output is at its upper limit and e > 0, or at its lower
+           limit and e < 0; kept within [0, (1 - phih + eps) u_max] (what the valve can deliver).
+
+``z`` estimates the equivalent control — the effective spray that holds x1 at the setpoint — so
+the steady offset vanishes, and because it lives in effective-spray units the division by
+``1 - phih`` re-scales it instantly when the fault estimate changes (fault compensation without
+re-integrating). ``delta`` is sized from the noise: the boundary-layer gain k/delta acting on
+the SMO-filtered x1 keeps the valve travel comparable with a PI's.
+
+What one-sidedness means in the default formulation (tested in tests/unit/test_smc.py):
+
+* R1 the switching term is zero whenever s <= 0;
+* R2 while x1f < x1_ref, z can only decrease (at rate ki |e|), so if x1f stays at or below
+  ``x1_ref - e0`` the held spray closes completely within ``z / (ki e0)`` seconds;
+* R3 consequently, with x1f <= x1_ref, x1 not rising (x1dot_hat <= 0) and z = 0, the command is 0:
+  the controller never opens the spray from closed while the outlet is at or below its setpoint.
+  The only spray below the setpoint is (a) the decaying equivalent spray z that was holding x1
+  at the setpoint, and (b) the anticipatory switching term while x1 rises towards the
+  setpoint fast enough that it would cross it within ~tau_s.
+
+Variants (factory names): ``smc`` (phih from the PINN), ``smc-oracle`` (the harness passes the
+true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compensation).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
+from hrsg_plant_sim.model import ModelParams, x1_rate_c_s
+from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
+
+from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command, phi_of,
+                                  x1_for_control)
+
+VARIANTS = ("smc", "smc-oracle", "smc-nofault")
+
+SMC_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("smc.paper.k_kg_s", "eq. 7 gain k: largest effective spray demand, kg/s", float, 0.0, 1e3),
+    ParamSpec("smc.paper.delta_c", "eq. 7 boundary layer delta, degC", float, 1e-4, 100.0),
+    ParamSpec("smc.paper.eps", "eq. 7 regularisation epsilon of 1/(1 - phi_hat + eps)", float, 1e-6, 1.0),
+    ParamSpec("smc.default.k_kg_s", "gain k of the one-sided switching term, kg/s", float, 0.0, 1e3),
+    ParamSpec("smc.default.delta_c", "boundary layer delta of the switching term, degC", float, 1e-4, 100.0),
+    ParamSpec("smc.default.eps", "regularisation epsilon of 1/(1 - phi_hat + eps)", float, 1e-6, 1.0),
+    ParamSpec("smc.default.ki_kg_s2_per_c", "equivalent-control (integral) rate ki, kg/s per degC per s", float, 0.0, 100.0),
+    ParamSpec("smc.default.tau_s_s", "sliding-surface lead tau_s in s = e + tau_s dx1/dt, s", float, 0.0, 1e4),
+    ParamSpec("smc.default.x1_source", "controlled temperature: estimate (SMO x1_hat) or measurement", str,
+              choices=("estimate", "measurement")),
+)
+
+
+@dataclass(frozen=True)
+class SmcPaperConfig:
+    k_kg_s: float
+    delta_c: float
+    eps: float
+
+
+@dataclass(frozen=True)
+class SmcDefaultConfig:
+    k_kg_s: float
+    delta_c: float
+    eps: float
+    ki_kg_s2_per_c: float
+    tau_s_s: float
+    x1_source: str
+
+
+def smc_configs_from_params(params: Mapping[str, Any], file: str | Path,
+                            node: str) -> tuple[SmcPaperConfig, SmcDefaultConfig]:
+    """Validate the ``smc.*`` keys of the controller section."""
+    from hrsg_plant_sim.params import flatten
+    flat = {k: v for k, v in flatten(params).items() if k.startswith("smc.")}
+    v = validate(SMC_SPECS, flat, file, node)
+    return (SmcPaperConfig(**strip(v, "smc.paper.")), SmcDefaultConfig(**strip(v, "smc.default.")))
+
+
+def _clip_phi(phi: float, fallback: float) -> float:
+    if not math.isfinite(phi):
+        return fallback
+    return min(1.0, max(0.0, float(phi)))
+
+
+class OneSidedSmc:
+    """Eq. 7 (``formulation='paper'``) or the default law (module docstring)."""
+
+    def __init__(self, variant: str, formulation: str, paper: SmcPaperConfig,
+                 default: SmcDefaultConfig, model: ModelParams, output: ValveOutput) -> None:
+        if variant not in VARIANTS:
+            raise ValueError(f"SMC variant must be one of {VARIANTS}, got {variant!r}")
+        if formulation not in ("paper", "default"):
+            raise ValueError(f"formulation must be 'paper' or 'default', got {formulation!r}")
+        self.name = variant
+        self.formulation = formulation
+        self.paper = paper
+        self.default = default
+        self.model = model
+        self.output = output
+        self.reset()
+
+    def reset(self, u_init_kg_s: float | None = None) -> None:
+        """Default formulation: at the first sample z is set so that the command equals
+        ``u_init_kg_s`` (None: the valve's current command ``meas.u_cmd_kg_s``) at s = 0 under
+        that sample's phi_hat (bumpless start). The paper formulation has no state."""
+        self._u_init = u_init_kg_s
+        self._started = False
+        self.z_kg_s = 0.0
+        self.output.reset(u_init_kg_s)
+        self._phi_used = 0.0
+        self.last_s_c = math.nan
+        self.last_v_sw_kg_s = 0.0
+
+    def _phi(self, phi_hat: float) -> float:
+        if self.name == "smc-nofault":
+            return 0.0
+        self._phi_used = _clip_phi(phi_hat, self._phi_used)
+        return self._phi_used
+
+    def step(self, meas: Measurement, est: StateEstimate, phi_hat: FaultInput,
+             x1_ref_c: float) -> ValveCommand:
+        """One sample of eq. 7 / the default law; ``phi_hat``: number or FaultEstimate
+        (ignored by ``smc-nofault``)."""
+        phi = self._phi(phi_of(phi_hat))
+        if not self._started:
+            u0 = initial_command(meas, self._u_init, self.output.u_max_kg_s)
+            self.z_kg_s = u0 * (1.0 - phi + self.default.eps)
+            self._started = True
+        if self.formulation == "paper":
+            return self._step_paper(meas, phi, x1_ref_c)
+        return self._step_default(meas, est, phi, x1_ref_c)
+
+    def _step_paper(self, meas: Measurement, phi: float, x1_ref_c: float) -> ValveCommand:
+        c = self.paper
+        s = meas.x1_c - x1_ref_c
+        if not math.isfinite(s):
+            lim = self.output.limit(self.output.last_u_kg_s, meas)
+            return make_command(meas, lim, math.nan, phi, "hold")
+        v = c.k_kg_s * min(1.0, s / c.delta_c) if s > 0.0 else 0.0
+        u = v / (1.0 - phi + c.eps)
+        self.last_s_c, self.last_v_sw_kg_s = s, v
+        return make_command(meas, self.output.limit(u, meas), u, phi, self.name)
+
+    def _step_default(self, meas: Measurement, est: StateEstimate, phi: float,
+                      x1_ref_c: float) -> ValveCommand:
+        c = self.default
+        x1f = x1_for_control(meas, est, c.x1_source)
+        dt = meas.dt_s
+        e = x1f - x1_ref_c
+        if not (math.isfinite(e) and math.isfinite(dt) and dt > 0.0):
+            lim = self.output.limit(self.output.last_u_kg_s, meas)
+            return make_command(meas, lim, math.nan, phi, "hold")
+        rate = 0.0
+        if c.tau_s_s > 0.0 and est is not None and est.valid:
+            r = x1_rate_c_s(self.model, est.x1_hat_c, est.x2_hat_c, meas.d)
+            rate = r if math.isfinite(r) else 0.0
+        s = e + c.tau_s_s * rate
+        v_sw = c.k_kg_s * min(1.0, s / c.delta_c) if s > 0.0 else 0.0
+        denom = 1.0 - phi + c.eps
+        v = self.z_kg_s + v_sw
+        u = v / denom
+        lim = self.output.limit(u, meas)
+        dz = c.ki_kg_s2_per_c * dt * e
+        if not ((lim.at_max and dz > 0.0) or (lim.at_min and dz < 0.0)):
+            self.z_kg_s = min(denom * self.output.u_max_kg_s, max(0.0, self.z_kg_s + dz))
+        self.last_s_c, self.last_v_sw_kg_s = s, v_sw
+        return make_command(meas, lim, u, phi, self.name)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"z_kg_s": self.z_kg_s, "phi_used": self._phi_used,
+                "last_u_kg_s": self.output.last_u_kg_s, "started": self._started}
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        self.z_kg_s = float(d["z_kg_s"])
+        self._phi_used = float(d["phi_used"])
+        self.output.last_u_kg_s = float(d["last_u_kg_s"])
+        self._started = bool(d["started"])

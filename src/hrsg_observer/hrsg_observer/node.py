@@ -1,0 +1,160 @@
+"""hrsg_observer: the sliding mode observer (paper eq. 3) as a ROS 2 node.
+
+Run: ``python -m hrsg_observer.node --ros-args --params-file config/nodes.yaml --params-file
+config/graph.yaml``. Algorithm parameters: the ``hrsg_observer`` section of config/nodes.yaml
+(:data:`hrsg_observer.smo.PARAMETER_SPECS`); shell parameters: config/graph.yaml.
+
+Subscribes ``/hrsg/measurement`` and ``/hrsg/fault_estimate``; publishes
+``/hrsg/state_estimate``. Never reads ``/hrsg/truth``.
+
+Order of operations (docs/CONTRACTS.md step 2): ``est_k = smo.step(meas_k, phi_hat_{k-1})``.
+
+* ``lockstep``: measurements and fault estimates are buffered by ``sample_index``; sample k is
+  processed once meas_k and fault_{k-1} are both present, strictly in order k = 0, 1, 2, ...
+  (never depending on the DDS arrival order across the two topics). For k = 0, phi_hat_{-1} is
+  the PINN's initial estimate, as in the in-process harness: the ``initial_phi_hat`` parameter,
+  or with -1 the ``phi_hat_prior`` parameter of the hrsg_pinn node, fetched at start-up.
+* ``realtime``: every measurement newer than the last one is processed at once with the newest
+  fault estimate received so far (or the prior, or 0 before the prior is known).
+
+The observer itself is created at the first processed measurement
+(:func:`hrsg_observer.smo.make_observer`, the harness's call).
+"""
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
+from rcl_interfaces.msg import ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter_client import AsyncParameterClient
+
+from hrsg_bringup import graph
+from hrsg_bringup.convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_observer.smo import PARAMETER_SPECS, SlidingModeObserver, SmoConfig, make_observer
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.signals import FaultEstimate, Measurement
+
+
+class ObserverNode(Node):
+    """Measurement + phi_hat_{k-1} -> state estimate of sample k."""
+
+    def __init__(self) -> None:
+        super().__init__(graph.NODE_OBSERVER)
+        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.OBSERVER_SHELL_SPECS)
+        algo = graph.declare_specs(self, PARAMETER_SPECS)
+        self._where = f"node {self.get_name()} parameters"
+        self._params = graph.nested_parameters(algo)
+        SmoConfig.from_params(self._params, self._where)  # fail at start-up, not at sample 0
+        self._model_cfg = load_model_config(shell["model_config"] or None)
+        self._mode: str = shell["timing_mode"]
+        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        depth = shell["qos_depth"]
+
+        self._smo: SlidingModeObserver | None = None
+        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
+        self._faults: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
+        self._next = 0
+        self._prior: float | None = None
+        self._prior_client: AsyncParameterClient | None = None
+        self._prior_timer = None
+        if shell["initial_phi_hat"] >= 0.0:
+            self._prior = shell["initial_phi_hat"]
+        else:
+            self._prior_client = AsyncParameterClient(self, graph.NODE_PINN)
+            self._prior_timer = self.create_timer(0.05, self._ask_prior,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self._prior_pending = False
+
+        self._pub = self.create_publisher(StateEstimateMsg, graph.TOPIC_STATE, graph.publisher_qos(depth))
+        qos = graph.input_qos(self._mode, depth)
+        self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+                                                  self._on_measurement, qos)
+        self._sub_fault = self.create_subscription(FaultEstimateMsg, graph.TOPIC_FAULT,
+                                                   self._on_fault, qos)
+        self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} lam2={algo['lam2_c_s']}")
+
+    # --- prior phi_hat_{-1} ------------------------------------------------------------------
+    def _ask_prior(self) -> None:
+        assert self._prior_client is not None
+        if self._prior is not None or self._prior_pending or not self._prior_client.services_are_ready():
+            return
+        self._prior_pending = True
+        self._prior_client.get_parameters(["phi_hat_prior"], callback=self._got_prior)
+
+    def _got_prior(self, future) -> None:  # rclpy Future of GetParameters.Response
+        self._prior_pending = False
+        values = future.result().values if future.result() is not None else []
+        if values and values[0].type == ParameterType.PARAMETER_DOUBLE:
+            self._prior = float(values[0].double_value)
+            self.get_logger().info(f"phi_hat prior from {graph.NODE_PINN}: {self._prior}")
+            if self._prior_timer is not None:
+                self._prior_timer.cancel()
+            self._drain()
+
+    @property
+    def prior(self) -> float | None:
+        """phi_hat_{-1} once known."""
+        return self._prior
+
+    # --- inputs ------------------------------------------------------------------------------
+    def _on_measurement(self, msg: PlantMeasurement) -> None:
+        meas = measurement_from_msg(msg)
+        if self._mode == graph.REALTIME:
+            if meas.sample_index < self._next:
+                return
+            latest = self._faults.latest()
+            phi = latest[1].phi_hat if latest is not None else (self._prior or 0.0)
+            self._process(meas, phi)
+            self._faults.discard_below(meas.sample_index)
+            return
+        if meas.sample_index >= self._next:
+            self._meas.put(meas.sample_index, meas)
+            self._drain()
+
+    def _on_fault(self, msg: FaultEstimateMsg) -> None:
+        fault = fault_from_msg(msg)
+        if self._mode == graph.LOCKSTEP and fault.sample_index + 1 < self._next:
+            return
+        self._faults.put(fault.sample_index, fault)
+        if self._mode == graph.LOCKSTEP:
+            self._drain()
+
+    def _drain(self) -> None:
+        """Lockstep: process every sample whose inputs are complete, in order."""
+        while self._next in self._meas:
+            k = self._next
+            if k == 0:
+                if self._prior is None:
+                    return
+                phi = self._prior
+            else:
+                fault = self._faults.get(k - 1)
+                if fault is None:
+                    return
+                phi = fault.phi_hat
+            meas = self._meas.pop(k)
+            assert meas is not None
+            self._faults.pop(k - 1)
+            self._process(meas, phi)
+
+    def _process(self, meas: Measurement, phi_hat_prev: float) -> None:
+        k = meas.sample_index
+        self._fail.check(k)
+        if self._smo is None:
+            self._smo = make_observer(self._model_cfg, meas, self._params, file=self._where)
+        est = self._smo.step(meas, phi_hat_prev)
+        self._pub.publish(state_to_msg(est, meas.t_s))
+        self._next = k + 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_observer.node`` and the ``node`` console script)."""
+    return graph.run_node(ObserverNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

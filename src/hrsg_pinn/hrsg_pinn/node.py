@@ -1,0 +1,113 @@
+"""hrsg_pinn: the online PINN fault estimator (paper eq. 4-6) as a ROS 2 node.
+
+Run: ``python -m hrsg_pinn.node --ros-args --params-file config/nodes.yaml --params-file
+config/graph.yaml``. Algorithm parameters: the ``hrsg_pinn`` section of config/nodes.yaml
+(:data:`hrsg_pinn.estimator.PARAMETER_SPECS`, ``formulation`` included); shell parameters:
+config/graph.yaml.
+
+Subscribes ``/hrsg/measurement`` and ``/hrsg/state_estimate``; publishes
+``/hrsg/fault_estimate`` (phi_hat in (0, 1), confidence, learning flag, loss). It learns online
+at every sample (:meth:`~hrsg_pinn.estimator.PinnFaultEstimator.step`, docs/CONTRACTS.md step 3:
+``fault_k = pinn.step(meas_k, est_k)``). Never reads ``/hrsg/truth``.
+
+* ``lockstep``: both inputs are buffered by ``sample_index``; sample k is processed once meas_k
+  and est_k are present, strictly in order.
+* ``realtime``: a state estimate is processed as soon as it arrives, with the measurement of the
+  same sample (every estimate follows its measurement; one whose measurement was lost is
+  skipped), never going back in time.
+
+Read-only parameter ``phi_hat_prior``: the estimator's initial phi_hat, which the observer
+uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
+"""
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.node import Node
+
+from hrsg_bringup import graph
+from hrsg_bringup.convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.signals import Measurement, StateEstimate
+
+
+class PinnNode(Node):
+    """Measurement + state estimate of sample k -> fault estimate of sample k."""
+
+    def __init__(self) -> None:
+        super().__init__(graph.NODE_PINN)
+        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
+        algo = graph.declare_specs(self, PARAMETER_SPECS)
+        model_cfg = load_model_config(shell["model_config"] or None)
+        self._pinn = make_estimator(model_cfg, graph.nested_parameters(algo),
+                                    file=f"node {self.get_name()} parameters")
+        self._mode: str = shell["timing_mode"]
+        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        depth = shell["qos_depth"]
+        self.declare_parameter(
+            "phi_hat_prior", float(self._pinn.phi_hat),
+            ParameterDescriptor(description="the estimator's initial phi_hat (before any sample); "
+                                "the observer's phi_hat_{-1} at sample 0",
+                                read_only=True,
+                                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0,
+                                                                         step=0.0)]),
+            ignore_override=True)
+
+        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
+        self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
+        self._next = 0
+        self._pub = self.create_publisher(FaultEstimateMsg, graph.TOPIC_FAULT, graph.publisher_qos(depth))
+        qos = graph.input_qos(self._mode, depth)
+        self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+                                                  self._on_measurement, qos)
+        self._sub_est = self.create_subscription(StateEstimateMsg, graph.TOPIC_STATE, self._on_state, qos)
+        self.get_logger().info(f"{self._mode} mode; formulation {algo['formulation']}, "
+                               f"phi_hat prior {self._pinn.phi_hat:.6g}")
+
+    def _on_measurement(self, msg: PlantMeasurement) -> None:
+        meas = measurement_from_msg(msg)
+        if meas.sample_index >= self._next:
+            self._meas.put(meas.sample_index, meas)
+            self._drain()
+
+    def _on_state(self, msg: StateEstimateMsg) -> None:
+        est = state_from_msg(msg)
+        if est.sample_index >= self._next:
+            self._est.put(est.sample_index, est)
+            self._drain()
+
+    def _drain(self) -> None:
+        if self._mode == graph.REALTIME:
+            latest = self._est.latest()
+            if latest is None or latest[0] < self._next or latest[0] not in self._meas:
+                return
+            k = latest[0]
+            self._process(self._meas.pop(k), self._est.pop(k))
+            self._meas.discard_below(k + 1)
+            self._est.discard_below(k + 1)
+            return
+        while self._next in self._meas and self._next in self._est:
+            k = self._next
+            self._process(self._meas.pop(k), self._est.pop(k))
+
+    def _process(self, meas: Measurement | None, est: StateEstimate | None) -> None:
+        assert meas is not None and est is not None
+        k = meas.sample_index
+        self._fail.check(k)
+        fault = self._pinn.step(meas, est)
+        self._pub.publish(fault_to_msg(fault, meas.t_s))
+        self._next = k + 1
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_pinn.node`` and the ``node`` console script)."""
+    return graph.run_node(PinnNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
