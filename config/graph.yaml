@@ -1,5 +1,8 @@
 # Shell parameters of the four node processes (ros__parameters layout: handed to every node with
-# --ros-args --params-file, after config/nodes.yaml, which holds the algorithm parameters).
+# --ros-args --params-file, BEFORE config/nodes.yaml (algorithm parameters), config/safety.yaml
+# and the run's parameters). It must come first: it holds the only `/**` section, and rcl ranks
+# sections by their first appearance across all files, so a `/**` seen after a node's own
+# section would override that node's values.
 # Declared names, types, ranges and meanings: hrsg_bringup.graph.COMMON_SHELL_SPECS,
 # PLANT_SHELL_SPECS, CONTROLLER_SHELL_SPECS. `hrsg run` writes a run_params.yaml with
 # node-specific sections (timing mode, scenario, controller, formulation, rate, --set

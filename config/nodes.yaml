@@ -36,19 +36,19 @@ hrsg_pinn:
       window_samples: 30      # sliding window (mini-batch) of recent samples, samples
       steps_per_sample: 1     # gradient steps per sample (every sample, excited or not)
     default:                  # what we run (docs/method-notes.md "PINN")
-      lr: 0.05                # Adam learning rate of the output bias (the scalar part of phi_hat)
+      lr: 0.1                 # Adam learning rate of the output bias (the scalar part of phi_hat)
       weight_lr_ratio: 0.05   # learning rate of all other weights relative to lr (bias-dominated net)
       steps_per_sample: 2     # Adam steps per excited sample
       adam_beta1: 0.9         # Adam first-moment decay
       adam_beta2: 0.999       # Adam second-moment decay
       lam_reg: 1.0e-3         # weight on ||W - W0||^2 of the hidden/output weights (toward init, not 0)
       lam_reg_bias: 0.0       # weight on the output bias's distance from logit(phi_init)
-      window_s: 60.0          # training window: excited samples younger than this, s
+      window_s: 30.0          # training window: excited samples younger than this, s
       min_samples: 10         # excited samples needed before the first update
       sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd); delay 15 samples
       sg_order: 3             # Savitzky-Golay polynomial order
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
-      u_span_max_kg_s: 2.0    # excitation gate: max - min command within the SG window <= this, kg/s
+      u_span_max_kg_s: 8.0    # excitation gate: max - min command within the SG window <= this, kg/s (8 = off)
       phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))
       init_weight_std: 0.01   # std of the initial hidden/output weights
       max_phi_step: 0.05      # divergence guard: largest phi_hat change per sample (else restore)

@@ -264,6 +264,27 @@ def test_recover_killed_writer_up_to_last_flushed_chunk(tmp_path: Path) -> None:
         [(100 + k) * 1_000_000_000 + 250_000_000 for k in range(7)]
 
 
+def test_chunks_closed_by_size_reach_the_disk_at_once(tmp_path: Path) -> None:
+    """No flush_chunk() call: chunks the size limit closed are still on disk at a kill."""
+    from rclpy.serialization import serialize_message
+
+    bag = tmp_path / "s"
+    w = bagio.BagWriter(bag, chunk_size_bytes=1500)
+    w.add_topic(bagio.TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
+    n = 40
+    for k in range(n):
+        w.write("/hrsg/measurement", serialize_message(_measurement(k)), 10 + k)
+    snapshot = (bag / "s_0.mcap").read_bytes()           # the process "dies" here
+    w.abort()
+    (bag / "s_0.mcap").write_bytes(snapshot)
+    report = bagio.recover(bag)
+    assert report.complete_chunks >= 3
+    assert 3 * 10 <= report.messages_recovered < n, report.text()
+    for read in (bagio.read_bag_rosbags, bagio.read_bag_mcap):
+        got = read(bag)["/hrsg/measurement"]
+        assert [m.fields["sample_index"] for m in got] == list(range(report.messages_recovered))
+
+
 def test_recover_stops_at_a_corrupt_chunk(tmp_path: Path) -> None:
     ref = tmp_path / "ref"
     msgs = _write_reference(ref, 40, 700)

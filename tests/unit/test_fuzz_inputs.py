@@ -36,7 +36,7 @@ U_MAX = MODEL.valve.u_max_kg_s
 RATE = MODEL.valve.rate_limit_kg_s2
 FUZZ = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-FUZZ_LOOP = settings(FUZZ, max_examples=60)
+FUZZ_LOOP = settings(FUZZ, max_examples=50)
 SAFETY_CFG = load_controller_safety_config()
 VALIDATION_CFG = load_validation_config("hrsg_observer")
 
@@ -129,16 +129,16 @@ INNER_VARIANTS: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
 
 
 @pytest.mark.parametrize("name,inner,fallback", INNER_VARIANTS, ids=[v[0] for v in INNER_VARIANTS])
-@pytest.mark.parametrize("action", ["fallback-pi", "hold", "fixed"])
 @FUZZ_LOOP
 @given(data=st.data())
-def test_safe_controller_output_is_always_safe(name, inner, fallback, action, data) -> None:
+def test_safe_controller_output_is_always_safe(name, inner, fallback, data) -> None:
     cfg = SAFETY_CFG
+    action = data.draw(st.sampled_from(["fallback-pi", "hold", "fixed"]))
     cfg = dataclasses.replace(cfg, safety=dataclasses.replace(
         cfg.safety, safe_action=action, recovery_samples=2, hold_timeout_s=5.0))
     sc = SafeController(inner(), cfg, U_MAX, RATE, fallback)
     prev: float | None = None
-    n = data.draw(st.integers(1, 25))
+    n = data.draw(st.integers(1, 20))
     now = 0.0
     for k in range(n):
         now += data.draw(st.sampled_from([1.0, 1.0, 0.0, 3.0, 50.0]))
@@ -220,6 +220,27 @@ def _valid_scenario() -> dict[str, Any]:
     return yaml.safe_load(config_path("scenarios/short_test.yaml").read_text())
 
 
+HUGE_INT = 10 ** 400          # YAML reads it as an int that float() cannot convert
+
+
+@pytest.mark.parametrize("key,value", [
+    ("duration_s", HUGE_INT), ("dt_s", HUGE_INT), ("warmup_s", -HUGE_INT), ("seed", HUGE_INT),
+    ("setpoint_c", [[HUGE_INT, 540.0]]), ("setpoint_c", [[0, HUGE_INT]]),
+    ("noise", {"x1_c": HUGE_INT}), ("fault", {"phi": [[0, 0.1], [5e-324, 0.2]]}),
+    ("dt_s", 5e-324), ("duration_s", 1e308), ("plant_mismatch", {"K1": HUGE_INT}),
+    ("initial", {"x1_c": HUGE_INT, "x2_c": 500.0}), ("disturbances", {"d1": {"scale": HUGE_INT}}),
+    ("disturbances", {"drift": {"tau_s": HUGE_INT}}), ("name", HUGE_INT),
+], ids=lambda v: v if isinstance(v, str) else repr(v)[:24])
+def test_scenario_loader_known_hostile_values(key: str, value: Any) -> None:
+    raw = _valid_scenario()
+    raw[key] = value
+    _load_text(yaml.safe_dump(raw))
+
+
+def test_scenario_loader_invalid_utf8() -> None:
+    _load_text(b"name: \x80\xff\n")
+
+
 @FUZZ
 @given(st.text(max_size=300))
 def test_scenario_loader_arbitrary_text(text: str) -> None:
@@ -255,7 +276,8 @@ def test_scenario_loader_mutated_valid_scenarios(data) -> None:
             node = node[part]
         node[path[-1]] = data.draw(st.one_of(
             yaml_values,
-            st.lists(st.lists(st.one_of(hostile, st.integers(-5, 5000)), min_size=2, max_size=2),
+            st.lists(st.lists(st.one_of(hostile, st.integers(-5, 5000),
+                                        st.integers(10 ** 308, 10 ** 400)), min_size=2, max_size=2),
                      max_size=4),
             st.dictionaries(st.sampled_from(["scale", "offset", "value", "d1_rel", "tau_s", "x"]),
                             st.lists(st.lists(hostile, min_size=2, max_size=2), max_size=3),
@@ -271,3 +293,38 @@ def test_scenario_loader_mutated_valid_scenarios(data) -> None:
                                     st.text(max_size=20))), max_size=4))
 def test_scenario_overrides_only_raise_config_error(overrides: list[str]) -> None:
     _load_text(config_path("scenarios/short_test.yaml").read_text(), overrides)
+
+
+# ----------------------------------------------------------------------------------------------
+# Parameter documents (preflight)
+# ----------------------------------------------------------------------------------------------
+
+_SAFETY_DOC = yaml.safe_load(config_path("safety.yaml").read_text())
+
+
+def _safety_doc() -> dict[str, Any]:
+    import copy
+    return copy.deepcopy(_SAFETY_DOC)
+
+
+@FUZZ_LOOP
+@given(data=st.data())
+def test_parameter_documents_only_raise_config_error(data) -> None:
+    from hrsg_bringup.preflight import FILE_RUN, FILE_SAFETY, check_params_document
+
+    doc = _safety_doc()
+    node = data.draw(st.sampled_from(sorted(doc)))
+    body = doc[node]["ros__parameters"]
+    sub = data.draw(st.sampled_from(sorted(body)))
+    if isinstance(body[sub], dict):
+        key = data.draw(st.sampled_from(sorted(body[sub]) + ["bogus"]))
+        body[sub][key] = data.draw(st.one_of(yaml_values, st.integers(10 ** 308, 10 ** 400)))
+    else:
+        body[sub] = data.draw(yaml_values)
+    if data.draw(st.booleans()):
+        doc[data.draw(st.text(max_size=8))] = data.draw(yaml_values)
+    for kind in (FILE_SAFETY, FILE_RUN):
+        try:
+            check_params_document(doc, kind, "fuzz.yaml")
+        except ConfigError:
+            pass

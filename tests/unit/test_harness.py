@@ -65,8 +65,10 @@ def test_metrics_are_computed_after_warmup(short, smc_default) -> None:
     assert len(m["phi_converge_jumps"]) == 1 and m["phi_converge_jumps"][0]["t_s"] == 100.0
 
 
-def test_paper_smc_never_sprays_when_not_too_hot(short) -> None:
-    res = run_closed_loop(short, "smc", "paper")
+def test_paper_smc_never_sprays_when_not_too_hot() -> None:
+    # setpoint raised by 6 degC at 200 s: x1 is then below the reference for a while
+    sc = load_scenario("short_test", ["setpoint_c=[[0, 540.0], [200, 540.0], [200, 546.0]]"])
+    res = run_closed_loop(sc, "smc", "paper")
     tr = res.trace
     s = tr["x1_meas_c"] - tr["x1_ref_c"]
     cold = s <= 0.0

@@ -8,7 +8,8 @@ Sections (``--sections``, default all registered, in order):
   (measure + apply), SMO, PINN (all samples; update samples = ``learning_active``; held
   samples), controller, trace recording; p50 / p99 / mean in microseconds;
 * ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
-  factor (simulated s per wall s).
+  factor (simulated s per wall s), plus process CPU time and the CPU-based factor and the
+  1-minute load average (on shared cores the wall figure depends on the other load).
 
 Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS`, or ship
 a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str, callable]`` (loaded
@@ -23,6 +24,7 @@ import json
 import os
 import platform
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -44,12 +46,15 @@ class BenchOptions:
     scenario: str = DEFAULT_SCENARIO
     controller: str = "smc"
     formulation: str = "default"
-    torch_threads: int | None = None
+    torch_threads: int | None = 1
 
 
 def section_environment(opt: BenchOptions) -> dict[str, Any]:
     import torch
 
+    from hrsg_bringup.harness import limit_torch_threads
+
+    limit_torch_threads(opt.torch_threads)
     return {"python": platform.python_version(), "platform": platform.platform(),
             "cpu_count": os.cpu_count(), "numpy": np.__version__, "torch": torch.__version__,
             "torch_threads": torch.get_num_threads()}
@@ -58,7 +63,8 @@ def section_environment(opt: BenchOptions) -> dict[str, Any]:
 def section_components(opt: BenchOptions) -> dict[str, Any]:
     """Per-component step times over one timed run (module docstring)."""
     sc = load_scenario(opt.scenario)
-    res = ClosedLoop(sc, opt.controller, opt.formulation).run(timed=True)
+    res = ClosedLoop(sc, opt.controller, opt.formulation,
+                     torch_threads=opt.torch_threads).run(timed=True)
     t = res.timings_ns
     assert t is not None
     learn = res.trace["learning_active"]
@@ -79,11 +85,17 @@ def section_components(opt: BenchOptions) -> dict[str, Any]:
 def section_harness(opt: BenchOptions) -> dict[str, Any]:
     """Real-time factor of the plain (un-instrumented) harness."""
     sc = load_scenario(opt.scenario)
-    res = ClosedLoop(sc, opt.controller, opt.formulation).run()
+    loop = ClosedLoop(sc, opt.controller, opt.formulation, torch_threads=opt.torch_threads)
+    cpu0 = time.process_time()
+    res = loop.run()
+    cpu_s = time.process_time() - cpu0
+    sim_s = sc.n_samples * sc.dt_s
     return {"scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
-            "n_samples": sc.n_samples, "dt_s": sc.dt_s, "simulated_s": sc.n_samples * sc.dt_s,
+            "n_samples": sc.n_samples, "dt_s": sc.dt_s, "simulated_s": sim_s,
             "wall_s": res.wall_s, "rtf": res.metrics["rtf"],
-            "per_sample_us": 1e6 * res.wall_s / max(1, sc.n_samples)}
+            "per_sample_us": 1e6 * res.wall_s / max(1, sc.n_samples),
+            "cpu_s": cpu_s, "rtf_cpu": sim_s / cpu_s if cpu_s > 0 else None,
+            "load_avg_1min": os.getloadavg()[0]}
 
 
 #: Registered sections, in output order.
@@ -113,8 +125,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"scenario name or file (default {DEFAULT_SCENARIO})")
     p.add_argument("--controller", default="smc", choices=CONTROLLERS)
     p.add_argument("--formulation", default="default", choices=FORMULATIONS)
-    p.add_argument("--torch-threads", type=int, default=None,
-                   help="torch.set_num_threads before running (default: torch's own)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch intra-op threads for the runs (default 1, as the harness; "
+                        "$HRSG_TORCH_THREADS overrides)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -125,12 +138,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"hrsg bench: error: unknown section {unknown[0]!r} (known: {', '.join(sections)})",
               file=sys.stderr)
         return 2
-    if args.torch_threads is not None:
-        import torch
-
-        torch.set_num_threads(max(1, args.torch_threads))
     opt = BenchOptions(scenario=args.scenario, controller=args.controller,
-                       formulation=args.formulation, torch_threads=args.torch_threads)
+                       formulation=args.formulation, torch_threads=max(1, args.torch_threads))
     try:
         load_scenario(opt.scenario)
         out = {name: sections[name](opt) for name in chosen}

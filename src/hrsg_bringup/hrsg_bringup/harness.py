@@ -21,12 +21,19 @@ At sample k (t_k = k dt_s)::
 * The observer and the PINN use the NOMINAL model (config/plant.yaml); only the plant applies
   the scenario's ``plant_mismatch``.
 
+* torch runs single-threaded (``torch.set_num_threads(1)``, process-global) unless the caller
+  passes ``torch_threads=None`` or sets ``HRSG_TORCH_THREADS``: the PINN's tensors are tiny, and
+  with 2 intra-op threads on the 2 shared cores the loop ran 7x slower (measured: real-time
+  factor 56 vs 384 on the 1200 s cut of the default scenario). Results do not depend on it
+  (these tensors are far below torch's parallelisation grain).
+
 The loop itself allocates nothing per sample except the cores' own return values; the trace is
 collected into preallocated arrays (:class:`~hrsg_bringup.trace.TraceBuilder`).
 """
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,6 +57,27 @@ FORMULATIONS: tuple[str, ...] = ("paper", "default")
 NODE_SECTIONS: tuple[str, ...] = ("hrsg_observer", "hrsg_pinn", "hrsg_controller")
 
 ORACLE = "smc-oracle"
+
+
+def limit_torch_threads(n: int | None = 1) -> int | None:
+    """Set torch's intra-op threads to ``$HRSG_TORCH_THREADS`` or ``n`` (None: leave as is).
+
+    Returns the thread count in effect (None if torch was left alone).
+    """
+    env = os.environ.get("HRSG_TORCH_THREADS")
+    if env:
+        try:
+            n = max(1, int(env))
+        except ValueError:
+            raise ConfigError("$HRSG_TORCH_THREADS", "HRSG_TORCH_THREADS",
+                              f"must be a positive integer, got {env!r}") from None
+    if n is None:
+        return None
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
 
 
 def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
@@ -81,12 +109,16 @@ class ClosedLoop:
     Building validates the scenario against the model (:class:`Plant`), the node parameters
     (observer, PINN, controller) and the controller name/formulation, raising
     :class:`ConfigError` (file, key, allowed range) before anything runs. :meth:`run` runs once.
+    ``node_params_file`` only names the source of ``node_params`` in error messages (and is read
+    when ``node_params`` is None). ``torch_threads``: see :func:`limit_torch_threads`.
     """
 
     def __init__(self, scenario: Scenario, controller: str, formulation: str = "default", *,
                  model_cfg: ModelConfig | None = None,
                  node_params: Mapping[str, Mapping[str, Any]] | None = None,
-                 node_params_file: str | Path | None = None) -> None:
+                 node_params_file: str | Path | None = None,
+                 torch_threads: int | None = 1) -> None:
+        limit_torch_threads(torch_threads)
         from hrsg_controller.factory import make_controller
         from hrsg_observer.smo import SmoConfig
         from hrsg_pinn.estimator import make_estimator
@@ -119,7 +151,7 @@ class ClosedLoop:
         self.pinn = make_estimator(self.model_cfg, params["hrsg_pinn"], formulation=formulation,
                                    file=params_file)
         self.ctrl = make_controller(controller, formulation, params["hrsg_controller"],
-                                    self.model_cfg)
+                                    self.model_cfg, file=params_file)
         n = scenario.n_samples
         self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
         self._used = False
@@ -194,16 +226,17 @@ class ClosedLoop:
 def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "default", *,
                     model_cfg: ModelConfig | None = None,
                     node_params: Mapping[str, Mapping[str, Any]] | None = None,
-                    timed: bool = False) -> RunResult:
+                    timed: bool = False, torch_threads: int | None = 1) -> RunResult:
     """Run ``scenario`` with ``controller`` (smc|pid|pi|smc-oracle|smc-nofault) in-process.
 
     ``formulation`` (paper|default) selects the PINN's and the controller's formulation.
     ``model_cfg`` defaults to config/plant.yaml, ``node_params`` (``{node: ros__parameters}``
     for hrsg_observer, hrsg_pinn, hrsg_controller) to config/nodes.yaml. Raises
-    :class:`ConfigError` for an invalid configuration before anything runs.
+    :class:`ConfigError` for an invalid configuration before anything runs. ``timed`` records
+    per-component step times; ``torch_threads`` see :func:`limit_torch_threads`.
     """
     loop = ClosedLoop(scenario, controller, formulation, model_cfg=model_cfg,
-                      node_params=node_params)
+                      node_params=node_params, torch_threads=torch_threads)
     return loop.run(timed=timed)
 
 

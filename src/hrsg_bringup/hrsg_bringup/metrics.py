@@ -334,7 +334,7 @@ def metrics_document(metrics: Mapping[str, Any], scenario: Any, controller: str,
     """The metrics.json document: run identification, then the metrics, in ONE flat mapping.
 
     Keys: ``data`` (always "synthetic (hrsg_plant_sim)"), ``scenario``, ``scenario_source``,
-    ``controller``, ``formulation``, ``seed``, ``dt_s``, ``duration_s``, ``n_samples``,
+    ``overrides`` (the ``--set`` strings applied), ``controller``, ``formulation``, ``seed``, ``dt_s``, ``duration_s``, ``n_samples``,
     ``warmup_s``, ``converge_window_s``, then every key of :func:`compute_metrics`
     (flat, so ``hrsg_bringup.compare`` and the report read ``doc["iae_c_s"]`` directly).
     """
@@ -342,6 +342,7 @@ def metrics_document(metrics: Mapping[str, Any], scenario: Any, controller: str,
         "data": DATA_LABEL,
         "scenario": scenario_name(scenario),
         "scenario_source": str(getattr(scenario, "source", "")),
+        "overrides": list(getattr(scenario, "overrides", ()) or ()),
         "controller": controller,
         "formulation": formulation,
         "seed": getattr(scenario, "seed", None),

@@ -7,9 +7,9 @@ What :func:`run_graph` does, in order:
    :class:`~hrsg_bringup.procs.DomainLease`) and keeps DDS on loopback
    (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set it).
 2. Writes the run's parameter file ``run_params.yaml`` (timing mode, scenario, controller,
-   formulation, rate, node parameter overrides) next to the outputs, and starts
-   ``python -m <pkg>.node --ros-args --params-file config/nodes.yaml --params-file
-   config/graph.yaml --params-file run_params.yaml`` for the plant, SMO, PINN and controller
+   formulation, rate, node parameter overrides), and starts ``python -m <pkg>.node
+   --ros-args --params-file config/graph.yaml --params-file config/nodes.yaml --params-file
+   config/safety.yaml --params-file run_params.yaml`` for the plant, SMO, PINN and controller
    (and the recorder with ``--record``), each in its own process group, their output lines
    prefixed ``[hrsg_observer] ...``.
 3. Its own rclpy node (``hrsg_orchestrator``) subscribes to every data topic. It waits until the
@@ -375,8 +375,14 @@ def child_environment(domain_id: int) -> dict[str, str]:
 
 
 def params_files(run_params_file: Path) -> list[Path]:
-    """The parameter files every node gets, in order (later files win for a node's own keys)."""
-    files = [config_path("nodes.yaml"), config_path("graph.yaml")]
+    """The parameter files every node gets, in order.
+
+    config/graph.yaml comes FIRST because it holds the only ``/**`` section: rcl ranks the
+    sections of all files by their first appearance, and a ``/**`` section seen after a node's
+    own section would override it. With ``/**`` first, a node's own section always wins, and
+    for the same key of the same section the later file wins (run_params.yaml last).
+    """
+    files = [config_path("graph.yaml"), config_path("nodes.yaml")]
     safety = config_path("safety.yaml")
     if safety.is_file():
         files.append(safety)
@@ -470,6 +476,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             obs = _Observer(lease.domain_id, scenario, depth, oracle, cfg.record_dir is not None)
             for p in procs:
                 p.start()
+                say(f"hrsg run: started {p.name} (pid {p.pid})")
             _supervise_connect(cfg, obs, procs, sigs, say)
             t_started = time.monotonic()
             say(f"hrsg run: graph connected, plant started after {_fmt_duration(t_started - t0)}")

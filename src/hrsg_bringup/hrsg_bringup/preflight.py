@@ -6,13 +6,14 @@
 1. config/plant.yaml (:func:`hrsg_plant_sim.model.load_model_config`);
 2. the scenario, with its overrides (:func:`hrsg_plant_sim.scenario.load_scenario`), and its
    combined disturbance signals against the plant's nominal values (``check_against``);
-3. the ROS parameter files in the order the nodes get them -- config/nodes.yaml (algorithm
-   parameters), config/graph.yaml (node-shell parameters), config/safety.yaml (validation and
-   safety) and the run's own parameters (``run_params``, the document ``hrsg run`` writes):
+3. the ROS parameter files in the order the nodes get them -- config/graph.yaml (node-shell
+   parameters, the only file with a ``/**`` section), config/nodes.yaml (algorithm parameters),
+   config/safety.yaml (validation and safety) and the run's own parameters (``run_params``, the
+   document ``hrsg run`` writes):
 
-   * each file exists, is valid YAML, is a mapping of node sections (``/**`` or one of the four
-     node names; anything else is a typo ROS would silently ignore) with a ``ros__parameters``
-     mapping;
+   * each file exists, is valid YAML, is a mapping of node sections (one of the four node
+     names, or ``/**`` in graph.yaml only; anything else is a typo ROS would silently ignore)
+     with a ``ros__parameters`` mapping;
    * every key of a section is a declared parameter of that node *for that file* (the
      :class:`~hrsg_plant_sim.config_schema.ParamSpec` tables of the cores, of the shells in
      :mod:`hrsg_bringup.graph`, and of the safety layer), of the right type and in range;
@@ -30,8 +31,8 @@ check on, which would reject a perfectly steady simulated x1).
 """
 from __future__ import annotations
 
+import functools
 import importlib
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -95,14 +96,6 @@ class PreflightResult:
 # Which parameters each node declares, per file
 # ----------------------------------------------------------------------------------------------
 
-def _optional_attr(module: str, name: str) -> tuple[ParamSpec, ...]:
-    try:
-        mod = importlib.import_module(module)
-    except ImportError:
-        return ()
-    return tuple(getattr(mod, name, ()))
-
-
 def core_specs(node: str) -> tuple[ParamSpec, ...]:
     """Algorithm parameters of ``node`` (config/nodes.yaml), from the cores' PARAMETER_SPECS."""
     if node == NODE_OBSERVER:
@@ -112,8 +105,9 @@ def core_specs(node: str) -> tuple[ParamSpec, ...]:
         from hrsg_pinn.estimator import PARAMETER_SPECS
         return tuple(PARAMETER_SPECS)
     if node == NODE_CONTROLLER:
-        return _optional_attr("hrsg_controller.factory", "PARAMETER_SPECS")
-    return _optional_attr("hrsg_plant_sim.plant", "PARAMETER_SPECS")
+        from hrsg_controller.factory import PARAMETER_SPECS
+        return tuple(PARAMETER_SPECS)
+    return ()                     # the plant's numbers live in plant.yaml and the scenario
 
 
 def shell_specs(node: str) -> tuple[ParamSpec, ...]:
@@ -140,8 +134,10 @@ def safety_specs(node: str) -> tuple[ParamSpec, ...]:
     return tuple(VALIDATION_SPECS) + tuple(VALVE_SAFETY_SPECS)
 
 
+@functools.lru_cache(maxsize=None)
 def _table(kind: str, node: str) -> dict[str, ParamSpec]:
-    """Allowed parameters of ``node`` in a file of ``kind`` (``/**``: any node's)."""
+    """Allowed parameters of ``node`` in a file of ``kind`` (``/**``: any node's). The tables
+    are module constants of the cores, so the result is cached (do not mutate it)."""
     nodes = NODES if node == WILDCARD else (node,)
     out: dict[str, ParamSpec] = {s.name: s for s in ROS_BUILTIN_SPECS}
     for n in nodes:
@@ -193,6 +189,10 @@ def check_params_document(doc: Mapping[str, Any], kind: str, file: str | Path) -
         if section not in NODES and section != WILDCARD:
             raise ConfigError(file, str(section),
                               f"unknown node section (allowed: {[WILDCARD, *NODES]})")
+        if section == WILDCARD and kind != FILE_GRAPH:
+            raise ConfigError(file, WILDCARD, "a /** section belongs in config/graph.yaml only "
+                              "(rcl ranks sections by first appearance: a later /** would "
+                              "override the nodes' own values)")
         if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
             raise ConfigError(file, f"{section}.ros__parameters", "missing or not a mapping")
         extra = sorted(set(body) - {"ros__parameters"})
@@ -212,7 +212,11 @@ def check_params_document(doc: Mapping[str, Any], kind: str, file: str | Path) -
             spec = table.get(name)
             if spec is None:
                 raise ConfigError(file, key, f"unknown key (allowed: {sorted([*table, *arrays])})")
-            checked[name] = spec.check(value, file, key)
+            try:
+                checked[name] = spec.check(value, file, key)
+            except OverflowError:       # an integer beyond float range (YAML has no limit)
+                raise ConfigError(file, key, f"{value} is outside the allowed range "
+                                  f"[{spec.min}, {spec.max}]") from None
         out[str(section)] = checked
     return out
 
@@ -230,19 +234,20 @@ def _merge(documents: Sequence[Mapping[str, Mapping[str, Any]]], node: str) -> d
 # ----------------------------------------------------------------------------------------------
 
 def _core_loaders() -> dict[str, Callable[[Mapping[str, Any], Path], Any]]:
-    loaders: dict[str, Callable[[Mapping[str, Any], Path], Any]] = {}
+    """The cores' own config builders (they add cross-field checks to the spec tables)."""
+    from hrsg_controller.factory import NODE_NAME as CTRL, validate_controller_params
+    from hrsg_controller.pid import pid_configs_from_params
+    from hrsg_controller.smc import smc_configs_from_params
     from hrsg_observer.smo import SmoConfig
     from hrsg_pinn.estimator import PinnConfig
-    loaders[NODE_OBSERVER] = lambda p, f: SmoConfig.from_params(p, f)
-    loaders[NODE_PINN] = lambda p, f: PinnConfig.from_params(p, f)
-    try:
-        factory = importlib.import_module("hrsg_controller.factory")
-    except ImportError:
-        factory = None
-    loader = getattr(factory, "config_from_params", None) if factory is not None else None
-    if callable(loader):
-        loaders[NODE_CONTROLLER] = lambda p, f: loader(p, f)
-    return loaders
+
+    def controller(p: Mapping[str, Any], f: Path) -> Any:
+        flat = validate_controller_params(p, f)
+        return smc_configs_from_params(flat, f, CTRL), pid_configs_from_params(flat, f, CTRL)
+
+    return {NODE_OBSERVER: lambda p, f: SmoConfig.from_params(p, f),
+            NODE_PINN: lambda p, f: PinnConfig.from_params(p, f),
+            NODE_CONTROLLER: controller}
 
 
 def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
@@ -260,7 +265,9 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
 
     docs: list[dict[str, dict[str, Any]]] = []
     homes: dict[str, Path | str] = {}
-    for kind, path in ((FILE_NODES, files.nodes), (FILE_GRAPH, files.graph), (FILE_SAFETY, files.safety)):
+    # The order the nodes get them (hrsg_bringup.orchestrator): graph.yaml first, because it
+    # holds the only ``/**`` section and rcl ranks sections by their first appearance.
+    for kind, path in ((FILE_GRAPH, files.graph), (FILE_NODES, files.nodes), (FILE_SAFETY, files.safety)):
         docs.append(check_params_document(read_params_document(path), kind, path))
         homes[kind] = path
     run_file = "(run parameters)"

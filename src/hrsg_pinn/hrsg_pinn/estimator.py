@@ -377,6 +377,25 @@ class PinnFaultEstimator:
         return float(self._fill * math.exp(-max(0.0, t_s - self._t_last_excited)
                                            / dp.confidence_tau_s))
 
+    def _physics_loss(self, feats: torch.Tensor, x2_c: torch.Tensor, x2dot_c_s: torch.Tensor,
+                      u_kg_s: torch.Tensor, d: Disturbances):
+        """Eq. 5: mean((dx2/dt - x2_rate(x2, (1 - phi) u, d))^2) / scale^2 + reg.
+
+        x2_rate (model.py) is affine in the effective spray, so it is evaluated once outside
+        the autograd graph as ``x2_rate(x2, 0) + (1 - phi) * [x2_rate(x2, u) - x2_rate(x2, 0)]``
+        (identical numbers; a much smaller graph to differentiate every sample).
+        """
+        base = x2_rate_c_s(self.model, x2_c, torch.zeros_like(u_kg_s), d)
+        spray = x2_rate_c_s(self.model, x2_c, u_kg_s, d) - base
+        a = (x2dot_c_s - base - spray) / self._res_scale     # residual at phi = 0
+        b = spray / self._res_scale                          # d(residual)/d(phi)
+
+        def loss_fn(theta: torch.Tensor) -> torch.Tensor:
+            phi = torch.sigmoid(self.logit_of(feats, theta))
+            res = a + phi * b
+            return (res * res).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
+        return loss_fn
+
     def _guarded_update(self, loss_fn, steps: int, probe_feats: torch.Tensor) -> tuple[float, int]:
         """``steps`` descent steps on ``loss_fn(theta)``; restore the last good state on a
         non-finite loss/gradient or a phi_hat jump larger than ``max_phi_step``."""
@@ -449,11 +468,7 @@ class PinnFaultEstimator:
         pc = self.cfg.paper
 
         feats = self.features(x1, x2b, u)
-
-        def loss_fn(theta: torch.Tensor) -> torch.Tensor:
-            phi = torch.sigmoid(self.logit_of(feats, theta))
-            res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
-            return (res ** 2).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
+        loss_fn = self._physics_loss(feats, x2m, x2dot, u, d)
 
         probe = self.features(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s)
         loss, status = self._guarded_update(loss_fn, pc.steps_per_sample, probe)
@@ -521,11 +536,7 @@ class PinnFaultEstimator:
                          d6=rows[:, 9], d7=1.0)
 
         feats = self.features(x1s, x2h, u)
-
-        def loss_fn(theta: torch.Tensor) -> torch.Tensor:
-            phi = torch.sigmoid(self.logit_of(feats, theta))
-            res = (x2dot - x2_rate_c_s(self.model, x2m, (1.0 - phi) * u, d)) / self._res_scale
-            return (res ** 2).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
+        loss_fn = self._physics_loss(feats, x2m, x2dot, u, d)
 
         probe = feats[-1:]
         loss, status = self._guarded_update(loss_fn, dp.steps_per_sample, probe)

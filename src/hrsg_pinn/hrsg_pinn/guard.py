@@ -12,7 +12,9 @@ After every ``estimator.step`` the guard judges the result; it is *bad* when
   (``loss-non-finite``; a NaN loss without learning is the message's "no update" convention);
 * the L2 norm of the network weights is not finite or above ``weight_norm_max``
   (``weights-exploding``), or grew by more than ``weight_growth_max`` times since the last good
-  sample (``weights-growth``);
+  sample (``weights-growth``; judged against ``max(last good norm, weight_norm_floor)``, because
+  the default formulation's weights are bias-dominated and the bias crosses 0 when phi_hat
+  passes 0.5, where an ordinary step can double a near-zero norm);
 * ``phi_hat`` left the plausible band ``[0, phi_max]`` (``phi-out-of-band``);
 * ``phi_hat`` moved faster than ``max_phi_rate_per_s`` since the last good sample
   (``phi-rate``), judged over ``max(dt_s, t_s - t_last_good)``.
@@ -64,7 +66,10 @@ PARAMETER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("safety.weight_norm_max", "largest plausible L2 norm of all network weights and "
               "biases, dimensionless", float, 1.0e-3, 1.0e9),
     ParamSpec("safety.weight_growth_max", "largest plausible growth factor of the weight norm "
-              "from one good sample to the next, dimensionless", float, 1.0, 1.0e6),
+              "from one good sample to the next, judged against max(last good norm, "
+              "weight_norm_floor), dimensionless", float, 1.0, 1.0e6),
+    ParamSpec("safety.weight_norm_floor", "norm below which growth is not judged relatively "
+              "(a near-zero norm doubles on any ordinary step), dimensionless", float, 0.0, 1.0e6),
     ParamSpec("safety.max_consecutive_restores", "restores in a row after which the estimate is "
               "published with confidence 0 and the health is ERROR", int, 1, 100000),
     ParamSpec("safety.checkpoint_interval_samples", "write a checkpoint every this many good "
@@ -82,6 +87,7 @@ class GuardConfig:
     max_phi_rate_per_s: float
     weight_norm_max: float
     weight_growth_max: float
+    weight_norm_floor: float
     max_consecutive_restores: int
     checkpoint_interval_samples: int
     checkpoint_path: str
@@ -212,7 +218,8 @@ class GuardedEstimator:
             return "loss-non-finite", norm
         if not math.isfinite(norm) or norm > self.cfg.weight_norm_max:
             return "weights-exploding", norm
-        if self._good_norm > 1e-12 and norm > self.cfg.weight_growth_max * self._good_norm:
+        reference = max(self._good_norm, self.cfg.weight_norm_floor)
+        if reference > 0.0 and norm > self.cfg.weight_growth_max * reference:
             return "weights-growth", norm
         phi = float(fe.phi_hat)
         if not (0.0 <= phi <= self.cfg.phi_max):

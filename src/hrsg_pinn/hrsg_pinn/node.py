@@ -16,6 +16,10 @@ at every sample (:meth:`~hrsg_pinn.estimator.PinnFaultEstimator.step`, docs/CONT
   same sample (every estimate follows its measurement; one whose measurement was lost is
   skipped), never going back in time.
 
+The node runs torch with one intra-op thread: five graph processes share the CPU and the
+network's tensors are far too small to gain from threads (an idle OpenMP pool spinning would
+only slow the other nodes); the lockstep equality tests confirm the numbers do not change.
+
 Read-only parameter ``phi_hat_prior``: the estimator's initial phi_hat, which the observer
 uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
 """
@@ -24,6 +28,7 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
+import torch
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -41,6 +46,7 @@ class PinnNode(Node):
 
     def __init__(self) -> None:
         super().__init__(graph.NODE_PINN)
+        torch.set_num_threads(1)
         shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
         algo = graph.declare_specs(self, PARAMETER_SPECS)
         model_cfg = load_model_config(shell["model_config"] or None)

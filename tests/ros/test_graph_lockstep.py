@@ -1,0 +1,63 @@
+"""The lockstep node graph (four processes) gives EXACTLY the in-process harness's numbers.
+
+Same cores, same order of operations (docs/CONTRACTS.md), float64 messages: every trace column
+and every metric (wall-clock ones aside) must be bit-identical, for several scenarios,
+controllers and formulations.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graph_helpers import lease
+from hrsg_bringup.harness import run_closed_loop
+from hrsg_bringup.orchestrator import GraphRunConfig, run_graph
+from hrsg_plant_sim.scenario import load_scenario
+
+WALL_CLOCK_METRICS = {"wall_s", "rtf"}
+
+CASES = [
+    # (scenario, controller, formulation, overrides)
+    ("short_test", "smc", "default", ("duration_s=160",)),
+    ("abrupt_571", "pid", "default", ("duration_s=160", "warmup_s=20")),
+    ("short_test", "smc-oracle", "paper", ("duration_s=130", "seed=5")),
+]
+
+
+def _differences(a: np.ndarray, b: np.ndarray) -> int:
+    if a.dtype.kind == "f":
+        return int(np.sum(~((a == b) | (np.isnan(a) & np.isnan(b)))))
+    return int(np.sum(a != b))
+
+
+@pytest.mark.parametrize("scenario, controller, formulation, overrides", CASES,
+                         ids=[f"{c[0]}-{c[1]}-{c[2]}" for c in CASES])
+def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulation: str,
+                                       overrides: tuple[str, ...]) -> None:
+    with lease() as dom:
+        graph_run = run_graph(GraphRunConfig(scenario=scenario, controller=controller,
+                                             formulation=formulation, overrides=overrides,
+                                             domain_id=dom.domain_id, timeout_s=120.0),
+                              echo=lambda line: None)
+    harness = run_closed_loop(load_scenario(scenario, list(overrides)), controller, formulation)
+    n = harness.trace.n_samples
+    assert graph_run.trace.n_samples == n
+    assert graph_run.received["/hrsg/measurement"] == n
+    assert graph_run.received["/hrsg/truth"] == n + 1  # closing truth included
+    assert graph_run.received["/hrsg/valve_command"] == n
+    assert graph_run.trace.columns == harness.trace.columns
+    differing = {c: _differences(harness.trace[c], graph_run.trace[c]) for c in harness.trace.columns}
+    assert {c: d for c, d in differing.items() if d} == {}
+    # Something happened: the run is not trivially equal (the controller acted, phi_hat moved).
+    assert np.nanmax(harness.trace["u_cmd_kg_s"]) > 0.0
+    for key, value in harness.metrics.items():
+        if key in WALL_CLOCK_METRICS:
+            continue
+        other = graph_run.metrics[key]
+        if isinstance(value, float) and math.isnan(value):
+            assert isinstance(other, float) and math.isnan(other), key
+        else:
+            assert other == value, key
+    assert graph_run.metrics["rtf"] is not None and graph_run.metrics["rtf"] > 1.0

@@ -1,0 +1,122 @@
+"""``hrsg run`` as a user runs it: Ctrl-C mid-run, a failing node, a graph that cannot connect.
+
+Each test starts ``python -m hrsg_bringup.cli run ...`` as a child process in its own ROS
+domain and reads its output; the child pids come from its ``started NODE (pid N)`` lines.
+"""
+from __future__ import annotations
+
+import queue
+import re
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from graph_helpers import hrsg_run_argv, lease, pid_alive
+from hrsg_bringup.orchestrator import child_environment
+
+PID_LINE = re.compile(r"hrsg run: started (\S+) \(pid (\d+)\)")
+
+
+class HrsgRun:
+    """A running ``hrsg run`` whose output lines are collected by a thread."""
+
+    def __init__(self, args: list[str], domain_id: int) -> None:
+        env = child_environment(domain_id)
+        env.pop("ROS_DOMAIN_ID")
+        self.proc = subprocess.Popen(hrsg_run_argv(*args, "--domain-id", str(domain_id)),
+                                     env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True)
+        self.lines: list[str] = []
+        self._queue: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+            self._queue.put(line)
+
+    def wait_for(self, pattern: str, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self._queue.get(timeout=0.2)
+            except queue.Empty:
+                if self.proc.poll() is not None and self._queue.empty():
+                    break
+                continue
+            if re.search(pattern, line):
+                return line
+        raise AssertionError(f"no line matching {pattern!r} within {timeout_s} s:\n" + self.text())
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            return self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise AssertionError("hrsg run did not exit:\n" + self.text()) from None
+
+    def text(self) -> str:
+        return "\n".join(self.lines[-80:])
+
+    def child_pids(self) -> dict[str, int]:
+        return {m.group(1): int(m.group(2)) for m in map(PID_LINE.search, self.lines) if m}
+
+
+def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> None:
+    from hrsg_bringup.bagio import read_bag_rosbags, read_metadata
+
+    bag = tmp_path / "bag"
+    with lease() as dom:
+        run = HrsgRun(["--scenario", "short_test", "--controller", "smc", "--mode", "realtime",
+                       "--rate", "5", "--record", str(bag), "--no-compare"], dom.domain_id)
+        try:
+            run.wait_for(r"graph connected, plant started", 90.0)
+            # mid-run: commands are flowing and the recorder has seen them
+            run.wait_for(r"recorder: matched /hrsg/valve_command", 30.0)
+            pids = run.child_pids()
+            assert set(pids) == {"hrsg_plant_sim", "hrsg_observer", "hrsg_pinn", "hrsg_controller",
+                                 "hrsg_recorder"}
+            assert all(pid_alive(p) for p in pids.values())
+            run.proc.send_signal(signal.SIGINT)
+            status = run.wait(60.0)
+        finally:
+            if run.proc.poll() is None:
+                run.proc.kill()
+    assert status == 130, run.text()
+    assert "interrupted by SIGINT" in run.text()
+    alive = {name: pid for name, pid in pids.items() if pid_alive(pid)}
+    assert alive == {}, alive
+    meta = read_metadata(bag)
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert counts["/hrsg/measurement"] > 0 and counts["/hrsg/valve_command"] > 0
+    messages = read_bag_rosbags(bag)
+    assert len(messages["/hrsg/measurement"]) == counts["/hrsg/measurement"]
+
+
+def test_failing_node_fails_the_run_naming_it(tmp_path: Path) -> None:
+    with lease() as dom:
+        run = HrsgRun(["--scenario", "short_test", "--controller", "smc",
+                       "--set", "duration_s=60", "--set", "hrsg_pinn.fail_at_sample=3",
+                       "--no-compare"], dom.domain_id)
+        status = run.wait(120.0)
+    text = run.text()
+    assert status == 1, text
+    assert "hrsg run: error: node hrsg_pinn exited with status 1" in text
+    # its last log lines are quoted in the error
+    assert "[hrsg_pinn] RuntimeError: hrsg_pinn: test hook fail_at_sample reached at sample 3" in text
+    assert not any(pid_alive(p) for p in run.child_pids().values())
+
+
+def test_graph_that_does_not_connect_fails_with_a_clear_message() -> None:
+    with lease() as dom:
+        run = HrsgRun(["--scenario", "short_test", "--connect-timeout", "1", "--no-compare"],
+                      dom.domain_id)
+        status = run.wait(60.0)
+    text = run.text()
+    assert status == 1, text
+    assert "the graph did not connect within 1 s" in text
+    assert "no publisher hrsg_plant_sim" in text or "service not available" in text
+    assert not any(pid_alive(p) for p in run.child_pids().values())

@@ -1,0 +1,199 @@
+"""Online PINN fault estimator (paper eq. 4-6): default formulation behaviour and guards, and the
+paper formulation's documented failure mode (weight decay pulls phi_hat to 0.5)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from _algo_sim import MiniPlant, excitation
+from hrsg_observer.smo import SlidingModeObserver, load_smo_config
+from hrsg_pinn.estimator import (PinnConfig, PinnFaultEstimator, load_pinn_config,
+                                 make_estimator, savgol_coefficients)
+from hrsg_plant_sim.model import ConfigError, load_model_config
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
+                                    StateEstimate)
+
+torch.set_num_threads(1)
+MC = load_model_config()
+CFG = load_pinn_config()
+SMO = load_smo_config()
+UMAX = MC.valve.u_max_kg_s
+
+
+def run(est: PinnFaultEstimator, plant: MiniPlant, n: int, u_fn, *, x2_bias_c: float = 0.0,
+        phi_to_smo: bool = True):
+    """Open-loop run with the SMO in front; returns (phi_hat, phi, FaultEstimates)."""
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(SMO, MC.params, m.x1_c, truth.x2_c)
+    out, phis, faults = [], [], []
+    phi_prev = est.phi_hat
+    for _ in range(n):
+        m, truth = plant.measure()
+        se = obs.step(m, phi_prev if phi_to_smo else 0.0)
+        if x2_bias_c:
+            se = dataclasses.replace(se, x2_hat_c=se.x2_hat_c + x2_bias_c)
+        f = est.step(m, se)
+        phi_prev = f.phi_hat
+        out.append(f.phi_hat)
+        phis.append(truth.phi)
+        faults.append(f)
+        plant.apply(u_fn(plant.t_s))
+    return np.array(out), np.array(phis), faults
+
+
+def test_savgol_coefficients_differentiate_polynomials_exactly() -> None:
+    t = np.arange(-15, 16) * 2.0                    # dt = 2 s
+    x = 3.0 + 0.5 * t - 0.02 * t ** 2 + 1e-4 * t ** 3
+    assert savgol_coefficients(31, 3, 0, 2.0) @ x == pytest.approx(3.0)
+    assert savgol_coefficients(31, 3, 1, 2.0) @ x == pytest.approx(0.5)
+    assert savgol_coefficients(31, 3, 2, 2.0) @ x == pytest.approx(-0.04)
+
+
+def test_default_converges_on_excited_data() -> None:
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=1, phi_fn=lambda t: 0.4, u0_kg_s=4.0)
+    ph, phi, faults = run(est, plant, 300, excitation)
+    assert ph[0] == pytest.approx(CFG.default.phi_init)
+    err = ph[200:] - phi[200:]
+    assert float(np.sqrt(np.mean(err ** 2))) < 0.03
+    assert faults[-1].learning_active and faults[-1].status == STATUS_OK
+    assert faults[-1].confidence > 0.5
+
+
+def test_default_abrupt_fault_converges_within_150_s() -> None:
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    t_fault = 120.0
+    plant = MiniPlant(MC, noise_c=0.1, seed=2, phi_fn=lambda t: 0.571 if t >= t_fault else 0.0,
+                      u0_kg_s=4.0)
+    ph, phi, _ = run(est, plant, 350, excitation)
+    k0 = int(t_fault)
+    assert np.all(np.abs(ph[60:k0] - phi[60:k0]) < 0.05)       # healthy: no wandering
+    late = np.abs(ph[k0 + 150:] - phi[k0 + 150:])
+    assert np.all(late < 0.05), late.max()
+
+
+def test_default_residual_does_not_use_the_observer_x2() -> None:
+    """A biased x2_hat (the SMO's) must not bias the default estimate (residual from x1)."""
+    plant = MiniPlant(MC, noise_c=0.1, seed=4, phi_fn=lambda t: 0.3, u0_kg_s=4.0)
+    ph, _, _ = run(make_estimator(MC, load_ros_parameters("hrsg_pinn")), plant, 250, excitation,
+                   x2_bias_c=8.0)
+    assert abs(float(np.mean(ph[150:])) - 0.3) < 0.03
+    # the paper formulation's residual is built on x2_hat: the same bias moves its estimate
+    paper = make_estimator(MC, load_ros_parameters("hrsg_pinn"), formulation="paper")
+    plant = MiniPlant(MC, noise_c=0.1, seed=4, phi_fn=lambda t: 0.3, u0_kg_s=4.0)
+    pp, _, _ = run(paper, plant, 250, excitation, x2_bias_c=8.0)
+    assert abs(float(np.mean(pp[150:])) - 0.3) > abs(float(np.mean(ph[150:])) - 0.3)
+
+
+def test_default_holds_while_valve_closed() -> None:
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=5, phi_fn=lambda t: 0.5, u0_kg_s=4.0)
+    t_close = 150.0
+    ph, _, faults = run(est, plant, 400, lambda t: 0.0 if t >= t_close else excitation(t))
+    k0 = int(t_close) + 1
+    held = ph[k0:]
+    assert np.max(np.abs(held - ph[k0 - 1])) < 0.02
+    assert not any(f.learning_active for f in faults[k0 + 1:])
+    assert all(f.status == STATUS_HOLD for f in faults[k0 + 1:])
+    assert faults[-1].confidence < faults[k0].confidence
+    assert faults[-1].excitation_kg_s == 0.0
+
+
+def test_output_is_always_inside_0_1() -> None:
+    rng = np.random.default_rng(0)
+    for formulation in ("default", "paper"):
+        est = make_estimator(MC, load_ros_parameters("hrsg_pinn"), formulation=formulation)
+        plant = MiniPlant(MC, noise_c=2.0, seed=6, phi_fn=lambda t: 0.9, u0_kg_s=8.0)
+        ph, _, _ = run(est, plant, 100, lambda t: float(rng.uniform(0.0, UMAX)))
+        assert np.all((ph > 0.0) & (ph < 1.0))
+        with torch.no_grad():
+            extreme = est.phi_of(torch.tensor([-1e4, 1e4]), torch.tensor([1e4, -1e4]),
+                                 torch.tensor([0.0, 1e3]))
+        assert torch.all((extreme >= 0.0) & (extreme <= 1.0))
+
+
+def test_nan_input_does_not_corrupt_weights() -> None:
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=7, phi_fn=lambda t: 0.4, u0_kg_s=4.0)
+    run(est, plant, 100, excitation)
+    theta, phi_before = est.theta.clone(), est.phi_hat
+    m, _ = plant.measure()
+    se = StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, phi_before)
+    for bad in (dataclasses.replace(m, x1_c=math.nan),
+                dataclasses.replace(m, u_cmd_kg_s=math.inf),
+                dataclasses.replace(m, d=dataclasses.replace(m.d, d7=math.nan))):
+        f = est.step(bad, se)
+        assert f.status == STATUS_INVALID_INPUT and not f.learning_active
+        assert f.phi_hat == phi_before
+        assert torch.equal(est.theta, theta)
+    f = est.step(m, dataclasses.replace(se, x2_hat_c=math.nan))
+    assert f.status == STATUS_INVALID_INPUT and torch.equal(est.theta, theta)
+    # and it keeps learning afterwards
+    ph, _, _ = run(est, plant, 80, excitation)
+    assert np.all(np.isfinite(ph)) and abs(ph[-1] - 0.4) < 0.05
+
+
+def test_non_finite_loss_restores_last_good_state() -> None:
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=8, phi_fn=lambda t: 0.4, u0_kg_s=4.0)
+    run(est, plant, 80, excitation)
+    good = est.theta.clone()
+    est._reg_w[0] = math.inf                      # poison the loss
+    m, _ = plant.measure()
+    f = est.step(m, StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, est.phi_hat))
+    assert f.status == 2 and torch.equal(est.theta, good) and est.n_restored == 1
+
+
+def test_step_size_is_bounded_by_max_phi_step() -> None:
+    raw = load_ros_parameters("hrsg_pinn")
+    raw["default"] = {**raw["default"], "lr": 3.0}
+    est = make_estimator(MC, raw)
+    plant = MiniPlant(MC, noise_c=0.1, seed=9, phi_fn=lambda t: 0.8, u0_kg_s=4.0)
+    ph, _, _ = run(est, plant, 100, excitation)
+    assert np.max(np.abs(np.diff(ph))) <= CFG.default.max_phi_step + 1e-9
+    assert est.n_clipped > 0
+
+
+def test_state_dict_round_trip_reproduces_the_run() -> None:
+    a = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=10, phi_fn=lambda t: 0.4, u0_kg_s=4.0)
+    run(a, plant, 60, excitation)
+    b = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    b.load_state_dict(a.state_dict())
+    m, _ = plant.measure()
+    se = StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, a.phi_hat)
+    fa, fb = a.step(m, se), b.step(m, se)
+    assert fa == fb
+    b.reset()
+    assert b.phi_hat == pytest.approx(CFG.default.phi_init) and b.n_updates == 0
+
+
+def test_paper_weight_decay_pulls_toward_one_half_when_u_is_zero() -> None:
+    """Documented failure mode of eq. 5-6: with u = 0 only lam_reg ||W||^2 acts."""
+    raw = load_ros_parameters("hrsg_pinn")
+    raw["paper"] = {**raw["paper"], "lam_reg": 0.05}
+    est = make_estimator(MC, raw, formulation="paper")
+    plant = MiniPlant(MC, noise_c=0.1, seed=11, u0_kg_s=0.0)
+    ph, _, _ = run(est, plant, 200, lambda t: 0.0)
+    assert abs(ph[-1] - 0.5) < abs(ph[0] - 0.5)
+    assert abs(ph[-1] - 0.5) < 0.05
+    # the default formulation holds instead
+    dflt = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=11, u0_kg_s=0.0)
+    pd, _, _ = run(dflt, plant, 200, lambda t: 0.0)
+    assert np.allclose(pd, CFG.default.phi_init, rtol=0, atol=1e-12)
+
+
+def test_config_validation() -> None:
+    raw = load_ros_parameters("hrsg_pinn")
+    with pytest.raises(ConfigError, match="hrsg_pinn.default.learning_rate"):
+        PinnConfig.from_params({**raw, "default": {**raw["default"], "learning_rate": 0.1}})
+    with pytest.raises(ConfigError, match="sg_window_samples"):
+        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_window_samples": 30}})
+    with pytest.raises(ConfigError, match="formulation"):
+        PinnConfig.from_params({**raw, "formulation": "both"})

@@ -1,0 +1,134 @@
+"""Sliding mode observer (paper eq. 3, e1 in both injections) and the section-4 gain checker."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from _algo_sim import MiniPlant
+from hrsg_observer.smo import (SlidingModeObserver, SmoConfig, check_gain_conditions,
+                               load_smo_config, make_observer, sat)
+from hrsg_plant_sim.model import ConfigError, load_model_config
+from hrsg_plant_sim.params import load_ros_parameters
+from hrsg_plant_sim.signals import Measurement
+
+MC = load_model_config()
+CFG = load_smo_config()
+
+
+def run_observer(plant: MiniPlant, obs: SlidingModeObserver, n: int, u_kg_s: float,
+                 phi_hat: float = 0.0) -> np.ndarray:
+    """x2_hat - x2 after each sample."""
+    err = []
+    for _ in range(n):
+        m, truth = plant.measure()
+        est = obs.step(m, phi_hat)
+        err.append(est.x2_hat_c - truth.x2_c)
+        plant.apply(u_kg_s)
+    return np.array(err)
+
+
+def test_converges_from_wrong_x2_noise_free() -> None:
+    plant = MiniPlant(MC)
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c + 20.0)
+    err = run_observer(plant, obs, 300, plant.u_prev)
+    assert abs(err[0]) > 19.0
+    first = int(np.argmax(np.abs(err) < 0.5))
+    assert 0 < first < 120, f"took {first} s to get within 0.5 C"
+    assert np.all(np.abs(err[first:]) < 0.5)
+    assert abs(err[-1]) < 0.01
+
+
+def test_converges_with_noise_and_fault_known() -> None:
+    plant = MiniPlant(MC, noise_c=0.1, seed=3, phi_fn=lambda t: 0.4)
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c - 20.0)
+    err = run_observer(plant, obs, 400, 4.0, phi_hat=0.4)
+    rms = float(np.sqrt(np.mean(err[150:] ** 2)))
+    assert rms < 0.5, rms
+
+
+def test_second_injection_is_driven_by_e1() -> None:
+    """Eq. 3's x2 line injects lam2 sat(e1/delta2) (e2 is not measurable)."""
+    obs = SlidingModeObserver(CFG, MC.params, 540.0, 494.0)
+    d = MC.nominal
+    open_loop = obs.rhs(540.0, 494.0, None, 2.0, 0.0, d)
+    for e1 in (0.3, -0.7, 5.0):
+        f1, f2 = obs.rhs(540.0, 494.0, 540.0 + e1, 2.0, 0.0, d)
+        assert f1 - open_loop[0] == pytest.approx(CFG.lam1_c_s * sat(e1 / CFG.delta1_c))
+        assert f2 - open_loop[1] == pytest.approx(CFG.lam2_c_s * sat(e1 / CFG.delta2_c))
+
+
+def test_stiff_gains_take_more_substeps_and_stay_stable() -> None:
+    stiff = dataclasses.replace(CFG, lam1_c_s=50.0, delta1_c=0.1, lam2_c_s=200.0, delta2_c=0.5)
+    plant = MiniPlant(MC)
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(stiff, MC.params, m.x1_c, truth.x2_c + 5.0)
+    err = run_observer(plant, obs, 200, plant.u_prev)
+    assert obs.last_substeps > stiff.substeps
+    assert np.all(np.isfinite(err)) and abs(err[-1]) < 0.5
+
+
+def test_invalid_sample_propagates_open_loop_and_is_flagged() -> None:
+    plant = MiniPlant(MC)
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c)
+    obs.step(m, 0.0)
+    plant.apply(plant.u_prev)
+    m, truth = plant.measure()
+    bad = dataclasses.replace(m, x1_c=math.nan)
+    est = obs.step(bad, 0.0)
+    assert not est.valid and math.isnan(est.e1_c)
+    assert math.isfinite(est.x1_hat_c) and abs(est.x2_hat_c - truth.x2_c) < 0.1
+
+
+def test_make_observer_starts_from_first_sample() -> None:
+    plant = MiniPlant(MC, phi_fn=lambda t: 0.3)
+    m, truth = plant.measure()
+    obs = make_observer(MC, m, load_ros_parameters("hrsg_observer"))
+    assert obs.x1_hat_c == m.x1_c
+    # steady x2 implied by x1 through eq. 2's first line (independent of phi)
+    assert obs.x2_hat_c == pytest.approx(truth.x2_c, abs=1e-6)
+
+
+def test_gain_conditions_nominal_and_violations() -> None:
+    p, d, umax = MC.params, MC.nominal, MC.valve.u_max_kg_s
+    g = check_gain_conditions(CFG, p, d, umax)
+    assert g.lam1_min == pytest.approx(p.K2 * d.d7 + p.K3 * (d.d2 + umax))
+    assert g.lam2_min == pytest.approx(p.K3 * (d.d4 - d.d5) * umax)
+    assert g.k2_d7_sq == pytest.approx(p.K2 * d.d7 ** 2)
+    assert g.all_ok
+    weak = dataclasses.replace(CFG, lam2_c_s=0.9 * g.lam2_min, lam1_c_s=0.9 * g.lam1_min)
+    gw = check_gain_conditions(weak, p, d, umax)
+    assert not gw.lam1_ok and not gw.lam2_ok and not gw.all_ok
+    heavy = dataclasses.replace(d, d7=1.01 / math.sqrt(p.K2))
+    assert not check_gain_conditions(CFG, p, heavy, umax).assumption3_ok
+
+
+def test_config_rejects_unknown_and_out_of_range_keys() -> None:
+    raw = load_ros_parameters("hrsg_observer")
+    with pytest.raises(ConfigError, match="hrsg_observer.lam3_c_s"):
+        SmoConfig.from_params({**raw, "lam3_c_s": 1.0})
+    with pytest.raises(ConfigError, match="delta1_c.*allowed range"):
+        SmoConfig.from_params({**raw, "delta1_c": -1.0})
+    with pytest.raises(ConfigError, match="disturbance_interp"):
+        SmoConfig.from_params({**raw, "disturbance_interp": "cubic"})
+
+
+@pytest.mark.parametrize("interp", ["foh", "previous", "current"])
+def test_disturbance_holds_track_a_load_ramp(interp: str) -> None:
+    """All three documented disturbance reconstructions track a fuel ramp; FOH best."""
+    n = MC.nominal
+
+    def d_fn(t: float):
+        return dataclasses.replace(n, d1=n.d1 * (1.0 + 0.05 * min(1.0, max(0.0, (t - 50) / 100))))
+
+    plant = MiniPlant(MC, d_fn=d_fn)
+    m, truth = plant.measure()
+    cfg = dataclasses.replace(CFG, disturbance_interp=interp)
+    obs = SlidingModeObserver(cfg, MC.params, m.x1_c, truth.x2_c)
+    err = run_observer(plant, obs, 300, plant.u_prev)
+    assert np.max(np.abs(err)) < 1.0
