@@ -23,6 +23,8 @@ hrsg_plant_sim:
     use_sim_time: false         # the plant IS the clock source: it publishes /clock
     scenario: pareh_sar_valve_degradation_1h   # file path or name under config/scenarios/
     rate: 1.0                   # realtime: simulated seconds per wall-clock second
+    start_subscribers: ""       # '/topic=node,node;...' that must be discovered before start
+                                #   (hrsg run fills it in; "" = generic matched-count check only)
     autostart: false            # true: start without the start service once matched (by hand)
 
 hrsg_observer:

@@ -67,8 +67,9 @@ hrsg_controller:
         k_kg_s: 4.0           # gain k of the one-sided switching term, kg/s
         delta_c: 8.0          # boundary layer, degC: k/delta = 0.5 kg/s per degC on the SMO-filtered x1
         eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
-        ki_kg_s2_per_c: 0.006 # equivalent-control (integral) rate ki, kg/s per degC per s
-        tau_s_s: 20.0         # lead of the sliding surface s = e + tau_s dx1_hat/dt, s
+        ki_kg_s2_per_c: 0.006 # integral correction of the equivalent control, kg/s per degC per s
+        tau_s_s: 0.0          # lead of the sliding surface s = e + tau_s dx1_hat/dt, s (0: none; 20-40 s measured worse)
+        model_feedforward: true   # add the model equivalent control (steady spray eq. 2 needs at the setpoint)
         x1_source: estimate   # estimate (SMO x1_hat) | measurement
     pid:                      # the plant's PID, paper section 5: Kp = 1.5, Ki = 96, Kd = 0
       kp_pct_per_c: 1.5       # Kp, % of valve range per degC

@@ -74,8 +74,8 @@ def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> N
                        "--rate", "5", "--record", str(bag), "--no-compare"], dom.domain_id)
         try:
             run.wait_for(r"graph connected, plant started", 90.0)
-            # mid-run: commands are flowing and the recorder has seen them
-            run.wait_for(r"recorder: matched /hrsg/valve_command", 30.0)
+            # mid-run: the orchestrator reports progress every 10 % (40 of 400 samples)
+            run.wait_for(r"hrsg run: 40/400 samples", 60.0)
             pids = run.child_pids()
             assert set(pids) == {"hrsg_plant_sim", "hrsg_observer", "hrsg_pinn", "hrsg_controller",
                                  "hrsg_recorder"}

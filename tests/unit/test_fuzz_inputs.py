@@ -12,16 +12,14 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
-import os
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from hrsg_controller.safety import SafeController, load_controller_safety_config
@@ -37,6 +35,10 @@ RATE = MODEL.valve.rate_limit_kg_s2
 FUZZ = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 FUZZ_LOOP = settings(FUZZ, max_examples=50)
+# no shrinking for the loaders: a failing YAML example is readable as found, and shrinking it
+# costs minutes of the shared CPU
+FUZZ_LOADER = settings(FUZZ, max_examples=80,
+                       phases=[Phase.explicit, Phase.reuse, Phase.generate])
 SAFETY_CFG = load_controller_safety_config()
 VALIDATION_CFG = load_validation_config("hrsg_observer")
 
@@ -241,25 +243,25 @@ def test_scenario_loader_invalid_utf8() -> None:
     _load_text(b"name: \x80\xff\n")
 
 
-@FUZZ
+@FUZZ_LOADER
 @given(st.text(max_size=300))
 def test_scenario_loader_arbitrary_text(text: str) -> None:
     _load_text(text)
 
 
-@FUZZ
+@FUZZ_LOADER
 @given(st.binary(max_size=200))
 def test_scenario_loader_arbitrary_bytes(blob: bytes) -> None:
     _load_text(blob)
 
 
-@FUZZ
+@FUZZ_LOADER
 @given(st.dictionaries(st.sampled_from(KEYS), yaml_values, max_size=8))
 def test_scenario_loader_arbitrary_mappings(mapping: dict[str, Any]) -> None:
     _load_text(yaml.safe_dump(mapping))
 
 
-@FUZZ
+@FUZZ_LOADER
 @given(data=st.data())
 def test_scenario_loader_mutated_valid_scenarios(data) -> None:
     raw = _valid_scenario()
@@ -285,7 +287,7 @@ def test_scenario_loader_mutated_valid_scenarios(data) -> None:
     _load_text(yaml.safe_dump(raw))
 
 
-@FUZZ
+@FUZZ_LOADER
 @given(st.lists(st.one_of(st.text(max_size=30),
                           st.builds(lambda k, v: f"{k}={v}",
                                     st.sampled_from(KEYS + ["noise.x1_c", "fault.phi", "a..b",

@@ -175,3 +175,17 @@ def test_module_entry_point(capsys) -> None:
     assert "preflight: ok" in capsys.readouterr().out
     assert _main(["no_such_scenario"]) == 2
     assert "configuration error" in capsys.readouterr().err
+
+
+def test_hostile_content_only_raises_config_error(files: PreflightFiles, tmp_path: Path) -> None:
+    edit(files.safety, lambda d: params(d, "hrsg_controller")["safety"].__setitem__(
+        "hold_timeout_s", 10 ** 400))
+    err = expect(r"must be a float in \[0\.0, 86400\.0\]", files)
+    assert err.key == "hrsg_controller.safety.hold_timeout_s"
+    shutil.copy(config_path("safety.yaml"), files.safety)
+    bad = tmp_path / "bytes.yaml"
+    bad.write_bytes(b"name: \x80\xff\n")
+    err = expect("(not found|unreadable|invalid)", files, scenario=str(bad))
+    assert err.file == str(bad)
+    files.graph.write_bytes(b"\xff\xfe")
+    expect("unreadable", files)

@@ -84,3 +84,19 @@ def test_bench_harness_section_json(capsys) -> None:
     assert out["environment"]["torch_threads"] == 1
     assert out["harness"]["n_samples"] == 400 and out["harness"]["rtf"] > 0
     assert set(cmd_bench.all_sections()) >= {"environment", "components", "harness"}
+
+
+def test_failed_run_is_reported_not_raised() -> None:
+    import pickle
+
+    from hrsg_bringup.report import Job, run_job
+
+    r = run_job(Job("no_such_scenario_xyz", "smc", "default"))
+    assert r["doc"] is None and r["error"]["type"] == "ConfigError"
+    assert "no_such_scenario_xyz" in r["error"]["message"]
+    pickle.loads(pickle.dumps(r))           # must travel back from a worker process
+    failed = [{"scenario": "s", "controller": "smc", "formulation": "paper",
+               "type": "ConfigError", "message": "a | b"}]
+    md = render_markdown(_docs(), FACTS, wall_s=1.0, figures=[], default_scenario="",
+                         failed=failed)
+    assert "## Failed runs" in md and "a \\| b" in md

@@ -300,3 +300,47 @@ def test_reset_forgets_everything(cfg: ControllerSafetyConfig) -> None:
     sc.reset()
     assert not sc.degraded and sc.last_command_kg_s is None
     assert sc.step(meas(0), est(0), fault(0), 540.0).mode == "smc"   # index 0 is new again
+
+
+def _closed_loop(wrap: bool, controller: str, n: int) -> list[ValveCommand]:
+    """Plant + SMO + PINN + controller in the order of docs/CONTRACTS.md, optionally wrapped."""
+    import torch
+
+    from hrsg_controller.factory import make_controller
+    from hrsg_observer.smo import make_observer
+    from hrsg_pinn.estimator import make_estimator
+    from hrsg_plant_sim.model import load_model_config
+    from hrsg_plant_sim.plant import Plant
+    from hrsg_plant_sim.scenario import load_scenario
+
+    torch.set_num_threads(1)
+    mc = load_model_config()
+    scen = load_scenario("short_test", [f"duration_s={n}"])
+    plant = Plant(scen, mc)
+    pinn = make_estimator(mc)
+    ctrl = make_controller(controller, "default", None, mc)
+    if wrap:
+        ctrl = SafeController(ctrl, load_controller_safety_config(), mc.valve.u_max_kg_s,
+                              mc.valve.rate_limit_kg_s2,
+                              lambda: make_controller("pi", "default", None, mc))
+    smo, phi_prev, out = None, pinn.phi_hat, []
+    for _ in range(scen.n_samples):
+        m, _truth = plant.measure()
+        smo = smo or make_observer(mc, m)
+        e = smo.step(m, phi_prev)
+        f = pinn.step(m, e)
+        phi_prev = f.phi_hat
+        cmd = ctrl.step(m, e, f, scen.setpoint_at(m.t_s))
+        plant.apply(cmd.u_kg_s)
+        out.append(cmd)
+    return out
+
+
+@pytest.mark.parametrize("controller", ["smc", "pid"])
+def test_wrapper_is_transparent_when_inputs_are_good(controller: str) -> None:
+    """On a healthy closed loop the safety layer must not change a single command."""
+    plain = _closed_loop(False, controller, 250)
+    safe = _closed_loop(True, controller, 250)
+    assert [c.u_kg_s for c in safe] == [c.u_kg_s for c in plain]
+    assert [c.mode for c in safe] == [c.mode for c in plain]
+    assert any(c.u_kg_s > 0.5 for c in plain)

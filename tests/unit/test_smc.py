@@ -108,7 +108,7 @@ def test_default_rule_r2_held_spray_closes_when_below_reference() -> None:
         cmd = ctrl.step(meas(REF - e0, u_prev=u[-1] if u else 3.0, k=k), est(REF - e0), 0.0, REF)
         u.append(cmd.u_kg_s)
     u = np.array(u)
-    assert u[0] == pytest.approx(3.0 - DEFAULT.ki_kg_s2_per_c * 0.0)
+    assert u[0] == pytest.approx(3.0)
     assert np.all(np.diff(u) <= 1e-12)                      # never opens while below ref
     assert u[int(math.ceil(t_close)) + 1] == 0.0
     assert u[int(0.5 * t_close)] > 0.0                       # it is the integral that closes it
@@ -145,15 +145,15 @@ def closed_loop(name: str, formulation: str, phi: float, n: int = 900, noise: fl
 
 def test_paper_has_steady_offset_default_does_not() -> None:
     phi = 0.4
-    err_p, u_p = closed_loop("smc-oracle", "paper", phi, noise=0.0)
+    err_p, u_p = closed_loop("smc-oracle", "paper", phi, n=400, noise=0.0)
     v_needed = (1 - phi) * u_p[-1]
     expected = PAPER.delta_c * v_needed * (1 - phi + PAPER.eps) / (1 - phi) / PAPER.k_kg_s
     assert err_p[-1] == pytest.approx(expected, rel=0.05)
     assert err_p[-1] > 0.5
     err_d, _ = closed_loop("smc-oracle", "default", phi, noise=0.0)
     assert abs(err_d[-1]) < 0.05
-    err_n, _ = closed_loop("smc-oracle", "default", phi, noise=0.1, seed=3)
-    assert abs(float(np.mean(err_n[600:]))) < 0.1
+    err_n, _ = closed_loop("smc-oracle", "default", phi, n=700, noise=0.1, seed=3)
+    assert abs(float(np.mean(err_n[400:]))) < 0.1
 
 
 def test_default_moves_the_valve_less_than_paper_under_noise() -> None:
@@ -187,3 +187,24 @@ def test_non_finite_input_holds_last_command() -> None:
     last = ctrl.output.last_u_kg_s
     cmd = ctrl.step(meas(math.nan), dataclasses.replace(est(REF), valid=False), 0.0, REF)
     assert cmd.mode == "hold" and cmd.u_kg_s == last
+
+
+def test_default_equivalent_control_answers_a_measured_load_step() -> None:
+    """v_ff = model spray for the setpoint under the measured d: a fuel step raises the spray at
+    the same sample, before x1 moves; with model_feedforward off it does not."""
+    n = MC.nominal
+    hot_d = dataclasses.replace(n, d1=n.d1 * 1.04)
+    m0 = meas(REF, u_prev=2.0, k=1)
+    m1 = dataclasses.replace(m0, sample_index=2, t_s=2.0, d=hot_d)
+    ff_on = make_controller("smc", "default", no_rate_limit(), MC)
+    ff_on.step(m0, est(REF), 0.0, REF)
+    u_on = ff_on.step(m1, est(REF), 0.0, REF).u_kg_s
+    from hrsg_plant_sim.model import spray_for_setpoint_kg_s
+    jump = (spray_for_setpoint_kg_s(MC.params, REF, hot_d)
+            - spray_for_setpoint_kg_s(MC.params, REF, n)) / (1.0 + DEFAULT.eps)
+    assert u_on - 2.0 == pytest.approx(jump, rel=1e-6) and jump > 0.3
+    raw_off = {**no_rate_limit(), "smc": {**RAW["smc"], "default": {
+        **RAW["smc"]["default"], "model_feedforward": False}}}
+    ff_off = make_controller("smc", "default", raw_off, MC)
+    ff_off.step(m0, est(REF), 0.0, REF)
+    assert ff_off.step(m1, est(REF), 0.0, REF).u_kg_s == pytest.approx(2.0)

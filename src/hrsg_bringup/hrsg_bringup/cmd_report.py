@@ -1,6 +1,7 @@
 """``hrsg report [--out docs/results]``: every scenario x controller x formulation (synthetic).
 
-See :mod:`hrsg_bringup.report` for what is run, written and checked.
+See :mod:`hrsg_bringup.report` for what is run, written and checked. Exit status: 0, 2 for a
+bad configuration found before running, 1 if any run failed (listed in results.md too).
 """
 from __future__ import annotations
 
@@ -44,4 +45,9 @@ def main(args: argparse.Namespace) -> int:
         return 2
     print(f"wrote {args.out}/results.md, results.json, figures/ "
           f"({len(res['docs'])} runs, {res['wall_s']:.0f} s) — synthetic data")
+    if res["failed"]:
+        for f in res["failed"]:
+            print(f"hrsg report: run failed: {f['scenario']} {f['controller']} {f['formulation']}:"
+                  f" {f['type']}: {f['message']}", file=sys.stderr)
+        return 1
     return 0

@@ -15,8 +15,12 @@ QoS, per role (one choice per mode, justified in docs/graph.md):
   and a reader whose match completes a few milliseconds after the first sample still gets it;
 * lockstep inputs request the same (no sample may be lost: the plant waits for command k and
   each node waits for its inputs of sample k);
-* realtime inputs of the control nodes request sensor-data QoS (BEST_EFFORT, VOLATILE,
-  KEEP_LAST(5)): a stale measurement is worthless, a retransmitted one arrives too late;
+* realtime inputs of the control nodes request RELIABLE + TRANSIENT_LOCAL + KEEP_LAST(5): the
+  sensor-data depth (only the newest few samples are queued; an overwritten sample is never
+  retransmitted, so nothing stale piles up), but reliable and latched, because with the
+  sensor-data profile (BEST_EFFORT, VOLATILE) a reader whose match completes just after the
+  first sample loses it, and the loop then runs its first interval on a stale command (measured:
+  docs/graph.md). On loopback the reliable protocol adds no measurable latency;
 * the valve command is always RELIABLE (realtime: KEEP_LAST(1), only the newest command matters
   but it must arrive);
 * evaluation readers (orchestrator, recorder) are RELIABLE with the full depth in both modes.
@@ -71,7 +75,7 @@ REALTIME: TimingMode = "realtime"
 
 # --- QoS -----------------------------------------------------------------------------------
 
-#: Depth of the realtime sensor-data inputs (as rclpy.qos.qos_profile_sensor_data).
+#: Depth of the realtime inputs (that of rclpy.qos.qos_profile_sensor_data).
 SENSOR_DEPTH = 5
 
 
@@ -83,12 +87,9 @@ def publisher_qos(depth: int) -> QoSProfile:
 
 
 def input_qos(mode: str, depth: int) -> QoSProfile:
-    """Inputs of the control nodes: lockstep as :func:`publisher_qos`; realtime sensor data."""
-    if mode == LOCKSTEP:
-        return publisher_qos(depth)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SENSOR_DEPTH,
-                      reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
+    """Inputs of the control nodes: lockstep as :func:`publisher_qos`; realtime the same with the
+    sensor-data depth (module docstring)."""
+    return publisher_qos(depth if mode == LOCKSTEP else SENSOR_DEPTH)
 
 
 def command_input_qos(mode: str, depth: int) -> QoSProfile:
@@ -138,6 +139,9 @@ PLANT_SHELL_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("scenario", "scenario file path or name under config/scenarios/", str),
     ParamSpec("rate", "realtime pacing: simulated seconds per wall-clock second (1 = real time)",
               float, 0.01, 1000.0),
+    ParamSpec("start_subscribers", "subscriber nodes that must be discovered on the plant's "
+              "topics before it starts: '/topic=node,node;/topic2=node' (hrsg run fills it in; "
+              "empty: only the generic matched-count check)", str),
     ParamSpec("autostart", "start without the start service once every publisher is matched "
               "and a valve-command publisher exists", bool),
 )
@@ -239,6 +243,26 @@ def declare_scenario_overrides(node: Node) -> list[str]:
         description="scenario overrides key=value (dotted keys, YAML values), as hrsg --set")
     param = node.declare_parameter("scenario_overrides", Parameter.Type.STRING_ARRAY, desc)
     return list(param.value) if param.type_ == Parameter.Type.STRING_ARRAY else []
+
+
+def parse_required_subscribers(text: str) -> dict[str, set[str]]:
+    """``"/hrsg/truth=a,b;/clock=c"`` -> ``{"/hrsg/truth": {"a", "b"}, "/clock": {"c"}}``.
+
+    The plant's ``start_subscribers`` parameter ("" = none).
+    """
+    out: dict[str, set[str]] = {}
+    for item in filter(None, (part.strip() for part in text.split(";"))):
+        topic, sep, nodes = item.partition("=")
+        if not sep or not topic.startswith("/"):
+            raise ConfigError("start_subscribers", item, "expected /topic=node[,node...]")
+        out.setdefault(topic, set()).update(n for n in nodes.split(",") if n)
+    return out
+
+
+def format_required_subscribers(required: dict[str, set[str]]) -> str:
+    """Inverse of :func:`parse_required_subscribers` (sorted)."""
+    return ";".join(f"{topic}={','.join(sorted(nodes))}"
+                    for topic, nodes in sorted(required.items()) if nodes)
 
 
 def nested_parameters(values: dict[str, Any]) -> dict[str, Any]:

@@ -274,6 +274,17 @@ def write_run_bag(run: RecordedRun, bag_dir: str | Path, *, mcap_name: str | Non
                   chunk_size_bytes: int = CHUNK_SIZE_BYTES,
                   compression: str = COMPRESSION) -> BagSummary:
     """Write ``run`` to a new bag directory (see the module docstring for layout and times)."""
+    return write_signals_bag(bag_dir, run.samples, run.closing_truth, bag_custom_data(run),
+                             mcap_name=mcap_name, chunk_size_bytes=chunk_size_bytes,
+                             compression=compression)
+
+
+def write_signals_bag(bag_dir: str | Path, samples: Sequence[SampleSignals],
+                      closing_truth: Truth | None, custom_data: Mapping[str, str], *,
+                      mcap_name: str | None = None, chunk_size_bytes: int = CHUNK_SIZE_BYTES,
+                      compression: str = COMPRESSION) -> BagSummary:
+    """The bag of per-sample signals: :data:`BAG_TOPICS` per sample, in the graph's order,
+    stamped and logged at the sample time, deterministic bytes (:class:`DeterministicCdr`)."""
     from rosgraph_msgs.msg import Clock
 
     from hrsg_bringup import convert
@@ -281,7 +292,7 @@ def write_run_bag(run: RecordedRun, bag_dir: str | Path, *, mcap_name: str | Non
     bag_dir = Path(bag_dir)
     cdr = DeterministicCdr()
     writer = BagWriter(bag_dir, chunk_size_bytes=chunk_size_bytes, compression=compression,
-                       custom_data=bag_custom_data(run),
+                       custom_data=dict(custom_data),
                        mcap_name=mcap_name or f"{bag_dir.name}_0.mcap")
     seq = {topic: 0 for topic in BAG_TOPICS}
 
@@ -294,7 +305,7 @@ def write_run_bag(run: RecordedRun, bag_dir: str | Path, *, mcap_name: str | Non
         for topic, type_name in BAG_TOPICS.items():
             writer.add_topic(TopicSpec.local(topic, type_name,
                                              [CLOCK_QOS if topic == TOPIC_CLOCK else DATA_QOS]))
-        for s in run.samples:
+        for s in samples:
             t = s.meas.t_s
             put(TOPIC_CLOCK, Clock(clock=convert.stamp_from_seconds(t)), t)
             put(TOPIC_TRUTH, convert.truth_to_msg(s.truth), t)
@@ -302,7 +313,8 @@ def write_run_bag(run: RecordedRun, bag_dir: str | Path, *, mcap_name: str | Non
             put(TOPIC_STATE, convert.state_to_msg(s.est, t), t)
             put(TOPIC_FAULT, convert.fault_to_msg(s.fault, t), t)
             put(TOPIC_COMMAND, convert.command_to_msg(s.cmd, t), t)
-        put(TOPIC_TRUTH, convert.truth_to_msg(run.closing_truth), run.closing_truth.t_s)
+        if closing_truth is not None:
+            put(TOPIC_TRUTH, convert.truth_to_msg(closing_truth), closing_truth.t_s)
     except BaseException:
         writer.abort()
         raise

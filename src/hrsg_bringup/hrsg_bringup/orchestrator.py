@@ -126,7 +126,7 @@ class GraphRunConfig:
     record_dir: Path | None = None
     timeout_s: float | None = None
     connect_timeout_s: float = 60.0
-    stall_timeout_s: float = 120.0
+    stall_timeout_s: float = 60.0
     domain_id: int | None = None
     grace_s: float = 8.0
     node_parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -172,6 +172,27 @@ def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str
     return scenario, nodes
 
 
+#: The topics the plant publishes (its start check covers their subscribers).
+PLANT_TOPICS: tuple[str, ...] = (graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_CLOCK)
+
+
+def expected_endpoints(oracle: bool, recorder: bool) -> dict[str, tuple[set[str], set[str]]]:
+    """topic -> (publisher nodes, subscriber nodes) of a connected graph."""
+    evaluation = {graph.NODE_ORCHESTRATOR} | ({RECORDER_NODE} if recorder else set())
+    control = {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}
+    return {
+        graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT}, control | evaluation),
+        graph.TOPIC_TRUTH: ({graph.NODE_PLANT},
+                            evaluation | ({graph.NODE_CONTROLLER} if oracle else set())),
+        graph.TOPIC_STATE: ({graph.NODE_OBSERVER}, {graph.NODE_PINN, graph.NODE_CONTROLLER} | evaluation),
+        graph.TOPIC_FAULT: ({graph.NODE_PINN}, {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | evaluation),
+        graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | evaluation),
+        # every node on sim time has a /clock subscription (rclpy's TimeSource)
+        graph.TOPIC_CLOCK: ({graph.NODE_PLANT}, control),
+        graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT}, {graph.NODE_ORCHESTRATOR}),
+    }
+
+
 def shell_depth() -> int:
     """qos_depth of config/graph.yaml (the orchestrator uses the nodes' depth)."""
     return int(load_ros_parameters("/**", config_path("graph.yaml"))["qos_depth"])
@@ -183,7 +204,11 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
     common = {"timing_mode": cfg.mode, "scenario": str(scenario_file),
               "scenario_overrides": list(scenario_overrides)}
     doc: dict[str, Any] = {
-        graph.NODE_PLANT: dict(common, rate=float(cfg.rate)),
+        graph.NODE_PLANT: dict(common, rate=float(cfg.rate),
+                               start_subscribers=graph.format_required_subscribers(
+                                   {t: subs for t, (_, subs) in expected_endpoints(
+                                       cfg.controller == "smc-oracle", cfg.record_dir is not None
+                                   ).items() if t in PLANT_TOPICS})),
         graph.NODE_OBSERVER: {"timing_mode": cfg.mode},
         graph.NODE_PINN: {"timing_mode": cfg.mode, "formulation": cfg.formulation},
         graph.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
@@ -221,7 +246,7 @@ class _Observer:
     """
 
     def __init__(self, domain_id: int, scenario: Scenario, depth: int, oracle: bool,
-                 recorder: bool) -> None:
+                 recorder: bool, say: Callable[[str], None]) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -283,28 +308,20 @@ class _Observer:
                                              b.record_fault), qos),
             self.node.create_subscription(ValveCommand, graph.TOPIC_COMMAND,
                                           on(graph.TOPIC_COMMAND, convert.command_from_msg,
-                                             b.record_command), qos),
+                                             self._record_command), qos),
             self.node.create_subscription(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
                                           self._on_diagnostics, graph.diagnostics_qos()),
         ]
         self.start_client = self.node.create_client(Trigger, graph.SERVICE_PLANT_START)
-        # Expected endpoints: topic -> (publisher nodes, subscriber nodes).
-        evaluation = {graph.NODE_ORCHESTRATOR} | ({RECORDER_NODE} if recorder else set())
-        self.expected: dict[str, tuple[set[str], set[str]]] = {
-            graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT},
-                                      {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}
-                                      | evaluation),
-            graph.TOPIC_TRUTH: ({graph.NODE_PLANT},
-                                evaluation | ({graph.NODE_CONTROLLER} if oracle else set())),
-            graph.TOPIC_STATE: ({graph.NODE_OBSERVER},
-                                {graph.NODE_PINN, graph.NODE_CONTROLLER} | evaluation),
-            graph.TOPIC_FAULT: ({graph.NODE_PINN},
-                                {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | evaluation),
-            graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | evaluation),
-            graph.TOPIC_CLOCK: ({graph.NODE_PLANT},
-                                {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}),
-            graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT}, {graph.NODE_ORCHESTRATOR}),
-        }
+        self.expected = expected_endpoints(oracle, recorder)
+        self._progress_every = max(1, n // 10)
+        self._say = say
+
+    def _record_command(self, cmd: Any) -> None:
+        self.builder.record_command(cmd)
+        done = self.received[graph.TOPIC_COMMAND]
+        if done % self._progress_every == 0:
+            self._say(f"hrsg run: {done}/{self.n} samples")
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -473,7 +490,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         obs: _Observer | None = None
         try:
             t0 = time.monotonic()
-            obs = _Observer(lease.domain_id, scenario, depth, oracle, cfg.record_dir is not None)
+            obs = _Observer(lease.domain_id, scenario, depth, oracle, cfg.record_dir is not None, say)
             for p in procs:
                 p.start()
                 say(f"hrsg run: started {p.name} (pid {p.pid})")
@@ -513,20 +530,29 @@ def _check_signal(sigs: _Signals) -> None:
         raise Interrupted(sigs.received)
 
 
+#: Seconds after which an unanswered start request is sent again (the service is idempotent).
+START_RETRY_S = 2.0
+
+
 def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
                        sigs: _Signals, say: Callable[[str], None]) -> None:
     """Wait for every expected endpoint, then call the plant's start service until accepted."""
     deadline = time.monotonic() + cfg.connect_timeout_s
     future = None
+    asked = 0.0
     last_reply = ""
     while True:
         obs.spin_once(0.05)
         _check_signal(sigs)
         _check_children(procs, "while the graph was connecting")
+        if future is not None and not future.done() and time.monotonic() - asked > START_RETRY_S:
+            # Fast DDS may drop a reply whose path was not matched yet: ask again (idempotent).
+            future = None
         if future is None:
             missing = obs.missing_endpoints()
             if not missing:
                 future = obs.call_start()
+                asked = time.monotonic()
         elif future.done():
             reply = future.result()
             if reply.success:

@@ -35,7 +35,7 @@ import functools
 import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 import yaml
 
@@ -289,8 +289,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
         names = {s.name for s in core_specs(node)}
         loader(unflatten({k: v for k, v in merged[node].items() if k in names}), homes[FILE_NODES])
 
-    plant_override = merged[NODE_PLANT].get("model_config") or None
-    model_cfg = load_model_config(plant_override if plant_override else files.plant)
+    plant_file = merged[NODE_PLANT].get("model_config") or files.plant
+    model_cfg = _as_config_error(lambda: load_model_config(plant_file), plant_file)
     u_max = model_cfg.valve.u_max_kg_s
 
     validations: dict[str, ValidationConfig] = {}
@@ -313,8 +313,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
                           f"{valve.command_fixed_kg_s} is outside the valve range [0, {u_max}] "
                           f"of {model_cfg.source}")
 
-    scen = load_scenario(scenario, list(scenario_overrides))
-    scen.check_against(model_cfg)
+    scen = _as_config_error(lambda: load_scenario(scenario, list(scenario_overrides)), scenario)
+    _as_config_error(lambda: scen.check_against(model_cfg), scen.source)
     sp_lo, sp_hi = scen.setpoint.min(), scen.setpoint.max()
     for node, v in validations.items():
         if not (v.dt_min_s <= scen.dt_s <= v.dt_max_s):
@@ -330,6 +330,22 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
                             f"validation.frozen_samples = {v.frozen_samples}: a steady noise-free "
                             f"x1 will be rejected as frozen (set validation.frozen_samples: 0)")
     return PreflightResult(model_cfg=model_cfg, scenario=scen, node_params=merged, warnings=warnings)
+
+
+T = TypeVar("T")
+
+
+def _as_config_error(call: Callable[[], T], file: str | Path) -> T:
+    """Run a loader; anything but a ConfigError that bad *content* can provoke (a YAML integer
+    beyond float range, bytes that are not UTF-8, an unreadable path) becomes a ConfigError on
+    ``file``, so preflight's only failure mode is ConfigError."""
+    try:
+        return call()
+    except ConfigError:
+        raise
+    except (OverflowError, UnicodeError, OSError, TypeError, ValueError) as exc:
+        raise ConfigError(file, "(file)", f"unreadable or invalid content: "
+                          f"{type(exc).__name__}: {exc}") from None
 
 
 def _sub(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:

@@ -79,14 +79,28 @@ def _init_worker() -> None:
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    """Run one job (in a worker): ``{"doc": metrics document, "trace": Trace | None}``."""
+    """Run one job (in a worker).
+
+    Returns ``{"job", "doc": metrics document, "trace": Trace | None, "error": None}``, or on any
+    exception ``doc`` None and ``error`` = ``{"type", "message", "traceback"}`` (plain strings:
+    exceptions themselves need not survive pickling back to the parent, and one failed run must
+    not stop or hang the grid).
+    """
+    import traceback
+
     from hrsg_bringup.harness import run_closed_loop
     from hrsg_bringup.metrics import metrics_document
 
-    sc = load_scenario(job.scenario)
-    res = run_closed_loop(sc, job.controller, job.formulation)
-    doc = metrics_document(res.metrics, sc, job.controller, job.formulation)
-    return {"doc": doc, "trace": res.trace if job.keep_trace else None}
+    try:
+        sc = load_scenario(job.scenario)
+        res = run_closed_loop(sc, job.controller, job.formulation)
+        doc = metrics_document(res.metrics, sc, job.controller, job.formulation)
+    except Exception as exc:  # reported per run in results.md / results.json
+        return {"job": job, "doc": None, "trace": None,
+                "error": {"type": type(exc).__name__, "message": str(exc),
+                          "traceback": traceback.format_exc()}}
+    return {"job": job, "doc": doc, "trace": res.trace if job.keep_trace else None,
+            "error": None}
 
 
 def _fmt(v: Any, digits: int = 4) -> str:
@@ -186,8 +200,9 @@ def target_checks(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
 
 def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
                     facts: Mapping[str, Mapping[str, Any]], *, wall_s: float,
-                    figures: Sequence[str], default_scenario: str) -> str:
-    """The results.md text."""
+                    figures: Sequence[str], default_scenario: str,
+                    failed: Sequence[Mapping[str, Any]] = ()) -> str:
+    """The results.md text (``failed``: runs that raised, listed with their error)."""
     scen = list(facts)
     out: list[str] = [
         "# Results — synthetic data",
@@ -237,6 +252,14 @@ def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
     n_met = sum(1 for r in target_checks(docs, facts) if r[3] == "met")
     n_not = sum(1 for r in target_checks(docs, facts) if r[3] != "met" and r[3] != "n/a")
     out += ["", f"{n_met} checks met, {n_not} not met."]
+    if failed:
+        out += ["", "## Failed runs", "", "These runs raised an error; their rows are missing "
+                "above and no target involving them is checked.", "",
+                "| scenario | controller | formulation | error |", "|---|---|---|---|"]
+        for f in failed:
+            msg = str(f["message"]).replace("|", "\\|").replace("\n", " ")
+            out.append(f"| {f['scenario']} | {f['controller']} | {f['formulation']} | "
+                       f"{f['type']}: {msg} |")
     if figures:
         out += ["", f"## Figures (scenario `{default_scenario}`, SMC default vs PID, synthetic)", ""]
         for f in figures:
@@ -251,7 +274,8 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
                progress: Any = None) -> dict[str, Any]:
     """Run the grid and write results.md, results.json, figures/ into ``out_dir``.
 
-    Returns ``{"docs": {(scenario, controller, formulation): doc}, "wall_s": ...}``.
+    Returns ``{"docs": {(scenario, controller, formulation): doc}, "wall_s", "facts",
+    "failed": [runs that raised, with type/message/traceback]}``.
     """
     import json
 
@@ -270,12 +294,17 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
         for i, r in enumerate(pool.imap_unordered(run_job, jobs), 1):
             results.append(r)
             if progress is not None:
-                d = r["doc"]
-                progress(f"[{i}/{len(jobs)}] {d['scenario']} {d['controller']} {d['formulation']}: "
-                         f"IAE {_fmt(d['iae_c_s'])}, wall {_fmt(d['wall_s'], 3)} s")
+                j, d = r["job"], r["doc"]
+                what = (f"IAE {_fmt(d['iae_c_s'])}, wall {_fmt(d['wall_s'], 3)} s" if d is not None
+                        else f"FAILED: {r['error']['type']}: {r['error']['message']}")
+                progress(f"[{i}/{len(jobs)}] {j.scenario} {j.controller} {j.formulation}: {what}")
+    failed = [{"scenario": r["job"].scenario, "controller": r["job"].controller,
+               "formulation": r["job"].formulation, **r["error"]}
+              for r in results if r["error"] is not None]
+    ok = [r for r in results if r["doc"] is not None]
     docs = {(r["doc"]["scenario"], r["doc"]["controller"], r["doc"]["formulation"]): r["doc"]
-            for r in results}
-    traces = {(r["doc"]["controller"]): r["trace"] for r in results if r["trace"] is not None}
+            for r in ok}
+    traces = {(r["doc"]["controller"]): r["trace"] for r in ok if r["trace"] is not None}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures: list[str] = []
@@ -291,10 +320,12 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
     wall = time.perf_counter() - t0
     ordered = [docs[k] for k in sorted(docs)]
     (out / "results.json").write_text(json.dumps(
-        json_safe({"data": DATA_LABEL, "runs": ordered}), indent=1, allow_nan=False) + "\n")
+        json_safe({"data": DATA_LABEL, "runs": ordered, "failed": failed}), indent=1,
+        allow_nan=False) + "\n")
     (out / "results.md").write_text(render_markdown(docs, facts, wall_s=wall, figures=figures,
-                                                    default_scenario=plots_for or ""))
-    return {"docs": docs, "wall_s": wall, "facts": facts}
+                                                    default_scenario=plots_for or "",
+                                                    failed=failed))
+    return {"docs": docs, "wall_s": wall, "facts": facts, "failed": failed}
 
 
 def iter_docs(path: str | Path) -> Iterable[Mapping[str, Any]]:

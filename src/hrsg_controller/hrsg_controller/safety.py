@@ -229,7 +229,7 @@ class SafeController:
         self.counters: dict[str, int] = {
             "samples": 0, "normal": 0, "degraded": 0, "phi_dropped": 0, "fallback_engaged": 0,
             "recoveries": 0, "inner_failures": 0, "fallback_failures": 0, "rate_limited": 0,
-            "clamped": 0, "timeouts": 0,
+            "clamped": 0, "hold_timeout_samples": 0,
         }
 
     @property
@@ -367,7 +367,7 @@ class SafeController:
                      and _finite(now_s) and self._unusable_since_s is not None
                      and now_s - self._unusable_since_s > s.hold_timeout_s)
         if timed_out:
-            self.counters["timeouts"] += 1
+            self.counters["hold_timeout_samples"] += 1
             return self._emit(index, s.fixed_opening_kg_s, s.fixed_opening_kg_s, 0.0,
                               f"fixed:{reason}", False, dt_s)
         if action == "fixed":
@@ -382,10 +382,8 @@ class SafeController:
                     return self._emit(index, cmd.u_kg_s, cmd.v_unclamped_kg_s, 0.0,
                                       f"fallback-pi:{reason}", cmd.saturated, dt_s)
                 self.counters["fallback_failures"] += 1
-                self._fallback = None
-            return self._emit(index, u_prev, u_prev, 0.0, f"hold:{reason}", False, dt_s)
-        if action == "fallback-pi":
-            return self._emit(index, u_prev, u_prev, 0.0, f"hold:{reason}", False, dt_s)
+                self._fallback = None          # re-engaged (reset bumplessly) next sample
+        # hold, or fallback-pi without a usable measurement (its integrator stays frozen)
         return self._emit(index, u_prev, u_prev, 0.0, f"hold:{reason}", False, dt_s)
 
     def _start_fallback(self, u_prev: float, meas: Measurement, x1_ref_c: float) -> None:

@@ -11,37 +11,40 @@ only slows the closing). Known shortcomings (docs/method-notes.md "SMC integral 
 integral action, so holding x1 needs s = delta v_needed / k > 0, a steady offset; with
 measurement noise the boundary-layer gain k/delta on the raw measurement moves the valve a lot.
 
-``default`` formulation — same one-sided, fault-compensating structure plus what a control
-engineer adds::
+``default`` formulation — same one-sided, fault-compensating structure, completed the way sliding
+mode control is normally built (u = u_eq + u_sw) plus what a control engineer adds::
 
     x1f  = x1_hat (SMO, eq. 3; falls back to the measurement if the estimate is invalid)
     e    = x1f - x1_ref
     s    = e + tau_s * x1dot_hat,  x1dot_hat = K2 (K1 d1 + d7 (x2_hat - x1_hat) - d3)  (eq. 2 with
-           the SMO's states: a derivative without differentiating noise; relative degree 2 from
-           u to x1, so a surface on e alone would oscillate)
+           the SMO's states, no numerical differentiation; tau_s = 0 in config: the lead was
+           measured to cost valve travel without reducing the error)
     v_sw = k min(1, s / delta)  if s > 0,  else 0          (one-sided boundary-layer term)
-    v    = z + v_sw                                        (effective spray demand, kg/s)
-    u    = v / (1 - phih + eps),  clamp to [0, u_max], valve rate limit
-    z   <- z + ki dt e    (equivalent-control / integral term, effective kg/s), with conditional
-           anti-windup: frozen while the output is at its upper limit and e > 0, or at its lower
-           limit and e < 0; kept within [0, (1 - phih + eps) u_max] (what the valve can deliver).
+    v_ff = max(0, spray_for_setpoint(x1_ref, d, d6 = 0))   (model equivalent control: the
+           effective spray eq. 2 needs in steady state at the setpoint under the measured
+           d1..d5, d7; ``model_feedforward``; 0 if disabled)
+    v_eq = max(0, v_ff + z)                                (equivalent control, effective kg/s)
+    u    = (v_eq + v_sw) / (1 - phih + eps),  clamp to [0, u_max], valve rate limit
+    z   <- z + ki dt e    (integral correction of the equivalent control for model mismatch and
+           unmeasured disturbances), with conditional anti-windup: frozen while the output is at
+           its upper limit (or rate-limited upward) and e > 0, or at its lower limit (or
+           rate-limited downward) and e < 0; kept within [-v_ff, (1 - phih + eps) u_max - v_ff].
 
-``z`` estimates the equivalent control — the effective spray that holds x1 at the setpoint — so
-the steady offset vanishes, and because it lives in effective-spray units the division by
-``1 - phih`` re-scales it instantly when the fault estimate changes (fault compensation without
-re-integrating). ``delta`` is sized from the noise: the boundary-layer gain k/delta acting on
-the SMO-filtered x1 keeps the valve travel comparable with a PI's.
+The equivalent control holds x1 at the setpoint without the steady offset of eq. 7, and because
+it lives in effective-spray units the division by ``1 - phih`` re-scales it as soon as the fault
+estimate changes (fault compensation without re-integrating). ``delta`` is sized from the noise:
+k/delta = 0.5 kg/s per degC acting on the SMO-filtered x1 (noise ~0.1 degC) moves the valve far
+less than eq. 7 on the raw measurement (k/delta = 2 kg/s per degC) or the tuned PI.
 
 What one-sidedness means in the default formulation (tested in tests/unit/test_smc.py):
 
-* R1 the switching term is zero whenever s <= 0;
-* R2 while x1f < x1_ref, z can only decrease (at rate ki |e|), so if x1f stays at or below
-  ``x1_ref - e0`` the held spray closes completely within ``z / (ki e0)`` seconds;
-* R3 consequently, with x1f <= x1_ref, x1 not rising (x1dot_hat <= 0) and z = 0, the command is 0:
-  the controller never opens the spray from closed while the outlet is at or below its setpoint.
-  The only spray below the setpoint is (a) the decaying equivalent spray z that was holding x1
-  at the setpoint, and (b) the anticipatory switching term while x1 rises towards the
-  setpoint fast enough that it would cross it within ~tau_s.
+* R1 the switching term is zero whenever s <= 0 (with tau_s = 0: whenever x1f <= x1_ref);
+* R2 while x1f < x1_ref, the feedback can only reduce the spray: z decreases at ki |e| (unless
+  the valve is already closing at its stroke rate), so with constant measured disturbances and
+  x1f at or below ``x1_ref - e0`` the held spray closes completely within ``v_eq / (ki e0)`` s;
+* R3 from closed (v_eq = 0) and cold, the command stays 0: below the setpoint the spray can only
+  rise through the model feedforward answering a measured rise of the heat input (d1..d7) or of
+  the setpoint — never through the feedback terms.
 
 Variants (factory names): ``smc`` (phih from the PINN), ``smc-oracle`` (the harness passes the
 true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compensation).
@@ -49,12 +52,12 @@ true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compens
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import ModelParams, x1_rate_c_s
+from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
 from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
 
 from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command, phi_of,
@@ -71,6 +74,8 @@ SMC_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("smc.default.eps", "regularisation epsilon of 1/(1 - phi_hat + eps)", float, 1e-6, 1.0),
     ParamSpec("smc.default.ki_kg_s2_per_c", "equivalent-control (integral) rate ki, kg/s per degC per s", float, 0.0, 100.0),
     ParamSpec("smc.default.tau_s_s", "sliding-surface lead tau_s in s = e + tau_s dx1/dt, s", float, 0.0, 1e4),
+    ParamSpec("smc.default.model_feedforward", "add the model's equivalent control: the steady "
+              "effective spray eq. 2 needs at the setpoint under the measured d1..d7", bool),
     ParamSpec("smc.default.x1_source", "controlled temperature: estimate (SMO x1_hat) or measurement", str,
               choices=("estimate", "measurement")),
 )
@@ -90,6 +95,7 @@ class SmcDefaultConfig:
     eps: float
     ki_kg_s2_per_c: float
     tau_s_s: float
+    model_feedforward: bool
     x1_source: str
 
 
@@ -150,7 +156,8 @@ class OneSidedSmc:
         phi = self._phi(phi_of(phi_hat))
         if not self._started:
             u0 = initial_command(meas, self._u_init, self.output.u_max_kg_s)
-            self.z_kg_s = u0 * (1.0 - phi + self.default.eps)
+            ff = self._feedforward(x1_ref_c, meas) if self.formulation == "default" else 0.0
+            self.z_kg_s = u0 * (1.0 - phi + self.default.eps) - ff
             self._started = True
         if self.formulation == "paper":
             return self._step_paper(meas, phi, x1_ref_c)
@@ -182,15 +189,31 @@ class OneSidedSmc:
             rate = r if math.isfinite(r) else 0.0
         s = e + c.tau_s_s * rate
         v_sw = c.k_kg_s * min(1.0, s / c.delta_c) if s > 0.0 else 0.0
+        v_ff = self._feedforward(x1_ref_c, meas)
         denom = 1.0 - phi + c.eps
-        v = self.z_kg_s + v_sw
-        u = v / denom
+        v_eq = max(0.0, v_ff + self.z_kg_s)
+        u = (v_eq + v_sw) / denom
         lim = self.output.limit(u, meas)
         dz = c.ki_kg_s2_per_c * dt * e
         if not ((lim.at_max and dz > 0.0) or (lim.at_min and dz < 0.0)):
-            self.z_kg_s = min(denom * self.output.u_max_kg_s, max(0.0, self.z_kg_s + dz))
+            z_max = denom * self.output.u_max_kg_s - v_ff
+            self.z_kg_s = min(z_max, max(-v_ff, self.z_kg_s + dz))
         self.last_s_c, self.last_v_sw_kg_s = s, v_sw
         return make_command(meas, lim, u, phi, self.name)
+
+    def _feedforward(self, x1_ref_c: float, meas: Measurement) -> float:
+        """Model equivalent control (effective kg/s, >= 0), or 0 when disabled / not finite.
+
+        Steady state by definition: evaluated with d6 (the inlet temperature's rate) = 0. A
+        measured d6 is a differentiated signal; feeding it forward would move the valve with
+        its noise (measured: +45 % valve travel in pareh_sar_valve_degradation_1h)."""
+        if not self.default.model_feedforward:
+            return 0.0
+        try:
+            v = spray_for_setpoint_kg_s(self.model, x1_ref_c, replace(meas.d, d6=0.0))
+        except ZeroDivisionError:
+            return 0.0
+        return max(0.0, v) if math.isfinite(v) else 0.0
 
     def state_dict(self) -> dict[str, Any]:
         return {"z_kg_s": self.z_kg_s, "phi_used": self._phi_used,

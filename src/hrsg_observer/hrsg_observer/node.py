@@ -39,6 +39,10 @@ from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.signals import FaultEstimate, Measurement
 
 
+#: Seconds after which an unanswered request for the PINN's prior is repeated.
+PRIOR_RETRY_S = 1.0
+
+
 class ObserverNode(Node):
     """Measurement + phi_hat_{k-1} -> state estimate of sample k."""
 
@@ -59,15 +63,15 @@ class ObserverNode(Node):
         self._faults: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
         self._next = 0
         self._prior: float | None = None
+        self._prior_asked_s: float | None = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._prior_client: AsyncParameterClient | None = None
         self._prior_timer = None
         if shell["initial_phi_hat"] >= 0.0:
             self._prior = shell["initial_phi_hat"]
         else:
             self._prior_client = AsyncParameterClient(self, graph.NODE_PINN)
-            self._prior_timer = self.create_timer(0.05, self._ask_prior,
-                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self._prior_pending = False
+            self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
         self._pub = self.create_publisher(StateEstimateMsg, graph.TOPIC_STATE, graph.publisher_qos(depth))
         qos = graph.input_qos(self._mode, depth)
@@ -79,14 +83,23 @@ class ObserverNode(Node):
 
     # --- prior phi_hat_{-1} ------------------------------------------------------------------
     def _ask_prior(self) -> None:
+        """Steady timer: (re)request the PINN's prior until it arrives.
+
+        A request is repeated after :data:`PRIOR_RETRY_S`: with Fast DDS a service can look
+        ready before its reply path is matched, and that reply is then dropped.
+        """
         assert self._prior_client is not None
-        if self._prior is not None or self._prior_pending or not self._prior_client.services_are_ready():
+        if self._prior is not None or not self._prior_client.services_are_ready():
             return
-        self._prior_pending = True
+        now = self._steady.now().nanoseconds * 1e-9
+        if self._prior_asked_s is not None and now - self._prior_asked_s < PRIOR_RETRY_S:
+            return
+        self._prior_asked_s = now
         self._prior_client.get_parameters(["phi_hat_prior"], callback=self._got_prior)
 
     def _got_prior(self, future) -> None:  # rclpy Future of GetParameters.Response
-        self._prior_pending = False
+        if self._prior is not None:
+            return
         values = future.result().values if future.result() is not None else []
         if values and values[0].type == ParameterType.PARAMETER_DOUBLE:
             self._prior = float(values[0].double_value)

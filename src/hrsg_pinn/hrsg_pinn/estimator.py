@@ -9,8 +9,12 @@ every sample, on a sliding window. Two formulations (config ``formulation``):
     ``(x2h_k - x2h_{k-1})/dt - K3[(d2 + (1-phih)u)(d4 - x2h) - (1-phih)u(d4 - d5) + m_in d6]``
     with x2h the SMO's estimate (midpoint of the interval), u the interval's command; plain
     gradient descent with learning rate ``lr``; ``lam_reg * sum(W^2)`` over all weights and
-    biases; one update every sample whatever the excitation. Its known failure modes (measured
-    in docs/method-notes.md): the residual is the SMO's own right-hand side, so it only sees the
+    biases; one update every sample whatever the excitation. Weights start from torch's
+    nn.Linear initialisation U(-1/sqrt(fan_in), 1/sqrt(fan_in)) (seeded). The paper gives no
+    learning rate, window or lam_reg: config/nodes.yaml holds the best of the values we tried
+    (docs/method-notes.md). Confidence is 1 once it has updated (the paper has no notion of
+    it); ``excitation_kg_s`` reports the command. Its known failure modes (measured in
+    docs/method-notes.md): the residual is the SMO's own right-hand side, so it only sees the
     injection term (near-tautological); phi is unobservable at u = 0, where the weight decay
     alone acts and pulls every weight to 0, i.e. phih to sigmoid(0) = 0.5.
 
@@ -30,22 +34,30 @@ every sample, on a sliding window. Two formulations (config ``formulation``):
       delay, handled by pairing it with the disturbances of sample c and the spray
       ``u_c = (u_cmd(c) + u_cmd(c+1))/2``, the mean of the commands held on the two intervals
       meeting at t_c). The residual is ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)``, scaled by
-      ``K3 u_max (d4 - d5)`` (its value for phi error 1 at full spray) to be O(1).
+      ``K3 u_max (d4 - d5)`` (its value for phi error 1 at full spray) to be O(1). The SMO's
+      x2_hat enters only as a network input, never the residual.
     * **Excitation gate.** phi enters only through ``(1-phi) u``: a sample trains only if every
-      command in its SG window is at least ``u_gate_kg_s`` and their span (max - min) is at most
-      ``u_span_max_kg_s`` (valve transients the polynomial fit cannot follow are skipped). Without
-      a fresh excited sample there is no gradient step and phih is held (status HOLD).
-    * **Sliding window** of excited samples younger than ``window_s``; ``steps_per_sample``
-      Adam steps per excited sample once ``min_samples`` are present.
-    * **Regularisation toward the initial weights** ``lam_reg ||W - W0||^2`` (not toward 0):
-      the network is initialised bias-dominated (input weights ~ ``init_weight_std``, output bias
-      ``logit(phi_init)``), so the regulariser keeps it a smooth, nearly scalar map of the
-      features and has no pull to 0.5.
-    * **Guards.** Non-finite input: rejected (status INVALID_INPUT), not buffered. A non-finite
-      loss or gradient, or a step moving phih by more than ``max_phi_step`` in one sample:
-      weights and optimizer restored to the last good snapshot (status RESTORED).
-    * **Confidence** in [0, 1]: ``min(1, n_window / window_s_samples)`` (how full the window is
-      with excited data) times ``exp(-(t - t_last_excited) / confidence_tau_s)``.
+      command in its SG window is at least ``u_gate_kg_s`` (and their span at most
+      ``u_span_max_kg_s``; set to the valve range, i.e. off, because the fit follows the
+      rate-limited valve and the span gate was measured to delay convergence after a fault).
+      Without a fresh excited sample there is no gradient step and phih is held (status HOLD).
+    * **Sliding window** of excited samples whose time lies within ``window_s`` of the newest
+      one; ``steps_per_sample`` Adam steps per excited sample once ``min_samples`` are present.
+    * **Bias-dominated network, regularised toward its initial weights.** Initial hidden and
+      output weights ~ N(0, ``init_weight_std``), output bias ``logit(phi_init)``; Adam with
+      learning rate ``lr`` on the output bias and ``lr * weight_lr_ratio`` on every other weight;
+      loss term ``lam_reg ||W - W0||^2`` on the weights and ``lam_reg_bias (b - b0)^2`` on the
+      output bias. The net stays a smooth, nearly scalar map of its inputs, and there is no pull
+      toward sigmoid(0) = 0.5 (the paper's ``||W||^2`` pulls every weight to 0).
+    * **Guards.** Non-finite input (x1, u, d1..d7, t, dt or x2_hat): rejected, not buffered, the
+      SG window restarts (status INVALID_INPUT). Non-finite loss or gradient: weights restored
+      to the last good snapshot and the Adam moments cleared (status RESTORED). A step moving
+      phih by more than ``max_phi_step`` in one sample is shrunk along its own direction until
+      it moves exactly that much (trust region; counted in ``n_clipped``), so a burst of bad
+      data cannot throw the estimate across (0, 1).
+    * **Confidence** in [0, 1]: at each update ``min(1, n_window dt / window_s)`` (how full the
+      window is with excited data), decaying as ``exp(-(t - t_last_excited) / confidence_tau_s)``
+      while the estimate is held.
 
 Both formulations normalise the network inputs: ``(x1 - setpoint)/feature_scale_c``,
 ``(x2 - x2_nominal)/feature_scale_c``, ``u/u_max``, with setpoint and x2_nominal from

@@ -47,7 +47,6 @@ from typing import Any, Mapping, Protocol
 import torch
 
 from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import ConfigError
 from hrsg_plant_sim.params import load_ros_parameters
 from hrsg_plant_sim.paths import config_path
 from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.model import ConfigError, finite_float
 from hrsg_plant_sim.params import flatten
 
 
@@ -61,7 +61,7 @@ class ParamSpec:
                 raise ConfigError(file, key, f"must be {self.allowed()}, got {value!r}")
             value = int(value)
         else:
-            value = float(value)
+            value = finite_float(value, file, key, self.allowed())
         if not math.isfinite(value) or (self.min is not None and value < self.min) or (
                 self.max is not None and value > self.max):
             raise ConfigError(file, key, f"{value} is outside the allowed range [{self.min}, {self.max}]")

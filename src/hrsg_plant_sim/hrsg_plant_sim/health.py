@@ -24,7 +24,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from typing import Any, Mapping
 
 
 class Level(enum.IntEnum):
@@ -161,3 +161,67 @@ def build_health_report(inputs: HealthInputs,
         values[str(key)] = str(value)
     message = "; ".join(parts) if parts else "ok"
     return HealthReport(level=level, message=message, values=values)
+
+
+def health_inputs(now_s: float, uptime_s: float, validator: Any = None,
+                  previous_counters: Mapping[str, int] | None = None,
+                  safe_controller: Any = None, guard: Any = None, learning: Any = None,
+                  learning_idle_s: float = 0.0, respawn_count: int = 0,
+                  startup_grace_s: float = 10.0,
+                  extra: Mapping[str, str] | None = None) -> HealthInputs:
+    """:class:`HealthInputs` from the safety cores a node shell holds (duck-typed, so this module
+    imports none of them).
+
+    ``validator``: a :class:`hrsg_plant_sim.validation.MeasurementValidator` (rejections by
+    reason, input age, staleness limit); ``previous_counters``: its ``counters`` at the previous
+    report (for ``rejected_since_last``; also the guard's ``restores`` if present);
+    ``safe_controller``: a :class:`hrsg_controller.safety.SafeController` (fallback state; its
+    own validator is used when ``validator`` is None); ``guard``: a
+    :class:`hrsg_pinn.guard.GuardedEstimator` (restores); ``learning``: the last
+    FaultEstimate's ``learning_active`` (PINN only).
+    """
+    if validator is None and safe_controller is not None:
+        validator = getattr(safe_controller, "validator", None)
+    rejected: dict[str, int] = {}
+    since = 0
+    age = math.inf
+    stale_after = None
+    prev = previous_counters or {}
+    if validator is not None:
+        counters = validator.counters
+        rejected = {k: int(v) for k, v in counters.items()
+                    if k not in ("accepted", "rejected", "gaps", "missed_samples")}
+        since = counter_delta({"rejected": prev.get("rejected", 0)},
+                              {"rejected": counters.get("rejected", 0)})["rejected"]
+        age = validator.input_age_s(now_s)
+        stale_after = validator.stale_after_s
+    fallback = None
+    reason = ""
+    if safe_controller is not None:
+        fallback = bool(safe_controller.degraded)
+        reason = str(safe_controller.degraded_reason) if fallback else ""
+    restores = consecutive = restores_since = 0
+    if guard is not None:
+        restores = int(guard.counters.get("restores", 0))
+        consecutive = int(guard.consecutive_restores)
+        restores_since = counter_delta({"restores": prev.get("restores", 0)},
+                                       {"restores": restores})["restores"]
+    return HealthInputs(
+        rejected_by_reason=rejected, rejected_since_last=since, input_age_s=age,
+        stale_after_s=stale_after, uptime_s=uptime_s, startup_grace_s=startup_grace_s,
+        learning_active=learning, learning_idle_s=learning_idle_s, fallback_engaged=fallback,
+        degraded_reason=reason, restores=restores, restores_since_last=restores_since,
+        consecutive_restores=consecutive, respawn_count=respawn_count, extra=dict(extra or {}))
+
+
+def counters_snapshot(validator: Any = None, safe_controller: Any = None,
+                      guard: Any = None) -> dict[str, int]:
+    """What :func:`health_inputs` needs as ``previous_counters`` at the next report."""
+    if validator is None and safe_controller is not None:
+        validator = getattr(safe_controller, "validator", None)
+    out: dict[str, int] = {}
+    if validator is not None:
+        out["rejected"] = int(validator.counters.get("rejected", 0))
+    if guard is not None:
+        out["restores"] = int(guard.counters.get("restores", 0))
+    return out

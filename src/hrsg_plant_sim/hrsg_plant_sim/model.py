@@ -18,6 +18,7 @@ Numbers live in ``config/plant.yaml`` (provenance there); :func:`load_model_conf
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -161,6 +162,29 @@ def spray_for_setpoint_kg_s(p: ModelParams, x1_ref_c: float, d: Disturbances) ->
     return (d.d2 * (d.d4 - x2_star) + p.m_in_kg * d.d6) / (x2_star - d.d5)
 
 
+def read_yaml_file(file: Path) -> Any:
+    """Parse a YAML file; every way it can fail (missing, unreadable, not UTF-8, bad YAML) is a ConfigError."""
+    try:
+        return yaml.safe_load(file.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(file, "(file)", "not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(file, "(file)", f"cannot be read as UTF-8 text: {exc}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
+
+
+def finite_float(value: Any, file: str | Path, key: str, allowed: str) -> float:
+    """float(value) for an int/float that fits a finite double, else a ConfigError (huge YAML ints overflow)."""
+    try:
+        x = float(value)
+    except (OverflowError, TypeError, ValueError):
+        raise ConfigError(file, key, f"must be {allowed}, got {value!r}") from None
+    if not math.isfinite(x):
+        raise ConfigError(file, key, f"must be {allowed}, got {value!r}")
+    return x
+
+
 def _number(raw: Mapping[str, Any], key: str, file: Path, lo: float, hi: float, section: str) -> float:
     full = f"{section}.{key}"
     if key not in raw:
@@ -168,9 +192,10 @@ def _number(raw: Mapping[str, Any], key: str, file: Path, lo: float, hi: float, 
     value = raw[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(file, full, f"must be a number in [{lo}, {hi}], got {value!r}")
-    if not (lo <= float(value) <= hi):
+    x = finite_float(value, file, full, f"a number in [{lo}, {hi}]")
+    if not (lo <= x <= hi):
         raise ConfigError(file, full, f"{value} is outside the allowed range [{lo}, {hi}]")
-    return float(value)
+    return x
 
 
 def _section(raw: Mapping[str, Any], name: str, keys: set[str], file: Path) -> Mapping[str, Any]:
@@ -186,12 +211,7 @@ def _section(raw: Mapping[str, Any], name: str, keys: set[str], file: Path) -> M
 def load_model_config(path: str | Path | None = None) -> ModelConfig:
     """Read and validate config/plant.yaml (or ``path``). Raises :class:`ConfigError`."""
     file = Path(path) if path is not None else config_path("plant.yaml")
-    try:
-        raw = yaml.safe_load(file.read_text())
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
+    raw = read_yaml_file(file)
     if not isinstance(raw, Mapping):
         raise ConfigError(file, "(file)", "top level must be a mapping")
     allowed = {"model", "nominal_disturbances", "valve", "setpoint_c", "integrator"}

@@ -22,9 +22,10 @@ lockstep mode:
   ticks that had to reuse an older command are reported on /diagnostics at the end.
 
 Start: nothing is published before ``/hrsg_plant_sim/start`` is called (the orchestrator calls it once
-the graph is connected); the call is refused with the list of unmatched topics while any of this
-node's publishers has fewer matched subscriptions than the graph shows subscribers, while
-/hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
+the graph is connected); the call is refused with the list of unmatched topics while a node
+listed in ``start_subscribers`` (which ``hrsg run`` fills in) is not yet a discovered subscriber,
+while any of this node's publishers has fewer matched subscriptions than the graph shows
+subscribers, while /hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
 starts on its own as soon as that check passes (for running the nodes by hand).
 
 After the last sample (``n_samples`` commands applied) the plant publishes the closing truth
@@ -82,6 +83,7 @@ class PlantNode(Node):
         super().__init__(graph.NODE_PLANT)
         p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
         overrides = graph.declare_scenario_overrides(self)
+        self._required = graph.parse_required_subscribers(p["start_subscribers"])
         self._mode: str = p["timing_mode"]
         self._rate: float = p["rate"]
         self._fail = graph.FailHook(self, p["fail_at_sample"])
@@ -128,6 +130,10 @@ class PlantNode(Node):
         why = []
         for pub, topic in ((self._pub_meas, graph.TOPIC_MEASUREMENT), (self._pub_truth, graph.TOPIC_TRUTH),
                            (self._pub_clock, graph.TOPIC_CLOCK)):
+            seen_nodes = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            missing = sorted(self._required.get(topic, set()) - seen_nodes)
+            if missing:
+                why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
             matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
             need = max(seen, 1) if topic == graph.TOPIC_MEASUREMENT else seen
             if matched < need:

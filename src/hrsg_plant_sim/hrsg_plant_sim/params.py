@@ -12,21 +12,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
-from hrsg_plant_sim.model import ConfigError
+from hrsg_plant_sim.model import ConfigError, read_yaml_file
 from hrsg_plant_sim.paths import config_path
 
 
 def load_ros_parameters(node_name: str, path: str | Path | None = None) -> dict[str, Any]:
     """The ``ros__parameters`` mapping of ``node_name`` in ``path`` (default config/nodes.yaml)."""
     file = Path(path) if path is not None else config_path("nodes.yaml")
-    try:
-        raw = yaml.safe_load(file.read_text())
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
+    raw = read_yaml_file(file)
     if not isinstance(raw, Mapping) or node_name not in raw:
         raise ConfigError(file, node_name, "node section missing")
     section = raw[node_name]

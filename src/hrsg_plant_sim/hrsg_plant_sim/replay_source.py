@@ -251,6 +251,10 @@ class SimulatorSource(MeasurementSource):
     def k(self) -> int:
         return int(self.plant.k)
 
+    @property
+    def done(self) -> bool:
+        return bool(self.plant.done)
+
     def measure(self) -> tuple[Measurement, Truth | None]:
         return self.plant.measure()
 

@@ -51,7 +51,8 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 import yaml
 
-from hrsg_plant_sim.model import DISTURBANCE_NAMES, ConfigError, Disturbances, ModelConfig
+from hrsg_plant_sim.model import (DISTURBANCE_NAMES, ConfigError, Disturbances, ModelConfig, finite_float,
+                                  read_yaml_file)
 from hrsg_plant_sim.paths import config_path
 
 DEFAULT_SCENARIO = "pareh_sar_valve_degradation_1h"
@@ -352,8 +353,8 @@ def _num(v: Any, file: Path, key: str, lo: float, hi: float, *, lo_open: bool = 
     rng = f"({lo}, {hi}]" if lo_open else f"[{lo}, {hi}]"
     if not _is_number(v):
         raise ConfigError(file, key, f"must be a number in {rng}, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x) or x > hi or x < lo or (lo_open and x == lo):
+    x = finite_float(v, file, key, f"a number in {rng}")
+    if x > hi or x < lo or (lo_open and x == lo):
         raise ConfigError(file, key, f"{v} is outside the allowed range {rng}")
     return x
 
@@ -492,12 +493,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None) -> Scena
     Raises :class:`ConfigError` naming file, key and allowed range.
     """
     file = resolve_scenario(path)
-    try:
-        raw = yaml.safe_load(file.read_text())
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
+    raw = read_yaml_file(file)
     if raw is None:
         raise ConfigError(file, "(file)", "empty")
     if not isinstance(raw, dict):

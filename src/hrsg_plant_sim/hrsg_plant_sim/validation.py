@@ -26,7 +26,9 @@ caller's clock) is reported by :meth:`MeasurementValidator.check_age`, reason ``
 the first accepted sample it reports ``no-data``.
 
 The ``validation`` mapping of config/safety.yaml (one per node, ``ros__parameters``) builds a
-:class:`ValidationConfig` through :meth:`ValidationConfig.from_mapping`; every key is described
+:class:`ValidationConfig` through :meth:`ValidationConfig.from_params` (a node's whole
+parameter mapping, only ``validation.*`` read), :meth:`ValidationConfig.from_mapping` (the
+sub-mapping itself) or :func:`load_validation_config` (from the file); every key is described
 in :data:`PARAMETER_SPECS`, which node shells use to declare ROS parameters and
 hrsg_bringup.preflight uses to reject unknown keys and out-of-range values.
 """
