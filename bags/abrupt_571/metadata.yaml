@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only abrupt_571
-    hrsg_inputs_sha256: 8336279df0bae9d9129a87dd1ced9fe01c9bda9e082139c77e6272c1516b12de
+    hrsg_inputs_sha256: 0687fcdbc1085dad45bde15b81dfea12c4ccf1bf8313b6124fe0233e8e3d5bf9
   ros_distro: jazzy

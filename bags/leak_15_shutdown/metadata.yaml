@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only leak_15_shutdown
-    hrsg_inputs_sha256: ae957e6ad3bde1c9f5f2e862f59a316caf686b8082e3aa5d2ab0d1f690db2f2b
+    hrsg_inputs_sha256: 4136d5749b61a9d8d035a7cd9cd89460d22489ed8486d45d25da1e1168fc96aa
   ros_distro: jazzy

@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_inputs_sha256: 5f55093d27689511a6e3f142e3b6f4659af848acd7a8ad5c98510946ee89f1c9
+    hrsg_inputs_sha256: 661442d5dca0818b7ae98693c09befeaf45d97fde941a74e7687fdc4b80bcaee
   ros_distro: jazzy

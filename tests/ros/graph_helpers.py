@@ -52,7 +52,6 @@ class ProbeNode:
     def __init__(self, domain_id: int, name: str = "hrsg_test") -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
         self._rclpy = rclpy
@@ -60,7 +59,7 @@ class ProbeNode:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = graph.make_executor(self.context)
         self.executor.add_node(self.node)
 
     def publisher(self, msg_type: type, topic: str, depth: int = 1000) -> Any:

@@ -19,7 +19,7 @@ from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
-from hrsg_plant_sim.model import Disturbances, load_model_config
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate
@@ -65,6 +65,8 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
             pub_m.publish(measurement_to_msg(m))
             probe.spin_until(lambda: len(cmds) == k + 1, 20.0, f"command {k}\n{proc.output()}")
             u_prev = command_from_msg(cmds[-1]).u_kg_s
+        descriptors = _describe(probe, graph.NODE_CONTROLLER,
+                                ["smc.paper.k_kg_s", "pid.ti_s", "qos_depth", "controller"])
     got = [command_from_msg(c) for c in cmds]
     assert [c.sample_index for c in got] == list(range(len(x1)))
     below = [c.u_kg_s for c, x in zip(got, x1) if x < 540.0]
@@ -72,6 +74,27 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
     assert below and all(u == 0.0 for u in below), below
     assert above[-1] > 0.0 and all(u >= 0.0 for u in above)
     assert all(c.phi_hat_used == 0.3 for c in got)
+    # every parameter is declared with a description, a range (numbers) and read-only
+    k, ti, depth, name = descriptors
+    assert k.read_only and k.description and k.floating_point_range[0].to_value > 0.0
+    assert ti.floating_point_range and ti.description
+    assert depth.integer_range[0].from_value == 1 and depth.read_only
+    assert "smc-oracle" in name.description
+
+
+def _describe(probe: ProbeNode, node: str, names: list[str]) -> list:
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(probe.node, node)
+    probe.spin_until(client.services_are_ready, 30.0, f"parameter services of {node}")
+    for _ in range(5):  # a first reply can be lost while the reply path is still matching
+        future = client.describe_parameters(names)
+        try:
+            probe.spin_until(future.done, 3.0, "describe_parameters")
+            return list(future.result().descriptors)
+        except AssertionError:
+            continue
+    raise AssertionError(f"describe_parameters of {node} never answered")
 
 
 def test_observer_node_converges(tmp_path: Path) -> None:

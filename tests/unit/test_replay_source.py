@@ -200,3 +200,65 @@ def test_difference_message_names_topic_time_and_values(tmp_path: Path) -> None:
     d = cmp_.differences[0]
     assert repr(d.expected) in msg and repr(d.got) in msg and "+1.000e-12" in msg
     assert cmp_.max_abs_diff()["/hrsg/fault_estimate"] == pytest.approx(1e-12, rel=1e-3)
+
+
+def test_other_controller_is_a_shadow_comparison_not_a_regression(tmp_path: Path) -> None:
+    rec = record_closed_loop(load_scenario("short_test", ["duration_s=40", "warmup_s=0"]))
+    topics = {"/hrsg/measurement": [convert.measurement_to_msg(s.meas) for s in rec.samples],
+              "/hrsg/state_estimate": [convert.state_to_msg(s.est, s.meas.t_s) for s in rec.samples],
+              "/hrsg/fault_estimate": [convert.fault_to_msg(s.fault, s.meas.t_s) for s in rec.samples],
+              "/hrsg/valve_command": [convert.command_to_msg(s.cmd, s.meas.t_s) for s in rec.samples]}
+    bag = tmp_path / "b"
+    bagio.write_bag(bag, topics, custom_data={"hrsg_controller": "smc", "hrsg_formulation": "default"})
+    res = rp.replay_inprocess(BagSource(bag), rp.ReplayConfig(controller="pid"))
+    cmp_ = rp.compare_with_recording(res)
+    assert cmp_.identical and set(cmp_.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate"}
+    assert "shadow comparison" in cmp_.not_compared["/hrsg/valve_recommendation"]
+    paper = rp.compare_with_recording(rp.replay_inprocess(
+        BagSource(bag), rp.ReplayConfig(nodes=("observer", "pinn"), formulation="paper")))
+    assert not paper.compared and set(paper.not_compared) == {"/hrsg/state_estimate",
+                                                               "/hrsg/fault_estimate"}
+
+
+def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from hrsg_bringup import cmd_replay_csv
+
+    out = tmp_path / "out"
+    code = cmd_replay_csv.run([str(CSV), "--tags", str(bags_dir().parent / "config" / "dcs_tags.yaml"),
+                               "--in-process", "--out", str(out), "--max-samples", "400"])
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "bad rows (dropped): 1 at lines 107" in printed
+    assert "non-monotonic timestamps (dropped): 1 at lines 258" in printed
+    assert "columns not in the tag map (ignored): ['AI-999']" in printed
+    assert "replay gap after sample 297" in printed
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["data"].startswith("synthetic") and doc["n_samples"] == 400
+    assert doc["replay"]["shadow"] is True and doc["shadow"]["n_compared"] > 300
+    assert doc["phi_hat_vs_phi_true"]["n_compared"] > 300
+    assert doc["phi_true"]["u_min_kg_s"] == pytest.approx(0.8)
+    assert (out / "dcs_report.txt").read_text().startswith("DCS log")
+    for f in ("trace.csv", *rp.REPLAY_FIGURES):
+        assert (out / f).is_file(), f
+    from hrsg_bringup.trace import CORE_COLUMNS, read_trace_csv
+
+    tr = read_trace_csv(out / "trace.csv")
+    assert tuple(tr.columns[:len(CORE_COLUMNS)]) == CORE_COLUMNS
+    assert set(rp.REPLAY_COLUMNS) <= set(tr.columns)
+
+
+def test_inprocess_record_writes_the_replay_bag(tmp_path: Path) -> None:
+    from hrsg_bringup import cmd_replay
+
+    bag = _write_bag(tmp_path, "b", 30)
+    out = tmp_path / "rec"
+    assert cmd_replay.run([str(bag), "--in-process", "--record", str(out), "--check"]) == 0
+    got = bagio.read_bag_mcap(out)
+    assert len(got["/hrsg/valve_recommendation"]) == 30
+    assert all(m.fields["shadow"] for m in got["/hrsg/valve_recommendation"])
+    assert "/hrsg/valve_command" not in got
+    assert [m.fields["sample_index"] for m in got["/hrsg/fault_estimate"]] == list(range(30))
+    assert cmd_replay.run([str(bag), "--in-process", "--record", str(out)]) == 2  # never overwritten

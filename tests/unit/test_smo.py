@@ -12,7 +12,6 @@ from hrsg_observer.smo import (SlidingModeObserver, SmoConfig, check_gain_condit
                                load_smo_config, make_observer, sat)
 from hrsg_plant_sim.model import ConfigError, load_model_config
 from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import Measurement
 
 MC = load_model_config()
 CFG = load_smo_config()

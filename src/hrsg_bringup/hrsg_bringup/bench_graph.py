@@ -4,7 +4,7 @@
   on the bench scenario (default: the 1-hour default scenario): loop wall time and real-time
   factor next to the in-process harness's on the same scenario, controller and formulation, the
   per-sample overhead of the graph, process start-up time, and whether the two runs' metrics
-  are identical (they must be).
+  are identical (they must be); CPU time per sample of each process; the load average.
 * ``graph_realtime`` — the realtime graph (plant paced by the wall clock) at 1x for
   :data:`REALTIME_1X_SAMPLES` samples and at 10x for :data:`REALTIME_10X_SAMPLES` samples of
   the same scenario: loop latency p50 / p99 / max in ms, measured in the plant on its steady
@@ -16,6 +16,7 @@ Each section returns a JSON-ready dict. :data:`SECTIONS` is what ``cmd_bench`` r
 from __future__ import annotations
 
 import math
+import os
 from typing import Any, Callable
 
 from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
@@ -64,7 +65,9 @@ def section_graph_lockstep(opt: Any) -> dict[str, Any]:
         "harness_wall_s": harness.wall_s, "harness_rtf": harness.metrics["rtf"],
         "harness_per_sample_ms": 1e3 * harness.wall_s / max(1, n),
         "graph_overhead_per_sample_ms": 1e3 * (res.wall_s - harness.wall_s) / max(1, n),
+        "graph_cpu_per_sample_ms": {name: 1e3 * cpu / max(1, n) for name, cpu in res.cpu_s.items()},
         "metrics_identical": _metrics_equal(harness.metrics, res.metrics),
+        "load_avg_1min": os.getloadavg()[0],
     }
 
 
@@ -85,6 +88,7 @@ def _realtime(opt: Any, rate: float, samples: int) -> dict[str, Any]:
         "latency_p50_ms": ms("latency_p50_s"), "latency_p99_ms": ms("latency_p99_s"),
         "latency_max_ms": ms("latency_max_s"), "latency_count": int(st["latency_count"]),
         "late_ticks": int(st["late_ticks"]), "tick_lag_max_ms": ms("tick_lag_max_s"),
+        "load_avg_1min": os.getloadavg()[0],
     }
 
 

@@ -128,10 +128,13 @@ def summary_lines(doc: dict[str, Any]) -> list[str]:
                      f"{100 * s['frac_same']:.1f} % of the time")
     reg = doc.get("regression")
     if reg:
-        lines.append("  regression vs recorded estimates: "
-                     + ("IDENTICAL (float64) on " + ", ".join(reg["compared"]) if reg["identical"]
-                        else f"{reg['n_differences']} DIFFERENCES, first: "
-                             + "; ".join(reg["first_differences"][:2])))
+        if reg["compared"]:
+            lines.append("  regression vs recorded estimates: "
+                         + ("IDENTICAL (float64) on " + ", ".join(reg["compared"])
+                            if reg["identical"] else f"{reg['n_differences']} DIFFERENCES, first: "
+                            + "; ".join(reg["first_differences"][:2])))
+        for topic, why in reg.get("not_compared", {}).items():
+            lines.append(f"  not compared with the recording: {topic} ({why})")
     return lines
 
 

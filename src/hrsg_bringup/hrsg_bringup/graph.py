@@ -35,7 +35,9 @@ from typing import Any, Callable, Generic, Iterable, Literal, Sequence, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -340,6 +342,17 @@ class FailHook:
 
 # --- process entry point -------------------------------------------------------------------
 
+def make_executor(context: Context | None = None) -> Executor:
+    """The executor of every graph process: rclpy's events executor (``rclpy.experimental``).
+
+    It dispatches callbacks from C++ without rebuilding a wait set per message; in the lockstep
+    graph it cut the CPU per sample of the node shells by about 3x and the wall time by 4x
+    against the SingleThreadedExecutor (docs/benchmarks.md), with identical numbers.
+    Callbacks run one at a time, in arrival order per entity, like the single-threaded one.
+    """
+    return EventsExecutor(context=context)
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """``main()`` of every node: init, spin until SIGINT/SIGTERM, clean shutdown.
 
@@ -358,7 +371,7 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     status = 0
     try:
         node = factory()

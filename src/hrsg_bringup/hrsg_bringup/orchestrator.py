@@ -33,7 +33,6 @@ every case no child process outlives :func:`run_graph`.
 from __future__ import annotations
 
 import importlib.util
-import math
 import os
 import signal
 import sys
@@ -42,7 +41,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
@@ -154,6 +153,7 @@ class GraphRunResult:
     plant_stats: dict[str, str]    # the plant's final /diagnostics values
     received: dict[str, int]       # messages received per topic
     domain_id: int
+    cpu_s: dict[str, float]        # CPU time of each node process at the end of the run
     run_params: dict[str, Any]     # the run's ros__parameters document (run_params.yaml)
     params_files: list[Path]       # the --params-file list every node got, in order
 
@@ -234,10 +234,6 @@ def dump_parameters(doc: Mapping[str, Any]) -> str:
     return yaml.dump(dict(doc), Dumper=_NoAliasDumper, sort_keys=False)
 
 
-def _fmt_duration(s: float) -> str:
-    return f"{s:.1f} s"
-
-
 class _Observer:
     """The orchestrator's rclpy node: trace subscriptions, graph checks, start client.
 
@@ -249,7 +245,6 @@ class _Observer:
                  recorder: bool, say: Callable[[str], None]) -> None:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from diagnostic_msgs.msg import DiagnosticArray
         from hrsg_msgs.msg import (FaultEstimate, PlantMeasurement, PlantTruth, StateEstimate,
@@ -263,7 +258,7 @@ class _Observer:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(graph.NODE_ORCHESTRATOR, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = graph.make_executor(self.context)
         self.executor.add_node(self.node)
         n = scenario.n_samples
         self.n = n
@@ -273,7 +268,6 @@ class _Observer:
                                    graph.TOPIC_FAULT, graph.TOPIC_COMMAND)}
         self.received = {topic: 0 for topic in self.seen}
         self.last_progress = time.monotonic()
-        self.meas_t: dict[int, float] = {}
         self.plant_status: dict[str, str] = {}
         self.finished = False
         self._trigger = Trigger
@@ -496,9 +490,13 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                 say(f"hrsg run: started {p.name} (pid {p.pid})")
             _supervise_connect(cfg, obs, procs, sigs, say)
             t_started = time.monotonic()
-            say(f"hrsg run: graph connected, plant started after {_fmt_duration(t_started - t0)}")
+            say(f"hrsg run: graph connected, plant started after {t_started - t0:.1f} s")
+            cpu_start = {p.name: p.cpu_s() or 0.0 for p in procs}
+            own_start = time.process_time()
             _supervise_run(cfg, obs, procs, sigs, t_started, scenario)
             t_done = time.monotonic()
+            cpu_run = {p.name: (p.cpu_s() or 0.0) - cpu_start[p.name] for p in procs}
+            cpu_run[graph.NODE_ORCHESTRATOR] = time.process_time() - own_start
         finally:
             # The graph first, then the recorder, so the bag sees everything the graph sent.
             stop_all(nodes, grace_s=cfg.grace_s)
@@ -515,7 +513,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         return GraphRunResult(scenario=scenario, trace=trace, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(obs.plant_status),
                               received=dict(obs.received), domain_id=lease.domain_id,
-                              run_params=doc, params_files=files)
+                              cpu_s=cpu_run, run_params=doc, params_files=files)
 
 
 def _check_children(procs: Sequence[ManagedProcess], when: str) -> None:
@@ -549,17 +547,17 @@ def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[Mana
             # Fast DDS may drop a reply whose path was not matched yet: ask again (idempotent).
             future = None
         if future is None:
-            missing = obs.missing_endpoints()
-            if not missing:
+            if not obs.missing_endpoints():
                 future = obs.call_start()
                 asked = time.monotonic()
         elif future.done():
             reply = future.result()
             if reply.success:
                 return
+            if reply.message != last_reply:
+                say(f"hrsg run: plant not ready yet ({reply.message})")
             last_reply = reply.message
             future = None
-            missing = [f"plant: {last_reply}"]
         if time.monotonic() > deadline:
             detail = "\n".join(f"  {m}" for m in (obs.missing_endpoints() or [f"plant: {last_reply}"]))
             raise ConnectTimeout(f"the graph did not connect within {cfg.connect_timeout_s:g} s:\n{detail}")

@@ -138,6 +138,16 @@ class ManagedProcess:
         with self._tail_lock:
             return list(self._tail)
 
+    def cpu_s(self) -> float | None:
+        """CPU time (user + system) the child has used so far, s (None if not running)."""
+        if self.popen is None or self.popen.poll() is not None:
+            return None
+        try:
+            fields = Path(f"/proc/{self.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return None
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def send(self, sig: int) -> None:
         """Send ``sig`` to the child's process group (no-op once it has exited)."""
         if self.popen is None or self.popen.poll() is not None:

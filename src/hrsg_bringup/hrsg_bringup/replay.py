@@ -51,7 +51,8 @@ Analysis (:func:`replay_metrics`)
   reconstruction the data allows. Negative values mean more spray than commanded (a leak: an
   additive fault outside the multiplicative model) and are reported, not clipped.
 * phi_hat vs phi_true: RMSE, bias, max error; **lag** = the shift tau (0..600 s) minimising the
-  RMSE of phi_hat(t) against phi_true(t - tau) (only when phi_true varies, std >= 0.02);
+  RMSE of phi_hat(t) against phi_true(t - tau) (only when phi_true varies, std >= 0.02, and
+  the minimum lies inside the range; else null);
   **time to within 0.05**: from the event (phi_true leaves its initial median by more than
   0.05) until |phi_hat - phi_true| <= 0.05 for 60 s on every usable sample.
 * With a recorded /hrsg/truth (synthetic bags) the same against the simulator's true phi, and
@@ -72,7 +73,7 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field, fields as dc_fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -84,7 +85,7 @@ from hrsg_plant_sim.model import ConfigError, ModelConfig, load_model_config
 from hrsg_plant_sim.paths import config_path
 from hrsg_plant_sim.replay_source import (TOPIC_COMMAND, TOPIC_FAULT, TOPIC_MEASUREMENT,
                                           TOPIC_RECOMMENDATION, TOPIC_STATE, BagSource,
-                                          CsvSource, RecordedSource, ReplaySample, open_source)
+                                          RecordedSource, ReplaySample, open_source)
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_plant_sim.signals import FaultEstimate, StateEstimate, ValveCommand
 
@@ -463,18 +464,23 @@ def format_differences(diffs: Sequence[Difference], compared: Mapping[str, int],
 
 @dataclass(frozen=True)
 class Comparison:
-    """Result of :func:`compare_with_recording` / :func:`compare_results`."""
+    """Result of :func:`compare_with_recording` / :func:`compare_results`.
+
+    ``not_compared``: topic -> why it was not compared (e.g. the replay's controller is not the
+    one that made the recording)."""
 
     differences: tuple[Difference, ...]
     compared: dict[str, int]
     message: str
+    not_compared: dict[str, str] = field(default_factory=dict)
 
     @property
     def identical(self) -> bool:
         return not self.differences
 
     def max_abs_diff(self) -> dict[str, float]:
-        """Per topic, the largest |got - expected| over numeric fields (0.0 if identical)."""
+        """Per topic, the largest |got - expected| over numeric fields (0.0 if identical;
+        inf where a flag, string or NaN-ness differs)."""
         out = {t: 0.0 for t in self.compared}
         for d in self.differences:
             if _is_num(d.expected) and _is_num(d.got) and not (
@@ -486,26 +492,56 @@ class Comparison:
         return out
 
 
+def recording_config(source: RecordedSource) -> tuple[str | None, str | None]:
+    """(controller, formulation) that made the recording, from the bag's custom_data (None:
+    unknown, e.g. a bag recorded by ``hrsg run --record`` or a CSV)."""
+    custom = getattr(source, "custom_data", {}) or {}
+    return custom.get("hrsg_controller"), custom.get("hrsg_formulation")
+
+
 def compare_with_recording(result: ReplayResult, *, rtol: float = 0.0,
                            atol: float = 0.0) -> Comparison:
-    """Replayed signals against the recording's (only for replayed nodes the recording has)."""
+    """Replayed signals against the recording's, where that is a regression check: the
+    recording has the signal, and the replay runs the configuration that made it (the PINN's
+    formulation — which also feeds the observer — and the controller, per the bag's
+    ``custom_data``; unknown counts as equal)."""
     samples = result.samples
+    rec_ctrl, rec_form = recording_config(result.source)
+    cfg = result.cfg
+    form_ok = rec_form is None or rec_form == cfg.formulation
+    ctrl_ok = rec_ctrl is None or rec_ctrl == cfg.controller
     diffs: list[Difference] = []
     compared: dict[str, int] = {}
+    skipped: dict[str, str] = {}
+    form_why = f"formulation {cfg.formulation} replayed, recording made with {rec_form}"
     pairs = []
     if result.produced(OBSERVER) and any(s.state is not None for s in samples):
-        pairs.append((TOPIC_STATE, [s.state for s in samples], result.states))
+        if form_ok or not result.produced(PINN):
+            pairs.append((TOPIC_STATE, [s.state for s in samples], result.states))
+        else:
+            skipped[TOPIC_STATE] = form_why
     if result.produced(PINN) and any(s.fault is not None for s in samples):
-        pairs.append((TOPIC_FAULT, [s.fault for s in samples], result.faults))
+        if form_ok:
+            pairs.append((TOPIC_FAULT, [s.fault for s in samples], result.faults))
+        else:
+            skipped[TOPIC_FAULT] = form_why
     if result.recommendations is not None and any(s.command is not None for s in samples):
-        pairs.append((TOPIC_RECOMMENDATION, [s.command for s in samples], result.recommendations))
+        if ctrl_ok and form_ok:
+            pairs.append((TOPIC_RECOMMENDATION, [s.command for s in samples],
+                          result.recommendations))
+        else:
+            skipped[TOPIC_RECOMMENDATION] = (
+                f"controller {cfg.controller}/{cfg.formulation} replayed, recording made with "
+                f"{rec_ctrl}/{rec_form}: a shadow comparison, not a regression")
     for topic, expected, got in pairs:
         compared[topic] = len(samples)
         diffs += compare_streams(topic, expected, got, samples, rtol=rtol, atol=atol)
     tol = "float64 identical" if rtol == 0.0 and atol == 0.0 else f"rtol {rtol:g}, atol {atol:g}"
     msg = format_differences(diffs, compared, tolerance=tol) if compared else \
         "nothing to compare: the recording has none of the replayed nodes' outputs"
-    return Comparison(tuple(diffs), compared, msg)
+    if skipped:
+        msg += "\n  not compared: " + "; ".join(f"{t} ({why})" for t, why in skipped.items())
+    return Comparison(tuple(diffs), compared, msg, skipped)
 
 
 def compare_results(reference: ReplayResult, other: ReplayResult, *, rtol: float = 0.0,
@@ -628,7 +664,8 @@ def lag_minimising_rmse(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, dt_s:
 
     Uses sample shifts (uniform ``t_s`` assumed; a replay with gaps shifts by samples). Only
     shifts that keep at least half of the usable pairs count. None when ``ref`` does not vary
-    (std < LAG_MIN_STD over its usable samples).
+    (std < LAG_MIN_STD over its usable samples) or the best shift is the end of the range
+    (no minimum inside it: no meaningful lag).
     """
     ok = np.isfinite(ref) & np.isfinite(est)
     if ok.sum() < 10 or float(np.nanstd(ref[ok])) < LAG_MIN_STD:
@@ -644,7 +681,9 @@ def lag_minimising_rmse(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, dt_s:
         e = float(np.sqrt(np.mean((a[m] - r[m]) ** 2)))
         if best is None or e < best[1] - 1e-15:
             best = (j * dt_s, e)
-    return (best[0], best[1]) if best else (None, None)
+    if best is None or best[0] >= max_lag_s:
+        return None, None          # no minimum inside the search range: no meaningful lag
+    return best[0], best[1]
 
 
 def time_to_within(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, *, tol: float = PHI_TOL,
@@ -770,10 +809,11 @@ def replay_metrics(result: ReplayResult, trace: Trace | None = None,
     if result.recommendations is not None:
         doc["shadow"] = shadow_metrics(tr, u_max)
     cmp_ = comparison if comparison is not None else compare_with_recording(result)
-    if cmp_.compared:
+    if cmp_.compared or cmp_.not_compared:
         doc["regression"] = {"identical": cmp_.identical, "tolerance": "float64 identical",
                              "compared": cmp_.compared, "max_abs_diff": cmp_.max_abs_diff(),
                              "n_differences": len(cmp_.differences),
+                             "not_compared": cmp_.not_compared,
                              "first_differences": [d.text() for d in cmp_.differences[:5]]}
     if result.timings_ns is not None:
         from hrsg_bringup.harness import percentiles_us
@@ -830,6 +870,10 @@ def plot_replay(trace: Trace, out_dir: str | Path, *, title: str, u_max_kg_s: fl
         ax.plot(t, trace["phi_hat"], color="tab:red", lw=1.1, label="phi_hat (PINN)")
         lo = min(-0.05, float(np.nanmin(trace["phi_true"])) - 0.05) if np.isfinite(trace["phi_true"]).any() else -0.05
         ax.set_ylim(max(lo, -2.0), 1.05)
+        if lo < -0.1:
+            ax.axhline(0.0, color="0.3", lw=0.6)
+            ax.text(0.01, 0.03, "phi_true < 0: more spray than commanded (a leak: additive "
+                    "fault, outside the multiplicative model)", transform=ax.transAxes, fontsize=7)
         ax.set_xlabel(tlabel)
         ax.set_ylabel("loss of effectiveness")
         ax.legend(loc="best", fontsize=7)
@@ -1137,7 +1181,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
     """The replay through the ROS graph (module docstring). Raises the orchestrator's
     :class:`~hrsg_bringup.orchestrator.GraphError` subclasses (naming the failing process and
     showing its last log lines) or :class:`ReplayError`."""
-    from hrsg_bringup.orchestrator import (NODE_MODULES, ConnectTimeout, GraphError, NodeFailure,
+    from hrsg_bringup.orchestrator import (NODE_MODULES, ConnectTimeout, NodeFailure,
                                            RunTimeout, _check_children, _Signals,
                                            child_environment, dump_parameters, node_argv,
                                            params_files, shell_depth)

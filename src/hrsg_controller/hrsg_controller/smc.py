@@ -206,7 +206,8 @@ class OneSidedSmc:
 
         Steady state by definition: evaluated with d6 (the inlet temperature's rate) = 0. A
         measured d6 is a differentiated signal; feeding it forward would move the valve with
-        its noise (measured: +45 % valve travel in pareh_sar_valve_degradation_1h)."""
+        its noise (measured valve travel in pareh_sar_valve_degradation_1h: 265 kg/s with d6,
+        73 kg/s without)."""
         if not self.default.model_feedforward:
             return 0.0
         try:

@@ -43,8 +43,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from hrsg_plant_sim.config_schema import ParamSpec, validate
-from hrsg_plant_sim.model import (DISTURBANCE_NAMES, Disturbances, ModelConfig, ModelParams,
-                                  steady_x1_c, x1_rate_c_s, x2_rate_c_s)
+from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, x1_rate_c_s,
+                                  x2_from_x1_rate, x2_rate_c_s)
 from hrsg_plant_sim.params import load_ros_parameters
 from hrsg_plant_sim.signals import Measurement, StateEstimate
 
@@ -280,8 +280,9 @@ def check_gain_conditions(cfg: SmoConfig, model: ModelParams, d: Disturbances,
 
 
 def steady_x2_from_x1_c(model: ModelParams, x1_c: float, d: Disturbances) -> float:
-    """x2 for which dx1/dt = 0 at the measured x1 (inverse of model.steady_x1_c)."""
-    return x1_c - (steady_x1_c(model, 0.0, d))
+    """x2 for which dx1/dt = 0 at the measured x1: eq. 2's first line with dx1/dt = 0,
+    i.e. model.x2_from_x1_rate at zero rate."""
+    return float(x2_from_x1_rate(model, x1_c, 0.0, d))
 
 
 def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
@@ -301,4 +302,4 @@ def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
 
 
 __all__ = ["SmoConfig", "SlidingModeObserver", "GainCheck", "check_gain_conditions",
-           "load_smo_config", "make_observer", "PARAMETER_SPECS", "sat", "DISTURBANCE_NAMES"]
+           "load_smo_config", "make_observer", "steady_x2_from_x1_c", "PARAMETER_SPECS", "sat"]

@@ -67,7 +67,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -75,9 +75,9 @@ import numpy as np
 import torch
 
 from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, load_model_config,
-                                  spray_for_setpoint_kg_s, steady_x2_c, x2_from_x1_rate,
-                                  x2_rate_c_s)
+from hrsg_plant_sim.model import (ConfigError, Disturbances, ModelConfig, ModelParams,
+                                  load_model_config, spray_for_setpoint_kg_s, steady_x2_c,
+                                  x2_from_x1_rate, x2_rate_c_s)
 from hrsg_plant_sim.params import load_ros_parameters
 from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
                                     STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
@@ -169,7 +169,6 @@ class PinnConfig:
         v = validate(PARAMETER_SPECS, params, file, NODE_NAME)
         dflt = DefaultPinnParams(**strip(v, "default."))
         if dflt.sg_window_samples % 2 == 0 or dflt.sg_order >= dflt.sg_window_samples:
-            from hrsg_plant_sim.model import ConfigError
             raise ConfigError(file, f"{NODE_NAME}.default.sg_window_samples",
                               "must be odd and larger than default.sg_order")
         return cls(formulation=v["formulation"], seed=v["seed"], hidden=v["hidden"],
@@ -177,9 +176,10 @@ class PinnConfig:
                    paper=PaperPinnParams(**strip(v, "paper.")), default=dflt)
 
     def with_formulation(self, formulation: str) -> "PinnConfig":
-        from dataclasses import replace
+        """The same config with another formulation (ConfigError if unknown)."""
         if formulation not in FORMULATIONS:
-            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+            raise ConfigError("(argument)", f"{NODE_NAME}.formulation",
+                              f"must be one of {list(FORMULATIONS)}, got {formulation!r}")
         return replace(self, formulation=formulation)
 
 

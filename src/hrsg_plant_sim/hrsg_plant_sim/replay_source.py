@@ -445,7 +445,8 @@ class BagSource(RecordedSource):
             all(m.source == SOURCE_SIMULATOR for m in measurements)
         self.description = (f"bag {self.bag_dir.name}"
                             + (f" (scenario {self.custom_data['hrsg_scenario']})"
-                               if "hrsg_scenario" in self.custom_data else "")
+                               if self.custom_data.get("hrsg_scenario", self.bag_dir.name)
+                               != self.bag_dir.name else "")
                             + (" — SYNTHETIC data" if self.synthetic else ""))
         super().__init__(keeper.kept, keeper.skipped, dts[0], closing)
         self.n_source_samples = len(measurements)

@@ -1,0 +1,127 @@
+"""hrsg_bringup.convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
+from __future__ import annotations
+
+import math
+
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from hrsg_bringup import convert, graph
+from hrsg_plant_sim.config_schema import ParamSpec
+from hrsg_plant_sim.model import ConfigError, Disturbances
+from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate,
+                                    Truth, ValveCommand)
+
+T = 1234.1 + 1e-7   # not a whole number of nanoseconds' worth in binary: checks the rounding
+
+
+def _same(a: object, b: object) -> bool:
+    """Dataclass equality with NaN == NaN."""
+    for name in a.__dataclass_fields__:  # type: ignore[attr-defined]
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, float) and math.isnan(x):
+            if not (isinstance(y, float) and math.isnan(y)):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def _cdr(msg: object) -> object:
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+CASES = [
+    (Measurement(7, T, 0.1, 540.123456789012, Disturbances(10.1, 60.2, -3.3, 505.4, 170.5, 1e-5, 62.7),
+                 u_cmd_kg_s=2.000000000000001, valve_pos_kg_s=math.nan, valve_pos_valid=False, source=2),
+     convert.measurement_to_msg, convert.measurement_from_msg, None),
+    (Truth(7, T, 540.1, 494.2, 0.571, 0.15, 2.25, 541.0),
+     convert.truth_to_msg, lambda m: convert.truth_from_msg(m, T), None),
+    (StateEstimate(7, 539.9, 494.1, 0.2, 0.3, valid=False),
+     convert.state_to_msg, convert.state_from_msg, T),
+    (FaultEstimate(7, 0.4, 0.9, True, math.nan, 3.5, STATUS_RESTORED),
+     convert.fault_to_msg, convert.fault_from_msg, T),
+    (ValveCommand(7, 3.25, 3.5, 0.4, "smc:phi0-fault-stale", True, shadow=True),
+     convert.command_to_msg, convert.command_from_msg, T),
+]
+
+
+@pytest.mark.parametrize("value, to_msg, from_msg, t_s", CASES, ids=[type(c[0]).__name__ for c in CASES])
+def test_round_trip_is_exact_through_cdr(value, to_msg, from_msg, t_s) -> None:
+    msg = to_msg(value) if t_s is None else to_msg(value, t_s)
+    back = from_msg(_cdr(msg))
+    assert _same(value, back), (value, back)
+    stamp = msg.header.stamp
+    assert convert.stamp_nanoseconds(stamp) == round(T * 1e9)
+    assert 0 <= stamp.nanosec < 1_000_000_000
+
+
+def test_every_message_field_is_converted() -> None:
+    """A field added to a .msg (or a dataclass) without a conversion fails here."""
+    value, to_msg, _, _ = CASES[0]
+    msg = to_msg(value)
+    fields = set(msg.get_fields_and_field_types()) - {"header"}
+    renamed = {"d1_kg_s", "d2_kg_s", "d3_k_kg_s", "d4_c", "d5_c", "d6_c_s", "d7_kg_s"}
+    assert fields - renamed == set(Measurement.__dataclass_fields__) - {"d"}
+    for value, to_msg, _, t_s in CASES[1:]:
+        msg = to_msg(value) if t_s is None else to_msg(value, t_s)
+        assert set(msg.get_fields_and_field_types()) - {"header"} == \
+            set(value.__dataclass_fields__) - {"t_s"}
+
+
+def test_truth_time_from_stamp_when_not_given() -> None:
+    msg = convert.truth_to_msg(Truth(3, 3.0, 1.0, 2.0, 0.0, 0.0, 0.0, 540.0))
+    assert convert.truth_from_msg(msg).t_s == 3.0
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
+def test_stamp_rejects_invalid_times(bad: float) -> None:
+    with pytest.raises(ValueError):
+        convert.stamp_from_seconds(bad)
+
+
+def test_sample_buffer() -> None:
+    buf: graph.SampleBuffer[str] = graph.SampleBuffer(3)
+    for k in (2, 0, 1, 5):
+        buf.put(k, f"s{k}")
+    assert 0 not in buf and {1, 2, 5} == {k for k in (0, 1, 2, 5) if k in buf}
+    assert buf.dropped == 1
+    assert buf.latest() == (5, "s5")
+    assert buf.pop(2) == "s2" and buf.pop(2) is None
+    buf.discard_below(5)
+    assert len(buf) == 1 and buf.get(5) == "s5"
+    assert buf.latest() == (5, "s5")
+
+
+def test_required_subscribers_round_trip() -> None:
+    req = {"/hrsg/truth": {"hrsg_orchestrator", "hrsg_controller"}, "/clock": {"hrsg_pinn"}}
+    text = graph.format_required_subscribers(req)
+    assert text == "/clock=hrsg_pinn;/hrsg/truth=hrsg_controller,hrsg_orchestrator"
+    assert graph.parse_required_subscribers(text) == req
+    assert graph.parse_required_subscribers("") == {}
+    with pytest.raises(ConfigError):
+        graph.parse_required_subscribers("hrsg/truth")
+
+
+def test_descriptors_carry_description_range_and_read_only() -> None:
+    d = graph.descriptor_for(ParamSpec("k", "gain, kg/s", float, 0.0, 10.0))
+    assert d.read_only and d.description == "gain, kg/s"
+    assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 10.0)
+    i = graph.descriptor_for(ParamSpec("n", "count", int, 1, 5), read_only=False)
+    assert not i.read_only and (i.integer_range[0].from_value, i.integer_range[0].to_value) == (1, 5)
+    c = graph.descriptor_for(ParamSpec("m", "mode", str, choices=("a", "b")))
+    assert "one of: a, b" in c.description
+
+
+def test_every_shell_spec_has_a_value_in_graph_yaml() -> None:
+    from hrsg_plant_sim.params import flatten, load_ros_parameters
+    from hrsg_plant_sim.paths import config_path
+
+    common = flatten(load_ros_parameters("/**", config_path("graph.yaml")))
+    for node, specs in graph.SHELL_SPECS_BY_NODE.items():
+        own = flatten(load_ros_parameters(node, config_path("graph.yaml"))) if node in (
+            graph.NODE_PLANT, graph.NODE_OBSERVER, graph.NODE_CONTROLLER) else {}
+        merged = {**common, **own}
+        for spec in specs:
+            assert spec.name in merged, (node, spec.name)
+            spec.check(merged[spec.name], "config/graph.yaml", f"{node}.{spec.name}")
