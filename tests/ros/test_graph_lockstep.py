@@ -6,10 +6,13 @@ controllers and formulations.
 """
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from graph_helpers import lease
 from hrsg_bringup.harness import run_closed_loop
@@ -61,3 +64,26 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
         else:
             assert other == value, key
     assert graph_run.metrics["rtf"] is not None and graph_run.metrics["rtf"] > 1.0
+
+
+def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
+    """``hrsg run --out`` and ``hrsg sim --out``: identical trace.csv, metrics.json equal but for
+    wall-clock figures and the run's ``graph`` block."""
+    from hrsg_bringup import cmd_run, cmd_sim
+
+    common = ["--scenario", "short_test", "--controller", "smc", "--set", "duration_s=110",
+              "--no-compare", "--no-plots"]
+    with lease() as dom:
+        assert cmd_run.run(common + ["--out", str(tmp_path / "run"), "--domain-id",
+                                     str(dom.domain_id)]) == 0
+    assert cmd_sim.run(common + ["--out", str(tmp_path / "sim")]) == 0
+    assert (tmp_path / "run" / "trace.csv").read_bytes() == (tmp_path / "sim" / "trace.csv").read_bytes()
+    run_doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    sim_doc = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert run_doc.pop("graph")["mode"] == "lockstep"
+    for key in WALL_CLOCK_METRICS:
+        run_doc.pop(key)
+        sim_doc.pop(key)
+    assert run_doc == sim_doc
+    params = yaml.safe_load((tmp_path / "run" / "run_params.yaml").read_text())
+    assert params["hrsg_controller"]["ros__parameters"]["controller"] == "smc"

@@ -103,3 +103,13 @@ def test_model_config_errors_name_file_and_key(tmp_path):
 
 
 CFG_TEXT = open(CFG.source).read()
+
+
+def test_config_error_pickles_with_its_fields() -> None:
+    import pickle
+
+    from hrsg_plant_sim.model import ConfigError
+
+    err = pickle.loads(pickle.dumps(ConfigError("a.yaml", "model.K1", "out of range")))
+    assert (err.file, err.key, err.problem) == ("a.yaml", "model.K1", "out of range")
+    assert str(err) == "a.yaml: model.K1: out of range"

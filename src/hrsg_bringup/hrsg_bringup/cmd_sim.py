@@ -57,9 +57,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", required=True, choices=CONTROLLERS)
     p.add_argument("--formulation", default="default", choices=FORMULATIONS,
                    help="paper = equations as printed; default = what we run (default)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario key (dotted, YAML value), e.g. --set seed=3 "
-                        "--set fault.phi='[[0,0],[200,0],[200,0.4]]'; repeatable")
+    p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[],
+                   metavar="KEY=VALUE",
+                   help="override scenario keys (dotted, YAML values), e.g. --set seed=3 "
+                        "fault.phi='[[0,0],[200,0],[200,0.4]]'; repeatable")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="ros__parameters file for observer/PINN/controller (default config/nodes.yaml)")
     p.add_argument("--no-compare", action="store_true",

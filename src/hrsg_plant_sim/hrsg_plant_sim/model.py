@@ -42,6 +42,10 @@ class ConfigError(ValueError):
         self.problem = problem
         super().__init__(f"{file}: {key}: {problem}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
+        """Picklable across process pools (the report's workers raise it)."""
+        return (ConfigError, (self.file, self.key, self.problem))
+
 
 @dataclass(frozen=True)
 class ModelParams:
