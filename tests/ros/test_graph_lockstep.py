@@ -68,14 +68,23 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
 
 def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
     """``hrsg run --out`` and ``hrsg sim --out``: identical trace.csv, metrics.json equal but for
-    wall-clock figures and the run's ``graph`` block."""
+    wall-clock figures and the run's ``graph`` block; ``--record`` got every sample."""
     from hrsg_bringup import cmd_run, cmd_sim
+    from hrsg_bringup.bagio import read_metadata
 
-    common = ["--scenario", "short_test", "--controller", "smc", "--set", "duration_s=110",
+    n = 110
+    common = ["--scenario", "short_test", "--controller", "smc", "--set", f"duration_s={n}",
               "--no-compare", "--no-plots"]
+    bag = tmp_path / "bag"
     with lease() as dom:
         assert cmd_run.run(common + ["--out", str(tmp_path / "run"), "--domain-id",
-                                     str(dom.domain_id)]) == 0
+                                     str(dom.domain_id), "--record", str(bag)]) == 0
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in read_metadata(bag)["topics_with_message_count"]}
+    assert counts == {"/hrsg/measurement": n, "/hrsg/truth": n + 1, "/hrsg/state_estimate": n,
+                      "/hrsg/fault_estimate": n, "/hrsg/valve_command": n, "/clock": n,
+                      "/diagnostics": counts["/diagnostics"]}
+    assert counts["/diagnostics"] >= 1
     assert cmd_sim.run(common + ["--out", str(tmp_path / "sim")]) == 0
     assert (tmp_path / "run" / "trace.csv").read_bytes() == (tmp_path / "sim" / "trace.csv").read_bytes()
     run_doc = json.loads((tmp_path / "run" / "metrics.json").read_text())

@@ -197,3 +197,51 @@ def test_config_validation() -> None:
         PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_window_samples": 30}})
     with pytest.raises(ConfigError, match="formulation"):
         PinnConfig.from_params({**raw, "formulation": "both"})
+
+
+@pytest.mark.parametrize("formulation", ["default", "paper"])
+def test_closed_form_loss_and_gradient_match_autograd(formulation: str) -> None:
+    """The update's closed-form loss/gradient (numpy) equals torch autograd of eq. 5."""
+    est = make_estimator(MC, load_ros_parameters("hrsg_pinn"), formulation=formulation)
+    rng = np.random.default_rng(3)
+    n = 25
+    x1 = 540.0 + rng.normal(0, 3, n)
+    x2 = 494.0 + rng.normal(0, 5, n)
+    x2dot = rng.normal(0, 0.2, n)
+    u = rng.uniform(0.5, UMAX, n)
+    d2, d4 = rng.uniform(40, 60, n), rng.uniform(520, 540, n)
+    d5, d6 = rng.uniform(150, 180, n), rng.normal(0, 0.01, n)
+    theta = est.theta.clone() + torch.from_numpy(rng.normal(0, 0.3, est.theta.numel()))
+    pre = np.array([(*est._feature_row(x1[i], x2[i], u[i]),
+                     *est._row_coefficients(x2[i], x2dot[i], u[i], d2[i], d4[i], d5[i], d6[i]))
+                    for i in range(n)])
+    loss, grad = est._loss_and_grad(theta.numpy(), pre[:, :3], pre[:, 3], pre[:, 4],
+                                    est._reg_w.numpy(), est._anchor.numpy())
+    t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
+    from hrsg_plant_sim.model import Disturbances
+    d = Disturbances(0.0, t(d2), 0.0, t(d4), t(d5), t(d6), 1.0)
+    loss_fn = est._physics_loss(est.features(t(x1), t(x2), t(u)), t(x2), t(x2dot), t(u), d)
+    th = theta.clone().requires_grad_(True)
+    ref = loss_fn(th)
+    (ref_grad,) = torch.autograd.grad(ref, th)
+    assert loss == pytest.approx(float(ref.detach()), rel=1e-12, abs=1e-15)
+    np.testing.assert_allclose(grad, ref_grad.numpy(), rtol=1e-9, atol=1e-13)
+
+
+def test_state_dict_round_trip_after_window_restart_and_many_samples() -> None:
+    """The numpy windows (rebuilt by load_state_dict) stay in step with the buffered rows,
+    across an SG-window restart (time gap) and well past the window capacities."""
+    a = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    plant = MiniPlant(MC, noise_c=0.1, seed=12, phi_fn=lambda t: 0.3, u0_kg_s=4.0)
+    run(a, plant, 150, excitation)
+    m, _ = plant.measure()
+    gap = dataclasses.replace(m, t_s=m.t_s + 5.0)      # a hole in time: restart the SG window
+    a.step(gap, StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, a.phi_hat))
+    run(a, plant, 60, excitation)
+    b = make_estimator(MC, load_ros_parameters("hrsg_pinn"))
+    b.load_state_dict(a.state_dict())
+    for _ in range(40):
+        m, _ = plant.measure()
+        se = StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, a.phi_hat)
+        assert a.step(m, se) == b.step(m, se)
+        plant.apply(excitation(plant.t_s))

@@ -2,11 +2,13 @@
 
 Topics (see docs/graph.md for the full table)::
 
-    hrsg_plant      --/hrsg/measurement-->  hrsg_observer, hrsg_pinn, hrsg_controller
+    hrsg_plant_sim  --/hrsg/measurement-->    hrsg_observer, hrsg_pinn, hrsg_controller
     hrsg_observer   --/hrsg/state_estimate--> hrsg_pinn, hrsg_controller
     hrsg_pinn       --/hrsg/fault_estimate--> hrsg_controller, hrsg_observer (phi_hat_{k-1})
-    hrsg_controller --/hrsg/valve_command-->  hrsg_plant
-    hrsg_plant      --/hrsg/truth, /clock, /diagnostics--> evaluation (orchestrator, recorder)
+    hrsg_controller --/hrsg/valve_command-->  hrsg_plant_sim
+    hrsg_plant_sim  --/hrsg/truth, /clock-->  evaluation (orchestrator, recorder; truth also
+                                              to the smc-oracle controller)
+    every node      --/diagnostics-->         run status (plant), link status (LinkReporter)
 
 QoS, per role (one choice per mode, justified in docs/graph.md):
 
@@ -69,6 +71,8 @@ SERVICE_PLANT_START = f"/{NODE_PLANT}/start"
 
 #: DiagnosticStatus.name of the plant's run status on /diagnostics.
 DIAG_PLANT_RUN = f"{NODE_PLANT}: run"
+#: Suffix of every node's link status on /diagnostics (``hrsg_pinn: links``), see LinkReporter.
+DIAG_LINKS_SUFFIX = ": links"
 
 TimingMode = Literal["lockstep", "realtime"]
 TIMING_MODES: tuple[str, ...] = ("lockstep", "realtime")
@@ -270,6 +274,59 @@ def format_required_subscribers(required: dict[str, set[str]]) -> str:
 def nested_parameters(values: dict[str, Any]) -> dict[str, Any]:
     """Dotted names -> the nested mapping the cores' config loaders take."""
     return unflatten(values)
+
+
+# --- link status -----------------------------------------------------------------------------
+
+class LinkReporter:
+    """Publishes on /diagnostics how many subscriptions each of a node's publishers has matched.
+
+    Status ``<node>: links``, one key/value per topic (value: the matched count), sent whenever a
+    count changes (checked every 0.1 s on a steady timer). The orchestrator starts the plant only
+    when every publisher of the graph reports at least its expected subscribers: a subscription
+    that one participant (the orchestrator) has discovered may not be matched yet by another
+    (the publisher), and a volatile reader such as the recorder would miss what is published
+    before that match.
+    """
+
+    def __init__(self, node: Node, publishers: dict[str, Any], diagnostics: Any | None = None) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+
+        self._node = node
+        self._publishers = dict(publishers)
+        self._array = DiagnosticArray
+        self._diag = diagnostics if diagnostics is not None else node.create_publisher(
+            DiagnosticArray, TOPIC_DIAGNOSTICS, diagnostics_qos())
+        self._last: dict[str, int] | None = None
+        self._timer = node.create_timer(0.1, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def counts(self) -> dict[str, int]:
+        """Matched subscriptions per published topic, now."""
+        return {topic: pub.get_subscription_count() for topic, pub in self._publishers.items()}
+
+    def check(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        counts = self.counts()
+        if counts == self._last:
+            return
+        self._last = counts
+        status = DiagnosticStatus(level=DiagnosticStatus.OK,
+                                  name=self._node.get_name() + DIAG_LINKS_SUFFIX,
+                                  message="matched subscriptions per topic")
+        status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
+        self._diag.publish(self._array(status=[status]))
+
+
+def parse_links(status: Any) -> tuple[str, dict[str, int]] | None:
+    """``(node, {topic: matched})`` of a link status, None for any other DiagnosticStatus."""
+    if not status.name.endswith(DIAG_LINKS_SUFFIX):
+        return None
+    try:
+        return status.name[:-len(DIAG_LINKS_SUFFIX)], {kv.key: int(kv.value) for kv in status.values}
+    except ValueError:
+        return None
 
 
 # --- per-sample buffering ------------------------------------------------------------------

@@ -178,19 +178,23 @@ PLANT_TOPICS: tuple[str, ...] = (graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, gra
 
 def expected_endpoints(oracle: bool, recorder: bool) -> dict[str, tuple[set[str], set[str]]]:
     """topic -> (publisher nodes, subscriber nodes) of a connected graph."""
-    evaluation = {graph.NODE_ORCHESTRATOR} | ({RECORDER_NODE} if recorder else set())
     control = {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}
-    return {
-        graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT}, control | evaluation),
-        graph.TOPIC_TRUTH: ({graph.NODE_PLANT},
-                            evaluation | ({graph.NODE_CONTROLLER} if oracle else set())),
-        graph.TOPIC_STATE: ({graph.NODE_OBSERVER}, {graph.NODE_PINN, graph.NODE_CONTROLLER} | evaluation),
-        graph.TOPIC_FAULT: ({graph.NODE_PINN}, {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | evaluation),
-        graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | evaluation),
+    me = {graph.NODE_ORCHESTRATOR}
+    table = {
+        graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT}, control | me),
+        graph.TOPIC_TRUTH: ({graph.NODE_PLANT}, me | ({graph.NODE_CONTROLLER} if oracle else set())),
+        graph.TOPIC_STATE: ({graph.NODE_OBSERVER}, {graph.NODE_PINN, graph.NODE_CONTROLLER} | me),
+        graph.TOPIC_FAULT: ({graph.NODE_PINN}, {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | me),
+        graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | me),
         # every node on sim time has a /clock subscription (rclpy's TimeSource)
-        graph.TOPIC_CLOCK: ({graph.NODE_PLANT}, control),
-        graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT}, {graph.NODE_ORCHESTRATOR}),
+        graph.TOPIC_CLOCK: ({graph.NODE_PLANT}, set(control)),
+        # run status and every node's link status (LinkReporter)
+        graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT} | control, set(me)),
     }
+    if recorder:
+        for topic in RECORDED_TOPICS:
+            table[topic][1].add(RECORDER_NODE)
+    return table
 
 
 def shell_depth() -> int:
@@ -269,6 +273,7 @@ class _Observer:
         self.received = {topic: 0 for topic in self.seen}
         self.last_progress = time.monotonic()
         self.plant_status: dict[str, str] = {}
+        self.links: dict[str, dict[str, int]] = {}
         self.finished = False
         self._trigger = Trigger
         qos = graph.evaluation_qos(depth)
@@ -319,6 +324,10 @@ class _Observer:
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
+            links = graph.parse_links(status)
+            if links is not None:
+                self.links[links[0]] = links[1]
+                continue
             if status.name == graph.DIAG_PLANT_RUN:
                 self.plant_status = {kv.key: kv.value for kv in status.values}
                 if status.message == "finished":
@@ -338,6 +347,14 @@ class _Observer:
                 out.append(f"{topic}: no publisher {name}")
             for name in sorted(subs - have_s):
                 out.append(f"{topic}: no subscriber {name}")
+        for topic, (pubs, subs) in self.expected.items():
+            if topic == graph.TOPIC_DIAGNOSTICS:
+                continue
+            for name in sorted(pubs):
+                matched = self.links.get(name, {}).get(topic)
+                if matched is None or matched < len(subs):
+                    out.append(f"{topic}: publisher {name} has matched "
+                               f"{'no' if matched is None else matched} of {len(subs)} subscribers")
         for sub in self._subs:
             if sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: orchestrator subscription not matched")
@@ -506,6 +523,9 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         for p in extra:
             if p.poll() not in (0, None):
                 raise NodeFailure(p.name, p.poll() or 1, p.tail(), "while closing the bag")
+        for p in nodes:
+            if p.poll() != 0:
+                say(f"hrsg run: warning: {p.name} exited with status {p.poll()} at shutdown")
         trace = obs.builder.build()
         wall_s = float(obs.plant_status.get("loop_wall_s", t_done - t_started))
         from hrsg_bringup.metrics import compute_metrics

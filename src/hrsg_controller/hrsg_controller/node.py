@@ -79,6 +79,7 @@ class ControllerNode(Node):
         self._truth: graph.SampleBuffer[Truth] = graph.SampleBuffer(depth)
         self._next = 0
         self._pub = self.create_publisher(ValveCommandMsg, graph.TOPIC_COMMAND, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {graph.TOPIC_COMMAND: self._pub})
         qos = graph.input_qos(self._mode, depth)
         self._subs: list[Any] = [
             self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,

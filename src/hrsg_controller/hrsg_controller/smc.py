@@ -52,12 +52,13 @@ true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compens
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
+from hrsg_plant_sim.model import (Disturbances, ModelParams, spray_for_setpoint_kg_s,
+                                  x1_rate_c_s)
 from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
 
 from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command, phi_of,
@@ -210,8 +211,10 @@ class OneSidedSmc:
         73 kg/s without)."""
         if not self.default.model_feedforward:
             return 0.0
+        d = meas.d
         try:
-            v = spray_for_setpoint_kg_s(self.model, x1_ref_c, replace(meas.d, d6=0.0))
+            v = spray_for_setpoint_kg_s(self.model, x1_ref_c,
+                                        Disturbances(d.d1, d.d2, d.d3, d.d4, d.d5, 0.0, d.d7))
         except ZeroDivisionError:
             return 0.0
         return max(0.0, v) if math.isfinite(v) else 0.0

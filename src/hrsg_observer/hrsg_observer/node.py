@@ -74,6 +74,7 @@ class ObserverNode(Node):
             self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
         self._pub = self.create_publisher(StateEstimateMsg, graph.TOPIC_STATE, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {graph.TOPIC_STATE: self._pub})
         qos = graph.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)

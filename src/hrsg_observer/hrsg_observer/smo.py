@@ -205,30 +205,62 @@ class SlidingModeObserver:
 
     def _propagate(self, h_total: float, u: float, phi: float, d_prev: Disturbances,
                    d_now: Disturbances, y_prev: float | None, y_now: float | None) -> None:
+        """RK4 over the interval (module docstring). The right-hand side of :meth:`rhs` is
+        written out inline with plain floats (no Disturbances object per stage: same
+        expressions, same order, same numbers)."""
         c = self.cfg
         rho = max(self.spectral_radius_1_s(u, d_prev), self.spectral_radius_1_s(u, d_now))
         n = max(c.substeps, int(math.ceil(h_total * rho / c.max_h_rho)))
         h = h_total / n
         inject = y_prev is not None and y_now is not None
+        if c.disturbance_interp == "previous":
+            d_now = d_prev
+        elif c.disturbance_interp == "current":
+            d_prev = d_now
+        p = self.model
+        K1, K2, K3, m_in = p.K1, p.K2, p.K3, p.m_in_kg
+        lam1, lam2 = c.lam1_c_s, c.lam2_c_s
+        dl1, dl2 = c.delta1_c, c.delta2_c
+        ue = (1.0 - phi) * u
+        pa = d_prev.as_tuple()
+        # [va, vb - va] per disturbance; FOH value at alpha: va + alpha (vb - va), as _lerp_d
+        a1, a2, a3, a4, a5, a6, a7 = pa
+        s1, s2, s3, s4, s5, s6, s7 = (vb - va for va, vb in zip(pa, d_now.as_tuple()))
+        if inject:
+            ya, ys = y_prev, y_now - y_prev
+        hh, h6 = 0.5 * h, h / 6.0
 
-        def d_at(alpha: float) -> Disturbances:
-            if c.disturbance_interp == "foh":
-                return _lerp_d(d_prev, d_now, alpha)
-            return d_prev if c.disturbance_interp == "previous" else d_now
-
-        def y_at(alpha: float) -> float | None:
-            return y_prev + alpha * (y_now - y_prev) if inject else None
+        def f(x1: float, x2: float, al: float, q1: float, q2: float, q3: float, q4: float,
+              q5: float, q6: float, q7: float) -> tuple[float, float]:
+            g1 = K2 * (K1 * q1 + q7 * (x2 - x1) - q3)
+            g2 = K3 * (q2 * (q4 - x2) + ue * (q5 - x2) + m_in * q6)
+            if inject:
+                e1 = (ya + al * ys) - x1
+                z = e1 / dl1
+                g1 += lam1 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
+                z = e1 / dl2
+                g2 += lam2 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
+            return g1, g2
 
         x1, x2 = self.x1_hat_c, self.x2_hat_c
+        # disturbances at the substep's start (alpha = j/n): the previous substep's end
+        q0: tuple[float, ...] = ()
         for j in range(n):
-            a0, am, a1 = j / n, (j + 0.5) / n, (j + 1) / n
-            d0, dm, d1 = d_at(a0), d_at(am), d_at(a1)
-            k1 = self.rhs(x1, x2, y_at(a0), u, phi, d0)
-            k2 = self.rhs(x1 + 0.5 * h * k1[0], x2 + 0.5 * h * k1[1], y_at(am), u, phi, dm)
-            k3 = self.rhs(x1 + 0.5 * h * k2[0], x2 + 0.5 * h * k2[1], y_at(am), u, phi, dm)
-            k4 = self.rhs(x1 + h * k3[0], x2 + h * k3[1], y_at(a1), u, phi, d1)
-            x1 += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            x2 += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            a0, am, al1 = j / n, (j + 0.5) / n, (j + 1) / n
+            qm = (a1 + am * s1, a2 + am * s2, a3 + am * s3, a4 + am * s4, a5 + am * s5,
+                  a6 + am * s6, a7 + am * s7)
+            q1 = (a1 + al1 * s1, a2 + al1 * s2, a3 + al1 * s3, a4 + al1 * s4, a5 + al1 * s5,
+                  a6 + al1 * s6, a7 + al1 * s7)
+            if j == 0:
+                q0 = (a1 + a0 * s1, a2 + a0 * s2, a3 + a0 * s3, a4 + a0 * s4, a5 + a0 * s5,
+                      a6 + a0 * s6, a7 + a0 * s7)
+            k1a, k1b = f(x1, x2, a0, *q0)
+            k2a, k2b = f(x1 + hh * k1a, x2 + hh * k1b, am, *qm)
+            k3a, k3b = f(x1 + hh * k2a, x2 + hh * k2b, am, *qm)
+            k4a, k4b = f(x1 + h * k3a, x2 + h * k3b, al1, *q1)
+            x1 += h6 * (k1a + 2.0 * k2a + 2.0 * k3a + k4a)
+            x2 += h6 * (k1b + 2.0 * k2b + 2.0 * k3b + k4b)
+            q0 = q1
         if math.isfinite(x1) and math.isfinite(x2):
             self.x1_hat_c, self.x2_hat_c = x1, x2
         self.last_substeps = n

@@ -204,6 +204,14 @@ def savgol_coefficients(window: int, order: int, deriv: int, dt_s: float) -> np.
     return pinv[deriv] * math.factorial(deriv) / dt_s ** deriv
 
 
+def _sigmoid(x: float) -> float:
+    """Logistic function of a float without overflow (NaN stays NaN)."""
+    if x >= 0.0:
+        return 1.0 / (1.0 + math.exp(-x))
+    e = math.exp(x)
+    return e / (1.0 + e)
+
+
 def _clone_tree(obj: Any) -> Any:
     """Deep copy of nested dicts/lists of tensors and plain values (tensors cloned)."""
     if isinstance(obj, torch.Tensor):
@@ -215,6 +223,69 @@ def _clone_tree(obj: Any) -> Any:
     return obj
 
 
+class _RowRing:
+    """The last ``cap`` rows appended, as a contiguous (n, width) numpy view, oldest first,
+    without copying: each row is written twice, at ``i % cap`` and ``i % cap + cap``."""
+
+    def __init__(self, cap: int, width: int) -> None:
+        self.cap = cap
+        self.buf = np.empty((2 * cap, width))
+        self.n = 0
+
+    def clear(self) -> None:
+        self.n = 0
+
+    def append(self, row: tuple[float, ...]) -> None:
+        p = self.n % self.cap
+        self.buf[p] = row
+        self.buf[p + self.cap] = row
+        self.n += 1
+
+    def view(self) -> np.ndarray:
+        if self.n <= self.cap:
+            return self.buf[:self.n]
+        start = self.n % self.cap
+        return self.buf[start:start + self.cap]
+
+
+class _RowFifo:
+    """FIFO of fixed-width rows in one numpy array (``view()`` = the rows, oldest first, no
+    copy); ``maxlen`` drops the oldest on append like a bounded deque."""
+
+    def __init__(self, width: int, maxlen: int | None = None) -> None:
+        self.buf = np.empty((64 if maxlen is None else maxlen + 1, width))
+        self.start = self.end = 0
+        self.maxlen = maxlen
+
+    def __len__(self) -> int:
+        return self.end - self.start
+
+    def clear(self) -> None:
+        self.start = self.end = 0
+
+    def popleft(self) -> None:
+        if self.end > self.start:
+            self.start += 1
+
+    def append(self, row: tuple[float, ...]) -> None:
+        if self.maxlen is not None and len(self) >= self.maxlen:
+            self.start += 1
+        if self.end == len(self.buf):
+            n = len(self)
+            if n >= len(self.buf) // 2:
+                grown = np.empty((2 * len(self.buf), self.buf.shape[1]))
+                grown[:n] = self.buf[self.start:self.end]
+                self.buf = grown
+            else:
+                self.buf[:n] = self.buf[self.start:self.end].copy()
+            self.start, self.end = 0, n
+        self.buf[self.end] = row
+        self.end += 1
+
+    def view(self) -> np.ndarray:
+        return self.buf[self.start:self.end]
+
+
 class PinnFaultEstimator:
     """Online PINN fault estimator (paper eq. 4-6); formulation per ``cfg.formulation``.
 
@@ -222,6 +293,13 @@ class PinnFaultEstimator:
     flat float64 tensor ``theta = [W1 (hidden x 3), b1 (hidden), w2 (hidden), b2]`` and updated
     by hand-written gradient descent (paper) / Adam (default): at this size torch.optim's
     per-parameter bookkeeping would cost more than the network itself.
+
+    Cost (per learning sample): the loss of eq. 5 and its gradient are evaluated in closed form
+    (:meth:`_loss_and_grad`, numpy on the tensors' shared memory; checked against torch
+    autograd of :meth:`_physics_loss` in tests/unit/test_pinn.py) instead of building an
+    autograd graph, each training row's residual coefficients and network inputs are computed
+    once when the row enters the window, and the "last good" snapshot is copied into
+    preallocated buffers. ``theta``, ``_m``, ``_v`` stay torch tensors (state_dict, guard).
     """
 
     def __init__(self, cfg: PinnConfig, model: ModelParams, u_max_kg_s: float,
@@ -270,11 +348,17 @@ class PinnFaultEstimator:
         self._t_adam = 0
         with torch.no_grad():
             self._phi_hat = float(self.phi_of(self._x1_center_c, self._x2_center_c, 0.0)[0])
-        self._good = self._snapshot()
+        self._good = {"theta": theta.clone(), "m": self._m.clone(), "v": self._v.clone(),
+                      "t_adam": 0, "phi_hat": self._phi_hat}
         self._raw: deque[tuple[float, ...]] = deque(
             maxlen=dp.sg_window_samples if self.cfg.formulation == "default" else 2)
-        self._train: deque[tuple[float, ...]] = deque(
-            maxlen=None if self.cfg.formulation == "default" else self.cfg.paper.window_samples)
+        maxlen = None if self.cfg.formulation == "default" else self.cfg.paper.window_samples
+        self._train: deque[tuple[float, ...]] = deque(maxlen=maxlen)
+        # per training row (same order as _train): (f1, f2, f3, a, b), the normalised network
+        # inputs and the residual's coefficients res = a + phi b (see _physics_loss)
+        self._pre = _RowFifo(5, maxlen)
+        # the default formulation's _raw rows (t, dt, x1, u, d1..d7, x2h) as a numpy window
+        self._raw_np = _RowRing(dp.sg_window_samples, 12)
         self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._t_last_excited: float | None = None
         self._fill = 0.0
@@ -288,10 +372,18 @@ class PinnFaultEstimator:
         H = self.cfg.hidden
         return (theta[:3 * H].view(H, 3), theta[3 * H:4 * H], theta[4 * H:5 * H], theta[5 * H])
 
-    def _snapshot(self) -> dict[str, Any]:
-        """Copy of weights, optimizer moments and output (the "last good" state)."""
-        return {"theta": self.theta.detach().clone(), "m": self._m.clone(), "v": self._v.clone(),
-                "t_adam": self._t_adam, "phi_hat": self._phi_hat}
+    def _save_good(self) -> None:
+        """Record the current weights, optimizer moments and output as the "last good" state
+        (copied into the snapshot's own buffers: no allocation per update)."""
+        g = self._good
+        for key, src in (("theta", self.theta), ("m", self._m), ("v", self._v)):
+            buf = g[key]
+            if buf.shape == src.shape and buf.dtype == src.dtype:
+                buf.copy_(src.detach())
+            else:
+                g[key] = src.detach().clone()
+        g["t_adam"] = self._t_adam
+        g["phi_hat"] = self._phi_hat
 
     def _restore(self, snap: Mapping[str, Any]) -> None:
         """Back to the last good weights. The Adam moments are cleared so the retried steps
@@ -325,16 +417,24 @@ class PinnFaultEstimator:
                              f"match the config ({self.cfg.formulation!r}, hidden "
                              f"{self.cfg.hidden})")
         self.theta = d["theta"].detach().clone().to(torch.float64)
-        self._m = d["m"].clone()
-        self._v = d["v"].clone()
+        self._m = d["m"].detach().clone().to(torch.float64).contiguous()
+        self._v = d["v"].detach().clone().to(torch.float64).contiguous()
         self._t_adam = int(d["t_adam"])
         self._anchor = d["anchor"].clone()
         self._good = _clone_tree(d["good"])
         self._phi_hat = float(d["phi_hat"])
         self._raw.clear()
         self._raw.extend(tuple(r) for r in d["raw"])
+        self._raw_np.clear()
+        if self.cfg.formulation == "default":
+            for r in self._raw:
+                self._raw_np.append(r)
         self._train.clear()
         self._train.extend(tuple(r) for r in d["train"])
+        self._pre.clear()
+        row_pre = self._pre_paper if self.cfg.formulation == "paper" else self._pre_default
+        for r in self._train:
+            self._pre.append(row_pre(r))
         self._t_last_excited = d["t_last_excited"]
         self._fill = float(d["fill"])
         self.n_updates = int(d["n_updates"])
@@ -369,6 +469,7 @@ class PinnFaultEstimator:
         if not all(math.isfinite(float(v)) for v in vals) or meas.dt_s <= 0.0:
             self.n_rejected += 1
             self._raw.clear()  # a derivative / SG window must not span the hole
+            self._raw_np.clear()
             return self._out(meas, False, math.nan, 0.0, STATUS_INVALID_INPUT)
         if self.cfg.formulation == "paper":
             return self._step_paper(meas, est)
@@ -391,11 +492,14 @@ class PinnFaultEstimator:
 
     def _physics_loss(self, feats: torch.Tensor, x2_c: torch.Tensor, x2dot_c_s: torch.Tensor,
                       u_kg_s: torch.Tensor, d: Disturbances):
-        """Eq. 5: mean((dx2/dt - x2_rate(x2, (1 - phi) u, d))^2) / scale^2 + reg.
+        """Eq. 5 as a torch function of theta (the reference :meth:`_loss_and_grad` computes in
+        closed form; kept for checking it against autograd and for experiments):
+        mean((dx2/dt - x2_rate(x2, (1 - phi) u, d))^2) / scale^2 + reg.
 
-        x2_rate (model.py) is affine in the effective spray, so it is evaluated once outside
-        the autograd graph as ``x2_rate(x2, 0) + (1 - phi) * [x2_rate(x2, u) - x2_rate(x2, 0)]``
-        (identical numbers; a much smaller graph to differentiate every sample).
+        x2_rate (model.py) is affine in the effective spray:
+        ``x2_rate(x2, (1-phi) u) = x2_rate(x2, 0) + (1 - phi) * [x2_rate(x2, u) - x2_rate(x2, 0)]``,
+        so the scaled residual is ``a + phi b`` with ``a`` the residual at phi = 0 and ``b`` the
+        spray term; both are constants of the training row.
         """
         base = x2_rate_c_s(self.model, x2_c, torch.zeros_like(u_kg_s), d)
         spray = x2_rate_c_s(self.model, x2_c, u_kg_s, d) - base
@@ -408,57 +512,125 @@ class PinnFaultEstimator:
             return (res * res).mean() + (self._reg_w * (theta - self._anchor) ** 2).sum()
         return loss_fn
 
-    def _guarded_update(self, loss_fn, steps: int, probe_feats: torch.Tensor) -> tuple[float, int]:
-        """``steps`` descent steps on ``loss_fn(theta)``; restore the last good state on a
-        non-finite loss/gradient or a phi_hat jump larger than ``max_phi_step``."""
+    # -- closed-form loss, gradient and forward pass (numpy, float64) -----------------------
+    def _row_coefficients(self, x2_c: float, x2dot_c_s: float, u_kg_s: float, d2: float,
+                          d4: float, d5: float, d6: float) -> tuple[float, float]:
+        """(a, b) of one training row: scaled residual ``a + phi b`` (see _physics_loss)."""
+        d = Disturbances(d1=0.0, d2=d2, d3=0.0, d4=d4, d5=d5, d6=d6, d7=1.0)
+        base = x2_rate_c_s(self.model, x2_c, 0.0, d)
+        spray = x2_rate_c_s(self.model, x2_c, u_kg_s, d) - base
+        return (x2dot_c_s - base - spray) / self._res_scale, spray / self._res_scale
+
+    def _feature_row(self, x1_c: float, x2_c: float, u_kg_s: float) -> tuple[float, float, float]:
+        s = self.cfg.feature_scale_c
+        return ((x1_c - self._x1_center_c) / s, (x2_c - self._x2_center_c) / s,
+                u_kg_s / self.u_max_kg_s)
+
+    def _pre_default(self, row: tuple[float, ...]) -> tuple[float, ...]:
+        _, x1s, x2h, x2m, x2dot, u, d2, d4, d5, d6 = row
+        return (*self._feature_row(x1s, x2h, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6))
+
+    def _pre_paper(self, row: tuple[float, ...]) -> tuple[float, ...]:
+        x1, x2a, x2b, h, u, d2, d4, d5, d6 = row
+        x2m = 0.5 * (x2a + x2b)
+        x2dot = (x2b - x2a) / h
+        return (*self._feature_row(x1, x2b, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6))
+
+    def _logit_np(self, th: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """NN(f; th) for feature rows ``f`` (n, 3) or one row (3,), numpy."""
+        H = self.cfg.hidden
+        return np.tanh(f @ th[:3 * H].reshape(H, 3).T + th[3 * H:4 * H]) @ th[4 * H:5 * H] + th[5 * H]
+
+    def _loss_and_grad(self, th: np.ndarray, F: np.ndarray, a: np.ndarray, b: np.ndarray,
+                       reg: np.ndarray, anchor: np.ndarray) -> tuple[float, np.ndarray]:
+        """Loss of :meth:`_physics_loss` and its gradient wrt theta, in closed form.
+
+        ``z = F W1^T + b1, h = tanh z, l = h w2 + b2, phi = sigmoid(l), r = a + phi b``;
+        ``L = mean(r^2) + sum(reg (th - anchor)^2)``; ``dL/dl = 2 r b phi (1 - phi) / n``,
+        ``dL/dw2 = h^T dL/dl``, ``dL/db2 = sum dL/dl``, ``dL/dz = (dL/dl w2^T)(1 - h^2)``,
+        ``dL/dW1 = (dL/dz)^T F``, ``dL/db1 = sum_rows dL/dz``, plus ``2 reg (th - anchor)``.
+        """
+        H = self.cfg.hidden
+        w2 = th[4 * H:5 * H]
+        hd = np.tanh(F @ th[:3 * H].reshape(H, 3).T + th[3 * H:4 * H])
+        phi = 1.0 / (1.0 + np.exp(-(hd @ w2 + th[5 * H])))
+        res = a + phi * b
+        dth = th - anchor
+        rdth = reg * dth
+        loss = float(res @ res) / len(res) + float(rdth @ dth)
+        g = (2.0 / len(res)) * res * b * phi * (1.0 - phi)
+        dz = np.multiply.outer(g, w2) * (1.0 - hd * hd)
+        grad = np.empty_like(th)
+        grad[:3 * H] = (dz.T @ F).reshape(-1)
+        grad[3 * H:4 * H] = dz.sum(axis=0)
+        grad[4 * H:5 * H] = g @ hd
+        grad[5 * H] = g.sum()
+        grad += 2.0 * rdth
+        return loss, grad
+
+    def _guarded_update(self, pre: np.ndarray, steps: int, probe: np.ndarray) -> tuple[float, int]:
+        """``steps`` descent steps on the window's loss (rows ``pre`` = f1, f2, f3, a, b);
+        restore the last good state on a non-finite loss/gradient; trust region on the
+        phi_hat step at the ``probe`` features (default formulation)."""
+        with np.errstate(all="ignore"):
+            return self._guarded_update_np(pre, steps, probe)
+
+    def _guarded_update_np(self, pre: np.ndarray, steps: int, probe: np.ndarray) -> tuple[float, int]:
         phi_before = self._phi_hat
         loss_val = math.nan
         adam = self.cfg.formulation == "default"
+        F, a, b = pre[:, :3], pre[:, 3], pre[:, 4]
+        lr = self._lr.numpy()
+        reg = self._reg_w.numpy()
+        anchor = self._anchor.numpy()
+        th = self.theta.detach().numpy()
+        if adam:
+            dp = self.cfg.default
+            b1, b2 = dp.adam_beta1, dp.adam_beta2
+            m, v = self._m.numpy(), self._v.numpy()
         for _ in range(steps):
-            theta = self.theta.detach().requires_grad_(True)
-            loss = loss_fn(theta)
-            (grad,) = torch.autograd.grad(loss, theta)
-            if not (torch.isfinite(loss) and torch.isfinite(grad).all()):
+            loss_val, grad = self._loss_and_grad(th, F, a, b, reg, anchor)
+            if not (math.isfinite(loss_val) and np.isfinite(grad).all()):
                 self._restore(self._good)
                 self.n_restored += 1
                 return math.nan, STATUS_RESTORED
-            with torch.no_grad():
-                if adam:
-                    b1, b2 = self.cfg.default.adam_beta1, self.cfg.default.adam_beta2
-                    self._t_adam += 1
-                    self._m.mul_(b1).add_(grad, alpha=1.0 - b1)
-                    self._v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
-                    m_hat = self._m / (1.0 - b1 ** self._t_adam)
-                    v_hat = self._v / (1.0 - b2 ** self._t_adam)
-                    self.theta = theta.detach() - self._lr * m_hat / (v_hat.sqrt() + ADAM_EPS)
-                else:                                   # eq. 6: W <- W - eta grad L
-                    self.theta = theta.detach() - self._lr * grad
-            loss_val = float(loss.detach())
-        with torch.no_grad():
-            phi_new = float(torch.sigmoid(self.logit_of(probe_feats))[0])
-            if not math.isfinite(phi_new):
-                self._restore(self._good)
-                self.n_restored += 1
-                return loss_val, STATUS_RESTORED
-            max_step = self.cfg.default.max_phi_step if adam else math.inf
-            if abs(phi_new - phi_before) > max_step:
-                # trust region: shrink this sample's update until phi_hat moves <= max_step
-                # (sigmoid o NN is monotone along the segment for small steps; bisection)
-                theta_old, theta_new = self._good["theta"], self.theta
-                lo, hi = 0.0, 1.0
-                for _ in range(30):
-                    mid = 0.5 * (lo + hi)
-                    th = theta_old + mid * (theta_new - theta_old)
-                    if abs(float(torch.sigmoid(self.logit_of(probe_feats, th))[0]) - phi_before) > max_step:
-                        hi = mid
-                    else:
-                        lo = mid
-                self.theta = theta_old + lo * (theta_new - theta_old)
-                phi_new = float(torch.sigmoid(self.logit_of(probe_feats))[0])
-                self.n_clipped += 1
+            if adam:
+                self._t_adam += 1
+                m *= b1
+                m += (1.0 - b1) * grad
+                v *= b2
+                v += (1.0 - b2) * grad * grad
+                m_hat = m / (1.0 - b1 ** self._t_adam)
+                v_hat = v / (1.0 - b2 ** self._t_adam)
+                th = th - lr * m_hat / (np.sqrt(v_hat) + ADAM_EPS)
+            else:                                       # eq. 6: W <- W - eta grad L
+                th = th - lr * grad
+        phi_new = _sigmoid(float(self._logit_np(th, probe)))
+        if not math.isfinite(phi_new):
+            self._restore(self._good)
+            self.n_restored += 1
+            return loss_val, STATUS_RESTORED
+        max_step = self.cfg.default.max_phi_step if adam else math.inf
+        if abs(phi_new - phi_before) > max_step:
+            # trust region: shrink this sample's update until phi_hat moves <= max_step
+            # (sigmoid o NN is monotone along the segment for small steps; bisection)
+            th_old = self._good["theta"].numpy()
+            step = th - th_old
+            lo, hi = 0.0, 1.0
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                ph = _sigmoid(float(self._logit_np(th_old + mid * step, probe)))
+                if abs(ph - phi_before) > max_step:
+                    hi = mid
+                else:
+                    lo = mid
+            th = th_old + lo * step
+            phi_new = _sigmoid(float(self._logit_np(th, probe)))
+            self.n_clipped += 1
+        self.theta = torch.from_numpy(th)
         self._phi_hat = phi_new
         self.n_updates += 1
-        self._good = self._snapshot()
+        self._save_good()
         return loss_val, STATUS_OK
 
     # paper ----------------------------------------------------------------------------------
@@ -467,23 +639,15 @@ class PinnFaultEstimator:
         self._raw.append((meas.t_s, est.x2_hat_c))
         if prev is not None and meas.t_s > prev[0]:
             d = meas.d
-            self._train.append((meas.x1_c, prev[1], est.x2_hat_c, meas.t_s - prev[0],
-                                meas.u_cmd_kg_s, d.d2, d.d4, d.d5, d.d6))
+            row = (meas.x1_c, prev[1], est.x2_hat_c, meas.t_s - prev[0],
+                   meas.u_cmd_kg_s, d.d2, d.d4, d.d5, d.d6)
+            self._train.append(row)
+            self._pre.append(self._pre_paper(row))
         if not self._train:
             return self._out(meas, False, math.nan, meas.u_cmd_kg_s, STATUS_HOLD)
-        rows = torch.tensor(list(self._train), dtype=torch.float64)
-        x1, x2a, x2b, h, u = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4]
-        d = Disturbances(d1=0.0, d2=rows[:, 5], d3=0.0, d4=rows[:, 6], d5=rows[:, 7],
-                         d6=rows[:, 8], d7=1.0)
-        x2m = 0.5 * (x2a + x2b)
-        x2dot = (x2b - x2a) / h
         pc = self.cfg.paper
-
-        feats = self.features(x1, x2b, u)
-        loss_fn = self._physics_loss(feats, x2m, x2dot, u, d)
-
-        probe = self.features(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s)
-        loss, status = self._guarded_update(loss_fn, pc.steps_per_sample, probe)
+        probe = np.array(self._feature_row(meas.x1_c, est.x2_hat_c, meas.u_cmd_kg_s))
+        loss, status = self._guarded_update(self._pre.view(), pc.steps_per_sample, probe)
         self.last_loss = loss
         self._t_last_excited = meas.t_s
         return self._out(meas, status == STATUS_OK, loss, meas.u_cmd_kg_s, status)
@@ -500,34 +664,40 @@ class PinnFaultEstimator:
 
     def _derived_sample(self) -> tuple[tuple[float, ...], float, float]:
         """Training row for the SG window centre, and the window's min command and span."""
-        raw = np.array(self._raw)          # columns: t, dt, x1, u, d1..d7, x2h
+        raw = self._raw_np.view()          # the rows of _raw; columns: t, dt, x1, u, d1..d7, x2h
         dt = float(raw[-1, 1])
         c0, c1, c2 = self._coeffs(dt)
         p = self.model
-        x1s, x1d, x1dd = float(c0 @ raw[:, 2]), float(c1 @ raw[:, 2]), float(c2 @ raw[:, 2])
+        x1 = raw[:, 2]
+        x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
         q = raw[:, 7] - p.K1 * raw[:, 4]                   # d3 - K1 d1
         d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
         qs, qd = float(c0 @ q), float(c1 @ q)
         h = (len(raw) - 1) // 2
-        dc = Disturbances(*map(float, raw[h, 4:11]))
+        dc = Disturbances(*raw[h, 4:11].tolist())
         x2m = float(x2_from_x1_rate(p, x1s, x1d, dc))
         x2dot = x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2
         u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
         u_win = raw[1:, 3]                 # the commands held on the window's intervals
+        u_min = float(u_win.min())
         row = (float(raw[h, 0]), x1s, float(raw[h, 11]), x2m, x2dot, u_c,
                dc.d2, dc.d4, dc.d5, dc.d6)
-        return row, float(u_win.min()), float(u_win.max() - u_win.min())
+        return row, u_min, float(u_win.max()) - u_min
 
     def _step_default(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
         dp = self.cfg.default
         if self._raw and not math.isclose(meas.t_s - self._raw[-1][0], meas.dt_s,
                                           rel_tol=1e-6, abs_tol=1e-9):
             self._raw.clear()              # a gap or a jump in time: restart the SG window
-        self._raw.append((meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
-                          est.x2_hat_c))
+            self._raw_np.clear()
+        raw_row = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
+                   est.x2_hat_c)
+        self._raw.append(raw_row)
+        self._raw_np.append(raw_row)
         h_s = (dp.sg_window_samples - 1) // 2 * meas.dt_s      # the SG filter's delay
         while self._train and self._train[0][0] < meas.t_s - h_s - dp.window_s:
             self._train.popleft()
+            self._pre.popleft()
         if len(self._raw) < dp.sg_window_samples:
             return self._out(meas, False, math.nan, 0.0, STATUS_HOLD)
         row, u_min, u_span = self._derived_sample()
@@ -538,20 +708,13 @@ class PinnFaultEstimator:
         if not excited:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
         self._train.append(row)
+        self._pre.append(self._pre_default(row))
         self._t_last_excited = meas.t_s
         self._fill = min(1.0, len(self._train) * meas.dt_s / dp.window_s)
         if len(self._train) < dp.min_samples:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
-        rows = torch.tensor(list(self._train), dtype=torch.float64)
-        x1s, x2h, x2m, x2dot, u = rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], rows[:, 5]
-        d = Disturbances(d1=0.0, d2=rows[:, 6], d3=0.0, d4=rows[:, 7], d5=rows[:, 8],
-                         d6=rows[:, 9], d7=1.0)
-
-        feats = self.features(x1s, x2h, u)
-        loss_fn = self._physics_loss(feats, x2m, x2dot, u, d)
-
-        probe = feats[-1:]
-        loss, status = self._guarded_update(loss_fn, dp.steps_per_sample, probe)
+        pre = self._pre.view()
+        loss, status = self._guarded_update(pre, dp.steps_per_sample, pre[-1, :3])
         self.last_loss = loss
         return self._out(meas, status == STATUS_OK, loss, u_min, status)
 

@@ -68,6 +68,7 @@ class PinnNode(Node):
         self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
         self._next = 0
         self._pub = self.create_publisher(FaultEstimateMsg, graph.TOPIC_FAULT, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {graph.TOPIC_FAULT: self._pub})
         qos = graph.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)

@@ -102,6 +102,9 @@ class PlantNode(Node):
         self._sub_cmd = self.create_subscription(ValveCommandMsg, graph.TOPIC_COMMAND, self._on_command,
                                                  graph.command_input_qos(self._mode, depth))
         self._srv_start = self.create_service(Trigger, "~/start", self._on_start)
+        self._links = graph.LinkReporter(self, {graph.TOPIC_MEASUREMENT: self._pub_meas,
+                                                graph.TOPIC_TRUTH: self._pub_truth,
+                                                graph.TOPIC_CLOCK: self._pub_clock}, self._pub_diag)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._state = "waiting"          # waiting -> running -> finished
