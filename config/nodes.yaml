@@ -47,9 +47,11 @@ hrsg_pinn:
       min_samples: 10         # excited samples needed before the first update
       sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd); delay 15 samples
       sg_order: 3             # Savitzky-Golay polynomial order
+      sg_delay_samples: 15    # fit evaluated this many samples before the newest (15 = window centre)
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
       u_span_max_kg_s: 8.0    # excitation gate: max - min command within the SG window <= this, kg/s (8 = off)
       phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))
+      phi_floor: 0.0          # output bias >= logit(phi_floor) (0 = unbounded)
       init_weight_std: 0.01   # std of the initial hidden/output weights
       max_phi_step: 0.05      # divergence guard: largest phi_hat change per sample (else restore)
       confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s

@@ -55,8 +55,18 @@ class HrsgRun:
         try:
             return self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            self.proc.kill()
+            self.stop()
             raise AssertionError("hrsg run did not exit:\n" + self.text()) from None
+
+    def stop(self) -> None:
+        """Ctrl-C, then (if need be) SIGKILL: the children then get SIGTERM from the kernel."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
 
     def text(self) -> str:
         return "\n".join(self.lines[-80:])
@@ -83,8 +93,7 @@ def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> N
             run.proc.send_signal(signal.SIGINT)
             status = run.wait(60.0)
         finally:
-            if run.proc.poll() is None:
-                run.proc.kill()
+            run.stop()
     assert status == 130, run.text()
     assert "interrupted by SIGINT" in run.text()
     alive = {name: pid for name, pid in pids.items() if pid_alive(pid)}
@@ -120,3 +129,29 @@ def test_graph_that_does_not_connect_fails_with_a_clear_message() -> None:
     assert "the graph did not connect within 1 s" in text
     assert "no publisher hrsg_plant_sim" in text or "service not available" in text
     assert not any(pid_alive(p) for p in run.child_pids().values())
+
+
+def _wait_gone(pids: dict[str, int], timeout_s: float) -> dict[str, int]:
+    deadline = time.monotonic() + timeout_s
+    alive = dict(pids)
+    while alive and time.monotonic() < deadline:
+        alive = {name: pid for name, pid in alive.items() if pid_alive(pid)}
+        time.sleep(0.1)
+    return alive
+
+
+def test_killed_orchestrator_leaves_no_orphans() -> None:
+    """SIGKILL cannot be handled: the kernel's parent-death signal stops the nodes anyway."""
+    with lease() as dom:
+        run = HrsgRun(["--scenario", "short_test", "--controller", "smc", "--mode", "realtime",
+                       "--rate", "5", "--no-compare"], dom.domain_id)
+        try:
+            run.wait_for(r"graph connected, plant started", 90.0)
+            pids = run.child_pids()
+            assert len(pids) == 4 and all(pid_alive(p) for p in pids.values())
+            run.proc.kill()
+            run.proc.wait(timeout=10.0)
+            alive = _wait_gone(pids, 20.0)
+        finally:
+            run.stop()
+    assert alive == {}, alive

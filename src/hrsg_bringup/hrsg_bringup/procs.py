@@ -3,8 +3,10 @@
 ROS-free. :class:`ManagedProcess` runs one command in its own session (so the terminal's Ctrl-C
 reaches only the orchestrator, which then stops the children in order), merges its stdout and
 stderr into one pipe, and a reader thread prints every line prefixed with the child's name while
-keeping the last lines for error reports. :meth:`ManagedProcess.stop` sends SIGINT to the
-child's process group, waits, then SIGTERM, then SIGKILL, so no child outlives the run.
+keeping the last lines for error reports. :func:`stop_all` sends SIGINT to each child's process
+group, waits, then SIGTERM, then SIGKILL, so no child outlives the run. Should the orchestrator
+itself be killed (SIGKILL cannot be handled), the kernel sends each child SIGTERM
+(``PR_SET_PDEATHSIG``), which the nodes handle as a clean shutdown.
 
 :class:`DomainLease` picks a ROS_DOMAIN_ID no other ``hrsg run`` on this machine holds, using
 ``flock`` on ``/tmp/hrsg-ros-domain-<id>.lock`` (released automatically if the process dies).
@@ -12,6 +14,8 @@ child's process group, waits, then SIGTERM, then SIGKILL, so no child outlives t
 from __future__ import annotations
 
 import collections
+import ctypes
+import ctypes.util
 import fcntl
 import os
 import random
@@ -22,6 +26,32 @@ import threading
 import time
 from pathlib import Path
 from typing import IO, Callable, Mapping, Sequence
+
+_PR_SET_PDEATHSIG = 1
+try:  # Linux: let the kernel signal a child when its parent dies (no orphans, even on SIGKILL)
+    _LIBC: ctypes.CDLL | None = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6",
+                                            use_errno=True)
+except OSError:
+    _LIBC = None
+
+
+def _die_with_parent(parent_pid: int) -> Callable[[], None] | None:
+    """A ``preexec_fn`` giving the child SIGTERM when ``parent_pid`` exits (None off Linux).
+
+    Only the fork's own thread runs it, between fork and exec: one prctl call, then a check that
+    the parent did not die before the call took effect.
+    """
+    if _LIBC is None or not sys.platform.startswith("linux"):
+        return None
+    libc = _LIBC
+
+    def preexec() -> None:
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
+
 
 #: Domain ids handed out (ROS 2's portable range for Fast DDS' default port mapping).
 DOMAIN_RANGE = range(1, 102)
@@ -114,7 +144,7 @@ class ManagedProcess:
         self.popen = subprocess.Popen(
             self.argv, env=self.env, cwd=self.cwd, stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
-            errors="replace", start_new_session=True)
+            errors="replace", start_new_session=True, preexec_fn=_die_with_parent(os.getpid()))
         self._reader = threading.Thread(target=self._read, name=f"log-{self.name}", daemon=True)
         self._reader.start()
 

@@ -112,10 +112,16 @@ PARAMETER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("default.min_samples", "excited samples needed before the first update", int, 1, 10000),
     ParamSpec("default.sg_window_samples", "Savitzky-Golay window for x1, x1', x1'' (odd), samples", int, 5, 1001),
     ParamSpec("default.sg_order", "Savitzky-Golay polynomial order (>= 2 for x1'')", int, 2, 6),
+    ParamSpec("default.sg_delay_samples", "samples between the newest sample and the point where "
+              "the Savitzky-Golay fit is evaluated (the training sample's delay; "
+              "(sg_window_samples-1)/2 = window centre), samples", int, 1, 500),
     ParamSpec("default.u_gate_kg_s", "excitation gate: minimum spray command over the SG window, kg/s", float, 0.0, 1e3),
     ParamSpec("default.u_span_max_kg_s", "excitation gate: largest max-min spray command over the "
               "SG window, kg/s", float, 0.0, 1e3),
     ParamSpec("default.phi_init", "initial phi_hat (output bias logit(phi_init)), 0..1", float, 1e-4, 0.9999),
+    ParamSpec("default.phi_floor", "lower bound of the output bias, as the phi_hat it would give "
+              "alone (logit(phi_floor)): keeps the sigmoid out of saturation near 0 so a new fault "
+              "is learned without first climbing back (0 = no bound)", float, 0.0, 0.5),
     ParamSpec("default.init_weight_std", "std of the initial hidden/output weights (bias-dominated "
               "start)", float, 0.0, 10.0),
     ParamSpec("default.max_phi_step", "divergence guard: largest phi_hat change per sample", float, 1e-4, 1.0),
@@ -144,9 +150,11 @@ class DefaultPinnParams:
     min_samples: int
     sg_window_samples: int
     sg_order: int
+    sg_delay_samples: int
     u_gate_kg_s: float
     u_span_max_kg_s: float
     phi_init: float
+    phi_floor: float
     init_weight_std: float
     max_phi_step: float
     confidence_tau_s: float
@@ -171,6 +179,9 @@ class PinnConfig:
         if dflt.sg_window_samples % 2 == 0 or dflt.sg_order >= dflt.sg_window_samples:
             raise ConfigError(file, f"{NODE_NAME}.default.sg_window_samples",
                               "must be odd and larger than default.sg_order")
+        if dflt.sg_delay_samples > (dflt.sg_window_samples - 1) // 2:
+            raise ConfigError(file, f"{NODE_NAME}.default.sg_delay_samples",
+                              "must be at most (default.sg_window_samples - 1)/2 (the centre)")
         return cls(formulation=v["formulation"], seed=v["seed"], hidden=v["hidden"],
                    feature_scale_c=v["feature_scale_c"],
                    paper=PaperPinnParams(**strip(v, "paper.")), default=dflt)
@@ -191,17 +202,23 @@ def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
     return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
 
 
-def savgol_coefficients(window: int, order: int, deriv: int, dt_s: float) -> np.ndarray:
-    """Savitzky-Golay weights giving the ``deriv``-th derivative at the window centre.
+def savgol_coefficients(window: int, order: int, deriv: int, dt_s: float,
+                        offset: int = 0) -> np.ndarray:
+    """Savitzky-Golay weights giving the ``deriv``-th derivative at the window centre (or
+    ``offset`` samples after it: positive = toward the newest sample).
 
     Least-squares polynomial of degree ``order`` through ``window`` equally spaced samples;
-    ``coef @ samples`` (oldest first) is the derivative at the centre sample, in units per s^deriv.
+    ``coef @ samples`` (oldest first) is the derivative at that sample, in units per s^deriv.
     """
     h = (window - 1) // 2
     j = np.arange(-h, h + 1, dtype=float)
     vander = np.vander(j, order + 1, increasing=True)
     pinv = np.linalg.pinv(vander)
-    return pinv[deriv] * math.factorial(deriv) / dt_s ** deriv
+    if offset == 0:
+        return pinv[deriv] * math.factorial(deriv) / dt_s ** deriv
+    coef = sum(pinv[k] * (math.factorial(k) // math.factorial(k - deriv)) * float(offset) ** (k - deriv)
+               for k in range(deriv, order + 1))
+    return coef / dt_s ** deriv
 
 
 def _sigmoid(x: float) -> float:
@@ -334,6 +351,8 @@ class PinnFaultEstimator:
             reg = torch.full_like(theta, dp.lam_reg)
             reg[-1] = dp.lam_reg_bias
             self._reg_w = reg
+            self._b2_min = (math.log(dp.phi_floor / (1.0 - dp.phi_floor)) if dp.phi_floor > 0.0
+                            else -math.inf)
         else:
             # torch.nn.Linear's default initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in))
             for t, fan_in in ((W1, 3), (b1, 3), (w2, H), (b2, H)):
@@ -342,6 +361,7 @@ class PinnFaultEstimator:
             self._lr = torch.full_like(theta, self.cfg.paper.lr)
             self._anchor = torch.zeros_like(theta)  # eq. 5: lam_reg ||W||^2
             self._reg_w = torch.full_like(theta, self.cfg.paper.lam_reg)
+            self._b2_min = -math.inf
         self.theta = theta
         self._m = torch.zeros_like(theta)
         self._v = torch.zeros_like(theta)
@@ -603,6 +623,8 @@ class PinnFaultEstimator:
                 m_hat = m / (1.0 - b1 ** self._t_adam)
                 v_hat = v / (1.0 - b2 ** self._t_adam)
                 th = th - lr * m_hat / (np.sqrt(v_hat) + ADAM_EPS)
+                if th[-1] < self._b2_min:          # projection onto b2 >= logit(phi_floor)
+                    th[-1] = self._b2_min
             else:                                       # eq. 6: W <- W - eta grad L
                 th = th - lr * grad
         phi_new = _sigmoid(float(self._logit_np(th, probe)))
@@ -657,7 +679,8 @@ class PinnFaultEstimator:
         c = self._sg.get(dt_s)
         if c is None:
             dp = self.cfg.default
-            c = tuple(savgol_coefficients(dp.sg_window_samples, dp.sg_order, m, dt_s)
+            off = (dp.sg_window_samples - 1) // 2 - dp.sg_delay_samples
+            c = tuple(savgol_coefficients(dp.sg_window_samples, dp.sg_order, m, dt_s, off)
                       for m in (0, 1, 2))
             self._sg[dt_s] = c
         return c
@@ -673,7 +696,7 @@ class PinnFaultEstimator:
         q = raw[:, 7] - p.K1 * raw[:, 4]                   # d3 - K1 d1
         d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
         qs, qd = float(c0 @ q), float(c1 @ q)
-        h = (len(raw) - 1) // 2
+        h = len(raw) - 1 - self.cfg.default.sg_delay_samples     # the evaluation sample
         dc = Disturbances(*raw[h, 4:11].tolist())
         x2m = float(x2_from_x1_rate(p, x1s, x1d, dc))
         x2dot = x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2
@@ -694,7 +717,7 @@ class PinnFaultEstimator:
                    est.x2_hat_c)
         self._raw.append(raw_row)
         self._raw_np.append(raw_row)
-        h_s = (dp.sg_window_samples - 1) // 2 * meas.dt_s      # the SG filter's delay
+        h_s = dp.sg_delay_samples * meas.dt_s                  # the SG filter's delay
         while self._train and self._train[0][0] < meas.t_s - h_s - dp.window_s:
             self._train.popleft()
             self._pre.popleft()
