@@ -12,7 +12,7 @@ from typing import Any, Callable, Mapping
 
 import yaml
 
-from hrsg_bringup import graph
+from hrsg_plant_sim import ros_graph as graph
 from hrsg_bringup.orchestrator import child_environment, node_argv, params_files
 from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
 

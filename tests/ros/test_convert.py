@@ -1,4 +1,4 @@
-"""hrsg_bringup.convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
+"""hrsg_plant_sim.ros_convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
 from __future__ import annotations
 
 import math
@@ -6,7 +6,7 @@ import math
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from hrsg_bringup import convert, graph
+from hrsg_plant_sim import ros_convert as convert, ros_graph as graph
 from hrsg_plant_sim.config_schema import ParamSpec
 from hrsg_plant_sim.model import ConfigError, Disturbances
 from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate,

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from graph_helpers import NodeProcess, ProbeNode, lease
-from hrsg_bringup import graph
-from hrsg_bringup.convert import (fault_to_msg, measurement_to_msg, state_from_msg, state_to_msg,
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.ros_convert import (fault_to_msg, measurement_to_msg, state_from_msg, state_to_msg,
                                   command_from_msg, fault_from_msg)
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement

@@ -135,7 +135,7 @@ def test_measured_valve_position_gives_phi_true() -> None:
 
 
 def test_field_converters_match_convert() -> None:
-    """replay_source's ROS-free converters equal hrsg_bringup.convert's on the same bytes."""
+    """replay_source's ROS-free converters equal hrsg_plant_sim.ros_convert's on the same bytes."""
     from rclpy.serialization import deserialize_message
     from mcap.reader import make_reader
 

@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from hrsg_bringup import graph
+from hrsg_plant_sim import ros_graph as graph
 from hrsg_bringup.orchestrator import (CONTROLLERS, FORMULATIONS, GraphError, GraphRunConfig,
                                        GraphRunResult, Interrupted, dump_parameters, run_graph,
                                        split_overrides)

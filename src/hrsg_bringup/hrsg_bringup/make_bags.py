@@ -32,7 +32,7 @@ Bit-identical on regeneration
   bag's own schemas), not by ``rclpy.serialization``: rmw's serializer leaves the CDR alignment
   padding bytes uninitialised (two serializations of the same message differ), so bags written
   through :func:`hrsg_bringup.bagio.write_bag` are not reproducible byte for byte. The messages
-  themselves are built by :mod:`hrsg_bringup.convert`, as the nodes build them.
+  themselves are built by :mod:`hrsg_plant_sim.ros_convert`, as the nodes build them.
 * ``custom_data`` holds only strings derived from the inputs: ``hrsg_synthetic: "true"``, the
   scenario, controller, formulation, sample count and period, the generating command, and
   ``hrsg_inputs_sha256``, a hash of the PARSED inputs (scenario, plant model, node parameters;
@@ -99,7 +99,7 @@ BAG_TOPICS: dict[str, str] = {
     TOPIC_FAULT: "hrsg_msgs/msg/FaultEstimate",
     TOPIC_COMMAND: "hrsg_msgs/msg/ValveCommand",
 }
-#: What the graph's publishers offer, as a recorder stores it (hrsg_bringup.graph: data topics
+#: What the graph's publishers offer, as a recorder stores it (hrsg_plant_sim.ros_graph: data topics
 #: RELIABLE + TRANSIENT_LOCAL; /clock RELIABLE + VOLATILE; DDS does not carry the history).
 DATA_QOS = OfferedQos(reliability="reliable", durability="transient_local")
 CLOCK_QOS = OfferedQos(reliability="reliable", durability="volatile")
@@ -286,7 +286,7 @@ def write_signals_bag(bag_dir: str | Path, samples: Sequence[SampleSignals],
     stamped and logged at the sample time, deterministic bytes (:class:`DeterministicCdr`)."""
     from rosgraph_msgs.msg import Clock
 
-    from hrsg_bringup import convert
+    from hrsg_plant_sim import ros_convert as convert
 
     bag_dir = Path(bag_dir)
     cdr = DeterministicCdr()

@@ -17,7 +17,7 @@ What :func:`run_graph` does, in order:
    and its own subscriptions are matched; then it calls ``/hrsg_plant_sim/start``, which the
    plant refuses until its own publishers are matched (retried until the connect timeout).
    No fixed sleeps: everything is a poll of graph state with a deadline.
-4. It feeds every received message (converted back by :mod:`hrsg_bringup.convert`) into a
+4. It feeds every received message (converted back by :mod:`hrsg_plant_sim.ros_convert`) into a
    :class:`~hrsg_bringup.trace.TraceBuilder`, until the plant reports ``finished`` on
    /diagnostics and (lockstep) every sample of every topic has arrived, or (realtime) a short
    drain deadline has passed.
@@ -45,7 +45,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
-from hrsg_bringup import graph
+from hrsg_plant_sim import ros_graph as graph
 from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
 from hrsg_bringup.trace import Trace, TraceBuilder
 from hrsg_plant_sim.model import ConfigError
@@ -255,7 +255,7 @@ class _Observer:
                                    ValveCommand)
         from std_srvs.srv import Trigger
 
-        from hrsg_bringup import convert
+        from hrsg_plant_sim import ros_convert as convert
 
         self._rclpy = rclpy
         self.context = Context()

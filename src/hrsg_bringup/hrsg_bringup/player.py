@@ -12,7 +12,7 @@ renumbered), so the player, the in-process replay and the evaluator in ``hrsg re
 same sequence. Per replay sample k it publishes ``/clock`` = t_k, then (``--publish-state``,
 ``--publish-fault``) the RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k
 for nodes that are not replayed, then ``/hrsg/measurement`` (all through
-:mod:`hrsg_bringup.convert`, stamped t_k; RELIABLE + TRANSIENT_LOCAL, depth ``qos_depth``).
+:mod:`hrsg_plant_sim.ros_convert`, stamped t_k; RELIABLE + TRANSIENT_LOCAL, depth ``qos_depth``).
 
 Lockstep pacing: it subscribes to the outputs of the replayed nodes (``--pace``, e.g.
 /hrsg/fault_estimate) and publishes sample k only while ``k < done + window``, where ``done`` is
@@ -44,7 +44,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from hrsg_bringup import convert, graph
+from hrsg_plant_sim import ros_convert as convert, ros_graph as graph
 from hrsg_plant_sim.replay_source import RecordedSource, open_source
 
 NODE_NAME = "hrsg_player"

@@ -16,7 +16,7 @@
      with a ``ros__parameters`` mapping;
    * every key of a section is a declared parameter of that node *for that file* (the
      :class:`~hrsg_plant_sim.config_schema.ParamSpec` tables of the cores, of the shells in
-     :mod:`hrsg_bringup.graph`, and of the safety layer), of the right type and in range;
+     :mod:`hrsg_plant_sim.ros_graph`, and of the safety layer), of the right type and in range;
    * after merging the files as ROS does (later files win; ``/**`` before the node's own
      section), every declared parameter of every node has a value;
    * the cores' own loaders accept the merged values (cross-field checks, e.g. an odd
@@ -112,7 +112,7 @@ def core_specs(node: str) -> tuple[ParamSpec, ...]:
 
 def shell_specs(node: str) -> tuple[ParamSpec, ...]:
     """Node-shell parameters of ``node`` (config/graph.yaml and the run's parameters)."""
-    graph = importlib.import_module("hrsg_bringup.graph")
+    graph = importlib.import_module("hrsg_plant_sim.ros_graph")
     by_node = getattr(graph, "SHELL_SPECS_BY_NODE", None)
     if isinstance(by_node, Mapping) and node in by_node:
         return tuple(by_node[node])

@@ -935,7 +935,7 @@ def write_replay_bag(result: ReplayResult, bag_dir: str | Path) -> Path:
     nodes' topics; the controller's on /hrsg/valve_recommendation), stamped with sample times."""
     from rosgraph_msgs.msg import Clock
 
-    from hrsg_bringup import convert
+    from hrsg_plant_sim import ros_convert as convert
     from hrsg_bringup.bagio import BagWriter, OfferedQos, TopicSpec
     from hrsg_bringup.make_bags import DeterministicCdr
 
@@ -997,7 +997,7 @@ def replay_run_parameters(cfg: ReplayConfig, feeds: Feeds, setpoint_file: Path) 
 def replay_expected_endpoints(nodes: Sequence[str], feeds: Feeds,
                               recorder: bool) -> dict[str, tuple[set[str], set[str]]]:
     """topic -> (publisher nodes, subscriber nodes) of a connected replay graph."""
-    from hrsg_bringup import graph
+    from hrsg_plant_sim import ros_graph as graph
 
     ros = {k: NODE_ROS_NAMES[k] for k in nodes}
     chosen = set(nodes)
@@ -1025,8 +1025,8 @@ def replay_expected_endpoints(nodes: Sequence[str], feeds: Feeds,
 
 def player_start_subscribers(expected: Mapping[str, tuple[set[str], set[str]]]) -> str:
     """The player's ``--start-subscribers``: subscribers of the topics it publishes (the
-    format of the plant's ``start_subscribers``, hrsg_bringup.graph)."""
-    from hrsg_bringup import graph
+    format of the plant's ``start_subscribers``, hrsg_plant_sim.ros_graph)."""
+    from hrsg_plant_sim import ros_graph as graph
 
     return graph.format_required_subscribers(
         {t: set(subs) for t, (pubs, subs) in expected.items()
@@ -1048,7 +1048,7 @@ class _Evaluator:
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
 
-        from hrsg_bringup import convert, graph
+        from hrsg_plant_sim import ros_convert as convert, ros_graph as graph
 
         self._rclpy = rclpy
         self.context = Context()

@@ -40,8 +40,8 @@ from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from rclpy.node import Node
 
-from hrsg_bringup import graph
-from hrsg_bringup.convert import (command_to_msg, fault_from_msg, measurement_from_msg,
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.ros_convert import (command_to_msg, fault_from_msg, measurement_from_msg,
                                   state_from_msg, truth_from_msg)
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
 from hrsg_plant_sim.model import load_model_config

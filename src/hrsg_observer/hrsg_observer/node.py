@@ -32,8 +32,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
-from hrsg_bringup import graph
-from hrsg_bringup.convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.ros_convert import fault_from_msg, measurement_from_msg, state_to_msg
 from hrsg_observer.smo import PARAMETER_SPECS, SlidingModeObserver, SmoConfig, make_observer
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.signals import FaultEstimate, Measurement

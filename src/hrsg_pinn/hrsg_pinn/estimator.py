@@ -109,6 +109,8 @@ PARAMETER_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("default.lam_reg_bias", "regularisation weight on the output bias's distance from "
               "its initial value logit(phi_init) (the scalar part of the estimate)", float, 0.0, 10.0),
     ParamSpec("default.window_s", "training window: excited samples younger than this, s", float, 1.0, 1e5),
+    ParamSpec("default.window_tau_s", "recency weighting of the training window: sample weight "
+              "exp(-(t_newest - t_i)/window_tau_s) (0 = equal weights), s", float, 0.0, 1e5),
     ParamSpec("default.min_samples", "excited samples needed before the first update", int, 1, 10000),
     ParamSpec("default.sg_window_samples", "Savitzky-Golay window for x1, x1', x1'' (odd), samples", int, 5, 1001),
     ParamSpec("default.sg_order", "Savitzky-Golay polynomial order (>= 2 for x1'')", int, 2, 6),
@@ -147,6 +149,7 @@ class DefaultPinnParams:
     lam_reg: float
     lam_reg_bias: float
     window_s: float
+    window_tau_s: float
     min_samples: int
     sg_window_samples: int
     sg_order: int
@@ -374,9 +377,9 @@ class PinnFaultEstimator:
             maxlen=dp.sg_window_samples if self.cfg.formulation == "default" else 2)
         maxlen = None if self.cfg.formulation == "default" else self.cfg.paper.window_samples
         self._train: deque[tuple[float, ...]] = deque(maxlen=maxlen)
-        # per training row (same order as _train): (f1, f2, f3, a, b), the normalised network
-        # inputs and the residual's coefficients res = a + phi b (see _physics_loss)
-        self._pre = _RowFifo(5, maxlen)
+        # per training row (same order as _train): (f1, f2, f3, a, b, t), the normalised network
+        # inputs, the residual's coefficients res = a + phi b (see _physics_loss) and the time
+        self._pre = _RowFifo(6, maxlen)
         # the default formulation's _raw rows (t, dt, x1, u, d1..d7, x2h) as a numpy window
         self._raw_np = _RowRing(dp.sg_window_samples, 12)
         self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -547,14 +550,16 @@ class PinnFaultEstimator:
                 u_kg_s / self.u_max_kg_s)
 
     def _pre_default(self, row: tuple[float, ...]) -> tuple[float, ...]:
-        _, x1s, x2h, x2m, x2dot, u, d2, d4, d5, d6 = row
-        return (*self._feature_row(x1s, x2h, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6))
+        t, x1s, x2h, x2m, x2dot, u, d2, d4, d5, d6 = row
+        return (*self._feature_row(x1s, x2h, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
+                t)
 
     def _pre_paper(self, row: tuple[float, ...]) -> tuple[float, ...]:
         x1, x2a, x2b, h, u, d2, d4, d5, d6 = row
         x2m = 0.5 * (x2a + x2b)
         x2dot = (x2b - x2a) / h
-        return (*self._feature_row(x1, x2b, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6))
+        return (*self._feature_row(x1, x2b, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
+                0.0)
 
     def _logit_np(self, th: np.ndarray, f: np.ndarray) -> np.ndarray:
         """NN(f; th) for feature rows ``f`` (n, 3) or one row (3,), numpy."""
@@ -588,18 +593,25 @@ class PinnFaultEstimator:
         grad += 2.0 * rdth
         return loss, grad
 
-    def _guarded_update(self, pre: np.ndarray, steps: int, probe: np.ndarray) -> tuple[float, int]:
-        """``steps`` descent steps on the window's loss (rows ``pre`` = f1, f2, f3, a, b);
+    def _guarded_update(self, pre: np.ndarray, steps: int, probe: np.ndarray,
+                        weights: np.ndarray | None = None) -> tuple[float, int]:
+        """``steps`` descent steps on the window's loss (rows ``pre`` = f1, f2, f3, a, b, t;
+        ``weights``: per-row weights of the mean, normalised to mean 1, None = equal);
         restore the last good state on a non-finite loss/gradient; trust region on the
         phi_hat step at the ``probe`` features (default formulation)."""
         with np.errstate(all="ignore"):
-            return self._guarded_update_np(pre, steps, probe)
+            return self._guarded_update_np(pre, steps, probe, weights)
 
-    def _guarded_update_np(self, pre: np.ndarray, steps: int, probe: np.ndarray) -> tuple[float, int]:
+    def _guarded_update_np(self, pre: np.ndarray, steps: int, probe: np.ndarray,
+                           weights: np.ndarray | None) -> tuple[float, int]:
         phi_before = self._phi_hat
         loss_val = math.nan
         adam = self.cfg.formulation == "default"
         F, a, b = pre[:, :3], pre[:, 3], pre[:, 4]
+        if weights is not None:
+            # weighted mean of r^2 = mean of (sqrt(w) r)^2, and sqrt(w) r = sqrt(w) a + phi sqrt(w) b
+            sw = np.sqrt(weights)
+            a, b = a * sw, b * sw
         lr = self._lr.numpy()
         reg = self._reg_w.numpy()
         anchor = self._anchor.numpy()
@@ -737,7 +749,11 @@ class PinnFaultEstimator:
         if len(self._train) < dp.min_samples:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
         pre = self._pre.view()
-        loss, status = self._guarded_update(pre, dp.steps_per_sample, pre[-1, :3])
+        weights = None
+        if dp.window_tau_s > 0.0:
+            w = np.exp((pre[:, 5] - pre[-1, 5]) / dp.window_tau_s)
+            weights = w * (len(w) / w.sum())
+        loss, status = self._guarded_update(pre, dp.steps_per_sample, pre[-1, :3], weights)
         self.last_loss = loss
         return self._out(meas, status == STATUS_OK, loss, u_min, status)
 

@@ -34,8 +34,8 @@ from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
-from hrsg_bringup import graph
-from hrsg_bringup.convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.ros_convert import fault_to_msg, measurement_from_msg, state_from_msg
 from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.signals import Measurement, StateEstimate

@@ -2,7 +2,7 @@
 
 Run: ``python -m hrsg_plant_sim.node --ros-args --params-file config/graph.yaml
 [--params-file RUN.yaml]`` (parameters: the ``/**`` and ``hrsg_plant_sim`` sections of
-config/graph.yaml; see :data:`hrsg_bringup.graph.PLANT_SHELL_SPECS`).
+config/graph.yaml; see :data:`hrsg_plant_sim.ros_graph.PLANT_SHELL_SPECS`).
 
 Publishes, per sample k (t_k = k dt_s): ``/clock`` = t_k, ``/hrsg/truth`` (evaluation only:
 the observer, PINN and controller never read it, except the documented smc-oracle variant) and
@@ -45,8 +45,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from hrsg_bringup import graph
-from hrsg_bringup.convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.ros_convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
                                   truth_to_msg)
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant

@@ -76,7 +76,7 @@ def stamp_seconds(fields: Mapping[str, Any]) -> float:
 
 def measurement_from_fields(f: Mapping[str, Any]) -> Measurement:
     """A decoded ``hrsg_msgs/PlantMeasurement`` -> :class:`Measurement` (field for field, as
-    :func:`hrsg_bringup.convert.measurement_from_msg`; a test keeps the two equal)."""
+    :func:`hrsg_plant_sim.ros_convert.measurement_from_msg`; a test keeps the two equal)."""
     return Measurement(
         sample_index=int(f["sample_index"]), t_s=float(f["t_s"]), dt_s=float(f["dt_s"]),
         x1_c=float(f["x1_c"]),
