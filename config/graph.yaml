@@ -36,3 +36,4 @@ hrsg_controller:
     scenario: pareh_sar_valve_degradation_1h   # the setpoint schedule x1_ref(t) is read from it
     controller: smc             # smc | pid | pi | smc-oracle (evaluation only) | smc-nofault
     formulation: default        # paper | default
+    shadow: false               # true: publish only /hrsg/valve_recommendation (shadow=true)

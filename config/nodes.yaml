@@ -16,9 +16,9 @@ hrsg_observer:
     # Section-4 conditions at the nominal point (hrsg_observer.smo.check_gain_conditions):
     #   lam1 > K2 d7 + K3 (d2 + u_max) = 0.126,  lam2 > K3 (d4 - d5) u_max = 4.47,  K2 d7^2 = 0.77 < 1
     lam1_c_s: 0.3             # x1-line injection gain lambda1, degC/s
-    delta1_c: 0.5             # x1-line boundary layer delta1, degC (linear gain lam1/delta1 = 0.6 1/s)
+    delta1_c: 1.0             # x1-line boundary layer delta1, degC (linear gain lam1/delta1 = 0.3 1/s)
     lam2_c_s: 5.0             # x2-line injection gain lambda2 (driven by e1), degC/s
-    delta2_c: 2.0             # x2-line boundary layer delta2, degC (linear gain 2.5 1/s)
+    delta2_c: 3.0             # x2-line boundary layer delta2, degC (linear gain 1.67 1/s)
     substeps: 10              # minimum RK4 substeps per sample interval
     max_h_rho: 1.0            # substep x spectral radius of the error dynamics; more substeps above it
     disturbance_interp: foh   # d1..d7 over [t_k-1, t_k]: foh (linear) | previous (hold k-1) | current (hold k)
@@ -48,11 +48,11 @@ hrsg_pinn:
       min_samples: 10         # excited samples needed before the first update
       sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd); delay 15 samples
       sg_order: 3             # Savitzky-Golay polynomial order
-      sg_delay_samples: 15    # fit evaluated this many samples before the newest (15 = window centre)
+      sg_delay_samples: 12    # fit evaluated this many samples before the newest (15 = window centre)
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
       u_span_max_kg_s: 8.0    # excitation gate: max - min command within the SG window <= this, kg/s (8 = off)
       phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))
-      phi_floor: 0.0          # output bias >= logit(phi_floor) (0 = unbounded)
+      phi_floor: 0.005        # output bias >= logit(phi_floor): no sigmoid saturation near phi = 0
       init_weight_std: 0.01   # std of the initial hidden/output weights
       max_phi_step: 0.05      # divergence guard: largest phi_hat change per sample (else restore)
       confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s

@@ -14,13 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bringup import bagio, convert
+from hrsg_bringup import bagio
+from hrsg_plant_sim import ros_convert as convert
 from hrsg_bringup.harness import ClosedLoop
 from hrsg_bringup.make_bags import (BAG_TOPICS, EVENT_BAGS, SUMS_FILE, DeterministicCdr,
                                     bag_files, bags_dir, make_event_bag, read_sums,
                                     record_closed_loop, repo_root, sha256_file)
 from hrsg_bringup.trace import COLUMNS
-from hrsg_plant_sim.replay_source import (BagSource, command_from_fields, fault_from_fields,
+from hrsg_bringup.replay_bag import BagSource
+from hrsg_plant_sim.replay_source import (command_from_fields, fault_from_fields,
                                           measurement_from_fields, state_from_fields,
                                           truth_from_fields)
 from hrsg_plant_sim.scenario import load_scenario

@@ -9,12 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bringup import bagio, convert
+from hrsg_bringup import bagio
+from hrsg_plant_sim import ros_convert as convert
 from hrsg_bringup import replay as rp
 from hrsg_bringup.make_bags import bags_dir, record_closed_loop
 from hrsg_plant_sim.model import ConfigError, load_model_config
 from hrsg_plant_sim.plant import Plant
-from hrsg_plant_sim.replay_source import (BagSource, CsvSource, SimulatorSource, open_source)
+from hrsg_bringup.replay_bag import BagSource, open_source
+from hrsg_plant_sim.replay_source import CsvSource, SimulatorSource
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_plant_sim.signals import SOURCE_BAG, SOURCE_DCS_LOG
 

@@ -167,7 +167,7 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
             return 2
     try:
         if args.in_process:
-            from hrsg_plant_sim.replay_source import open_source
+            from hrsg_bringup.replay_bag import open_source
 
             source = open_source(spec, tags=tags, max_samples=args.max_samples)
             result = rp.replay_inprocess(source, cfg, timed=True)

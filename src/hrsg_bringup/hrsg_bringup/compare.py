@@ -14,7 +14,7 @@ from typing import Any, Sequence
 ROWS: tuple[tuple[str, str], ...] = (
     ("iae_c_s", "IAE, degC*s"),
     ("ise_c2_s", "ISE, degC^2*s"),
-    ("max_abs_err_c", "max |x1 - ref|, degC"),
+    ("max_abs_err_c", "max abs(x1 - ref), degC"),
     ("frac_within_1c", "fraction within +-1 degC"),
     ("overshoot_c", "overshoot, degC"),
     ("spray_kg", "spray water, kg"),

@@ -441,14 +441,14 @@ def recorder_available() -> bool:
     return importlib.util.find_spec(RECORDER_MODULE) is not None
 
 
-class _Signals:
+class Signals:
     """SIGINT/SIGTERM -> a flag the supervision loop checks (main thread only)."""
 
     def __init__(self) -> None:
         self.received: int | None = None
         self._previous: dict[int, Any] = {}
 
-    def __enter__(self) -> "_Signals":
+    def __enter__(self) -> "Signals":
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._handle)
@@ -478,7 +478,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
     doc = run_parameters(cfg, scenario_file, scen_over, node_over)
     for warning in run_preflight(scenario_file, scen_over, doc):
         say(f"hrsg run: warning: {warning}")
-    with DomainLease.acquire(requested) as lease, _Signals() as sigs, \
+    with DomainLease.acquire(requested) as lease, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
         params_file = Path(tmp) / "run_params.yaml"
         params_file.write_text(
@@ -536,14 +536,16 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                               cpu_s=cpu_run, run_params=doc, params_files=files)
 
 
-def _check_children(procs: Sequence[ManagedProcess], when: str) -> None:
+def check_children(procs: Sequence[ManagedProcess], when: str) -> None:
+    """Raise :class:`NodeFailure` (name, exit status, last log lines) for the first child that
+    has exited; ``when`` says what the graph was doing (also used by hrsg_bringup.replay)."""
     for p in procs:
         status = p.poll()
         if status is not None:
             raise NodeFailure(p.name, status, p.tail(), when)
 
 
-def _check_signal(sigs: _Signals) -> None:
+def _check_signal(sigs: Signals) -> None:
     if sigs.received is not None:
         raise Interrupted(sigs.received)
 
@@ -553,7 +555,7 @@ START_RETRY_S = 2.0
 
 
 def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
-                       sigs: _Signals, say: Callable[[str], None]) -> None:
+                       sigs: Signals, say: Callable[[str], None]) -> None:
     """Wait for every expected endpoint, then call the plant's start service until accepted."""
     deadline = time.monotonic() + cfg.connect_timeout_s
     future = None
@@ -562,7 +564,7 @@ def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[Mana
     while True:
         obs.spin_once(0.05)
         _check_signal(sigs)
-        _check_children(procs, "while the graph was connecting")
+        check_children(procs, "while the graph was connecting")
         if future is not None and not future.done() and time.monotonic() - asked > START_RETRY_S:
             # Fast DDS may drop a reply whose path was not matched yet: ask again (idempotent).
             future = None
@@ -584,7 +586,7 @@ def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[Mana
 
 
 def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
-                   sigs: _Signals, t_started: float, scenario: Scenario) -> None:
+                   sigs: Signals, t_started: float, scenario: Scenario) -> None:
     """Spin until the run is complete; watch children, signals, stall and total timeouts."""
     realtime = cfg.mode == graph.REALTIME
     drain_s = max(2.0, 5.0 * scenario.dt_s / cfg.rate)
@@ -597,7 +599,7 @@ def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedP
             finished_at = now
         if obs.finished and (obs.complete() or (realtime and now - finished_at > drain_s)):
             return
-        _check_children(procs, f"during the run ({obs.progress()})")
+        check_children(procs, f"during the run ({obs.progress()})")
         if cfg.timeout_s is not None and now - t_started > cfg.timeout_s:
             raise RunTimeout(f"the run exceeded --timeout {cfg.timeout_s:g} s ({obs.progress()}; "
                              f"{obs.stalled_at()})")

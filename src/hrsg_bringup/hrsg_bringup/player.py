@@ -7,7 +7,7 @@
         --ros-args --params-file config/graph.yaml ...
 
 Node ``hrsg_player``. The samples are those of
-:class:`hrsg_plant_sim.replay_source.BagSource` / ``CsvSource`` (invalid ones skipped, the rest
+:class:`hrsg_bringup.replay_bag.BagSource` / ``hrsg_plant_sim.replay_source.CsvSource`` (invalid ones skipped, the rest
 renumbered), so the player, the in-process replay and the evaluator in ``hrsg replay`` see the
 same sequence. Per replay sample k it publishes ``/clock`` = t_k, then (``--publish-state``,
 ``--publish-fault``) the RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k
@@ -45,7 +45,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
 from hrsg_plant_sim import ros_convert as convert, ros_graph as graph
-from hrsg_plant_sim.replay_source import RecordedSource, open_source
+from hrsg_bringup.replay_bag import open_source
+from hrsg_plant_sim.replay_source import RecordedSource
 
 NODE_NAME = "hrsg_player"
 DIAG_RUN = f"{NODE_NAME}: run"

@@ -28,6 +28,12 @@ Behaviour
   ``recorder: matched TOPIC publishers=N`` when a topic first has a publisher, and on
   SIGINT/SIGTERM drains pending messages, closes the bag (summary + metadata.yaml) and prints
   ``recorder: closed DIR messages=N``. Exit code 0 on a clean close.
+* ``--report-links``: the recorder also publishes its subscriptions' MATCHED publisher counts on
+  /diagnostics (status ``<node>: links``, one key/value per topic, sent whenever a count
+  changes; the format of :class:`hrsg_plant_sim.ros_graph.LinkReporter`, parsed by
+  ``ros_graph.parse_links``). A volatile reader keeps nothing that was published before it
+  matched the writer, so whoever starts the data flow (``hrsg replay --record``) waits for
+  these counts as well as for the publishers' own link reports.
 """
 from __future__ import annotations
 
@@ -145,6 +151,10 @@ class BagRecorder:
         """Per topic, how many publishers the graph shows."""
         return {t: self._node.count_publishers(t) for t in self._topics}
 
+    def matched_publishers(self) -> dict[str, int]:
+        """Per topic, how many publishers the recorder's subscription has MATCHED (reader side)."""
+        return {t: sub.get_publisher_count() for t, sub in self._subscriptions.items()}
+
     def message_counts(self) -> dict[str, int]:
         """Per topic, messages written so far (topics without any message: 0)."""
         counts = self._writer.topic_counts()
@@ -211,6 +221,40 @@ class BagRecorder:
             self._last_flush = now
 
 
+class RecorderLinkReporter:
+    """Publishes :meth:`BagRecorder.matched_publishers` on /diagnostics as ``<node>: links``
+    whenever a count changes (checked every 0.1 s on a steady timer); ``--report-links``."""
+
+    def __init__(self, node: Any, recorder: BagRecorder) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+
+        from hrsg_plant_sim import ros_graph as graph
+
+        self._node = node
+        self._recorder = recorder
+        self._array = DiagnosticArray
+        self._name = node.get_name() + graph.DIAG_LINKS_SUFFIX
+        self._pub = node.create_publisher(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+                                          graph.diagnostics_qos())
+        self._last: dict[str, int] | None = None
+        self._timer = node.create_timer(0.1, self.check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.check()
+
+    def check(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        counts = self._recorder.matched_publishers()
+        if counts == self._last:
+            return
+        self._last = counts
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=self._name,
+                                  message="matched publishers per recorded topic")
+        status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
+        self._pub.publish(self._array(status=[status]))
+
+
 def parse_topics(entries: Sequence[str], all_hrsg: bool) -> tuple[dict[str, str], list[str]]:
     """``/a`` or ``/a:pkg/msg/Type`` entries -> (known topic -> type, topics needing discovery)."""
     topics: dict[str, str] = dict(HRSG_TOPIC_TYPES) if all_hrsg else {}
@@ -255,6 +299,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--discover-timeout-s", type=float, default=10.0,
                         help="how long to wait for the type of a topic given without one")
     parser.add_argument("--node-name", default="hrsg_recorder")
+    parser.add_argument("--report-links", action="store_true",
+                        help="publish the subscriptions' matched publisher counts on /diagnostics "
+                             "(status '<node>: links')")
     args = parser.parse_args(argv)
 
     try:
@@ -301,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                best_effort_topics=args.best_effort,
                                compression=args.compression)
         recorder.start()
+        links = RecorderLinkReporter(node, recorder) if args.report_links else None
         _say(f"recording {len(topics)} topics to {recorder.bag_dir}: {' '.join(sorted(topics))}")
         _say("ready")
         while not stop.is_set():
@@ -309,6 +357,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)
+        if links is not None:
+            links.check()
         summary = recorder.close()
         _say(f"closed {summary.bag_dir} messages={summary.message_count}")
     except Exception as exc:  # report, do not hide: the bag may then need `bagio recover`

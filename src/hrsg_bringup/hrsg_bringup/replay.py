@@ -83,9 +83,10 @@ import yaml
 from hrsg_bringup.trace import COLUMNS, Trace, TraceBuilder
 from hrsg_plant_sim.model import ConfigError, ModelConfig, load_model_config
 from hrsg_plant_sim.paths import config_path
+from hrsg_bringup.replay_bag import BagSource, open_source
 from hrsg_plant_sim.replay_source import (TOPIC_COMMAND, TOPIC_FAULT, TOPIC_MEASUREMENT,
-                                          TOPIC_RECOMMENDATION, TOPIC_STATE, BagSource,
-                                          RecordedSource, ReplaySample, open_source)
+                                          TOPIC_RECOMMENDATION, TOPIC_STATE, RecordedSource,
+                                          ReplaySample)
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_plant_sim.signals import FaultEstimate, StateEstimate, ValveCommand
 
@@ -1003,9 +1004,12 @@ def replay_expected_endpoints(nodes: Sequence[str], feeds: Feeds,
     chosen = set(nodes)
     evaluation = {EVALUATOR_NODE} | ({RECORDER_NODE} if recorder else set())
     consumers = {ros[k] for k in chosen}
+    # the recorder records /hrsg/measurement, /clock, the replayed outputs and the recorded
+    # inputs the player publishes (run_replay_graph's rec_topics)
+    rec = {RECORDER_NODE} if recorder else set()
     exp: dict[str, tuple[set[str], set[str]]] = {
-        TOPIC_MEASUREMENT: ({PLAYER_NODE}, consumers),
-        graph.TOPIC_CLOCK: ({PLAYER_NODE}, consumers),
+        TOPIC_MEASUREMENT: ({PLAYER_NODE}, consumers | rec),
+        graph.TOPIC_CLOCK: ({PLAYER_NODE}, consumers | rec),
         graph.TOPIC_DIAGNOSTICS: ({PLAYER_NODE}, {EVALUATOR_NODE}),
     }
     state_subs = {ros[k] for k in chosen & {PINN, CONTROLLER}}
@@ -1013,11 +1017,11 @@ def replay_expected_endpoints(nodes: Sequence[str], feeds: Feeds,
     if OBSERVER in chosen:
         exp[TOPIC_STATE] = ({ros[OBSERVER]}, state_subs | evaluation | {PLAYER_NODE})
     elif feeds.state_from_recording:
-        exp[TOPIC_STATE] = ({PLAYER_NODE}, state_subs)
+        exp[TOPIC_STATE] = ({PLAYER_NODE}, state_subs | rec)
     if PINN in chosen:
         exp[TOPIC_FAULT] = ({ros[PINN]}, fault_subs | evaluation | {PLAYER_NODE})
     elif feeds.fault_from_recording:
-        exp[TOPIC_FAULT] = ({PLAYER_NODE}, fault_subs)
+        exp[TOPIC_FAULT] = ({PLAYER_NODE}, fault_subs | rec)
     if CONTROLLER in chosen:
         exp[TOPIC_RECOMMENDATION] = ({ros[CONTROLLER]}, evaluation | {PLAYER_NODE})
     return exp
@@ -1061,6 +1065,11 @@ class _Evaluator:
         self.nodes = tuple(nodes)
         self.finished = False
         self.player_status: dict[str, str] = {}
+        #: node -> {topic: matched count} of the link reports on /diagnostics (the replayed
+        #: nodes' LinkReporter: matched subscriptions; the recorder's: matched publishers)
+        self.links: dict[str, dict[str, int]] = {}
+        self._parse_links = graph.parse_links
+        self._diag_topic = graph.TOPIC_DIAGNOSTICS
         self.last_progress = time.monotonic()
         self.wrong_topic: list[str] = []
         self.out: dict[str, list[Any]] = {}
@@ -1103,6 +1112,10 @@ class _Evaluator:
 
     def _on_diag(self, msg: Any) -> None:
         for st in msg.status:
+            links = self._parse_links(st)
+            if links is not None:
+                self.links[links[0]] = links[1]
+                continue
             if st.name == DIAG_PLAYER_RUN:
                 self.player_status = {kv.key: kv.value for kv in st.values}
                 self.last_progress = time.monotonic()
@@ -1119,6 +1132,24 @@ class _Evaluator:
             have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
             out += [f"{topic}: no publisher {p}" for p in sorted(pubs - have_p)]
             out += [f"{topic}: no subscriber {s}" for s in sorted(subs - have_s)]
+        # Discovered by this process is not matched by the others: a volatile reader (the
+        # recorder) keeps nothing published before ITS match. Like the orchestrator, wait for
+        # the link reports: every replayed node's publisher has matched all its subscribers
+        # (the player checks its own publishers before it accepts start), and the recorder's
+        # subscriptions have matched every publisher.
+        for topic, (pubs, subs) in self.expected.items():
+            if topic == self._diag_topic:
+                continue
+            for name in sorted(pubs - {PLAYER_NODE}):
+                matched = self.links.get(name, {}).get(topic)
+                if matched is None or matched < len(subs):
+                    out.append(f"{topic}: publisher {name} has matched "
+                               f"{'no' if matched is None else matched} of {len(subs)} subscribers")
+            if RECORDER_NODE in subs:
+                matched = self.links.get(RECORDER_NODE, {}).get(topic)
+                if matched is None or matched < len(pubs):
+                    out.append(f"{topic}: {RECORDER_NODE} has matched "
+                               f"{'no' if matched is None else matched} of {len(pubs)} publishers")
         for sub in self._subs:
             if sub.topic_name != TOPIC_COMMAND and sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: {EVALUATOR_NODE} subscription not matched")
@@ -1182,7 +1213,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
     :class:`~hrsg_bringup.orchestrator.GraphError` subclasses (naming the failing process and
     showing its last log lines) or :class:`ReplayError`."""
     from hrsg_bringup.orchestrator import (NODE_MODULES, ConnectTimeout, NodeFailure,
-                                           RunTimeout, _check_children, _Signals,
+                                           RunTimeout, Signals, check_children,
                                            child_environment, dump_parameters, node_argv,
                                            params_files, shell_depth)
     from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
@@ -1203,7 +1234,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
     requested = domain_id if domain_id is not None else (int(env_domain) if env_domain else None)
     pace = [{OBSERVER: TOPIC_STATE, PINN: TOPIC_FAULT, CONTROLLER: TOPIC_RECOMMENDATION}[k]
             for k in cfg.nodes]
-    with DomainLease.acquire(requested) as lease, _Signals() as sigs, \
+    with DomainLease.acquire(requested) as lease, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-replay-") as tmp:
         setpoint_file = setpoint.materialize(Path(tmp))
         run_doc = replay_run_parameters(cfg, feeds, setpoint_file)
@@ -1234,7 +1265,8 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                 rec_topics.append(TOPIC_FAULT)
             extra.append(ManagedProcess(RECORDER_NODE, [
                 sys.executable, "-m", "hrsg_bringup.recorder", "--out", str(record_dir),
-                "--node-name", RECORDER_NODE, "--topics", *rec_topics], env, echo=say))
+                "--node-name", RECORDER_NODE, "--report-links", "--topics", *rec_topics],
+                env, echo=say))
         procs = nodes + [player] + extra
         ev: _Evaluator | None = None
         try:
@@ -1250,7 +1282,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
             while True:
                 ev.spin_once(0.05)
                 _check_signal(sigs)
-                _check_children(procs, "while the replay graph was connecting")
+                check_children(procs, "while the replay graph was connecting")
                 if ev.commanding_controller():
                     raise ReplayError(
                         f"{NODE_ROS_NAMES[CONTROLLER]} publishes {TOPIC_COMMAND} in a replay: with "
@@ -1286,7 +1318,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                         "controller node does not honour it")
                 if ev.finished and ev.complete():
                     break
-                _check_children(procs, f"during the replay ({ev.progress()})")
+                check_children(procs, f"during the replay ({ev.progress()})")
                 now = time.monotonic()
                 if timeout_s is not None and now - t_start > timeout_s:
                     raise RunTimeout(f"the replay exceeded --timeout {timeout_s:g} s ({ev.progress()})")

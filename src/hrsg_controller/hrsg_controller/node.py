@@ -6,7 +6,8 @@ config/graph.yaml``. Algorithm parameters: the ``hrsg_controller`` section of co
 ``formulation``, ``scenario``): config/graph.yaml.
 
 Subscribes ``/hrsg/measurement``, ``/hrsg/state_estimate``, ``/hrsg/fault_estimate``; publishes
-``/hrsg/valve_command``. docs/CONTRACTS.md step 4:
+``/hrsg/valve_command`` (parameter ``shadow: true``: only ``/hrsg/valve_recommendation``, with
+``shadow = true``, and no /hrsg/valve_command publisher). docs/CONTRACTS.md step 4:
 ``cmd_k = controller.step(meas_k, est_k, fault_k, x1_ref(t_k))``.
 
 Controllers (parameter ``controller``, built by :func:`hrsg_controller.factory.make_controller`):
@@ -78,8 +79,11 @@ class ControllerNode(Node):
         self._fault: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
         self._truth: graph.SampleBuffer[Truth] = graph.SampleBuffer(depth)
         self._next = 0
-        self._pub = self.create_publisher(ValveCommandMsg, graph.TOPIC_COMMAND, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {graph.TOPIC_COMMAND: self._pub})
+        self._shadow: bool = bool(shell["shadow"])
+        # shadow mode: no /hrsg/valve_command publisher at all, so nothing can act on the output
+        self._out_topic = graph.TOPIC_RECOMMENDATION if self._shadow else graph.TOPIC_COMMAND
+        self._pub = self.create_publisher(ValveCommandMsg, self._out_topic, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {self._out_topic: self._pub})
         qos = graph.input_qos(self._mode, depth)
         self._subs: list[Any] = [
             self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
@@ -93,6 +97,7 @@ class ControllerNode(Node):
             self._subs.append(self.create_subscription(
                 PlantTruth, graph.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), qos))
         self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
+                               f"output {self._out_topic}, "
                                f"formulation {shell['formulation']}, scenario setpoint of "
                                f"{scenario.name}")
 
@@ -141,6 +146,8 @@ class ControllerNode(Node):
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
         cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k))
+        if self._shadow:
+            cmd = replace(cmd, shadow=True)
         self._pub.publish(command_to_msg(cmd, meas.t_s))
         self._next = k + 1
 

@@ -11,9 +11,11 @@ One interface, :class:`MeasurementSource`, serves both uses of a measurement str
   the recorded truth, state estimate, fault estimate and valve command of the same sample.
 
 Implementations: :class:`SimulatorSource` (a :class:`~hrsg_plant_sim.plant.Plant`),
-:class:`BagSource` (a rosbag2 MCAP directory as written by ``hrsg run --record`` or
-``python -m hrsg_bringup.make_bags``), :class:`CsvSource` (a historian export read by
-:mod:`hrsg_plant_sim.dcs_log`). :func:`open_source` picks one from a ``kind:path`` spec.
+:class:`CsvSource` (a historian export read by :mod:`hrsg_plant_sim.dcs_log`; :func:`open_csv_source`)
+and, in hrsg_bringup (it reads bags with :mod:`hrsg_bringup.bagio`, and this package never
+depends on hrsg_bringup), :class:`hrsg_bringup.replay_bag.BagSource` (a rosbag2 MCAP directory
+as written by ``hrsg run --record`` or ``python -m hrsg_bringup.make_bags``).
+:func:`hrsg_bringup.replay_bag.open_source` picks one from a ``kind:path`` spec.
 
 Invalid samples are skipped, never passed on
 ---------------------------------------------
@@ -48,7 +50,7 @@ from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
 from hrsg_plant_sim.model import Disturbances
-from hrsg_plant_sim.signals import (SOURCE_BAG, SOURCE_DCS_LOG, SOURCE_SIMULATOR, FaultEstimate,
+from hrsg_plant_sim.signals import (SOURCE_DCS_LOG, SOURCE_SIMULATOR, FaultEstimate,
                                     Measurement, StateEstimate, Truth, ValveCommand)
 
 #: Topic names of the graph (docs/CONTRACTS.md), as stored in bags.
@@ -339,7 +341,7 @@ class RecordedSource(MeasurementSource):
         return out
 
 
-class _Keeper:
+class SampleKeeper:
     """Validation + time order + renumbering shared by the bag and CSV sources."""
 
     def __init__(self, source_code: int, max_samples: int | None,
@@ -385,77 +387,6 @@ class _Keeper:
         return True
 
 
-class BagSource(RecordedSource):
-    """A bag directory (rosbag2, MCAP) with at least /hrsg/measurement.
-
-    Recorded /hrsg/truth, /hrsg/state_estimate, /hrsg/fault_estimate and /hrsg/valve_command are
-    attached to the measurement with the same ``sample_index`` (a missing one is None). The
-    closing truth (sample index = last measurement's + 1) is kept when the last measurement is.
-    ``metadata`` is the bag's ``rosbag2_bagfile_information``; ``custom_data`` its custom data
-    (``hrsg_synthetic: "true"`` marks the bags of hrsg_bringup.make_bags).
-    """
-
-    kind = "bag"
-    source_code = SOURCE_BAG
-
-    def __init__(self, bag_dir: str | Path, *, max_samples: int | None = None,
-                 validation_file: str | Path | None = None) -> None:
-        from hrsg_bringup.bagio import read_bag_mcap, read_metadata
-
-        self.bag_dir = Path(bag_dir)
-        self.metadata = read_metadata(self.bag_dir)
-        self.custom_data: dict[str, str] = dict(self.metadata.get("custom_data") or {})
-        topics = (TOPIC_MEASUREMENT, TOPIC_TRUTH, TOPIC_STATE, TOPIC_FAULT, TOPIC_COMMAND)
-        data = read_bag_mcap(self.bag_dir, topics=topics)
-        meas_msgs = data.get(TOPIC_MEASUREMENT) or []
-        if not meas_msgs:
-            from hrsg_bringup.bagio import BagError
-
-            raise BagError(f"{self.bag_dir}: no {TOPIC_MEASUREMENT} messages to replay")
-
-        def by_index(topic: str, conv: Any) -> dict[int, Any]:
-            out: dict[int, Any] = {}
-            for m in data.get(topic) or []:
-                sig = conv(m.fields)
-                out[int(sig.sample_index)] = sig
-            return out
-
-        self.topics_present = sorted(t for t in topics if data.get(t))
-        truths = by_index(TOPIC_TRUTH, truth_from_fields)
-        states = by_index(TOPIC_STATE, state_from_fields)
-        faults = by_index(TOPIC_FAULT, fault_from_fields)
-        commands = by_index(TOPIC_COMMAND, command_from_fields)
-        measurements = sorted((measurement_from_fields(m.fields) for m in meas_msgs),
-                              key=lambda m: m.sample_index)
-        keeper = _Keeper(self.source_code, max_samples, validation_file)
-        last_kept_src: int | None = None
-        for meas in measurements:
-            if keeper.full:
-                break
-            k = meas.sample_index
-            if keeper.offer(meas, truths.get(k), states.get(k), faults.get(k), commands.get(k)):
-                last_kept_src = k
-        # Truth of the sample after the last kept one carries the spray over the last kept
-        # interval (the recording's closing truth, or the next sample's when cut short).
-        closing = None
-        if last_kept_src is not None and last_kept_src + 1 in truths:
-            closing = replace(truths[last_kept_src + 1], sample_index=len(keeper.kept))
-        dts = [s.meas.dt_s for s in keeper.kept[:1]] or [measurements[0].dt_s]
-        self.synthetic = self.custom_data.get("hrsg_synthetic", "").lower() == "true" or \
-            all(m.source == SOURCE_SIMULATOR for m in measurements)
-        self.description = (f"bag {self.bag_dir.name}"
-                            + (f" (scenario {self.custom_data['hrsg_scenario']})"
-                               if self.custom_data.get("hrsg_scenario", self.bag_dir.name)
-                               != self.bag_dir.name else "")
-                            + (" — SYNTHETIC data" if self.synthetic else ""))
-        super().__init__(keeper.kept, keeper.skipped, dts[0], closing)
-        self.n_source_samples = len(measurements)
-
-    def has(self, topic: str) -> bool:
-        """Whether the bag carries messages on ``topic``."""
-        return topic in self.topics_present
-
-
 class CsvSource(RecordedSource):
     """A DCS historian CSV export, read and resampled by :func:`hrsg_plant_sim.dcs_log.read_dcs_csv`.
 
@@ -479,7 +410,7 @@ class CsvSource(RecordedSource):
         self.tag_map = tmap
         self.result = read_dcs_csv(self.path, tmap, dt_s=dt_s, method=method)
         self.report = self.result.report
-        keeper = _Keeper(self.source_code, max_samples, validation_file)
+        keeper = SampleKeeper(self.source_code, max_samples, validation_file)
         for k, meas in enumerate(self.result.measurements):
             if keeper.full:
                 break
@@ -516,25 +447,19 @@ def _says_synthetic(path: Path, max_lines: int = 20) -> bool:
     return False
 
 
-def open_source(spec: str, *, tags: str | Path | None = None, max_samples: int | None = None,
-                validation_file: str | Path | None = None) -> RecordedSource:
-    """A replay source from ``bag:DIR``, ``csv:FILE`` or a bare path (a directory is a bag,
-    a file a CSV). ``tags``: the CSV tag map (default config/dcs_tags.yaml)."""
-    kind, sep, rest = spec.partition(":")
-    if sep and kind in ("bag", "csv"):
-        path = Path(rest)
-    else:
-        path = Path(spec)
-        kind = "bag" if path.is_dir() else "csv"
-    if kind == "bag":
-        return BagSource(path, max_samples=max_samples, validation_file=validation_file)
+def open_csv_source(path: str | Path, *, tags: str | Path | None = None,
+                    max_samples: int | None = None,
+                    validation_file: str | Path | None = None) -> CsvSource:
+    """A :class:`CsvSource` over ``path``. ``tags``: the tag map file (default
+    config/dcs_tags.yaml). Bags (``bag:DIR``) are opened by
+    :func:`hrsg_bringup.replay_bag.open_source`, which handles both kinds of spec."""
     from hrsg_plant_sim.dcs_log import load_tag_map
 
-    return CsvSource(path, load_tag_map(tags) if tags is not None else None,
+    return CsvSource(Path(path), load_tag_map(tags) if tags is not None else None,
                      max_samples=max_samples, validation_file=validation_file)
 
 
-__all__ = ["MeasurementSource", "SimulatorSource", "RecordedSource", "BagSource", "CsvSource",
-           "ReplaySample", "SkippedSample", "ReplayGap", "open_source",
+__all__ = ["MeasurementSource", "SimulatorSource", "RecordedSource", "CsvSource",
+           "ReplaySample", "SkippedSample", "ReplayGap", "SampleKeeper", "open_csv_source",
            "measurement_from_fields", "truth_from_fields", "state_from_fields",
            "fault_from_fields", "command_from_fields"]

@@ -169,6 +169,8 @@ CONTROLLER_SHELL_SPECS: tuple[ParamSpec, ...] = (
               "(phi_hat = 0)", str, choices=("smc", "pid", "pi", "smc-oracle", "smc-nofault")),
     ParamSpec("formulation", "paper: eq. 7 as printed; default: our documented variant",
               str, choices=("paper", "default")),
+    ParamSpec("shadow", "publish ValveCommand(shadow=true) on /hrsg/valve_recommendation "
+              "instead of /hrsg/valve_command; nothing acts on it", bool),
 )
 
 
