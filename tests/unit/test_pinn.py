@@ -245,3 +245,64 @@ def test_state_dict_round_trip_after_window_restart_and_many_samples() -> None:
         se = StateEstimate(m.sample_index, m.x1_c, 494.0, 0.0, a.phi_hat)
         assert a.step(m, se) == b.step(m, se)
         plant.apply(excitation(plant.t_s))
+
+
+def test_savgol_off_centre_coefficients_are_exact_for_polynomials() -> None:
+    t = np.arange(-15, 16) * 1.0
+    x = 3.0 + 0.5 * t - 0.02 * t ** 2 + 1e-4 * t ** 3
+    tc = 3.0                                          # 3 samples after the centre (delay 12)
+    assert savgol_coefficients(31, 3, 0, 1.0, 3) @ x == pytest.approx(3.0 + 0.5 * tc - 0.02 * tc ** 2 + 1e-4 * tc ** 3)
+    assert savgol_coefficients(31, 3, 1, 1.0, 3) @ x == pytest.approx(0.5 - 0.04 * tc + 3e-4 * tc ** 2)
+    assert savgol_coefficients(31, 3, 2, 1.0, 3) @ x == pytest.approx(-0.04 + 6e-4 * tc)
+    np.testing.assert_array_equal(savgol_coefficients(31, 3, 1, 1.0, 0),
+                                  savgol_coefficients(31, 3, 1, 1.0))
+    raw = load_ros_parameters("hrsg_pinn")
+    with pytest.raises(ConfigError, match="sg_delay_samples"):
+        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_delay_samples": 16}})
+
+
+def _fault_after_healthy(phi_floor: float, seed: int = 13):
+    raw = load_ros_parameters("hrsg_pinn")
+    raw["default"] = {**raw["default"], "phi_floor": phi_floor}
+    est = make_estimator(MC, raw)
+    plant = MiniPlant(MC, noise_c=0.1, seed=seed, phi_fn=lambda t: 0.5 if t >= 500.0 else 0.0,
+                      u0_kg_s=4.0)
+    b2 = []
+    orig_step = est.step
+
+    def step(m, se):
+        f = orig_step(m, se)
+        b2.append(float(est.theta[-1]))
+        return f
+    est.step = step
+    ph, phi, _ = run(est, plant, 650, excitation)
+    return ph, np.array(b2)
+
+
+def test_phi_floor_bounds_the_output_bias_and_speeds_up_a_new_fault() -> None:
+    """With phi = 0 the unbounded output bias sinks deep into the sigmoid's flat tail and a
+    later fault must first climb back out; the floor keeps it at logit(phi_floor)."""
+    floor = CFG.default.phi_floor
+    assert floor > 0.0
+    ph_f, b2_f = _fault_after_healthy(floor)
+    ph_0, b2_0 = _fault_after_healthy(0.0)
+    assert np.all(b2_f >= math.log(floor / (1 - floor)) - 1e-12)
+    assert b2_0[:500].min() < math.log(floor / (1 - floor)) - 1.0     # sinks without the floor
+    assert np.all(ph_f[200:500] < 0.03)                                 # healthy: no false phi
+    reach = lambda ph: int(np.argmax(ph[500:] > 0.25))                  # noqa: E731
+    assert reach(ph_f) < reach(ph_0), (reach(ph_f), reach(ph_0))
+    assert abs(ph_f[-1] - 0.5) < 0.05
+
+
+def test_recency_weighting_follows_a_change_sooner() -> None:
+    def estimate(tau: float) -> np.ndarray:
+        raw = load_ros_parameters("hrsg_pinn")
+        raw["default"] = {**raw["default"], "window_tau_s": tau}
+        plant = MiniPlant(MC, noise_c=0.1, seed=14, phi_fn=lambda t: 0.5 if t >= 200.0 else 0.2,
+                          u0_kg_s=4.0)
+        return run(make_estimator(MC, raw), plant, 300, excitation)[0]
+    flat, near_flat, recent = estimate(0.0), estimate(1e5), estimate(5.0)
+    assert np.max(np.abs(flat - near_flat)) < 1e-3        # tau >> window: equal weights
+    k = 200 + 25
+    assert abs(recent[k] - 0.5) < abs(flat[k] - 0.5)
+    assert abs(recent[-1] - 0.5) < 0.05

@@ -38,7 +38,7 @@ def test_converges_from_wrong_x2_noise_free() -> None:
     first = int(np.argmax(np.abs(err) < 0.5))
     # the model alone (no injection) forgets an x2 error with the mixing time constant
     # T2 = 1/(K3 (d2 + u)): 20 -> 0.5 degC takes T2 ln 40 (36 s); the e1 injection must beat it
-    # (measured 23 s; with lam2 = 0 or a wrong-signed injection it takes 36 / 75 s).
+    # (measured 18 s; with lam2 = 0 or a wrong-signed injection it takes 36 / 115 s).
     d = MC.nominal
     open_loop_s = math.log(20.0 / 0.5) / (MC.params.K3 * (d.d2 + plant.u_prev))
     assert 0 < first < 0.85 * open_loop_s, f"took {first} s to get within 0.5 C"

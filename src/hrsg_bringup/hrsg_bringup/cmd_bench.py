@@ -1,6 +1,12 @@
 """``hrsg bench``: benchmark figures as JSON on stdout.
 
-Sections (``--sections``, default all registered, in order):
+Sections, in order. By default only the fast in-process ones (:data:`SECTIONS`) run; the
+optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--sections``)::
+
+    hrsg bench                      # environment, components, harness
+    hrsg bench --graph --replay     # ... plus graph_lockstep, graph_realtime, replay
+    hrsg bench --sections harness graph_lockstep
+
 
 * ``environment`` — interpreter, torch and numpy versions, CPU count, torch threads;
 * ``components`` — per-sample step time of each core measured over one timed in-process run of
@@ -9,11 +15,15 @@ Sections (``--sections``, default all registered, in order):
   samples), controller, trace recording; p50 / p99 / mean in microseconds;
 * ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
   factor (simulated s per wall s), plus process CPU time and the CPU-based factor and the
-  1-minute load average (on shared cores the wall figure depends on the other load).
+  1-minute load average (on shared cores the wall figure depends on the other load);
+* ``--graph`` (:mod:`hrsg_bringup.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
+  the node graph as separate processes (minutes; run inside ``unshare -n``);
+* ``--replay`` (:mod:`hrsg_bringup.replay`): ``replay``, the 1-hour bag through observer + PINN
+  in lockstep, next to the closed-loop harness.
 
-Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS`, or ship
-a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str, callable]`` (loaded
-if the module exists; e.g. the ROS-graph benchmark).
+Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS` (runs by
+default), or ship a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str,
+callable]`` (loaded if the module exists; opt-in through the flag named there).
 """
 from __future__ import annotations
 
@@ -105,22 +115,48 @@ SECTIONS: dict[str, Callable[[BenchOptions], dict[str, Any]]] = {
     "harness": section_harness,
 }
 
-#: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present.
-SECTION_MODULES: tuple[str, ...] = ("hrsg_bringup.bench_graph",)
+#: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present, and
+#: the ``--FLAG`` that adds their sections to a default run (opt-in).
+SECTION_MODULES: dict[str, str] = {"hrsg_bringup.bench_graph": "graph",
+                                   "hrsg_bringup.replay": "replay"}
+
+
+def optional_sections() -> dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]]:
+    """Opt-in flag -> the sections of its module (modules that are not installed: none)."""
+    out: dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]] = {}
+    for name, flag in SECTION_MODULES.items():
+        if importlib.util.find_spec(name) is None:
+            continue
+        out.setdefault(flag, {}).update(importlib.import_module(name).SECTIONS)
+    return out
 
 
 def all_sections() -> dict[str, Callable[[BenchOptions], dict[str, Any]]]:
+    """Every section: the default ones, then the opt-in ones."""
     out = dict(SECTIONS)
-    for name in SECTION_MODULES:
-        if importlib.util.find_spec(name) is None:
-            continue
-        out.update(importlib.import_module(name).SECTIONS)
+    for group in optional_sections().values():
+        out.update(group)
     return out
+
+
+def default_sections(flags: Any = ()) -> list[str]:
+    """What runs without ``--sections``: :data:`SECTIONS`, plus the groups whose flag is set."""
+    chosen = list(SECTIONS)
+    for flag, group in optional_sections().items():
+        if flag in flags:
+            chosen += [s for s in group if s not in chosen]
+    return chosen
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sections", nargs="+", default=None, metavar="NAME",
-                   help="sections to run (default all: " + ", ".join(all_sections()) + ")")
+                   help="sections to run (default: " + ", ".join(SECTIONS) + ", plus those of "
+                        "--graph / --replay; known: " + ", ".join(all_sections()) + ")")
+    p.add_argument("--graph", action="store_true",
+                   help="also run the ROS-graph sections (graph_lockstep, graph_realtime: "
+                        "node processes, minutes; use unshare -n)")
+    p.add_argument("--replay", action="store_true",
+                   help="also run the replay section (the 1-hour bag through observer + PINN)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO,
                    help=f"scenario name or file (default {DEFAULT_SCENARIO})")
     p.add_argument("--controller", default="smc", choices=CONTROLLERS)
@@ -132,7 +168,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     sections = all_sections()
-    chosen = args.sections or list(sections)
+    flags = {f for f in ("graph", "replay") if getattr(args, f, False)}
+    chosen = list(args.sections) if args.sections else default_sections(flags)
+    if args.sections:
+        chosen += [s for s in default_sections(flags) if s not in chosen and s not in SECTIONS]
     unknown = [s for s in chosen if s not in sections]
     if unknown:
         print(f"hrsg bench: error: unknown section {unknown[0]!r} (known: {', '.join(sections)})",

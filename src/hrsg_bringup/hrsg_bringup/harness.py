@@ -18,6 +18,14 @@ At sample k (t_k = k dt_s)::
   ``smc-nofault`` gets the PINN's estimate too; the factory's controller ignores it (phi_hat = 0).
 * ``x1_ref(t_k)`` is the scenario's setpoint profile sampled on the sample grid (the same array
   the plant uses), not read from the truth.
+* The safety layer runs as in the node shells (docs/method-notes.md, Safety layer; parameters:
+  config/safety.yaml): the observer is :class:`hrsg_observer.guarded.GuardedObserver`
+  (measurement validator before the SMO, divergence monitor and re-initialisation), the PINN
+  :class:`hrsg_pinn.validated.ValidatedEstimator` (validator + :class:`hrsg_pinn.guard.
+  GuardedEstimator`, no checkpoint file), the controller :class:`hrsg_controller.safety.
+  SafeController` (fallback PI, clamp, rate limit). ``now_s`` of every core is the sample time
+  ``t_k`` (the sim time at which lockstep nodes see sample k). On healthy data the wrappers
+  change nothing.
 * The observer and the PINN use the NOMINAL model (config/plant.yaml); only the plant applies
   the scenario's ``plant_mismatch``.
 
@@ -80,6 +88,12 @@ def limit_torch_threads(n: int | None = 1) -> int | None:
     return n
 
 
+def load_safety_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
+    """``{node: ros__parameters}`` of config/safety.yaml (or ``path``) for the three cores."""
+    file = Path(path) if path is not None else config_path("safety.yaml")
+    return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
+
+
 def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
     """``{node: ros__parameters}`` for the observer, PINN and controller (config/nodes.yaml)."""
     file = Path(path) if path is not None else config_path("nodes.yaml")
@@ -117,11 +131,19 @@ class ClosedLoop:
                  model_cfg: ModelConfig | None = None,
                  node_params: Mapping[str, Mapping[str, Any]] | None = None,
                  node_params_file: str | Path | None = None,
+                 safety_params: Mapping[str, Mapping[str, Any]] | None = None,
+                 safety_params_file: str | Path | None = None,
                  torch_threads: int | None = 1) -> None:
         limit_torch_threads(torch_threads)
         from hrsg_controller.factory import make_controller
+        from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
+        from hrsg_observer.guarded import GuardedObserver
         from hrsg_observer.smo import SmoConfig
         from hrsg_pinn.estimator import make_estimator
+        from hrsg_pinn.guard import GuardConfig, GuardedEstimator
+        from hrsg_pinn.validated import ValidatedEstimator
+        from hrsg_plant_sim.validation import ObserverSafetyConfig, ValidationConfig
+
 
         if node_params_file is not None:
             params_file: Path | str = Path(node_params_file)
@@ -148,10 +170,37 @@ class ClosedLoop:
         # Validate everything up front; the observer itself needs the first measurement.
         self._smo_cfg = SmoConfig.from_params(params["hrsg_observer"], params_file)
         self.plant = Plant(scenario, self.model_cfg)
-        self.pinn = make_estimator(self.model_cfg, params["hrsg_pinn"], formulation=formulation,
-                                   file=params_file)
-        self.ctrl = make_controller(controller, formulation, params["hrsg_controller"],
-                                    self.model_cfg, file=params_file)
+        s_file: Path | str = (Path(safety_params_file) if safety_params_file is not None else
+                              "(safety_params argument)" if safety_params is not None
+                              else config_path("safety.yaml"))
+        sp = dict(safety_params) if safety_params is not None else load_safety_params(s_file)
+        for node in NODE_SECTIONS:
+            if node not in sp:
+                raise ConfigError(s_file, node, "node section missing")
+        self.safety_params = sp
+        u_max = self.model_cfg.valve.u_max_kg_s
+
+        def validation(node: str) -> ValidationConfig:
+            return ValidationConfig.from_params(sp[node], u_max, s_file, node)
+
+        self.observer = GuardedObserver(
+            self.model_cfg, params["hrsg_observer"], validation("hrsg_observer"),
+            ObserverSafetyConfig.from_params(sp["hrsg_observer"], s_file), file=params_file)
+        guard_cfg = GuardConfig.from_params(sp["hrsg_pinn"], s_file)
+        if guard_cfg.checkpoint_path:   # the harness never writes checkpoint files
+            guard_cfg = replace(guard_cfg, checkpoint_path="")
+        self.pinn = ValidatedEstimator(
+            GuardedEstimator(make_estimator(self.model_cfg, params["hrsg_pinn"],
+                                            formulation=formulation, file=params_file), guard_cfg),
+            validation("hrsg_pinn"))
+        ctrl_params = params["hrsg_controller"]
+        mc = self.model_cfg
+        self.ctrl = SafeController(
+            make_controller(controller, formulation, ctrl_params, mc, file=params_file),
+            ControllerSafetyConfig(validation=validation("hrsg_controller"),
+                                   safety=SafetyConfig.from_params(sp["hrsg_controller"], s_file)),
+            u_max, mc.valve.rate_limit_kg_s2,
+            lambda: make_controller("pi", formulation, ctrl_params, mc, file=params_file))
         n = scenario.n_samples
         self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
         self._used = False
@@ -161,10 +210,8 @@ class ClosedLoop:
         if self._used:
             raise RuntimeError("a ClosedLoop runs once; prepare a new one")
         self._used = True
-        from hrsg_observer.smo import make_observer
-
         t_start = time.perf_counter()
-        plant, pinn, ctrl = self.plant, self.pinn, self.ctrl
+        plant, pinn, ctrl, observer = self.plant, self.pinn, self.ctrl, self.observer
         n = self.scenario.n_samples
         builder = TraceBuilder(n)
         ref = self._ref
@@ -176,24 +223,21 @@ class ClosedLoop:
             t_plant, t_smo, t_pinn, t_ctrl, t_trace = (tim[c] for c in
                                                        ("plant", "smo", "pinn", "controller", "trace"))
 
-        meas0, _ = plant.measure()
-        smo = make_observer(self.model_cfg, meas0, self.node_params["hrsg_observer"],
-                            file=self._params_file)
         phi_prev = pinn.phi_hat
         measure, apply, smo_step, pinn_step, ctrl_step = (
-            plant.measure, plant.apply, smo.step, pinn.step, ctrl.step)
+            plant.measure, plant.apply, observer.step, pinn.step, ctrl.step)
         add = builder.add
         for k in range(n):
             if timed:
                 c0 = clock()
                 meas, truth = measure()
                 c1 = clock()
-                est = smo_step(meas, phi_prev)
+                est = smo_step(meas, phi_prev, meas.t_s)
                 c2 = clock()
-                fault = pinn_step(meas, est)
+                fault = pinn_step(meas, est, meas.t_s)
                 c3 = clock()
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref[k])
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
                 c4 = clock()
                 apply(cmd.u_kg_s)
                 c5 = clock()
@@ -206,10 +250,10 @@ class ClosedLoop:
                 t_trace[k] = c6 - c5
             else:
                 meas, truth = measure()
-                est = smo_step(meas, phi_prev)
-                fault = pinn_step(meas, est)
+                est = smo_step(meas, phi_prev, meas.t_s)
+                fault = pinn_step(meas, est, meas.t_s)
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref[k])
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat

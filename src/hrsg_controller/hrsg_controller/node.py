@@ -44,7 +44,9 @@ from rclpy.node import Node
 from hrsg_plant_sim import ros_graph as graph
 from hrsg_plant_sim.ros_convert import (command_to_msg, fault_from_msg, measurement_from_msg,
                                   state_from_msg, truth_from_msg)
+from hrsg_controller import safety as safety_mod
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
+from hrsg_plant_sim import validation as val
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, Truth
@@ -62,8 +64,19 @@ class ControllerNode(Node):
         overrides = graph.declare_scenario_overrides(self)
         model_cfg = load_model_config(shell["model_config"] or None)
         self.controller_name: str = shell["controller"]
-        self._ctrl = make_controller(self.controller_name, shell["formulation"],
-                                     graph.nested_parameters(algo), model_cfg)
+        where = f"node {self.get_name()} parameters"
+        safety = graph.nested_parameters(graph.declare_specs(
+            self, val.PARAMETER_SPECS + safety_mod.PARAMETER_SPECS))
+        form, ctrl_params = shell["formulation"], graph.nested_parameters(algo)
+        # safety layer: validation, fallback PI, clamp and rate limit around the controller
+        self._ctrl = safety_mod.SafeController(
+            make_controller(self.controller_name, form, ctrl_params, model_cfg),
+            safety_mod.ControllerSafetyConfig(
+                validation=val.ValidationConfig.from_params(
+                    safety, model_cfg.valve.u_max_kg_s, where, graph.NODE_CONTROLLER),
+                safety=safety_mod.SafetyConfig.from_params(safety, where)),
+            model_cfg.valve.u_max_kg_s, model_cfg.valve.rate_limit_kg_s2,
+            lambda: make_controller("pi", form, ctrl_params, model_cfg))
         scenario = load_scenario(shell["scenario"], overrides)
         n = scenario.n_samples
         self._ref: list[float] = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
@@ -145,7 +158,8 @@ class ControllerNode(Node):
         self._fail.check(k)
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
-        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k))
+        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s)
         if self._shadow:
             cmd = replace(cmd, shadow=True)
         self._pub.publish(command_to_msg(cmd, meas.t_s))

@@ -455,7 +455,9 @@ class SafeController:
         if phi_reason:
             self.counters["phi_dropped"] += 1
             mode = f"{mode}:phi0-{phi_reason}"
-        return self._emit(index, inner_cmd.u_kg_s, inner_cmd.v_unclamped_kg_s, phi, mode,
+        # phi_hat_used: what the inner controller used (smc-nofault ignores phi: 0)
+        used = inner_cmd.phi_hat_used if _finite(inner_cmd.phi_hat_used) else phi
+        return self._emit(index, inner_cmd.u_kg_s, inner_cmd.v_unclamped_kg_s, used, mode,
                           inner_cmd.saturated, dt_s)
 
     def _leave_degraded(self, meas: Measurement, x1_ref_c: float) -> None:

@@ -34,7 +34,9 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from hrsg_plant_sim import ros_graph as graph
 from hrsg_plant_sim.ros_convert import fault_from_msg, measurement_from_msg, state_to_msg
-from hrsg_observer.smo import PARAMETER_SPECS, SlidingModeObserver, SmoConfig, make_observer
+from hrsg_observer.guarded import GuardedObserver
+from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
+from hrsg_plant_sim import validation as val
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.signals import FaultEstimate, Measurement
 
@@ -54,11 +56,18 @@ class ObserverNode(Node):
         self._params = graph.nested_parameters(algo)
         SmoConfig.from_params(self._params, self._where)  # fail at start-up, not at sample 0
         self._model_cfg = load_model_config(shell["model_config"] or None)
+        safety = graph.nested_parameters(graph.declare_specs(
+            self, val.PARAMETER_SPECS + val.OBSERVER_SAFETY_SPECS))
+        # safety layer (docs/method-notes.md): validator before the SMO, divergence monitor
+        self._guarded = GuardedObserver(
+            self._model_cfg, self._params,
+            val.ValidationConfig.from_params(safety, self._model_cfg.valve.u_max_kg_s,
+                                             self._where, graph.NODE_OBSERVER),
+            val.ObserverSafetyConfig.from_params(safety, self._where), file=self._where)
         self._mode: str = shell["timing_mode"]
         self._fail = graph.FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
 
-        self._smo: SlidingModeObserver | None = None
         self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
         self._faults: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
         self._next = 0
@@ -158,11 +167,13 @@ class ObserverNode(Node):
     def _process(self, meas: Measurement, phi_hat_prev: float) -> None:
         k = meas.sample_index
         self._fail.check(k)
-        if self._smo is None:
-            self._smo = make_observer(self._model_cfg, meas, self._params, file=self._where)
-        est = self._smo.step(meas, phi_hat_prev)
-        self._pub.publish(state_to_msg(est, meas.t_s))
-        self._next = k + 1
+        # now_s: the sample time in lockstep (= the sim time at which sample k is handled, and
+        # what the harness uses), the node clock in realtime
+        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        est = self._guarded.step(meas, phi_hat_prev, now_s)
+        if est is not None:  # None: duplicate / out-of-order sample, dropped
+            self._pub.publish(state_to_msg(est, meas.t_s))
+            self._next = k + 1
 
 
 def main(args: Sequence[str] | None = None) -> int:

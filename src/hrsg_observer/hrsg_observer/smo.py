@@ -103,10 +103,6 @@ def _finite_disturbances(d: Disturbances) -> bool:
     return all(math.isfinite(v) for v in d.as_tuple())
 
 
-def _lerp_d(a: Disturbances, b: Disturbances, alpha: float) -> Disturbances:
-    return Disturbances(*(va + alpha * (vb - va) for va, vb in zip(a.as_tuple(), b.as_tuple())))
-
-
 class SlidingModeObserver:
     """Paper eq. 3 with e1 in both injections; see the module docstring for the discretisation."""
 
@@ -223,7 +219,7 @@ class SlidingModeObserver:
         dl1, dl2 = c.delta1_c, c.delta2_c
         ue = (1.0 - phi) * u
         pa = d_prev.as_tuple()
-        # [va, vb - va] per disturbance; FOH value at alpha: va + alpha (vb - va), as _lerp_d
+        # [va, vb - va] per disturbance; the FOH value at alpha is va + alpha (vb - va)
         a1, a2, a3, a4, a5, a6, a7 = pa
         s1, s2, s3, s4, s5, s6, s7 = (vb - va for va, vb in zip(pa, d_now.as_tuple()))
         if inject:

@@ -29,9 +29,11 @@ every sample, on a sliding window. Two formulations (config ``formulation``):
           x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
 
       with x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (order ``sg_order``) over the
-      last ``sg_window_samples`` samples, evaluated at the window centre: the training sample of
-      step k describes time ``t_c = t_{k-h}``, ``h = (sg_window_samples-1)/2`` (the filter's
-      delay, handled by pairing it with the disturbances of sample c and the spray
+      last ``sg_window_samples`` samples, evaluated ``h = sg_delay_samples`` samples before the
+      newest one (``(sg_window_samples-1)/2`` = the window centre, the least noisy point; 12 of
+      31 in config: 3 s less delay for a little more derivative noise): the training sample of
+      step k describes time ``t_c = t_{k-h}`` (the filter's delay, handled by pairing it with
+      the disturbances of sample c and the spray
       ``u_c = (u_cmd(c) + u_cmd(c+1))/2``, the mean of the commands held on the two intervals
       meeting at t_c). The residual is ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)``, scaled by
       ``K3 u_max (d4 - d5)`` (its value for phi error 1 at full spray) to be O(1). The SMO's
@@ -43,12 +45,18 @@ every sample, on a sliding window. Two formulations (config ``formulation``):
       Without a fresh excited sample there is no gradient step and phih is held (status HOLD).
     * **Sliding window** of excited samples whose time lies within ``window_s`` of the newest
       one; ``steps_per_sample`` Adam steps per excited sample once ``min_samples`` are present.
+      The mean of the squared residuals can be recency-weighted (``window_tau_s`` > 0: weight
+      ``exp(-age / window_tau_s)``; off in config, docs/method-notes.md for the trade-off).
     * **Bias-dominated network, regularised toward its initial weights.** Initial hidden and
       output weights ~ N(0, ``init_weight_std``), output bias ``logit(phi_init)``; Adam with
       learning rate ``lr`` on the output bias and ``lr * weight_lr_ratio`` on every other weight;
       loss term ``lam_reg ||W - W0||^2`` on the weights and ``lam_reg_bias (b - b0)^2`` on the
       output bias. The net stays a smooth, nearly scalar map of its inputs, and there is no pull
-      toward sigmoid(0) = 0.5 (the paper's ``||W||^2`` pulls every weight to 0).
+      toward sigmoid(0) = 0.5 (the paper's ``||W||^2`` pulls every weight to 0). After each Adam
+      step the output bias is projected onto ``b >= logit(phi_floor)``: with a healthy valve
+      the noisy data say phi ~ 0 and an unbounded bias sinks into the sigmoid's flat tail
+      (measured logit -8, phi 3e-4), from which a new fault must first climb back (16 s of the
+      abrupt_571 delay).
     * **Guards.** Non-finite input (x1, u, d1..d7, t, dt or x2_hat): rejected, not buffered, the
       SG window restarts (status INVALID_INPUT). Non-finite loss or gradient: weights restored
       to the last good snapshot and the Adam moments cleared (status RESTORED). A step moving

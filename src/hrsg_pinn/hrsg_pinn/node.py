@@ -26,6 +26,7 @@ uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Sequence
 
 import torch
@@ -36,7 +37,10 @@ from rclpy.node import Node
 
 from hrsg_plant_sim import ros_graph as graph
 from hrsg_plant_sim.ros_convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_pinn import guard as guard_mod
 from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
+from hrsg_pinn.validated import ValidatedEstimator
+from hrsg_plant_sim import validation as val
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.signals import Measurement, StateEstimate
 
@@ -50,13 +54,31 @@ class PinnNode(Node):
         shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
         algo = graph.declare_specs(self, PARAMETER_SPECS)
         model_cfg = load_model_config(shell["model_config"] or None)
-        self._pinn = make_estimator(model_cfg, graph.nested_parameters(algo),
-                                    file=f"node {self.get_name()} parameters")
+        where = f"node {self.get_name()} parameters"
+        safety = graph.nested_parameters(graph.declare_specs(
+            self, val.PARAMETER_SPECS + guard_mod.PARAMETER_SPECS))
+        self._guard_cfg = guard_mod.GuardConfig.from_params(safety, where)
+        guarded = guard_mod.GuardedEstimator(
+            make_estimator(model_cfg, graph.nested_parameters(algo), file=where), self._guard_cfg)
+        # phi_hat_prior is the fresh estimator's, also after a respawn: the observer's
+        # phi_hat_{-1} must be the same whether or not this process resumed a checkpoint
+        prior_phi = float(guarded.phi_hat)
+        if self._guard_cfg.checkpoint_path and Path(self._guard_cfg.checkpoint_path).is_file():
+            try:
+                resumed = guarded.resume_from(self._guard_cfg.checkpoint_path)
+                self.get_logger().warning(f"resumed from checkpoint {self._guard_cfg.checkpoint_path} "
+                                          f"(last good sample {resumed})")
+            except guard_mod.CheckpointError as exc:
+                self.get_logger().error(f"checkpoint {self._guard_cfg.checkpoint_path} unusable, "
+                                        f"starting fresh: {exc}")
+        self._pinn = ValidatedEstimator(
+            guarded, val.ValidationConfig.from_params(safety, model_cfg.valve.u_max_kg_s, where,
+                                                      graph.NODE_PINN))
         self._mode: str = shell["timing_mode"]
         self._fail = graph.FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
         self.declare_parameter(
-            "phi_hat_prior", float(self._pinn.phi_hat),
+            "phi_hat_prior", prior_phi,
             ParameterDescriptor(description="the estimator's initial phi_hat (before any sample); "
                                 "the observer's phi_hat_{-1} at sample 0",
                                 read_only=True,
@@ -106,9 +128,17 @@ class PinnNode(Node):
         assert meas is not None and est is not None
         k = meas.sample_index
         self._fail.check(k)
-        fault = self._pinn.step(meas, est)
-        self._pub.publish(fault_to_msg(fault, meas.t_s))
-        self._next = k + 1
+        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
+        if fault is not None:  # None: duplicate / out-of-order sample, dropped
+            self._pub.publish(fault_to_msg(fault, meas.t_s))
+            self._next = k + 1
+
+    def destroy_node(self) -> None:
+        """Checkpoint the last good state on shutdown (if a checkpoint path is set)."""
+        if self._guard_cfg.checkpoint_path:
+            self._pinn.guard.checkpoint(self._guard_cfg.checkpoint_path)
+        super().destroy_node()
 
 
 def main(args: Sequence[str] | None = None) -> int:
