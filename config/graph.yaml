@@ -17,6 +17,8 @@
                                 #   any late subscription match in lockstep (transient local)
     fail_at_sample: -1          # TEST HOOK only: raise at sample k (-1: off)
     model_config: ""            # nominal plant model file; "" = config/plant.yaml
+    diagnostics_period_s: 5.0   # safety health '<node>: health' on /diagnostics every 5 s of
+                                #   the node clock (sim time; the plant: steady clock)
 
 hrsg_plant_sim:
   ros__parameters:
@@ -26,6 +28,14 @@ hrsg_plant_sim:
     start_subscribers: ""       # '/topic=node,node;...' that must be discovered before start
                                 #   (hrsg run fills it in; "" = generic matched-count check only)
     autostart: false            # true: start without the start service once matched (by hand)
+    test_hooks:                 # TEST HOOKS only (fault injection into /hrsg/measurement; all off)
+      drop_fraction: 0.0        #   fraction of measurements not published (realtime only)
+      seed: 0                   #   seed of the drop draw
+      delay_s: 0.0              #   publish measurements this many wall seconds late
+      nan_x1_samples: ""        #   "k,k,...": measured x1 = NaN at these samples
+      spike_x1_samples: ""      #   "k,k,...": measured x1 + spike_x1_c at these samples
+      spike_x1_c: 0.0           #   spike size, degC
+      freeze_x1_from: -1        #   measured x1 frozen from this sample on (-1: off)
 
 hrsg_observer:
   ros__parameters:

@@ -44,9 +44,9 @@ hrsg_pinn:
       lam_reg: 1.0e-3         # weight on ||W - W0||^2 of the hidden/output weights (toward init, not 0)
       lam_reg_bias: 0.0       # weight on the output bias's distance from logit(phi_init)
       window_s: 30.0          # training window: excited samples younger than this, s
-      window_tau_s: 0.0       # recency weight exp(-age/tau) of the training samples (0 = equal weights), s
+      window_tau_s: 0.0       # recency weight exp(-age/tau) of the training samples, s (0 = equal; 15 s measured: faster, noisier)
       min_samples: 10         # excited samples needed before the first update
-      sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd); delay 15 samples
+      sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd)
       sg_order: 3             # Savitzky-Golay polynomial order
       sg_delay_samples: 12    # fit evaluated this many samples before the newest (15 = window centre)
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)

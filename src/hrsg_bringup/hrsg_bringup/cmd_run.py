@@ -6,6 +6,7 @@
              [--formulation paper|default] [--mode lockstep|realtime] [--rate R]
              [--record BAG_DIR] [--out DIR] [--set key=value ...] [--timeout S]
              [--domain-id N] [--no-compare] [--no-plots]
+             [--respawn NODE,...|all [--respawn-delay S] [--max-respawns N]]
 
 Starts hrsg_plant_sim, hrsg_observer, hrsg_pinn and hrsg_controller as separate processes
 (:mod:`hrsg_bringup.orchestrator`), waits until the graph is connected, starts the plant,
@@ -67,6 +68,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fail if the graph is not connected within S seconds (default 60)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one in 1..101)")
+    p.add_argument("--respawn", default="", metavar="NODE[,NODE]",
+                   help="realtime: restart these nodes (hrsg_observer, hrsg_pinn, hrsg_controller, "
+                        "or 'all') when their process exits (docs/reliability.md)")
+    p.add_argument("--respawn-delay", type=float, default=1.0, metavar="S",
+                   help="wait S seconds before a respawn (default 1)")
+    p.add_argument("--max-respawns", type=int, default=3, metavar="N",
+                   help="respawns allowed per node; one more exit fails the run (default 3)")
     p.add_argument("--no-compare", action="store_true",
                    help="skip the in-process PID comparison run of the figures")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
@@ -112,6 +120,13 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
     return doc
 
 
+def _respawn_nodes(text: str) -> tuple[str, ...]:
+    from hrsg_bringup.preflight import RESPAWNABLE
+
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    return tuple(RESPAWNABLE) if items == ["all"] else tuple(items)
+
+
 def main(args: argparse.Namespace) -> int:
     err = sys.stderr
     try:
@@ -119,7 +134,9 @@ def main(args: argparse.Namespace) -> int:
                              formulation=args.formulation, mode=args.mode, rate=args.rate,
                              overrides=tuple(args.overrides), record_dir=args.record,
                              timeout_s=args.timeout, connect_timeout_s=args.connect_timeout,
-                             domain_id=args.domain_id)
+                             domain_id=args.domain_id,
+                             respawn=_respawn_nodes(args.respawn),
+                             respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns)
         split_overrides(cfg.overrides)
     except ConfigError as exc:
         print(f"hrsg run: error: {exc}", file=err)

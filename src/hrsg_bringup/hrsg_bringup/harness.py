@@ -45,7 +45,7 @@ import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -56,6 +56,7 @@ from hrsg_plant_sim.params import load_ros_parameters
 from hrsg_plant_sim.paths import config_path
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
+from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 
 #: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
 CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
@@ -205,8 +206,14 @@ class ClosedLoop:
         self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
         self._used = False
 
-    def run(self, *, timed: bool = False) -> RunResult:
-        """Run the scenario to the end; ``timed`` also records per-component step times."""
+    def run(self, *, timed: bool = False,
+            on_sample: Callable[[Measurement, Truth, StateEstimate, FaultEstimate, ValveCommand], None]
+            | None = None) -> RunResult:
+        """Run the scenario to the end; ``timed`` also records per-component step times.
+
+        ``on_sample(meas, truth, est, fault, cmd)`` is called once per sample, after the plant
+        applied the command (make_bags keeps every signal this way).
+        """
         if self._used:
             raise RuntimeError("a ClosedLoop runs once; prepare a new one")
         self._used = True
@@ -256,6 +263,8 @@ class ClosedLoop:
                 cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
+            if on_sample is not None:
+                on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
         builder.record_final_u_eff(plant.u_eff_kg_s)

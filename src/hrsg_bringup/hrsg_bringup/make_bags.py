@@ -62,12 +62,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy as np
-
 from hrsg_bringup.bagio import (BagError, BagSummary, BagWriter, OfferedQos, TopicSpec,
                                 message_definition, message_type_name, normalize_type_name)
 from hrsg_bringup.harness import ClosedLoop, load_node_params
-from hrsg_bringup.trace import Trace, TraceBuilder
+from hrsg_bringup.trace import Trace
 from hrsg_plant_sim.model import ConfigError, ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
 from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
@@ -168,39 +166,23 @@ def record_closed_loop(scenario: Scenario, controller: str = DEFAULT_CONTROLLER,
                        node_params: Mapping[str, Mapping[str, Any]] | None = None) -> RecordedRun:
     """Run ``scenario`` in-process and keep every signal of every sample.
 
-    The cores come from :class:`hrsg_bringup.harness.ClosedLoop` (validated configuration);
-    the loop is the harness's order of operations (docs/CONTRACTS.md), written out here because
-    :meth:`ClosedLoop.run` returns only the trace. tests/unit/test_make_bags.py checks that the
-    trace built here equals :meth:`ClosedLoop.run`'s, column for column, bit for bit.
+    The loop is :meth:`hrsg_bringup.harness.ClosedLoop.run` itself (same cores, same safety
+    wrappers, same order of operations as the graph, docs/CONTRACTS.md); its ``on_sample``
+    callback keeps every signal of every sample.
     """
-    from hrsg_observer.smo import make_observer
     from hrsg_plant_sim.node import closing_truth
 
     mc = model_cfg if model_cfg is not None else load_model_config()
     params = dict(node_params) if node_params is not None else load_node_params()
     loop = ClosedLoop(scenario, controller, formulation, model_cfg=mc, node_params=params)
-    plant, pinn, ctrl = loop.plant, loop.pinn, loop.ctrl
-    n = scenario.n_samples
-    ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
-    oracle = controller == "smc-oracle"
-    builder = TraceBuilder(n)
-    meas0, _ = plant.measure()
-    smo = make_observer(mc, meas0, params["hrsg_observer"], file="(node_params)")
-    phi_prev = pinn.phi_hat
     samples: list[SampleSignals] = []
-    for k in range(n):
-        meas, truth = plant.measure()
-        est = smo.step(meas, phi_prev)
-        fault = pinn.step(meas, est)
-        f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-        cmd = ctrl.step(meas, est, f_ctrl, ref[k])
-        plant.apply(cmd.u_kg_s)
-        builder.add(meas, truth, est, fault, cmd)
+
+    def keep(meas: Any, truth: Any, est: Any, fault: Any, cmd: Any) -> None:
         samples.append(SampleSignals(meas, truth, est, fault, cmd))
-        phi_prev = fault.phi_hat
-    builder.record_final_u_eff(plant.u_eff_kg_s)
+
+    result = loop.run(on_sample=keep)
     return RecordedRun(scenario=scenario, controller=controller, formulation=formulation,
-                       samples=samples, closing_truth=closing_truth(plant), trace=builder.build(),
+                       samples=samples, closing_truth=closing_truth(loop.plant), trace=result.trace,
                        inputs_sha256=inputs_digest(scenario, mc, params, controller, formulation))
 
 

@@ -33,6 +33,7 @@ every case no child process outlives :func:`run_graph`.
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import signal
 import sys
@@ -72,6 +73,18 @@ RECORDED_TOPICS: tuple[str, ...] = (
     graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_STATE, graph.TOPIC_FAULT,
     graph.TOPIC_COMMAND, graph.TOPIC_CLOCK, graph.TOPIC_DIAGNOSTICS,
 )
+
+
+#: The output topic of each node ``--respawn`` may restart (its recovery is measured on it).
+RESPAWN_OUTPUT: dict[str, str] = {
+    graph.NODE_OBSERVER: graph.TOPIC_STATE,
+    graph.NODE_PINN: graph.TOPIC_FAULT,
+    graph.NODE_CONTROLLER: graph.TOPIC_COMMAND,
+}
+#: DiagnosticStatus.name of the orchestrator's respawn records on /diagnostics.
+DIAG_RESPAWN = f"{graph.NODE_ORCHESTRATOR}: respawn"
+#: Environment variable giving a child its respawn count (0 = first start).
+ENV_RESPAWN_COUNT = "HRSG_RESPAWN_COUNT"
 
 
 class GraphError(RuntimeError):
@@ -129,6 +142,10 @@ class GraphRunConfig:
     domain_id: int | None = None
     grace_s: float = 8.0
     node_parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    #: realtime only: nodes restarted when their process exits (docs/reliability.md)
+    respawn: tuple[str, ...] = ()
+    respawn_delay_s: float = 1.0
+    max_respawns: int = 3
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -139,6 +156,9 @@ class GraphRunConfig:
             raise ConfigError("--mode", self.mode, f"must be one of {list(graph.TIMING_MODES)}")
         if not (0.01 <= self.rate <= 1000.0):
             raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
+        from hrsg_bringup.preflight import check_respawn
+
+        check_respawn(self.mode, self.respawn, self.respawn_delay_s, self.max_respawns)
 
 
 @dataclass
@@ -156,6 +176,7 @@ class GraphRunResult:
     cpu_s: dict[str, float]        # CPU time of each node process at the end of the run
     run_params: dict[str, Any]     # the run's ros__parameters document (run_params.yaml)
     params_files: list[Path]       # the --params-file list every node got, in order
+    respawns: list[dict[str, Any]] = field(default_factory=list)  # one entry per respawn
 
 
 def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str, Any]]]:
@@ -283,6 +304,10 @@ class _Observer:
                 sig = to_signal(msg)
                 k = sig.sample_index
                 flags = self.seen[topic]
+                if k > self.last_index[topic]:
+                    self.last_index[topic] = k
+                if self.respawns:
+                    self._note_resume(topic, k)
                 if 0 <= k < len(flags):
                     if not flags[k]:
                         flags[k] = True
@@ -313,8 +338,39 @@ class _Observer:
         ]
         self.start_client = self.node.create_client(Trigger, graph.SERVICE_PLANT_START)
         self.expected = expected_endpoints(oracle, recorder)
+        self._diag_types = (DiagnosticArray,)
+        self._pub_diag = self.node.create_publisher(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+                                                    graph.diagnostics_qos())
+        self.respawns: list[dict[str, Any]] = []
+        self.last_index = {topic: -1 for topic in self.seen}
         self._progress_every = max(1, n // 10)
         self._say = say
+
+    def _note_resume(self, topic: str, k: int) -> None:
+        """Respawn bookkeeping: first output of the respawned node, first new command."""
+        now = time.monotonic()
+        for r in self.respawns:
+            if r["node_output_s"] is None and topic == RESPAWN_OUTPUT[r["node"]] \
+                    and now >= r["t_started"] and k > r["k_at_exit"]:
+                r["node_output_s"] = now - r["t_exit"]
+            if r["command_s"] is None and topic == graph.TOPIC_COMMAND and now >= r["t_started"] \
+                    and k > r["k_at_exit"]:
+                r["command_s"] = now - r["t_exit"]
+                r["k_resumed"] = k
+
+    def publish_respawn(self, node: str, count: int, max_count: int, status: int,
+                        pid: int | None) -> None:
+        """DiagnosticStatus ``hrsg_orchestrator: respawn`` on /diagnostics (the recorder keeps it)."""
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        st = DiagnosticStatus(level=DiagnosticStatus.WARN, name=DIAG_RESPAWN,
+                              message=f"respawned {node} ({count}/{max_count}) after exit {status}",
+                              hardware_id=node)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ("node", node), ("respawn_count", count), ("max_respawns", max_count),
+            ("exit_status", status), ("pid", pid), ("last_command_index",
+                                                    self.last_index[graph.TOPIC_COMMAND]))]
+        self._pub_diag.publish(self._diag_types[0](status=[st]))
 
     def _record_command(self, cmd: Any) -> None:
         self.builder.record_command(cmd)
@@ -480,12 +536,22 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         say(f"hrsg run: warning: {warning}")
     with DomainLease.acquire(requested) as lease, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
+        if graph.NODE_PINN in cfg.respawn:
+            # a respawned PINN resumes from its last checkpoint (hrsg_pinn.node reads it at start)
+            pinn = doc.setdefault(graph.NODE_PINN, {"ros__parameters": {}})["ros__parameters"]
+            if not pinn.get("safety.checkpoint_path"):
+                pinn["safety.checkpoint_path"] = str(Path(tmp) / "pinn_checkpoint.pt")
         params_file = Path(tmp) / "run_params.yaml"
         params_file.write_text(
             "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"
             + dump_parameters(doc))
         files = params_files(params_file)
         env = child_environment(lease.domain_id)
+        env[ENV_RESPAWN_COUNT] = "0"
+        if cfg.respawn:
+            # UDP loopback only: a SIGKILLed child leaves no shared-memory segment behind that
+            # a restarted one (or its peers) could trip over (docs/reliability.md)
+            env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
         say(f"hrsg run: scenario {scenario.name} ({scenario.n_samples} samples of {scenario.dt_s} s), "
             f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"
             + (f" at rate {cfg.rate}" if cfg.mode == graph.REALTIME else "")
@@ -510,21 +576,22 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             say(f"hrsg run: graph connected, plant started after {t_started - t0:.1f} s")
             cpu_start = {p.name: p.cpu_s() or 0.0 for p in procs}
             own_start = time.process_time()
-            _supervise_run(cfg, obs, procs, sigs, t_started, scenario)
+            _supervise_run(cfg, obs, procs, sigs, t_started, scenario, say)
             t_done = time.monotonic()
             cpu_run = {p.name: (p.cpu_s() or 0.0) - cpu_start[p.name] for p in procs}
             cpu_run[graph.NODE_ORCHESTRATOR] = time.process_time() - own_start
         finally:
             # The graph first, then the recorder, so the bag sees everything the graph sent.
-            stop_all(nodes, grace_s=cfg.grace_s)
+            # (procs, not nodes: a respawned node replaced its predecessor in procs)
+            stop_all([p for p in procs if p not in extra], grace_s=cfg.grace_s)
             stop_all(extra, grace_s=cfg.grace_s)
             if obs is not None:
                 obs.close()
         for p in extra:
             if p.poll() not in (0, None):
                 raise NodeFailure(p.name, p.poll() or 1, p.tail(), "while closing the bag")
-        for p in nodes:
-            if p.poll() != 0:
+        for p in procs:
+            if p not in extra and p.poll() != 0:
                 say(f"hrsg run: warning: {p.name} exited with status {p.poll()} at shutdown")
         trace = obs.builder.build()
         wall_s = float(obs.plant_status.get("loop_wall_s", t_done - t_started))
@@ -533,7 +600,8 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         return GraphRunResult(scenario=scenario, trace=trace, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(obs.plant_status),
                               received=dict(obs.received), domain_id=lease.domain_id,
-                              cpu_s=cpu_run, run_params=doc, params_files=files)
+                              cpu_s=cpu_run, run_params=doc, params_files=files,
+                              respawns=[dict(r) for r in obs.respawns])
 
 
 def check_children(procs: Sequence[ManagedProcess], when: str) -> None:
@@ -585,12 +653,76 @@ def _supervise_connect(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[Mana
             raise ConnectTimeout(f"the graph did not connect within {cfg.connect_timeout_s:g} s:\n{detail}")
 
 
-def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedProcess],
-                   sigs: Signals, t_started: float, scenario: Scenario) -> None:
+class _Respawner:
+    """``--respawn``: restart a listed node whose process exited, up to ``max_respawns`` times.
+
+    The new process replaces the old one in ``procs`` (so the shutdown stops it), gets
+    ``HRSG_RESPAWN_COUNT=n`` and is started ``respawn_delay_s`` after the exit was seen (the
+    supervision loop keeps spinning meanwhile). Every respawn is printed, published on
+    /diagnostics (``hrsg_orchestrator: respawn``) and returned in ``GraphRunResult.respawns``
+    with its recovery times.
+    """
+
+    def __init__(self, cfg: GraphRunConfig, obs: _Observer, procs: list[ManagedProcess],
+                 say: Callable[[str], None]) -> None:
+        self.cfg = cfg
+        self.obs = obs
+        self.procs = procs
+        self.say = say
+        self.counts = {name: 0 for name in cfg.respawn}
+        self.pending: dict[str, tuple[float, int, dict[str, Any]]] = {}  # name -> (due, index, rec)
+
+    def check(self, when: str) -> None:
+        now = time.monotonic()
+        for i, p in enumerate(self.procs):
+            if p.name in self.pending:
+                continue
+            status = p.poll()
+            if status is None:
+                continue
+            if p.name not in self.counts or self.counts[p.name] >= self.cfg.max_respawns:
+                if p.name in self.counts:
+                    when += f"; it had been respawned {self.counts[p.name]} times (--max-respawns)"
+                raise NodeFailure(p.name, status, p.tail(), when)
+            self.counts[p.name] += 1
+            n = self.counts[p.name]
+            for line in p.tail()[-5:]:
+                self.say(f"hrsg run: [{p.name} last output] {line}")
+            self.say(f"hrsg run: respawning {p.name} ({n}/{self.cfg.max_respawns}) after exit "
+                     f"{status}" + (f" in {self.cfg.respawn_delay_s:g} s" if self.cfg.respawn_delay_s else ""))
+            rec = {"node": p.name, "count": n, "exit_status": status, "old_pid": p.pid, "pid": None,
+                   "t_exit": now, "t_started": math.inf,
+                   "k_at_exit": self.obs.last_index[graph.TOPIC_COMMAND],
+                   "node_output_s": None, "command_s": None, "k_resumed": None}
+            self.obs.respawns.append(rec)
+            self.pending[p.name] = (now + self.cfg.respawn_delay_s, i, rec)
+        for name, (due, i, rec) in list(self.pending.items()):
+            if now < due:
+                continue
+            del self.pending[name]
+            old = self.procs[i]
+            env = dict(old.env)
+            env[ENV_RESPAWN_COUNT] = str(rec["count"])
+            new = ManagedProcess(old.name, old.argv, env, echo=old._echo, cwd=old.cwd)
+            rec["t_started"] = time.monotonic()
+            new.start()
+            self.procs[i] = new
+            rec["pid"] = new.pid
+            self.say(f"hrsg run: respawned {name} (pid {new.pid}), "
+                     f"{ENV_RESPAWN_COUNT}={rec['count']}")
+            self.obs.publish_respawn(name, rec["count"], self.cfg.max_respawns,
+                                     rec["exit_status"], new.pid)
+
+
+def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: list[ManagedProcess],
+                   sigs: Signals, t_started: float, scenario: Scenario,
+                   say: Callable[[str], None] | None = None) -> None:
     """Spin until the run is complete; watch children, signals, stall and total timeouts."""
     realtime = cfg.mode == graph.REALTIME
     drain_s = max(2.0, 5.0 * scenario.dt_s / cfg.rate)
     finished_at: float | None = None
+    respawner = (_Respawner(cfg, obs, procs, say or (lambda line: None))
+                 if cfg.respawn and realtime else None)
     while True:
         obs.spin_once(0.05)
         _check_signal(sigs)
@@ -599,7 +731,10 @@ def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: Sequence[ManagedP
             finished_at = now
         if obs.finished and (obs.complete() or (realtime and now - finished_at > drain_s)):
             return
-        check_children(procs, f"during the run ({obs.progress()})")
+        if respawner is not None:
+            respawner.check(f"during the run ({obs.progress()})")
+        else:
+            check_children(procs, f"during the run ({obs.progress()})")
         if cfg.timeout_s is not None and now - t_started > cfg.timeout_s:
             raise RunTimeout(f"the run exceeded --timeout {cfg.timeout_s:g} s ({obs.progress()}; "
                              f"{obs.stalled_at()})")

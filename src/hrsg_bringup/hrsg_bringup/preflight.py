@@ -332,6 +332,30 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
     return PreflightResult(model_cfg=model_cfg, scenario=scen, node_params=merged, warnings=warnings)
 
 
+#: Nodes ``hrsg run --respawn`` may restart: the plant is the simulated process and the clock
+#: (its state cannot be rebuilt), the recorder holds the open bag.
+RESPAWNABLE: tuple[str, ...] = (NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER)
+
+
+def check_respawn(mode: str, nodes: Sequence[str], delay_s: float, max_respawns: int) -> None:
+    """Validate the orchestrator's respawn options (``hrsg run --respawn NODE,...
+    --respawn-delay S --max-respawns N``); ConfigError naming the option."""
+    unknown = sorted(set(nodes) - set(RESPAWNABLE))
+    if unknown:
+        raise ConfigError("--respawn", ",".join(unknown),
+                          f"only {list(RESPAWNABLE)} can be respawned (the plant is the clock and "
+                          f"the simulated state, the recorder holds the bag)")
+    if nodes and mode != "realtime":
+        raise ConfigError("--respawn", ",".join(nodes),
+                          "respawn needs --mode realtime: in lockstep the plant waits for the "
+                          "command of sample k, which a restarted node cannot produce without "
+                          "the samples it missed (a dying node fails a lockstep run)")
+    if not (0.0 <= delay_s <= 60.0):
+        raise ConfigError("--respawn-delay", str(delay_s), "must be in [0, 60] s")
+    if not (1 <= max_respawns <= 100):
+        raise ConfigError("--max-respawns", str(max_respawns), "must be in [1, 100]")
+
+
 T = TypeVar("T")
 
 
@@ -353,7 +377,8 @@ def _sub(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
 
 
 __all__ = ["preflight", "PreflightFiles", "PreflightResult", "check_params_document",
-           "read_params_document", "core_specs", "shell_specs", "safety_specs", "NODES"]
+           "read_params_document", "core_specs", "shell_specs", "safety_specs", "NODES",
+           "check_respawn", "RESPAWNABLE"]
 
 
 def _main(argv: Sequence[str] | None = None) -> int:

@@ -41,7 +41,9 @@ from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from rclpy.node import Node
 
+from hrsg_plant_sim import diagnostics_ros as diag
 from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
 from hrsg_plant_sim.ros_convert import (command_to_msg, fault_from_msg, measurement_from_msg,
                                   state_from_msg, truth_from_msg)
 from hrsg_controller import safety as safety_mod
@@ -97,6 +99,17 @@ class ControllerNode(Node):
         self._out_topic = graph.TOPIC_RECOMMENDATION if self._shadow else graph.TOPIC_COMMAND
         self._pub = self.create_publisher(ValveCommandMsg, self._out_topic, graph.publisher_qos(depth))
         self._links = graph.LinkReporter(self, {self._out_topic: self._pub})
+        self._last_mode = ""
+        self._last_pub_index = -1
+        self._stale_commands = 0
+        self._respawns = diag.respawn_count_from_env()
+        self._health = diag.HealthReporter(self, shell["diagnostics_period_s"], self._health_inputs,
+                                           lambda: counters_snapshot(safe_controller=self._ctrl))
+        # realtime: between samples, a stale measurement stream sends the safe action (node
+        # clock = sim time from /clock, the time base of the validator). Lockstep: never (the
+        # plant waits for each command; a timer command would break the sample order).
+        self._tick_timer = (self.create_timer(self._dt_s, self._on_tick)
+                            if self._mode == graph.REALTIME else None)
         qos = graph.input_qos(self._mode, depth)
         self._subs: list[Any] = [
             self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
@@ -113,6 +126,41 @@ class ControllerNode(Node):
                                f"output {self._out_topic}, "
                                f"formulation {shell['formulation']}, scenario setpoint of "
                                f"{scenario.name}")
+
+    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+        """Safety health: validator rejections, input age, fallback engaged and command mode."""
+        c = self._ctrl.counters
+        return health_inputs(now_s, uptime_s, safe_controller=self._ctrl,
+                             previous_counters=previous, respawn_count=self._respawns,
+                             extra={"mode": self._last_mode,
+                                    "safe_action": self._ctrl.cfg.safety.safe_action,
+                                    "fallback_engaged_count": str(c.get("fallback_engaged", 0)),
+                                    "degraded_count": str(c.get("degraded", 0)),
+                                    "stale_commands": str(self._stale_commands)})
+
+    def _on_tick(self) -> None:
+        """Realtime timer: if the measurement stream is stale, publish the safe action.
+
+        The command is stamped for the sample the plant is at now (``t / dt_s`` on the sim
+        clock), so the plant, which only takes commands newer than the last, applies it.
+        """
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        cmd = self._ctrl.tick(now_s)
+        if cmd is None:
+            return
+        k = max(int(cmd.sample_index), int(round(now_s / self._dt_s)))
+        if k <= self._last_pub_index:
+            return
+        cmd = replace(cmd, sample_index=k)
+        if self._shadow:
+            cmd = replace(cmd, shadow=True)
+        self._stale_commands += 1
+        self._publish(cmd, k * self._dt_s)
+
+    def _publish(self, cmd: Any, t_s: float) -> None:
+        self._pub.publish(command_to_msg(cmd, t_s))
+        self._last_mode = str(cmd.mode)
+        self._last_pub_index = max(self._last_pub_index, int(cmd.sample_index))
 
     def x1_ref_c(self, k: int) -> float:
         """Setpoint at sample k (the harness's sampled profile; beyond it the profile itself)."""
@@ -162,7 +210,7 @@ class ControllerNode(Node):
         cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s)
         if self._shadow:
             cmd = replace(cmd, shadow=True)
-        self._pub.publish(command_to_msg(cmd, meas.t_s))
+        self._publish(cmd, meas.t_s)
         self._next = k + 1
 
 

@@ -32,7 +32,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
+from hrsg_plant_sim import diagnostics_ros as diag
 from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
 from hrsg_plant_sim.ros_convert import fault_from_msg, measurement_from_msg, state_to_msg
 from hrsg_observer.guarded import GuardedObserver
 from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
@@ -84,12 +86,23 @@ class ObserverNode(Node):
 
         self._pub = self.create_publisher(StateEstimateMsg, graph.TOPIC_STATE, graph.publisher_qos(depth))
         self._links = graph.LinkReporter(self, {graph.TOPIC_STATE: self._pub})
+        self._respawns = diag.respawn_count_from_env()
+        self._health = diag.HealthReporter(self, shell["diagnostics_period_s"], self._health_inputs,
+                                           lambda: counters_snapshot(self._guarded.validator))
         qos = graph.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)
         self._sub_fault = self.create_subscription(FaultEstimateMsg, graph.TOPIC_FAULT,
                                                    self._on_fault, qos)
         self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} lam2={algo['lam2_c_s']}")
+
+    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+        """Safety health: validator rejections, input age, SMO re-initialisations."""
+        mon = self._guarded.monitor.counters
+        return health_inputs(now_s, uptime_s, validator=self._guarded.validator,
+                             previous_counters=previous, respawn_count=self._respawns,
+                             extra={"diverged_estimates": str(mon.get("diverged", 0)),
+                                    "reinits": str(mon.get("reinits", 0))})
 
     # --- prior phi_hat_{-1} ------------------------------------------------------------------
     def _ask_prior(self) -> None:

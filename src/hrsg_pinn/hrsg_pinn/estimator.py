@@ -240,6 +240,20 @@ def _sigmoid(x: float) -> float:
     return e / (1.0 + e)
 
 
+def _rows_tensor(rows: deque[tuple[float, ...]]) -> torch.Tensor:
+    """Buffered rows (tuples of floats, oldest first) as one (n, width) float64 tensor."""
+    if not rows:
+        return torch.zeros((0, 0), dtype=torch.float64)
+    return torch.tensor(list(rows), dtype=torch.float64)
+
+
+def _rows_of(rows: Any) -> list[tuple[float, ...]]:
+    """Rows from :func:`_rows_tensor`'s tensor or from a sequence of rows."""
+    if isinstance(rows, torch.Tensor):
+        return [tuple(r) for r in rows.tolist()] if rows.numel() else []
+    return [tuple(float(v) for v in r) for r in rows]
+
+
 def _clone_tree(obj: Any) -> Any:
     """Deep copy of nested dicts/lists of tensors and plain values (tensors cloned)."""
     if isinstance(obj, torch.Tensor):
@@ -431,12 +445,18 @@ class PinnFaultEstimator:
 
     # -- checkpointing -----------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
-        """Weights, optimizer state, anchor weights, buffers and counters (torch.save-able)."""
+        """Weights, optimizer state, anchor weights, buffers and counters (torch.save-able,
+        loadable with ``torch.load(weights_only=True)``). Every value is a fresh copy. The
+        buffers ``raw`` (SG window) and ``train`` (training window) are float64 tensors with
+        one row per buffered sample, oldest first (columns as the rows of ``_raw`` /
+        ``_train``): one tensor instead of a list of tuples keeps ``copy.deepcopy`` of the
+        dict (the guard's last-good state, every sample) cheap. :meth:`load_state_dict` also
+        accepts sequences of rows (older checkpoints)."""
         return {"formulation": self.cfg.formulation, "hidden": self.cfg.hidden,
                 "theta": self.theta.detach().clone(), "m": self._m.clone(), "v": self._v.clone(),
                 "t_adam": self._t_adam, "anchor": self._anchor.clone(),
                 "good": _clone_tree(self._good), "phi_hat": self._phi_hat,
-                "raw": list(self._raw), "train": list(self._train),
+                "raw": _rows_tensor(self._raw), "train": _rows_tensor(self._train),
                 "t_last_excited": self._t_last_excited, "fill": self._fill,
                 "n_updates": self.n_updates, "n_restored": self.n_restored, "n_clipped": self.n_clipped,
                 "n_rejected": self.n_rejected, "last_loss": self.last_loss}
@@ -455,13 +475,13 @@ class PinnFaultEstimator:
         self._good = _clone_tree(d["good"])
         self._phi_hat = float(d["phi_hat"])
         self._raw.clear()
-        self._raw.extend(tuple(r) for r in d["raw"])
+        self._raw.extend(_rows_of(d["raw"]))
         self._raw_np.clear()
         if self.cfg.formulation == "default":
             for r in self._raw:
                 self._raw_np.append(r)
         self._train.clear()
-        self._train.extend(tuple(r) for r in d["train"])
+        self._train.extend(_rows_of(d["train"]))
         self._pre.clear()
         row_pre = self._pre_paper if self.cfg.formulation == "paper" else self._pre_default
         for r in self._train:

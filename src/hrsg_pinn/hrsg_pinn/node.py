@@ -35,7 +35,9 @@ from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
+from hrsg_plant_sim import diagnostics_ros as diag
 from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
 from hrsg_plant_sim.ros_convert import fault_to_msg, measurement_from_msg, state_from_msg
 from hrsg_pinn import guard as guard_mod
 from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
@@ -91,12 +93,28 @@ class PinnNode(Node):
         self._next = 0
         self._pub = self.create_publisher(FaultEstimateMsg, graph.TOPIC_FAULT, graph.publisher_qos(depth))
         self._links = graph.LinkReporter(self, {graph.TOPIC_FAULT: self._pub})
+        self._respawns = diag.respawn_count_from_env()
+        self._learning: bool | None = None      # learning_active of the last fault estimate
+        self._learning_since_s: float | None = None  # node time the learning gate last closed
+        self._health = diag.HealthReporter(
+            self, shell["diagnostics_period_s"], self._health_inputs,
+            lambda: counters_snapshot(self._pinn.validator, guard=self._pinn.guard))
         qos = graph.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)
         self._sub_est = self.create_subscription(StateEstimateMsg, graph.TOPIC_STATE, self._on_state, qos)
         self.get_logger().info(f"{self._mode} mode; formulation {algo['formulation']}, "
                                f"phi_hat prior {self._pinn.phi_hat:.6g}")
+
+    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+        """Safety health: validator rejections, input age, learning gate, guard restores."""
+        idle = 0.0
+        if self._learning is False and self._learning_since_s is not None:
+            idle = max(0.0, now_s - self._learning_since_s)
+        return health_inputs(now_s, uptime_s, validator=self._pinn.validator,
+                             previous_counters=previous, guard=self._pinn.guard,
+                             learning=self._learning, learning_idle_s=idle,
+                             respawn_count=self._respawns)
 
     def _on_measurement(self, msg: PlantMeasurement) -> None:
         meas = measurement_from_msg(msg)
@@ -133,6 +151,10 @@ class PinnNode(Node):
         if fault is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(fault_to_msg(fault, meas.t_s))
             self._next = k + 1
+            learning = bool(fault.learning_active)
+            if not learning and self._learning is not False:
+                self._learning_since_s = now_s
+            self._learning = learning
 
     def destroy_node(self) -> None:
         """Checkpoint the last good state on shutdown (if a checkpoint path is set)."""

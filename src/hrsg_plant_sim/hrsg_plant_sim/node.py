@@ -45,13 +45,17 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
+from hrsg_plant_sim import diagnostics_ros as diag
 from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim import validation as val
+from hrsg_plant_sim.health import HealthInputs, counter_delta
 from hrsg_plant_sim.ros_convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
                                   truth_to_msg)
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_plant_sim.signals import Truth
+from hrsg_plant_sim.fault_hooks import MeasurementHookConfig, MeasurementHooks
 
 
 def closing_truth(plant: Plant) -> Truth:
@@ -82,6 +86,13 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__(graph.NODE_PLANT)
         p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
+        # TEST HOOKS (fault injection into the published measurements; off by default)
+        self._hooks = MeasurementHooks(MeasurementHookConfig.from_params(
+            graph.declare_specs(self, graph.PLANT_TEST_HOOK_SPECS)))
+        if self._hooks.cfg.active:
+            self.get_logger().warning(f"TEST HOOKS active: {self._hooks.cfg.describe()}")
+        self._delayed: list[tuple[int, PlantMeasurement]] = []  # test hook delay_s: (due ns, msg)
+        self._delay_timer = None
         overrides = graph.declare_scenario_overrides(self)
         self._required = graph.parse_required_subscribers(p["start_subscribers"])
         self._mode: str = p["timing_mode"]
@@ -90,6 +101,15 @@ class PlantNode(Node):
         self.scenario = load_scenario(p["scenario"], overrides)
         model_cfg = load_model_config(p["model_config"] or None)
         self.plant = Plant(self.scenario, model_cfg)
+        # safety layer: the valve judges every command (config/safety.yaml, hrsg_plant_sim safety.*)
+        self._u_max = model_cfg.valve.u_max_kg_s
+        self._valve_cfg = val.ValveSafetyConfig.from_params(
+            graph.nested_parameters(graph.declare_specs(self, val.VALVE_SAFETY_SPECS)),
+            f"node {self.get_name()} parameters")
+        self._cmd_validator = val.CommandValidator(self._u_max, self._valve_cfg.command_stale_multiple)
+        self._cmd_fallbacks = 0     # invalid commands replaced by the valve fallback
+        self._stale_ticks = 0       # realtime ticks on the fallback because commands went stale
+        self._last_cmd_t_s: float | None = None  # sim time of the last accepted command
         self._n = self.plant.n_samples
         depth = p["qos_depth"]
 
@@ -105,6 +125,13 @@ class PlantNode(Node):
         self._links = graph.LinkReporter(self, {graph.TOPIC_MEASUREMENT: self._pub_meas,
                                                 graph.TOPIC_TRUTH: self._pub_truth,
                                                 graph.TOPIC_CLOCK: self._pub_clock}, self._pub_diag)
+        self._respawns = diag.respawn_count_from_env()
+        # the plant is the clock source (no sim time): its health timer runs on the steady clock
+        self._health = diag.HealthReporter(
+            self, p["diagnostics_period_s"], self._health_inputs,
+            lambda: {"rejected": self._cmd_validator.counters.get("rejected", 0)},
+            publisher=self._pub_diag, clock=Clock(clock_type=ClockType.STEADY_TIME),
+            hardware_id=self.scenario.name)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._state = "waiting"          # waiting -> running -> finished
@@ -186,12 +213,31 @@ class PlantNode(Node):
         self._fail.check(k)
         self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
         self._pub_truth.publish(truth_to_msg(truth))
-        self._pub_meas.publish(measurement_to_msg(meas))
+        self._publish_measurement(meas)
         if self._mode == graph.LOCKSTEP:
             self._awaiting = k
         else:
             self._published_ns[k] = self._steady.now().nanoseconds
             self._published_ns.pop(k - 1000, None)
+
+    def _publish_measurement(self, meas) -> None:
+        """Publish the measurement through the TEST HOOKS (drop, NaN, spike, freeze, delay)."""
+        hooked = self._hooks.apply(meas)
+        if hooked is None:
+            return
+        msg = measurement_to_msg(hooked)
+        delay_s = self._hooks.cfg.delay_s
+        if delay_s <= 0.0:
+            self._pub_meas.publish(msg)
+            return
+        self._delayed.append((self._steady.now().nanoseconds + int(delay_s * 1e9), msg))
+        if self._delay_timer is None:
+            self._delay_timer = self.create_timer(0.005, self._publish_delayed, clock=self._steady)
+
+    def _publish_delayed(self) -> None:
+        now = self._steady.now().nanoseconds
+        while self._delayed and self._delayed[0][0] <= now:
+            self._pub_meas.publish(self._delayed.pop(0)[1])
 
     def _on_command(self, msg: ValveCommandMsg) -> None:
         cmd = command_from_msg(msg)
@@ -202,17 +248,63 @@ class PlantNode(Node):
                 return
             self._commands += 1
             self._awaiting = None
-            self.plant.apply(cmd.u_kg_s)
+            u = self._checked_command(cmd)
+            self.plant.apply(u if isinstance(u, float) else self._fallback_u())
             self._advance()
             return
         now = self._steady.now().nanoseconds
         sent = self._published_ns.pop(k, None)
         if sent is not None:
             self._latencies_s.append((now - sent) * 1e-9)
+        verdict_u = self._checked_command(cmd)
+        if verdict_u is self._DROPPED:
+            return
         if k > self._latest_cmd_index:
             self._commands += 1
             self._latest_cmd_index = k
-            self._latest_u = cmd.u_kg_s
+            self._latest_u = verdict_u if verdict_u is not None else self._fallback_u()
+
+    #: :meth:`_checked_command` result for a duplicate / out-of-order command (ignored).
+    _DROPPED = object()
+
+    def _checked_command(self, cmd) -> object:
+        """The command's u if valid; None if invalid (NaN, negative, > u_max: the caller applies
+        the valve fallback); :attr:`_DROPPED` for a duplicate or out-of-order sample index."""
+        verdict = self._cmd_validator.check(cmd, self.plant.t_s)
+        if verdict.ok:
+            self._last_cmd_t_s = self.plant.t_s
+            return float(cmd.u_kg_s)
+        if verdict.reason in (val.Reason.DUPLICATE, val.Reason.OUT_OF_ORDER):
+            return self._DROPPED
+        self._cmd_fallbacks += 1
+        self.get_logger().warning(f"invalid command for sample {cmd.sample_index} "
+                                  f"({verdict.code}: {verdict.detail}): valve fallback "
+                                  f"{self._valve_cfg.command_loss_action}")
+        return None
+
+    def _fallback_u(self) -> float:
+        """What the valve applies instead of an invalid or lost command, kg/s."""
+        return val.valve_fallback_kg_s(self._valve_cfg, self.plant.u_cmd_kg_s, self._u_max)
+
+    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+        """Safety health of the valve side: rejected commands, command age, fallbacks."""
+        counters = self._cmd_validator.counters
+        rejected = {k: v for k, v in counters.items() if k not in ("accepted", "rejected")}
+        since = counter_delta({"rejected": (previous or {}).get("rejected", 0)},
+                              {"rejected": counters.get("rejected", 0)})["rejected"]
+        running = self._state == "running"
+        age = (self.plant.t_s - self._last_cmd_t_s) if self._last_cmd_t_s is not None else math.inf
+        stale_after = (self._valve_cfg.command_stale_multiple * self.plant.dt_s
+                       if running and self._mode == graph.REALTIME and self._last_cmd_t_s is not None
+                       else None)
+        return HealthInputs(
+            rejected_by_reason=rejected, rejected_since_last=since,
+            input_age_s=age if running else 0.0, stale_after_s=stale_after, uptime_s=uptime_s,
+            startup_grace_s=math.inf, respawn_count=self._respawns,
+            extra={"state": self._state, "command_fallbacks": str(self._cmd_fallbacks),
+                   "stale_ticks": str(self._stale_ticks),
+                   "command_loss_action": self._valve_cfg.command_loss_action,
+                   "u_cmd_kg_s": repr(self.plant.u_cmd_kg_s)})
 
     def _on_tick(self) -> None:
         """Realtime: apply the newest command over [t_k, t_k+1), then publish sample k+1."""
@@ -223,7 +315,11 @@ class PlantNode(Node):
         self._tick_lag_max_s = max(self._tick_lag_max_s, lag)
         if self._latest_cmd_index != j - 1:
             self._late_ticks += 1
-        self.plant.apply(self._latest_u)
+        u = self._latest_u
+        if self._cmd_validator.check_age(self.plant.t_s, self.plant.dt_s).reason == val.Reason.STALE:
+            self._stale_ticks += 1          # commands lost: the valve's own fallback
+            u = self._fallback_u()
+        self.plant.apply(u)
         self._advance()
 
     def _advance(self) -> None:

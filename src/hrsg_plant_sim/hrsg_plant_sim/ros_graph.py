@@ -8,7 +8,8 @@ Topics (see docs/graph.md for the full table)::
     hrsg_controller --/hrsg/valve_command-->  hrsg_plant_sim
     hrsg_plant_sim  --/hrsg/truth, /clock-->  evaluation (orchestrator, recorder; truth also
                                               to the smc-oracle controller)
-    every node      --/diagnostics-->         run status (plant), link status (LinkReporter)
+    every node      --/diagnostics-->         run status (plant), link status (LinkReporter),
+                                              safety health (diagnostics_ros.HealthReporter)
 
 QoS, per role (one choice per mode, justified in docs/graph.md):
 
@@ -138,6 +139,10 @@ COMMON_SHELL_SPECS: tuple[ParamSpec, ...] = (
               int, -1, 10**9),
     ParamSpec("model_config", "plant model file with the nominal coefficients "
               "(empty: config/plant.yaml)", str),
+    ParamSpec("diagnostics_period_s", "period of the node's safety-health status "
+              "'<node>: health' on /diagnostics, s of the node clock (sim time for the nodes on "
+              "use_sim_time, so in lockstep it follows /clock; the plant: its steady clock)",
+              float, 0.05, 3600.0),
 )
 
 #: The plant shell's own parameters.
@@ -151,6 +156,41 @@ PLANT_SHELL_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("autostart", "start without the start service once every publisher is matched "
               "and a valve-command publisher exists", bool),
 )
+
+#: TEST HOOKS of the plant shell (fault injection into its measurement publishing), all off in
+#: config/graph.yaml. Used by tests/ros/test_fault_injection.py and ``python -m
+#: hrsg_bringup.fault_matrix``; never part of a normal run. They alter only the published
+#: ``/hrsg/measurement`` (the simulated plant, /hrsg/truth and /clock are untouched). Realtime
+#: mode: in lockstep a dropped measurement stalls the loop (the plant waits for its command).
+PLANT_TEST_HOOK_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("test_hooks.drop_fraction", "TEST HOOK: fraction of measurement messages NOT "
+              "published (seeded by test_hooks.seed; 0: off; realtime only)", float, 0.0, 1.0),
+    ParamSpec("test_hooks.seed", "TEST HOOK: seed of the measurement-drop draw", int, 0, 2**31 - 1),
+    ParamSpec("test_hooks.delay_s", "TEST HOOK: publish each measurement this many wall-clock "
+              "seconds late (steady clock; 0: off)", float, 0.0, 60.0),
+    ParamSpec("test_hooks.nan_x1_samples", "TEST HOOK: comma-separated sample indices whose "
+              "measured x1 is replaced by NaN ('': off)", str),
+    ParamSpec("test_hooks.spike_x1_samples", "TEST HOOK: comma-separated sample indices whose "
+              "measured x1 gets + test_hooks.spike_x1_c ('': off)", str),
+    ParamSpec("test_hooks.spike_x1_c", "TEST HOOK: size of the x1 spikes, degC", float, -1000.0, 1000.0),
+    ParamSpec("test_hooks.freeze_x1_from", "TEST HOOK: from this sample on the measured x1 stays "
+              "at its value of the previous sample (-1: off)", int, -1, 10**9),
+)
+
+
+def parse_sample_list(text: str, name: str = "test_hooks") -> frozenset[int]:
+    """``"3, 10,11"`` -> {3, 10, 11} ("" = empty); ConfigError for anything else."""
+    out = set()
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        try:
+            k = int(item)
+        except ValueError:
+            raise ConfigError(name, item, "expected comma-separated sample indices") from None
+        if k < 0:
+            raise ConfigError(name, item, "sample indices must be >= 0")
+        out.add(k)
+    return frozenset(out)
+
 
 #: The observer shell's own parameters.
 OBSERVER_SHELL_SPECS: tuple[ParamSpec, ...] = (
@@ -181,7 +221,7 @@ PINN_SHELL_SPECS: tuple[ParamSpec, ...] = ()
 #: String arrays (``scenario_overrides`` of plant and controller) are declared separately by
 #: :func:`declare_scenario_overrides` (ParamSpec has no array kind).
 SHELL_SPECS_BY_NODE: dict[str, tuple[ParamSpec, ...]] = {
-    NODE_PLANT: COMMON_SHELL_SPECS + PLANT_SHELL_SPECS,
+    NODE_PLANT: COMMON_SHELL_SPECS + PLANT_SHELL_SPECS + PLANT_TEST_HOOK_SPECS,
     NODE_OBSERVER: COMMON_SHELL_SPECS + OBSERVER_SHELL_SPECS,
     NODE_PINN: COMMON_SHELL_SPECS + PINN_SHELL_SPECS,
     NODE_CONTROLLER: COMMON_SHELL_SPECS + CONTROLLER_SHELL_SPECS,

@@ -1,0 +1,183 @@
+"""Safety health on /diagnostics, the controller's stale-stream safe action and the plant's
+command validation, each node alone as its own process (as tests/ros/test_nodes_alone.py).
+
+The probe publishes /clock itself for the nodes on sim time (their diagnostics timer and, in
+realtime, the controller's staleness timer run on the node clock).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from graph_helpers import NodeProcess, ProbeNode, lease
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
+from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from hrsg_plant_sim import ros_graph as graph
+from hrsg_plant_sim.diagnostics_ros import DIAG_HEALTH_SUFFIX
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.plant import Plant
+from hrsg_plant_sim.ros_convert import (command_from_msg, command_to_msg, fault_to_msg,
+                                        measurement_from_msg, measurement_to_msg,
+                                        stamp_from_seconds, state_from_msg, state_to_msg)
+from hrsg_plant_sim.scenario import load_scenario
+from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+
+STARTUP_S = 60.0
+
+
+def _health(diags: list, node: str) -> list[tuple[int, str, dict[str, str]]]:
+    """(level, message, values) of every health status of ``node`` received so far."""
+    out = []
+    for array in diags:
+        for st in array.status:
+            if st.name == node + DIAG_HEALTH_SUFFIX:
+                level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+                out.append((level, st.message, {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def _diagnostics(probe: ProbeNode) -> list:
+    got: list = []
+    probe.node.create_subscription(DiagnosticArray, graph.TOPIC_DIAGNOSTICS, got.append,
+                                   graph.diagnostics_qos())
+    return got
+
+
+def _measurements(n: int) -> list[Measurement]:
+    plant = Plant(load_scenario("short_test", ["duration_s=60", "warmup_s=0"]), load_model_config())
+    out = []
+    while not plant.done and len(out) < n:
+        m, _ = plant.measure()
+        out.append(m)
+        plant.apply(2.0)
+    return out
+
+
+def test_observer_health_ok_then_warns_on_a_nan_measurement(tmp_path: Path) -> None:
+    meas = _measurements(20)
+    params = {"initial_phi_hat": 0.0, "diagnostics_period_s": 1.0}
+    with lease() as dom, NodeProcess("hrsg_observer.node", graph.NODE_OBSERVER, dom.domain_id,
+                                     params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
+        pub_c = probe.node.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
+        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
+        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
+        ests = probe.collect(StateEstimateMsg, graph.TOPIC_STATE)
+        diags = _diagnostics(probe)
+        probe.wait_matched(pub_m, 1, STARTUP_S)
+        probe.wait_matched(pub_f, 1, STARTUP_S)
+        probe.wait_matched(pub_c, 1, STARTUP_S)
+        for m in meas:
+            pub_f.publish(fault_to_msg(FaultEstimate(m.sample_index, 0.0, 1.0, False, math.nan, 2.0),
+                                       m.t_s))
+
+        def sample(m: Measurement) -> None:
+            pub_c.publish(ClockMsg(clock=stamp_from_seconds(m.t_s)))
+            pub_m.publish(measurement_to_msg(m))
+            probe.spin_until(lambda: len(ests) > m.sample_index, 20.0,
+                             f"estimate {m.sample_index}\n{proc.output()}")
+            deadline_spin(probe, 0.1)
+
+        for m in meas[:8]:
+            sample(m)
+        probe.spin_until(lambda: any(lv == 0 and v["input_age_s"] != "inf"
+                                     for lv, _, v in _health(diags, graph.NODE_OBSERVER)),
+                         20.0, f"an OK health report\n{proc.output()}")
+        ok = [h for h in _health(diags, graph.NODE_OBSERVER) if h[0] == 0]
+        assert ok[-1][2]["rejected_total"] == "0" and ok[-1][2]["respawn_count"] == "0"
+        sample(replace(meas[8], x1_c=math.nan))
+        for m in meas[9:]:
+            sample(m)
+        probe.spin_until(lambda: any(lv >= 1 and v.get("rejected.non-finite") == "1"
+                                     for lv, _, v in _health(diags, graph.NODE_OBSERVER)),
+                         20.0, f"a WARN health report\n{proc.output()}")
+    est = [state_from_msg(e) for e in ests]
+    assert [e.sample_index for e in est] == list(range(len(meas)))
+    assert not est[8].valid
+    assert all(math.isfinite(e.x1_hat_c) and math.isfinite(e.x2_hat_c) for e in est)
+
+
+def deadline_spin(probe: ProbeNode, seconds: float) -> None:
+    import time
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        probe.executor.spin_once(timeout_sec=0.02)
+
+
+def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_path: Path) -> None:
+    nominal = load_model_config().nominal
+    params = {"timing_mode": "realtime", "scenario": "short_test", "controller": "pid",
+              "diagnostics_period_s": 1.0}
+    with lease() as dom, NodeProcess("hrsg_controller.node", graph.NODE_CONTROLLER, dom.domain_id,
+                                     params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
+        pub_c = probe.node.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
+        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
+        pub_e = probe.publisher(StateEstimateMsg, graph.TOPIC_STATE)
+        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
+        cmds = probe.collect(ValveCommandMsg, graph.TOPIC_COMMAND)
+        diags = _diagnostics(probe)
+        for pub in (pub_c, pub_m, pub_e, pub_f):
+            probe.wait_matched(pub, 1, STARTUP_S)
+        for k in range(5):
+            t = float(k)
+            pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
+            deadline_spin(probe, 0.05)
+            m = Measurement(k, t, 1.0, 541.0, nominal, u_cmd_kg_s=2.0)
+            pub_m.publish(measurement_to_msg(m))
+            pub_e.publish(state_to_msg(StateEstimate(k, 541.0, 494.0, 0.0, 0.0), t))
+            pub_f.publish(fault_to_msg(FaultEstimate(k, 0.0, 1.0, False, math.nan, 2.0), t))
+            probe.spin_until(lambda: len(cmds) > k, 20.0, f"command {k}\n{proc.output()}")
+        normal = [command_from_msg(c) for c in cmds]
+        assert all("stale" not in c.mode for c in normal), [c.mode for c in normal]
+        # the measurement stream stops; the sim clock goes on (stale after 5 dt_s = 5 s)
+        t = 5.0
+        while not any("measurement-stale" in c.mode for c in cmds) and t < 30.0:
+            pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
+            deadline_spin(probe, 0.1)
+            t += 1.0
+        stale = [command_from_msg(c) for c in cmds if "measurement-stale" in c.mode]
+        assert stale, f"no safe-action command by t = {t} s\n{proc.output()}"
+        assert t <= 12.0, t    # within a bounded time: 5 s stale limit + a tick or two
+        for _ in range(3):    # the next health report shows the fallback
+            t += 1.0
+            pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
+            deadline_spin(probe, 0.1)
+        probe.spin_until(lambda: any(v.get("fallback_engaged") == "true" and lv >= 1
+                                     for lv, _, v in _health(diags, graph.NODE_CONTROLLER)),
+                         10.0, f"a health report with the fallback engaged\n{proc.output()}")
+    first = stale[0]
+    assert first.mode.split(":")[0] in ("hold", "fallback-pi", "fixed"), first.mode
+    assert math.isfinite(first.u_kg_s) and 0.0 <= first.u_kg_s
+    assert first.sample_index >= 5
+
+
+def test_plant_applies_the_valve_fallback_on_a_nan_command(tmp_path: Path) -> None:
+    u_max = load_model_config().valve.u_max_kg_s
+    params = {"scenario": "short_test", "autostart": True, "diagnostics_period_s": 0.3}
+    with lease() as dom, NodeProcess("hrsg_plant_sim.node", graph.NODE_PLANT, dom.domain_id,
+                                     params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
+        pub_cmd = probe.publisher(ValveCommandMsg, graph.TOPIC_COMMAND)
+        meas = probe.collect(PlantMeasurement, graph.TOPIC_MEASUREMENT)
+        diags = _diagnostics(probe)
+        probe.wait_matched(pub_cmd, 1, STARTUP_S)
+        probe.spin_until(lambda: len(meas) >= 1, STARTUP_S, f"sample 0\n{proc.output()}")
+        u0 = measurement_from_msg(meas[0]).u_cmd_kg_s
+        pub_cmd.publish(command_to_msg(ValveCommand(0, math.nan, math.nan, 0.0, "test", False), 0.0))
+        probe.spin_until(lambda: len(meas) >= 2, 20.0, f"sample 1\n{proc.output()}")
+        pub_cmd.publish(command_to_msg(ValveCommand(1, 1.5, 1.5, 0.0, "test", False), 1.0))
+        probe.spin_until(lambda: len(meas) >= 3, 20.0, f"sample 2\n{proc.output()}")
+        probe.spin_until(lambda: any(v.get("command_fallbacks") == "1" and lv >= 1
+                                     and v.get("rejected.non-finite") == "1"
+                                     for lv, _, v in _health(diags, graph.NODE_PLANT)),
+                         10.0, f"a WARN health report\n{proc.output()}")
+    m1 = measurement_from_msg(meas[1])
+    assert m1.sample_index == 1
+    assert math.isfinite(m1.u_cmd_kg_s) and 0.0 <= m1.u_cmd_kg_s <= u_max
+    assert abs(m1.u_cmd_kg_s - u0) < 1e-9   # command_loss_action: hold (config/safety.yaml)
+    assert measurement_from_msg(meas[2]).sample_index == 2
