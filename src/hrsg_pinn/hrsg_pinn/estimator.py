@@ -244,7 +244,7 @@ def _rows_tensor(rows: deque[tuple[float, ...]]) -> torch.Tensor:
     """Buffered rows (tuples of floats, oldest first) as one (n, width) float64 tensor."""
     if not rows:
         return torch.zeros((0, 0), dtype=torch.float64)
-    return torch.tensor(list(rows), dtype=torch.float64)
+    return torch.from_numpy(np.array(rows, dtype=np.float64))
 
 
 def _rows_of(rows: Any) -> list[tuple[float, ...]]:

@@ -28,6 +28,9 @@ while any of this node's publishers has fewer matched subscriptions than the gra
 subscribers, while /hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
 starts on its own as soon as that check passes (for running the nodes by hand).
 
+TEST HOOKS (``test_hooks.*``, off in config/graph.yaml, :mod:`hrsg_plant_sim.fault_hooks`): drop,
+delay, NaN, spike or freeze the published measurements (docs/reliability.md).
+
 After the last sample (``n_samples`` commands applied) the plant publishes the closing truth
 (sample index ``n_samples``, the spray over the last interval) and the ``finished`` status, then
 idles until SIGINT/SIGTERM.
