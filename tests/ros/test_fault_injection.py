@@ -36,8 +36,8 @@ def _check_run(run, n: int) -> float:
 
 
 def test_kill_pinn_observer_controller_respawn() -> None:
-    n = 300
-    kills = [(KILL_ORDER[0], 80), (KILL_ORDER[1], 155), (KILL_ORDER[2], 230)]
+    n = 320
+    kills = [(KILL_ORDER[0], 60), (KILL_ORDER[1], 140), (KILL_ORDER[2], 220)]
     with lease() as dom:
         run = run_faults("kill", rate=RATE, duration_s=n, domain_id=dom.domain_id, kills=kills,
                          respawn=KILL_ORDER)
@@ -61,14 +61,15 @@ def test_kill_pinn_observer_controller_respawn() -> None:
 @pytest.mark.parametrize("hooks", [
     {"drop_fraction": 0.1, "seed": 7},
     {"nan_x1_samples": "60,61,120", "spike_x1_samples": "70,110,130", "spike_x1_c": 30.0},
-    {"freeze_x1_from": 100},
+    {"freeze_x1_from": 25},
 ], ids=["drop10", "nan-spikes", "frozen"])
 def test_measurement_faults(hooks: dict) -> None:
     n = 150
     with lease() as dom:
         run = run_faults("hooks", rate=RATE, duration_s=n, domain_id=dom.domain_id, hooks=hooks)
     ex = _check_run(run, n)
-    assert "TEST HOOKS active" in "\n".join(run.lines)
+    text = "\n".join(run.lines)
+    assert "TEST HOOKS active" in text
     res = run.result
     if "drop_fraction" in hooks:
         got = res.received["/hrsg/measurement"]

@@ -129,11 +129,18 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
         th = threading.Thread(target=target, name=f"run-{name}")
         th.start()
         dt_s = 1.0
+        previous: str | None = None
         for node, sample in kills:
+            # the next kill waits for the sample AND for the previous victim to be back
+            # (its first output after the respawn), so the recoveries do not overlap
             while th.is_alive():
-                if connected and (time.monotonic() - connected[0]) * rate / dt_s >= sample:
+                with lock:
+                    back = previous is None or any(
+                        line.startswith(f"hrsg run: {previous} back:") for line in run.lines)
+                if back and connected and (time.monotonic() - connected[0]) * rate / dt_s >= sample:
                     break
                 time.sleep(0.02)
+            previous = node
             if not th.is_alive():
                 break
             pid = pids.get(node)
@@ -190,13 +197,14 @@ HOOK_CASES: tuple[tuple[str, dict[str, Any]], ...] = (
     ("drop 10 % of measurements", {"drop_fraction": 0.1, "seed": 7}),
     ("NaN x1 at 150, 151, 250; +30 C spikes at 160, 200, 260",
      {"nan_x1_samples": "150,151,250", "spike_x1_samples": "160,200,260", "spike_x1_c": 30.0}),
-    ("x1 frozen from sample 200", {"freeze_x1_from": 200}),
+    ("x1 frozen from sample 150", {"freeze_x1_from": 150}),
 )
 
 
 def kill_schedule(duration_s: int) -> list[tuple[str, int]]:
-    """PINN, observer, controller killed at 110, 210, 310 (scaled to the duration)."""
-    return [(node, int(duration_s * f)) for node, f in zip(KILL_ORDER, (0.275, 0.525, 0.775))]
+    """PINN, observer, controller killed at 80, 180, 280 of 400 samples (scaled), each not
+    before the previous one is back."""
+    return [(node, int(duration_s * f)) for node, f in zip(KILL_ORDER, (0.2, 0.45, 0.7))]
 
 
 def _fmt(x: float | None, unit: str = "", nd: int = 2) -> str:
@@ -334,7 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hrsg_bringup.fault_matrix")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rate", type=float, default=10.0)
-    p.add_argument("--duration", type=int, default=400)
+    p.add_argument("--duration", type=int, default=400, help="samples per run (>= 300)")
     p.add_argument("--echo", action="store_true", help="print every line of the runs")
     a = p.parse_args(argv)
     with DomainLease.acquire(None) as dom:
@@ -344,9 +352,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{a.duration} samples of 1 s, realtime at rate {a.rate:g} (one sample per "
             f"{1e3 / a.rate:.0f} ms), respawn delay 0.5 s; u_max {u_max_kg_s():g} kg/s; "
             f"{os.cpu_count()} CPUs; matrix produced in {time.monotonic() - t0:.0f} s. "
-            "Recovery = SIGKILL -> the first command with a newer sample index published "
-            "after the respawned process started (the loop's valve held the last command "
-            "meanwhile).\n\n" + table)
+            "Times are wall-clock seconds from the SIGKILL (sent by the "
+            "matrix; each kill waits until the previous victim is back): *next output* = the "
+            "respawned node's first message on its output topic (its Python + torch + rclpy "
+            "start on 2 shared CPUs, DDS discovery, checkpoint resume); *first command in the "
+            "pre-kill mode* = the loop back in normal operation; *longest command gap* = the "
+            "longest time without any valve command meanwhile (the controller's stale-input "
+            "safe action keeps commanding while the observer or PINN is away; the plant holds "
+            "the last command). Invalid = NaN, < 0 or > u_max among the commands in the "
+            "recorded bag. The excursion (true x1, after the 50 s warm-up) is per run, so the "
+            "three kill rows share it. The frozen sensor is rejected only after "
+            "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml).\n\n" + table)
     a.out.write_text(text)
     print(text)
     return 0

@@ -353,6 +353,8 @@ class _Observer:
             if r["node_output_s"] is None and topic == RESPAWN_OUTPUT[r["node"]] \
                     and now >= r["t_started"] and k > r["k_at_exit"]:
                 r["node_output_s"] = now - r["t_exit"]
+                self._say(f"hrsg run: {r['node']} back: first {topic} (sample {k}) "
+                          f"{r['node_output_s']:.2f} s after its exit was seen")
             if r["command_s"] is None and topic == graph.TOPIC_COMMAND and now >= r["t_started"] \
                     and k > r["k_at_exit"]:
                 r["command_s"] = now - r["t_exit"]
