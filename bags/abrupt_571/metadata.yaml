@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only abrupt_571
-    hrsg_inputs_sha256: 0687fcdbc1085dad45bde15b81dfea12c4ccf1bf8313b6124fe0233e8e3d5bf9
+    hrsg_inputs_sha256: 7a2424ccbbfc01e9f551e61177b0766aa8afe4b078e79da4b9c87d18ad8a9eb0
   ros_distro: jazzy

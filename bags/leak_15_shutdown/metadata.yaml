@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only leak_15_shutdown
-    hrsg_inputs_sha256: 4136d5749b61a9d8d035a7cd9cd89460d22489ed8486d45d25da1e1168fc96aa
+    hrsg_inputs_sha256: 66856d3d68662ec7cc5b5c7249bb0fd99c2172e605be9b498be9f91572cbe052
   ros_distro: jazzy

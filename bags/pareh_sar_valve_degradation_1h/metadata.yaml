@@ -160,5 +160,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_inputs_sha256: 661442d5dca0818b7ae98693c09befeaf45d97fde941a74e7687fdc4b80bcaee
+    hrsg_inputs_sha256: 1defc88f5a96d7ba52df7b592c70cd659d73cb864f11cdcaba9d7a3b31676d4f
   ros_distro: jazzy

@@ -118,7 +118,9 @@ class Estimator(Protocol):
 
     def step(self, meas: Measurement, est: StateEstimate) -> FaultEstimate: ...
 
-    def state_dict(self) -> dict[str, Any]: ...
+    def state_dict(self) -> dict[str, Any]:
+        """A snapshot made of fresh copies (later steps must not change it)."""
+        ...
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None: ...
 
@@ -250,7 +252,9 @@ class GuardedEstimator:
     def _accept(self, fe: FaultEstimate, meas: Measurement, norm: float) -> None:
         self.counters["good"] += 1
         self.consecutive_restores = 0
-        self._good_state = copy.deepcopy(self.estimator.state_dict())
+        # state_dict() is a snapshot of fresh copies (Estimator protocol): no deepcopy on the
+        # per-sample path.
+        self._good_state = self.estimator.state_dict()
         self._good_norm = norm
         self._last_good = fe
         self._last_good_phi = float(fe.phi_hat)
