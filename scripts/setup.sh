@@ -34,9 +34,12 @@ else
   fi
   say "creating $VENV with $("$PY" -V 2>&1)"
   "$PY" -m venv "$VENV"
-  "$VENV/bin/python" -m pip install -q --upgrade 'pip==26.3' 'setuptools==79.0.1' 'wheel==0.48.0'
+  # (the greps below drop pip's notes about local index mirrors this machine's pip config
+  # names but that do not exist; real errors still fail the stage)
+  "$VENV/bin/python" -m pip install -q --upgrade 'pip==26.3' 'setuptools==79.0.1' 'wheel==0.48.0' 2>&1 \
+    | { grep -v "is ignored: it is neither a file nor a directory" || true; }
+  [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip bootstrap failed (see above)"
   say "installing pinned dependencies (ROS 2 Jazzy wheels, torch CPU, numerics, bag tools)"
-  # (the grep drops pip's notes about this machine's absent local index mirrors)
   PIP_CONSTRAINT= "$VENV/bin/python" -m pip install -q -r requirements.in -c requirements.lock 2>&1 \
     | { grep -v "is ignored: it is neither a file nor a directory" || true; }
   [ "${PIPESTATUS[0]}" -eq 0 ] || die "pip install failed (see above)"

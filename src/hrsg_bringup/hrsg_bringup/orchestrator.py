@@ -42,9 +42,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import yaml
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 from hrsg_plant_sim import ros_graph as graph
 from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
@@ -86,6 +89,34 @@ DIAG_RESPAWN = f"{graph.NODE_ORCHESTRATOR}: respawn"
 #: Environment variable giving a child its respawn count (0 = first start).
 ENV_RESPAWN_COUNT = "HRSG_RESPAWN_COUNT"
 
+
+
+def missing_endpoints(node: "Node", expected: Mapping[str, tuple[set[str], set[str]]],
+                      links: Mapping[str, Mapping[str, int]], diagnostics_topic: str,
+                      skip_publishers: frozenset[str] = frozenset()) -> list[str]:
+    """What a graph still lacks before its data may flow (empty when ready).
+
+    ``expected`` maps topic -> (publisher node names, subscriber node names). An endpoint must
+    be discovered by ``node``, and each publisher's own link report (``links``: node -> topic ->
+    matched subscriber count, from /diagnostics) must show all its subscribers matched —
+    discovery here does not mean the others matched, and a volatile reader keeps nothing sent
+    before its match. Publishers in ``skip_publishers`` are checked for discovery only.
+    """
+    out: list[str] = []
+    for topic, (pubs, subs) in expected.items():
+        have_p = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+        have_s = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
+        out += [f"{topic}: no publisher {p}" for p in sorted(pubs - have_p)]
+        out += [f"{topic}: no subscriber {s}" for s in sorted(subs - have_s)]
+    for topic, (pubs, subs) in expected.items():
+        if topic == diagnostics_topic:
+            continue
+        for name in sorted(pubs - skip_publishers):
+            matched = links.get(name, {}).get(topic)
+            if matched is None or matched < len(subs):
+                out.append(f"{topic}: publisher {name} has matched "
+                           f"{'no' if matched is None else matched} of {len(subs)} subscribers")
+    return out
 
 class GraphError(RuntimeError):
     """``hrsg run`` failed; the message says which node and shows its last log lines."""
@@ -397,22 +428,7 @@ class _Observer:
 
     def missing_endpoints(self) -> list[str]:
         """What the graph still lacks (empty when every expected endpoint is visible)."""
-        out = []
-        for topic, (pubs, subs) in self.expected.items():
-            have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
-            have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
-            for name in sorted(pubs - have_p):
-                out.append(f"{topic}: no publisher {name}")
-            for name in sorted(subs - have_s):
-                out.append(f"{topic}: no subscriber {name}")
-        for topic, (pubs, subs) in self.expected.items():
-            if topic == graph.TOPIC_DIAGNOSTICS:
-                continue
-            for name in sorted(pubs):
-                matched = self.links.get(name, {}).get(topic)
-                if matched is None or matched < len(subs):
-                    out.append(f"{topic}: publisher {name} has matched "
-                               f"{'no' if matched is None else matched} of {len(subs)} subscribers")
+        out = missing_endpoints(self.node, self.expected, self.links, graph.TOPIC_DIAGNOSTICS)
         for sub in self._subs:
             if sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: orchestrator subscription not matched")

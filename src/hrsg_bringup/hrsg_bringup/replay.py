@@ -1126,25 +1126,17 @@ class _Evaluator:
         self.executor.spin_once(timeout_sec=timeout_s)
 
     def missing_endpoints(self) -> list[str]:
-        out = []
-        for topic, (pubs, subs) in self.expected.items():
-            have_p = {i.node_name for i in self.node.get_publishers_info_by_topic(topic)}
-            have_s = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)}
-            out += [f"{topic}: no publisher {p}" for p in sorted(pubs - have_p)]
-            out += [f"{topic}: no subscriber {s}" for s in sorted(subs - have_s)]
-        # Discovered by this process is not matched by the others: a volatile reader (the
-        # recorder) keeps nothing published before ITS match. Like the orchestrator, wait for
-        # the link reports: every replayed node's publisher has matched all its subscribers
-        # (the player checks its own publishers before it accepts start), and the recorder's
-        # subscriptions have matched every publisher.
+        from hrsg_bringup.orchestrator import missing_endpoints
+
+        # Like the orchestrator: discovery plus the link reports of every replayed node's
+        # publisher (the player checks its own publishers before it accepts start); and the
+        # recorder's subscriptions must have matched every publisher, since a volatile reader
+        # keeps nothing published before ITS match.
+        out = missing_endpoints(self.node, self.expected, self.links, self._diag_topic,
+                                skip_publishers=frozenset({PLAYER_NODE}))
         for topic, (pubs, subs) in self.expected.items():
             if topic == self._diag_topic:
                 continue
-            for name in sorted(pubs - {PLAYER_NODE}):
-                matched = self.links.get(name, {}).get(topic)
-                if matched is None or matched < len(subs):
-                    out.append(f"{topic}: publisher {name} has matched "
-                               f"{'no' if matched is None else matched} of {len(subs)} subscribers")
             if RECORDER_NODE in subs:
                 matched = self.links.get(RECORDER_NODE, {}).get(topic)
                 if matched is None or matched < len(pubs):
