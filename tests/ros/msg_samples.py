@@ -17,17 +17,10 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from hrsg_bringup.bagio import HRSG_TOPIC_TYPES
+
 # One topic per hrsg_msgs type, plus /clock and /diagnostics (the recorder's --all-hrsg set).
-SAMPLE_TOPICS: dict[str, str] = {
-    "/hrsg/measurement": "hrsg_msgs/msg/PlantMeasurement",
-    "/hrsg/truth": "hrsg_msgs/msg/PlantTruth",
-    "/hrsg/state_estimate": "hrsg_msgs/msg/StateEstimate",
-    "/hrsg/fault_estimate": "hrsg_msgs/msg/FaultEstimate",
-    "/hrsg/valve_command": "hrsg_msgs/msg/ValveCommand",
-    "/hrsg/valve_recommendation": "hrsg_msgs/msg/ValveCommand",
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
+SAMPLE_TOPICS: dict[str, str] = dict(HRSG_TOPIC_TYPES)
 # Every hrsg_msgs message, from the package's .msg files (a new message is covered automatically).
 HRSG_MSG_TYPES: tuple[str, ...] = tuple(sorted(
     p.stem for p in (Path(__file__).resolve().parents[2] / "src" / "hrsg_msgs" / "msg").glob("*.msg")))

@@ -37,13 +37,6 @@ REGENERATE = ("if the change is intended, regenerate the bags: "
               "python -m hrsg_bringup.make_bags --force")
 
 
-def _controller_has_shadow() -> bool:
-    from hrsg_controller.factory import PARAMETER_SPECS
-
-    names = {s.name for s in graph.CONTROLLER_SHELL_SPECS} | {s.name for s in PARAMETER_SPECS}
-    return "shadow" in names
-
-
 @pytest.mark.parametrize("name", EVENT_BAGS)
 def test_inprocess_replay_reproduces_the_recording(name: str) -> None:
     src = BagSource(BAGS / name)
@@ -141,9 +134,6 @@ def test_graph_replay_of_the_dcs_export_across_a_gap() -> None:
     assert same.identical, same.message
 
 
-@pytest.mark.skipif(not _controller_has_shadow(),
-                    reason="hrsg_controller node has no `shadow` parameter yet (helper D: publish "
-                           "ValveCommand(shadow=true) on /hrsg/valve_recommendation when set)")
 def test_graph_shadow_recommendation_equals_the_recorded_command() -> None:
     n = 80
     g = _graph(f"bag:{BAGS / 'abrupt_571'}", ("observer", "pinn", "controller"), n)
