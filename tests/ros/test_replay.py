@@ -24,7 +24,6 @@ sys.path.insert(0, str(HERE))
 from graph_helpers import lease  # noqa: E402
 
 from hrsg_bringup import bagio, cmd_replay  # noqa: E402
-from hrsg_plant_sim import ros_graph as graph  # noqa: E402
 from hrsg_bringup import replay as rp  # noqa: E402
 from hrsg_bringup.make_bags import (EVENT_BAGS, SampleSignals, bags_dir,  # noqa: E402
                                     write_signals_bag)
