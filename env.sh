@@ -8,8 +8,8 @@ _hrsg_msgs="$_hrsg_root/install/hrsg_msgs"
 export AMENT_PREFIX_PATH="$_hrsg_msgs:$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export LD_LIBRARY_PATH="$_hrsg_msgs/lib:$VIRTUAL_ENV/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 _hrsg_py="$_hrsg_msgs/lib/python3.11/site-packages"
-for _p in hrsg_plant_sim hrsg_observer hrsg_pinn hrsg_controller hrsg_bringup; do
-  _hrsg_py="$_hrsg_py:$_hrsg_root/src/$_p"
+for _p in "$_hrsg_root"/src/hrsg_*/setup.py; do   # every Python package of src/
+  _hrsg_py="$_hrsg_py:${_p%/setup.py}"
 done
 export PYTHONPATH="$_hrsg_py${PYTHONPATH:+:$PYTHONPATH}"
 export HRSG_CONFIG_DIR="${HRSG_CONFIG_DIR:-$_hrsg_root/config}"

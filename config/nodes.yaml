@@ -1,6 +1,6 @@
 # Algorithm parameters of the observer, the PINN and the controller (ros__parameters layout: the
 # same file is handed to the nodes with --ros-args --params-file and read by the ROS-free cores
-# through hrsg_plant_sim.params.load_ros_parameters). This file is the ONLY home of their default
+# through hrsg_core.params.load_ros_parameters). This file is the ONLY home of their default
 # values; the cores validate every key (unknown key, missing key, wrong type or range ->
 # ConfigError naming this file and the key). Declared names, ranges and meanings:
 #   hrsg_observer    hrsg_observer.smo.PARAMETER_SPECS

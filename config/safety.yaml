@@ -1,12 +1,12 @@
 # Reliability and safety parameters of every node (ros__parameters layout, so the same file is
 # handed to the nodes with --ros-args --params-file and read by the ROS-free cores through
-# hrsg_plant_sim.params.load_ros_parameters). Declared parameter names, ranges and meanings:
-#   validation.*                 hrsg_plant_sim.validation.PARAMETER_SPECS
-#   hrsg_observer  safety.*      hrsg_plant_sim.validation.OBSERVER_SAFETY_SPECS
+# hrsg_core.params.load_ros_parameters). Declared parameter names, ranges and meanings:
+#   validation.*                 hrsg_core.validation.PARAMETER_SPECS
+#   hrsg_observer  safety.*      hrsg_core.validation.OBSERVER_SAFETY_SPECS
 #   hrsg_pinn      safety.*      hrsg_pinn.guard.PARAMETER_SPECS
 #   hrsg_controller safety.*     hrsg_controller.safety.PARAMETER_SPECS
-#   hrsg_plant_sim safety.*      hrsg_plant_sim.validation.VALVE_SAFETY_SPECS
-# hrsg_bringup.preflight checks this file (unknown keys, types, ranges) before any process starts.
+#   hrsg_plant_sim safety.*      hrsg_core.validation.VALVE_SAFETY_SPECS
+# hrsg_harness.preflight checks this file (unknown keys, types, ranges) before any process starts.
 # Units: degC, kg/s, s; "samples" are sample periods dt_s of the scenario / DCS log.
 #
 # The validation block is the same physical plausibility check in every node that consumes

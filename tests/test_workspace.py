@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ["hrsg_msgs", "hrsg_plant_sim", "hrsg_observer", "hrsg_pinn", "hrsg_controller", "hrsg_bringup"]
+PACKAGES = ["hrsg_msgs", "hrsg_core", "hrsg_ros", "hrsg_plant_sim", "hrsg_observer", "hrsg_pinn",
+            "hrsg_controller", "hrsg_bags", "hrsg_harness", "hrsg_replay", "hrsg_bringup"]
 
 
 def _clean_env() -> dict[str, str]:
@@ -37,7 +38,7 @@ def test_colcon_install_space_is_importable_on_its_own() -> None:
         "from rclpy.serialization import serialize_message, deserialize_message\n"
         "back = deserialize_message(serialize_message(msg), m.PlantMeasurement)\n"
         "assert back.x1_c == 541.5\n"
-        "from hrsg_plant_sim.paths import config_dir\n"
+        "from hrsg_core.paths import config_dir\n"
         "print(config_dir())\n"
     )
     script = f"source '{ROOT}/install/setup.bash' && exec '{ROOT}/.venv/bin/python' -c \"$CODE\""

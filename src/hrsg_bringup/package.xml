@@ -3,16 +3,21 @@
 <package format="3">
   <name>hrsg_bringup</name>
   <version>0.1.0</version>
-  <description>Ties the hrsg-ftc graph together: hrsg command line, in-process harness, process orchestrator, recorder, replay, metrics and report.</description>
+  <description>Ties hrsg-ftc together: the hrsg command line and its commands, the run orchestrator, report and plots; developer tools.</description>
   <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>
   <exec_depend>hrsg_observer</exec_depend>
   <exec_depend>hrsg_pinn</exec_depend>
   <exec_depend>hrsg_controller</exec_depend>
+  <exec_depend>hrsg_bags</exec_depend>
+  <exec_depend>hrsg_harness</exec_depend>
+  <exec_depend>hrsg_replay</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

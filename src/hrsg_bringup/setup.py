@@ -1,7 +1,7 @@
 import glob
 import os
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hrsg_bringup"
 _config_root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config")
@@ -21,7 +21,7 @@ def _config_files():
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -30,7 +30,7 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="hrsg command line, harness, orchestrator, recorder, replay, metrics and report.",
+    description="Ties hrsg-ftc together: the hrsg command line and its commands, the run orchestrator, report and plots; developer tools.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["hrsg = hrsg_bringup.cli:main"]},
 )

@@ -3,16 +3,15 @@
 <package format="3">
   <name>hrsg_controller</name>
   <version>0.1.0</version>
-  <description>One-sided sliding mode controller (paper eq. 7), the plant's PID baseline and a tuned PI, and the controller node.</description>
+  <description>One-sided sliding mode controller (paper eq. 7), PID/PI baselines, safety layer and the controller node.</description>
   <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -1,11 +1,11 @@
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hrsg_controller"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="One-sided sliding mode controller (paper eq. 7), the plant's PID baseline and a tuned PI, and the controller node.",
+    description="One-sided sliding mode controller (paper eq. 7), PID/PI baselines, safety layer and the controller node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["node = hrsg_controller.node:main"]},
+    entry_points={"console_scripts": ["controller = hrsg_controller.node:main"]},
 )

@@ -3,16 +3,15 @@
 <package format="3">
   <name>hrsg_observer</name>
   <version>0.1.0</version>
-  <description>Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, and its node.</description>
+  <description>Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, its guarded wrapper and its node.</description>
   <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -1,11 +1,11 @@
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hrsg_observer"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, and its node.",
+    description="Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, its guarded wrapper and its node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["node = hrsg_observer.node:main"]},
+    entry_points={"console_scripts": ["observer = hrsg_observer.node:main"]},
 )

@@ -1,11 +1,11 @@
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = "hrsg_pinn"
 
 setup(
     name=package_name,
     version="0.1.0",
-    packages=[package_name],
+    packages=find_packages(include=[package_name, package_name + ".*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Online physics-informed neural network (torch) estimating the spray-valve loss of effectiveness phi (paper eq. 4-6), and its node.",
+    description="Online physics-informed neural network (paper eq. 4-6) estimating the valve fault phi, its guard and its node.",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["node = hrsg_pinn.node:main"]},
+    entry_points={"console_scripts": ["pinn = hrsg_pinn.node:main"]},
 )

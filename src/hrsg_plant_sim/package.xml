@@ -3,19 +3,14 @@
 <package format="3">
   <name>hrsg_plant_sim</name>
   <version>0.1.0</version>
-  <description>HRSG superheater/desuperheater plant model (paper eq. 1-2), scenario loader, simulator and DCS-log replay node.</description>
+  <description>HRSG superheater/desuperheater plant model (paper eq. 1-2, the one home of the physics), scenarios, simulator and its node.</description>
   <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -1,6 +1,6 @@
 """Helpers of the node-graph tests: a private ROS domain, node processes, an in-test rclpy node.
 
-Every test takes its own ROS_DOMAIN_ID through :class:`hrsg_bringup.procs.DomainLease` (the
+Every test takes its own ROS_DOMAIN_ID through :class:`hrsg_ros.procs.DomainLease` (the
 lock files ``hrsg run`` uses too), so concurrent tests and runs never share a domain.
 """
 from __future__ import annotations
@@ -12,9 +12,9 @@ from typing import Any, Callable, Mapping
 
 import yaml
 
-from hrsg_plant_sim import ros_graph as graph
+from hrsg_ros import graph as graph
 from hrsg_bringup.orchestrator import child_environment, node_argv, params_files
-from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
+from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
 
 ROOT = Path(__file__).resolve().parents[2]
 

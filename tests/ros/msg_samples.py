@@ -17,7 +17,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from hrsg_bringup.bagio import HRSG_TOPIC_TYPES
+from hrsg_bags.bagio import HRSG_TOPIC_TYPES
 
 # One topic per hrsg_msgs type, plus /clock and /diagnostics (the recorder's --all-hrsg set).
 SAMPLE_TOPICS: dict[str, str] = dict(HRSG_TOPIC_TYPES)

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rclpy  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from hrsg_bringup.bagio import ros_message_to_dict  # noqa: E402
+from hrsg_bags.bagio import ros_message_to_dict  # noqa: E402
 from msg_samples import ROUNDTRIP_TOPICS, message_class  # noqa: E402
 
 

@@ -1,4 +1,4 @@
-"""hrsg_plant_sim.ros_convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
+"""hrsg_ros.convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,13 @@ import math
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from hrsg_plant_sim import ros_convert as convert, ros_graph as graph
-from hrsg_plant_sim.config_schema import ParamSpec
-from hrsg_plant_sim.model import ConfigError, Disturbances
-from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate,
+from hrsg_core import names
+from hrsg_ros import convert as convert
+from hrsg_ros import graph as graph
+from hrsg_core.schema import ParamSpec
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_core.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate,
                                     Truth, ValveCommand)
 
 T = 1234.1 + 1e-7   # not a whole number of nanoseconds' worth in binary: checks the rounding
@@ -114,13 +117,13 @@ def test_descriptors_carry_description_range_and_read_only() -> None:
 
 
 def test_every_shell_spec_has_a_value_in_graph_yaml() -> None:
-    from hrsg_plant_sim.params import flatten, load_ros_parameters
-    from hrsg_plant_sim.paths import config_path
+    from hrsg_core.params import flatten, load_ros_parameters
+    from hrsg_core.paths import config_path
 
     common = flatten(load_ros_parameters("/**", config_path("graph.yaml")))
     for node, specs in graph.SHELL_SPECS_BY_NODE.items():
         own = flatten(load_ros_parameters(node, config_path("graph.yaml"))) if node in (
-            graph.NODE_PLANT, graph.NODE_OBSERVER, graph.NODE_CONTROLLER) else {}
+            names.NODE_PLANT, names.NODE_OBSERVER, names.NODE_CONTROLLER) else {}
         merged = {**common, **own}
         for spec in specs:
             assert spec.name in merged, (node, spec.name)

@@ -14,19 +14,20 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from graph_helpers import NodeProcess, ProbeNode, lease
+from hrsg_core import names
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim.diagnostics_ros import DIAG_HEALTH_SUFFIX
+from hrsg_ros import graph as graph
+from hrsg_ros.diagnostics import DIAG_HEALTH_SUFFIX
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
-from hrsg_plant_sim.ros_convert import (command_from_msg, command_to_msg, fault_to_msg,
+from hrsg_ros.convert import (command_from_msg, command_to_msg, fault_to_msg,
                                         measurement_from_msg, measurement_to_msg,
                                         stamp_from_seconds, state_from_msg, state_to_msg)
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
 
 STARTUP_S = 60.0
 
@@ -44,7 +45,7 @@ def _health(diags: list, node: str) -> list[tuple[int, str, dict[str, str]]]:
 
 def _diagnostics(probe: ProbeNode) -> list:
     got: list = []
-    probe.node.create_subscription(DiagnosticArray, graph.TOPIC_DIAGNOSTICS, got.append,
+    probe.node.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS, got.append,
                                    graph.diagnostics_qos())
     return got
 
@@ -62,12 +63,12 @@ def _measurements(n: int) -> list[Measurement]:
 def test_observer_health_ok_then_warns_on_a_nan_measurement(tmp_path: Path) -> None:
     meas = _measurements(20)
     params = {"initial_phi_hat": 0.0, "diagnostics_period_s": 1.0}
-    with lease() as dom, NodeProcess("hrsg_observer.node", graph.NODE_OBSERVER, dom.domain_id,
+    with lease() as dom, NodeProcess("hrsg_observer.node", names.NODE_OBSERVER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_c = probe.node.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
-        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
-        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
-        ests = probe.collect(StateEstimateMsg, graph.TOPIC_STATE)
+        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        ests = probe.collect(StateEstimateMsg, names.TOPIC_STATE)
         diags = _diagnostics(probe)
         probe.wait_matched(pub_m, 1, STARTUP_S)
         probe.wait_matched(pub_f, 1, STARTUP_S)
@@ -86,15 +87,15 @@ def test_observer_health_ok_then_warns_on_a_nan_measurement(tmp_path: Path) -> N
         for m in meas[:8]:
             sample(m)
         probe.spin_until(lambda: any(lv == 0 and v["input_age_s"] != "inf"
-                                     for lv, _, v in _health(diags, graph.NODE_OBSERVER)),
+                                     for lv, _, v in _health(diags, names.NODE_OBSERVER)),
                          20.0, f"an OK health report\n{proc.output()}")
-        ok = [h for h in _health(diags, graph.NODE_OBSERVER) if h[0] == 0]
+        ok = [h for h in _health(diags, names.NODE_OBSERVER) if h[0] == 0]
         assert ok[-1][2]["rejected_total"] == "0" and ok[-1][2]["respawn_count"] == "0"
         sample(replace(meas[8], x1_c=math.nan))
         for m in meas[9:]:
             sample(m)
         probe.spin_until(lambda: any(lv >= 1 and v.get("rejected.non-finite") == "1"
-                                     for lv, _, v in _health(diags, graph.NODE_OBSERVER)),
+                                     for lv, _, v in _health(diags, names.NODE_OBSERVER)),
                          20.0, f"a WARN health report\n{proc.output()}")
     est = [state_from_msg(e) for e in ests]
     assert [e.sample_index for e in est] == list(range(len(meas)))
@@ -114,13 +115,13 @@ def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_
     nominal = load_model_config().nominal
     params = {"timing_mode": "realtime", "scenario": "short_test", "controller": "pid",
               "diagnostics_period_s": 1.0}
-    with lease() as dom, NodeProcess("hrsg_controller.node", graph.NODE_CONTROLLER, dom.domain_id,
+    with lease() as dom, NodeProcess("hrsg_controller.node", names.NODE_CONTROLLER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_c = probe.node.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
-        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
-        pub_e = probe.publisher(StateEstimateMsg, graph.TOPIC_STATE)
-        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
-        cmds = probe.collect(ValveCommandMsg, graph.TOPIC_COMMAND)
+        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
+        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        cmds = probe.collect(ValveCommandMsg, names.TOPIC_COMMAND)
         diags = _diagnostics(probe)
         for pub in (pub_c, pub_m, pub_e, pub_f):
             probe.wait_matched(pub, 1, STARTUP_S)
@@ -149,7 +150,7 @@ def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_
             pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
             deadline_spin(probe, 0.1)
         probe.spin_until(lambda: any(v.get("fallback_engaged") == "true" and lv >= 1
-                                     for lv, _, v in _health(diags, graph.NODE_CONTROLLER)),
+                                     for lv, _, v in _health(diags, names.NODE_CONTROLLER)),
                          10.0, f"a health report with the fallback engaged\n{proc.output()}")
     first = stale[0]
     assert first.mode.split(":")[0] in ("hold", "fallback-pi", "fixed"), first.mode
@@ -160,10 +161,10 @@ def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_
 def test_plant_applies_the_valve_fallback_on_a_nan_command(tmp_path: Path) -> None:
     u_max = load_model_config().valve.u_max_kg_s
     params = {"scenario": "short_test", "autostart": True, "diagnostics_period_s": 0.3}
-    with lease() as dom, NodeProcess("hrsg_plant_sim.node", graph.NODE_PLANT, dom.domain_id,
+    with lease() as dom, NodeProcess("hrsg_plant_sim.node", names.NODE_PLANT, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_cmd = probe.publisher(ValveCommandMsg, graph.TOPIC_COMMAND)
-        meas = probe.collect(PlantMeasurement, graph.TOPIC_MEASUREMENT)
+        pub_cmd = probe.publisher(ValveCommandMsg, names.TOPIC_COMMAND)
+        meas = probe.collect(PlantMeasurement, names.TOPIC_MEASUREMENT)
         diags = _diagnostics(probe)
         probe.wait_matched(pub_cmd, 1, STARTUP_S)
         probe.spin_until(lambda: len(meas) >= 1, STARTUP_S, f"sample 0\n{proc.output()}")
@@ -174,7 +175,7 @@ def test_plant_applies_the_valve_fallback_on_a_nan_command(tmp_path: Path) -> No
         probe.spin_until(lambda: len(meas) >= 3, 20.0, f"sample 2\n{proc.output()}")
         probe.spin_until(lambda: any(v.get("command_fallbacks") == "1" and lv >= 1
                                      and v.get("rejected.non-finite") == "1"
-                                     for lv, _, v in _health(diags, graph.NODE_PLANT)),
+                                     for lv, _, v in _health(diags, names.NODE_PLANT)),
                          10.0, f"a WARN health report\n{proc.output()}")
     m1 = measurement_from_msg(meas[1])
     assert m1.sample_index == 1

@@ -13,7 +13,7 @@ from __future__ import annotations
 import pytest
 
 from graph_helpers import lease
-from hrsg_bringup.fault_matrix import (KILL_ORDER, excursion_c, invalid_commands, run_faults,
+from hrsg_bringup.tools.fault_matrix import (KILL_ORDER, excursion_c, invalid_commands, run_faults,
                                        u_max_kg_s)
 
 RATE = 10.0
@@ -77,7 +77,7 @@ def test_measurement_faults(hooks: dict) -> None:
 
 
 def test_respawn_refused_in_lockstep() -> None:
-    from hrsg_bringup.cmd_run import run
+    from hrsg_bringup.commands.run import run
 
     assert run(["--scenario", "short_test", "--respawn", "hrsg_pinn"]) == 2
     assert run(["--scenario", "short_test", "--mode", "realtime", "--respawn", "hrsg_plant_sim"]) == 2

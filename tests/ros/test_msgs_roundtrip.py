@@ -20,7 +20,7 @@ sys.path.insert(0, str(HERE))
 from msg_samples import (HRSG_MSG_TYPES, ROUNDTRIP_TOPICS, Proc, assert_same, fill,  # noqa: E402
                          message_class, ros_env, pick_domain_id)
 
-from hrsg_bringup.bagio import ros_message_to_dict  # noqa: E402
+from hrsg_bags.bagio import ros_message_to_dict  # noqa: E402
 
 K = 7
 

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from graph_helpers import NodeProcess, ProbeNode, lease
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim.ros_convert import (fault_to_msg, measurement_to_msg, state_from_msg, state_to_msg,
+from hrsg_core import names
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import (fault_to_msg, measurement_to_msg, state_from_msg, state_to_msg,
                                   command_from_msg, fault_from_msg)
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
@@ -22,7 +23,7 @@ from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 
 STARTUP_S = 60.0   # a node process importing torch/scipy on a busy 2-core machine
 
@@ -45,12 +46,12 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
     params = {"scenario": "short_test", "controller": "smc", "formulation": "paper"}
     # x1 from 8 degC below the 540 degC setpoint rising to 5 degC above it.
     x1 = np.concatenate([np.linspace(532.0, 539.9, 30), np.linspace(540.5, 545.0, 10)])
-    with lease() as dom, NodeProcess("hrsg_controller.node", graph.NODE_CONTROLLER, dom.domain_id,
+    with lease() as dom, NodeProcess("hrsg_controller.node", names.NODE_CONTROLLER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
-        pub_e = probe.publisher(StateEstimateMsg, graph.TOPIC_STATE)
-        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
-        cmds = probe.collect(ValveCommandMsg, graph.TOPIC_COMMAND)
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
+        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        cmds = probe.collect(ValveCommandMsg, names.TOPIC_COMMAND)
         for pub in (pub_m, pub_e, pub_f):
             probe.wait_matched(pub, 1, STARTUP_S)
         u_prev = 0.0
@@ -65,7 +66,7 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
             pub_m.publish(measurement_to_msg(m))
             probe.spin_until(lambda: len(cmds) == k + 1, 20.0, f"command {k}\n{proc.output()}")
             u_prev = command_from_msg(cmds[-1]).u_kg_s
-        descriptors = _describe(probe, graph.NODE_CONTROLLER,
+        descriptors = _describe(probe, names.NODE_CONTROLLER,
                                 ["smc.paper.k_kg_s", "pid.ti_s", "qos_depth", "controller"])
     got = [command_from_msg(c) for c in cmds]
     assert [c.sample_index for c in got] == list(range(len(x1)))
@@ -101,11 +102,11 @@ def test_observer_node_converges(tmp_path: Path) -> None:
     """SMO from a 15 degC wrong x2 start: x2_hat converges to the true x2, x1_hat tracks x1."""
     meas, truth = _plant_samples(["duration_s=90", "warmup_s=0", "noise.x1_c=0.05"], 2.0)
     params = {"initial_phi_hat": 0.0, "x2_init_offset_c": 15.0}
-    with lease() as dom, NodeProcess("hrsg_observer.node", graph.NODE_OBSERVER, dom.domain_id,
+    with lease() as dom, NodeProcess("hrsg_observer.node", names.NODE_OBSERVER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
-        pub_f = probe.publisher(FaultEstimateMsg, graph.TOPIC_FAULT)
-        ests = probe.collect(StateEstimateMsg, graph.TOPIC_STATE)
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        ests = probe.collect(StateEstimateMsg, names.TOPIC_STATE)
         probe.wait_matched(pub_m, 1, STARTUP_S)
         probe.wait_matched(pub_f, 1, STARTUP_S)
         # All at once, faults first: the node must still process sample k only with phi_hat_{k-1}.
@@ -134,11 +135,11 @@ def test_pinn_node_publishes_phi_hat_in_unit_interval(tmp_path: Path) -> None:
     model_cfg = load_model_config()
     smo = make_observer(model_cfg, meas[0])
     est = [smo.step(m, 0.0) for m in meas]
-    with lease() as dom, NodeProcess("hrsg_pinn.node", graph.NODE_PINN, dom.domain_id, {},
+    with lease() as dom, NodeProcess("hrsg_pinn.node", names.NODE_PINN, dom.domain_id, {},
                                      tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_m = probe.publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT)
-        pub_e = probe.publisher(StateEstimateMsg, graph.TOPIC_STATE)
-        faults = probe.collect(FaultEstimateMsg, graph.TOPIC_FAULT)
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
+        faults = probe.collect(FaultEstimateMsg, names.TOPIC_FAULT)
         probe.wait_matched(pub_m, 1, STARTUP_S)
         probe.wait_matched(pub_e, 1, STARTUP_S)
         for m, e in zip(meas, est):

@@ -1,10 +1,10 @@
 """The recorder as a process in a real graph: record, stop by signal, read back with both readers.
 
 A publisher process publishes every hrsg_msgs type, /clock and /diagnostics at known values
-(tests/ros/msg_samples.py); ``python -m hrsg_bringup.recorder --all-hrsg`` records them. The
+(tests/ros/msg_samples.py); ``python -m hrsg_bags.recorder --all-hrsg`` records them. The
 bag is read back with rosbags (typestore from the bag's schemas) and with mcap + mcap_ros2,
 and every field is compared with what was published. A SIGKILLed recorder's bag is recovered
-with ``python -m hrsg_bringup.bagio recover`` and read back up to its last complete chunk.
+with ``python -m hrsg_bags.bagio recover`` and read back up to its last complete chunk.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE))
 
 from msg_samples import SAMPLE_TOPICS, Proc, assert_same, ros_env, sample, pick_domain_id  # noqa: E402
 
-from hrsg_bringup import bagio  # noqa: E402
+from hrsg_bags import bagio  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -33,7 +33,7 @@ def _reap_helper_processes():
 
 
 def _recorder(out: Path, env: dict[str, str], *extra: str) -> Proc:
-    rec = Proc([sys.executable, "-m", "hrsg_bringup.recorder", "--out", str(out), "--all-hrsg",
+    rec = Proc([sys.executable, "-m", "hrsg_bags.recorder", "--out", str(out), "--all-hrsg",
                 *extra], env)
     rec.wait_line("recorder: ready", 30)
     return rec
@@ -163,7 +163,7 @@ def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) 
     with pytest.raises(Exception):
         bagio.read_bag_rosbags(bag)
 
-    result = subprocess.run([sys.executable, "-m", "hrsg_bringup.bagio", "recover", str(bag)],
+    result = subprocess.run([sys.executable, "-m", "hrsg_bags.bagio", "recover", str(bag)],
                             capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "recovered" in result.stdout

@@ -1,10 +1,10 @@
 """Replay regression: the bags of bags/ replayed with the current code reproduce the estimates
 recorded at their creation — float64 identical (tolerance 0, NaN == NaN).
 
-* In-process (:func:`hrsg_bringup.replay.replay_inprocess`) on every full bag, all nodes.
+* In-process (:func:`hrsg_replay.replay.replay_inprocess`) on every full bag, all nodes.
 * A deliberately perturbed copy must fail, and the failure message must name the topic, the
   sample, its time and both values.
-* Through the ROS graph (nodes as processes, :mod:`hrsg_bringup.player`) on prefixes of the
+* Through the ROS graph (nodes as processes, :mod:`hrsg_replay.player`) on prefixes of the
   bags (``max_samples``) and of the DCS sample export: equal to the in-process replay, bit for
   bit. Each graph test runs in its own ROS domain (tests/ros/graph_helpers.lease).
 
@@ -23,17 +23,19 @@ sys.path.insert(0, str(HERE))
 
 from graph_helpers import lease  # noqa: E402
 
-from hrsg_bringup import bagio, cmd_replay  # noqa: E402
-from hrsg_bringup import replay as rp  # noqa: E402
-from hrsg_bringup.make_bags import (EVENT_BAGS, SampleSignals, bags_dir,  # noqa: E402
+from hrsg_bags import bagio
+from hrsg_bringup.commands import replay as cmd_replay  # noqa: E402
+from hrsg_replay import replay as rp  # noqa: E402
+from hrsg_replay.graph_replay import run_replay_graph  # noqa: E402
+from hrsg_bringup.tools.make_bags import (EVENT_BAGS, SampleSignals, bags_dir,  # noqa: E402
                                     write_signals_bag)
-from hrsg_bringup.replay_bag import BagSource  # noqa: E402
-from hrsg_plant_sim.replay_source import CsvSource  # noqa: E402
+from hrsg_replay.bag_source import BagSource  # noqa: E402
+from hrsg_replay.sources import CsvSource  # noqa: E402
 
 BAGS = bags_dir()
 CSV = BAGS / "dcs_sample" / "pareh_sar_export_synthetic.csv"
 REGENERATE = ("if the change is intended, regenerate the bags: "
-              "python -m hrsg_bringup.make_bags --force")
+              "python -m hrsg_bringup.tools.make_bags --force")
 
 
 @pytest.mark.parametrize("name", EVENT_BAGS)
@@ -93,7 +95,7 @@ def test_a_perturbed_copy_fails_loudly(tmp_path: Path, capsys: pytest.CaptureFix
 
 def _graph(spec: str, nodes: tuple[str, ...], n: int, **kw: object) -> rp.ReplayResult:
     with lease() as dom:
-        return rp.run_replay_graph(spec, rp.ReplayConfig(nodes=nodes), max_samples=n,
+        return run_replay_graph(spec, rp.ReplayConfig(nodes=nodes), max_samples=n,
                                    domain_id=dom.domain_id, connect_timeout_s=60.0,
                                    stall_timeout_s=60.0, echo=lambda line: None, **kw)
 

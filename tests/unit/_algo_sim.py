@@ -14,10 +14,9 @@ from typing import Callable
 
 import numpy as np
 
-from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, load_model_config,
-                                  spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c,
-                                  x1_rate_c_s, x2_rate_c_s)
-from hrsg_plant_sim.signals import Measurement
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import (ModelConfig, ModelParams, load_model_config, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, x1_rate_c_s, x2_rate_c_s)
+from hrsg_core.signals import Measurement
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""hrsg_bringup.bagio without a ROS graph: bag format, both readers, crash recovery."""
+"""hrsg_bags.bagio without a ROS graph: bag format, both readers, crash recovery."""
 from __future__ import annotations
 
 import math
@@ -11,7 +11,7 @@ from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, ValveCommand
 from mcap.reader import make_reader
 from rosgraph_msgs.msg import Clock
 
-from hrsg_bringup import bagio
+from hrsg_bags import bagio
 
 
 def _measurement(k: int) -> PlantMeasurement:
@@ -343,11 +343,11 @@ def test_cli_recover_and_info(tmp_path: Path) -> None:
     data = (ref / "cli_0.mcap").read_bytes()
     (ref / "cli_0.mcap").write_bytes(data[: len(data) // 2])
     (ref / "metadata.yaml").unlink()
-    out = subprocess.run([sys.executable, "-m", "hrsg_bringup.bagio", "recover", str(ref)],
+    out = subprocess.run([sys.executable, "-m", "hrsg_bags.bagio", "recover", str(ref)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "recovered" in out.stdout and "/hrsg/fault_estimate" in out.stdout
-    info = subprocess.run([sys.executable, "-m", "hrsg_bringup.bagio", "info", str(ref)],
+    info = subprocess.run([sys.executable, "-m", "hrsg_bags.bagio", "info", str(ref)],
                           capture_output=True, text=True, timeout=60)
     assert info.returncode == 0, info.stderr
     assert "readers agree" in info.stdout

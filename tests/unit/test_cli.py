@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from hrsg_bringup import cli
-from hrsg_bringup.rundir import atomic_run_dir
+from hrsg_core.rundir import atomic_run_dir
 
 
 def test_missing_command_module_is_skipped() -> None:

@@ -1,4 +1,4 @@
-"""hrsg_plant_sim.dcs_log: historian CSV -> Measurements, with a counted report, never a crash."""
+"""hrsg_replay.dcs_csv: historian CSV -> Measurements, with a counted report, never a crash."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hrsg_plant_sim.dcs_log import (
+from hrsg_replay.dcs_csv import (
     DcsTagMap,
     TagSpec,
     load_tag_map,
@@ -16,8 +16,8 @@ from hrsg_plant_sim.dcs_log import (
     read_dcs_csv_text,
     split_header,
 )
-from hrsg_plant_sim.model import ConfigError
-from hrsg_plant_sim.signals import SOURCE_DCS_LOG
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import SOURCE_DCS_LOG
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "bags" / "dcs_sample" / "pareh_sar_export_synthetic.csv"

@@ -23,11 +23,13 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from hrsg_controller.safety import SafeController, load_controller_safety_config
-from hrsg_plant_sim.model import ConfigError, Disturbances, load_model_config
-from hrsg_plant_sim.paths import config_path
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.paths import config_path
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
-from hrsg_plant_sim.validation import MeasurementValidator, load_validation_config
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_core.validation import MeasurementValidator, load_validation_config
 
 MODEL = load_model_config()
 U_MAX = MODEL.valve.u_max_kg_s
@@ -114,7 +116,7 @@ class SimplePI:
 def _real_controller_pairs() -> list[tuple[str, Callable[[], Any], Callable[[], Any]]]:
     """(name, inner factory, fallback PI factory) from hrsg_controller.factory and nodes.yaml."""
     from hrsg_controller.factory import make_controller
-    from hrsg_plant_sim.params import load_ros_parameters
+    from hrsg_core.params import load_ros_parameters
 
     params = load_ros_parameters("hrsg_controller", config_path("nodes.yaml"))
     out = []
@@ -312,7 +314,7 @@ def _safety_doc() -> dict[str, Any]:
 @FUZZ_LOOP
 @given(data=st.data())
 def test_parameter_documents_only_raise_config_error(data) -> None:
-    from hrsg_bringup.preflight import FILE_RUN, FILE_SAFETY, check_params_document
+    from hrsg_harness.preflight import FILE_RUN, FILE_SAFETY, check_params_document
 
     doc = _safety_doc()
     node = data.draw(st.sampled_from(sorted(doc)))

@@ -1,4 +1,4 @@
-"""In-process closed loop (hrsg_bringup.harness) on config/scenarios/short_test.yaml."""
+"""In-process closed loop (hrsg_harness.closed_loop) on config/scenarios/short_test.yaml."""
 from __future__ import annotations
 
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from hrsg_bringup.harness import run_closed_loop
-from hrsg_bringup.trace import COLUMNS
+from hrsg_harness.closed_loop import run_closed_loop
+from hrsg_core.trace import COLUMNS
 from hrsg_plant_sim.model import load_model_config, valve_spray_kg_s
 from hrsg_plant_sim.scenario import load_scenario
 

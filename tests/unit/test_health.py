@@ -5,11 +5,11 @@ import math
 
 import pytest
 
-from hrsg_plant_sim.health import (HealthInputs, HealthThresholds, Level, build_health_report,
+from hrsg_core.health import (HealthInputs, HealthThresholds, Level, build_health_report,
                                    counter_delta, counters_snapshot, health_inputs)
-from hrsg_plant_sim.model import Disturbances
-from hrsg_plant_sim.signals import Measurement
-from hrsg_plant_sim.validation import MeasurementValidator, load_validation_config
+from hrsg_core.signals import Disturbances
+from hrsg_core.signals import Measurement
+from hrsg_core.validation import MeasurementValidator, load_validation_config
 
 NOMINAL = Disturbances(10.0, 60.0, 0.0, 505.0, 170.0, 0.0, 62.0)
 
@@ -73,7 +73,7 @@ def test_to_diagnostic_status() -> None:
     pytest.importorskip("diagnostic_msgs")
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from hrsg_plant_sim.diagnostics_ros import to_diagnostic_array, to_diagnostic_status
+    from hrsg_ros.diagnostics import to_diagnostic_array, to_diagnostic_status
 
     report = build_health_report(HealthInputs(input_age_s=9.0, stale_after_s=5.0))
     status = to_diagnostic_status(report, "hrsg_controller: safety", "hrsg-unit-1")

@@ -1,10 +1,10 @@
-"""bags/ and hrsg_bringup.make_bags: bit-identical regeneration, contents, provenance (SYNTHETIC).
+"""bags/ and hrsg_bringup.tools.make_bags: bit-identical regeneration, contents, provenance (SYNTHETIC).
 
 The event bags are synthetic reconstructions (config/scenarios), regenerated here into a temp
 dir and compared byte for byte (sha256 of every ``.mcap`` and ``metadata.yaml``) with the
 committed files and with ``bags/SHA256SUMS``. A failure means the code, config/ or a numerical
 library changed the numbers (or the file format): if intended, run
-``python -m hrsg_bringup.make_bags --force`` and commit the bags.
+``python -m hrsg_bringup.tools.make_bags --force`` and commit the bags.
 """
 from __future__ import annotations
 
@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bringup import bagio
-from hrsg_plant_sim import ros_convert as convert
-from hrsg_bringup.harness import ClosedLoop
-from hrsg_bringup.make_bags import (BAG_TOPICS, EVENT_BAGS, SUMS_FILE, DeterministicCdr,
+from hrsg_bags import bagio
+from hrsg_ros import convert as convert
+from hrsg_harness.closed_loop import ClosedLoop
+from hrsg_bringup.tools.make_bags import (BAG_TOPICS, EVENT_BAGS, SUMS_FILE, DeterministicCdr,
                                     bag_files, bags_dir, make_event_bag, read_sums,
                                     record_closed_loop, repo_root, sha256_file)
-from hrsg_bringup.trace import COLUMNS
-from hrsg_bringup.replay_bag import BagSource
-from hrsg_plant_sim.replay_source import (command_from_fields, fault_from_fields,
+from hrsg_core.trace import COLUMNS
+from hrsg_replay.bag_source import BagSource
+from hrsg_replay.sources import (command_from_fields, fault_from_fields,
                                           measurement_from_fields, state_from_fields,
                                           truth_from_fields)
 from hrsg_plant_sim.scenario import load_scenario
@@ -39,7 +39,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 @pytest.mark.parametrize("name", EVENT_BAGS)
 def test_regenerating_gives_identical_bytes(name: str, tmp_path: Path) -> None:
     committed = BAGS / name
-    assert committed.is_dir(), f"{committed} missing: run python -m hrsg_bringup.make_bags"
+    assert committed.is_dir(), f"{committed} missing: run python -m hrsg_bringup.tools.make_bags"
     sums = read_sums(BAGS / SUMS_FILE)
     summary, _ = make_event_bag(name, tmp_path)
     new_files = bag_files(summary.bag_dir)
@@ -51,7 +51,7 @@ def test_regenerating_gives_identical_bytes(name: str, tmp_path: Path) -> None:
         assert digest == sha256_file(old), (
             f"regenerated {rel} differs from the committed one (sha256 {digest} vs "
             f"{sha256_file(old)}): code, config/ or a library changed the bag; if intended, "
-            "regenerate with python -m hrsg_bringup.make_bags --force")
+            "regenerate with python -m hrsg_bringup.tools.make_bags --force")
         assert sums.get(rel) == digest, f"bags/{SUMS_FILE} is stale for {rel}"
 
 
@@ -137,7 +137,7 @@ def test_measured_valve_position_gives_phi_true() -> None:
 
 
 def test_field_converters_match_convert() -> None:
-    """replay_source's ROS-free converters equal hrsg_plant_sim.ros_convert's on the same bytes."""
+    """replay_source's ROS-free converters equal hrsg_ros.convert's on the same bytes."""
     from rclpy.serialization import deserialize_message
     from mcap.reader import make_reader
 
@@ -175,4 +175,4 @@ def test_readme_describes_every_bag_as_synthetic() -> None:
     assert "SYNTHETIC" in text and "not plant data" in text.lower()
     for name in EVENT_BAGS:
         assert name in text
-    assert "python -m hrsg_bringup.make_bags" in text
+    assert "python -m hrsg_bringup.tools.make_bags" in text

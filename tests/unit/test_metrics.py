@@ -1,4 +1,4 @@
-"""Each metric on a synthetic trace with a known answer (hrsg_bringup.metrics)."""
+"""Each metric on a synthetic trace with a known answer (hrsg_core.metrics)."""
 from __future__ import annotations
 
 import json
@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from hrsg_bringup import metrics as M
-from hrsg_bringup.trace import Trace
+from hrsg_core import metrics as M
+from hrsg_core.trace import Trace
 
 
 @dataclass

@@ -8,10 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrsg_plant_sim.model import (ConfigError, Disturbances, effective_spray_kg_s,
-                                  load_model_config, spray_for_setpoint_kg_s, steady_x1_c,
-                                  steady_x2_c, valve_spray_kg_s, x1_rate_c_s, x2_from_x1_rate,
-                                  x2_rate_c_s)
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import (effective_spray_kg_s, load_model_config, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, valve_spray_kg_s, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s)
 
 CFG = load_model_config()
 P = CFG.params
@@ -108,7 +107,7 @@ CFG_TEXT = open(CFG.source).read()
 def test_config_error_pickles_with_its_fields() -> None:
     import pickle
 
-    from hrsg_plant_sim.model import ConfigError
+    from hrsg_core.config import ConfigError
 
     err = pickle.loads(pickle.dumps(ConfigError("a.yaml", "model.K1", "out of range")))
     assert (err.file, err.key, err.problem) == ("a.yaml", "model.K1", "out of range")

@@ -10,9 +10,10 @@ from _algo_sim import MiniPlant
 from hrsg_controller.factory import make_controller
 from hrsg_controller.pid import (PidConfig, identify_process, pid_configs_from_params,
                                  pid_interpretation, simc_pi)
-from hrsg_plant_sim.model import Disturbances, load_model_config
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import Measurement, StateEstimate
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import Measurement, StateEstimate
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")

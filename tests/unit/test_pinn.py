@@ -13,9 +13,10 @@ from _algo_sim import MiniPlant, excitation
 from hrsg_observer.smo import SlidingModeObserver, load_smo_config
 from hrsg_pinn.estimator import (PinnConfig, PinnFaultEstimator, load_pinn_config,
                                  make_estimator, savgol_coefficients)
-from hrsg_plant_sim.model import ConfigError, load_model_config
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
                                     StateEstimate)
 
 torch.set_num_threads(1)
@@ -218,7 +219,7 @@ def test_closed_form_loss_and_gradient_match_autograd(formulation: str) -> None:
     loss, grad = est._loss_and_grad(theta.numpy(), pre[:, :3], pre[:, 3], pre[:, 4],
                                     est._reg_w.numpy(), est._anchor.numpy())
     t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
-    from hrsg_plant_sim.model import Disturbances
+    from hrsg_core.signals import Disturbances
     d = Disturbances(0.0, t(d2), 0.0, t(d4), t(d5), t(d6), 1.0)
     loss_fn = est._physics_loss(est.features(t(x1), t(x2), t(u)), t(x2), t(x2dot), t(u), d)
     th = theta.clone().requires_grad_(True)

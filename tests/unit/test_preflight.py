@@ -1,4 +1,4 @@
-"""hrsg_bringup.preflight: everything a run needs is checked before any process starts."""
+"""hrsg_harness.preflight: everything a run needs is checked before any process starts."""
 from __future__ import annotations
 
 import shutil
@@ -8,9 +8,9 @@ from typing import Any, Callable
 import pytest
 import yaml
 
-from hrsg_bringup.preflight import PreflightFiles, preflight
-from hrsg_plant_sim.model import ConfigError
-from hrsg_plant_sim.paths import config_path
+from hrsg_harness.preflight import PreflightFiles, preflight
+from hrsg_core.config import ConfigError
+from hrsg_core.paths import config_path
 from hrsg_plant_sim.scenario import list_scenarios
 
 SCENARIO = "short_test"
@@ -169,7 +169,7 @@ def test_noise_free_scenario_with_frozen_check_warns(files: PreflightFiles) -> N
 
 
 def test_module_entry_point(capsys) -> None:
-    from hrsg_bringup.preflight import _main
+    from hrsg_harness.preflight import _main
 
     assert _main([SCENARIO]) == 0
     assert "preflight: ok" in capsys.readouterr().out

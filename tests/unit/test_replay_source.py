@@ -1,4 +1,4 @@
-"""Replay sources (hrsg_plant_sim.replay_source) and the replay analysis (hrsg_bringup.replay),
+"""Replay sources (hrsg_replay.sources) and the replay analysis (hrsg_replay.replay),
 without a ROS graph. All data synthetic."""
 from __future__ import annotations
 
@@ -9,16 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bringup import bagio
-from hrsg_plant_sim import ros_convert as convert
-from hrsg_bringup import replay as rp
-from hrsg_bringup.make_bags import bags_dir, record_closed_loop
-from hrsg_plant_sim.model import ConfigError, load_model_config
+from hrsg_bags import bagio
+from hrsg_ros import convert as convert
+from hrsg_replay import replay as rp
+from hrsg_bringup.tools.make_bags import bags_dir, record_closed_loop
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
-from hrsg_bringup.replay_bag import BagSource, open_source
-from hrsg_plant_sim.replay_source import CsvSource, SimulatorSource
+from hrsg_replay.bag_source import BagSource, open_source
+from hrsg_replay.sources import CsvSource, SimulatorSource
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import SOURCE_BAG, SOURCE_DCS_LOG
+from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
 
 CSV = bags_dir() / "dcs_sample" / "pareh_sar_export_synthetic.csv"
 
@@ -177,7 +178,7 @@ def test_lag_and_time_to_within() -> None:
 
 
 def test_shadow_metrics() -> None:
-    from hrsg_bringup.trace import trace_from_columns
+    from hrsg_core.trace import trace_from_columns
 
     rec = [1.0, 2.0, 3.0, 4.0, math.nan]
     dcs = [1.0, 1.0, 3.5, 4.0, 2.0]
@@ -226,7 +227,7 @@ def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     import json
 
-    from hrsg_bringup import cmd_replay_csv
+    from hrsg_bringup.commands import replay_csv as cmd_replay_csv
 
     out = tmp_path / "out"
     code = cmd_replay_csv.run([str(CSV), "--tags", str(bags_dir().parent / "config" / "dcs_tags.yaml"),
@@ -245,7 +246,7 @@ def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
     assert (out / "dcs_report.txt").read_text().startswith("DCS log")
     for f in ("trace.csv", *rp.REPLAY_FIGURES):
         assert (out / f).is_file(), f
-    from hrsg_bringup.trace import CORE_COLUMNS, read_trace_csv
+    from hrsg_core.trace import CORE_COLUMNS, read_trace_csv
 
     tr = read_trace_csv(out / "trace.csv")
     assert tuple(tr.columns[:len(CORE_COLUMNS)]) == CORE_COLUMNS
@@ -253,7 +254,7 @@ def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
 
 
 def test_inprocess_record_writes_the_replay_bag(tmp_path: Path) -> None:
-    from hrsg_bringup import cmd_replay
+    from hrsg_bringup.commands import replay as cmd_replay
 
     bag = _write_bag(tmp_path, "b", 30)
     out = tmp_path / "rec"

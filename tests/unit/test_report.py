@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 
-from hrsg_bringup import cmd_bench
+from hrsg_bringup.commands import bench as cmd_bench
 from hrsg_bringup.report import render_markdown, report_scenarios, target_checks, valve_range_allows
 
 

@@ -8,8 +8,9 @@ import pytest
 
 from hrsg_controller.safety import (ControllerSafetyConfig, SafeController, SafetyConfig,
                                     load_controller_safety_config)
-from hrsg_plant_sim.model import ConfigError, Disturbances
-from hrsg_plant_sim.signals import (STATUS_INVALID_INPUT, STATUS_OK, FaultEstimate, Measurement,
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_core.signals import (STATUS_INVALID_INPUT, STATUS_OK, FaultEstimate, Measurement,
                                     StateEstimate, ValveCommand)
 
 U_MAX = 8.0

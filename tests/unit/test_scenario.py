@@ -9,7 +9,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hrsg_plant_sim.model import ConfigError, load_model_config
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import (DEFAULT_SCENARIO, Profile, list_scenarios, load_scenario,
                                      resolve_scenario)
 

@@ -11,9 +11,10 @@ from _algo_sim import MiniPlant
 from hrsg_controller.factory import CONTROLLER_NAMES, make_controller
 from hrsg_controller.smc import OneSidedSmc, smc_configs_from_params
 from hrsg_observer.smo import SlidingModeObserver, load_smo_config
-from hrsg_plant_sim.model import ConfigError, load_model_config
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")

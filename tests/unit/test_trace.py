@@ -1,4 +1,4 @@
-"""TraceBuilder row semantics and trace.csv round trip (hrsg_bringup.trace)."""
+"""TraceBuilder row semantics and trace.csv round trip (hrsg_core.trace)."""
 from __future__ import annotations
 
 import csv
@@ -6,11 +6,11 @@ import csv
 import numpy as np
 import pytest
 
-from hrsg_bringup.trace import (
+from hrsg_core.trace import (
     CORE_COLUMNS, COLUMNS, TraceBuilder, read_trace_csv, write_trace_csv,
 )
-from hrsg_plant_sim.model import Disturbances
-from hrsg_plant_sim.signals import (
+from hrsg_core.signals import Disturbances
+from hrsg_core.signals import (
     FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand,
 )
 

@@ -7,11 +7,13 @@ import math
 import pytest
 import yaml
 
-from hrsg_plant_sim.model import ConfigError, Disturbances, load_model_config
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.paths import config_path
-from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
-from hrsg_plant_sim.validation import (PARAMETER_SPECS, CommandValidator, MeasurementValidator,
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
+from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
+from hrsg_core.validation import (PARAMETER_SPECS, CommandValidator, MeasurementValidator,
                                        ObserverSafetyConfig, Reason, StateEstimateMonitor,
                                        ValidationConfig, ValveSafetyConfig, load_validation_config,
                                        valve_fallback_kg_s)

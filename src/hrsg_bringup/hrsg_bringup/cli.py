@@ -23,12 +23,12 @@ from typing import Sequence
 
 #: Subcommand modules, in help order.
 COMMAND_MODULES: tuple[str, ...] = (
-    "hrsg_bringup.cmd_sim",
-    "hrsg_bringup.cmd_run",
-    "hrsg_bringup.cmd_replay",
-    "hrsg_bringup.cmd_replay_csv",
-    "hrsg_bringup.cmd_report",
-    "hrsg_bringup.cmd_bench",
+    "hrsg_bringup.commands.sim",
+    "hrsg_bringup.commands.run",
+    "hrsg_bringup.commands.replay",
+    "hrsg_bringup.commands.replay_csv",
+    "hrsg_bringup.commands.report",
+    "hrsg_bringup.commands.bench",
 )
 
 _REQUIRED = ("COMMAND", "HELP", "add_arguments", "main")

@@ -4,7 +4,7 @@ What :func:`run_graph` does, in order:
 
 1. Loads the scenario (with ``--set`` overrides) to know ``n_samples``; takes a ROS domain
    (the user's ``ROS_DOMAIN_ID``/``--domain-id``, else a free random one in 1..101, see
-   :class:`~hrsg_bringup.procs.DomainLease`) and keeps DDS on loopback
+   :class:`~hrsg_ros.procs.DomainLease`) and keeps DDS on loopback
    (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user set it).
 2. Writes the run's parameter file ``run_params.yaml`` (timing mode, scenario, controller,
    formulation, rate, node parameter overrides), and starts ``python -m <pkg>.node
@@ -17,12 +17,12 @@ What :func:`run_graph` does, in order:
    and its own subscriptions are matched; then it calls ``/hrsg_plant_sim/start``, which the
    plant refuses until its own publishers are matched (retried until the connect timeout).
    No fixed sleeps: everything is a poll of graph state with a deadline.
-4. It feeds every received message (converted back by :mod:`hrsg_plant_sim.ros_convert`) into a
-   :class:`~hrsg_bringup.trace.TraceBuilder`, until the plant reports ``finished`` on
+4. It feeds every received message (converted back by :mod:`hrsg_ros.convert`) into a
+   :class:`~hrsg_core.trace.TraceBuilder`, until the plant reports ``finished`` on
    /diagnostics and (lockstep) every sample of every topic has arrived, or (realtime) a short
    drain deadline has passed.
 5. Stops the children (SIGINT, grace period, SIGTERM, SIGKILL), and returns the trace, the
-   metrics (:func:`hrsg_bringup.metrics.compute_metrics`) and the plant's run statistics.
+   metrics (:func:`hrsg_core.metrics.compute_metrics`) and the plant's run statistics.
 
 Failures raise :class:`GraphError` subclasses with a message naming the node and its last log
 lines: a child that exits (:class:`NodeFailure`), a graph that does not connect
@@ -49,12 +49,13 @@ import yaml
 if TYPE_CHECKING:
     from rclpy.node import Node
 
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_bringup.procs import DomainLease, ManagedProcess, stop_all
-from hrsg_bringup.trace import Trace, TraceBuilder
-from hrsg_plant_sim.model import ConfigError
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.paths import config_path
+from hrsg_core import names
+from hrsg_ros import graph as graph
+from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
+from hrsg_core.trace import Trace, TraceBuilder
+from hrsg_core.config import ConfigError
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 
 CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
@@ -62,30 +63,30 @@ FORMULATIONS: tuple[str, ...] = ("paper", "default")
 
 #: Node name -> python module of its process.
 NODE_MODULES: dict[str, str] = {
-    graph.NODE_PLANT: "hrsg_plant_sim.node",
-    graph.NODE_OBSERVER: "hrsg_observer.node",
-    graph.NODE_PINN: "hrsg_pinn.node",
-    graph.NODE_CONTROLLER: "hrsg_controller.node",
+    names.NODE_PLANT: "hrsg_plant_sim.node",
+    names.NODE_OBSERVER: "hrsg_observer.node",
+    names.NODE_PINN: "hrsg_pinn.node",
+    names.NODE_CONTROLLER: "hrsg_controller.node",
 }
-#: Node name of the recorder process (hrsg_bringup.recorder), when recording.
+#: Node name of the recorder process (hrsg_bags.recorder), when recording.
 RECORDER_NODE = "hrsg_recorder"
-RECORDER_MODULE = "hrsg_bringup.recorder"
+RECORDER_MODULE = "hrsg_bags.recorder"
 
 #: Topics the recorder records (everything the graph carries).
 RECORDED_TOPICS: tuple[str, ...] = (
-    graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_STATE, graph.TOPIC_FAULT,
-    graph.TOPIC_COMMAND, graph.TOPIC_CLOCK, graph.TOPIC_DIAGNOSTICS,
+    names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_STATE, names.TOPIC_FAULT,
+    names.TOPIC_COMMAND, names.TOPIC_CLOCK, names.TOPIC_DIAGNOSTICS,
 )
 
 
 #: The output topic of each node ``--respawn`` may restart (its recovery is measured on it).
 RESPAWN_OUTPUT: dict[str, str] = {
-    graph.NODE_OBSERVER: graph.TOPIC_STATE,
-    graph.NODE_PINN: graph.TOPIC_FAULT,
-    graph.NODE_CONTROLLER: graph.TOPIC_COMMAND,
+    names.NODE_OBSERVER: names.TOPIC_STATE,
+    names.NODE_PINN: names.TOPIC_FAULT,
+    names.NODE_CONTROLLER: names.TOPIC_COMMAND,
 }
 #: DiagnosticStatus.name of the orchestrator's respawn records on /diagnostics.
-DIAG_RESPAWN = f"{graph.NODE_ORCHESTRATOR}: respawn"
+DIAG_RESPAWN = f"{names.NODE_ORCHESTRATOR}: respawn"
 #: Environment variable giving a child its respawn count (0 = first start).
 ENV_RESPAWN_COUNT = "HRSG_RESPAWN_COUNT"
 
@@ -163,7 +164,7 @@ class GraphRunConfig:
     scenario: str
     controller: str = "smc"
     formulation: str = "default"
-    mode: str = graph.LOCKSTEP
+    mode: str = names.LOCKSTEP
     rate: float = 1.0
     overrides: tuple[str, ...] = ()
     record_dir: Path | None = None
@@ -183,11 +184,11 @@ class GraphRunConfig:
             raise ConfigError("--controller", self.controller, f"must be one of {list(CONTROLLERS)}")
         if self.formulation not in FORMULATIONS:
             raise ConfigError("--formulation", self.formulation, f"must be one of {list(FORMULATIONS)}")
-        if self.mode not in graph.TIMING_MODES:
-            raise ConfigError("--mode", self.mode, f"must be one of {list(graph.TIMING_MODES)}")
+        if self.mode not in names.TIMING_MODES:
+            raise ConfigError("--mode", self.mode, f"must be one of {list(names.TIMING_MODES)}")
         if not (0.01 <= self.rate <= 1000.0):
             raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
-        from hrsg_bringup.preflight import check_respawn
+        from hrsg_harness.preflight import check_respawn
 
         check_respawn(self.mode, self.respawn, self.respawn_delay_s, self.max_respawns)
 
@@ -225,23 +226,23 @@ def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str
 
 
 #: The topics the plant publishes (its start check covers their subscribers).
-PLANT_TOPICS: tuple[str, ...] = (graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_CLOCK)
+PLANT_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_CLOCK)
 
 
 def expected_endpoints(oracle: bool, recorder: bool) -> dict[str, tuple[set[str], set[str]]]:
     """topic -> (publisher nodes, subscriber nodes) of a connected graph."""
-    control = {graph.NODE_OBSERVER, graph.NODE_PINN, graph.NODE_CONTROLLER}
-    me = {graph.NODE_ORCHESTRATOR}
+    control = {names.NODE_OBSERVER, names.NODE_PINN, names.NODE_CONTROLLER}
+    me = {names.NODE_ORCHESTRATOR}
     table = {
-        graph.TOPIC_MEASUREMENT: ({graph.NODE_PLANT}, control | me),
-        graph.TOPIC_TRUTH: ({graph.NODE_PLANT}, me | ({graph.NODE_CONTROLLER} if oracle else set())),
-        graph.TOPIC_STATE: ({graph.NODE_OBSERVER}, {graph.NODE_PINN, graph.NODE_CONTROLLER} | me),
-        graph.TOPIC_FAULT: ({graph.NODE_PINN}, {graph.NODE_OBSERVER, graph.NODE_CONTROLLER} | me),
-        graph.TOPIC_COMMAND: ({graph.NODE_CONTROLLER}, {graph.NODE_PLANT} | me),
+        names.TOPIC_MEASUREMENT: ({names.NODE_PLANT}, control | me),
+        names.TOPIC_TRUTH: ({names.NODE_PLANT}, me | ({names.NODE_CONTROLLER} if oracle else set())),
+        names.TOPIC_STATE: ({names.NODE_OBSERVER}, {names.NODE_PINN, names.NODE_CONTROLLER} | me),
+        names.TOPIC_FAULT: ({names.NODE_PINN}, {names.NODE_OBSERVER, names.NODE_CONTROLLER} | me),
+        names.TOPIC_COMMAND: ({names.NODE_CONTROLLER}, {names.NODE_PLANT} | me),
         # every node on sim time has a /clock subscription (rclpy's TimeSource)
-        graph.TOPIC_CLOCK: ({graph.NODE_PLANT}, set(control)),
+        names.TOPIC_CLOCK: ({names.NODE_PLANT}, set(control)),
         # run status and every node's link status (LinkReporter)
-        graph.TOPIC_DIAGNOSTICS: ({graph.NODE_PLANT} | control, set(me)),
+        names.TOPIC_DIAGNOSTICS: ({names.NODE_PLANT} | control, set(me)),
     }
     if recorder:
         for topic in RECORDED_TOPICS:
@@ -260,14 +261,14 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
     common = {"timing_mode": cfg.mode, "scenario": str(scenario_file),
               "scenario_overrides": list(scenario_overrides)}
     doc: dict[str, Any] = {
-        graph.NODE_PLANT: dict(common, rate=float(cfg.rate),
+        names.NODE_PLANT: dict(common, rate=float(cfg.rate),
                                start_subscribers=graph.format_required_subscribers(
                                    {t: subs for t, (_, subs) in expected_endpoints(
                                        cfg.controller == "smc-oracle", cfg.record_dir is not None
                                    ).items() if t in PLANT_TOPICS})),
-        graph.NODE_OBSERVER: {"timing_mode": cfg.mode},
-        graph.NODE_PINN: {"timing_mode": cfg.mode, "formulation": cfg.formulation},
-        graph.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
+        names.NODE_OBSERVER: {"timing_mode": cfg.mode},
+        names.NODE_PINN: {"timing_mode": cfg.mode, "formulation": cfg.formulation},
+        names.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
     }
     for node, params in list(cfg.node_parameters.items()) + list(node_params.items()):
         doc.setdefault(node, {}).update(params)
@@ -307,21 +308,21 @@ class _Observer:
                                    ValveCommand)
         from std_srvs.srv import Trigger
 
-        from hrsg_plant_sim import ros_convert as convert
+        from hrsg_ros import convert as convert
 
         self._rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(graph.NODE_ORCHESTRATOR, context=self.context)
+        self.node = rclpy.create_node(names.NODE_ORCHESTRATOR, context=self.context)
         self.executor = graph.make_executor(self.context)
         self.executor.add_node(self.node)
         n = scenario.n_samples
         self.n = n
         self.builder = TraceBuilder(n)
-        self.seen = {topic: [False] * (n + 1 if topic == graph.TOPIC_TRUTH else n)
-                     for topic in (graph.TOPIC_MEASUREMENT, graph.TOPIC_TRUTH, graph.TOPIC_STATE,
-                                   graph.TOPIC_FAULT, graph.TOPIC_COMMAND)}
+        self.seen = {topic: [False] * (n + 1 if topic == names.TOPIC_TRUTH else n)
+                     for topic in (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_STATE,
+                                   names.TOPIC_FAULT, names.TOPIC_COMMAND)}
         self.received = {topic: 0 for topic in self.seen}
         self.last_progress = time.monotonic()
         self.plant_status: dict[str, str] = {}
@@ -349,28 +350,28 @@ class _Observer:
 
         b = self.builder
         self._subs = [
-            self.node.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
-                                          on(graph.TOPIC_MEASUREMENT, convert.measurement_from_msg,
+            self.node.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                          on(names.TOPIC_MEASUREMENT, convert.measurement_from_msg,
                                              b.record_measurement), qos),
-            self.node.create_subscription(PlantTruth, graph.TOPIC_TRUTH,
-                                          on(graph.TOPIC_TRUTH, convert.truth_from_msg,
+            self.node.create_subscription(PlantTruth, names.TOPIC_TRUTH,
+                                          on(names.TOPIC_TRUTH, convert.truth_from_msg,
                                              b.record_truth), qos),
-            self.node.create_subscription(StateEstimate, graph.TOPIC_STATE,
-                                          on(graph.TOPIC_STATE, convert.state_from_msg,
+            self.node.create_subscription(StateEstimate, names.TOPIC_STATE,
+                                          on(names.TOPIC_STATE, convert.state_from_msg,
                                              b.record_state), qos),
-            self.node.create_subscription(FaultEstimate, graph.TOPIC_FAULT,
-                                          on(graph.TOPIC_FAULT, convert.fault_from_msg,
+            self.node.create_subscription(FaultEstimate, names.TOPIC_FAULT,
+                                          on(names.TOPIC_FAULT, convert.fault_from_msg,
                                              b.record_fault), qos),
-            self.node.create_subscription(ValveCommand, graph.TOPIC_COMMAND,
-                                          on(graph.TOPIC_COMMAND, convert.command_from_msg,
+            self.node.create_subscription(ValveCommand, names.TOPIC_COMMAND,
+                                          on(names.TOPIC_COMMAND, convert.command_from_msg,
                                              self._record_command), qos),
-            self.node.create_subscription(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+            self.node.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                           self._on_diagnostics, graph.diagnostics_qos()),
         ]
-        self.start_client = self.node.create_client(Trigger, graph.SERVICE_PLANT_START)
+        self.start_client = self.node.create_client(Trigger, names.SERVICE_PLANT_START)
         self.expected = expected_endpoints(oracle, recorder)
         self._diag_types = (DiagnosticArray,)
-        self._pub_diag = self.node.create_publisher(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+        self._pub_diag = self.node.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                     graph.diagnostics_qos())
         self.respawns: list[dict[str, Any]] = []
         self.last_index = {topic: -1 for topic in self.seen}
@@ -386,7 +387,7 @@ class _Observer:
                 r["node_output_s"] = now - r["t_exit"]
                 self._say(f"hrsg run: {r['node']} back: first {topic} (sample {k}) "
                           f"{r['node_output_s']:.2f} s after its exit was seen")
-            if r["command_s"] is None and topic == graph.TOPIC_COMMAND and now >= r["t_started"] \
+            if r["command_s"] is None and topic == names.TOPIC_COMMAND and now >= r["t_started"] \
                     and k > r["k_at_exit"]:
                 r["command_s"] = now - r["t_exit"]
                 r["k_resumed"] = k
@@ -402,12 +403,12 @@ class _Observer:
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ("node", node), ("respawn_count", count), ("max_respawns", max_count),
             ("exit_status", status), ("pid", pid), ("last_command_index",
-                                                    self.last_index[graph.TOPIC_COMMAND]))]
+                                                    self.last_index[names.TOPIC_COMMAND]))]
         self._pub_diag.publish(self._diag_types[0](status=[st]))
 
     def _record_command(self, cmd: Any) -> None:
         self.builder.record_command(cmd)
-        done = self.received[graph.TOPIC_COMMAND]
+        done = self.received[names.TOPIC_COMMAND]
         if done % self._progress_every == 0:
             self._say(f"hrsg run: {done}/{self.n} samples")
 
@@ -417,7 +418,7 @@ class _Observer:
             if links is not None:
                 self.links[links[0]] = links[1]
                 continue
-            if status.name == graph.DIAG_PLANT_RUN:
+            if status.name == names.DIAG_PLANT_RUN:
                 self.plant_status = {kv.key: kv.value for kv in status.values}
                 if status.message == "finished":
                     self.finished = True
@@ -428,12 +429,12 @@ class _Observer:
 
     def missing_endpoints(self) -> list[str]:
         """What the graph still lacks (empty when every expected endpoint is visible)."""
-        out = missing_endpoints(self.node, self.expected, self.links, graph.TOPIC_DIAGNOSTICS)
+        out = missing_endpoints(self.node, self.expected, self.links, names.TOPIC_DIAGNOSTICS)
         for sub in self._subs:
             if sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: orchestrator subscription not matched")
         if not self.start_client.service_is_ready():
-            out.append(f"{graph.SERVICE_PLANT_START}: service not available")
+            out.append(f"{names.SERVICE_PLANT_START}: service not available")
         return out
 
     def call_start(self) -> Any:
@@ -449,8 +450,8 @@ class _Observer:
 
     def stalled_at(self) -> str:
         """Which node's output is missing for the first incomplete sample."""
-        producers = [(graph.TOPIC_MEASUREMENT, graph.NODE_PLANT), (graph.TOPIC_STATE, graph.NODE_OBSERVER),
-                     (graph.TOPIC_FAULT, graph.NODE_PINN), (graph.TOPIC_COMMAND, graph.NODE_CONTROLLER)]
+        producers = [(names.TOPIC_MEASUREMENT, names.NODE_PLANT), (names.TOPIC_STATE, names.NODE_OBSERVER),
+                     (names.TOPIC_FAULT, names.NODE_PINN), (names.TOPIC_COMMAND, names.NODE_CONTROLLER)]
         for k in range(self.n):
             for topic, node in producers:
                 if not self.seen[topic][k]:
@@ -493,13 +494,13 @@ def params_files(run_params_file: Path) -> list[Path]:
 
 def run_preflight(scenario_file: Path, scenario_overrides: Sequence[str],
                   run_params: Mapping[str, Any]) -> list[str]:
-    """hrsg_bringup.preflight over every file the nodes will read (if that module exists).
+    """hrsg_harness.preflight over every file the nodes will read (if that module exists).
 
     Raises ConfigError for the first problem; returns the warnings.
     """
-    if importlib.util.find_spec("hrsg_bringup.preflight") is None:
+    if importlib.util.find_spec("hrsg_harness.preflight") is None:
         return []
-    from hrsg_bringup.preflight import preflight
+    from hrsg_harness.preflight import preflight
 
     return list(preflight(scenario_file, scenario_overrides, run_params=run_params).warnings)
 
@@ -554,9 +555,9 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         say(f"hrsg run: warning: {warning}")
     with DomainLease.acquire(requested) as lease, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
-        if graph.NODE_PINN in cfg.respawn:
+        if names.NODE_PINN in cfg.respawn:
             # a respawned PINN resumes from its last checkpoint (hrsg_pinn.node reads it at start)
-            pinn = doc.setdefault(graph.NODE_PINN, {"ros__parameters": {}})["ros__parameters"]
+            pinn = doc.setdefault(names.NODE_PINN, {"ros__parameters": {}})["ros__parameters"]
             if not pinn.get("safety.checkpoint_path"):
                 pinn["safety.checkpoint_path"] = str(Path(tmp) / "pinn_checkpoint.pt")
         params_file = Path(tmp) / "run_params.yaml"
@@ -572,7 +573,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
         say(f"hrsg run: scenario {scenario.name} ({scenario.n_samples} samples of {scenario.dt_s} s), "
             f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"
-            + (f" at rate {cfg.rate}" if cfg.mode == graph.REALTIME else "")
+            + (f" at rate {cfg.rate}" if cfg.mode == names.REALTIME else "")
             + f", ROS_DOMAIN_ID={lease.domain_id}")
         nodes = [ManagedProcess(name, node_argv(module, files), env, echo=say)
                  for name, module in NODE_MODULES.items()]
@@ -597,7 +598,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             _supervise_run(cfg, obs, procs, sigs, t_started, scenario, say)
             t_done = time.monotonic()
             cpu_run = {p.name: (p.cpu_s() or 0.0) - cpu_start[p.name] for p in procs}
-            cpu_run[graph.NODE_ORCHESTRATOR] = time.process_time() - own_start
+            cpu_run[names.NODE_ORCHESTRATOR] = time.process_time() - own_start
         finally:
             # The graph first, then the recorder, so the bag sees everything the graph sent.
             # (procs, not nodes: a respawned node replaced its predecessor in procs)
@@ -613,7 +614,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                 say(f"hrsg run: warning: {p.name} exited with status {p.poll()} at shutdown")
         trace = obs.builder.build()
         wall_s = float(obs.plant_status.get("loop_wall_s", t_done - t_started))
-        from hrsg_bringup.metrics import compute_metrics
+        from hrsg_core.metrics import compute_metrics
         metrics = compute_metrics(trace, scenario, wall_s)
         return GraphRunResult(scenario=scenario, trace=trace, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(obs.plant_status),
@@ -624,7 +625,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
 
 def check_children(procs: Sequence[ManagedProcess], when: str) -> None:
     """Raise :class:`NodeFailure` (name, exit status, last log lines) for the first child that
-    has exited; ``when`` says what the graph was doing (also used by hrsg_bringup.replay)."""
+    has exited; ``when`` says what the graph was doing (also used by hrsg_replay.replay)."""
     for p in procs:
         status = p.poll()
         if status is not None:
@@ -710,7 +711,7 @@ class _Respawner:
                      f"{status}" + (f" in {self.cfg.respawn_delay_s:g} s" if self.cfg.respawn_delay_s else ""))
             rec = {"node": p.name, "count": n, "exit_status": status, "old_pid": p.pid, "pid": None,
                    "t_exit": now, "t_started": math.inf,
-                   "k_at_exit": self.obs.last_index[graph.TOPIC_COMMAND],
+                   "k_at_exit": self.obs.last_index[names.TOPIC_COMMAND],
                    "node_output_s": None, "command_s": None, "k_resumed": None}
             self.obs.respawns.append(rec)
             self.pending[p.name] = (now + self.cfg.respawn_delay_s, i, rec)
@@ -736,7 +737,7 @@ def _supervise_run(cfg: GraphRunConfig, obs: _Observer, procs: list[ManagedProce
                    sigs: Signals, t_started: float, scenario: Scenario,
                    say: Callable[[str], None] | None = None) -> None:
     """Spin until the run is complete; watch children, signals, stall and total timeouts."""
-    realtime = cfg.mode == graph.REALTIME
+    realtime = cfg.mode == names.REALTIME
     drain_s = max(2.0, 5.0 * scenario.dt_s / cfg.rate)
     finished_at: float | None = None
     respawner = (_Respawner(cfg, obs, procs, say or (lambda line: None))

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hrsg_bringup.trace import Trace
+from hrsg_core.trace import Trace
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 

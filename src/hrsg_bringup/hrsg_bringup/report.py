@@ -39,8 +39,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from hrsg_bringup.harness import CONTROLLERS, FORMULATIONS
-from hrsg_bringup.metrics import DATA_LABEL, json_safe
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
+from hrsg_core.metrics import DATA_LABEL, json_safe
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, list_scenarios, load_scenario
 
@@ -88,8 +88,8 @@ def run_job(job: Job) -> dict[str, Any]:
     """
     import traceback
 
-    from hrsg_bringup.harness import run_closed_loop
-    from hrsg_bringup.metrics import metrics_document
+    from hrsg_harness.closed_loop import run_closed_loop
+    from hrsg_core.metrics import metrics_document
 
     try:
         sc = load_scenario(job.scenario)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from hrsg_plant_sim.model import ValveParams
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
 
 #: What ``step`` accepts as its fault argument: the phi_hat number or the PINN's FaultEstimate.
 FaultInput = float | FaultEstimate

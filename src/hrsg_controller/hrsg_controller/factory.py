@@ -14,10 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from hrsg_plant_sim.config_schema import ParamSpec, validate
-from hrsg_plant_sim.model import ConfigError, ModelConfig, ModelParams
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.paths import config_path
+from hrsg_core.schema import ParamSpec, validate
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import ModelConfig, ModelParams
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
 
 from hrsg_controller.base import Controller, ValveOutput
 from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_params

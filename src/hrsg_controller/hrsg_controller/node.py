@@ -35,23 +35,24 @@ from dataclasses import replace
 from typing import Any, Sequence
 
 import numpy as np
+from hrsg_core import names
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from rclpy.node import Node
 
-from hrsg_plant_sim import diagnostics_ros as diag
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_plant_sim.ros_convert import (command_to_msg, fault_from_msg, measurement_from_msg,
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_ros.convert import (command_to_msg, fault_from_msg, measurement_from_msg,
                                   state_from_msg, truth_from_msg)
 from hrsg_controller import safety as safety_mod
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
-from hrsg_plant_sim import validation as val
+from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import FaultEstimate, Measurement, StateEstimate, Truth
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
 
 ORACLE = "smc-oracle"
 
@@ -60,7 +61,7 @@ class ControllerNode(Node):
     """Measurement + state estimate + fault estimate of sample k -> valve command of sample k."""
 
     def __init__(self) -> None:
-        super().__init__(graph.NODE_CONTROLLER)
+        super().__init__(names.NODE_CONTROLLER)
         algo = graph.declare_specs(self, PARAMETER_SPECS)  # controller, formulation included
         shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.CONTROLLER_SHELL_SPECS)
         overrides = graph.declare_scenario_overrides(self)
@@ -75,7 +76,7 @@ class ControllerNode(Node):
             make_controller(self.controller_name, form, ctrl_params, model_cfg),
             safety_mod.ControllerSafetyConfig(
                 validation=val.ValidationConfig.from_params(
-                    safety, model_cfg.valve.u_max_kg_s, where, graph.NODE_CONTROLLER),
+                    safety, model_cfg.valve.u_max_kg_s, where, names.NODE_CONTROLLER),
                 safety=safety_mod.SafetyConfig.from_params(safety, where)),
             model_cfg.valve.u_max_kg_s, model_cfg.valve.rate_limit_kg_s2,
             lambda: make_controller("pi", form, ctrl_params, model_cfg))
@@ -96,7 +97,7 @@ class ControllerNode(Node):
         self._next = 0
         self._shadow: bool = bool(shell["shadow"])
         # shadow mode: no /hrsg/valve_command publisher at all, so nothing can act on the output
-        self._out_topic = graph.TOPIC_RECOMMENDATION if self._shadow else graph.TOPIC_COMMAND
+        self._out_topic = names.TOPIC_RECOMMENDATION if self._shadow else names.TOPIC_COMMAND
         self._pub = self.create_publisher(ValveCommandMsg, self._out_topic, graph.publisher_qos(depth))
         self._links = graph.LinkReporter(self, {self._out_topic: self._pub})
         self._last_mode = ""
@@ -109,19 +110,19 @@ class ControllerNode(Node):
         # clock = sim time from /clock, the time base of the validator). Lockstep: never (the
         # plant waits for each command; a timer command would break the sample order).
         self._tick_timer = (self.create_timer(self._dt_s, self._on_tick)
-                            if self._mode == graph.REALTIME else None)
+                            if self._mode == names.REALTIME else None)
         qos = graph.input_qos(self._mode, depth)
         self._subs: list[Any] = [
-            self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+            self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
                                      self._input(self._meas, measurement_from_msg), qos),
-            self.create_subscription(StateEstimateMsg, graph.TOPIC_STATE,
+            self.create_subscription(StateEstimateMsg, names.TOPIC_STATE,
                                      self._input(self._est, state_from_msg), qos),
-            self.create_subscription(FaultEstimateMsg, graph.TOPIC_FAULT,
+            self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
                                      self._input(self._fault, fault_from_msg), qos),
         ]
         if self._oracle:  # evaluation only: the true phi replaces the estimate
             self._subs.append(self.create_subscription(
-                PlantTruth, graph.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), qos))
+                PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), qos))
         self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
                                f"output {self._out_topic}, "
                                f"formulation {shell['formulation']}, scenario setpoint of "
@@ -175,7 +176,7 @@ class ControllerNode(Node):
         return callback
 
     def _drain(self) -> None:
-        if self._mode == graph.REALTIME:
+        if self._mode == names.REALTIME:
             latest = self._fault.latest()
             if latest is None or latest[0] < self._next:
                 return
@@ -206,7 +207,7 @@ class ControllerNode(Node):
         self._fail.check(k)
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
-        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
         cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s)
         if self._shadow:
             cmd = replace(cmd, shadow=True)

@@ -46,11 +46,10 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams,
-                                  spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c,
-                                  x1_rate_c_s, x2_rate_c_s)
-from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import (ModelConfig, ModelParams, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, x1_rate_c_s, x2_rate_c_s)
+from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
 
 from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command,
                                   x1_for_control)
@@ -109,7 +108,7 @@ def pid_configs_from_params(params: Mapping[str, Any], file: str | Path,
 
 
 def _flat(params: Mapping[str, Any]) -> dict[str, Any]:
-    from hrsg_plant_sim.params import flatten
+    from hrsg_core.params import flatten
     return flatten(params)
 
 

@@ -9,7 +9,7 @@ estimate, fault estimate) and the inner controller and guarantees, whatever the 
 
 Input handling, in order, at every :meth:`SafeController.step`:
 
-1. The measurement goes through a :class:`~hrsg_plant_sim.validation.MeasurementValidator`
+1. The measurement goes through a :class:`~hrsg_core.validation.MeasurementValidator`
    (NaN/inf, ranges, frozen x1, duplicate / out-of-order ``sample_index``). A rejected sample
    is *unusable*: neither the inner controller nor a PI can act on it, so the command is held
    (``hold``) or goes to the fixed opening (``fixed``); ``fallback-pi`` also holds (its
@@ -59,13 +59,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol
 
-from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import ConfigError, load_model_config
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.paths import config_path
-from hrsg_plant_sim.signals import (STATUS_INVALID_INPUT, FaultEstimate, Measurement,
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
+from hrsg_core.signals import (STATUS_INVALID_INPUT, FaultEstimate, Measurement,
                                     StateEstimate, ValveCommand)
-from hrsg_plant_sim.validation import (SAFETY_FILE, MeasurementValidator, Reason,
+from hrsg_core.validation import (SAFETY_FILE, MeasurementValidator, Reason,
                                        ValidationConfig, Verdict)
 
 NODE_NAME = "hrsg_controller"

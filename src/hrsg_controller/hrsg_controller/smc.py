@@ -56,10 +56,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import (Disturbances, ModelParams, spray_for_setpoint_kg_s,
-                                  x1_rate_c_s)
-from hrsg_plant_sim.signals import Measurement, StateEstimate, ValveCommand
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
+from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
 
 from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command, phi_of,
                                   x1_for_control)
@@ -103,7 +103,7 @@ class SmcDefaultConfig:
 def smc_configs_from_params(params: Mapping[str, Any], file: str | Path,
                             node: str) -> tuple[SmcPaperConfig, SmcDefaultConfig]:
     """Validate the ``smc.*`` keys of the controller section."""
-    from hrsg_plant_sim.params import flatten
+    from hrsg_core.params import flatten
     flat = {k: v for k, v in flatten(params).items() if k.startswith("smc.")}
     v = validate(SMC_SPECS, flat, file, node)
     return (SmcPaperConfig(**strip(v, "smc.paper.")), SmcDefaultConfig(**strip(v, "smc.default.")))

@@ -23,8 +23,8 @@ from typing import Any, Mapping
 
 from hrsg_observer.smo import SlidingModeObserver, make_observer
 from hrsg_plant_sim.model import ModelConfig
-from hrsg_plant_sim.signals import Measurement, StateEstimate
-from hrsg_plant_sim.validation import (MeasurementValidator, ObserverSafetyConfig, Reason,
+from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_core.validation import (MeasurementValidator, ObserverSafetyConfig, Reason,
                                        StateEstimateMonitor, ValidationConfig, Verdict)
 
 #: Rejections after which nothing is published (the sample was already processed or is older).

@@ -25,6 +25,7 @@ from __future__ import annotations
 import sys
 from typing import Sequence
 
+from hrsg_core import names
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import ParameterType
@@ -32,15 +33,15 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
-from hrsg_plant_sim import diagnostics_ros as diag
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_plant_sim.ros_convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_ros.convert import fault_from_msg, measurement_from_msg, state_to_msg
 from hrsg_observer.guarded import GuardedObserver
 from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
-from hrsg_plant_sim import validation as val
+from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
-from hrsg_plant_sim.signals import FaultEstimate, Measurement
+from hrsg_core.signals import FaultEstimate, Measurement
 
 
 #: Seconds after which an unanswered request for the PINN's prior is repeated.
@@ -51,7 +52,7 @@ class ObserverNode(Node):
     """Measurement + phi_hat_{k-1} -> state estimate of sample k."""
 
     def __init__(self) -> None:
-        super().__init__(graph.NODE_OBSERVER)
+        super().__init__(names.NODE_OBSERVER)
         shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.OBSERVER_SHELL_SPECS)
         algo = graph.declare_specs(self, PARAMETER_SPECS)
         self._where = f"node {self.get_name()} parameters"
@@ -64,7 +65,7 @@ class ObserverNode(Node):
         self._guarded = GuardedObserver(
             self._model_cfg, self._params,
             val.ValidationConfig.from_params(safety, self._model_cfg.valve.u_max_kg_s,
-                                             self._where, graph.NODE_OBSERVER),
+                                             self._where, names.NODE_OBSERVER),
             val.ObserverSafetyConfig.from_params(safety, self._where), file=self._where)
         self._mode: str = shell["timing_mode"]
         self._fail = graph.FailHook(self, shell["fail_at_sample"])
@@ -81,18 +82,18 @@ class ObserverNode(Node):
         if shell["initial_phi_hat"] >= 0.0:
             self._prior = shell["initial_phi_hat"]
         else:
-            self._prior_client = AsyncParameterClient(self, graph.NODE_PINN)
+            self._prior_client = AsyncParameterClient(self, names.NODE_PINN)
             self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
-        self._pub = self.create_publisher(StateEstimateMsg, graph.TOPIC_STATE, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {graph.TOPIC_STATE: self._pub})
+        self._pub = self.create_publisher(StateEstimateMsg, names.TOPIC_STATE, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {names.TOPIC_STATE: self._pub})
         self._respawns = diag.respawn_count_from_env()
         self._health = diag.HealthReporter(self, shell["diagnostics_period_s"], self._health_inputs,
                                            lambda: counters_snapshot(self._guarded.validator))
         qos = graph.input_qos(self._mode, depth)
-        self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+        self._sub_meas = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)
-        self._sub_fault = self.create_subscription(FaultEstimateMsg, graph.TOPIC_FAULT,
+        self._sub_fault = self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
                                                    self._on_fault, qos)
         self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} lam2={algo['lam2_c_s']}")
 
@@ -126,7 +127,7 @@ class ObserverNode(Node):
         values = future.result().values if future.result() is not None else []
         if values and values[0].type == ParameterType.PARAMETER_DOUBLE:
             self._prior = float(values[0].double_value)
-            self.get_logger().info(f"phi_hat prior from {graph.NODE_PINN}: {self._prior}")
+            self.get_logger().info(f"phi_hat prior from {names.NODE_PINN}: {self._prior}")
             if self._prior_timer is not None:
                 self._prior_timer.cancel()
             self._drain()
@@ -139,7 +140,7 @@ class ObserverNode(Node):
     # --- inputs ------------------------------------------------------------------------------
     def _on_measurement(self, msg: PlantMeasurement) -> None:
         meas = measurement_from_msg(msg)
-        if self._mode == graph.REALTIME:
+        if self._mode == names.REALTIME:
             if meas.sample_index < self._next:
                 return
             latest = self._faults.latest()
@@ -153,10 +154,10 @@ class ObserverNode(Node):
 
     def _on_fault(self, msg: FaultEstimateMsg) -> None:
         fault = fault_from_msg(msg)
-        if self._mode == graph.LOCKSTEP and fault.sample_index + 1 < self._next:
+        if self._mode == names.LOCKSTEP and fault.sample_index + 1 < self._next:
             return
         self._faults.put(fault.sample_index, fault)
-        if self._mode == graph.LOCKSTEP:
+        if self._mode == names.LOCKSTEP:
             self._drain()
 
     def _drain(self) -> None:
@@ -182,7 +183,7 @@ class ObserverNode(Node):
         self._fail.check(k)
         # now_s: the sample time in lockstep (= the sim time at which sample k is handled, and
         # what the harness uses), the node clock in realtime
-        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
         est = self._guarded.step(meas, phi_hat_prev, now_s)
         if est is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(state_to_msg(est, meas.t_s))

@@ -42,11 +42,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from hrsg_plant_sim.config_schema import ParamSpec, validate
-from hrsg_plant_sim.model import (Disturbances, ModelConfig, ModelParams, x1_rate_c_s,
-                                  x2_from_x1_rate, x2_rate_c_s)
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import Measurement, StateEstimate
+from hrsg_core.schema import ParamSpec, validate
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import ModelConfig, ModelParams, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import Measurement, StateEstimate
 
 NODE_NAME = "hrsg_observer"
 
@@ -88,7 +88,7 @@ class SmoConfig:
 
 def load_smo_config(path: str | Path | None = None) -> SmoConfig:
     """The observer config from config/nodes.yaml (or ``path``)."""
-    from hrsg_plant_sim.paths import config_path
+    from hrsg_core.paths import config_path
 
     file = Path(path) if path is not None else config_path("nodes.yaml")
     return SmoConfig.from_params(load_ros_parameters(NODE_NAME, file), file)

@@ -82,12 +82,12 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 
-from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.model import (ConfigError, Disturbances, ModelConfig, ModelParams,
-                                  load_model_config, spray_for_setpoint_kg_s, steady_x2_c,
-                                  x2_from_x1_rate, x2_rate_c_s)
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.model import (ModelConfig, ModelParams, load_model_config, spray_for_setpoint_kg_s, steady_x2_c, x2_from_x1_rate, x2_rate_c_s)
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
                                     STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
 
 NODE_NAME = "hrsg_pinn"
@@ -207,7 +207,7 @@ class PinnConfig:
 
 def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
     """The PINN config from config/nodes.yaml (or ``path``)."""
-    from hrsg_plant_sim.paths import config_path
+    from hrsg_core.paths import config_path
 
     file = Path(path) if path is not None else config_path("nodes.yaml")
     return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)

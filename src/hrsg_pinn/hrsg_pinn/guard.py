@@ -46,11 +46,11 @@ from typing import Any, Mapping, Protocol
 
 import torch
 
-from hrsg_plant_sim.config_schema import ParamSpec, strip, validate
-from hrsg_plant_sim.params import load_ros_parameters
-from hrsg_plant_sim.paths import config_path
-from hrsg_plant_sim.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
-from hrsg_plant_sim.validation import SAFETY_FILE
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
+from hrsg_core.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
+from hrsg_core.validation import SAFETY_FILE
 
 NODE_NAME = "hrsg_pinn"
 CHECKPOINT_KIND = "hrsg_pinn_guard_checkpoint"

@@ -30,28 +30,29 @@ from pathlib import Path
 from typing import Sequence
 
 import torch
+from hrsg_core import names
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
-from hrsg_plant_sim import diagnostics_ros as diag
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_plant_sim.ros_convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_ros.convert import fault_to_msg, measurement_from_msg, state_from_msg
 from hrsg_pinn import guard as guard_mod
 from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
 from hrsg_pinn.validated import ValidatedEstimator
-from hrsg_plant_sim import validation as val
+from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
-from hrsg_plant_sim.signals import Measurement, StateEstimate
+from hrsg_core.signals import Measurement, StateEstimate
 
 
 class PinnNode(Node):
     """Measurement + state estimate of sample k -> fault estimate of sample k."""
 
     def __init__(self) -> None:
-        super().__init__(graph.NODE_PINN)
+        super().__init__(names.NODE_PINN)
         torch.set_num_threads(1)
         shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
         algo = graph.declare_specs(self, PARAMETER_SPECS)
@@ -75,7 +76,7 @@ class PinnNode(Node):
                                         f"starting fresh: {exc}")
         self._pinn = ValidatedEstimator(
             guarded, val.ValidationConfig.from_params(safety, model_cfg.valve.u_max_kg_s, where,
-                                                      graph.NODE_PINN))
+                                                      names.NODE_PINN))
         self._mode: str = shell["timing_mode"]
         self._fail = graph.FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
@@ -91,8 +92,8 @@ class PinnNode(Node):
         self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
         self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
         self._next = 0
-        self._pub = self.create_publisher(FaultEstimateMsg, graph.TOPIC_FAULT, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {graph.TOPIC_FAULT: self._pub})
+        self._pub = self.create_publisher(FaultEstimateMsg, names.TOPIC_FAULT, graph.publisher_qos(depth))
+        self._links = graph.LinkReporter(self, {names.TOPIC_FAULT: self._pub})
         self._respawns = diag.respawn_count_from_env()
         self._learning: bool | None = None      # learning_active of the last fault estimate
         self._learning_since_s: float | None = None  # node time the learning gate last closed
@@ -100,9 +101,9 @@ class PinnNode(Node):
             self, shell["diagnostics_period_s"], self._health_inputs,
             lambda: counters_snapshot(self._pinn.validator, guard=self._pinn.guard))
         qos = graph.input_qos(self._mode, depth)
-        self._sub_meas = self.create_subscription(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+        self._sub_meas = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
                                                   self._on_measurement, qos)
-        self._sub_est = self.create_subscription(StateEstimateMsg, graph.TOPIC_STATE, self._on_state, qos)
+        self._sub_est = self.create_subscription(StateEstimateMsg, names.TOPIC_STATE, self._on_state, qos)
         self.get_logger().info(f"{self._mode} mode; formulation {algo['formulation']}, "
                                f"phi_hat prior {self._pinn.phi_hat:.6g}")
 
@@ -129,7 +130,7 @@ class PinnNode(Node):
             self._drain()
 
     def _drain(self) -> None:
-        if self._mode == graph.REALTIME:
+        if self._mode == names.REALTIME:
             latest = self._est.latest()
             if latest is None or latest[0] < self._next or latest[0] not in self._meas:
                 return
@@ -146,7 +147,7 @@ class PinnNode(Node):
         assert meas is not None and est is not None
         k = meas.sample_index
         self._fail.check(k)
-        now_s = meas.t_s if self._mode == graph.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
         fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
         if fault is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(fault_to_msg(fault, meas.t_s))

@@ -18,33 +18,17 @@ Numbers live in ``config/plant.yaml`` (provenance there); :func:`load_model_conf
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
 
-from hrsg_plant_sim.paths import config_path
+from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_core.paths import config_path
+from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
 
-DISTURBANCE_NAMES: tuple[str, ...] = ("d1", "d2", "d3", "d4", "d5", "d6", "d7")
 
 
-class ConfigError(ValueError):
-    """A configuration or scenario value is missing, unknown or out of range.
-
-    The message always names the file, the key and, where there is one, the allowed range.
-    """
-
-    def __init__(self, file: str | Path, key: str, problem: str) -> None:
-        self.file = str(file)
-        self.key = key
-        self.problem = problem
-        super().__init__(f"{file}: {key}: {problem}")
-
-    def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
-        """Picklable across process pools (the report's workers raise it)."""
-        return (ConfigError, (self.file, self.key, self.problem))
 
 
 @dataclass(frozen=True)
@@ -65,30 +49,6 @@ class ModelParams:
         return replace(self, K1=self.K1 * K1, K2=self.K2 * K2, K3=self.K3 * K3)
 
 
-@dataclass(frozen=True)
-class Disturbances:
-    """The paper's measured disturbances d1..d7 (table 1), in the units of config/plant.yaml.
-
-    d1 fuel flow kg/s; d2 desuperheater inlet steam flow kg/s; d3 metal heat-storage term
-    K*kg/s (the paper's metal-temperature derivative, steam-equivalent); d4 desuperheater inlet
-    steam temperature degC; d5 spray water temperature degC; d6 dd4/dt degC/s; d7
-    desuperheater outlet steam flow kg/s.
-    """
-
-    d1: float
-    d2: float
-    d3: float
-    d4: float
-    d5: float
-    d6: float
-    d7: float
-
-    def as_tuple(self) -> tuple[float, ...]:
-        return (self.d1, self.d2, self.d3, self.d4, self.d5, self.d6, self.d7)
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, float]) -> "Disturbances":
-        return cls(**{name: float(values[name]) for name in DISTURBANCE_NAMES})
 
 
 @dataclass(frozen=True)
@@ -166,27 +126,8 @@ def spray_for_setpoint_kg_s(p: ModelParams, x1_ref_c: float, d: Disturbances) ->
     return (d.d2 * (d.d4 - x2_star) + p.m_in_kg * d.d6) / (x2_star - d.d5)
 
 
-def read_yaml_file(file: Path) -> Any:
-    """Parse a YAML file; every way it can fail (missing, unreadable, not UTF-8, bad YAML) is a ConfigError."""
-    try:
-        return yaml.safe_load(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(file, "(file)", f"cannot be read as UTF-8 text: {exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
 
 
-def finite_float(value: Any, file: str | Path, key: str, allowed: str) -> float:
-    """float(value) for an int/float that fits a finite double, else a ConfigError (huge YAML ints overflow)."""
-    try:
-        x = float(value)
-    except (OverflowError, TypeError, ValueError):
-        raise ConfigError(file, key, f"must be {allowed}, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ConfigError(file, key, f"must be {allowed}, got {value!r}")
-    return x
 
 
 def _number(raw: Mapping[str, Any], key: str, file: Path, lo: float, hi: float, section: str) -> float:

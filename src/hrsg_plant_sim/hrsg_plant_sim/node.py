@@ -2,7 +2,7 @@
 
 Run: ``python -m hrsg_plant_sim.node --ros-args --params-file config/graph.yaml
 [--params-file RUN.yaml]`` (parameters: the ``/**`` and ``hrsg_plant_sim`` sections of
-config/graph.yaml; see :data:`hrsg_plant_sim.ros_graph.PLANT_SHELL_SPECS`).
+config/graph.yaml; see :data:`hrsg_ros.graph.PLANT_SHELL_SPECS`).
 
 Publishes, per sample k (t_k = k dt_s): ``/clock`` = t_k, ``/hrsg/truth`` (evaluation only:
 the observer, PINN and controller never read it, except the documented smc-oracle variant) and
@@ -28,7 +28,7 @@ while any of this node's publishers has fewer matched subscriptions than the gra
 subscribers, while /hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
 starts on its own as soon as that check passes (for running the nodes by hand).
 
-TEST HOOKS (``test_hooks.*``, off in config/graph.yaml, :mod:`hrsg_plant_sim.fault_hooks`): drop,
+TEST HOOKS (``test_hooks.*``, off in config/graph.yaml, :mod:`hrsg_ros.fault_hooks`): drop,
 delay, NaN, spike or freeze the published measurements (docs/reliability.md).
 
 After the last sample (``n_samples`` commands applied) the plant publishes the closing truth
@@ -42,23 +42,24 @@ import sys
 from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hrsg_core import names
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand as ValveCommandMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from hrsg_plant_sim import diagnostics_ros as diag
-from hrsg_plant_sim import ros_graph as graph
-from hrsg_plant_sim import validation as val
-from hrsg_plant_sim.health import HealthInputs, counter_delta
-from hrsg_plant_sim.ros_convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_core import validation as val
+from hrsg_core.health import HealthInputs, counter_delta
+from hrsg_ros.convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
                                   truth_to_msg)
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_plant_sim.signals import Truth
-from hrsg_plant_sim.fault_hooks import MeasurementHookConfig, MeasurementHooks
+from hrsg_core.signals import Truth
+from hrsg_ros.fault_hooks import MeasurementHookConfig, MeasurementHooks
 
 
 def closing_truth(plant: Plant) -> Truth:
@@ -87,7 +88,7 @@ class PlantNode(Node):
     """Simulates one scenario and exchanges one measurement/command pair per sample."""
 
     def __init__(self) -> None:
-        super().__init__(graph.NODE_PLANT)
+        super().__init__(names.NODE_PLANT)
         p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
         # TEST HOOKS (fault injection into the published measurements; off by default)
         self._hooks = MeasurementHooks(MeasurementHookConfig.from_params(
@@ -116,18 +117,18 @@ class PlantNode(Node):
         self._n = self.plant.n_samples
         depth = p["qos_depth"]
 
-        self._pub_clock = self.create_publisher(ClockMsg, graph.TOPIC_CLOCK, graph.clock_qos())
-        self._pub_truth = self.create_publisher(PlantTruth, graph.TOPIC_TRUTH, graph.publisher_qos(depth))
-        self._pub_meas = self.create_publisher(PlantMeasurement, graph.TOPIC_MEASUREMENT,
+        self._pub_clock = self.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        self._pub_truth = self.create_publisher(PlantTruth, names.TOPIC_TRUTH, graph.publisher_qos(depth))
+        self._pub_meas = self.create_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
                                                graph.publisher_qos(depth))
-        self._pub_diag = self.create_publisher(DiagnosticArray, graph.TOPIC_DIAGNOSTICS,
+        self._pub_diag = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                graph.diagnostics_qos())
-        self._sub_cmd = self.create_subscription(ValveCommandMsg, graph.TOPIC_COMMAND, self._on_command,
+        self._sub_cmd = self.create_subscription(ValveCommandMsg, names.TOPIC_COMMAND, self._on_command,
                                                  graph.command_input_qos(self._mode, depth))
         self._srv_start = self.create_service(Trigger, "~/start", self._on_start)
-        self._links = graph.LinkReporter(self, {graph.TOPIC_MEASUREMENT: self._pub_meas,
-                                                graph.TOPIC_TRUTH: self._pub_truth,
-                                                graph.TOPIC_CLOCK: self._pub_clock}, self._pub_diag)
+        self._links = graph.LinkReporter(self, {names.TOPIC_MEASUREMENT: self._pub_meas,
+                                                names.TOPIC_TRUTH: self._pub_truth,
+                                                names.TOPIC_CLOCK: self._pub_clock}, self._pub_diag)
         self._respawns = diag.respawn_count_from_env()
         # the plant is the clock source (no sim time): its health timer runs on the steady clock
         self._health = diag.HealthReporter(
@@ -154,25 +155,25 @@ class PlantNode(Node):
         self._publish_status()
         self.get_logger().info(
             f"scenario {self.scenario.name}: {self._n} samples of {self.plant.dt_s} s, "
-            f"{self._mode} mode" + (f" at rate {self._rate}" if self._mode == graph.REALTIME else "")
+            f"{self._mode} mode" + (f" at rate {self._rate}" if self._mode == names.REALTIME else "")
             + "; waiting for start")
 
     # --- start ------------------------------------------------------------------------------
     def unmatched(self) -> list[str]:
         """Why the graph is not ready yet (empty when it is)."""
         why = []
-        for pub, topic in ((self._pub_meas, graph.TOPIC_MEASUREMENT), (self._pub_truth, graph.TOPIC_TRUTH),
-                           (self._pub_clock, graph.TOPIC_CLOCK)):
+        for pub, topic in ((self._pub_meas, names.TOPIC_MEASUREMENT), (self._pub_truth, names.TOPIC_TRUTH),
+                           (self._pub_clock, names.TOPIC_CLOCK)):
             seen_nodes = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
             missing = sorted(self._required.get(topic, set()) - seen_nodes)
             if missing:
                 why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
             matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
-            need = max(seen, 1) if topic == graph.TOPIC_MEASUREMENT else seen
+            need = max(seen, 1) if topic == names.TOPIC_MEASUREMENT else seen
             if matched < need:
                 why.append(f"{topic}: {matched} of {need} subscribers matched")
         if self._sub_cmd.get_publisher_count() < 1:
-            why.append(f"{graph.TOPIC_COMMAND}: no publisher matched")
+            why.append(f"{names.TOPIC_COMMAND}: no publisher matched")
         return why
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -204,7 +205,7 @@ class PlantNode(Node):
         self.get_logger().info("started")
         self._publish_status()
         self._publish_sample()
-        if self._mode == graph.REALTIME:
+        if self._mode == names.REALTIME:
             period = self.plant.dt_s / self._rate
             self._tick_timer = self.create_timer(period, self._on_tick, clock=self._steady)
 
@@ -217,7 +218,7 @@ class PlantNode(Node):
         self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
         self._pub_truth.publish(truth_to_msg(truth))
         self._publish_measurement(meas)
-        if self._mode == graph.LOCKSTEP:
+        if self._mode == names.LOCKSTEP:
             self._awaiting = k
         else:
             self._published_ns[k] = self._steady.now().nanoseconds
@@ -245,7 +246,7 @@ class PlantNode(Node):
     def _on_command(self, msg: ValveCommandMsg) -> None:
         cmd = command_from_msg(msg)
         k = cmd.sample_index
-        if self._mode == graph.LOCKSTEP:
+        if self._mode == names.LOCKSTEP:
             if k != self._awaiting:
                 self.get_logger().warning(f"ignoring command for sample {k} (waiting for {self._awaiting})")
                 return
@@ -298,7 +299,7 @@ class PlantNode(Node):
         running = self._state == "running"
         age = (self.plant.t_s - self._last_cmd_t_s) if self._last_cmd_t_s is not None else math.inf
         stale_after = (self._valve_cfg.command_stale_multiple * self.plant.dt_s
-                       if running and self._mode == graph.REALTIME and self._last_cmd_t_s is not None
+                       if running and self._mode == names.REALTIME and self._last_cmd_t_s is not None
                        else None)
         return HealthInputs(
             rejected_by_reason=rejected, rejected_since_last=since,
@@ -340,7 +341,7 @@ class PlantNode(Node):
         self._publish_status()
         loop_s = (self._t_end_ns - self._t_start_ns) * 1e-9
         extra = ""
-        if self._mode == graph.REALTIME:
+        if self._mode == names.REALTIME:
             extra = (f", loop latency p50 {percentile(self._latencies_s, 50) * 1e3:.2f} ms, "
                      f"p99 {percentile(self._latencies_s, 99) * 1e3:.2f} ms, "
                      f"{self._late_ticks} late ticks")
@@ -356,7 +357,7 @@ class PlantNode(Node):
         }
         if self._state == "finished":
             values["loop_wall_s"] = repr((self._t_end_ns - self._t_start_ns) * 1e-9)
-            if self._mode == graph.REALTIME:
+            if self._mode == names.REALTIME:
                 lat = self._latencies_s
                 values.update({
                     "latency_count": str(len(lat)),
@@ -369,7 +370,7 @@ class PlantNode(Node):
         return values
 
     def _publish_status(self) -> None:
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=graph.DIAG_PLANT_RUN,
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=names.DIAG_PLANT_RUN,
                                   message=self._state, hardware_id=self.scenario.name)
         status.values = [KeyValue(key=k, value=v) for k, v in self.status_values().items()]
         array = DiagnosticArray(status=[status])

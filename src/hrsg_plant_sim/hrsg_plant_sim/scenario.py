@@ -51,9 +51,10 @@ from typing import Any, Mapping, NamedTuple, Sequence
 import numpy as np
 import yaml
 
-from hrsg_plant_sim.model import (DISTURBANCE_NAMES, ConfigError, Disturbances, ModelConfig, finite_float,
-                                  read_yaml_file)
-from hrsg_plant_sim.paths import config_path
+from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
+from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_plant_sim.model import ModelConfig
+from hrsg_core.paths import config_path
 
 DEFAULT_SCENARIO = "pareh_sar_valve_degradation_1h"
 PHI_JUMP_THRESHOLD = 0.05          # phi jumps larger than this open a convergence window
@@ -78,7 +79,7 @@ _MISMATCH_RANGE = (0.5, 2.0)
 class Jump(NamedTuple):
     """A discontinuity of a profile: at ``t_s`` the value goes from ``before`` to ``after``.
 
-    A tuple ``(t_s, before, after)``, as hrsg_bringup.metrics reads it.
+    A tuple ``(t_s, before, after)``, as hrsg_core.metrics reads it.
     """
 
     t_s: float

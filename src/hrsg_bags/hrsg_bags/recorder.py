@@ -1,0 +1,376 @@
+"""Bag recorder: a subscriber in the graph that writes a rosbag2 (v9, MCAP) directory.
+
+As a process::
+
+    python -m hrsg_bags.recorder --out DIR --all-hrsg
+    python -m hrsg_bags.recorder --out DIR --topics /hrsg/measurement /my/topic:std_msgs/msg/Float64
+
+As a class inside another rclpy process: ``BagRecorder(node, DIR, {topic: type}).start()``,
+spin the node, then ``close()``.
+
+Behaviour
+---------
+* Every topic is subscribed with ``raw=True``: the CDR bytes are written untouched. Reliable,
+  volatile, keep-last ``depth`` (default 1000) unless the topic is listed as best-effort.
+  An incompatible publisher is reported on stderr (``recorder: WARNING incompatible QoS``),
+  never silently missed.
+* Log time = DDS reception time (system clock, ns); publish time = the message's header stamp
+  (``Clock.clock`` for /clock); sequence = publisher's DDS sequence number. See
+  :mod:`hrsg_bags.bagio` for the bag format.
+* A topic's MCAP channel is created at its first message, with the offered QoS profiles of the
+  publishers the graph knows at that moment (``get_publishers_info_by_topic``, as rosbag2) and
+  the publisher's type hash. Topics that never got a message are added at close with the
+  profiles known then (message_count 0), so metadata.yaml lists every requested topic.
+* Chunks close at ``chunk_size_bytes`` or every ``chunk_period_s`` (steady clock), so a
+  SIGKILL loses at most the last ``chunk_period_s`` of data: ``python -m hrsg_bags.bagio
+  recover DIR`` restores the rest.
+* The process prints ``recorder: ready`` (stdout, flushed) once every subscription exists,
+  ``recorder: matched TOPIC publishers=N`` when a topic first has a publisher, and on
+  SIGINT/SIGTERM drains pending messages, closes the bag (summary + metadata.yaml) and prints
+  ``recorder: closed DIR messages=N``. Exit code 0 on a clean close.
+* ``--report-links``: the recorder also publishes its subscriptions' MATCHED publisher counts on
+  /diagnostics (status ``<node>: links``, one key/value per topic, sent whenever a count
+  changes; the format of :class:`hrsg_ros.graph.LinkReporter`, parsed by
+  ``ros_graph.parse_links``). A volatile reader keeps nothing that was published before it
+  matched the writer, so whoever starts the data flow (``hrsg replay --record``) waits for
+  these counts as well as for the publishers' own link reports.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from hrsg_core import names
+from hrsg_bags.bagio import (
+    DEFAULT_CHUNK_SIZE_BYTES,
+    HRSG_TOPIC_TYPES,
+    BagSummary,
+    BagWriter,
+    OfferedQos,
+    TopicSpec,
+    normalize_type_name,
+)
+
+DEFAULT_CHUNK_PERIOD_S = 0.5
+DEFAULT_DEPTH = 1000
+
+
+def import_message_class(type_name: str) -> type:
+    """The Python class of ``pkg/msg/Type`` (needed by rclpy even for raw subscriptions)."""
+    pkg, ns, name = normalize_type_name(type_name).split("/")
+    module = importlib.import_module(f"{pkg}.{ns}")
+    return getattr(module, name)
+
+
+def _say(text: str, err: bool = False) -> None:
+    stream = sys.stderr if err else sys.stdout
+    print(f"recorder: {text}", file=stream, flush=True)
+
+
+class BagRecorder:
+    """Records topics of the node's graph into a new bag directory.
+
+    Args:
+        node: the rclpy node to create subscriptions on (any clock; the flush timer uses the
+            steady clock).
+        bag_dir: the bag directory to create (must not exist).
+        topics: topic name -> message type (``pkg/msg/Type``).
+        chunk_size_bytes: an MCAP chunk is closed when it grows past this size.
+        chunk_period_s: and at least this often while messages arrive.
+        depth: subscription history depth (keep-last).
+        best_effort_topics: topics subscribed best-effort (for best-effort-only publishers).
+        log: where status lines go (default: ``recorder: ...`` on stdout/stderr).
+    """
+
+    def __init__(self, node: Any, bag_dir: str | Path, topics: Mapping[str, str], *,
+                 chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
+                 chunk_period_s: float = DEFAULT_CHUNK_PERIOD_S, depth: int = DEFAULT_DEPTH,
+                 best_effort_topics: Sequence[str] = (), compression: str = "none",
+                 log: Callable[[str, bool], None] = _say) -> None:
+        if not topics:
+            raise ValueError("no topics to record")
+        if chunk_period_s <= 0:
+            raise ValueError(f"chunk_period_s={chunk_period_s} must be > 0")
+        self._node = node
+        self._topics = {name: normalize_type_name(t) for name, t in topics.items()}
+        self._classes = {name: import_message_class(t) for name, t in self._topics.items()}
+        self._best_effort = set(best_effort_topics)
+        self._depth = int(depth)
+        self._chunk_period_s = float(chunk_period_s)
+        self._log = log
+        self._writer = BagWriter(bag_dir, chunk_size_bytes=chunk_size_bytes,
+                                 compression=compression)
+        self.bag_dir = self._writer.bag_dir
+        self._subscriptions: dict[str, Any] = {}
+        self._matched: set[str] = set()
+        self._timer: Any = None
+        self._last_flush = time.monotonic()
+        self._pending = False
+        self._lock = threading.Lock()
+        self._closed = False
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def start(self) -> None:
+        """Create every subscription and the chunk timer. After this, the recorder is ready."""
+        from rclpy.clock import Clock, ClockType
+        from rclpy.event_handler import SubscriptionEventCallbacks
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        for topic, cls in self._classes.items():
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+                reliability=(ReliabilityPolicy.BEST_EFFORT if topic in self._best_effort
+                             else ReliabilityPolicy.RELIABLE),
+                durability=DurabilityPolicy.VOLATILE)
+            events = SubscriptionEventCallbacks(
+                incompatible_qos=lambda info, t=topic: self._log(
+                    f"WARNING incompatible QoS on {t}: a publisher cannot be matched "
+                    f"(last policy kind {info.last_policy_kind}); its messages are NOT "
+                    "recorded (best-effort publisher? use --best-effort)", True))
+            self._subscriptions[topic] = self._node.create_subscription(
+                cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos,
+                raw=True, event_callbacks=events)
+        self._timer = self._node.create_timer(min(self._chunk_period_s, 0.1), self._on_timer,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Recorded topic -> type."""
+        return dict(self._topics)
+
+    def subscriptions_ready(self) -> bool:
+        """True when every subscription exists."""
+        return len(self._subscriptions) == len(self._topics)
+
+    def publisher_counts(self) -> dict[str, int]:
+        """Per topic, how many publishers the graph shows."""
+        return {t: self._node.count_publishers(t) for t in self._topics}
+
+    def matched_publishers(self) -> dict[str, int]:
+        """Per topic, how many publishers the recorder's subscription has MATCHED (reader side)."""
+        return {t: sub.get_publisher_count() for t, sub in self._subscriptions.items()}
+
+    def message_counts(self) -> dict[str, int]:
+        """Per topic, messages written so far (topics without any message: 0)."""
+        counts = self._writer.topic_counts()
+        return {t: counts.get(t, 0) for t in self._topics}
+
+    def close(self) -> BagSummary:
+        """Destroy subscriptions and timer, then close the bag (summary + metadata.yaml)."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"recorder for {self.bag_dir} is closed already")
+            self._closed = True
+        for sub in self._subscriptions.values():
+            self._node.destroy_subscription(sub)
+        self._subscriptions.clear()
+        if self._timer is not None:
+            self._node.destroy_timer(self._timer)
+            self._timer = None
+        for topic, type_name in self._topics.items():
+            if not self._writer.has_topic(topic):
+                self._writer.add_topic(self._spec(topic, type_name))
+        return self._writer.close()
+
+    # -- callbacks --------------------------------------------------------------------------
+    def _spec(self, topic: str, type_name: str) -> TopicSpec:
+        infos = self._node.get_publishers_info_by_topic(topic)
+        offered = [OfferedQos.from_rclpy(i.qos_profile) for i in infos
+                   if i.topic_type == type_name]
+        type_hash = None
+        for info in infos:
+            h = getattr(info, "topic_type_hash", None)
+            if info.topic_type == type_name and h is not None and getattr(h, "version", -1) == 1:
+                type_hash = str(h)
+                break
+        spec = TopicSpec.local(topic, type_name, offered, type_hash=type_hash)
+        local = TopicSpec.local(topic, type_name).type_hash
+        if spec.type_hash != local:
+            self._log(f"WARNING {topic}: publisher type hash {spec.type_hash} differs from the "
+                      f"installed {type_name} ({local}); the bag stores the publisher's", True)
+        return spec
+
+    def _on_message(self, topic: str, data: bytes, info: Mapping[str, Any]) -> None:
+        if self._closed:
+            return
+        if not self._writer.has_topic(topic):
+            self._writer.add_topic(self._spec(topic, self._topics[topic]))
+        received = int(info.get("received_timestamp") or 0) or time.time_ns()
+        seq = int(info.get("publication_sequence_number") or 0)
+        self._writer.write(topic, data, received, sequence=seq)
+        self._pending = True
+
+    def _on_timer(self) -> None:
+        if self._closed:
+            return
+        for topic in self._topics:
+            if topic not in self._matched:
+                n = self._node.count_publishers(topic)
+                if n > 0:
+                    self._matched.add(topic)
+                    self._log(f"matched {topic} publishers={n}", False)
+        now = time.monotonic()
+        if self._pending and now - self._last_flush >= self._chunk_period_s:
+            self._writer.flush_chunk()
+            self._pending = False
+            self._last_flush = now
+
+
+class RecorderLinkReporter:
+    """Publishes :meth:`BagRecorder.matched_publishers` on /diagnostics as ``<node>: links``
+    whenever a count changes (checked every 0.1 s on a steady timer); ``--report-links``."""
+
+    def __init__(self, node: Any, recorder: BagRecorder) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.clock import Clock, ClockType
+
+        from hrsg_ros import graph as graph
+
+        self._node = node
+        self._recorder = recorder
+        self._array = DiagnosticArray
+        self._name = node.get_name() + names.DIAG_LINKS_SUFFIX
+        self._pub = node.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
+                                          graph.diagnostics_qos())
+        self._last: dict[str, int] | None = None
+        self._timer = node.create_timer(0.1, self.check,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.check()
+
+    def check(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+        counts = self._recorder.matched_publishers()
+        if counts == self._last:
+            return
+        self._last = counts
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=self._name,
+                                  message="matched publishers per recorded topic")
+        status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
+        self._pub.publish(self._array(status=[status]))
+
+
+def parse_topics(entries: Sequence[str], all_hrsg: bool) -> tuple[dict[str, str], list[str]]:
+    """``/a`` or ``/a:pkg/msg/Type`` entries -> (known topic -> type, topics needing discovery)."""
+    topics: dict[str, str] = dict(HRSG_TOPIC_TYPES) if all_hrsg else {}
+    unknown: list[str] = []
+    for entry in entries:
+        name, sep, typ = entry.partition(":")
+        if not name.startswith("/"):
+            raise ValueError(f"topic {name!r} must be absolute (start with /)")
+        if sep:
+            topics[name] = normalize_type_name(typ)
+        elif name in HRSG_TOPIC_TYPES:
+            topics[name] = HRSG_TOPIC_TYPES[name]
+        elif name not in topics:
+            unknown.append(name)
+    return topics, unknown
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m hrsg_bags.recorder``."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
+    parser = argparse.ArgumentParser(prog="python -m hrsg_bags.recorder",
+                                     description="record topics into a rosbag2 (MCAP) directory")
+    parser.add_argument("--out", required=True, help="bag directory to create (must not exist)")
+    parser.add_argument("--topics", nargs="*", default=[],
+                        help="topics, /name or /name:pkg/msg/Type (hrsg topics need no type)")
+    parser.add_argument("--all-hrsg", action="store_true",
+                        help="record every topic of docs/CONTRACTS.md")
+    parser.add_argument("--best-effort", nargs="*", default=[],
+                        help="topics to subscribe best-effort")
+    parser.add_argument("--chunk-size-bytes", type=int, default=DEFAULT_CHUNK_SIZE_BYTES)
+    parser.add_argument("--chunk-period-s", type=float, default=DEFAULT_CHUNK_PERIOD_S)
+    parser.add_argument("--depth", type=int, default=DEFAULT_DEPTH)
+    parser.add_argument("--compression", choices=("none", "lz4"), default="none")
+    parser.add_argument("--discover-timeout-s", type=float, default=10.0,
+                        help="how long to wait for the type of a topic given without one")
+    parser.add_argument("--node-name", default="hrsg_recorder")
+    parser.add_argument("--report-links", action="store_true",
+                        help="publish the subscriptions' matched publisher counts on /diagnostics "
+                             "(status '<node>: links')")
+    args = parser.parse_args(argv)
+
+    try:
+        topics, unknown = parse_topics(args.topics, args.all_hrsg)
+    except ValueError as exc:
+        _say(f"error: {exc}", True)
+        return 2
+    if not topics and not unknown:
+        _say("error: nothing to record (give --topics and/or --all-hrsg)", True)
+        return 2
+    if Path(args.out).exists():
+        _say(f"error: {args.out} exists already; a bag is never overwritten", True)
+        return 2
+
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    rclpy.init(args=["hrsg_recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(args.node_name)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    rc = 0
+    try:
+        deadline = time.monotonic() + args.discover_timeout_s
+        while unknown and not stop.is_set():
+            graph = dict(node.get_topic_names_and_types())
+            for name in list(unknown):
+                if graph.get(name):
+                    topics[name] = graph[name][0]
+                    unknown.remove(name)
+            if unknown and time.monotonic() > deadline:
+                _say(f"error: no type for {unknown} after {args.discover_timeout_s} s; "
+                     "give /name:pkg/msg/Type", True)
+                return 2
+            executor.spin_once(timeout_sec=0.1)
+        if stop.is_set():
+            return 1
+        recorder = BagRecorder(node, args.out, topics, chunk_size_bytes=args.chunk_size_bytes,
+                               chunk_period_s=args.chunk_period_s, depth=args.depth,
+                               best_effort_topics=args.best_effort,
+                               compression=args.compression)
+        recorder.start()
+        links = RecorderLinkReporter(node, recorder) if args.report_links else None
+        _say(f"recording {len(topics)} topics to {recorder.bag_dir}: {' '.join(sorted(topics))}")
+        _say("ready")
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        # drain what DDS already delivered before closing
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        if links is not None:
+            links.check()
+        summary = recorder.close()
+        _say(f"closed {summary.bag_dir} messages={summary.message_count}")
+    except Exception as exc:  # report, do not hide: the bag may then need `bagio recover`
+        _say(f"error: {type(exc).__name__}: {exc}", True)
+        rc = 1
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,190 @@
+"""``hrsg bench``: benchmark figures as JSON on stdout.
+
+Sections, in order. By default only the fast in-process ones (:data:`SECTIONS`) run; the
+optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--sections``)::
+
+    hrsg bench                      # environment, components, harness
+    hrsg bench --graph --replay     # ... plus graph_lockstep, graph_realtime, replay
+    hrsg bench --sections harness graph_lockstep
+
+
+* ``environment`` — interpreter, torch and numpy versions, CPU count, torch threads;
+* ``components`` — per-sample step time of each core measured over one timed in-process run of
+  the scenario (default: the 1-hour default scenario, SMC, formulation default): plant
+  (measure + apply), SMO, PINN (all samples; update samples = ``learning_active``; held
+  samples), controller, trace recording; p50 / p99 / mean in microseconds;
+* ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
+  factor (simulated s per wall s), plus process CPU time and the CPU-based factor and the
+  1-minute load average (on shared cores the wall figure depends on the other load);
+* ``--graph`` (:mod:`hrsg_bringup.tools.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
+  the node graph as separate processes (minutes; run inside ``unshare -n``);
+* ``--replay`` (:mod:`hrsg_replay.replay`): ``replay``, the 1-hour bag through observer + PINN
+  in lockstep, next to the closed-loop harness.
+
+Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS` (runs by
+default), or ship a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str,
+callable]`` (loaded if the module exists; opt-in through the flag named there).
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop, percentiles_us
+from hrsg_core.metrics import json_safe
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, load_scenario
+
+COMMAND = "bench"
+HELP = "print benchmark figures as JSON (component step times, harness real-time factor)"
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    """What a section may read: the scenario (name or path), controller and formulation."""
+
+    scenario: str = DEFAULT_SCENARIO
+    controller: str = "smc"
+    formulation: str = "default"
+    torch_threads: int | None = 1
+
+
+def section_environment(opt: BenchOptions) -> dict[str, Any]:
+    import torch
+
+    from hrsg_harness.closed_loop import limit_torch_threads
+
+    limit_torch_threads(opt.torch_threads)
+    return {"python": platform.python_version(), "platform": platform.platform(),
+            "cpu_count": os.cpu_count(), "numpy": np.__version__, "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads()}
+
+
+def section_components(opt: BenchOptions) -> dict[str, Any]:
+    """Per-component step times over one timed run (module docstring)."""
+    sc = load_scenario(opt.scenario)
+    res = ClosedLoop(sc, opt.controller, opt.formulation,
+                     torch_threads=opt.torch_threads).run(timed=True)
+    t = res.timings_ns
+    assert t is not None
+    learn = res.trace["learning_active"]
+    return {
+        "scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
+        "n_samples": sc.n_samples, "dt_s": sc.dt_s,
+        "plant_us": percentiles_us(t["plant"]),
+        "smo_us": percentiles_us(t["smo"]),
+        "pinn_us": percentiles_us(t["pinn"]),
+        "pinn_update_us": percentiles_us(t["pinn"][learn]),
+        "pinn_hold_us": percentiles_us(t["pinn"][~learn]),
+        "controller_us": percentiles_us(t["controller"]),
+        "trace_us": percentiles_us(t["trace"]),
+        "timed_wall_s": res.wall_s,
+    }
+
+
+def section_harness(opt: BenchOptions) -> dict[str, Any]:
+    """Real-time factor of the plain (un-instrumented) harness."""
+    sc = load_scenario(opt.scenario)
+    loop = ClosedLoop(sc, opt.controller, opt.formulation, torch_threads=opt.torch_threads)
+    cpu0 = time.process_time()
+    res = loop.run()
+    cpu_s = time.process_time() - cpu0
+    sim_s = sc.n_samples * sc.dt_s
+    return {"scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
+            "n_samples": sc.n_samples, "dt_s": sc.dt_s, "simulated_s": sim_s,
+            "wall_s": res.wall_s, "rtf": res.metrics["rtf"],
+            "per_sample_us": 1e6 * res.wall_s / max(1, sc.n_samples),
+            "cpu_s": cpu_s, "rtf_cpu": sim_s / cpu_s if cpu_s > 0 else None,
+            "load_avg_1min": os.getloadavg()[0]}
+
+
+#: Registered sections, in output order.
+SECTIONS: dict[str, Callable[[BenchOptions], dict[str, Any]]] = {
+    "environment": section_environment,
+    "components": section_components,
+    "harness": section_harness,
+}
+
+#: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present, and
+#: the ``--FLAG`` that adds their sections to a default run (opt-in).
+SECTION_MODULES: dict[str, str] = {"hrsg_bringup.tools.bench_graph": "graph",
+                                   "hrsg_replay.replay": "replay"}
+
+
+def optional_sections() -> dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]]:
+    """Opt-in flag -> the sections of its module (modules that are not installed: none)."""
+    out: dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]] = {}
+    for name, flag in SECTION_MODULES.items():
+        if importlib.util.find_spec(name) is None:
+            continue
+        out.setdefault(flag, {}).update(importlib.import_module(name).SECTIONS)
+    return out
+
+
+def all_sections() -> dict[str, Callable[[BenchOptions], dict[str, Any]]]:
+    """Every section: the default ones, then the opt-in ones."""
+    out = dict(SECTIONS)
+    for group in optional_sections().values():
+        out.update(group)
+    return out
+
+
+def default_sections(flags: Any = ()) -> list[str]:
+    """What runs without ``--sections``: :data:`SECTIONS`, plus the groups whose flag is set."""
+    chosen = list(SECTIONS)
+    for flag, group in optional_sections().items():
+        if flag in flags:
+            chosen += [s for s in group if s not in chosen]
+    return chosen
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sections", nargs="+", default=None, metavar="NAME",
+                   help="sections to run (default: " + ", ".join(SECTIONS) + ", plus those of "
+                        "--graph / --replay; known: " + ", ".join(all_sections()) + ")")
+    p.add_argument("--graph", action="store_true",
+                   help="also run the ROS-graph sections (graph_lockstep, graph_realtime: "
+                        "node processes, minutes; use unshare -n)")
+    p.add_argument("--replay", action="store_true",
+                   help="also run the replay section (the 1-hour bag through observer + PINN)")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                   help=f"scenario name or file (default {DEFAULT_SCENARIO})")
+    p.add_argument("--controller", default="smc", choices=CONTROLLERS)
+    p.add_argument("--formulation", default="default", choices=FORMULATIONS)
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch intra-op threads for the runs (default 1, as the harness; "
+                        "$HRSG_TORCH_THREADS overrides)")
+
+
+def main(args: argparse.Namespace) -> int:
+    sections = all_sections()
+    flags = {f for f in ("graph", "replay") if getattr(args, f, False)}
+    chosen = list(args.sections) if args.sections else default_sections(flags)
+    if args.sections:
+        chosen += [s for s in default_sections(flags) if s not in chosen and s not in SECTIONS]
+    unknown = [s for s in chosen if s not in sections]
+    if unknown:
+        print(f"hrsg bench: error: unknown section {unknown[0]!r} (known: {', '.join(sections)})",
+              file=sys.stderr)
+        return 2
+    opt = BenchOptions(scenario=args.scenario, controller=args.controller,
+                       formulation=args.formulation, torch_threads=max(1, args.torch_threads))
+    try:
+        load_scenario(opt.scenario)
+        out = {name: sections[name](opt) for name in chosen}
+    except ConfigError as exc:
+        print(f"hrsg bench: error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(json_safe({"data": "synthetic (hrsg_plant_sim)", **out}), indent=2,
+                     allow_nan=False))
+    return 0

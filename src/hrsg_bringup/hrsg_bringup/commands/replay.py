@@ -1,0 +1,228 @@
+"""``hrsg replay``: a recorded bag through the estimators and the controller, open loop.
+
+::
+
+    hrsg replay BAG [--nodes observer,pinn,controller] [--controller smc|pid|pi|smc-nofault]
+        [--formulation paper|default] [--scenario NAME|FILE | --setpoint-c C] [--params FILE]
+        [--record OUT] [--out DIR] [--in-process] [--max-samples N] [--shadow] [--check]
+        [--domain-id N] [--timeout S] [--window N] [--no-plots]
+
+Feeds the bag's /hrsg/measurement (x1, disturbances, valve command and position) to the chosen
+nodes, started as separate processes (:func:`hrsg_replay.replay.run_replay_graph`), in
+lockstep, as fast as they go; nodes not chosen are fed from the bag's recorded topic. The
+controller always runs in SHADOW mode (``--shadow`` is the default and the only mode: it
+publishes its recommendation on /hrsg/valve_recommendation with shadow=true and commands
+nothing). ``--in-process`` runs the same replay on the cores directly, without ROS (the
+reference the graph replay equals). ``--record OUT`` records the replay's topics (graph: the
+recorder process; in-process: written directly, stamped with sample times).
+
+Prints and (``--out DIR``) writes ``metrics.json`` (phi_hat vs phi_true = 1 - valve_pos/u_cmd:
+RMSE, lag, time to within 0.05; shadow recommendation vs the DCS command; regression against the
+estimates recorded in the bag), ``trace.csv`` (the columns of ``hrsg sim`` where they exist) and
+the figures (:data:`hrsg_replay.replay.REPLAY_FIGURES`). ``--check`` exits 1 unless the
+replayed nodes reproduce the recorded values exactly (float64), printing the first differences
+with topic, sample, time and both values.
+
+Exit status: 0 done; 1 the replay graph failed or ``--check`` found a difference; 2 invalid
+arguments or an unreadable source; 130 / 143 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from hrsg_core.config import ConfigError
+
+COMMAND = "replay"
+HELP = ("replay a bag's measurements through observer/PINN/controller (open loop, shadow "
+        "mode); phi_hat vs phi_true, shadow vs DCS command")
+
+
+def add_common_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments shared by ``hrsg replay`` and ``hrsg replay-csv``."""
+    from hrsg_replay.replay import ALL_NODES, FORMULATIONS, REPLAY_CONTROLLERS
+
+    p.add_argument("--nodes", default=",".join(ALL_NODES),
+                   help="nodes to run, comma separated, from observer,pinn,controller "
+                        "(default all); the others are fed from the recording")
+    p.add_argument("--controller", default="smc", choices=REPLAY_CONTROLLERS,
+                   help="controller computing the shadow recommendation (default smc)")
+    p.add_argument("--formulation", default="default", choices=FORMULATIONS,
+                   help="PINN and controller formulation (default: default)")
+    sp = p.add_mutually_exclusive_group()
+    sp.add_argument("--scenario", default=None,
+                    help="take the controller's setpoint schedule from this scenario")
+    sp.add_argument("--setpoint-c", type=float, default=None,
+                    help="constant setpoint for the controller, degC (default: the bag's "
+                         "scenario, else setpoint_c of config/plant.yaml)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE",
+                   help="ros__parameters file for observer/PINN/controller (default config/nodes.yaml)")
+    p.add_argument("--record", type=Path, default=None, metavar="OUT",
+                   help="record the replay's topics into a new bag directory")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="write metrics.json, trace.csv and the figures here")
+    p.add_argument("--in-process", action="store_true",
+                   help="run the cores in this process (no ROS): the reference replay")
+    p.add_argument("--max-samples", type=int, default=None, metavar="N",
+                   help="replay only the first N valid samples")
+    p.add_argument("--shadow", action="store_true",
+                   help="shadow mode for the controller (the default and only mode of a replay)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 unless the replayed nodes reproduce the recorded values exactly")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one in 1..101)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="fail if the graph replay takes longer than S wall seconds")
+    p.add_argument("--connect-timeout", type=float, default=60.0, metavar="S")
+    p.add_argument("--window", type=int, default=16,
+                   help="graph: samples the player runs ahead of the slowest node (speed only)")
+    p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", type=Path, help="bag directory (rosbag2, MCAP) with /hrsg/measurement")
+    add_common_arguments(p)
+
+
+def _fmt(v: Any, unit: str = "") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}{unit}"
+    return f"{v}{unit}"
+
+
+def summary_lines(doc: dict[str, Any]) -> list[str]:
+    """The printed summary of a replay's metrics document."""
+    r = doc["replay"]
+    lines = [f"replay ({r['runner']}) of {doc['data']}: {doc['n_samples']} samples of "
+             f"{doc['dt_s']:g} s, {doc['skipped_samples']} skipped, {len(doc['gaps'])} gaps; "
+             f"nodes {','.join(r['nodes'])}"
+             + (f" (fed from the recording: {', '.join(r['fed_from_recording'])})"
+                if r["fed_from_recording"] else ""),
+             f"  wall {_fmt(doc['wall_s'], ' s')}, real-time factor {_fmt(doc['rtf'])}"]
+    pt = doc["phi_true"]
+    for key, label in (("phi_hat_vs_phi_true", "phi_hat vs phi_true"),
+                       ("phi_hat_vs_truth", "phi_hat vs simulator phi")):
+        m = doc.get(key)
+        if m:
+            lines.append(f"  {label}: RMSE {_fmt(m['rmse'])}, bias {_fmt(m['bias'])}, max "
+                         f"{_fmt(m['max_abs_err'])} over {m['n_compared']} samples; lag "
+                         f"{_fmt(m['lag_s'], ' s')}; event at {_fmt(m['t_event_s'], ' s')}, "
+                         f"within {m['tol']:g} after {_fmt(m['time_to_within_s'], ' s')} "
+                         f"({m['status']})")
+    lines.append(f"  phi_true usable on {100 * pt['frac_usable']:.1f} % of samples "
+                 f"(u_cmd >= {pt['u_min_kg_s']:g} kg/s, {pt['smoothing']})")
+    if "x2_rmse_c" in doc:
+        lines.append(f"  SMO x2 RMSE vs simulator truth: {_fmt(doc['x2_rmse_c'], ' degC')}")
+    s = doc.get("shadow")
+    if s and s.get("n_compared"):
+        lines.append(f"  shadow ({r['controller']}) vs DCS command: mean diff "
+                     f"{_fmt(s['mean_diff_kg_s'], ' kg/s')}, max |diff| "
+                     f"{_fmt(s['max_abs_diff_kg_s'], ' kg/s')}, corr {_fmt(s['correlation'])}; "
+                     f"more spray {100 * s['frac_more_spray']:.1f} %, less "
+                     f"{100 * s['frac_less_spray']:.1f} %, same (+-{s['tolerance_kg_s']:g}) "
+                     f"{100 * s['frac_same']:.1f} % of the time")
+    reg = doc.get("regression")
+    if reg:
+        if reg["compared"]:
+            lines.append("  regression vs recorded estimates: "
+                         + ("IDENTICAL (float64) on " + ", ".join(reg["compared"])
+                            if reg["identical"] else f"{reg['n_differences']} DIFFERENCES, first: "
+                            + "; ".join(reg["first_differences"][:2])))
+        for topic, why in reg.get("not_compared", {}).items():
+            lines.append(f"  not compared with the recording: {topic} ({why})")
+    return lines
+
+
+def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
+                       tags: Path | None = None) -> int:
+    """The shared body of ``hrsg replay`` / ``hrsg replay-csv``."""
+    from hrsg_replay import replay as rp
+    from hrsg_replay.graph_replay import run_replay_graph
+    from hrsg_bags.bagio import BagError
+
+    err = sys.stderr
+    try:
+        cfg = rp.ReplayConfig(nodes=rp.parse_nodes(args.nodes), controller=args.controller,
+                              formulation=args.formulation, scenario=args.scenario,
+                              setpoint_c=args.setpoint_c, params_file=args.params)
+        if args.max_samples is not None and args.max_samples < 1:
+            raise ConfigError("--max-samples", str(args.max_samples), "must be >= 1")
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=err)
+        return 2
+    if args.record is not None and args.record.exists():
+        print(f"{prog}: error: --record {args.record} exists already (a bag is never overwritten)",
+              file=err)
+        return 2
+    if args.out is not None:
+        from hrsg_core.rundir import check_out_dir
+
+        problem = check_out_dir(args.out)
+        if problem:
+            print(f"{prog}: error: --out {problem}", file=err)
+            return 2
+    try:
+        if args.in_process:
+            from hrsg_replay.bag_source import open_source
+
+            source = open_source(spec, tags=tags, max_samples=args.max_samples)
+            result = rp.replay_inprocess(source, cfg, timed=True)
+            if args.record is not None:
+                rp.write_replay_bag(result, args.record)
+        else:
+            from hrsg_bringup.orchestrator import GraphError, Interrupted
+
+            try:
+                result = run_replay_graph(spec, cfg, tags=tags, max_samples=args.max_samples,
+                                             record_dir=args.record, domain_id=args.domain_id,
+                                             connect_timeout_s=args.connect_timeout,
+                                             timeout_s=args.timeout, window=args.window)
+            except Interrupted as exc:
+                print(f"{prog}: {exc}", file=err)
+                return 128 + exc.signum if exc.signum != signal.SIGINT else 130
+            except GraphError as exc:
+                print(f"{prog}: error: {exc}", file=err)
+                return 1
+    except (ConfigError, BagError, rp.ReplayError, OSError) as exc:
+        print(f"{prog}: error: {exc}", file=err)
+        return 2
+    comparison = rp.compare_with_recording(result)
+    if args.out is not None:
+        doc = rp.write_replay_outputs(result, args.out, plots=not args.no_plots,
+                                      comparison=comparison)
+    else:
+        doc = rp.replay_metrics(result, comparison=comparison)
+    for line in summary_lines(doc):
+        print(line)
+    if args.out is not None:
+        print(f"wrote {args.out}/metrics.json, trace.csv" + ("" if args.no_plots else ", *.png"))
+    if args.record is not None:
+        print(f"recorded {args.record}")
+    if args.check:
+        if not comparison.compared:
+            print(f"{prog}: --check: {comparison.message}", file=err)
+            return 1
+        if not comparison.identical:
+            print(comparison.message, file=err)
+            return 1
+        print(f"check: {comparison.message}")
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    if not args.bag.is_dir():
+        print(f"hrsg replay: error: {args.bag} is not a bag directory", file=sys.stderr)
+        return 2
+    return run_replay_command(args, f"bag:{args.bag}", "hrsg replay")
+
+
+def run(argv: Sequence[str]) -> int:
+    """``hrsg replay`` with an argument list (for tests and scripts)."""
+    p = argparse.ArgumentParser(prog="hrsg replay")
+    add_arguments(p)
+    return main(p.parse_args(list(argv)))

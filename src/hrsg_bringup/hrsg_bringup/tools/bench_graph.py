@@ -1,0 +1,109 @@
+"""``hrsg bench`` sections of the ROS 2 node graph (loaded by :mod:`hrsg_bringup.commands.bench`).
+
+* ``graph_lockstep`` — the lockstep graph (four node processes + the orchestrator's trace node)
+  on the bench scenario (default: the 1-hour default scenario): loop wall time and real-time
+  factor next to the in-process harness's on the same scenario, controller and formulation, the
+  per-sample overhead of the graph, process start-up time, and whether the two runs' metrics
+  are identical (they must be); CPU time per sample of each process; the load average.
+* ``graph_realtime`` — the realtime graph (plant paced by the wall clock) at 1x for
+  :data:`REALTIME_1X_SAMPLES` samples and at 10x for :data:`REALTIME_10X_SAMPLES` samples of
+  the same scenario: loop latency p50 / p99 / max in ms, measured in the plant on its steady
+  clock from publishing measurement k to receiving command k, and the ticks that had to reuse
+  an older command (0 = the loop kept up).
+
+Each section returns a JSON-ready dict. :data:`SECTIONS` is what ``cmd_bench`` registers.
+"""
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Callable
+
+from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
+
+#: Samples of the realtime runs (dt = 1 s: 60 s of wall time each).
+REALTIME_1X_SAMPLES = 60
+REALTIME_10X_SAMPLES = 600
+
+WALL_CLOCK_METRICS = ("wall_s", "rtf")
+
+
+def _quiet(line: str) -> None:
+    """Node output is not part of the bench's JSON."""
+
+
+def _metrics_equal(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    for key, value in a.items():
+        if key in WALL_CLOCK_METRICS:
+            continue
+        other = b.get(key)
+        if isinstance(value, float) and math.isnan(value):
+            if not (isinstance(other, float) and math.isnan(other)):
+                return False
+        elif other != value:
+            return False
+    return True
+
+
+def section_graph_lockstep(opt: Any) -> dict[str, Any]:
+    """Lockstep graph vs in-process harness on ``opt.scenario`` (module docstring)."""
+    from hrsg_harness.closed_loop import ClosedLoop
+    from hrsg_plant_sim.scenario import load_scenario
+
+    sc = load_scenario(opt.scenario)
+    harness = ClosedLoop(sc, opt.controller, opt.formulation).run()
+    res: GraphRunResult = run_graph(
+        GraphRunConfig(scenario=opt.scenario, controller=opt.controller,
+                       formulation=opt.formulation), echo=_quiet)
+    n = sc.n_samples
+    return {
+        "scenario": sc.name, "controller": opt.controller, "formulation": opt.formulation,
+        "n_samples": n, "dt_s": sc.dt_s, "simulated_s": n * sc.dt_s,
+        "graph_wall_s": res.wall_s, "graph_rtf": res.metrics["rtf"],
+        "graph_per_sample_ms": 1e3 * res.wall_s / max(1, n),
+        "graph_startup_s": res.startup_s,
+        "harness_wall_s": harness.wall_s, "harness_rtf": harness.metrics["rtf"],
+        "harness_per_sample_ms": 1e3 * harness.wall_s / max(1, n),
+        "graph_overhead_per_sample_ms": 1e3 * (res.wall_s - harness.wall_s) / max(1, n),
+        "graph_cpu_per_sample_ms": {name: 1e3 * cpu / max(1, n) for name, cpu in res.cpu_s.items()},
+        "metrics_identical": _metrics_equal(harness.metrics, res.metrics),
+        "load_avg_1min": os.getloadavg()[0],
+    }
+
+
+def _realtime(opt: Any, rate: float, samples: int) -> dict[str, Any]:
+    res = run_graph(GraphRunConfig(scenario=opt.scenario, controller=opt.controller,
+                                   formulation=opt.formulation, mode="realtime", rate=rate,
+                                   overrides=(f"duration_s={samples * 1.0}", "warmup_s=0")),
+                    echo=_quiet)
+    st = res.plant_stats
+    period_s = res.scenario.dt_s / rate
+
+    def ms(key: str) -> float:
+        return 1e3 * float(st[key])
+
+    return {
+        "rate": rate, "n_samples": int(st["n_samples"]), "period_ms": 1e3 * period_s,
+        "loop_wall_s": res.wall_s, "rtf": res.metrics["rtf"],
+        "latency_p50_ms": ms("latency_p50_s"), "latency_p99_ms": ms("latency_p99_s"),
+        "latency_max_ms": ms("latency_max_s"), "latency_count": int(st["latency_count"]),
+        "late_ticks": int(st["late_ticks"]), "tick_lag_max_ms": ms("tick_lag_max_s"),
+        "load_avg_1min": os.getloadavg()[0],
+    }
+
+
+def section_graph_realtime(opt: Any) -> dict[str, Any]:
+    """Realtime loop latency at 1x and 10x (module docstring)."""
+    return {
+        "scenario": opt.scenario, "controller": opt.controller, "formulation": opt.formulation,
+        "latency_definition": "plant steady clock: measurement k published -> command k received",
+        "rate_1x": _realtime(opt, 1.0, REALTIME_1X_SAMPLES),
+        "rate_10x": _realtime(opt, 10.0, REALTIME_10X_SAMPLES),
+    }
+
+
+#: Registered by hrsg_bringup.commands.bench (SECTION_MODULES).
+SECTIONS: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "graph_lockstep": section_graph_lockstep,
+    "graph_realtime": section_graph_realtime,
+}

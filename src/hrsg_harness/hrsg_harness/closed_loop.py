@@ -1,0 +1,305 @@
+"""In-process closed loop over the ROS-free cores, in the order of docs/CONTRACTS.md.
+
+At sample k (t_k = k dt_s)::
+
+    meas_k, truth_k = plant.measure()
+    est_k   = smo.step(meas_k, phi_hat_{k-1})             # PINN's phi_hat of the previous sample
+    fault_k = pinn.step(meas_k, est_k)
+    cmd_k   = controller.step(meas_k, est_k, fault_for_controller_k, x1_ref(t_k))
+    plant.apply(cmd_k.u_kg_s)
+
+* ``phi_hat_{-1}`` (for k = 0) is the estimator's initial ``phi_hat``.
+* The observer starts from a guess, never from the truth: :func:`hrsg_observer.smo.make_observer`
+  at the first measurement (x1_hat = the measured x1_0, x2_hat = the steady x2 the NOMINAL model
+  implies for it and the measured disturbances, plus ``x2_init_offset_c``) — the same call the
+  observer node makes, so harness and graph start identically.
+* The controller sees the PINN's FaultEstimate, except ``smc-oracle``, which gets a copy with
+  ``phi_hat = truth_k.phi`` (and confidence 1): the upper bound on what estimation can buy.
+  ``smc-nofault`` gets the PINN's estimate too; the factory's controller ignores it (phi_hat = 0).
+* ``x1_ref(t_k)`` is the scenario's setpoint profile sampled on the sample grid (the same array
+  the plant uses), not read from the truth.
+* The safety layer runs as in the node shells (docs/method-notes.md, Safety layer; parameters:
+  config/safety.yaml): the observer is :class:`hrsg_observer.guarded.GuardedObserver`
+  (measurement validator before the SMO, divergence monitor and re-initialisation), the PINN
+  :class:`hrsg_pinn.validated.ValidatedEstimator` (validator + :class:`hrsg_pinn.guard.
+  GuardedEstimator`, no checkpoint file), the controller :class:`hrsg_controller.safety.
+  SafeController` (fallback PI, clamp, rate limit). ``now_s`` of every core is the sample time
+  ``t_k`` (the sim time at which lockstep nodes see sample k). On healthy data the wrappers
+  change nothing.
+* The observer and the PINN use the NOMINAL model (config/plant.yaml); only the plant applies
+  the scenario's ``plant_mismatch``.
+
+* torch runs single-threaded (``torch.set_num_threads(1)``, process-global) unless the caller
+  passes ``torch_threads=None`` or sets ``HRSG_TORCH_THREADS``: the PINN's tensors are tiny, and
+  with 2 intra-op threads on the 2 shared cores the loop ran 7x slower (measured: real-time
+  factor 56 vs 384 on the 1200 s cut of the default scenario). Results do not depend on it
+  (these tensors are far below torch's parallelisation grain).
+
+The loop itself allocates nothing per sample except the cores' own return values; the trace is
+collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from hrsg_core.metrics import compute_metrics
+from hrsg_core.trace import Trace, TraceBuilder
+from hrsg_core.config import ConfigError
+from hrsg_plant_sim.model import ModelConfig, load_model_config
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
+from hrsg_plant_sim.plant import Plant
+from hrsg_plant_sim.scenario import Scenario
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
+
+#: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
+CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
+#: Formulations: ``paper`` = equations as printed, ``default`` = what we run.
+FORMULATIONS: tuple[str, ...] = ("paper", "default")
+#: Node sections of config/nodes.yaml the harness reads.
+NODE_SECTIONS: tuple[str, ...] = ("hrsg_observer", "hrsg_pinn", "hrsg_controller")
+
+ORACLE = "smc-oracle"
+
+
+def limit_torch_threads(n: int | None = 1) -> int | None:
+    """Set torch's intra-op threads to ``$HRSG_TORCH_THREADS`` or ``n`` (None: leave as is).
+
+    Returns the thread count in effect (None if torch was left alone).
+    """
+    env = os.environ.get("HRSG_TORCH_THREADS")
+    if env:
+        try:
+            n = max(1, int(env))
+        except ValueError:
+            raise ConfigError("$HRSG_TORCH_THREADS", "HRSG_TORCH_THREADS",
+                              f"must be a positive integer, got {env!r}") from None
+    if n is None:
+        return None
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
+
+
+def load_safety_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
+    """``{node: ros__parameters}`` of config/safety.yaml (or ``path``) for the three cores."""
+    file = Path(path) if path is not None else config_path("safety.yaml")
+    return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
+
+
+def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
+    """``{node: ros__parameters}`` for the observer, PINN and controller (config/nodes.yaml)."""
+    file = Path(path) if path is not None else config_path("nodes.yaml")
+    return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run: the trace, its metrics (:func:`compute_metrics`) and wall time.
+
+    ``wall_s`` covers building the cores, the loop and the trace (not the metrics).
+    ``timings_ns`` (only with ``timed=True``): per-sample wall time of each component, ns.
+    """
+
+    trace: Trace
+    metrics: dict[str, Any]
+    wall_s: float
+    scenario: Scenario | None = None
+    controller: str = ""
+    formulation: str = ""
+    timings_ns: dict[str, np.ndarray] | None = field(default=None, repr=False)
+
+
+class ClosedLoop:
+    """A prepared run: every configuration checked and every core built except the observer.
+
+    Building validates the scenario against the model (:class:`Plant`), the node parameters
+    (observer, PINN, controller) and the controller name/formulation, raising
+    :class:`ConfigError` (file, key, allowed range) before anything runs. :meth:`run` runs once.
+    ``node_params_file`` only names the source of ``node_params`` in error messages (and is read
+    when ``node_params`` is None). ``torch_threads``: see :func:`limit_torch_threads`.
+    """
+
+    def __init__(self, scenario: Scenario, controller: str, formulation: str = "default", *,
+                 model_cfg: ModelConfig | None = None,
+                 node_params: Mapping[str, Mapping[str, Any]] | None = None,
+                 node_params_file: str | Path | None = None,
+                 safety_params: Mapping[str, Mapping[str, Any]] | None = None,
+                 safety_params_file: str | Path | None = None,
+                 torch_threads: int | None = 1) -> None:
+        limit_torch_threads(torch_threads)
+        from hrsg_controller.factory import make_controller
+        from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
+        from hrsg_observer.guarded import GuardedObserver
+        from hrsg_observer.smo import SmoConfig
+        from hrsg_pinn.estimator import make_estimator
+        from hrsg_pinn.guard import GuardConfig, GuardedEstimator
+        from hrsg_pinn.validated import ValidatedEstimator
+        from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
+
+
+        if node_params_file is not None:
+            params_file: Path | str = Path(node_params_file)
+        elif node_params is not None:
+            params_file = "(node_params argument)"   # error messages must not blame nodes.yaml
+        else:
+            params_file = config_path("nodes.yaml")
+        if controller not in CONTROLLERS:
+            raise ConfigError("(command line)", "controller",
+                              f"{controller!r} is not one of {list(CONTROLLERS)}")
+        if formulation not in FORMULATIONS:
+            raise ConfigError("(command line)", "formulation",
+                              f"{formulation!r} is not one of {list(FORMULATIONS)}")
+        self.scenario = scenario
+        self.controller_name = controller
+        self.formulation = formulation
+        self.model_cfg = model_cfg if model_cfg is not None else load_model_config()
+        params = dict(node_params) if node_params is not None else load_node_params(params_file)
+        for node in NODE_SECTIONS:
+            if node not in params:
+                raise ConfigError(params_file, node, "node section missing")
+        self.node_params = params
+        self._params_file = params_file
+        # Validate everything up front; the observer itself needs the first measurement.
+        self._smo_cfg = SmoConfig.from_params(params["hrsg_observer"], params_file)
+        self.plant = Plant(scenario, self.model_cfg)
+        s_file: Path | str = (Path(safety_params_file) if safety_params_file is not None else
+                              "(safety_params argument)" if safety_params is not None
+                              else config_path("safety.yaml"))
+        sp = dict(safety_params) if safety_params is not None else load_safety_params(s_file)
+        for node in NODE_SECTIONS:
+            if node not in sp:
+                raise ConfigError(s_file, node, "node section missing")
+        self.safety_params = sp
+        u_max = self.model_cfg.valve.u_max_kg_s
+
+        def validation(node: str) -> ValidationConfig:
+            return ValidationConfig.from_params(sp[node], u_max, s_file, node)
+
+        self.observer = GuardedObserver(
+            self.model_cfg, params["hrsg_observer"], validation("hrsg_observer"),
+            ObserverSafetyConfig.from_params(sp["hrsg_observer"], s_file), file=params_file)
+        guard_cfg = GuardConfig.from_params(sp["hrsg_pinn"], s_file)
+        if guard_cfg.checkpoint_path:   # the harness never writes checkpoint files
+            guard_cfg = replace(guard_cfg, checkpoint_path="")
+        self.pinn = ValidatedEstimator(
+            GuardedEstimator(make_estimator(self.model_cfg, params["hrsg_pinn"],
+                                            formulation=formulation, file=params_file), guard_cfg),
+            validation("hrsg_pinn"))
+        ctrl_params = params["hrsg_controller"]
+        mc = self.model_cfg
+        self.ctrl = SafeController(
+            make_controller(controller, formulation, ctrl_params, mc, file=params_file),
+            ControllerSafetyConfig(validation=validation("hrsg_controller"),
+                                   safety=SafetyConfig.from_params(sp["hrsg_controller"], s_file)),
+            u_max, mc.valve.rate_limit_kg_s2,
+            lambda: make_controller("pi", formulation, ctrl_params, mc, file=params_file))
+        n = scenario.n_samples
+        self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
+        self._used = False
+
+    def run(self, *, timed: bool = False,
+            on_sample: Callable[[Measurement, Truth, StateEstimate, FaultEstimate, ValveCommand], None]
+            | None = None) -> RunResult:
+        """Run the scenario to the end; ``timed`` also records per-component step times.
+
+        ``on_sample(meas, truth, est, fault, cmd)`` is called once per sample, after the plant
+        applied the command (make_bags keeps every signal this way).
+        """
+        if self._used:
+            raise RuntimeError("a ClosedLoop runs once; prepare a new one")
+        self._used = True
+        t_start = time.perf_counter()
+        plant, pinn, ctrl, observer = self.plant, self.pinn, self.ctrl, self.observer
+        n = self.scenario.n_samples
+        builder = TraceBuilder(n)
+        ref = self._ref
+        oracle = self.controller_name == ORACLE
+        clock = time.perf_counter_ns
+        if timed:
+            tim = {name: np.zeros(n, dtype=np.int64)
+                   for name in ("plant", "smo", "pinn", "controller", "trace")}
+            t_plant, t_smo, t_pinn, t_ctrl, t_trace = (tim[c] for c in
+                                                       ("plant", "smo", "pinn", "controller", "trace"))
+
+        phi_prev = pinn.phi_hat
+        measure, apply, smo_step, pinn_step, ctrl_step = (
+            plant.measure, plant.apply, observer.step, pinn.step, ctrl.step)
+        add = builder.add
+        for k in range(n):
+            if timed:
+                c0 = clock()
+                meas, truth = measure()
+                c1 = clock()
+                est = smo_step(meas, phi_prev, meas.t_s)
+                c2 = clock()
+                fault = pinn_step(meas, est, meas.t_s)
+                c3 = clock()
+                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
+                c4 = clock()
+                apply(cmd.u_kg_s)
+                c5 = clock()
+                add(meas, truth, est, fault, cmd)
+                c6 = clock()
+                t_plant[k] = (c1 - c0) + (c5 - c4)
+                t_smo[k] = c2 - c1
+                t_pinn[k] = c3 - c2
+                t_ctrl[k] = c4 - c3
+                t_trace[k] = c6 - c5
+            else:
+                meas, truth = measure()
+                est = smo_step(meas, phi_prev, meas.t_s)
+                fault = pinn_step(meas, est, meas.t_s)
+                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
+                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
+                apply(cmd.u_kg_s)
+                add(meas, truth, est, fault, cmd)
+            if on_sample is not None:
+                on_sample(meas, truth, est, fault, cmd)
+            phi_prev = fault.phi_hat
+        # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
+        builder.record_final_u_eff(plant.u_eff_kg_s)
+        trace = builder.build()
+        wall = time.perf_counter() - t_start
+        metrics = compute_metrics(trace, self.scenario, wall_s=wall)
+        return RunResult(trace=trace, metrics=metrics, wall_s=wall, scenario=self.scenario,
+                         controller=self.controller_name, formulation=self.formulation,
+                         timings_ns=tim if timed else None)
+
+
+def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "default", *,
+                    model_cfg: ModelConfig | None = None,
+                    node_params: Mapping[str, Mapping[str, Any]] | None = None,
+                    timed: bool = False, torch_threads: int | None = 1) -> RunResult:
+    """Run ``scenario`` with ``controller`` (smc|pid|pi|smc-oracle|smc-nofault) in-process.
+
+    ``formulation`` (paper|default) selects the PINN's and the controller's formulation.
+    ``model_cfg`` defaults to config/plant.yaml, ``node_params`` (``{node: ros__parameters}``
+    for hrsg_observer, hrsg_pinn, hrsg_controller) to config/nodes.yaml. Raises
+    :class:`ConfigError` for an invalid configuration before anything runs. ``timed`` records
+    per-component step times; ``torch_threads`` see :func:`limit_torch_threads`.
+    """
+    loop = ClosedLoop(scenario, controller, formulation, model_cfg=model_cfg,
+                      node_params=node_params, torch_threads=torch_threads)
+    return loop.run(timed=timed)
+
+
+def percentiles_us(samples_ns: np.ndarray, qs: tuple[float, ...] = (50.0, 99.0)) -> dict[str, float]:
+    """``{"p50_us": .., "p99_us": .., "mean_us": .., "n": ..}`` of a per-sample timing array."""
+    if samples_ns.size == 0:
+        return {**{f"p{q:g}_us": math.nan for q in qs}, "mean_us": math.nan, "n": 0}
+    us = samples_ns.astype(np.float64) / 1e3
+    out = {f"p{q:g}_us": float(np.percentile(us, q)) for q in qs}
+    out["mean_us"] = float(us.mean())
+    out["n"] = int(us.size)
+    return out

@@ -1,0 +1,240 @@
+"""The replay player: a process that publishes a recording's measurements to the graph in lockstep.
+
+::
+
+    python -m hrsg_replay.player --source bag:DIR|csv:FILE [--tags FILE] [--max-samples N]
+        [--publish-state] [--publish-fault] --pace TOPIC [TOPIC ...] [--window N]
+        --ros-args --params-file config/graph.yaml ...
+
+Node ``hrsg_player``. The samples are those of
+:class:`hrsg_replay.bag_source.BagSource` / ``hrsg_replay.sources.CsvSource`` (invalid ones skipped, the rest
+renumbered), so the player, the in-process replay and the evaluator in ``hrsg replay`` see the
+same sequence. Per replay sample k it publishes ``/clock`` = t_k, then (``--publish-state``,
+``--publish-fault``) the RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k
+for nodes that are not replayed, then ``/hrsg/measurement`` (all through
+:mod:`hrsg_ros.convert`, stamped t_k; RELIABLE + TRANSIENT_LOCAL, depth ``qos_depth``).
+
+Lockstep pacing: it subscribes to the outputs of the replayed nodes (``--pace``, e.g.
+/hrsg/fault_estimate) and publishes sample k only while ``k < done + window``, where ``done`` is
+the number of leading samples for which EVERY paced topic has delivered its output. The nodes
+process samples strictly in order from their per-sample buffers, so the window (default 16,
+below ``qos_depth``) changes only the speed, never the numbers; it saves the per-sample
+round trip that a window of 1 would cost.
+
+Start: nothing is published before ``/hrsg_player/start`` (std_srvs/Trigger) is called; it is
+refused while a node of ``--start-subscribers`` is not yet a discovered subscriber of its topic,
+while a publisher has fewer matched subscriptions than the graph shows subscribers, while
+/hrsg/measurement has none, or while a paced topic has no matched publisher. After the last
+output arrived the player publishes ``finished`` (with ``loop_wall_s``, the time from start to
+the last output) on /diagnostics (``hrsg_player: run``) and idles until SIGINT/SIGTERM.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from hrsg_core import names
+from hrsg_msgs.msg import FaultEstimate as FaultMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateMsg
+from hrsg_msgs.msg import ValveCommand as CommandMsg
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from hrsg_ros import convert as convert
+from hrsg_ros import graph as graph
+from hrsg_replay.bag_source import open_source
+from hrsg_replay.sources import RecordedSource
+
+NODE_NAME = "hrsg_player"
+DIAG_RUN = f"{NODE_NAME}: run"
+PACE_TYPES: dict[str, type] = {names.TOPIC_STATE: StateMsg, names.TOPIC_FAULT: FaultMsg,
+                               names.TOPIC_RECOMMENDATION: CommandMsg}
+
+
+class PlayerNode(Node):
+    """Publishes the samples of ``source`` in lockstep with the replayed nodes' outputs."""
+
+    def __init__(self, source: RecordedSource, *, publish_state: bool, publish_fault: bool,
+                 pace: Sequence[str], window: int, start_subscribers: str = "") -> None:
+        super().__init__(NODE_NAME)
+        self._required = graph.parse_required_subscribers(start_subscribers)
+        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
+        depth = int(shell["qos_depth"])
+        if not pace:
+            raise ValueError("--pace: at least one output topic of a replayed node is needed")
+        unknown = [t for t in pace if t not in PACE_TYPES]
+        if unknown:
+            raise ValueError(f"--pace {unknown[0]}: not a node output (known: {sorted(PACE_TYPES)})")
+        if not 1 <= window < depth:
+            raise ValueError(f"--window {window} must be in 1..{depth - 1} (qos_depth)")
+        self._samples = source.all_samples()
+        self._n = len(self._samples)
+        self._window = window
+        self._publish_state = publish_state
+        self._publish_fault = publish_fault
+        for attr, on in (("state", publish_state), ("fault", publish_fault)):
+            if on and any(getattr(s, attr) is None for s in self._samples):
+                raise ValueError(f"--publish-{attr}: the source lacks recorded {attr} estimates")
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._pub_clock = self.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        self._pub_meas = self.create_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                               graph.publisher_qos(depth))
+        self._pub_state = (self.create_publisher(StateMsg, names.TOPIC_STATE, graph.publisher_qos(depth))
+                           if publish_state else None)
+        self._pub_fault = (self.create_publisher(FaultMsg, names.TOPIC_FAULT, graph.publisher_qos(depth))
+                           if publish_fault else None)
+        self._pub_diag = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
+                                               graph.diagnostics_qos())
+        self._seen: dict[str, list[bool]] = {t: [False] * self._n for t in pace}
+        self._done_by: dict[str, int] = {t: 0 for t in pace}
+        self._subs = [self.create_subscription(PACE_TYPES[t], t, self._on_output(t),
+                                               graph.evaluation_qos(depth)) for t in pace]
+        self._srv = self.create_service(Trigger, "~/start", self._on_start)
+        self._state = "waiting"
+        self._next = 0
+        self._t_start_ns = 0
+        self._t_end_ns = 0
+        self._publish_status()
+        self.get_logger().info(f"{source.description}: {self._n} samples "
+                               f"({len(source.skipped)} skipped), window {window}, pacing on "
+                               f"{', '.join(pace)}; waiting for start")
+
+    # --- start ------------------------------------------------------------------------------
+    def unmatched(self) -> list[str]:
+        """Why the graph is not ready (empty when it is)."""
+        why = []
+        pubs = [(self._pub_meas, names.TOPIC_MEASUREMENT), (self._pub_clock, names.TOPIC_CLOCK)]
+        if self._pub_state is not None:
+            pubs.append((self._pub_state, names.TOPIC_STATE))
+        if self._pub_fault is not None:
+            pubs.append((self._pub_fault, names.TOPIC_FAULT))
+        for pub, topic in pubs:
+            seen_nodes = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+            missing = sorted(self._required.get(topic, set()) - seen_nodes)
+            if missing:
+                why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
+            matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
+            need = max(seen, 1) if topic == names.TOPIC_MEASUREMENT else seen
+            if matched < need:
+                why.append(f"{topic}: {matched} of {need} subscribers matched")
+        for sub in self._subs:
+            if sub.get_publisher_count() < 1:
+                why.append(f"{sub.topic_name}: no publisher matched")
+        return why
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._state != "waiting":
+            response.success, response.message = True, f"already {self._state}"
+            return response
+        why = self.unmatched()
+        if why:
+            response.success, response.message = False, "not connected: " + "; ".join(why)
+            return response
+        self._state = "running"
+        self._t_start_ns = self._steady.now().nanoseconds
+        self.get_logger().info("started")
+        self._publish_status()
+        self._pump()
+        response.success, response.message = True, f"started: {self._n} samples"
+        return response
+
+    # --- lockstep ---------------------------------------------------------------------------
+    def _done(self) -> int:
+        return min(self._done_by.values())
+
+    def _pump(self) -> None:
+        if self._state != "running":
+            return
+        limit = min(self._n, self._done() + self._window)
+        while self._next < limit:
+            s = self._samples[self._next]
+            t = s.meas.t_s
+            self._pub_clock.publish(ClockMsg(clock=convert.stamp_from_seconds(t)))
+            if self._pub_state is not None and s.state is not None:
+                self._pub_state.publish(convert.state_to_msg(s.state, t))
+            if self._pub_fault is not None and s.fault is not None:
+                self._pub_fault.publish(convert.fault_to_msg(s.fault, t))
+            self._pub_meas.publish(convert.measurement_to_msg(s.meas))
+            self._next += 1
+        if self._done() >= self._n:
+            self._finish()
+
+    def _on_output(self, topic: str) -> Any:
+        seen = self._seen[topic]
+
+        def callback(msg: Any) -> None:
+            k = int(msg.sample_index)
+            if 0 <= k < self._n and not seen[k]:
+                seen[k] = True
+                d = self._done_by[topic]
+                while d < self._n and seen[d]:
+                    d += 1
+                self._done_by[topic] = d
+                self._pump()
+        return callback
+
+    def _finish(self) -> None:
+        if self._state == "finished":
+            return
+        self._t_end_ns = self._steady.now().nanoseconds
+        self._state = "finished"
+        self._publish_status()
+        self.get_logger().info(f"finished {self._n} samples in "
+                               f"{(self._t_end_ns - self._t_start_ns) * 1e-9:.3f} s")
+
+    def _publish_status(self) -> None:
+        values = {"state": self._state, "n_samples": str(self._n), "published": str(self._next),
+                  "done": str(self._done()), "window": str(self._window)}
+        if self._state == "finished":
+            values["loop_wall_s"] = repr((self._t_end_ns - self._t_start_ns) * 1e-9)
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DIAG_RUN, message=self._state,
+                                  hardware_id=NODE_NAME)
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        self._pub_diag.publish(DiagnosticArray(status=[status]))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m hrsg_replay.player``."""
+    args_all = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in args_all:
+        i = args_all.index("--ros-args")
+        args_all, ros_args = args_all[:i], args_all[i:]
+    parser = argparse.ArgumentParser(prog="python -m hrsg_replay.player",
+                                     description="publish a recording's measurements in lockstep")
+    parser.add_argument("--source", required=True, help="bag:DIR or csv:FILE")
+    parser.add_argument("--tags", default=None, help="CSV tag map (default config/dcs_tags.yaml)")
+    parser.add_argument("--max-samples", type=int, default=None)
+    parser.add_argument("--publish-state", action="store_true",
+                        help="publish the recorded /hrsg/state_estimate (observer not replayed)")
+    parser.add_argument("--publish-fault", action="store_true",
+                        help="publish the recorded /hrsg/fault_estimate (pinn not replayed)")
+    parser.add_argument("--pace", nargs="+", required=True, metavar="TOPIC",
+                        help="outputs of the replayed nodes to pace on")
+    parser.add_argument("--start-subscribers", default="",
+                        help="'/topic=node,node;...': subscribers to discover before starting "
+                             "(the format of the plant's start_subscribers)")
+    parser.add_argument("--window", type=int, default=16,
+                        help="samples published ahead of the slowest output (default 16)")
+    args = parser.parse_args(args_all)
+    try:
+        source = open_source(args.source, tags=args.tags, max_samples=args.max_samples)
+    except Exception as exc:  # report what the source could not read, exit non-zero
+        print(f"player: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        return 2
+
+    def factory() -> PlayerNode:
+        return PlayerNode(source, publish_state=args.publish_state,
+                          publish_fault=args.publish_fault, pace=args.pace, window=args.window,
+                          start_subscribers=args.start_subscribers)
+
+    return graph.run_node(factory, [NODE_NAME, *ros_args])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hrsg_ros</name>
+  <version>0.1.0</version>
+  <description>Layer 2, the node-shell kit: QoS, declared parameters, message conversion, diagnostics, lockstep buffer, start gate, lifecycle node base, graph session.</description>
+  <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

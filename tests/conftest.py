@@ -1,0 +1,42 @@
+"""Shared fixtures and markers of the whole suite.
+
+* every test under ``tests/ros/`` is marked ``ros`` (``-m "not ros"`` runs the ROS-free part);
+* ``tests/ros`` is importable (its helper modules: graph_helpers, msg_samples);
+* ``domain`` gives a test its own ROS_DOMAIN_ID for as long as it runs.
+"""
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+sys.path.insert(0, str(TESTS / "ros"))
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    ros_dir = TESTS / "ros"
+    for item in items:
+        if ros_dir in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.ros)
+
+
+@pytest.fixture
+def domain() -> Iterator[int]:
+    """A ROS domain id no other test or run holds, released after the test."""
+    from hrsg_ros.procs import DomainLease
+
+    lease = DomainLease.acquire(None)
+    try:
+        yield lease.domain_id
+    finally:
+        lease.release()
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The checkout's top directory."""
+    return ROOT
