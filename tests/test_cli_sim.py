@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from hrsg_bringup.plots import FIGURE_FILES
-from hrsg_core.trace import COLUMNS, CORE_COLUMNS
 from hrsg_core.paths import config_path
+from hrsg_core.trace import COLUMNS, CORE_COLUMNS
 
 SHORT = config_path("scenarios/short_test.yaml")
 

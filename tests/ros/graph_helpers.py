@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import yaml
 
-from hrsg_ros import graph as graph
 from hrsg_bringup.orchestrator import child_environment, node_argv, params_files
+from hrsg_ros import graph as graph
 from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,7 +36,7 @@ class NodeProcess:
         self.proc = ManagedProcess(node, node_argv(module, params_files(run_file)),
                                    child_environment(domain_id), echo=self.lines.append)
 
-    def __enter__(self) -> "NodeProcess":
+    def __enter__(self) -> NodeProcess:
         self.proc.start()
         return self
 
@@ -87,7 +88,7 @@ class ProbeNode:
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
 
-    def __enter__(self) -> "ProbeNode":
+    def __enter__(self) -> ProbeNode:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -122,13 +122,13 @@ def pick_domain_id(offset: int) -> int:
 class Proc:
     """A child process whose stdout lines are collected by a thread."""
 
-    started: "list[Proc]" = []
+    started: list[Proc] = []
 
     def __init__(self, args: list[str], env: dict[str, str]) -> None:
         self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   text=True, env=env)
         Proc.started.append(self)
-        self.lines: "queue.Queue[str]" = queue.Queue()
+        self.lines: queue.Queue[str] = queue.Queue()
         self.all: list[str] = []
         threading.Thread(target=self._pump, daemon=True).start()
 

@@ -7,13 +7,19 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
 from hrsg_core import names
+from hrsg_core.config import ConfigError
+from hrsg_core.schema import ParamSpec
+from hrsg_core.signals import (
+    STATUS_RESTORED,
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    Truth,
+    ValveCommand,
+)
 from hrsg_ros import convert as convert
 from hrsg_ros import graph as graph
-from hrsg_core.schema import ParamSpec
-from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_core.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate,
-                                    Truth, ValveCommand)
 
 T = 1234.1 + 1e-7   # not a whole number of nanoseconds' worth in binary: checks the rounding
 

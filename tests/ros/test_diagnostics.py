@@ -15,19 +15,26 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from graph_helpers import NodeProcess, ProbeNode, lease
 from hrsg_core import names
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
-from hrsg_ros import graph as graph
-from hrsg_ros.diagnostics import DIAG_HEALTH_SUFFIX
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
-from hrsg_ros.convert import (command_from_msg, command_to_msg, fault_to_msg,
-                                        measurement_from_msg, measurement_to_msg,
-                                        stamp_from_seconds, state_from_msg, state_to_msg)
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import (
+    command_from_msg,
+    command_to_msg,
+    fault_to_msg,
+    measurement_from_msg,
+    measurement_to_msg,
+    stamp_from_seconds,
+    state_from_msg,
+    state_to_msg,
+)
+from hrsg_ros.diagnostics import DIAG_HEALTH_SUFFIX
 
 STARTUP_S = 60.0
 

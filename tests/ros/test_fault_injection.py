@@ -13,8 +13,13 @@ from __future__ import annotations
 import pytest
 
 from graph_helpers import lease
-from hrsg_bringup.tools.fault_matrix import (KILL_ORDER, excursion_c, invalid_commands, run_faults,
-                                       u_max_kg_s)
+from hrsg_bringup.tools.fault_matrix import (
+    KILL_ORDER,
+    excursion_c,
+    invalid_commands,
+    run_faults,
+    u_max_kg_s,
+)
 
 RATE = 10.0
 RECOVERY_S = 20.0     # kill -> the respawned node's next output (2 shared CPUs, torch import)

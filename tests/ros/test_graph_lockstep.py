@@ -15,8 +15,8 @@ import pytest
 import yaml
 
 from graph_helpers import lease
-from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_bringup.orchestrator import GraphRunConfig, run_graph
+from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_plant_sim.scenario import load_scenario
 
 WALL_CLOCK_METRICS = {"wall_s", "rtf"}
@@ -69,9 +69,9 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
 def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
     """``hrsg run --out`` and ``hrsg sim --out``: identical trace.csv, metrics.json equal but for
     wall-clock figures and the run's ``graph`` block; ``--record`` got every sample."""
+    from hrsg_bags.bagio import read_metadata
     from hrsg_bringup.commands import run as cmd_run
     from hrsg_bringup.commands import sim as cmd_sim
-    from hrsg_bags.bagio import read_metadata
 
     n = 110
     common = ["--scenario", "short_test", "--controller", "smc", "--set", f"duration_s={n}",

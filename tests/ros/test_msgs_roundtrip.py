@@ -17,10 +17,17 @@ import pytest
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from msg_samples import (HRSG_MSG_TYPES, ROUNDTRIP_TOPICS, Proc, assert_same, fill,  # noqa: E402
-                         message_class, ros_env, pick_domain_id)
-
 from hrsg_bags.bagio import ros_message_to_dict  # noqa: E402
+from msg_samples import (  # noqa: E402
+    HRSG_MSG_TYPES,
+    ROUNDTRIP_TOPICS,
+    Proc,
+    assert_same,
+    fill,
+    message_class,
+    pick_domain_id,
+    ros_env,
+)
 
 K = 7
 

@@ -13,9 +13,7 @@ import numpy as np
 
 from graph_helpers import NodeProcess, ProbeNode, lease
 from hrsg_core import names
-from hrsg_ros import graph as graph
-from hrsg_ros.convert import (fault_to_msg, measurement_to_msg, state_from_msg, state_to_msg,
-                                  command_from_msg, fault_from_msg)
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
@@ -23,7 +21,15 @@ from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import (
+    command_from_msg,
+    fault_from_msg,
+    fault_to_msg,
+    measurement_to_msg,
+    state_from_msg,
+    state_to_msg,
+)
 
 STARTUP_S = 60.0   # a node process importing torch/scipy on a busy 2-core machine
 

@@ -21,9 +21,8 @@ import yaml
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from msg_samples import SAMPLE_TOPICS, Proc, assert_same, ros_env, sample, pick_domain_id  # noqa: E402
-
 from hrsg_bags import bagio  # noqa: E402
+from msg_samples import SAMPLE_TOPICS, Proc, assert_same, pick_domain_id, ros_env, sample  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -84,7 +83,7 @@ def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
     assert set(topics) == set(SAMPLE_TOPICS)
     channels = bagio.mcap_channels(bag)
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     for name, entry in topics.items():
         tm = entry["topic_metadata"]

@@ -22,14 +22,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from graph_helpers import lease  # noqa: E402
-
 from hrsg_bags import bagio
 from hrsg_bringup.commands import replay as cmd_replay  # noqa: E402
+from hrsg_bringup.tools.make_bags import EVENT_BAGS, SampleSignals, bags_dir, write_signals_bag  # noqa: E402
 from hrsg_replay import replay as rp  # noqa: E402
-from hrsg_replay.graph_replay import run_replay_graph  # noqa: E402
-from hrsg_bringup.tools.make_bags import (EVENT_BAGS, SampleSignals, bags_dir,  # noqa: E402
-                                    write_signals_bag)
 from hrsg_replay.bag_source import BagSource  # noqa: E402
+from hrsg_replay.graph_replay import run_replay_graph  # noqa: E402
 from hrsg_replay.sources import CsvSource  # noqa: E402
 
 BAGS = bags_dir()

@@ -9,14 +9,22 @@ effective spray ``(1 - phi(t_k)) u``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import (ModelConfig, ModelParams, load_model_config, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, x1_rate_c_s, x2_rate_c_s)
-from hrsg_core.signals import Measurement
+from hrsg_core.signals import Disturbances, Measurement
+from hrsg_plant_sim.model import (
+    ModelConfig,
+    ModelParams,
+    load_model_config,
+    spray_for_setpoint_kg_s,
+    steady_x1_c,
+    steady_x2_c,
+    x1_rate_c_s,
+    x2_rate_c_s,
+)
 
 
 @dataclass

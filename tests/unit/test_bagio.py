@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, ValveCommand
 from mcap.reader import make_reader
 from rosgraph_msgs.msg import Clock
 
 from hrsg_bags import bagio
+from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, ValveCommand
 
 
 def _measurement(k: int) -> PlantMeasurement:
@@ -152,7 +152,7 @@ def test_message_definition_is_rosbag2_concatenation() -> None:
     "hrsg_msgs/msg/FaultEstimate", "hrsg_msgs/msg/ValveCommand", "rosgraph_msgs/msg/Clock",
     "diagnostic_msgs/msg/DiagnosticArray"])
 def test_schema_hash_from_bag_text_matches_rosidl(type_name: str) -> None:
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(bagio.message_definition(type_name), type_name))
@@ -161,7 +161,7 @@ def test_schema_hash_from_bag_text_matches_rosidl(type_name: str) -> None:
 
 def test_readers_use_the_bags_own_schema(tmp_path: Path) -> None:
     """A type that is installed nowhere decodes from the schema stored in the bag."""
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     definition = "float64 temperature_c\nstring tag\nint32[] counts\n"
     store = get_typestore(Stores.EMPTY)

@@ -8,6 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hrsg_core.config import ConfigError
+from hrsg_core.signals import SOURCE_DCS_LOG
 from hrsg_replay.dcs_csv import (
     DcsTagMap,
     TagSpec,
@@ -16,8 +18,6 @@ from hrsg_replay.dcs_csv import (
     read_dcs_csv_text,
     split_header,
 )
-from hrsg_core.config import ConfigError
-from hrsg_core.signals import SOURCE_DCS_LOG
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "bags" / "dcs_sample" / "pareh_sar_export_synthetic.csv"

@@ -14,8 +14,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 import yaml
@@ -24,12 +25,11 @@ from hypothesis import strategies as st
 
 from hrsg_controller.safety import SafeController, load_controller_safety_config
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.paths import config_path
-from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_core.signals import Disturbances, FaultEstimate, Measurement, StateEstimate, ValveCommand
 from hrsg_core.validation import MeasurementValidator, load_validation_config
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import load_scenario
 
 MODEL = load_model_config()
 U_MAX = MODEL.valve.u_max_kg_s

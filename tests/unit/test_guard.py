@@ -9,15 +9,20 @@ from pathlib import Path
 import pytest
 import torch
 
-from hrsg_pinn.estimator import PinnFaultEstimator, load_pinn_config
-from hrsg_pinn.guard import (CheckpointError, GuardConfig, GuardedEstimator, atomic_torch_save,
-                             load_guard_config, weight_norm)
 from hrsg_core.config import ConfigError
+from hrsg_core.signals import STATUS_OK, STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate
+from hrsg_pinn.estimator import PinnFaultEstimator, load_pinn_config
+from hrsg_pinn.guard import (
+    CheckpointError,
+    GuardConfig,
+    GuardedEstimator,
+    atomic_torch_save,
+    load_guard_config,
+    weight_norm,
+)
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import (STATUS_OK, STATUS_RESTORED, FaultEstimate, Measurement,
-                                    StateEstimate)
 
 torch.set_num_threads(1)
 

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_core.trace import COLUMNS
+from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_plant_sim.model import load_model_config, valve_spray_kg_s
 from hrsg_plant_sim.scenario import load_scenario
 

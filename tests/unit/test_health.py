@@ -5,10 +5,16 @@ import math
 
 import pytest
 
-from hrsg_core.health import (HealthInputs, HealthThresholds, Level, build_health_report,
-                                   counter_delta, counters_snapshot, health_inputs)
-from hrsg_core.signals import Disturbances
-from hrsg_core.signals import Measurement
+from hrsg_core.health import (
+    HealthInputs,
+    HealthThresholds,
+    Level,
+    build_health_report,
+    counter_delta,
+    counters_snapshot,
+    health_inputs,
+)
+from hrsg_core.signals import Disturbances, Measurement
 from hrsg_core.validation import MeasurementValidator, load_validation_config
 
 NOMINAL = Disturbances(10.0, 60.0, 0.0, 505.0, 170.0, 0.0, 62.0)

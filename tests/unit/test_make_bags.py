@@ -15,17 +15,31 @@ import numpy as np
 import pytest
 
 from hrsg_bags import bagio
-from hrsg_ros import convert as convert
-from hrsg_harness.closed_loop import ClosedLoop
-from hrsg_bringup.tools.make_bags import (BAG_TOPICS, EVENT_BAGS, SUMS_FILE, DeterministicCdr,
-                                    bag_files, bags_dir, make_event_bag, read_sums,
-                                    record_closed_loop, repo_root, sha256_file)
+from hrsg_bringup.tools.make_bags import (
+    BAG_TOPICS,
+    EVENT_BAGS,
+    SUMS_FILE,
+    DeterministicCdr,
+    bag_files,
+    bags_dir,
+    make_event_bag,
+    read_sums,
+    record_closed_loop,
+    repo_root,
+    sha256_file,
+)
 from hrsg_core.trace import COLUMNS
-from hrsg_replay.bag_source import BagSource
-from hrsg_replay.sources import (command_from_fields, fault_from_fields,
-                                          measurement_from_fields, state_from_fields,
-                                          truth_from_fields)
+from hrsg_harness.closed_loop import ClosedLoop
 from hrsg_plant_sim.scenario import load_scenario
+from hrsg_replay.bag_source import BagSource
+from hrsg_replay.sources import (
+    command_from_fields,
+    fault_from_fields,
+    measurement_from_fields,
+    state_from_fields,
+    truth_from_fields,
+)
+from hrsg_ros import convert as convert
 
 BAGS = bags_dir()
 
@@ -138,11 +152,16 @@ def test_measured_valve_position_gives_phi_true() -> None:
 
 def test_field_converters_match_convert() -> None:
     """replay_source's ROS-free converters equal hrsg_ros.convert's on the same bytes."""
-    from rclpy.serialization import deserialize_message
     from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
 
-    from hrsg_msgs.msg import (FaultEstimate, PlantMeasurement, PlantTruth, StateEstimate,
-                               ValveCommand)
+    from hrsg_msgs.msg import (
+        FaultEstimate,
+        PlantMeasurement,
+        PlantTruth,
+        StateEstimate,
+        ValveCommand,
+    )
 
     pairs = {"/hrsg/measurement": (PlantMeasurement, convert.measurement_from_msg, measurement_from_fields),
              "/hrsg/truth": (PlantTruth, convert.truth_from_msg, truth_from_fields),

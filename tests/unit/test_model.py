@@ -10,7 +10,17 @@ from hypothesis import strategies as st
 
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import (effective_spray_kg_s, load_model_config, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, valve_spray_kg_s, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s)
+from hrsg_plant_sim.model import (
+    effective_spray_kg_s,
+    load_model_config,
+    spray_for_setpoint_kg_s,
+    steady_x1_c,
+    steady_x2_c,
+    valve_spray_kg_s,
+    x1_rate_c_s,
+    x2_from_x1_rate,
+    x2_rate_c_s,
+)
 
 CFG = load_model_config()
 P = CFG.params

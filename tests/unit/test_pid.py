@@ -5,15 +5,19 @@ import math
 
 import numpy as np
 import pytest
-
 from _algo_sim import MiniPlant
+
 from hrsg_controller.factory import make_controller
-from hrsg_controller.pid import (PidConfig, identify_process, pid_configs_from_params,
-                                 pid_interpretation, simc_pi)
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import load_model_config
+from hrsg_controller.pid import (
+    PidConfig,
+    identify_process,
+    pid_configs_from_params,
+    pid_interpretation,
+    simc_pi,
+)
 from hrsg_core.params import load_ros_parameters
-from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate
+from hrsg_plant_sim.model import load_model_config
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")

@@ -8,16 +8,20 @@ import math
 import numpy as np
 import pytest
 import torch
-
 from _algo_sim import MiniPlant, excitation
-from hrsg_observer.smo import SlidingModeObserver, load_smo_config
-from hrsg_pinn.estimator import (PinnConfig, PinnFaultEstimator, load_pinn_config,
-                                 make_estimator, savgol_coefficients)
+
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
-from hrsg_core.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
-                                    StateEstimate)
+from hrsg_core.signals import STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK, StateEstimate
+from hrsg_observer.smo import SlidingModeObserver, load_smo_config
+from hrsg_pinn.estimator import (
+    PinnConfig,
+    PinnFaultEstimator,
+    load_pinn_config,
+    make_estimator,
+    savgol_coefficients,
+)
+from hrsg_plant_sim.model import load_model_config
 
 torch.set_num_threads(1)
 MC = load_model_config()

@@ -12,8 +12,7 @@ from scipy.integrate import solve_ivp
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import Disturbances
 from hrsg_plant_sim.model import load_model_config, x1_rate_c_s, x2_rate_c_s
-from hrsg_plant_sim.plant import (Plant, integrate_interval, nominal_initial_guess,
-                                  steady_state)
+from hrsg_plant_sim.plant import Plant, integrate_interval, nominal_initial_guess, steady_state
 from hrsg_plant_sim.scenario import list_scenarios, load_scenario
 
 CFG = load_model_config()

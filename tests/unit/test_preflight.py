@@ -2,15 +2,16 @@
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 import yaml
 
-from hrsg_harness.preflight import PreflightFiles, preflight
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
+from hrsg_harness.preflight import PreflightFiles, preflight
 from hrsg_plant_sim.scenario import list_scenarios
 
 SCENARIO = "short_test"

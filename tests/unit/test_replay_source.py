@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from hrsg_bags import bagio
-from hrsg_ros import convert as convert
-from hrsg_replay import replay as rp
 from hrsg_bringup.tools.make_bags import bags_dir, record_closed_loop
 from hrsg_core.config import ConfigError
+from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
+from hrsg_plant_sim.scenario import load_scenario
+from hrsg_replay import replay as rp
 from hrsg_replay.bag_source import BagSource, open_source
 from hrsg_replay.sources import CsvSource, SimulatorSource
-from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
+from hrsg_ros import convert as convert
 
 CSV = bags_dir() / "dcs_sample" / "pareh_sar_export_synthetic.csv"
 

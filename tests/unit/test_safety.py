@@ -6,12 +6,22 @@ import math
 
 import pytest
 
-from hrsg_controller.safety import (ControllerSafetyConfig, SafeController, SafetyConfig,
-                                    load_controller_safety_config)
+from hrsg_controller.safety import (
+    ControllerSafetyConfig,
+    SafeController,
+    SafetyConfig,
+    load_controller_safety_config,
+)
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_core.signals import (STATUS_INVALID_INPUT, STATUS_OK, FaultEstimate, Measurement,
-                                    StateEstimate, ValveCommand)
+from hrsg_core.signals import (
+    STATUS_INVALID_INPUT,
+    STATUS_OK,
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    ValveCommand,
+)
 
 U_MAX = 8.0
 RATE = 0.4          # kg/s per s, config/plant.yaml
@@ -43,7 +53,7 @@ class Proportional:
 class BumplessPI:
     """PI stand-in with hrsg_controller's reset(u_init_kg_s) (integrator = u_init)."""
 
-    instances: list["BumplessPI"] = []
+    instances: list[BumplessPI] = []
 
     def __init__(self) -> None:
         self.integral = 0.0

@@ -11,8 +11,13 @@ from hypothesis import strategies as st
 
 from hrsg_core.config import ConfigError
 from hrsg_plant_sim.model import load_model_config
-from hrsg_plant_sim.scenario import (DEFAULT_SCENARIO, Profile, list_scenarios, load_scenario,
-                                     resolve_scenario)
+from hrsg_plant_sim.scenario import (
+    DEFAULT_SCENARIO,
+    Profile,
+    list_scenarios,
+    load_scenario,
+    resolve_scenario,
+)
 
 CFG = load_model_config()
 SHIPPED = ["healthy", "abrupt_571", "pareh_sar_valve_degradation_1h", "load_inlet_steps_phi04",

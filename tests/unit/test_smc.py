@@ -6,15 +6,15 @@ import math
 
 import numpy as np
 import pytest
-
 from _algo_sim import MiniPlant
+
 from hrsg_controller.factory import CONTROLLER_NAMES, make_controller
 from hrsg_controller.smc import OneSidedSmc, smc_configs_from_params
-from hrsg_observer.smo import SlidingModeObserver, load_smo_config
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
+from hrsg_observer.smo import SlidingModeObserver, load_smo_config
+from hrsg_plant_sim.model import load_model_config
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")

@@ -6,13 +6,19 @@ import math
 
 import numpy as np
 import pytest
-
 from _algo_sim import MiniPlant
-from hrsg_observer.smo import (SlidingModeObserver, SmoConfig, check_gain_conditions,
-                               load_smo_config, make_observer, sat)
+
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
+from hrsg_observer.smo import (
+    SlidingModeObserver,
+    SmoConfig,
+    check_gain_conditions,
+    load_smo_config,
+    make_observer,
+    sat,
+)
+from hrsg_plant_sim.model import load_model_config
 
 MC = load_model_config()
 CFG = load_smo_config()

@@ -6,12 +6,20 @@ import csv
 import numpy as np
 import pytest
 
-from hrsg_core.trace import (
-    CORE_COLUMNS, COLUMNS, TraceBuilder, read_trace_csv, write_trace_csv,
-)
-from hrsg_core.signals import Disturbances
 from hrsg_core.signals import (
-    FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand,
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    Truth,
+    ValveCommand,
+)
+from hrsg_core.trace import (
+    COLUMNS,
+    CORE_COLUMNS,
+    TraceBuilder,
+    read_trace_csv,
+    write_trace_csv,
 )
 
 EXPECTED_CORE = ["t_s", "x1_c", "x1_meas_c", "x1_ref_c", "x2_c", "x1_hat_c", "x2_hat_c", "phi",

@@ -8,15 +8,22 @@ import pytest
 import yaml
 
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
-from hrsg_core.validation import (PARAMETER_SPECS, CommandValidator, MeasurementValidator,
-                                       ObserverSafetyConfig, Reason, StateEstimateMonitor,
-                                       ValidationConfig, ValveSafetyConfig, load_validation_config,
-                                       valve_fallback_kg_s)
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
+from hrsg_core.validation import (
+    PARAMETER_SPECS,
+    CommandValidator,
+    MeasurementValidator,
+    ObserverSafetyConfig,
+    Reason,
+    StateEstimateMonitor,
+    ValidationConfig,
+    ValveSafetyConfig,
+    load_validation_config,
+    valve_fallback_kg_s,
+)
+from hrsg_plant_sim.model import load_model_config
 
 NODES = ("hrsg_observer", "hrsg_pinn", "hrsg_controller", "hrsg_plant_sim")
 NOMINAL = Disturbances(10.0, 60.0, 0.0, 505.0, 170.0, 0.0, 62.0)

@@ -59,10 +59,11 @@ import re
 import struct
 import sys
 import threading
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import version as _pkg_version
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import yaml
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
@@ -153,7 +154,7 @@ class OfferedQos:
         }
 
     @classmethod
-    def from_yaml_dict(cls, d: Mapping[str, Any]) -> "OfferedQos":
+    def from_yaml_dict(cls, d: Mapping[str, Any]) -> OfferedQos:
         """Parse a profile written by rosbag2 (string policies, v9; or integers, v<=8)."""
         def policy(key: str, table: Mapping[int, str]) -> str:
             value = d[key]
@@ -180,7 +181,7 @@ class OfferedQos:
         )
 
     @classmethod
-    def from_rclpy(cls, qos: Any) -> "OfferedQos":
+    def from_rclpy(cls, qos: Any) -> OfferedQos:
         """From an ``rclpy.qos.QoSProfile`` (e.g. ``TopicEndpointInfo.qos_profile``)."""
         return cls(
             history=qos.history.short_key,
@@ -351,7 +352,7 @@ class TopicSpec:
     @classmethod
     def local(cls, name: str, type_name: str,
               offered_qos: Sequence[OfferedQos] | None = None,
-              type_hash: str | None = None) -> "TopicSpec":
+              type_hash: str | None = None) -> TopicSpec:
         """A spec whose schema and hash come from the installed interface files."""
         full = normalize_type_name(type_name)
         return cls(name=name, type_name=full, definition=message_definition(full),
@@ -573,7 +574,7 @@ class BagWriter:
                 self._closed = True
                 self._file.close()
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
@@ -728,7 +729,7 @@ def read_bag_rosbags(bag_dir: str | Path,
                      topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
     """Read a bag with ``rosbags``; types are registered from the bag's own schemas only."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     wanted = set(topics) if topics is not None else None
     out: dict[str, list[BagMessage]] = {}

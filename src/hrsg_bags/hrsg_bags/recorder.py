@@ -43,10 +43,10 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
-from hrsg_core import names
 from hrsg_bags.bagio import (
     DEFAULT_CHUNK_SIZE_BYTES,
     HRSG_TOPIC_TYPES,
@@ -56,6 +56,7 @@ from hrsg_bags.bagio import (
     TopicSpec,
     normalize_type_name,
 )
+from hrsg_core import names
 
 DEFAULT_CHUNK_PERIOD_S = 0.5
 DEFAULT_DEPTH = 1000

@@ -18,8 +18,8 @@ import argparse
 import importlib
 import importlib.util
 import sys
+from collections.abc import Sequence
 from types import ModuleType
-from typing import Sequence
 
 #: Subcommand modules, in help order.
 COMMAND_MODULES: tuple[str, ...] = (

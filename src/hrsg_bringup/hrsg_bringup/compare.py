@@ -8,8 +8,9 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 ROWS: tuple[tuple[str, str], ...] = (
     ("iae_c_s", "IAE, degC*s"),

@@ -40,9 +40,10 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -50,13 +51,13 @@ if TYPE_CHECKING:
     from rclpy.node import Node
 
 from hrsg_core import names
-from hrsg_ros import graph as graph
-from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
-from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_core.config import ConfigError
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
+from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
+from hrsg_ros import graph as graph
+from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
 
 CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
 FORMULATIONS: tuple[str, ...] = ("paper", "default")
@@ -92,7 +93,7 @@ ENV_RESPAWN_COUNT = "HRSG_RESPAWN_COUNT"
 
 
 
-def missing_endpoints(node: "Node", expected: Mapping[str, tuple[set[str], set[str]]],
+def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str]]],
                       links: Mapping[str, Mapping[str, int]], diagnostics_topic: str,
                       skip_publishers: frozenset[str] = frozenset()) -> list[str]:
     """What a graph still lacks before its data may flow (empty when ready).
@@ -301,13 +302,18 @@ class _Observer:
     def __init__(self, domain_id: int, scenario: Scenario, depth: int, oracle: bool,
                  recorder: bool, say: Callable[[str], None]) -> None:
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
-        from diagnostic_msgs.msg import DiagnosticArray
-        from hrsg_msgs.msg import (FaultEstimate, PlantMeasurement, PlantTruth, StateEstimate,
-                                   ValveCommand)
         from std_srvs.srv import Trigger
 
+        from hrsg_msgs.msg import (
+            FaultEstimate,
+            PlantMeasurement,
+            PlantTruth,
+            StateEstimate,
+            ValveCommand,
+        )
         from hrsg_ros import convert as convert
 
         self._rclpy = rclpy
@@ -523,7 +529,7 @@ class Signals:
         self.received: int | None = None
         self._previous: dict[int, Any] = {}
 
-    def __enter__(self) -> "Signals":
+    def __enter__(self) -> Signals:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._handle)

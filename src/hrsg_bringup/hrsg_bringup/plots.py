@@ -17,8 +17,8 @@ appear only when a PID trace is passed (``hrsg sim`` runs a PID comparison by de
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 

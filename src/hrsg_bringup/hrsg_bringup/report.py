@@ -33,14 +33,15 @@ import datetime as _dt
 import math
 import multiprocessing as mp
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
 from hrsg_core.metrics import DATA_LABEL, json_safe
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, list_scenarios, load_scenario
 
@@ -88,8 +89,8 @@ def run_job(job: Job) -> dict[str, Any]:
     """
     import traceback
 
-    from hrsg_harness.closed_loop import run_closed_loop
     from hrsg_core.metrics import metrics_document
+    from hrsg_harness.closed_loop import run_closed_loop
 
     try:
         sc = load_scenario(job.scenario)

@@ -27,8 +27,8 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from hrsg_plant_sim.model import ValveParams
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
+from hrsg_plant_sim.model import ValveParams
 
 #: What ``step`` accepts as its fault argument: the phi_hat number or the PINN's FaultEstimate.
 FaultInput = float | FaultEstimate

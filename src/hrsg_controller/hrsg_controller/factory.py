@@ -10,19 +10,19 @@ Every controller has ``step(meas, est, phi_hat, x1_ref_c) -> ValveCommand`` and
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
-
-from hrsg_core.schema import ParamSpec, validate
-from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import ModelConfig, ModelParams
-from hrsg_core.params import load_ros_parameters
-from hrsg_core.paths import config_path
+from typing import Any
 
 from hrsg_controller.base import Controller, ValveOutput
 from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_params
 from hrsg_controller.smc import SMC_SPECS, VARIANTS, OneSidedSmc, smc_configs_from_params
+from hrsg_core.config import ConfigError
+from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
+from hrsg_core.schema import ParamSpec, validate
+from hrsg_plant_sim.model import ModelConfig, ModelParams
 
 NODE_NAME = "hrsg_controller"
 CONTROLLER_NAMES = ("smc", "smc-oracle", "smc-nofault", "pid", "pi")

@@ -31,28 +31,34 @@ on the sample grid, as the harness does. Nothing else of the scenario is used.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
+from rclpy.node import Node
+
+from hrsg_controller import safety as safety_mod
+from hrsg_controller.factory import PARAMETER_SPECS, make_controller
 from hrsg_core import names
+from hrsg_core import validation as val
+from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
-from rclpy.node import Node
-
-from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
-from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_ros.convert import (command_to_msg, fault_from_msg, measurement_from_msg,
-                                  state_from_msg, truth_from_msg)
-from hrsg_controller import safety as safety_mod
-from hrsg_controller.factory import PARAMETER_SPECS, make_controller
-from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import (
+    command_to_msg,
+    fault_from_msg,
+    measurement_from_msg,
+    state_from_msg,
+    truth_from_msg,
+)
 
 ORACLE = "smc-oracle"
 

@@ -40,19 +40,31 @@ with time constant ``filter_tau_s``, exact discretisation ``xf += (1 - exp(-dt/t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
+from hrsg_controller.base import (
+    FaultInput,
+    ValveOutput,
+    initial_command,
+    make_command,
+    x1_for_control,
+)
 from hrsg_core.schema import ParamSpec, strip, validate
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import (ModelConfig, ModelParams, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, x1_rate_c_s, x2_rate_c_s)
-from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
-
-from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command,
-                                  x1_for_control)
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
+from hrsg_plant_sim.model import (
+    ModelConfig,
+    ModelParams,
+    spray_for_setpoint_kg_s,
+    steady_x1_c,
+    steady_x2_c,
+    x1_rate_c_s,
+    x2_rate_c_s,
+)
 
 PID_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("pid.kp_pct_per_c", "paper PID proportional gain Kp, % of valve range per degC", float, 0.0, 1e4),

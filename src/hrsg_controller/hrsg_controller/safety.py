@@ -55,19 +55,30 @@ command is taken as ``fixed_opening_kg_s``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Protocol
+from typing import Any, Protocol
 
-from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.signals import (STATUS_INVALID_INPUT, FaultEstimate, Measurement,
-                                    StateEstimate, ValveCommand)
-from hrsg_core.validation import (SAFETY_FILE, MeasurementValidator, Reason,
-                                       ValidationConfig, Verdict)
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.signals import (
+    STATUS_INVALID_INPUT,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    ValveCommand,
+)
+from hrsg_core.validation import (
+    SAFETY_FILE,
+    MeasurementValidator,
+    Reason,
+    ValidationConfig,
+    Verdict,
+)
+from hrsg_plant_sim.model import load_model_config
 
 NODE_NAME = "hrsg_controller"
 
@@ -113,7 +124,7 @@ class SafetyConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = NODE_NAME) -> "SafetyConfig":
+                    node: str = NODE_NAME) -> SafetyConfig:
         """From the controller's ros__parameters (nested or flat); reads ``safety.*`` only."""
         checked = validate(PARAMETER_SPECS, params, file, node, prefix="safety.")
         return cls(**strip(checked, "safety."))

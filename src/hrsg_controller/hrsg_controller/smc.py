@@ -52,17 +52,22 @@ true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compens
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
+from hrsg_controller.base import (
+    FaultInput,
+    ValveOutput,
+    initial_command,
+    make_command,
+    phi_of,
+    x1_for_control,
+)
 from hrsg_core.schema import ParamSpec, strip, validate
-from hrsg_core.signals import Disturbances
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
-from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
-
-from hrsg_controller.base import (FaultInput, ValveOutput, initial_command, make_command, phi_of,
-                                  x1_for_control)
 
 VARIANTS = ("smc", "smc-oracle", "smc-nofault")
 

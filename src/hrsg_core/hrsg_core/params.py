@@ -9,8 +9,9 @@ the graph take their defaults from one place. Layout::
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from hrsg_core.config import ConfigError, read_yaml_file
 from hrsg_core.paths import config_path

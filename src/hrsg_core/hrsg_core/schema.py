@@ -13,9 +13,10 @@ Errors are :class:`hrsg_plant_sim.model.ConfigError` naming the file, the full k
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from hrsg_core.config import ConfigError, finite_float
 from hrsg_core.params import flatten

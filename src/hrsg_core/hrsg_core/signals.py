@@ -11,8 +11,8 @@ Truth travels on its own and only reaches the metrics.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 DISTURBANCE_NAMES: tuple[str, ...] = ("d1", "d2", "d3", "d4", "d5", "d6", "d7")
 
@@ -39,7 +39,7 @@ class Disturbances:
         return (self.d1, self.d2, self.d3, self.d4, self.d5, self.d6, self.d7)
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, float]) -> "Disturbances":
+    def from_mapping(cls, values: Mapping[str, float]) -> Disturbances:
         return cls(**{name: float(values[name]) for name in DISTURBANCE_NAMES})
 
 

@@ -36,16 +36,18 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field as dc_field
+from collections.abc import Mapping
+from dataclasses import dataclass
+from dataclasses import field as dc_field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
+from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.signals import Measurement, ValveCommand
+from hrsg_plant_sim.model import load_model_config
 
 #: The file (under config/) that holds every node's ``validation`` and safety sub-mappings.
 SAFETY_FILE = "safety.yaml"
@@ -115,7 +117,7 @@ class ValidationConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], u_max_kg_s: float,
-                    file: str | Path = "(parameters)", node: str = "") -> "ValidationConfig":
+                    file: str | Path = "(parameters)", node: str = "") -> ValidationConfig:
         """Build from a node's ``ros__parameters`` (nested as in the YAML, or flat ROS names);
         only the ``validation.*`` keys are read, every one of :data:`PARAMETER_SPECS` is
         required, unknown ``validation.*`` keys and bad values raise :class:`ConfigError`."""
@@ -127,7 +129,7 @@ class ValidationConfig:
 
     @classmethod
     def from_mapping(cls, validation: Mapping[str, Any], u_max_kg_s: float,
-                     file: str | Path = "(parameters)", node: str = "") -> "ValidationConfig":
+                     file: str | Path = "(parameters)", node: str = "") -> ValidationConfig:
         """Build from the ``validation`` sub-mapping itself (keys without the prefix)."""
         if not isinstance(validation, Mapping):
             raise ConfigError(file, f"{node}.validation" if node else "validation", "must be a mapping")
@@ -434,7 +436,7 @@ class ObserverSafetyConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = "hrsg_observer") -> "ObserverSafetyConfig":
+                    node: str = "hrsg_observer") -> ObserverSafetyConfig:
         return cls(**strip(validate(OBSERVER_SAFETY_SPECS, params, file, node, prefix="safety."),
                            "safety."))
 
@@ -512,7 +514,7 @@ class ValveSafetyConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = "hrsg_plant_sim") -> "ValveSafetyConfig":
+                    node: str = "hrsg_plant_sim") -> ValveSafetyConfig:
         return cls(**strip(validate(VALVE_SAFETY_SPECS, params, file, node, prefix="safety."),
                            "safety."))
 

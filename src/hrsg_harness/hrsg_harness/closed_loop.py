@@ -43,21 +43,22 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from hrsg_core.metrics import compute_metrics
-from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import ModelConfig, load_model_config
+from hrsg_core.metrics import compute_metrics
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
+from hrsg_core.trace import Trace, TraceBuilder
+from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 
 #: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
 CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
@@ -139,12 +140,12 @@ class ClosedLoop:
         limit_torch_threads(torch_threads)
         from hrsg_controller.factory import make_controller
         from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
+        from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
         from hrsg_observer.guarded import GuardedObserver
         from hrsg_observer.smo import SmoConfig
         from hrsg_pinn.estimator import make_estimator
         from hrsg_pinn.guard import GuardConfig, GuardedEstimator
         from hrsg_pinn.validated import ValidatedEstimator
-        from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
 
 
         if node_params_file is not None:

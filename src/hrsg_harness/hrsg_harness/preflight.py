@@ -33,21 +33,27 @@ from __future__ import annotations
 
 import functools
 import importlib
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence, TypeVar
+from typing import Any, TypeVar
 
 import yaml
 
-from hrsg_core.schema import ParamSpec
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_core.params import flatten, unflatten
 from hrsg_core.paths import config_path
+from hrsg_core.schema import ParamSpec
+from hrsg_core.validation import (
+    OBSERVER_SAFETY_SPECS,
+    VALVE_SAFETY_SPECS,
+    ObserverSafetyConfig,
+    ValidationConfig,
+    ValveSafetyConfig,
+)
+from hrsg_core.validation import PARAMETER_SPECS as VALIDATION_SPECS
+from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
-from hrsg_core.validation import (OBSERVER_SAFETY_SPECS, PARAMETER_SPECS as VALIDATION_SPECS,
-                                       VALVE_SAFETY_SPECS, ObserverSafetyConfig, ValidationConfig,
-                                       ValveSafetyConfig)
 
 NODE_PLANT = "hrsg_plant_sim"
 NODE_OBSERVER = "hrsg_observer"
@@ -135,7 +141,7 @@ def safety_specs(node: str) -> tuple[ParamSpec, ...]:
     return tuple(VALIDATION_SPECS) + tuple(VALVE_SAFETY_SPECS)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _table(kind: str, node: str) -> dict[str, ParamSpec]:
     """Allowed parameters of ``node`` in a file of ``kind`` (``/**``: any node's). The tables
     are module constants of the cores, so the result is cached (do not mutate it)."""
@@ -236,7 +242,8 @@ def _merge(documents: Sequence[Mapping[str, Mapping[str, Any]]], node: str) -> d
 
 def _core_loaders() -> dict[str, Callable[[Mapping[str, Any], Path], Any]]:
     """The cores' own config builders (they add cross-field checks to the spec tables)."""
-    from hrsg_controller.factory import NODE_NAME as CTRL, validate_controller_params
+    from hrsg_controller.factory import NODE_NAME as CTRL
+    from hrsg_controller.factory import validate_controller_params
     from hrsg_controller.pid import pid_configs_from_params
     from hrsg_controller.smc import smc_configs_from_params
     from hrsg_observer.smo import SmoConfig

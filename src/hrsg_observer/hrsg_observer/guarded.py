@@ -18,14 +18,21 @@ nothing (tests/ros/test_graph_lockstep.py compares the graph with the harness bi
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
+from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_core.validation import (
+    MeasurementValidator,
+    ObserverSafetyConfig,
+    Reason,
+    StateEstimateMonitor,
+    ValidationConfig,
+    Verdict,
+)
 from hrsg_observer.smo import SlidingModeObserver, make_observer
 from hrsg_plant_sim.model import ModelConfig
-from hrsg_core.signals import Measurement, StateEstimate
-from hrsg_core.validation import (MeasurementValidator, ObserverSafetyConfig, Reason,
-                                       StateEstimateMonitor, ValidationConfig, Verdict)
 
 #: Rejections after which nothing is published (the sample was already processed or is older).
 DROP_REASONS: frozenset[Reason] = frozenset({Reason.DUPLICATE, Reason.OUT_OF_ORDER})

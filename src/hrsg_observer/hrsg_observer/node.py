@@ -23,26 +23,26 @@ The observer itself is created at the first processed measurement
 from __future__ import annotations
 
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
-from hrsg_core import names
-from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
-from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
-from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_core import names
+from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_ros.convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_core.signals import FaultEstimate, Measurement
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_observer.guarded import GuardedObserver
 from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
-from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
-from hrsg_core.signals import FaultEstimate, Measurement
-
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import fault_from_msg, measurement_from_msg, state_to_msg
 
 #: Seconds after which an unanswered request for the PINN's prior is repeated.
 PRIOR_RETRY_S = 1.0

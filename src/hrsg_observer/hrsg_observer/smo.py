@@ -38,15 +38,15 @@ Gain conditions of the paper's section 4 are evaluated by :func:`check_gain_cond
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from hrsg_core.schema import ParamSpec, validate
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import ModelConfig, ModelParams, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s
 from hrsg_core.params import load_ros_parameters
-from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_core.schema import ParamSpec, validate
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate
+from hrsg_plant_sim.model import ModelConfig, ModelParams, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s
 
 NODE_NAME = "hrsg_observer"
 
@@ -81,7 +81,7 @@ class SmoConfig:
     x2_init_offset_c: float
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> "SmoConfig":
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> SmoConfig:
         """Validated config from a ``hrsg_observer`` ros__parameters mapping (nested or flat)."""
         return cls(**validate(PARAMETER_SPECS, params, file, NODE_NAME))
 

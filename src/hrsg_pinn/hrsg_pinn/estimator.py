@@ -75,20 +75,36 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import torch
 
-from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import (ModelConfig, ModelParams, load_model_config, spray_for_setpoint_kg_s, steady_x2_c, x2_from_x1_rate, x2_rate_c_s)
 from hrsg_core.params import load_ros_parameters
-from hrsg_core.signals import (STATUS_HOLD, STATUS_INVALID_INPUT, STATUS_OK,
-                                    STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.signals import (
+    STATUS_HOLD,
+    STATUS_INVALID_INPUT,
+    STATUS_OK,
+    STATUS_RESTORED,
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+)
+from hrsg_plant_sim.model import (
+    ModelConfig,
+    ModelParams,
+    load_model_config,
+    spray_for_setpoint_kg_s,
+    steady_x2_c,
+    x2_from_x1_rate,
+    x2_rate_c_s,
+)
 
 NODE_NAME = "hrsg_pinn"
 #: Adam's denominator guard (Kingma & Ba 2015); a property of the algorithm, not a tuning knob.
@@ -183,7 +199,7 @@ class PinnConfig:
     default: DefaultPinnParams
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> "PinnConfig":
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> PinnConfig:
         """Validated config from a ``hrsg_pinn`` ros__parameters mapping (nested or flat)."""
         v = validate(PARAMETER_SPECS, params, file, NODE_NAME)
         dflt = DefaultPinnParams(**strip(v, "default."))
@@ -197,7 +213,7 @@ class PinnConfig:
                    feature_scale_c=v["feature_scale_c"],
                    paper=PaperPinnParams(**strip(v, "paper.")), default=dflt)
 
-    def with_formulation(self, formulation: str) -> "PinnConfig":
+    def with_formulation(self, formulation: str) -> PinnConfig:
         """The same config with another formulation (ConfigError if unknown)."""
         if formulation not in FORMULATIONS:
             raise ConfigError("(argument)", f"{NODE_NAME}.formulation",

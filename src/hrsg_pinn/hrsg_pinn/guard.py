@@ -40,16 +40,17 @@ import copy
 import math
 import os
 import tempfile
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping, Protocol
+from typing import Any, Protocol
 
 import torch
 
-from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.signals import (STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate)
+from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.signals import STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate
 from hrsg_core.validation import SAFETY_FILE
 
 NODE_NAME = "hrsg_pinn"
@@ -97,7 +98,7 @@ class GuardConfig:
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = NODE_NAME) -> "GuardConfig":
+                    node: str = NODE_NAME) -> GuardConfig:
         """From the PINN's ros__parameters (nested or flat); reads ``safety.*`` only."""
         return cls(**strip(validate(PARAMETER_SPECS, params, file, node, prefix="safety."), "safety."))
 
@@ -369,7 +370,7 @@ class GuardedEstimator:
         self._good_state = copy.deepcopy(self.estimator.state_dict())
         self._good_norm = weight_norm(self.estimator)
 
-    def with_config(self, **changes: Any) -> "GuardedEstimator":
+    def with_config(self, **changes: Any) -> GuardedEstimator:
         """Change guard parameters in place (e.g. ``checkpoint_path`` set by the node shell);
         returns self."""
         self.cfg = replace(self.cfg, **changes)

@@ -26,26 +26,27 @@ uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import torch
-from hrsg_core import names
-from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
-from hrsg_msgs.msg import PlantMeasurement, StateEstimate as StateEstimateMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
-from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_core import names
+from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_ros.convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_pinn import guard as guard_mod
 from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
 from hrsg_pinn.validated import ValidatedEstimator
-from hrsg_core import validation as val
 from hrsg_plant_sim.model import load_model_config
-from hrsg_core.signals import Measurement, StateEstimate
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import fault_to_msg, measurement_from_msg, state_from_msg
 
 
 class PinnNode(Node):

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import math
 
-from hrsg_pinn.guard import GuardedEstimator
-from hrsg_core.signals import (STATUS_INVALID_INPUT, FaultEstimate, Measurement,
-                                    StateEstimate)
+from hrsg_core.signals import STATUS_INVALID_INPUT, FaultEstimate, Measurement, StateEstimate
 from hrsg_core.validation import MeasurementValidator, Reason, ValidationConfig, Verdict
+from hrsg_pinn.guard import GuardedEstimator
 
 DROP_REASONS: frozenset[Reason] = frozenset({Reason.DUPLICATE, Reason.OUT_OF_ORDER})
 

@@ -18,17 +18,14 @@ Numbers live in ``config/plant.yaml`` (provenance there); :func:`load_model_conf
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
-
+from typing import Any
 
 from hrsg_core.config import ConfigError, finite_float, read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
-
-
-
 
 
 @dataclass(frozen=True)
@@ -44,7 +41,7 @@ class ModelParams:
     K3: float
     m_in_kg: float
 
-    def scaled(self, K1: float = 1.0, K2: float = 1.0, K3: float = 1.0) -> "ModelParams":
+    def scaled(self, K1: float = 1.0, K2: float = 1.0, K3: float = 1.0) -> ModelParams:
         """Model mismatch: a copy with K1, K2, K3 multiplied by the given factors."""
         return replace(self, K1=self.K1 * K1, K2=self.K2 * K2, K3=self.K3 * K3)
 

@@ -39,26 +39,26 @@ from __future__ import annotations
 
 import math
 import sys
-from typing import Sequence
+from collections.abc import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from hrsg_core import names
-from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand as ValveCommandMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counter_delta
-from hrsg_ros.convert import (command_from_msg, measurement_to_msg, stamp_from_seconds,
-                                  truth_to_msg)
+from hrsg_core.signals import Truth
+from hrsg_msgs.msg import PlantMeasurement, PlantTruth
+from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_core.signals import Truth
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import graph as graph
+from hrsg_ros.convert import command_from_msg, measurement_to_msg, stamp_from_seconds, truth_to_msg
 from hrsg_ros.fault_hooks import MeasurementHookConfig, MeasurementHooks
 
 

@@ -39,10 +39,17 @@ import numpy as np
 from scipy.signal import lfilter
 
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import (ModelConfig, ModelParams, ValveParams, spray_for_setpoint_kg_s, steady_x1_c, steady_x2_c, valve_spray_kg_s)
-from hrsg_plant_sim.scenario import Scenario, SIGNAL_RANGE
-from hrsg_core.signals import SOURCE_SIMULATOR, Measurement, Truth
+from hrsg_core.signals import SOURCE_SIMULATOR, Disturbances, Measurement, Truth
+from hrsg_plant_sim.model import (
+    ModelConfig,
+    ModelParams,
+    ValveParams,
+    spray_for_setpoint_kg_s,
+    steady_x1_c,
+    steady_x2_c,
+    valve_spray_kg_s,
+)
+from hrsg_plant_sim.scenario import SIGNAL_RANGE, Scenario
 
 
 @dataclass(frozen=True)

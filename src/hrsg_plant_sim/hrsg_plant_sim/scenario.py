@@ -43,18 +43,19 @@ from __future__ import annotations
 import bisect
 import math
 import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
 
-from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
 from hrsg_core.config import ConfigError, finite_float, read_yaml_file
-from hrsg_plant_sim.model import ModelConfig
 from hrsg_core.paths import config_path
+from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
+from hrsg_plant_sim.model import ModelConfig
 
 DEFAULT_SCENARIO = "pareh_sar_valve_degradation_1h"
 PHI_JUMP_THRESHOLD = 0.05          # phi jumps larger than this open a convergence window
@@ -99,7 +100,7 @@ class Profile:
     values: tuple[float, ...]
 
     @classmethod
-    def constant(cls, value: float) -> "Profile":
+    def constant(cls, value: float) -> Profile:
         return cls((0.0,), (float(value),))
 
     def _segment(self, t_s: float) -> int:

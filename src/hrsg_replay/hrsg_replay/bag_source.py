@@ -13,12 +13,22 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_bags.bagio import BagError, read_bag_mcap, read_metadata
-from hrsg_replay.sources import (TOPIC_COMMAND, TOPIC_FAULT, TOPIC_MEASUREMENT,
-                                          TOPIC_STATE, TOPIC_TRUTH, RecordedSource,
-                                          SampleKeeper, command_from_fields, fault_from_fields,
-                                          measurement_from_fields, open_csv_source,
-                                          state_from_fields, truth_from_fields)
 from hrsg_core.signals import SOURCE_BAG, SOURCE_SIMULATOR
+from hrsg_replay.sources import (
+    TOPIC_COMMAND,
+    TOPIC_FAULT,
+    TOPIC_MEASUREMENT,
+    TOPIC_STATE,
+    TOPIC_TRUTH,
+    RecordedSource,
+    SampleKeeper,
+    command_from_fields,
+    fault_from_fields,
+    measurement_from_fields,
+    open_csv_source,
+    state_from_fields,
+    truth_from_fields,
+)
 
 
 class BagSource(RecordedSource):

@@ -53,19 +53,19 @@ import csv
 import math
 import re
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
 from hrsg_core.config import ConfigError
-from hrsg_core.signals import Disturbances
-from hrsg_plant_sim.model import load_model_config
 from hrsg_core.paths import config_path
-from hrsg_core.signals import SOURCE_DCS_LOG, Measurement
+from hrsg_core.signals import SOURCE_DCS_LOG, Disturbances, Measurement
+from hrsg_plant_sim.model import load_model_config
 
 REQUIRED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7", "u_cmd_kg_s")
 OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s",)

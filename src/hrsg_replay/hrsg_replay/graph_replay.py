@@ -7,19 +7,39 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
-
+from typing import Any
 
 from hrsg_core import names
 from hrsg_plant_sim.model import load_model_config
 from hrsg_replay.bag_source import open_source
-from hrsg_replay.sources import (TOPIC_COMMAND, TOPIC_FAULT, TOPIC_MEASUREMENT,
-                                          TOPIC_RECOMMENDATION, TOPIC_STATE)
-from hrsg_replay.replay import (CONTROLLER, DIAG_PLAYER_RUN, EVALUATOR_NODE, NODE_ROS_NAMES,
-                                 OBSERVER, PINN, PLAYER_MODULE, PLAYER_NODE, RECORDER_NODE,
-                                 SERVICE_PLAYER_START, Feeds, ReplayConfig, ReplayError,
-                                 ReplayResult, plan_feeds, plan_setpoint)
+from hrsg_replay.replay import (
+    CONTROLLER,
+    DIAG_PLAYER_RUN,
+    EVALUATOR_NODE,
+    NODE_ROS_NAMES,
+    OBSERVER,
+    PINN,
+    PLAYER_MODULE,
+    PLAYER_NODE,
+    RECORDER_NODE,
+    SERVICE_PLAYER_START,
+    Feeds,
+    ReplayConfig,
+    ReplayError,
+    ReplayResult,
+    plan_feeds,
+    plan_setpoint,
+)
+from hrsg_replay.sources import (
+    TOPIC_COMMAND,
+    TOPIC_FAULT,
+    TOPIC_MEASUREMENT,
+    TOPIC_RECOMMENDATION,
+    TOPIC_STATE,
+)
+
 
 def replay_run_parameters(cfg: ReplayConfig, feeds: Feeds, setpoint_file: Path) -> dict[str, Any]:
     """The replay's ros__parameters document (node sections win over config/graph.yaml)."""
@@ -85,14 +105,14 @@ class _Evaluator:
                  recorder: bool, feeds: Feeds) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from hrsg_msgs.msg import FaultEstimate as FaultMsg
-        from hrsg_msgs.msg import StateEstimate as StateMsg
-        from hrsg_msgs.msg import ValveCommand as CommandMsg
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
 
+        from hrsg_msgs.msg import FaultEstimate as FaultMsg
+        from hrsg_msgs.msg import StateEstimate as StateMsg
+        from hrsg_msgs.msg import ValveCommand as CommandMsg
         from hrsg_ros import convert as convert
         from hrsg_ros import graph as graph
 
@@ -246,10 +266,19 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
     """The replay through the ROS graph (module docstring). Raises the orchestrator's
     :class:`~hrsg_bringup.orchestrator.GraphError` subclasses (naming the failing process and
     showing its last log lines) or :class:`ReplayError`."""
-    from hrsg_bringup.orchestrator import (NODE_MODULES, ConnectTimeout, NodeFailure,
-                                           RunTimeout, Signals, check_children,
-                                           child_environment, dump_parameters, node_argv,
-                                           params_files, shell_depth)
+    from hrsg_bringup.orchestrator import (
+        NODE_MODULES,
+        ConnectTimeout,
+        NodeFailure,
+        RunTimeout,
+        Signals,
+        check_children,
+        child_environment,
+        dump_parameters,
+        node_argv,
+        params_files,
+        shell_depth,
+    )
     from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
 
     say = echo if echo is not None else (lambda line: print(line, file=sys.stderr, flush=True))

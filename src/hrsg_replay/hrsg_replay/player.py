@@ -32,23 +32,24 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from hrsg_core import names
-from hrsg_msgs.msg import FaultEstimate as FaultMsg
-from hrsg_msgs.msg import PlantMeasurement
-from hrsg_msgs.msg import StateEstimate as StateMsg
-from hrsg_msgs.msg import ValveCommand as CommandMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from hrsg_ros import convert as convert
-from hrsg_ros import graph as graph
+from hrsg_core import names
+from hrsg_msgs.msg import FaultEstimate as FaultMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateMsg
+from hrsg_msgs.msg import ValveCommand as CommandMsg
 from hrsg_replay.bag_source import open_source
 from hrsg_replay.sources import RecordedSource
+from hrsg_ros import convert as convert
+from hrsg_ros import graph as graph
 
 NODE_NAME = "hrsg_player"
 DIAG_RUN = f"{NODE_NAME}: run"

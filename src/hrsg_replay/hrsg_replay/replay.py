@@ -71,23 +71,29 @@ from __future__ import annotations
 import math
 import tempfile
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
-from hrsg_core.trace import COLUMNS, Trace, TraceBuilder
 from hrsg_core.config import ConfigError
-from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_core.paths import config_path
-from hrsg_replay.bag_source import BagSource
-from hrsg_replay.sources import (TOPIC_FAULT, TOPIC_MEASUREMENT,
-                                          TOPIC_RECOMMENDATION, TOPIC_STATE, RecordedSource,
-                                          ReplaySample)
-from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_core.signals import FaultEstimate, StateEstimate, ValveCommand
+from hrsg_core.trace import COLUMNS, Trace, TraceBuilder
+from hrsg_plant_sim.model import ModelConfig, load_model_config
+from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
+from hrsg_replay.bag_source import BagSource
+from hrsg_replay.sources import (
+    TOPIC_FAULT,
+    TOPIC_MEASUREMENT,
+    TOPIC_RECOMMENDATION,
+    TOPIC_STATE,
+    RecordedSource,
+    ReplaySample,
+)
 
 OBSERVER = "observer"
 PINN = "pinn"
@@ -935,9 +941,9 @@ def write_replay_bag(result: ReplayResult, bag_dir: str | Path) -> Path:
     nodes' topics; the controller's on /hrsg/valve_recommendation), stamped with sample times."""
     from rosgraph_msgs.msg import Clock
 
-    from hrsg_ros import convert as convert
     from hrsg_bags.bagio import BagWriter, OfferedQos, TopicSpec
     from hrsg_bringup.tools.make_bags import DeterministicCdr
+    from hrsg_ros import convert as convert
 
     cdr = DeterministicCdr()
     topics = {"/clock": "rosgraph_msgs/msg/Clock",
@@ -989,8 +995,8 @@ def bench_replay(opt: Any = None) -> dict[str, Any]:
     ``opt`` (hrsg_bringup.commands.bench.BenchOptions) is accepted for the section signature; its
     formulation is used, the bag and scenario are fixed (bags/pareh_sar_valve_degradation_1h).
     """
-    from hrsg_harness.closed_loop import ClosedLoop, percentiles_us
     from hrsg_bringup.tools.make_bags import bags_dir
+    from hrsg_harness.closed_loop import ClosedLoop, percentiles_us
 
     formulation = getattr(opt, "formulation", "default") if opt is not None else "default"
     bag = bags_dir() / BENCH_BAG

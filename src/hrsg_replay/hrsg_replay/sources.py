@@ -45,13 +45,21 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any
 
-from hrsg_core.signals import Disturbances
-from hrsg_core.signals import (SOURCE_DCS_LOG, SOURCE_SIMULATOR, FaultEstimate,
-                                    Measurement, StateEstimate, Truth, ValveCommand)
+from hrsg_core.signals import (
+    SOURCE_DCS_LOG,
+    SOURCE_SIMULATOR,
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    Truth,
+    ValveCommand,
+)
 
 #: Topic names of the graph (docs/CONTRACTS.md), as stored in bags.
 TOPIC_MEASUREMENT = "/hrsg/measurement"

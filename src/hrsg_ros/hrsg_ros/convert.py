@@ -16,14 +16,19 @@ the caller passes the measurement's exact ``t_s``.
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
+
+from hrsg_core.signals import (
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    Truth,
+    ValveCommand,
+)
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
-from hrsg_msgs.msg import PlantMeasurement
-from hrsg_msgs.msg import PlantTruth
+from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
-
-from hrsg_core.signals import Disturbances
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 
 _NS_PER_S = 1_000_000_000
 

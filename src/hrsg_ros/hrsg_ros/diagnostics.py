@@ -5,7 +5,8 @@ stamp)`` on ``/diagnostics`` at their declared diagnostics rate.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
@@ -72,8 +73,8 @@ class HealthReporter:
                  hardware_id: str = "", thresholds: Any = None) -> None:
         from rclpy.clock import Clock, ClockType
 
-        from hrsg_ros import graph as graph
         from hrsg_core.health import HealthThresholds
+        from hrsg_ros import graph as graph
 
         self._node = node
         self._collect = collect

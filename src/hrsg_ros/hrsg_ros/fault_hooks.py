@@ -11,8 +11,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 from hrsg_core.signals import Measurement
 
@@ -28,7 +29,7 @@ class MeasurementHookConfig:
     freeze_x1_from: int = -1
 
     @classmethod
-    def from_params(cls, p: Mapping[str, Any]) -> "MeasurementHookConfig":
+    def from_params(cls, p: Mapping[str, Any]) -> MeasurementHookConfig:
         """From the flat ``test_hooks.*`` values the node declared."""
         from hrsg_ros.graph import parse_sample_list
 

@@ -34,7 +34,8 @@ import signal
 import sys
 import threading
 import traceback
-from typing import Any, Callable, Generic, Iterable, Sequence, TypeVar
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, Generic, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
@@ -46,16 +47,19 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from hrsg_core.schema import ParamSpec
 from hrsg_core.config import ConfigError
-from hrsg_core.names import (DIAG_LINKS_SUFFIX, LOCKSTEP, NODE_CONTROLLER, NODE_OBSERVER, NODE_PINN,
-                             NODE_PLANT, TIMING_MODES, TOPIC_DIAGNOSTICS)
+from hrsg_core.names import (
+    DIAG_LINKS_SUFFIX,
+    LOCKSTEP,
+    NODE_CONTROLLER,
+    NODE_OBSERVER,
+    NODE_PINN,
+    NODE_PLANT,
+    TIMING_MODES,
+    TOPIC_DIAGNOSTICS,
+)
 from hrsg_core.params import unflatten
-
-
-
-
-
+from hrsg_core.schema import ParamSpec
 
 # --- QoS -----------------------------------------------------------------------------------
 

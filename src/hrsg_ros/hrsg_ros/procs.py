@@ -24,8 +24,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Callable, Mapping, Sequence
+from typing import IO
 
 _PR_SET_PDEATHSIG = 1
 try:  # Linux: let the kernel signal a child when its parent dies (no orphans, even on SIGKILL)
@@ -88,7 +89,7 @@ class DomainLease:
         return handle
 
     @classmethod
-    def acquire(cls, requested: int | None = None) -> "DomainLease":
+    def acquire(cls, requested: int | None = None) -> DomainLease:
         """``requested`` as given (locked if free, used anyway if not: the user chose it), else a
         random free id in 1..101. Raises RuntimeError when every id is taken."""
         if requested is not None:
@@ -112,7 +113,7 @@ class DomainLease:
                 self._handle.close()
                 self._handle = None
 
-    def __enter__(self) -> "DomainLease":
+    def __enter__(self) -> DomainLease:
         return self
 
     def __exit__(self, *exc: object) -> None:

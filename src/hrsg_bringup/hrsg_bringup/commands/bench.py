@@ -35,14 +35,15 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop, percentiles_us
-from hrsg_core.metrics import json_safe
 from hrsg_core.config import ConfigError
+from hrsg_core.metrics import json_safe
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop, percentiles_us
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, load_scenario
 
 COMMAND = "bench"

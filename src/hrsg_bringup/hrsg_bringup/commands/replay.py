@@ -31,8 +31,9 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from hrsg_core.config import ConfigError
 
@@ -141,9 +142,9 @@ def summary_lines(doc: dict[str, Any]) -> list[str]:
 def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
                        tags: Path | None = None) -> int:
     """The shared body of ``hrsg replay`` / ``hrsg replay-csv``."""
+    from hrsg_bags.bagio import BagError
     from hrsg_replay import replay as rp
     from hrsg_replay.graph_replay import run_replay_graph
-    from hrsg_bags.bagio import BagError
 
     err = sys.stderr
     try:

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from hrsg_bringup.commands.replay import add_common_arguments, run_replay_command
 from hrsg_core.config import ConfigError

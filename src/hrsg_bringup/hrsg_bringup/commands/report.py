@@ -9,9 +9,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
-from hrsg_core.rundir import check_out_dir
 from hrsg_core.config import ConfigError
+from hrsg_core.rundir import check_out_dir
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
 
 COMMAND = "report"
 HELP = ("run every shipped scenario with every controller and formulation (synthetic data); "

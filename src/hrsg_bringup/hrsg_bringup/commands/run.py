@@ -30,16 +30,25 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
+from hrsg_bringup.orchestrator import (
+    CONTROLLERS,
+    FORMULATIONS,
+    GraphError,
+    GraphRunConfig,
+    GraphRunResult,
+    Interrupted,
+    dump_parameters,
+    run_graph,
+    split_overrides,
+)
 from hrsg_core import names
-from hrsg_ros import graph as graph
-from hrsg_bringup.orchestrator import (CONTROLLERS, FORMULATIONS, GraphError, GraphRunConfig,
-                                       GraphRunResult, Interrupted, dump_parameters, run_graph,
-                                       split_overrides)
 from hrsg_core.config import ConfigError
 from hrsg_plant_sim.scenario import list_scenarios
+from hrsg_ros import graph as graph
 
 COMMAND = "run"
 HELP = "run one scenario through the ROS 2 node graph (one process per node)"
@@ -91,10 +100,10 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
                   plots: bool) -> dict[str, Any]:
     """metrics.json, trace.csv, run_params.yaml and the figures (as hrsg sim), atomically."""
     from hrsg_bringup.commands.sim import COMPARISON_CONTROLLER, COMPARISON_DIR, _write_run
-    from hrsg_harness.closed_loop import ClosedLoop, RunResult
     from hrsg_core.metrics import metrics_document, write_metrics_json
     from hrsg_core.rundir import atomic_run_dir
     from hrsg_core.trace import write_trace_csv
+    from hrsg_harness.closed_loop import ClosedLoop, RunResult
     from hrsg_plant_sim.model import load_model_config
 
     scenario = res.scenario

@@ -20,14 +20,21 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop, RunResult, load_node_params
+from hrsg_core.config import ConfigError
 from hrsg_core.metrics import metrics_document, write_metrics_json
 from hrsg_core.rundir import atomic_run_dir, check_out_dir
 from hrsg_core.trace import write_trace_csv
-from hrsg_core.config import ConfigError
+from hrsg_harness.closed_loop import (
+    CONTROLLERS,
+    FORMULATIONS,
+    ClosedLoop,
+    RunResult,
+    load_node_params,
+)
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import list_scenarios, load_scenario
 

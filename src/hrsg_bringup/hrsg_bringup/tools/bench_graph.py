@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
 

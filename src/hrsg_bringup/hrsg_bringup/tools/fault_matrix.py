@@ -25,15 +25,16 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
 from hrsg_core import names
 from hrsg_ros import graph as graph
-from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
 
 SCENARIO = "short_test"
 STARTED = re.compile(r"hrsg run: (?:started|respawned) (\S+) \(pid (\d+)\)")

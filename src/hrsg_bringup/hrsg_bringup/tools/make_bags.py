@@ -58,18 +58,27 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
-from hrsg_bags.bagio import (BagError, BagSummary, BagWriter, OfferedQos, TopicSpec,
-                                message_definition, message_type_name, normalize_type_name)
-from hrsg_harness.closed_loop import ClosedLoop, load_node_params
-from hrsg_core.trace import Trace
+from hrsg_bags.bagio import (
+    BagError,
+    BagSummary,
+    BagWriter,
+    OfferedQos,
+    TopicSpec,
+    message_definition,
+    message_type_name,
+    normalize_type_name,
+)
 from hrsg_core.config import ConfigError
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
+from hrsg_core.trace import Trace
+from hrsg_harness.closed_loop import ClosedLoop, load_node_params
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 
 #: The bags of bags/: bag directory name -> scenario name (the same).
 EVENT_BAGS: tuple[str, ...] = ("pareh_sar_valve_degradation_1h", "abrupt_571", "leak_15_shutdown")
