@@ -4,9 +4,11 @@
 # values; the cores validate every key (unknown key, missing key, wrong type or range ->
 # ConfigError naming this file and the key). Declared names, ranges and meanings:
 #   hrsg_observer    hrsg_observer.smo.PARAMETER_SPECS
-#   hrsg_pinn        hrsg_pinn.estimator.PARAMETER_SPECS
+#   hrsg_pinn        hrsg_pinn.config.PARAMETER_SPECS
 #   hrsg_controller  hrsg_controller.factory.PARAMETER_SPECS
-# Nested mappings are ROS dotted names (smc.default.k_kg_s). Units: degC, kg/s, s.
+# Nested mappings are ROS dotted names (smc.default.k_kg_s). Units: degC, kg/s, s. Windows and
+# filters are in seconds: the cores derive sample counts from dt_s (hrsg_pinn.config.sample_plan),
+# for every dt_s in hrsg_core.config.SAMPLE_PERIOD_RANGE_S.
 # Why these numbers: docs/method-notes.md (measured against config/plant.yaml's nominal model:
 # x1 time constant 80.6 s, mixing time constant 9.7 s, gain -5.23 degC per kg/s of spray).
 
@@ -33,28 +35,28 @@ hrsg_pinn:
     paper:                    # eq. 4-6 as printed
       lr: 1.0                 # learning rate eta of plain gradient descent (eq. 6)
       lam_reg: 1.0e-4         # weight decay lambda_reg on ||W||^2 (eq. 5; pulls phi_hat to 0.5)
-      window_samples: 30      # sliding window (mini-batch) of recent samples, samples
+      window_s: 30.0          # sliding window (mini-batch) of recent samples, s
       steps_per_sample: 1     # gradient steps per sample (every sample, excited or not)
     default:                  # what we run (docs/method-notes.md "PINN")
       lr: 0.1                 # Adam learning rate of the output bias (the scalar part of phi_hat)
       weight_lr_ratio: 0.05   # learning rate of all other weights relative to lr (bias-dominated net)
-      steps_per_sample: 2     # Adam steps per excited sample
+      steps_per_s: 2.0        # Adam steps per second of excited data (2 per sample at dt = 1 s)
       adam_beta1: 0.9         # Adam first-moment decay
       adam_beta2: 0.999       # Adam second-moment decay
       lam_reg: 1.0e-3         # weight on ||W - W0||^2 of the hidden/output weights (toward init, not 0)
       lam_reg_bias: 0.0       # weight on the output bias's distance from logit(phi_init)
       window_s: 30.0          # training window: excited samples younger than this, s
       window_tau_s: 0.0       # recency weight exp(-age/tau) of the training samples, s (0 = equal; 15 s measured: faster, noisier)
-      min_samples: 10         # excited samples needed before the first update
-      sg_window_samples: 31   # Savitzky-Golay window for x1, x1', x1'' (odd)
+      min_excited_s: 10.0     # excited data needed before the first update, s (10 samples at dt = 1 s)
+      sg_window_s: 30.0       # Savitzky-Golay window for x1, x1', x1'', s (31 samples at dt = 1 s, 7 at 5 s)
       sg_order: 3             # Savitzky-Golay polynomial order
-      sg_delay_samples: 12    # fit evaluated this many samples before the newest (15 = window centre)
+      sg_delay_s: 12.0        # fit evaluated this long before the newest sample, s (15 = window centre)
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
       u_span_max_kg_s: 8.0    # excitation gate: max - min command within the SG window <= this, kg/s (8 = off)
       phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))
       phi_floor: 0.005        # output bias >= logit(phi_floor): no sigmoid saturation near phi = 0
       init_weight_std: 0.01   # std of the initial hidden/output weights
-      max_phi_step: 0.05      # divergence guard: largest phi_hat change per sample (else restore)
+      max_phi_rate_per_s: 0.05  # divergence guard: largest phi_hat change per s of data (x dt_s per sample)
       confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s
 
 hrsg_controller:

@@ -76,7 +76,7 @@ hrsg_pinn:
       phi_max: 0.95                 # plausible band of phi_hat is [0, 0.95]; outside: restore
       max_phi_rate_per_s: 0.1       # |d phi_hat/dt| above 0.1 1/s (a 0..1 swing in 10 s) is a
                                     #   divergence, not a valve: restore. A backstop: the
-                                    #   estimator's own max_phi_step (0.05 per sample) acts first
+                                    #   estimator's own max_phi_rate_per_s (0.05 1/s) acts first
       weight_norm_max: 1000.0       # L2 norm of all network weights above this: restore
       weight_growth_max: 2.0        # weight norm more than doubling in one sample: restore
       weight_norm_floor: 1.0        # ... judged against max(last good norm, 1.0): the logit

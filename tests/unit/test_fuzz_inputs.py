@@ -204,7 +204,8 @@ def test_validator_never_raises_and_counts_every_sample(data) -> None:
 def _load_text(payload: bytes | str, overrides: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "fuzz.yaml"
-        path.write_bytes(payload if isinstance(payload, bytes) else payload.encode("utf-8", "surrogatepass"))
+        data = payload if isinstance(payload, bytes) else payload.encode("utf-8", "surrogatepass")
+        path.write_bytes(data)
         try:
             load_scenario(path, overrides)
         except ConfigError:

@@ -40,12 +40,15 @@ def test_levels() -> None:
     assert "2 input sample(s) rejected" in warn.message and "estimate-invalid" in warn.message
     assert warn.values["fallback_engaged"] == "true"
     th = HealthThresholds(max_consecutive_restores=3, max_respawns=2)
-    assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, restores_since_last=1,
-                                            restores=1, consecutive_restores=1), th).level is Level.WARN
+    one = HealthInputs(input_age_s=0, stale_after_s=1, restores_since_last=1, restores=1,
+                       consecutive_restores=1)
+    assert build_health_report(one, th).level is Level.WARN
     assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1,
                                             consecutive_restores=3), th).level is Level.ERROR
-    assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, respawn_count=1), th).level is Level.WARN
-    assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, respawn_count=2), th).level is Level.ERROR
+    assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, respawn_count=1),
+                               th).level is Level.WARN
+    assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, respawn_count=2),
+                               th).level is Level.ERROR
     idle = HealthThresholds(learning_idle_warn_s=100.0)
     assert build_health_report(HealthInputs(input_age_s=0, stale_after_s=1, learning_active=False,
                                             learning_idle_s=200.0), idle).level is Level.WARN

@@ -89,7 +89,8 @@ def test_rejects_a_load_step_without_offset(name: str) -> None:
 def test_tuned_pi_is_faster_than_the_paper_pid() -> None:
     x_pid, _ = simulate("pid", 900, d_fn=step_d1)
     x_pi, _ = simulate("pi", 900, d_fn=step_d1)
-    iae = lambda x: float(np.sum(np.abs(x - REF)))
+    def iae(x: np.ndarray) -> float:
+        return float(np.sum(np.abs(x - REF)))
     assert iae(x_pi) < 0.5 * iae(x_pid)
     g = simc_pi(identify_process(MC, PI_CFG.identification_step_kg_s).process,
                 PI_CFG.tau_c_s, 1.0)

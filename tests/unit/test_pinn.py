@@ -21,6 +21,7 @@ from hrsg_pinn.estimator import (
     make_estimator,
     savgol_coefficients,
 )
+from hrsg_pinn.network import loss_and_grad
 from hrsg_plant_sim.model import load_model_config
 
 torch.set_num_threads(1)
@@ -160,7 +161,7 @@ def test_step_size_is_bounded_by_max_phi_step() -> None:
     est = make_estimator(MC, raw)
     plant = MiniPlant(MC, noise_c=0.1, seed=9, phi_fn=lambda t: 0.8, u0_kg_s=4.0)
     ph, _, _ = run(est, plant, 100, excitation)
-    assert np.max(np.abs(np.diff(ph))) <= CFG.default.max_phi_step + 1e-9
+    assert np.max(np.abs(np.diff(ph))) <= CFG.default.max_phi_rate_per_s * plant.dt_s + 1e-9
     assert est.n_clipped > 0
 
 
@@ -198,8 +199,9 @@ def test_config_validation() -> None:
     raw = load_ros_parameters("hrsg_pinn")
     with pytest.raises(ConfigError, match="hrsg_pinn.default.learning_rate"):
         PinnConfig.from_params({**raw, "default": {**raw["default"], "learning_rate": 0.1}})
-    with pytest.raises(ConfigError, match="sg_window_samples"):
-        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_window_samples": 30}})
+    with pytest.raises(ConfigError,
+                       match=r"sg_window_s: 20\.0 s gives 3 samples at dt_s = 10\.0 s"):
+        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_window_s": 20.0}})
     with pytest.raises(ConfigError, match="formulation"):
         PinnConfig.from_params({**raw, "formulation": "both"})
 
@@ -220,8 +222,8 @@ def test_closed_form_loss_and_gradient_match_autograd(formulation: str) -> None:
     pre = np.array([(*est._feature_row(x1[i], x2[i], u[i]),
                      *est._row_coefficients(x2[i], x2dot[i], u[i], d2[i], d4[i], d5[i], d6[i]))
                     for i in range(n)])
-    loss, grad = est._loss_and_grad(theta.numpy(), pre[:, :3], pre[:, 3], pre[:, 4],
-                                    est._reg_w.numpy(), est._anchor.numpy())
+    loss, grad = loss_and_grad(theta.numpy(), pre[:, :3], pre[:, 3], pre[:, 4],
+                               est._reg_w.numpy(), est._anchor.numpy(), est.cfg.hidden)
     t = lambda a: torch.as_tensor(a, dtype=torch.float64)  # noqa: E731
     from hrsg_core.signals import Disturbances
     d = Disturbances(0.0, t(d2), 0.0, t(d4), t(d5), t(d6), 1.0)
@@ -256,14 +258,16 @@ def test_savgol_off_centre_coefficients_are_exact_for_polynomials() -> None:
     t = np.arange(-15, 16) * 1.0
     x = 3.0 + 0.5 * t - 0.02 * t ** 2 + 1e-4 * t ** 3
     tc = 3.0                                          # 3 samples after the centre (delay 12)
-    assert savgol_coefficients(31, 3, 0, 1.0, 3) @ x == pytest.approx(3.0 + 0.5 * tc - 0.02 * tc ** 2 + 1e-4 * tc ** 3)
-    assert savgol_coefficients(31, 3, 1, 1.0, 3) @ x == pytest.approx(0.5 - 0.04 * tc + 3e-4 * tc ** 2)
+    assert savgol_coefficients(31, 3, 0, 1.0, 3) @ x == pytest.approx(
+        3.0 + 0.5 * tc - 0.02 * tc ** 2 + 1e-4 * tc ** 3)
+    assert savgol_coefficients(31, 3, 1, 1.0,
+                               3) @ x == pytest.approx(0.5 - 0.04 * tc + 3e-4 * tc ** 2)
     assert savgol_coefficients(31, 3, 2, 1.0, 3) @ x == pytest.approx(-0.04 + 6e-4 * tc)
     np.testing.assert_array_equal(savgol_coefficients(31, 3, 1, 1.0, 0),
                                   savgol_coefficients(31, 3, 1, 1.0))
     raw = load_ros_parameters("hrsg_pinn")
-    with pytest.raises(ConfigError, match="sg_delay_samples"):
-        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_delay_samples": 16}})
+    with pytest.raises(ConfigError, match="sg_delay_s: 16.0 s must be at most"):
+        PinnConfig.from_params({**raw, "default": {**raw["default"], "sg_delay_s": 16.0}})
 
 
 def _fault_after_healthy(phi_floor: float, seed: int = 13):
@@ -311,3 +315,24 @@ def test_recency_weighting_follows_a_change_sooner() -> None:
     k = 200 + 25
     assert abs(recent[k] - 0.5) < abs(flat[k] - 0.5)
     assert abs(recent[-1] - 0.5) < 0.05
+
+
+def test_sample_plan_at_one_second_is_the_seconds() -> None:
+    """At dt = 1 s the second-valued settings give the sample counts the bags were made with."""
+    from hrsg_pinn.config import sample_plan
+    p = sample_plan(CFG, 1.0)
+    assert (p.sg_window, p.sg_delay, p.min_samples, p.steps, p.paper_window) == (31, 12, 10, 2, 30)
+    assert p.max_phi_step == 0.05
+    p5 = sample_plan(CFG, 5.0)
+    assert (p5.sg_window, p5.sg_delay, p5.min_samples, p5.steps, p5.paper_window) == (7, 2, 2, 10,
+                                                                                      6)
+
+
+def test_phi_rmse_at_five_second_samples_is_close_to_one_second() -> None:
+    """Windows in seconds: the abrupt fault is learned at dt = 5 s about as well as at 1 s."""
+    from hrsg_harness.closed_loop import run_closed_loop
+    from hrsg_plant_sim.scenario import load_scenario
+    m1 = run_closed_loop(load_scenario("abrupt_571"), "smc").metrics
+    m5 = run_closed_loop(load_scenario("abrupt_571", ["dt_s=5"]), "smc").metrics
+    assert m5["phi_rmse"] < 1.5 * m1["phi_rmse"], (m5["phi_rmse"], m1["phi_rmse"])
+    assert m5["phi_converge_s"] is not None and m5["phi_converge_s"] < 2 * m1["phi_converge_s"]

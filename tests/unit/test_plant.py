@@ -1,4 +1,5 @@
-"""The simulator: RK4 vs solve_ivp, steady state, valve, fault, leak, mismatch, seeding (step time is a benchmark: hrsg bench)."""
+"""The simulator: RK4 vs solve_ivp and vs the model's rate functions, steady state, valve, fault,
+leak, mismatch, seeding (step time is a benchmark: hrsg bench)."""
 from __future__ import annotations
 
 import dataclasses
@@ -7,6 +8,8 @@ import math
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from hrsg_core.config import ConfigError
@@ -56,7 +59,7 @@ def test_rk4_matches_solve_ivp_with_fault_leak_drift_and_moving_input(tmp_path):
         u_eff = plant.u_eff_kg_s
         da, db = plant.disturbances(k), plant.disturbances(k + 1)
 
-        def rhs(t, y):
+        def rhs(t, y, da=da, db=db, u_eff=u_eff):
             d = lerp(da, db, t / s.dt_s)
             return [x1_rate_c_s(p, y[0], y[1], d), x2_rate_c_s(p, y[1], u_eff, d)]
 
@@ -185,7 +188,8 @@ def test_mismatch_changes_plant_not_nominal(tmp_path):
 
 
 def test_seeded_reproducibility_and_separate_streams(tmp_path):
-    kw = dict(noise={"x1_c": 0.2}, disturbances={"drift": {"d1_rel": 0.005, "d4_c": 1.0, "tau_s": 60}})
+    kw = dict(noise={"x1_c": 0.2}, disturbances={"drift": {"d1_rel": 0.005, "d4_c": 1.0,
+                                                           "tau_s": 60}})
 
     def run(s, cfg=CFG):
         plant, out = Plant(s, cfg), []
@@ -256,3 +260,37 @@ def test_leak_shutdown_settles_below_setpoint_with_valve_closed():
                        plant.phi_at(n), plant.leak_at(n))
     assert end.saturated and end.u_cmd_kg_s == 0.0
     assert end.x1_c < s.setpoint_at(n * s.dt_s) - 3.0
+
+
+def _rk4_on_model(p, x1, x2, u_eff, a, b, dt, n):
+    """Reference: classic RK4 on model.x1_rate_c_s / x2_rate_c_s with FOH disturbances."""
+    def f(y1, y2, s):
+        d = lerp(a, b, s)
+        return x1_rate_c_s(p, y1, y2, d), x2_rate_c_s(p, y2, u_eff, d)
+    h = dt / n
+    for i in range(n):
+        s0, sm, s1 = i / n, (i + 0.5) / n, (i + 1) / n
+        k1 = f(x1, x2, s0)
+        k2 = f(x1 + h / 2 * k1[0], x2 + h / 2 * k1[1], sm)
+        k3 = f(x1 + h / 2 * k2[0], x2 + h / 2 * k2[1], sm)
+        k4 = f(x1 + h * k3[0], x2 + h * k3[1], s1)
+        x1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        x2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    return x1, x2
+
+
+_DIST = st.tuples(st.floats(5, 15), st.floats(30, 90), st.floats(-2e3, 2e3), st.floats(480, 560),
+                  st.floats(120, 200), st.floats(-0.05, 0.05), st.floats(30, 90))
+
+
+@settings(max_examples=200, deadline=None)
+@given(x1=st.floats(450, 600), x2=st.floats(400, 560), u=st.floats(0.0, U_MAX), a=_DIST, b=_DIST,
+       dt=st.sampled_from([0.5, 1.0, 2.0, 5.0, 10.0]), n=st.integers(1, 20),
+       scale=st.floats(0.5, 2.0))
+def test_plant_integrator_equals_rk4_on_the_model_rate_functions(x1, x2, u, a, b, dt, n, scale):
+    """plant._rk4_foh (eq. 2 rearranged for speed) is RK4 on model.py's rate functions."""
+    p = CFG.params.scaled(K1=scale, K3=1.0 / scale)
+    da, db = Disturbances(*a), Disturbances(*b)
+    got = integrate_interval(p, x1, x2, u, da, db, dt, n)
+    ref = _rk4_on_model(p, x1, x2, u, da, db, dt, n)
+    assert got == pytest.approx(ref, rel=1e-12, abs=1e-9)

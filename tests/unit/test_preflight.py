@@ -80,7 +80,8 @@ def test_unknown_node_section_is_a_typo(files: PreflightFiles) -> None:
 
 
 def test_unknown_key(files: PreflightFiles) -> None:
-    edit(files.safety, lambda d: params(d, "hrsg_controller")["safety"].__setitem__("safe_actoin", "hold"))
+    edit(files.safety,
+         lambda d: params(d, "hrsg_controller")["safety"].__setitem__("safe_actoin", "hold"))
     err = expect("unknown key", files)
     assert err.key == "hrsg_controller.safety.safe_actoin" and err.file == str(files.safety)
 
@@ -92,7 +93,8 @@ def test_out_of_range_value_names_file_key_and_range(files: PreflightFiles) -> N
 
 
 def test_bad_choice(files: PreflightFiles) -> None:
-    edit(files.safety, lambda d: params(d, "hrsg_controller")["safety"].__setitem__("safe_action", "panic"))
+    edit(files.safety,
+         lambda d: params(d, "hrsg_controller")["safety"].__setitem__("safe_action", "panic"))
     err = expect("safe_action", files)
     assert "fallback-pi" in err.problem
 
@@ -116,12 +118,13 @@ def test_wildcard_outside_graph_yaml(files: PreflightFiles) -> None:
 
 
 def test_cross_field_check_of_a_core(files: PreflightFiles) -> None:
-    edit(files.nodes, lambda d: params(d, "hrsg_pinn")["default"].__setitem__("sg_window_samples", 30))
-    expect("sg_window_samples", files)
+    edit(files.nodes, lambda d: params(d, "hrsg_pinn")["default"].__setitem__("sg_window_s", 20.0))
+    expect("sg_window_s", files)
 
 
 def test_safe_opening_outside_the_valve_range(files: PreflightFiles) -> None:
-    edit(files.safety, lambda d: params(d, "hrsg_controller")["safety"].__setitem__("fixed_opening_kg_s", 9.0))
+    edit(files.safety, lambda d: params(d, "hrsg_controller")["safety"].__setitem__(
+        "fixed_opening_kg_s", 9.0))
     err = expect(r"valve range \[0, 8\.0\]", files)
     assert err.key == "hrsg_controller.safety.fixed_opening_kg_s"
 
@@ -145,7 +148,8 @@ def test_scenario_errors(files: PreflightFiles, tmp_path: Path) -> None:
 
 def test_scenario_dt_outside_the_validated_range(files: PreflightFiles) -> None:
     for node in ("hrsg_observer", "hrsg_pinn", "hrsg_controller", "hrsg_plant_sim"):
-        edit(files.safety, lambda d, n=node: params(d, n)["validation"].__setitem__("dt_max_s", 0.5))
+        edit(files.safety, lambda d, n=node: params(d, n)["validation"].__setitem__("dt_max_s",
+                                                                                    0.5))
     err = expect("every sample would be rejected", files)
     assert err.key.endswith("validation.dt_min_s")
 
@@ -165,7 +169,8 @@ def test_noise_free_scenario_with_frozen_check_warns(files: PreflightFiles) -> N
     result = preflight(SCENARIO, ["noise.x1_c=0"], files=files)
     assert len(result.warnings) == 4 and all("frozen_samples" in w for w in result.warnings)
     for node in ("hrsg_observer", "hrsg_pinn", "hrsg_controller", "hrsg_plant_sim"):
-        edit(files.safety, lambda d, n=node: params(d, n)["validation"].__setitem__("frozen_samples", 0))
+        edit(files.safety,
+             lambda d, n=node: params(d, n)["validation"].__setitem__("frozen_samples", 0))
     assert preflight(SCENARIO, ["noise.x1_c=0"], files=files).warnings == []
 
 

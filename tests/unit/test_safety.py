@@ -102,7 +102,8 @@ def cfg() -> ControllerSafetyConfig:
 
 
 def make(cfg: ControllerSafetyConfig, inner=None, **safety) -> SafeController:
-    c = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, **safety)) if safety else cfg
+    c = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety,
+                                                            **safety)) if safety else cfg
     BumplessPI.instances.clear()
     return SafeController(inner or Proportional(), c, U_MAX, RATE, BumplessPI)
 
@@ -298,7 +299,8 @@ def test_construction_errors(cfg: ControllerSafetyConfig) -> None:
     with pytest.raises(ConfigError, match="rate_limit"):
         SafeController(Proportional(), cfg, U_MAX, 0.0, BumplessPI)
     with pytest.raises(ConfigError, match="safe_action"):
-        SafetyConfig.from_params({"safety": {**dataclasses.asdict(cfg.safety), "safe_action": "panic"}})
+        SafetyConfig.from_params({"safety": {**dataclasses.asdict(cfg.safety),
+                                             "safe_action": "panic"}})
     SafeController(Proportional(), dataclasses.replace(
         cfg, safety=dataclasses.replace(cfg.safety, safe_action="hold")), U_MAX, RATE, None)
 

@@ -86,7 +86,8 @@ def test_profile_jump_listing_with_threshold():
 def test_profile_sample_matches_at(points, ts):
     points = sorted(points, key=lambda p: p[0])
     # at most two points per time
-    pts = [pt for i, pt in enumerate(points) if i < 2 or not (pt[0] == points[i - 1][0] == points[i - 2][0])]
+    pts = [pt for i,
+           pt in enumerate(points) if i < 2 or not (pt[0] == points[i - 1][0] == points[i - 2][0])]
     p = Profile(tuple(t for t, _ in pts), tuple(v for _, v in pts))
     vec = p.sample(np.array(ts))
     for t, v in zip(ts, vec):
@@ -150,7 +151,8 @@ def test_overrides(tmp_path):
     (with_(disturbances={"d1": {"factor": 1.0}}), "disturbances.d1.factor", "unknown key"),
     (with_(fault={"phi": [[0, 0.0], [10, 1.2]]}), "fault.phi[1].value", "[0.0, 1.0]"),
     (with_(fault={"leak": -0.1}), "fault.leak", "[0.0, 1.0]"),
-    (with_(dt_s=0), "dt_s", "(0.0, 60.0]"),
+    (with_(dt_s=0), "dt_s", "[0.5, 10.0]"),
+    (with_(dt_s=20), "dt_s", "20 is outside the allowed range [0.5, 10.0]"),
     (with_(dt_s="one"), "dt_s", "must be a number"),
     (with_(duration_s=1.0), "duration_s", "must be > dt_s"),
     (with_(warmup_s=100), "warmup_s", "must be < duration_s"),
@@ -215,7 +217,8 @@ def test_bad_overrides(tmp_path, override, key, words):
 
 
 def test_check_against_nominal_names_key(tmp_path):
-    s = load_scenario(write(tmp_path, with_(disturbances={"d2": {"offset": [[0, 0.0], [50, -70.0]]}})))
+    s = load_scenario(write(tmp_path, with_(disturbances={"d2": {"offset": [[0, 0.0], [50,
+                                                                                       -70.0]]}})))
     with pytest.raises(ConfigError) as exc:
         s.check_against(CFG)
     assert exc.value.key == "disturbances.d2" and "[0.1, 1000.0]" in str(exc.value)
@@ -271,3 +274,20 @@ def test_jump_is_a_tuple_for_the_metrics():
     [j] = load_scenario("abrupt_571").phi_jumps()
     t, before, after = j
     assert (t, before, after) == (900.0, 0.0, 0.571) and j.size == pytest.approx(0.571)
+
+
+def test_duplicated_key_is_refused_with_its_line(tmp_path):
+    p = tmp_path / "dup.yaml"
+    p.write_text("name: t\nduration_s: 100\ndt_s: 1.0\nsetpoint_c: 540.0\nnoise:\n  x1_c: 0.1\n"
+                 "  x1_c: 0.3\n")
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(p)
+    assert exc.value.key == "x1_c" and str(p) in str(exc.value)
+    assert "given twice" in str(exc.value) and "line 7" in str(exc.value)
+
+
+def test_directory_as_scenario_says_directory(tmp_path):
+    with pytest.raises(ConfigError) as exc:
+        load_scenario(tmp_path)
+    assert "is a directory" in str(exc.value) and "expected a scenario YAML file" in str(exc.value)
+    assert "not found" not in str(exc.value)

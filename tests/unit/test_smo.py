@@ -7,9 +7,12 @@ import math
 import numpy as np
 import pytest
 from _algo_sim import MiniPlant
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hrsg_core.config import ConfigError
 from hrsg_core.params import load_ros_parameters
+from hrsg_core.signals import Disturbances
 from hrsg_observer.smo import (
     SlidingModeObserver,
     SmoConfig,
@@ -143,3 +146,34 @@ def test_disturbance_holds_track_a_load_ramp(interp: str) -> None:
     obs = SlidingModeObserver(cfg, MC.params, m.x1_c, truth.x2_c)
     err = run_observer(plant, obs, 300, plant.u_prev)
     assert np.max(np.abs(err)) < 1.0
+
+
+_DIST = st.tuples(st.floats(5, 15), st.floats(30, 90), st.floats(-2e3, 2e3), st.floats(480, 560),
+                  st.floats(120, 200), st.floats(-0.05, 0.05), st.floats(30, 90))
+
+
+@settings(max_examples=200, deadline=None)
+@given(x1=st.floats(450, 600), x2=st.floats(400, 560), y0=st.floats(450, 600),
+       y1=st.floats(450, 600), u=st.floats(0.0, 8.0), phi=st.floats(0.0, 1.0), a=_DIST, b=_DIST,
+       h=st.sampled_from([0.5, 1.0, 2.0, 5.0, 10.0]))
+def test_propagation_is_rk4_on_rhs_bit_for_bit(x1, x2, y0, y1, u, phi, a, b, h) -> None:
+    """_propagate's inlined right-hand side is :meth:`rhs` (model.py's rate functions plus the
+    injections), evaluated at FOH-interpolated disturbances and output: same floats exactly."""
+    obs = SlidingModeObserver(CFG, MC.params, x1, x2)
+    da, db = Disturbances(*a), Disturbances(*b)
+    obs._propagate(h, u, phi, da, db, y0, y1)
+    n = obs.last_substeps
+
+    def f(z1: float, z2: float, al: float) -> tuple[float, float]:
+        d = Disturbances(*(va + al * (vb - va) for va, vb in zip(a, b)))
+        return obs.rhs(z1, z2, y0 + al * (y1 - y0), u, phi, d)
+    r1, r2, hs = x1, x2, h / n
+    for j in range(n):
+        a0, am, al1 = j / n, (j + 0.5) / n, (j + 1) / n
+        k1 = f(r1, r2, a0)
+        k2 = f(r1 + 0.5 * hs * k1[0], r2 + 0.5 * hs * k1[1], am)
+        k3 = f(r1 + 0.5 * hs * k2[0], r2 + 0.5 * hs * k2[1], am)
+        k4 = f(r1 + hs * k3[0], r2 + hs * k3[1], al1)
+        r1 += hs / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        r2 += hs / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    assert (obs.x1_hat_c, obs.x2_hat_c) == (r1, r2)

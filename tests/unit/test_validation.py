@@ -1,4 +1,5 @@
-"""MeasurementValidator, CommandValidator, StateEstimateMonitor and their config (config/safety.yaml)."""
+"""MeasurementValidator, CommandValidator, StateEstimateMonitor and their config
+(config/safety.yaml)."""
 from __future__ import annotations
 
 import dataclasses
@@ -232,8 +233,10 @@ def test_command_validator() -> None:
     assert v.check_age(0.0, 1.0).reason is Reason.NO_DATA
     assert v.check(cmd, 0.0).ok
     assert v.check(cmd, 0.5).reason is Reason.DUPLICATE
-    assert v.check(dataclasses.replace(cmd, sample_index=1, u_kg_s=math.nan), 1.0).reason is Reason.NON_FINITE
-    assert v.check(dataclasses.replace(cmd, sample_index=2, u_kg_s=9.0), 2.0).reason is Reason.OUT_OF_RANGE
+    assert v.check(dataclasses.replace(cmd, sample_index=1, u_kg_s=math.nan),
+                   1.0).reason is Reason.NON_FINITE
+    assert v.check(dataclasses.replace(cmd, sample_index=2, u_kg_s=9.0),
+                   2.0).reason is Reason.OUT_OF_RANGE
     assert v.check(dataclasses.replace(cmd, sample_index=1), 2.0).reason is Reason.OUT_OF_ORDER
     assert v.check_age(3.0, 1.0).ok
     assert v.check_age(3.5, 1.0).reason is Reason.STALE
@@ -265,3 +268,61 @@ def test_state_estimate_monitor() -> None:
     assert not mon.should_reinit and mon.counters["reinits"] == 1
     # an estimate flagged invalid by the observer (bad input) is not a divergence
     assert mon.check(dataclasses.replace(far, valid=False)).ok
+
+
+# --- hrsg_core.schema: one declaration per parameter -----------------------------------------
+
+def test_every_table_is_its_dataclass() -> None:
+    """Each core's PARAMETER_SPECS is derived from its config dataclass's fields (one
+    declaration): same names in field order, kinds from the annotations."""
+    from hrsg_controller.factory import PARAMETER_SPECS as CTRL
+    from hrsg_controller.safety import PARAMETER_SPECS as CTRL_SAFETY
+    from hrsg_controller.safety import SafetyConfig
+    from hrsg_core.schema import specs
+    from hrsg_observer.smo import PARAMETER_SPECS as SMO
+    from hrsg_observer.smo import SmoConfig
+    from hrsg_pinn.config import PARAMETER_SPECS as PINN
+    from hrsg_pinn.config import PinnConfig
+    from hrsg_pinn.guard import PARAMETER_SPECS as GUARD
+    from hrsg_pinn.guard import GuardConfig
+    assert SMO == specs(SmoConfig) and [s.name for s in SMO] == [
+        f.name for f in dataclasses.fields(SmoConfig)]
+    assert PINN == specs(PinnConfig) and "default.sg_window_s" in [s.name for s in PINN]
+    assert GUARD == GuardConfig.specs() and CTRL_SAFETY == SafetyConfig.specs()
+    assert PARAMETER_SPECS == specs(ValidationConfig, "validation.")
+    assert "u_max_kg_s" not in [s.name.split(".")[-1] for s in PARAMETER_SPECS]
+    kinds = {s.name: s.kind for s in CTRL}
+    assert kinds["formulation"] is str and kinds["smc.default.model_feedforward"] is bool
+    assert kinds["smc.paper.k_kg_s"] is float and {"pid.ti_s", "pi.tau_c_s"} <= set(kinds)
+
+
+def test_schema_errors_name_file_key_and_range() -> None:
+    from hrsg_observer.smo import SmoConfig
+    raw = load_ros_parameters("hrsg_observer")
+    with pytest.raises(ConfigError) as exc:
+        SmoConfig.from_params({**raw, "substeps": 2.5}, "nodes.yaml")
+    assert exc.value.key == "hrsg_observer.substeps" and "an int in [1, 1000]" in str(exc.value)
+    with pytest.raises(ConfigError, match=r"lam1_c_s: missing \(must be a float in \[0\.0001, 100"):
+        SmoConfig.from_params({k: v for k, v in raw.items() if k != "lam1_c_s"}, "nodes.yaml")
+    with pytest.raises(ConfigError, match="hrsg_pinn.default: must be a mapping"):
+        from hrsg_pinn.config import PinnConfig
+        PinnConfig.from_params({**load_ros_parameters("hrsg_pinn"), "default": 3}, "nodes.yaml")
+
+
+def test_directly_built_tables_are_checked() -> None:
+    from hrsg_pinn.guard import load_guard_config
+    cfg = load_guard_config()
+    with pytest.raises(ConfigError, match=r"safety\.phi_max.*outside the allowed range"):
+        dataclasses.replace(cfg, phi_max=2.0)
+    with pytest.raises(ConfigError, match="x1_min_c"):
+        dataclasses.replace(load_validation_config("hrsg_observer"), x1_min_c=5000.0)
+
+
+def test_duplicated_key_in_a_parameter_file_is_refused(tmp_path) -> None:
+    p = tmp_path / "safety.yaml"
+    p.write_text("hrsg_observer:\n  ros__parameters:\n    validation:\n      enabled: true\n"
+                 "      enabled: false\n")
+    with pytest.raises(ConfigError) as exc:
+        load_ros_parameters("hrsg_observer", p)
+    assert exc.value.file == str(p) and exc.value.key == "enabled"
+    assert "given twice (second time on line 5)" in exc.value.problem

@@ -74,7 +74,8 @@ class ValveOutput:
         self.last_u_kg_s = 0.0
 
     def reset(self, u_init_kg_s: float | None = None) -> None:
-        self.last_u_kg_s = 0.0 if u_init_kg_s is None else min(self.u_max_kg_s, max(0.0, u_init_kg_s))
+        self.last_u_kg_s = (0.0 if u_init_kg_s is None
+                            else min(self.u_max_kg_s, max(0.0, u_init_kg_s)))
 
     def limit(self, v_kg_s: float, meas: Measurement) -> Limited:
         u = v_kg_s if math.isfinite(v_kg_s) else self.last_u_kg_s

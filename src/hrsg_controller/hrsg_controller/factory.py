@@ -19,32 +19,31 @@ from hrsg_controller.base import Controller, ValveOutput
 from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_params
 from hrsg_controller.smc import SMC_SPECS, VARIANTS, OneSidedSmc, smc_configs_from_params
 from hrsg_core.config import ConfigError
+from hrsg_core.names import CONTROLLER_PID, CONTROLLERS, FORMULATIONS
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, validate
+from hrsg_core.schema import ParamSpec, build, param, specs, validate
 from hrsg_plant_sim.model import ModelConfig, ModelParams
 
 NODE_NAME = "hrsg_controller"
-CONTROLLER_NAMES = ("smc", "smc-oracle", "smc-nofault", "pid", "pi")
-FORMULATIONS = ("paper", "default")
-
-TOP_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("formulation", "SMC law: paper = eq. 7 as printed, default = with integral "
-              "(equivalent-control) term, SMO-filtered x1 and lead", str, choices=FORMULATIONS),
-    ParamSpec("apply_rate_limit", "limit the command to the valve's stroke rate "
-              "(config/plant.yaml valve.rate_limit_kg_s2)", bool),
-)
-
-#: Every parameter of the ``hrsg_controller`` section (for the node's declarations).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = TOP_SPECS + SMC_SPECS + PID_SPECS
+CONTROLLER_NAMES = CONTROLLERS
 
 
 @dataclass(frozen=True)
 class ControllerSettings:
     """The validated top-level keys of the section."""
 
-    formulation: str
-    apply_rate_limit: bool
+    formulation: str = param("SMC law: paper = eq. 7 as printed, default = with integral "
+                             "(equivalent-control) term, SMO-filtered x1 and lead",
+                             choices=FORMULATIONS)
+    apply_rate_limit: bool = param("limit the command to the valve's stroke rate "
+                                   "(config/plant.yaml valve.rate_limit_kg_s2)")
+
+
+TOP_SPECS: tuple[ParamSpec, ...] = specs(ControllerSettings)
+
+#: Every parameter of the ``hrsg_controller`` section (for the node's declarations).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = TOP_SPECS + SMC_SPECS + PID_SPECS
 
 
 def validate_controller_params(params: Mapping[str, Any],
@@ -85,16 +84,16 @@ def make_controller(name: str, formulation: str, params: Mapping[str, Any] | Non
                            model if model is not None else model_cfg.params,
                            ValveOutput(model_cfg.valve, rate))
     pid_cfg, pi_cfg = pid_configs_from_params(flat, file, NODE_NAME)
-    if name == "pid":
+    if name == CONTROLLER_PID:
         return make_pid(pid_cfg, model_cfg, rate)
     return make_pi(pi_cfg, model_cfg, rate)
 
 
-def settings(params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> ControllerSettings:
+def settings(params: Mapping[str, Any],
+             file: str | Path = "config/nodes.yaml") -> ControllerSettings:
     """The top-level choices of the section (validated). The controller's NAME is not a key of
     this section: it is chosen per run (``make_controller(name, ...)``, graph.yaml)."""
-    flat = validate_controller_params(params, file)
-    return ControllerSettings(flat["formulation"], bool(flat["apply_rate_limit"]))
+    return build(ControllerSettings, validate_controller_params(params, file))
 
 
 __all__ = ["make_controller", "load_controller_params", "validate_controller_params",

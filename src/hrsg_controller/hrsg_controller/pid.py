@@ -54,7 +54,9 @@ from hrsg_controller.base import (
     make_command,
     x1_for_control,
 )
-from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.names import CONTROLLER_PI, CONTROLLER_PID
+from hrsg_core.params import flatten
+from hrsg_core.schema import ParamSpec, from_params, param, specs
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import (
     ModelConfig,
@@ -66,40 +68,43 @@ from hrsg_plant_sim.model import (
     x2_rate_c_s,
 )
 
-PID_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("pid.kp_pct_per_c", "paper PID proportional gain Kp, % of valve range per degC", float, 0.0, 1e4),
-    ParamSpec("pid.ti_s", "paper PID integral (reset) time Ti (the paper's 96), s", float, 1e-3, 1e6),
-    ParamSpec("pid.td_s", "paper PID derivative time Td (Kd = 0: 0), s", float, 0.0, 1e4),
-    ParamSpec("pid.filter_tau_s", "first-order filter on the controlled temperature (0: none), s", float, 0.0, 1e3),
-    ParamSpec("pid.x1_source", "controlled temperature: measurement (raw x1) or estimate (SMO x1_hat)", str,
-              choices=("measurement", "estimate")),
-    ParamSpec("pi.tau_c_s", "SIMC closed-loop time constant tau_c of the tuned PI, s", float, 0.0, 1e4),
-    ParamSpec("pi.identification_step_kg_s", "spray step of the step-response identification, kg/s", float, 1e-4, 100.0),
-    ParamSpec("pi.filter_tau_s", "first-order filter on the controlled temperature (0: none), s", float, 0.0, 1e3),
-    ParamSpec("pi.x1_source", "controlled temperature: measurement (raw x1) or estimate (SMO x1_hat)", str,
-              choices=("measurement", "estimate")),
-)
+_X1_SOURCES = ("measurement", "estimate")
+_X1_SOURCE_DOC = "controlled temperature: measurement (raw x1) or estimate (SMO x1_hat)"
+_FILTER_DOC = "first-order filter on the controlled temperature (0: none), s"
 
 
 @dataclass(frozen=True)
 class PidConfig:
     """The paper's PID (``pid`` section)."""
 
-    kp_pct_per_c: float
-    ti_s: float
-    td_s: float
-    filter_tau_s: float
-    x1_source: str
+    kp_pct_per_c: float = param("paper PID proportional gain Kp, % of valve range per degC",
+                                0.0, 1e4)
+    ti_s: float = param("paper PID integral (reset) time Ti (the paper's 96), s", 1e-3, 1e6)
+    td_s: float = param("paper PID derivative time Td (Kd = 0: 0), s", 0.0, 1e4)
+    filter_tau_s: float = param(_FILTER_DOC, 0.0, 1e3)
+    x1_source: str = param(_X1_SOURCE_DOC, choices=_X1_SOURCES)
 
 
 @dataclass(frozen=True)
 class PiConfig:
     """The SIMC-tuned PI (``pi`` section)."""
 
-    tau_c_s: float
-    identification_step_kg_s: float
-    filter_tau_s: float
-    x1_source: str
+    tau_c_s: float = param("SIMC closed-loop time constant tau_c of the tuned PI, s", 0.0, 1e4)
+    identification_step_kg_s: float = param("spray step of the step-response identification, "
+                                            "kg/s", 1e-4, 100.0)
+    filter_tau_s: float = param(_FILTER_DOC, 0.0, 1e3)
+    x1_source: str = param(_X1_SOURCE_DOC, choices=_X1_SOURCES)
+
+
+@dataclass(frozen=True)
+class BaselineParams:
+    """The ``pid`` and ``pi`` sub-mappings of the controller section."""
+
+    pid: PidConfig
+    pi: PiConfig
+
+
+PID_SPECS: tuple[ParamSpec, ...] = specs(BaselineParams)
 
 
 @dataclass(frozen=True)
@@ -114,14 +119,9 @@ class PidGains:
 def pid_configs_from_params(params: Mapping[str, Any], file: str | Path,
                             node: str) -> tuple[PidConfig, PiConfig]:
     """Validate the ``pid.*`` and ``pi.*`` keys of the controller section."""
-    v = validate(PID_SPECS, {k: val for k, val in _flat(params).items()
-                             if k.startswith(("pid.", "pi."))}, file, node)
-    return PidConfig(**strip(v, "pid.")), PiConfig(**strip(v, "pi."))
-
-
-def _flat(params: Mapping[str, Any]) -> dict[str, Any]:
-    from hrsg_core.params import flatten
-    return flatten(params)
+    flat = {k: v for k, v in flatten(params).items() if k.startswith(("pid.", "pi."))}
+    p = from_params(BaselineParams, flat, file, node)
+    return p.pid, p.pi
 
 
 # -- process identification and tuning ----------------------------------------------------------
@@ -307,6 +307,7 @@ class PidController:
         if self._gains_dt != dt:
             self.gains, self._gains_dt = self._gains_of(dt), dt
         g = self.gains
+        assert g is not None      # set just above
         if self._xf is None or self.filter_tau_s <= 0.0:
             xf = x
         else:
@@ -336,12 +337,14 @@ class PidController:
 
 def make_pid(cfg: PidConfig, model_cfg: ModelConfig, apply_rate_limit: bool) -> PidController:
     """The paper's PID (reading A)."""
-    return PidController("pid", paper_pid_gains(cfg, model_cfg.valve.u_max_kg_s), cfg.filter_tau_s,
+    return PidController(CONTROLLER_PID, paper_pid_gains(cfg, model_cfg.valve.u_max_kg_s),
+                         cfg.filter_tau_s,
                          cfg.x1_source, ValveOutput(model_cfg.valve, apply_rate_limit))
 
 
 def make_pi(cfg: PiConfig, model_cfg: ModelConfig, apply_rate_limit: bool) -> PidController:
     """The SIMC-tuned PI (gains from the identified nominal model and the sample time)."""
     process = identify_process(model_cfg, cfg.identification_step_kg_s).process
-    return PidController("pi", lambda dt: simc_pi(process, cfg.tau_c_s, dt), cfg.filter_tau_s,
+    return PidController(CONTROLLER_PI, lambda dt: simc_pi(process, cfg.tau_c_s, dt),
+                         cfg.filter_tau_s,
                          cfg.x1_source, ValveOutput(model_cfg.valve, apply_rate_limit))

@@ -55,7 +55,7 @@ command is taken as ``fixed_opening_kg_s``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -63,7 +63,7 @@ from typing import Any, Protocol
 from hrsg_core.config import ConfigError
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.schema import ParamSpec, ParamTable, param, specs
 from hrsg_core.signals import (
     STATUS_INVALID_INPUT,
     FaultEstimate,
@@ -73,6 +73,7 @@ from hrsg_core.signals import (
 )
 from hrsg_core.validation import (
     SAFETY_FILE,
+    SAFETY_PREFIX,
     MeasurementValidator,
     Reason,
     ValidationConfig,
@@ -84,50 +85,33 @@ NODE_NAME = "hrsg_controller"
 
 SAFE_ACTIONS: tuple[str, ...] = ("fallback-pi", "hold", "fixed")
 
-#: Declared ROS parameters of the controller's ``safety`` sub-mapping (config/safety.yaml).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("safety.safe_action", "what to command when inputs are invalid or stale: "
-              "fallback-pi (plant PI, bumpless), hold (last command) or fixed (fixed_opening_kg_s)",
-              str, choices=SAFE_ACTIONS),
-    ParamSpec("safety.fixed_opening_kg_s", "valve opening of the fixed safe action and after "
-              "hold_timeout_s without usable measurements, spray-flow equivalent, kg/s "
-              "(must be <= the valve's u_max_kg_s)", float, 0.0, 1.0e3),
-    ParamSpec("safety.hold_timeout_s", "longest time to hold the last command without a usable "
-              "measurement before ramping to fixed_opening_kg_s, s (0: hold indefinitely)",
-              float, 0.0, 86400.0),
-    ParamSpec("safety.recovery_samples", "consecutive good samples needed to leave the safe "
-              "action (hysteresis), samples", int, 1, 100000),
-    ParamSpec("safety.fault_max_age_samples", "oldest usable fault estimate, in samples behind "
-              "the measurement (older: phi_hat = 0, no compensation), samples", int, 0, 100000),
-    ParamSpec("safety.phi_max", "largest phi_hat used for compensation (bounds the gain "
-              "1/(1 - phi_hat)), dimensionless", float, 0.0, 0.999),
-    ParamSpec("safety.max_abs_e1_c", "largest plausible observer output error |e1|; above it "
-              "the state estimate is treated as diverged, degC", float, 0.01, 1000.0),
-)
-
-
 @dataclass(frozen=True)
-class SafetyConfig:
-    """The controller's ``safety`` sub-mapping (see :data:`PARAMETER_SPECS` for units)."""
+class SafetyConfig(ParamTable, node=NODE_NAME, prefix=SAFETY_PREFIX, checked=True):
+    """The controller's ``safety`` sub-mapping (config/safety.yaml)."""
 
-    safe_action: str
-    fixed_opening_kg_s: float
-    hold_timeout_s: float
-    recovery_samples: int
-    fault_max_age_samples: int
-    phi_max: float
-    max_abs_e1_c: float
+    safe_action: str = param("what to command when inputs are invalid or stale: fallback-pi "
+                             "(plant PI, bumpless), hold (last command) or fixed "
+                             "(fixed_opening_kg_s)", choices=SAFE_ACTIONS)
+    fixed_opening_kg_s: float = param("valve opening of the fixed safe action and after "
+                                      "hold_timeout_s without usable measurements, spray-flow "
+                                      "equivalent, kg/s (must be <= the valve's u_max_kg_s)",
+                                      0.0, 1.0e3)
+    hold_timeout_s: float = param("longest time to hold the last command without a usable "
+                                  "measurement before ramping to fixed_opening_kg_s, s (0: hold "
+                                  "indefinitely)", 0.0, 86400.0)
+    recovery_samples: int = param("consecutive good samples needed to leave the safe action "
+                                  "(hysteresis), samples", 1, 100000)
+    fault_max_age_samples: int = param("oldest usable fault estimate, in samples behind the "
+                                       "measurement (older: phi_hat = 0, no compensation), "
+                                       "samples", 0, 100000)
+    phi_max: float = param("largest phi_hat used for compensation (bounds the gain "
+                           "1/(1 - phi_hat)), dimensionless", 0.0, 0.999)
+    max_abs_e1_c: float = param("largest plausible observer output error |e1|; above it the "
+                                "state estimate is treated as diverged, degC", 0.01, 1000.0)
 
-    def __post_init__(self) -> None:
-        for spec in PARAMETER_SPECS:
-            spec.check(getattr(self, spec.name.split(".", 1)[1]), "SafetyConfig", spec.name)
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = NODE_NAME) -> SafetyConfig:
-        """From the controller's ros__parameters (nested or flat); reads ``safety.*`` only."""
-        checked = validate(PARAMETER_SPECS, params, file, node, prefix="safety.")
-        return cls(**strip(checked, "safety."))
+#: Declared ROS parameters of the controller's ``safety`` sub-mapping (config/safety.yaml).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(SafetyConfig, SAFETY_PREFIX)
 
 
 @dataclass(frozen=True)
@@ -148,7 +132,8 @@ def load_controller_safety_config(path: str | Path | None = None,
     params = load_ros_parameters(NODE_NAME, file)
     unknown = sorted(k for k in params if k not in ("validation", "safety"))
     if unknown:
-        raise ConfigError(file, f"{NODE_NAME}.{unknown[0]}", "unknown key (allowed: ['safety', 'validation'])")
+        raise ConfigError(file, f"{NODE_NAME}.{unknown[0]}",
+                          "unknown key (allowed: ['safety', 'validation'])")
     if u_max_kg_s is None:
         u_max_kg_s = load_model_config().valve.u_max_kg_s
     return ControllerSafetyConfig(
@@ -201,11 +186,13 @@ class SafeController:
         if not (_finite(u_max_kg_s) and u_max_kg_s > 0.0):
             raise ConfigError("SafeController", "u_max_kg_s", f"must be > 0, got {u_max_kg_s}")
         if not (_finite(rate_limit_kg_s2) and rate_limit_kg_s2 > 0.0):
-            raise ConfigError("SafeController", "rate_limit_kg_s2", f"must be > 0, got {rate_limit_kg_s2}")
+            raise ConfigError("SafeController", "rate_limit_kg_s2",
+                              f"must be > 0, got {rate_limit_kg_s2}")
         s = cfg.safety
         if s.fixed_opening_kg_s > u_max_kg_s:
             raise ConfigError("SafeController", "safety.fixed_opening_kg_s",
-                              f"{s.fixed_opening_kg_s} is outside the valve range [0, {u_max_kg_s}]")
+                              f"{s.fixed_opening_kg_s} is outside the valve range "
+                              f"[0, {u_max_kg_s}]")
         if s.safe_action == "fallback-pi" and fallback_factory is None:
             raise ConfigError("SafeController", "safety.safe_action",
                               "fallback-pi needs a fallback_factory (hrsg_controller.factory)")
@@ -286,7 +273,8 @@ class SafeController:
         """Clamp to [0, u_max] and rate-limit against the last command."""
         saturated = False
         if not _finite(target):
-            target = self._u_last if self._u_last is not None else self.cfg.safety.fixed_opening_kg_s
+            target = (self._u_last if self._u_last is not None
+                      else self.cfg.safety.fixed_opening_kg_s)
             saturated = True
         u = float(target)
         if u < 0.0 or u > self.u_max_kg_s:

@@ -17,8 +17,8 @@ mode control is normally built (u = u_eq + u_sw) plus what a control engineer ad
     x1f  = x1_hat (SMO, eq. 3; falls back to the measurement if the estimate is invalid)
     e    = x1f - x1_ref
     s    = e + tau_s * x1dot_hat,  x1dot_hat = K2 (K1 d1 + d7 (x2_hat - x1_hat) - d3)  (eq. 2 with
-           the SMO's states, no numerical differentiation; tau_s = 0 in config: the lead was
-           measured to cost valve travel without reducing the error)
+           the SMO's states, no numerical differentiation; tau_s = 0 in config, see
+           docs/method-notes.md)
     v_sw = k min(1, s / delta)  if s > 0,  else 0          (one-sided boundary-layer term)
     v_ff = max(0, spray_for_setpoint(x1_ref, d, d6 = 0))   (model equivalent control: the
            effective spray eq. 2 needs in steady state at the setpoint under the measured
@@ -65,53 +65,57 @@ from hrsg_controller.base import (
     phi_of,
     x1_for_control,
 )
-from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.names import CONTROLLER_NOFAULT, FORMULATIONS, SMC_VARIANTS
+from hrsg_core.schema import ParamSpec, from_params, param, specs
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
 
-VARIANTS = ("smc", "smc-oracle", "smc-nofault")
-
-SMC_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("smc.paper.k_kg_s", "eq. 7 gain k: largest effective spray demand, kg/s", float, 0.0, 1e3),
-    ParamSpec("smc.paper.delta_c", "eq. 7 boundary layer delta, degC", float, 1e-4, 100.0),
-    ParamSpec("smc.paper.eps", "eq. 7 regularisation epsilon of 1/(1 - phi_hat + eps)", float, 1e-6, 1.0),
-    ParamSpec("smc.default.k_kg_s", "gain k of the one-sided switching term, kg/s", float, 0.0, 1e3),
-    ParamSpec("smc.default.delta_c", "boundary layer delta of the switching term, degC", float, 1e-4, 100.0),
-    ParamSpec("smc.default.eps", "regularisation epsilon of 1/(1 - phi_hat + eps)", float, 1e-6, 1.0),
-    ParamSpec("smc.default.ki_kg_s2_per_c", "equivalent-control (integral) rate ki, kg/s per degC per s", float, 0.0, 100.0),
-    ParamSpec("smc.default.tau_s_s", "sliding-surface lead tau_s in s = e + tau_s dx1/dt, s", float, 0.0, 1e4),
-    ParamSpec("smc.default.model_feedforward", "add the model's equivalent control: the steady "
-              "effective spray eq. 2 needs at the setpoint under the measured d1..d7", bool),
-    ParamSpec("smc.default.x1_source", "controlled temperature: estimate (SMO x1_hat) or measurement", str,
-              choices=("estimate", "measurement")),
-)
+VARIANTS = SMC_VARIANTS
+#: Prefix of the SMC parameters in the ``hrsg_controller`` section.
+SMC_PREFIX = "smc."
 
 
 @dataclass(frozen=True)
 class SmcPaperConfig:
-    k_kg_s: float
-    delta_c: float
-    eps: float
+    """Eq. 7 as printed (``smc.paper``)."""
+
+    k_kg_s: float = param("eq. 7 gain k: largest effective spray demand, kg/s", 0.0, 1e3)
+    delta_c: float = param("eq. 7 boundary layer delta, degC", 1e-4, 100.0)
+    eps: float = param("eq. 7 regularisation epsilon of 1/(1 - phi_hat + eps)", 1e-6, 1.0)
 
 
 @dataclass(frozen=True)
 class SmcDefaultConfig:
-    k_kg_s: float
-    delta_c: float
-    eps: float
-    ki_kg_s2_per_c: float
-    tau_s_s: float
-    model_feedforward: bool
-    x1_source: str
+    """The default SMC law (``smc.default``, module docstring)."""
+
+    k_kg_s: float = param("gain k of the one-sided switching term, kg/s", 0.0, 1e3)
+    delta_c: float = param("boundary layer delta of the switching term, degC", 1e-4, 100.0)
+    eps: float = param("regularisation epsilon of 1/(1 - phi_hat + eps)", 1e-6, 1.0)
+    ki_kg_s2_per_c: float = param("equivalent-control (integral) rate ki, kg/s per degC per s",
+                                  0.0, 100.0)
+    tau_s_s: float = param("sliding-surface lead tau_s in s = e + tau_s dx1/dt, s", 0.0, 1e4)
+    model_feedforward: bool = param("add the model's equivalent control: the steady effective "
+                                    "spray eq. 2 needs at the setpoint under the measured d1..d7")
+    x1_source: str = param("controlled temperature: estimate (SMO x1_hat) or measurement",
+                           choices=("estimate", "measurement"))
+
+
+@dataclass(frozen=True)
+class SmcParams:
+    """The ``smc`` sub-mapping: both formulations' parameters."""
+
+    paper: SmcPaperConfig
+    default: SmcDefaultConfig
+
+
+SMC_SPECS: tuple[ParamSpec, ...] = specs(SmcParams, SMC_PREFIX)
 
 
 def smc_configs_from_params(params: Mapping[str, Any], file: str | Path,
                             node: str) -> tuple[SmcPaperConfig, SmcDefaultConfig]:
     """Validate the ``smc.*`` keys of the controller section."""
-    from hrsg_core.params import flatten
-    flat = {k: v for k, v in flatten(params).items() if k.startswith("smc.")}
-    v = validate(SMC_SPECS, flat, file, node)
-    return (SmcPaperConfig(**strip(v, "smc.paper.")), SmcDefaultConfig(**strip(v, "smc.default.")))
+    p = from_params(SmcParams, params, file, node, SMC_PREFIX)
+    return p.paper, p.default
 
 
 def _clip_phi(phi: float, fallback: float) -> float:
@@ -127,14 +131,11 @@ class OneSidedSmc:
                  default: SmcDefaultConfig, model: ModelParams, output: ValveOutput) -> None:
         if variant not in VARIANTS:
             raise ValueError(f"SMC variant must be one of {VARIANTS}, got {variant!r}")
-        if formulation not in ("paper", "default"):
-            raise ValueError(f"formulation must be 'paper' or 'default', got {formulation!r}")
-        self.name = variant
-        self.formulation = formulation
-        self.paper = paper
-        self.default = default
-        self.model = model
-        self.output = output
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        self.name, self.formulation = variant, formulation
+        self.paper, self.default = paper, default
+        self.model, self.output = model, output
         self.reset()
 
     def reset(self, u_init_kg_s: float | None = None) -> None:
@@ -150,7 +151,7 @@ class OneSidedSmc:
         self.last_v_sw_kg_s = 0.0
 
     def _phi(self, phi_hat: float) -> float:
-        if self.name == "smc-nofault":
+        if self.name == CONTROLLER_NOFAULT:
             return 0.0
         self._phi_used = _clip_phi(phi_hat, self._phi_used)
         return self._phi_used
@@ -212,8 +213,7 @@ class OneSidedSmc:
 
         Steady state by definition: evaluated with d6 (the inlet temperature's rate) = 0. A
         measured d6 is a differentiated signal; feeding it forward would move the valve with
-        its noise (measured valve travel in pareh_sar_valve_degradation_1h: 265 kg/s with d6,
-        73 kg/s without)."""
+        its noise (docs/method-notes.md)."""
         if not self.default.model_feedforward:
             return 0.0
         d = meas.d

@@ -1,15 +1,23 @@
-"""Configuration errors and YAML reading shared by every package (no ROS).
+"""Configuration errors, YAML reading and the value checks shared by every package (no ROS).
 
 :class:`ConfigError` is what every bad configuration value raises: it names the file, the key
-and what is allowed. :func:`read_yaml_file` turns every way a YAML file can fail into one.
+and what is allowed. :func:`read_yaml_file` turns every way a YAML file can fail (duplicated keys
+included) into one. :func:`check_number` and :func:`check_mapping` are the one style in which
+every YAML file's numbers and sections are checked; :func:`check_sample_period` holds the sample
+periods the estimators are built for (:data:`SAMPLE_PERIOD_RANGE_S`).
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+#: Sample periods dt_s every core is built and tested for, s (inclusive): scenarios, DCS logs
+#: and bags with another period are refused before anything starts.
+SAMPLE_PERIOD_RANGE_S: tuple[float, float] = (0.5, 10.0)
 
 
 class ConfigError(ValueError):
@@ -29,20 +37,51 @@ class ConfigError(ValueError):
         return (ConfigError, (self.file, self.key, self.problem))
 
 
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key: str, line: int) -> None:
+        super().__init__(key)
+        self.key = key
+        self.line = line
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:       # unhashable key: construct_mapping reports it
+                break
+            if duplicate:
+                raise _DuplicateKey(str(key), key_node.start_mark.line + 1)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml_file(file: Path) -> Any:
-    """Parse a YAML file; every way it can fail (missing, unreadable, not UTF-8, bad YAML) is a ConfigError."""
+    """Parse a YAML file; every way it can fail (missing, a directory, unreadable, not UTF-8, bad
+    YAML, a key given twice in one mapping) is a ConfigError naming the file (and key, line)."""
+    if file.is_dir():
+        raise ConfigError(file, "(file)", "is a directory, expected a YAML file")
     try:
-        return yaml.safe_load(file.read_text(encoding="utf-8"))
+        return yaml.load(file.read_text(encoding="utf-8"), Loader=_StrictLoader)  # noqa: S506
     except FileNotFoundError:
         raise ConfigError(file, "(file)", "not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(file, "(file)", f"cannot be read as UTF-8 text: {exc}") from None
+    except _DuplicateKey as exc:
+        raise ConfigError(file, exc.key, f"given twice (second time on line {exc.line}); "
+                          "each key may appear once per mapping") from None
     except yaml.YAMLError as exc:
         raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
 
 
 def finite_float(value: Any, file: str | Path, key: str, allowed: str) -> float:
-    """float(value) for an int/float that fits a finite double, else a ConfigError (huge YAML ints overflow)."""
+    """float(value) for an int/float that fits a finite double, else a ConfigError (huge YAML
+    ints overflow)."""
     try:
         x = float(value)
     except (OverflowError, TypeError, ValueError):
@@ -50,3 +89,48 @@ def finite_float(value: Any, file: str | Path, key: str, allowed: str) -> float:
     if not math.isfinite(x):
         raise ConfigError(file, key, f"must be {allowed}, got {value!r}")
     return x
+
+
+def range_text(lo: float | None, hi: float | None, lo_open: bool = False) -> str:
+    """``[lo, hi]`` (``(lo, hi]`` with ``lo_open``), the form every range error uses."""
+    return f"{'(' if lo_open else '['}{lo}, {hi}]"
+
+
+def check_number(value: Any, file: str | Path, key: str, lo: float | None, hi: float | None, *,
+                 lo_open: bool = False, kind: str = "number") -> float:
+    """``value`` as a finite float within ``[lo, hi]`` (None: unbounded side), else ConfigError.
+
+    Booleans and non-numbers: ``must be a <kind> in [lo, hi], got v``; outside the range:
+    ``v is outside the allowed range [lo, hi]``.
+    """
+    rng = range_text(lo, hi, lo_open)
+    article = "an" if kind[:1] in "aeiou" else "a"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(file, key, f"must be {article} {kind} in {rng}, got {value!r}")
+    x = finite_float(value, file, key, f"{article} {kind} in {rng}")
+    if (lo is not None and (x < lo or (lo_open and x == lo))) or (hi is not None and x > hi):
+        raise ConfigError(file, key, f"{value} is outside the allowed range {rng}")
+    return x
+
+
+def check_mapping(value: Any, file: str | Path, key: str, allowed: Iterable[str],
+                  required: Iterable[str] = ()) -> Mapping[str, Any]:
+    """``value`` as a mapping whose keys are all in ``allowed`` and include every one of
+    ``required``, else ConfigError naming the key (``key`` "" = the top level)."""
+    names = sorted(allowed)
+    if not isinstance(value, Mapping):
+        raise ConfigError(file, key or "(file)",
+                          f"must be a mapping with keys from {names}, got {value!r}")
+    for k in value:
+        if k not in names:
+            raise ConfigError(file, f"{key}.{k}" if key else str(k),
+                              f"unknown key (allowed: {names})")
+    for k in required:
+        if k not in value:
+            raise ConfigError(file, f"{key}.{k}" if key else k, "missing (required)")
+    return value
+
+
+def check_sample_period(dt_s: Any, file: str | Path, key: str = "dt_s") -> float:
+    """``dt_s`` within :data:`SAMPLE_PERIOD_RANGE_S`, else ConfigError naming file, key, range."""
+    return check_number(dt_s, file, key, *SAMPLE_PERIOD_RANGE_S)

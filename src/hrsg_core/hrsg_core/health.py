@@ -89,7 +89,8 @@ class HealthInputs:
 
 
 def counter_delta(previous: Mapping[str, int] | None, current: Mapping[str, int]) -> dict[str, int]:
-    """Per-key increase from ``previous`` to ``current`` (a counter reset counts as its new value)."""
+    """Per-key increase from ``previous`` to ``current`` (a counter reset counts as its new
+    value)."""
     prev = previous or {}
     out: dict[str, int] = {}
     for key, value in current.items():
@@ -123,10 +124,12 @@ def build_health_report(inputs: HealthInputs,
             raise_to(Level.ERROR, "no input received")
         else:
             raise_to(Level.ERROR, f"input stale ({_fmt(age)} s > {_fmt(inputs.stale_after_s)} s)")
-    elif inputs.stale_after_s is None and math.isinf(age) and inputs.uptime_s > inputs.startup_grace_s:
+    elif (inputs.stale_after_s is None and math.isinf(age)
+          and inputs.uptime_s > inputs.startup_grace_s):
         raise_to(Level.ERROR, f"no input received in {_fmt(inputs.uptime_s)} s")
     if inputs.consecutive_restores >= thresholds.max_consecutive_restores:
-        raise_to(Level.ERROR, f"estimator diverging ({inputs.consecutive_restores} restores in a row)")
+        raise_to(Level.ERROR,
+                 f"estimator diverging ({inputs.consecutive_restores} restores in a row)")
     elif inputs.restores_since_last > 0:
         raise_to(Level.WARN, f"{inputs.restores_since_last} estimator restore(s)")
     if inputs.respawn_count >= thresholds.max_respawns:

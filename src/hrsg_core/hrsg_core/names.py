@@ -1,4 +1,5 @@
-"""The one home of the graph's names: topics, node names, services, diagnostics, timing modes.
+"""The one home of the graph's names: topics, node names, services, diagnostics, timing modes,
+controllers and formulations.
 
 Topic table with types and QoS: docs/graph.md.
 """
@@ -20,6 +21,7 @@ NODE_OBSERVER = "hrsg_observer"
 NODE_PINN = "hrsg_pinn"
 NODE_CONTROLLER = "hrsg_controller"
 NODE_ORCHESTRATOR = "hrsg_orchestrator"
+NODE_GATEWAY = "hrsg_dcs_gateway"
 
 #: std_srvs/Trigger served by the plant: start publishing sample 0 (refused until matched).
 SERVICE_PLANT_START = f"/{NODE_PLANT}/start"
@@ -32,3 +34,23 @@ TimingMode = Literal["lockstep", "realtime"]
 TIMING_MODES: tuple[str, ...] = ("lockstep", "realtime")
 LOCKSTEP: TimingMode = "lockstep"
 REALTIME: TimingMode = "realtime"
+
+#: Controllers by name (hrsg_controller.factory builds each): the one-sided SMC with the PINN's
+#: phi_hat, the plant's PID (paper section 5), the SIMC-tuned PI, the SMC given the true phi
+#: (evaluation only: it reads /hrsg/truth) and the SMC with phi_hat forced to 0.
+CONTROLLER_SMC = "smc"
+CONTROLLER_PID = "pid"
+CONTROLLER_PI = "pi"
+CONTROLLER_ORACLE = "smc-oracle"
+CONTROLLER_NOFAULT = "smc-nofault"
+CONTROLLERS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_PID, CONTROLLER_PI, CONTROLLER_ORACLE,
+                                CONTROLLER_NOFAULT)
+#: The SMC variants among :data:`CONTROLLERS` (one control law, three sources of phi_hat).
+SMC_VARIANTS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_ORACLE, CONTROLLER_NOFAULT)
+#: Controllers that need no ground truth (what a replay of recorded or DCS data can run).
+REPLAY_CONTROLLERS: tuple[str, ...] = tuple(c for c in CONTROLLERS if c != CONTROLLER_ORACLE)
+#: Formulations of every algorithm: ``paper`` = the equations as printed, ``default`` = ours.
+FORMULATIONS: tuple[str, ...] = ("paper", "default")
+#: Fault estimators by name (hrsg_pinn.estimators builds each): the online PINN (the paper's,
+#: the default), recursive least squares and the augmented-state EKF.
+ESTIMATORS: tuple[str, ...] = ("pinn", "rls", "ekf")

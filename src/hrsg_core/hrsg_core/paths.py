@@ -24,6 +24,14 @@ def config_dir() -> Path:
     return Path(__file__).resolve().parents[3] / "config"
 
 
+#: Names a plant model file used instead of config/plant.yaml (``--plant FILE`` of the hrsg
+#: commands sets it before anything is loaded; node processes inherit it).
+PLANT_FILE_ENV = "HRSG_PLANT_FILE"
+
+
 def config_path(name: str) -> Path:
-    """Path of a file under config/ (e.g. ``plant.yaml``, ``scenarios/healthy.yaml``)."""
+    """Path of a file under config/ (e.g. ``plant.yaml``, ``scenarios/healthy.yaml``);
+    ``plant.yaml`` is ``$HRSG_PLANT_FILE`` when that is set."""
+    if name == "plant.yaml" and os.environ.get(PLANT_FILE_ENV):
+        return Path(os.environ[PLANT_FILE_ENV])
     return config_dir() / name

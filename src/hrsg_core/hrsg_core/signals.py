@@ -112,7 +112,12 @@ class FaultEstimate:
 
 @dataclass(frozen=True)
 class ValveCommand:
-    """Controller output (hrsg_msgs/ValveCommand)."""
+    """Controller output (hrsg_msgs/ValveCommand).
+
+    ``u_kg_s``: the command (clamped to the valve range, rate-limited), kg/s;
+    ``v_unclamped_kg_s``: the law's output before that, kg/s; ``mode``: which law or safe
+    action produced it; ``shadow``: a recommendation only (replay), never sent to a valve.
+    """
 
     sample_index: int
     u_kg_s: float

@@ -45,15 +45,14 @@ from typing import Any
 from hrsg_core.config import ConfigError
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.schema import ParamSpec, ParamTable, check_fields, from_params, param, specs
 from hrsg_core.signals import Measurement, ValveCommand
-from hrsg_plant_sim.model import load_model_config
 
 #: The file (under config/) that holds every node's ``validation`` and safety sub-mappings.
 SAFETY_FILE = "safety.yaml"
 
 
-class Reason(str, enum.Enum):
+class Reason(str, enum.Enum):  # noqa: UP042  (str() of a member stays "Reason.X")
     """Why a sample (or the stream) was judged unusable. The value is the code used in modes,
     diagnostics and counters."""
 
@@ -74,6 +73,10 @@ REJECT_REASONS: tuple[Reason, ...] = (
 )
 
 
+#: Prefix of the validation sub-mapping in every node's ros__parameters.
+VALIDATION_PREFIX = "validation."
+
+
 @dataclass(frozen=True)
 class ValidationConfig:
     """Limits of :class:`MeasurementValidator` (the ``validation`` mapping of config/safety.yaml).
@@ -83,28 +86,37 @@ class ValidationConfig:
     """
 
     u_max_kg_s: float
-    enabled: bool
-    x1_min_c: float
-    x1_max_c: float
-    temperature_min_c: float
-    temperature_max_c: float
-    fuel_flow_max_kg_s: float
-    steam_flow_min_kg_s: float
-    steam_flow_max_kg_s: float
-    d3_abs_max_k_kg_s: float
-    d6_abs_max_c_s: float
-    dt_min_s: float
-    dt_max_s: float
-    command_tolerance_kg_s: float
-    valve_pos_tolerance_kg_s: float
-    frozen_samples: int
-    stale_multiple: float
-    sample_lag_multiple: float
+    enabled: bool = param("Validate incoming measurements (false: every sample passes).")
+    x1_min_c: float = param("Lowest plausible outlet steam temperature x1, degC.", -50.0, 1000.0)
+    x1_max_c: float = param("Highest plausible outlet steam temperature x1, degC.", -50.0, 1000.0)
+    temperature_min_c: float = param("Lowest plausible d4 (inlet steam) and d5 (spray water) "
+                                     "temperature, degC.", -50.0, 1000.0)
+    temperature_max_c: float = param("Highest plausible d4 and d5 temperature, degC.",
+                                     -50.0, 1000.0)
+    fuel_flow_max_kg_s: float = param("Highest plausible fuel flow d1, kg/s (the lowest is 0).",
+                                      0.0, 1.0e4)
+    steam_flow_min_kg_s: float = param("Lowest plausible steam flows d2, d7, kg/s (> 0: the model "
+                                       "divides by d7).", 1.0e-6, 1.0e4)
+    steam_flow_max_kg_s: float = param("Highest plausible steam flows d2, d7, kg/s.", 1.0e-6, 1.0e4)
+    d3_abs_max_k_kg_s: float = param("Largest plausible |d3| (metal heat-storage term), K*kg/s.",
+                                     0.0, 1.0e7)
+    d6_abs_max_c_s: float = param("Largest plausible |d6| (rate of change of d4), degC/s.",
+                                  0.0, 1.0e3)
+    dt_min_s: float = param("Shortest accepted sample period dt_s, s.", 1.0e-6, 3600.0)
+    dt_max_s: float = param("Longest accepted sample period dt_s, s.", 1.0e-6, 3600.0)
+    command_tolerance_kg_s: float = param("Tolerance on u_cmd_kg_s outside [0, u_max], kg/s.",
+                                          0.0, 10.0)
+    valve_pos_tolerance_kg_s: float = param("Tolerance on a valid valve_pos_kg_s outside "
+                                            "[0, u_max] (transmitter noise), kg/s.", 0.0, 10.0)
+    frozen_samples: int = param("Reject x1 once it has been bit-identical for this many "
+                                "consecutive samples (0: check off).", 0, 1_000_000)
+    stale_multiple: float = param("The stream is stale when no sample was accepted for this many "
+                                  "dt_s on the node clock.", 1.0, 1.0e4)
+    sample_lag_multiple: float = param("Reject a sample whose stamp lags the node clock by more "
+                                       "than this many dt_s (0: check off).", 0.0, 1.0e4)
 
     def __post_init__(self) -> None:
-        for spec in PARAMETER_SPECS:
-            key = spec.name.split(".", 1)[1]
-            spec.check(getattr(self, key), "ValidationConfig", spec.name)
+        check_fields(self, "ValidationConfig", VALIDATION_PREFIX)
         pairs = (("x1_min_c", "x1_max_c"), ("temperature_min_c", "temperature_max_c"),
                  ("steam_flow_min_kg_s", "steam_flow_max_kg_s"), ("dt_min_s", "dt_max_s"))
         for lo, hi in pairs:
@@ -121,10 +133,12 @@ class ValidationConfig:
         """Build from a node's ``ros__parameters`` (nested as in the YAML, or flat ROS names);
         only the ``validation.*`` keys are read, every one of :data:`PARAMETER_SPECS` is
         required, unknown ``validation.*`` keys and bad values raise :class:`ConfigError`."""
-        checked = validate(PARAMETER_SPECS, params, file, node, prefix="validation.")
         try:
-            return cls(u_max_kg_s=float(u_max_kg_s), **strip(checked, "validation."))
+            return from_params(cls, params, file, node, VALIDATION_PREFIX,
+                               u_max_kg_s=float(u_max_kg_s))
         except ConfigError as exc:
+            if exc.file != "ValidationConfig":
+                raise
             raise ConfigError(file, f"{node}.{exc.key}" if node else exc.key, exc.problem) from None
 
     @classmethod
@@ -132,7 +146,8 @@ class ValidationConfig:
                      file: str | Path = "(parameters)", node: str = "") -> ValidationConfig:
         """Build from the ``validation`` sub-mapping itself (keys without the prefix)."""
         if not isinstance(validation, Mapping):
-            raise ConfigError(file, f"{node}.validation" if node else "validation", "must be a mapping")
+            raise ConfigError(file, f"{node}.validation" if node else "validation",
+                              "must be a mapping")
         return cls.from_params({"validation": dict(validation)}, u_max_kg_s, file, node)
 
 
@@ -145,31 +160,15 @@ def load_validation_config(node: str, path: str | Path | None = None,
     file = Path(path) if path is not None else config_path(SAFETY_FILE)
     params = load_ros_parameters(node, file)
     if u_max_kg_s is None:
+        from hrsg_plant_sim.model import load_model_config
+
         u_max_kg_s = load_model_config().valve.u_max_kg_s
     return ValidationConfig.from_params(params, u_max_kg_s, file, node)
 
 
 #: Declared ROS parameters of the ``validation`` sub-mapping (the same in every node that
 #: consumes measurements). Names are relative to the node's ``ros__parameters``.
-PARAMETER_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("validation.enabled", "Validate incoming measurements (false: every sample passes).", bool),
-    ParamSpec("validation.x1_min_c", "Lowest plausible outlet steam temperature x1, degC.", float, -50.0, 1000.0),
-    ParamSpec("validation.x1_max_c", "Highest plausible outlet steam temperature x1, degC.", float, -50.0, 1000.0),
-    ParamSpec("validation.temperature_min_c", "Lowest plausible d4 (inlet steam) and d5 (spray water) temperature, degC.", float, -50.0, 1000.0),
-    ParamSpec("validation.temperature_max_c", "Highest plausible d4 and d5 temperature, degC.", float, -50.0, 1000.0),
-    ParamSpec("validation.fuel_flow_max_kg_s", "Highest plausible fuel flow d1, kg/s (the lowest is 0).", float, 0.0, 1.0e4),
-    ParamSpec("validation.steam_flow_min_kg_s", "Lowest plausible steam flows d2, d7, kg/s (> 0: the model divides by d7).", float, 1.0e-6, 1.0e4),
-    ParamSpec("validation.steam_flow_max_kg_s", "Highest plausible steam flows d2, d7, kg/s.", float, 1.0e-6, 1.0e4),
-    ParamSpec("validation.d3_abs_max_k_kg_s", "Largest plausible |d3| (metal heat-storage term), K*kg/s.", float, 0.0, 1.0e7),
-    ParamSpec("validation.d6_abs_max_c_s", "Largest plausible |d6| (rate of change of d4), degC/s.", float, 0.0, 1.0e3),
-    ParamSpec("validation.dt_min_s", "Shortest accepted sample period dt_s, s.", float, 1.0e-6, 3600.0),
-    ParamSpec("validation.dt_max_s", "Longest accepted sample period dt_s, s.", float, 1.0e-6, 3600.0),
-    ParamSpec("validation.command_tolerance_kg_s", "Tolerance on u_cmd_kg_s outside [0, u_max], kg/s.", float, 0.0, 10.0),
-    ParamSpec("validation.valve_pos_tolerance_kg_s", "Tolerance on a valid valve_pos_kg_s outside [0, u_max] (transmitter noise), kg/s.", float, 0.0, 10.0),
-    ParamSpec("validation.frozen_samples", "Reject x1 once it has been bit-identical for this many consecutive samples (0: check off).", int, 0, 1_000_000),
-    ParamSpec("validation.stale_multiple", "The stream is stale when no sample was accepted for this many dt_s on the node clock.", float, 1.0, 1.0e4),
-    ParamSpec("validation.sample_lag_multiple", "Reject a sample whose stamp lags the node clock by more than this many dt_s (0: check off).", float, 0.0, 1.0e4),
-)
+PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(ValidationConfig, VALIDATION_PREFIX)
 
 
 @dataclass(frozen=True)
@@ -224,7 +223,8 @@ class MeasurementValidator:
 
     @property
     def counters(self) -> dict[str, int]:
-        """Copy of the counters: accepted, rejected, one per rejection reason, gaps, missed_samples."""
+        """Copy of the counters: accepted, rejected, one per rejection reason, gaps,
+        missed_samples."""
         return dict(self._counters)
 
     @property
@@ -253,7 +253,8 @@ class MeasurementValidator:
         age = self.input_age_s(now_s)
         limit = self.cfg.stale_multiple * self._last_dt_s
         if not (age <= limit):
-            return Verdict(False, Reason.STALE, "", f"last accepted sample {age:.3g} s ago > {limit:.3g} s",
+            return Verdict(False, Reason.STALE, "",
+                           f"last accepted sample {age:.3g} s ago > {limit:.3g} s",
                            self.counters)
         return Verdict(True, Reason.OK, counters=self.counters)
 
@@ -285,7 +286,8 @@ class MeasurementValidator:
             "d6": (-c.d6_abs_max_c_s, c.d6_abs_max_c_s),
             "d7": (c.steam_flow_min_kg_s, c.steam_flow_max_kg_s),
             "u_cmd_kg_s": (-c.command_tolerance_kg_s, c.u_max_kg_s + c.command_tolerance_kg_s),
-            "valve_pos_kg_s": (-c.valve_pos_tolerance_kg_s, c.u_max_kg_s + c.valve_pos_tolerance_kg_s),
+            "valve_pos_kg_s": (-c.valve_pos_tolerance_kg_s,
+                               c.u_max_kg_s + c.valve_pos_tolerance_kg_s),
         }
 
     def check(self, meas: Measurement, now_s: float, stamp_s: float | None = None) -> Verdict:
@@ -321,7 +323,8 @@ class MeasurementValidator:
         for name, value in values:
             lo, hi = ranges[name]
             if not (lo <= value <= hi):
-                return self._reject(Reason.OUT_OF_RANGE, name, f"{name} = {value:.6g} outside [{lo:.6g}, {hi:.6g}]")
+                return self._reject(Reason.OUT_OF_RANGE, name,
+                                    f"{name} = {value:.6g} outside [{lo:.6g}, {hi:.6g}]")
         x1 = _as_float(meas.x1_c)
         if self._last_x1_bits is not None and x1 == self._last_x1_bits:
             self._same_x1_run += 1
@@ -388,13 +391,15 @@ class CommandValidator:
         if self._last_index is not None and index == self._last_index:
             return self._reject(Reason.DUPLICATE, f"command for sample {index} seen before")
         if self._last_index is not None and index < self._last_index:
-            return self._reject(Reason.OUT_OF_ORDER, f"command for sample {index} after {self._last_index}")
+            return self._reject(Reason.OUT_OF_ORDER,
+                                f"command for sample {index} after {self._last_index}")
         self._last_index = index
         u = _as_float(cmd.u_kg_s)
         if not math.isfinite(u):
             return self._reject(Reason.NON_FINITE, f"u_kg_s = {u}")
         if not (-self.tolerance_kg_s <= u <= self.u_max_kg_s + self.tolerance_kg_s):
-            return self._reject(Reason.OUT_OF_RANGE, f"u_kg_s = {u:.6g} outside [0, {self.u_max_kg_s}]")
+            return self._reject(Reason.OUT_OF_RANGE,
+                                f"u_kg_s = {u:.6g} outside [0, {self.u_max_kg_s}]")
         self._counters["accepted"] += 1
         now = _as_float(now_s)
         if math.isfinite(now):
@@ -409,7 +414,8 @@ class CommandValidator:
         age = _as_float(now_s) - self._last_accept_now_s
         limit = self.stale_multiple * _as_float(dt_s)
         if not (age <= limit):
-            return Verdict(False, Reason.STALE, "", f"last command {age:.3g} s ago > {limit:.3g} s", self.counters)
+            return Verdict(False, Reason.STALE, "",
+                           f"last command {age:.3g} s ago > {limit:.3g} s", self.counters)
         return Verdict(True, Reason.OK, counters=self.counters)
 
 
@@ -417,28 +423,24 @@ class CommandValidator:
 # Observer side: plausibility of the state estimate (hrsg_observer's ``safety`` sub-mapping)
 # ----------------------------------------------------------------------------------------------
 
-#: Declared ROS parameters of hrsg_observer's ``safety`` sub-mapping.
-OBSERVER_SAFETY_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("safety.max_abs_e1_c", "largest plausible observer output error |e1| = |y - x1_hat|;"
-              " above it the estimate counts as diverged, degC", float, 0.01, 1000.0),
-    ParamSpec("safety.reinit_after_samples", "re-initialise the observer from the measurement "
-              "(x1_hat = y, x2_hat = steady x2 for y) after this many consecutive diverged or "
-              "non-finite estimates, samples (0: never)", int, 0, 100000),
-)
+#: Prefix of the safety sub-mapping in a node's ros__parameters.
+SAFETY_PREFIX = "safety."
 
 
 @dataclass(frozen=True)
-class ObserverSafetyConfig:
+class ObserverSafetyConfig(ParamTable, node="hrsg_observer", prefix=SAFETY_PREFIX):
     """hrsg_observer's ``safety`` sub-mapping (see :data:`OBSERVER_SAFETY_SPECS`)."""
 
-    max_abs_e1_c: float
-    reinit_after_samples: int
+    max_abs_e1_c: float = param("largest plausible observer output error |e1| = |y - x1_hat|; "
+                                "above it the estimate counts as diverged, degC", 0.01, 1000.0)
+    reinit_after_samples: int = param("re-initialise the observer from the measurement (x1_hat = "
+                                      "y, x2_hat = steady x2 for y) after this many consecutive "
+                                      "diverged or non-finite estimates, samples (0: never)",
+                                      0, 100000)
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = "hrsg_observer") -> ObserverSafetyConfig:
-        return cls(**strip(validate(OBSERVER_SAFETY_SPECS, params, file, node, prefix="safety."),
-                           "safety."))
+
+#: Declared ROS parameters of hrsg_observer's ``safety`` sub-mapping.
+OBSERVER_SAFETY_SPECS: tuple[ParamSpec, ...] = specs(ObserverSafetyConfig, SAFETY_PREFIX)
 
 
 class StateEstimateMonitor:
@@ -460,17 +462,20 @@ class StateEstimateMonitor:
 
     def check(self, est: Any) -> Verdict:
         self.counters["checked"] += 1
-        x1h, x2h, e1 = (_as_float(getattr(est, n, math.nan)) for n in ("x1_hat_c", "x2_hat_c", "e1_c"))
+        x1h, x2h, e1 = (_as_float(getattr(est, n, math.nan))
+                        for n in ("x1_hat_c", "x2_hat_c", "e1_c"))
         if not (math.isfinite(x1h) and math.isfinite(x2h)):
             self._run += 1
             self.counters[Reason.NON_FINITE.value] += 1
             return Verdict(False, Reason.NON_FINITE, "x_hat", f"x1_hat={x1h}, x2_hat={x2h}",
                            dict(self.counters))
-        if getattr(est, "valid", True) is True and math.isfinite(e1) and abs(e1) > self.cfg.max_abs_e1_c:
+        if getattr(est, "valid",
+                   True) is True and math.isfinite(e1) and abs(e1) > self.cfg.max_abs_e1_c:
             self._run += 1
             self.counters["diverged"] += 1
             return Verdict(False, Reason.OUT_OF_RANGE, "e1_c",
-                           f"|e1| = {abs(e1):.3g} degC > {self.cfg.max_abs_e1_c}", dict(self.counters))
+                           f"|e1| = {abs(e1):.3g} degC > {self.cfg.max_abs_e1_c}",
+                           dict(self.counters))
         if getattr(est, "valid", True) is True:
             self._run = 0
         return Verdict(True, Reason.OK, counters=dict(self.counters))
@@ -491,35 +496,27 @@ class StateEstimateMonitor:
 
 COMMAND_LOSS_ACTIONS: tuple[str, ...] = ("hold", "fixed")
 
-#: Declared ROS parameters of hrsg_plant_sim's ``safety`` sub-mapping.
-VALVE_SAFETY_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("safety.command_stale_multiple", "commands count as lost when none was accepted for "
-              "this many dt_s on the node clock (free-running mode; lockstep waits instead)",
-              float, 1.0, 1.0e4),
-    ParamSpec("safety.command_loss_action", "the valve's own fallback on lost or invalid "
-              "commands: hold (keep the last applied command, what a DCS output block does) or "
-              "fixed (go to command_fixed_kg_s)", str, choices=COMMAND_LOSS_ACTIONS),
-    ParamSpec("safety.command_fixed_kg_s", "valve command for command_loss_action = fixed, kg/s "
-              "(<= u_max_kg_s)", float, 0.0, 1.0e3),
-)
-
-
 @dataclass(frozen=True)
-class ValveSafetyConfig:
+class ValveSafetyConfig(ParamTable, node="hrsg_plant_sim", prefix=SAFETY_PREFIX):
     """hrsg_plant_sim's ``safety`` sub-mapping (see :data:`VALVE_SAFETY_SPECS`)."""
 
-    command_stale_multiple: float
-    command_loss_action: str
-    command_fixed_kg_s: float
+    command_stale_multiple: float = param(
+        "commands count as lost when none was accepted for this many dt_s on the node clock "
+        "(free-running mode; lockstep waits instead)", 1.0, 1.0e4)
+    command_loss_action: str = param(
+        "the valve's own fallback on lost or invalid commands: hold (keep the last applied "
+        "command, what a DCS output block does) or fixed (go to command_fixed_kg_s)",
+        choices=COMMAND_LOSS_ACTIONS)
+    command_fixed_kg_s: float = param("valve command for command_loss_action = fixed, kg/s "
+                                      "(<= u_max_kg_s)", 0.0, 1.0e3)
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = "hrsg_plant_sim") -> ValveSafetyConfig:
-        return cls(**strip(validate(VALVE_SAFETY_SPECS, params, file, node, prefix="safety."),
-                           "safety."))
+
+#: Declared ROS parameters of hrsg_plant_sim's ``safety`` sub-mapping.
+VALVE_SAFETY_SPECS: tuple[ParamSpec, ...] = specs(ValveSafetyConfig, SAFETY_PREFIX)
 
 
-def valve_fallback_kg_s(cfg: ValveSafetyConfig, last_applied_kg_s: float, u_max_kg_s: float) -> float:
+def valve_fallback_kg_s(cfg: ValveSafetyConfig, last_applied_kg_s: float,
+                        u_max_kg_s: float) -> float:
     """The command the valve applies when commands are lost or invalid, kg/s, in [0, u_max]."""
     if cfg.command_loss_action == "fixed" or not math.isfinite(_as_float(last_applied_kg_s)):
         target = cfg.command_fixed_kg_s

@@ -11,9 +11,9 @@ Per sample (docs/method-notes.md, Safety layer)::
                                  re-initialised from this measurement (x1_hat = y, x2_hat =
                                  steady x2 for y, as at start-up) and the monitor acknowledges.
 
-The SMO itself is built at the first accepted measurement (:func:`make_observer`), exactly as
-the harness and the node did before this wrapper existed: on healthy data the wrapper changes
-nothing (tests/ros/test_graph_lockstep.py compares the graph with the harness bit for bit).
+The SMO itself is built at the first accepted measurement (:func:`make_observer`); on healthy
+data the wrapper changes nothing (tests/ros/test_graph_lockstep.py compares the graph with the
+harness bit for bit).
 """
 from __future__ import annotations
 

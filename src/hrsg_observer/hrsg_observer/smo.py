@@ -44,46 +44,41 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_core.params import load_ros_parameters
-from hrsg_core.schema import ParamSpec, validate
+from hrsg_core.schema import ParamSpec, from_params, param, specs
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
 from hrsg_plant_sim.model import ModelConfig, ModelParams, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s
 
 NODE_NAME = "hrsg_observer"
 
-#: Parameters of the ``hrsg_observer`` section of config/nodes.yaml (values live there only).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("lam1_c_s", "SMO injection gain on the x1 line (eq. 3), degC/s", float, 1e-4, 100.0),
-    ParamSpec("delta1_c", "boundary layer of the x1 injection sat(e1/delta1), degC", float, 1e-3, 50.0),
-    ParamSpec("lam2_c_s", "SMO injection gain on the x2 line, driven by e1 (eq. 3), degC/s", float, 0.0, 500.0),
-    ParamSpec("delta2_c", "boundary layer of the x2 injection sat(e1/delta2), degC", float, 1e-3, 50.0),
-    ParamSpec("substeps", "minimum RK4 substeps per sample interval", int, 1, 1000),
-    ParamSpec("max_h_rho", "largest substep length times spectral radius of the error dynamics "
-              "(more substeps are taken automatically above it), dimensionless", float, 0.05, 2.5),
-    ParamSpec("disturbance_interp", "disturbances over [t_k-1, t_k]: foh = linear between the two "
-              "samples, previous = hold sample k-1, current = hold sample k", str,
-              choices=("foh", "previous", "current")),
-    ParamSpec("x2_init_offset_c", "initial x2_hat minus the steady x2 implied by the first x1 "
-              "sample (used by make_observer), degC", float, -200.0, 200.0),
-)
-
 
 @dataclass(frozen=True)
 class SmoConfig:
-    """Observer parameters (see :data:`PARAMETER_SPECS` for meaning and units)."""
+    """Observer parameters (the ``hrsg_observer`` section of config/nodes.yaml)."""
 
-    lam1_c_s: float
-    delta1_c: float
-    lam2_c_s: float
-    delta2_c: float
-    substeps: int
-    max_h_rho: float
-    disturbance_interp: str
-    x2_init_offset_c: float
+    lam1_c_s: float = param("SMO injection gain on the x1 line (eq. 3), degC/s", 1e-4, 100.0)
+    delta1_c: float = param("boundary layer of the x1 injection sat(e1/delta1), degC", 1e-3, 50.0)
+    lam2_c_s: float = param("SMO injection gain on the x2 line, driven by e1 (eq. 3), degC/s",
+                            0.0, 500.0)
+    delta2_c: float = param("boundary layer of the x2 injection sat(e1/delta2), degC", 1e-3, 50.0)
+    substeps: int = param("minimum RK4 substeps per sample interval", 1, 1000)
+    max_h_rho: float = param("largest substep length times spectral radius of the error dynamics "
+                             "(more substeps are taken automatically above it), dimensionless",
+                             0.05, 2.5)
+    disturbance_interp: str = param("disturbances over [t_k-1, t_k]: foh = linear between the two "
+                                    "samples, previous = hold sample k-1, current = hold sample k",
+                                    choices=("foh", "previous", "current"))
+    x2_init_offset_c: float = param("initial x2_hat minus the steady x2 implied by the first x1 "
+                                    "sample (used by make_observer), degC", -200.0, 200.0)
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> SmoConfig:
+    def from_params(cls, params: Mapping[str, Any],
+                    file: str | Path = "config/nodes.yaml") -> SmoConfig:
         """Validated config from a ``hrsg_observer`` ros__parameters mapping (nested or flat)."""
-        return cls(**validate(PARAMETER_SPECS, params, file, NODE_NAME))
+        return from_params(cls, params, file, NODE_NAME)
+
+
+#: Parameters of the ``hrsg_observer`` section of config/nodes.yaml (values live there only).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(SmoConfig)
 
 
 def load_smo_config(path: str | Path | None = None) -> SmoConfig:
@@ -201,9 +196,10 @@ class SlidingModeObserver:
 
     def _propagate(self, h_total: float, u: float, phi: float, d_prev: Disturbances,
                    d_now: Disturbances, y_prev: float | None, y_now: float | None) -> None:
-        """RK4 over the interval (module docstring). The right-hand side of :meth:`rhs` is
-        written out inline with plain floats (no Disturbances object per stage: same
-        expressions, same order, same numbers)."""
+        """RK4 over the interval (module docstring). The right-hand side is :meth:`rhs` (model.py's
+        rate functions) written out inline with plain floats, bit-identical to it on random
+        states and inputs (tests/unit/test_smo.py); a Disturbances object per stage doubles
+        the step time."""
         c = self.cfg
         rho = max(self.spectral_radius_1_s(u, d_prev), self.spectral_radius_1_s(u, d_now))
         n = max(c.substeps, int(math.ceil(h_total * rho / c.max_h_rho)))
@@ -222,8 +218,8 @@ class SlidingModeObserver:
         # [va, vb - va] per disturbance; the FOH value at alpha is va + alpha (vb - va)
         a1, a2, a3, a4, a5, a6, a7 = pa
         s1, s2, s3, s4, s5, s6, s7 = (vb - va for va, vb in zip(pa, d_now.as_tuple()))
-        if inject:
-            ya, ys = y_prev, y_now - y_prev
+        ya = y_prev if y_prev is not None else 0.0
+        ys = y_now - ya if y_now is not None else 0.0
         hh, h6 = 0.5 * h, h / 6.0
 
         def f(x1: float, x2: float, al: float, q1: float, q2: float, q3: float, q4: float,

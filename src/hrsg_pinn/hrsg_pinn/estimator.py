@@ -1,91 +1,66 @@
 """Online physics-informed neural network estimating the valve loss of effectiveness (eq. 4-6).
 
 Paper eq. 4: ``phih = PINN(x1, x2h, u; W)`` with a sigmoid output; eq. 5: physics loss, the
-residual of the x2 line of eq. 2, plus ``lam_reg ||W||^2``; eq. 6: ``W <- W - eta grad L``, at
-every sample, on a sliding window. Two formulations (config ``formulation``):
+residual of the x2 line of eq. 2, plus a weight penalty; eq. 6: a gradient step at every sample on
+a sliding window. Parameters: :mod:`hrsg_pinn.config` (windows in seconds, turned into sample
+counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formulations
+(``formulation``; reasons and measurements in docs/method-notes.md "PINN"):
 
 ``paper`` (as printed)
-    MLP ``(x1, x2h, u) -> tanh -> 1 -> sigmoid``; residual on the last ``window_samples`` samples
-    ``(x2h_k - x2h_{k-1})/dt - K3[(d2 + (1-phih)u)(d4 - x2h) - (1-phih)u(d4 - d5) + m_in d6]``
-    with x2h the SMO's estimate (midpoint of the interval), u the interval's command; plain
-    gradient descent with learning rate ``lr``; ``lam_reg * sum(W^2)`` over all weights and
-    biases; one update every sample whatever the excitation. Weights start from torch's
-    nn.Linear initialisation U(-1/sqrt(fan_in), 1/sqrt(fan_in)) (seeded). The paper gives no
-    learning rate, window or lam_reg: config/nodes.yaml holds the best of the values we tried
-    (docs/method-notes.md). Confidence is 1 once it has updated (the paper has no notion of
-    it); ``excitation_kg_s`` reports the command. Its known failure modes (measured in
-    docs/method-notes.md): the residual is the SMO's own right-hand side, so it only sees the
-    injection term (near-tautological); phi is unobservable at u = 0, where the weight decay
-    alone acts and pulls every weight to 0, i.e. phih to sigmoid(0) = 0.5.
+    MLP ``(x1, x2h, u) -> tanh -> 1 -> sigmoid``; residual over the last ``paper.window_s`` of
+    samples ``(x2h_k - x2h_{k-1})/dt - K3[(d2 + (1-phih)u)(d4 - x2h) - (1-phih)u(d4 - d5) + m_in
+    d6]`` with x2h the SMO's estimate (midpoint of the interval) and u the interval's command;
+    plain gradient descent (``lr``); penalty ``lam_reg * sum(W^2)``; one update every sample.
+    Weights start from torch's nn.Linear initialisation (seeded). Confidence is 1 once it has
+    updated; ``excitation_kg_s`` reports the command.
 
-``default`` (what we run)
-    Same network shape and sigmoid output, same physics (the x2 line of eq. 2, evaluated by
-    :func:`hrsg_plant_sim.model.x2_rate_c_s`), but:
+``default``
+    Same network and physics (:func:`hrsg_plant_sim.model.x2_rate_c_s`), with:
 
-    * **Residual from measured signals.** x2 and dx2/dt come from the measured x1 via the x1 line
+    * **Residual from measured signals**: x2 and dx2/dt from the measured x1 through the x1 line
       of eq. 2 inverted (:func:`hrsg_plant_sim.model.x2_from_x1_rate`)::
 
           x2_m     = x1 + (x1'/K2 - K1 d1 + d3) / d7
           x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
 
-      with x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (order ``sg_order``) over the
-      last ``sg_window_samples`` samples, evaluated ``h = sg_delay_samples`` samples before the
-      newest one (``(sg_window_samples-1)/2`` = the window centre, the least noisy point; 12 of
-      31 in config: 3 s less delay for a little more derivative noise): the training sample of
-      step k describes time ``t_c = t_{k-h}`` (the filter's delay, handled by pairing it with
-      the disturbances of sample c and the spray
-      ``u_c = (u_cmd(c) + u_cmd(c+1))/2``, the mean of the commands held on the two intervals
-      meeting at t_c). The residual is ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)``, scaled by
-      ``K3 u_max (d4 - d5)`` (its value for phi error 1 at full spray) to be O(1). The SMO's
-      x2_hat enters only as a network input, never the residual.
-    * **Excitation gate.** phi enters only through ``(1-phi) u``: a sample trains only if every
-      command in its SG window is at least ``u_gate_kg_s`` (and their span at most
-      ``u_span_max_kg_s``; set to the valve range, i.e. off, because the fit follows the
-      rate-limited valve and the span gate was measured to delay convergence after a fault).
-      Without a fresh excited sample there is no gradient step and phih is held (status HOLD).
-    * **Sliding window** of excited samples whose time lies within ``window_s`` of the newest
-      one; ``steps_per_sample`` Adam steps per excited sample once ``min_samples`` are present.
-      The mean of the squared residuals can be recency-weighted (``window_tau_s`` > 0: weight
-      ``exp(-age / window_tau_s)``; off in config, docs/method-notes.md for the trade-off).
-    * **Bias-dominated network, regularised toward its initial weights.** Initial hidden and
-      output weights ~ N(0, ``init_weight_std``), output bias ``logit(phi_init)``; Adam with
-      learning rate ``lr`` on the output bias and ``lr * weight_lr_ratio`` on every other weight;
-      loss term ``lam_reg ||W - W0||^2`` on the weights and ``lam_reg_bias (b - b0)^2`` on the
-      output bias. The net stays a smooth, nearly scalar map of its inputs, and there is no pull
-      toward sigmoid(0) = 0.5 (the paper's ``||W||^2`` pulls every weight to 0). After each Adam
-      step the output bias is projected onto ``b >= logit(phi_floor)``: with a healthy valve
-      the noisy data say phi ~ 0 and an unbounded bias sinks into the sigmoid's flat tail
-      (measured logit -8, phi 3e-4), from which a new fault must first climb back (16 s of the
-      abrupt_571 delay).
-    * **Guards.** Non-finite input (x1, u, d1..d7, t, dt or x2_hat): rejected, not buffered, the
-      SG window restarts (status INVALID_INPUT). Non-finite loss or gradient: weights restored
-      to the last good snapshot and the Adam moments cleared (status RESTORED). A step moving
-      phih by more than ``max_phi_step`` in one sample is shrunk along its own direction until
-      it moves exactly that much (trust region; counted in ``n_clipped``), so a burst of bad
-      data cannot throw the estimate across (0, 1).
-    * **Confidence** in [0, 1]: at each update ``min(1, n_window dt / window_s)`` (how full the
-      window is with excited data), decaying as ``exp(-(t - t_last_excited) / confidence_tau_s)``
-      while the estimate is held.
+      x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (``sg_order``) over ``sg_window_s``,
+      evaluated ``sg_delay_s`` before the newest sample, at sample c; the row pairs it with the
+      disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``. The residual
+      ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 - d5)``. The
+      SMO's x2_hat is a network input only.
+    * **Excitation gate**: a sample trains only if every command in its SG window is at least
+      ``u_gate_kg_s`` and their span at most ``u_span_max_kg_s``; otherwise phih is held
+      (status HOLD).
+    * **Window**: excited rows within ``window_s`` of the newest, optionally recency-weighted
+      (``window_tau_s``); ``steps_per_s`` Adam steps per second of excited data once
+      ``min_excited_s`` of excited rows are present.
+    * **Anchored, bias-dominated network**: initial weights ~ N(0, ``init_weight_std``), output
+      bias ``logit(phi_init)``; Adam with ``lr`` on the output bias and ``lr * weight_lr_ratio``
+      on the rest; penalty ``lam_reg ||W - W0||^2 + lam_reg_bias (b - b0)^2``; the output bias is
+      projected onto ``b >= logit(phi_floor)`` after each step.
+    * **Guards**: non-finite input (x1, u, d1..d7, t, dt or x2_hat): rejected, not buffered, SG
+      window restarted (status INVALID_INPUT); a gap in time or a new dt_s also restarts it.
+      Non-finite loss or gradient: last good weights restored, Adam moments cleared (status
+      RESTORED). A step moving phih by more than ``max_phi_rate_per_s * dt_s`` is shrunk along
+      its direction to exactly that (counted in ``n_clipped``).
+    * **Confidence** in [0, 1]: ``min(1, n_window dt / window_s)`` at each update, decaying as
+      ``exp(-(t - t_last_excited) / confidence_tau_s)`` while held.
 
-Both formulations normalise the network inputs: ``(x1 - setpoint)/feature_scale_c``,
-``(x2 - x2_nominal)/feature_scale_c``, ``u/u_max``, with setpoint and x2_nominal from
-config/plant.yaml (raw temperatures of ~500 degC would saturate tanh).
+Network inputs (both): ``(x1 - setpoint)/feature_scale_c``, ``(x2 - x2_nominal)/feature_scale_c``,
+``u/u_max`` with setpoint and x2_nominal from config/plant.yaml. The network and the closed-form
+loss live in :mod:`hrsg_pinn.network`, the row buffers in :mod:`hrsg_pinn.buffers`.
 """
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from hrsg_core.config import ConfigError
-from hrsg_core.params import load_ros_parameters
-from hrsg_core.schema import ParamSpec, strip, validate
 from hrsg_core.signals import (
     STATUS_HOLD,
     STATUS_INVALID_INPUT,
@@ -96,6 +71,18 @@ from hrsg_core.signals import (
     Measurement,
     StateEstimate,
 )
+from hrsg_pinn.buffers import RowFifo, RowRing, clone_tree, rows_of, rows_tensor
+from hrsg_pinn.config import (
+    FORMULATIONS,
+    NODE_NAME,
+    PARAMETER_SPECS,
+    PinnConfig,
+    SamplePlan,
+    load_pinn_config,
+    sample_plan,
+)
+from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
+from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_plant_sim.model import (
     ModelConfig,
     ModelParams,
@@ -106,242 +93,10 @@ from hrsg_plant_sim.model import (
     x2_rate_c_s,
 )
 
-NODE_NAME = "hrsg_pinn"
 #: Adam's denominator guard (Kingma & Ba 2015); a property of the algorithm, not a tuning knob.
 ADAM_EPS = 1e-8
-FORMULATIONS = ("paper", "default")
-
-#: Parameters of the ``hrsg_pinn`` section of config/nodes.yaml (values live there only).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("formulation", "paper = eq. 4-6 as printed; default = measured-signal residual, "
-              "excitation gate, anchored regularisation", str, choices=FORMULATIONS),
-    ParamSpec("seed", "torch seed of the weight initialisation", int, 0, 2 ** 31 - 1),
-    ParamSpec("hidden", "hidden tanh units of the MLP", int, 1, 256),
-    ParamSpec("feature_scale_c", "temperature scale of the normalised x1, x2 inputs, degC", float, 0.1, 1000.0),
-    ParamSpec("paper.lr", "gradient-descent learning rate eta of eq. 6", float, 0.0, 10.0),
-    ParamSpec("paper.lam_reg", "weight decay lambda_reg on ||W||^2 (eq. 5)", float, 0.0, 10.0),
-    ParamSpec("paper.window_samples", "sliding window of recent samples (mini-batch), samples", int, 1, 10000),
-    ParamSpec("paper.steps_per_sample", "gradient steps per sample", int, 1, 100),
-    ParamSpec("default.lr", "Adam learning rate", float, 0.0, 10.0),
-    ParamSpec("default.weight_lr_ratio", "learning rate of the weights (all but the output bias) "
-              "relative to lr: small keeps the net bias-dominated", float, 0.0, 1.0),
-    ParamSpec("default.steps_per_sample", "Adam steps per excited sample", int, 1, 100),
-    ParamSpec("default.adam_beta1", "Adam first-moment decay", float, 0.0, 0.9999),
-    ParamSpec("default.adam_beta2", "Adam second-moment decay", float, 0.0, 0.999999),
-    ParamSpec("default.lam_reg", "regularisation weight on ||W - W0||^2 (toward the initial "
-              "weights)", float, 0.0, 10.0),
-    ParamSpec("default.lam_reg_bias", "regularisation weight on the output bias's distance from "
-              "its initial value logit(phi_init) (the scalar part of the estimate)", float, 0.0, 10.0),
-    ParamSpec("default.window_s", "training window: excited samples younger than this, s", float, 1.0, 1e5),
-    ParamSpec("default.window_tau_s", "recency weighting of the training window: sample weight "
-              "exp(-(t_newest - t_i)/window_tau_s) (0 = equal weights), s", float, 0.0, 1e5),
-    ParamSpec("default.min_samples", "excited samples needed before the first update", int, 1, 10000),
-    ParamSpec("default.sg_window_samples", "Savitzky-Golay window for x1, x1', x1'' (odd), samples", int, 5, 1001),
-    ParamSpec("default.sg_order", "Savitzky-Golay polynomial order (>= 2 for x1'')", int, 2, 6),
-    ParamSpec("default.sg_delay_samples", "samples between the newest sample and the point where "
-              "the Savitzky-Golay fit is evaluated (the training sample's delay; "
-              "(sg_window_samples-1)/2 = window centre), samples", int, 1, 500),
-    ParamSpec("default.u_gate_kg_s", "excitation gate: minimum spray command over the SG window, kg/s", float, 0.0, 1e3),
-    ParamSpec("default.u_span_max_kg_s", "excitation gate: largest max-min spray command over the "
-              "SG window, kg/s", float, 0.0, 1e3),
-    ParamSpec("default.phi_init", "initial phi_hat (output bias logit(phi_init)), 0..1", float, 1e-4, 0.9999),
-    ParamSpec("default.phi_floor", "lower bound of the output bias, as the phi_hat it would give "
-              "alone (logit(phi_floor)): keeps the sigmoid out of saturation near 0 so a new fault "
-              "is learned without first climbing back (0 = no bound)", float, 0.0, 0.5),
-    ParamSpec("default.init_weight_std", "std of the initial hidden/output weights (bias-dominated "
-              "start)", float, 0.0, 10.0),
-    ParamSpec("default.max_phi_step", "divergence guard: largest phi_hat change per sample", float, 1e-4, 1.0),
-    ParamSpec("default.confidence_tau_s", "confidence decay time after the last excited sample, s", float, 1.0, 1e6),
-)
-
-
-@dataclass(frozen=True)
-class PaperPinnParams:
-    lr: float
-    lam_reg: float
-    window_samples: int
-    steps_per_sample: int
-
-
-@dataclass(frozen=True)
-class DefaultPinnParams:
-    lr: float
-    weight_lr_ratio: float
-    steps_per_sample: int
-    adam_beta1: float
-    adam_beta2: float
-    lam_reg: float
-    lam_reg_bias: float
-    window_s: float
-    window_tau_s: float
-    min_samples: int
-    sg_window_samples: int
-    sg_order: int
-    sg_delay_samples: int
-    u_gate_kg_s: float
-    u_span_max_kg_s: float
-    phi_init: float
-    phi_floor: float
-    init_weight_std: float
-    max_phi_step: float
-    confidence_tau_s: float
-
-
-@dataclass(frozen=True)
-class PinnConfig:
-    """PINN parameters (see :data:`PARAMETER_SPECS`)."""
-
-    formulation: str
-    seed: int
-    hidden: int
-    feature_scale_c: float
-    paper: PaperPinnParams
-    default: DefaultPinnParams
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml") -> PinnConfig:
-        """Validated config from a ``hrsg_pinn`` ros__parameters mapping (nested or flat)."""
-        v = validate(PARAMETER_SPECS, params, file, NODE_NAME)
-        dflt = DefaultPinnParams(**strip(v, "default."))
-        if dflt.sg_window_samples % 2 == 0 or dflt.sg_order >= dflt.sg_window_samples:
-            raise ConfigError(file, f"{NODE_NAME}.default.sg_window_samples",
-                              "must be odd and larger than default.sg_order")
-        if dflt.sg_delay_samples > (dflt.sg_window_samples - 1) // 2:
-            raise ConfigError(file, f"{NODE_NAME}.default.sg_delay_samples",
-                              "must be at most (default.sg_window_samples - 1)/2 (the centre)")
-        return cls(formulation=v["formulation"], seed=v["seed"], hidden=v["hidden"],
-                   feature_scale_c=v["feature_scale_c"],
-                   paper=PaperPinnParams(**strip(v, "paper.")), default=dflt)
-
-    def with_formulation(self, formulation: str) -> PinnConfig:
-        """The same config with another formulation (ConfigError if unknown)."""
-        if formulation not in FORMULATIONS:
-            raise ConfigError("(argument)", f"{NODE_NAME}.formulation",
-                              f"must be one of {list(FORMULATIONS)}, got {formulation!r}")
-        return replace(self, formulation=formulation)
-
-
-def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
-    """The PINN config from config/nodes.yaml (or ``path``)."""
-    from hrsg_core.paths import config_path
-
-    file = Path(path) if path is not None else config_path("nodes.yaml")
-    return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
-
-
-def savgol_coefficients(window: int, order: int, deriv: int, dt_s: float,
-                        offset: int = 0) -> np.ndarray:
-    """Savitzky-Golay weights giving the ``deriv``-th derivative at the window centre (or
-    ``offset`` samples after it: positive = toward the newest sample).
-
-    Least-squares polynomial of degree ``order`` through ``window`` equally spaced samples;
-    ``coef @ samples`` (oldest first) is the derivative at that sample, in units per s^deriv.
-    """
-    h = (window - 1) // 2
-    j = np.arange(-h, h + 1, dtype=float)
-    vander = np.vander(j, order + 1, increasing=True)
-    pinv = np.linalg.pinv(vander)
-    if offset == 0:
-        return pinv[deriv] * math.factorial(deriv) / dt_s ** deriv
-    coef = sum(pinv[k] * (math.factorial(k) // math.factorial(k - deriv)) * float(offset) ** (k - deriv)
-               for k in range(deriv, order + 1))
-    return coef / dt_s ** deriv
-
-
-def _sigmoid(x: float) -> float:
-    """Logistic function of a float without overflow (NaN stays NaN)."""
-    if x >= 0.0:
-        return 1.0 / (1.0 + math.exp(-x))
-    e = math.exp(x)
-    return e / (1.0 + e)
-
-
-def _rows_tensor(rows: deque[tuple[float, ...]]) -> torch.Tensor:
-    """Buffered rows (tuples of floats, oldest first) as one (n, width) float64 tensor."""
-    if not rows:
-        return torch.zeros((0, 0), dtype=torch.float64)
-    return torch.from_numpy(np.array(rows, dtype=np.float64))
-
-
-def _rows_of(rows: Any) -> list[tuple[float, ...]]:
-    """Rows from :func:`_rows_tensor`'s tensor or from a sequence of rows."""
-    if isinstance(rows, torch.Tensor):
-        return [tuple(r) for r in rows.tolist()] if rows.numel() else []
-    return [tuple(float(v) for v in r) for r in rows]
-
-
-def _clone_tree(obj: Any) -> Any:
-    """Deep copy of nested dicts/lists of tensors and plain values (tensors cloned)."""
-    if isinstance(obj, torch.Tensor):
-        return obj.detach().clone()
-    if isinstance(obj, dict):
-        return {k: _clone_tree(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_clone_tree(v) for v in obj)
-    return obj
-
-
-class _RowRing:
-    """The last ``cap`` rows appended, as a contiguous (n, width) numpy view, oldest first,
-    without copying: each row is written twice, at ``i % cap`` and ``i % cap + cap``."""
-
-    def __init__(self, cap: int, width: int) -> None:
-        self.cap = cap
-        self.buf = np.empty((2 * cap, width))
-        self.n = 0
-
-    def clear(self) -> None:
-        self.n = 0
-
-    def append(self, row: tuple[float, ...]) -> None:
-        p = self.n % self.cap
-        self.buf[p] = row
-        self.buf[p + self.cap] = row
-        self.n += 1
-
-    def view(self) -> np.ndarray:
-        if self.n <= self.cap:
-            return self.buf[:self.n]
-        start = self.n % self.cap
-        return self.buf[start:start + self.cap]
-
-
-class _RowFifo:
-    """FIFO of fixed-width rows in one numpy array (``view()`` = the rows, oldest first, no
-    copy); ``maxlen`` drops the oldest on append like a bounded deque."""
-
-    def __init__(self, width: int, maxlen: int | None = None) -> None:
-        self.buf = np.empty((64 if maxlen is None else maxlen + 1, width))
-        self.start = self.end = 0
-        self.maxlen = maxlen
-
-    def __len__(self) -> int:
-        return self.end - self.start
-
-    def clear(self) -> None:
-        self.start = self.end = 0
-
-    def popleft(self) -> None:
-        if self.end > self.start:
-            self.start += 1
-
-    def append(self, row: tuple[float, ...]) -> None:
-        if self.maxlen is not None and len(self) >= self.maxlen:
-            self.start += 1
-        if self.end == len(self.buf):
-            n = len(self)
-            if n >= len(self.buf) // 2:
-                grown = np.empty((2 * len(self.buf), self.buf.shape[1]))
-                grown[:n] = self.buf[self.start:self.end]
-                self.buf = grown
-            else:
-                self.buf[:n] = self.buf[self.start:self.end].copy()
-            self.start, self.end = 0, n
-        self.buf[self.end] = row
-        self.end += 1
-
-    def view(self) -> np.ndarray:
-        return self.buf[self.start:self.end]
+#: Columns of a default-formulation raw row: t, dt, x1, u, d1..d7, x2_hat.
+_RAW_WIDTH = 12
 
 
 class PinnFaultEstimator:
@@ -409,17 +164,18 @@ class PinnFaultEstimator:
         self._t_adam = 0
         with torch.no_grad():
             self._phi_hat = float(self.phi_of(self._x1_center_c, self._x2_center_c, 0.0)[0])
-        self._good = {"theta": theta.clone(), "m": self._m.clone(), "v": self._v.clone(),
-                      "t_adam": 0, "phi_hat": self._phi_hat}
+        self._good: dict[str, Any] = {"theta": theta.clone(), "m": self._m.clone(),
+                                      "v": self._v.clone(), "t_adam": 0, "phi_hat": self._phi_hat}
+        # window lengths in samples: set by _use_period at the first sample's dt_s
+        self._plan: SamplePlan | None = None
         self._raw: deque[tuple[float, ...]] = deque(
-            maxlen=dp.sg_window_samples if self.cfg.formulation == "default" else 2)
-        maxlen = None if self.cfg.formulation == "default" else self.cfg.paper.window_samples
-        self._train: deque[tuple[float, ...]] = deque(maxlen=maxlen)
+            maxlen=None if self.cfg.formulation == "default" else 2)
+        self._train: deque[tuple[float, ...]] = deque()
         # per training row (same order as _train): (f1, f2, f3, a, b, t), the normalised network
         # inputs, the residual's coefficients res = a + phi b (see _physics_loss) and the time
-        self._pre = _RowFifo(6, maxlen)
+        self._pre = RowFifo(6)
         # the default formulation's _raw rows (t, dt, x1, u, d1..d7, x2h) as a numpy window
-        self._raw_np = _RowRing(dp.sg_window_samples, 12)
+        self._raw_np = RowRing(1, _RAW_WIDTH)
         self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._t_last_excited: float | None = None
         self._fill = 0.0
@@ -428,6 +184,27 @@ class PinnFaultEstimator:
         self.n_clipped = 0
         self.n_rejected = 0
         self.last_loss = math.nan
+
+    def _use_period(self, dt_s: float) -> SamplePlan:
+        """The sample counts for ``dt_s``; on a new period the buffers are resized to them
+        (their newest rows kept)."""
+        plan = self._plan
+        if plan is not None and plan.dt_s == dt_s:
+            return plan
+        plan = sample_plan(self.cfg, dt_s)
+        if self.cfg.formulation == "default":
+            self._raw = deque(self._raw, maxlen=plan.sg_window)
+            self._raw_np = RowRing(plan.sg_window, _RAW_WIDTH)
+            for r in self._raw:
+                self._raw_np.append(r)
+        else:
+            self._train = deque(self._train, maxlen=plan.paper_window)
+            pre = self._pre.view()[-plan.paper_window:].copy()
+            self._pre = RowFifo(6, plan.paper_window)
+            for r in pre:
+                self._pre.append(tuple(r))
+        self._plan = plan
+        return plan
 
     def _unpack(self, theta: torch.Tensor) -> tuple[torch.Tensor, ...]:
         H = self.cfg.hidden
@@ -471,10 +248,11 @@ class PinnFaultEstimator:
         return {"formulation": self.cfg.formulation, "hidden": self.cfg.hidden,
                 "theta": self.theta.detach().clone(), "m": self._m.clone(), "v": self._v.clone(),
                 "t_adam": self._t_adam, "anchor": self._anchor.clone(),
-                "good": _clone_tree(self._good), "phi_hat": self._phi_hat,
-                "raw": _rows_tensor(self._raw), "train": _rows_tensor(self._train),
+                "good": clone_tree(self._good), "phi_hat": self._phi_hat,
+                "raw": rows_tensor(self._raw), "train": rows_tensor(self._train),
                 "t_last_excited": self._t_last_excited, "fill": self._fill,
-                "n_updates": self.n_updates, "n_restored": self.n_restored, "n_clipped": self.n_clipped,
+                "n_updates": self.n_updates, "n_restored": self.n_restored,
+                "n_clipped": self.n_clipped,
                 "n_rejected": self.n_rejected, "last_loss": self.last_loss}
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
@@ -488,20 +266,21 @@ class PinnFaultEstimator:
         self._v = d["v"].detach().clone().to(torch.float64).contiguous()
         self._t_adam = int(d["t_adam"])
         self._anchor = d["anchor"].clone()
-        self._good = _clone_tree(d["good"])
+        self._good = clone_tree(d["good"])
         self._phi_hat = float(d["phi_hat"])
-        self._raw.clear()
-        self._raw.extend(_rows_of(d["raw"]))
-        self._raw_np.clear()
-        if self.cfg.formulation == "default":
-            for r in self._raw:
-                self._raw_np.append(r)
-        self._train.clear()
-        self._train.extend(_rows_of(d["train"]))
-        self._pre.clear()
-        row_pre = self._pre_paper if self.cfg.formulation == "paper" else self._pre_default
+        paper = self.cfg.formulation == "paper"
+        raw, train = rows_of(d["raw"]), rows_of(d["train"])
+        self._plan = None
+        self._raw = deque(raw, maxlen=2 if paper else None)
+        self._train = deque(train)
+        self._pre = RowFifo(6)
+        row_pre = self._pre_paper if paper else self._pre_default
         for r in self._train:
             self._pre.append(row_pre(r))
+        if not paper and raw:
+            self._use_period(raw[-1][1])          # column 1: the rows' dt_s
+        elif paper and train:
+            self._use_period(train[-1][3])        # column 3: the interval h = dt_s
         self._t_last_excited = d["t_last_excited"]
         self._fill = float(d["fill"])
         self.n_updates = int(d["n_updates"])
@@ -538,9 +317,10 @@ class PinnFaultEstimator:
             self._raw.clear()  # a derivative / SG window must not span the hole
             self._raw_np.clear()
             return self._out(meas, False, math.nan, 0.0, STATUS_INVALID_INPUT)
+        plan = self._use_period(float(meas.dt_s))
         if self.cfg.formulation == "paper":
             return self._step_paper(meas, est)
-        return self._step_default(meas, est)
+        return self._step_default(meas, est, plan)
 
     def _out(self, meas: Measurement, active: bool, loss: float, excitation: float,
              status: int) -> FaultEstimate:
@@ -558,7 +338,8 @@ class PinnFaultEstimator:
                                            / dp.confidence_tau_s))
 
     def _physics_loss(self, feats: torch.Tensor, x2_c: torch.Tensor, x2dot_c_s: torch.Tensor,
-                      u_kg_s: torch.Tensor, d: Disturbances):
+                      u_kg_s: torch.Tensor,
+                      d: Disturbances) -> Callable[[torch.Tensor], torch.Tensor]:
         """Eq. 5 as a torch function of theta (the reference :meth:`_loss_and_grad` computes in
         closed form; kept for checking it against autograd and for experiments):
         mean((dx2/dt - x2_rate(x2, (1 - phi) u, d))^2) / scale^2 + reg.
@@ -595,47 +376,17 @@ class PinnFaultEstimator:
 
     def _pre_default(self, row: tuple[float, ...]) -> tuple[float, ...]:
         t, x1s, x2h, x2m, x2dot, u, d2, d4, d5, d6 = row
-        return (*self._feature_row(x1s, x2h, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
+        return (*self._feature_row(x1s, x2h, u),
+                *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
                 t)
 
     def _pre_paper(self, row: tuple[float, ...]) -> tuple[float, ...]:
         x1, x2a, x2b, h, u, d2, d4, d5, d6 = row
         x2m = 0.5 * (x2a + x2b)
         x2dot = (x2b - x2a) / h
-        return (*self._feature_row(x1, x2b, u), *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
+        return (*self._feature_row(x1, x2b, u),
+                *self._row_coefficients(x2m, x2dot, u, d2, d4, d5, d6),
                 0.0)
-
-    def _logit_np(self, th: np.ndarray, f: np.ndarray) -> np.ndarray:
-        """NN(f; th) for feature rows ``f`` (n, 3) or one row (3,), numpy."""
-        H = self.cfg.hidden
-        return np.tanh(f @ th[:3 * H].reshape(H, 3).T + th[3 * H:4 * H]) @ th[4 * H:5 * H] + th[5 * H]
-
-    def _loss_and_grad(self, th: np.ndarray, F: np.ndarray, a: np.ndarray, b: np.ndarray,
-                       reg: np.ndarray, anchor: np.ndarray) -> tuple[float, np.ndarray]:
-        """Loss of :meth:`_physics_loss` and its gradient wrt theta, in closed form.
-
-        ``z = F W1^T + b1, h = tanh z, l = h w2 + b2, phi = sigmoid(l), r = a + phi b``;
-        ``L = mean(r^2) + sum(reg (th - anchor)^2)``; ``dL/dl = 2 r b phi (1 - phi) / n``,
-        ``dL/dw2 = h^T dL/dl``, ``dL/db2 = sum dL/dl``, ``dL/dz = (dL/dl w2^T)(1 - h^2)``,
-        ``dL/dW1 = (dL/dz)^T F``, ``dL/db1 = sum_rows dL/dz``, plus ``2 reg (th - anchor)``.
-        """
-        H = self.cfg.hidden
-        w2 = th[4 * H:5 * H]
-        hd = np.tanh(F @ th[:3 * H].reshape(H, 3).T + th[3 * H:4 * H])
-        phi = 1.0 / (1.0 + np.exp(-(hd @ w2 + th[5 * H])))
-        res = a + phi * b
-        dth = th - anchor
-        rdth = reg * dth
-        loss = float(res @ res) / len(res) + float(rdth @ dth)
-        g = (2.0 / len(res)) * res * b * phi * (1.0 - phi)
-        dz = np.multiply.outer(g, w2) * (1.0 - hd * hd)
-        grad = np.empty_like(th)
-        grad[:3 * H] = (dz.T @ F).reshape(-1)
-        grad[3 * H:4 * H] = dz.sum(axis=0)
-        grad[4 * H:5 * H] = g @ hd
-        grad[5 * H] = g.sum()
-        grad += 2.0 * rdth
-        return loss, grad
 
     def _guarded_update(self, pre: np.ndarray, steps: int, probe: np.ndarray,
                         weights: np.ndarray | None = None) -> tuple[float, int]:
@@ -653,7 +404,8 @@ class PinnFaultEstimator:
         adam = self.cfg.formulation == "default"
         F, a, b = pre[:, :3], pre[:, 3], pre[:, 4]
         if weights is not None:
-            # weighted mean of r^2 = mean of (sqrt(w) r)^2, and sqrt(w) r = sqrt(w) a + phi sqrt(w) b
+            # weighted mean of r^2 = mean of (sqrt(w) r)^2, and sqrt(w) r = sqrt(w) a + phi sqrt(w)
+            # b
             sw = np.sqrt(weights)
             a, b = a * sw, b * sw
         lr = self._lr.numpy()
@@ -665,7 +417,7 @@ class PinnFaultEstimator:
             b1, b2 = dp.adam_beta1, dp.adam_beta2
             m, v = self._m.numpy(), self._v.numpy()
         for _ in range(steps):
-            loss_val, grad = self._loss_and_grad(th, F, a, b, reg, anchor)
+            loss_val, grad = loss_and_grad(th, F, a, b, reg, anchor, self.cfg.hidden)
             if not (math.isfinite(loss_val) and np.isfinite(grad).all()):
                 self._restore(self._good)
                 self.n_restored += 1
@@ -683,12 +435,14 @@ class PinnFaultEstimator:
                     th[-1] = self._b2_min
             else:                                       # eq. 6: W <- W - eta grad L
                 th = th - lr * grad
-        phi_new = _sigmoid(float(self._logit_np(th, probe)))
+        H = self.cfg.hidden
+        phi_new = sigmoid(float(logit_np(th, probe, H)))
         if not math.isfinite(phi_new):
             self._restore(self._good)
             self.n_restored += 1
             return loss_val, STATUS_RESTORED
-        max_step = self.cfg.default.max_phi_step if adam else math.inf
+        plan = self._plan
+        max_step = plan.max_phi_step if adam and plan is not None else math.inf
         if abs(phi_new - phi_before) > max_step:
             # trust region: shrink this sample's update until phi_hat moves <= max_step
             # (sigmoid o NN is monotone along the segment for small steps; bisection)
@@ -697,13 +451,13 @@ class PinnFaultEstimator:
             lo, hi = 0.0, 1.0
             for _ in range(30):
                 mid = 0.5 * (lo + hi)
-                ph = _sigmoid(float(self._logit_np(th_old + mid * step, probe)))
+                ph = sigmoid(float(logit_np(th_old + mid * step, probe, H)))
                 if abs(ph - phi_before) > max_step:
                     hi = mid
                 else:
                     lo = mid
             th = th_old + lo * step
-            phi_new = _sigmoid(float(self._logit_np(th, probe)))
+            phi_new = sigmoid(float(logit_np(th, probe, H)))
             self.n_clipped += 1
         self.theta = torch.from_numpy(th)
         self._phi_hat = phi_new
@@ -731,28 +485,27 @@ class PinnFaultEstimator:
         return self._out(meas, status == STATUS_OK, loss, meas.u_cmd_kg_s, status)
 
     # default --------------------------------------------------------------------------------
-    def _coeffs(self, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        c = self._sg.get(dt_s)
+    def _coeffs(self, plan: SamplePlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self._sg.get(plan.dt_s)
         if c is None:
-            dp = self.cfg.default
-            off = (dp.sg_window_samples - 1) // 2 - dp.sg_delay_samples
-            c = tuple(savgol_coefficients(dp.sg_window_samples, dp.sg_order, m, dt_s, off)
-                      for m in (0, 1, 2))
-            self._sg[dt_s] = c
+            off = (plan.sg_window - 1) // 2 - plan.sg_delay
+            c0, c1, c2 = (savgol_coefficients(plan.sg_window, self.cfg.default.sg_order, m,
+                                              plan.dt_s, off) for m in (0, 1, 2))
+            c = (c0, c1, c2)
+            self._sg[plan.dt_s] = c
         return c
 
-    def _derived_sample(self) -> tuple[tuple[float, ...], float, float]:
+    def _derived_sample(self, plan: SamplePlan) -> tuple[tuple[float, ...], float, float]:
         """Training row for the SG window centre, and the window's min command and span."""
         raw = self._raw_np.view()          # the rows of _raw; columns: t, dt, x1, u, d1..d7, x2h
-        dt = float(raw[-1, 1])
-        c0, c1, c2 = self._coeffs(dt)
+        c0, c1, c2 = self._coeffs(plan)
         p = self.model
         x1 = raw[:, 2]
         x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
         q = raw[:, 7] - p.K1 * raw[:, 4]                   # d3 - K1 d1
         d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
         qs, qd = float(c0 @ q), float(c1 @ q)
-        h = len(raw) - 1 - self.cfg.default.sg_delay_samples     # the evaluation sample
+        h = len(raw) - 1 - plan.sg_delay                   # the evaluation sample
         dc = Disturbances(*raw[h, 4:11].tolist())
         x2m = float(x2_from_x1_rate(p, x1s, x1d, dc))
         x2dot = x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2
@@ -763,23 +516,24 @@ class PinnFaultEstimator:
                dc.d2, dc.d4, dc.d5, dc.d6)
         return row, u_min, float(u_win.max()) - u_min
 
-    def _step_default(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
+    def _step_default(self, meas: Measurement, est: StateEstimate,
+                      plan: SamplePlan) -> FaultEstimate:
         dp = self.cfg.default
-        if self._raw and not math.isclose(meas.t_s - self._raw[-1][0], meas.dt_s,
-                                          rel_tol=1e-6, abs_tol=1e-9):
-            self._raw.clear()              # a gap or a jump in time: restart the SG window
+        if self._raw and (self._raw[-1][1] != meas.dt_s or not math.isclose(
+                meas.t_s - self._raw[-1][0], meas.dt_s, rel_tol=1e-6, abs_tol=1e-9)):
+            self._raw.clear()              # a gap, a jump in time or a new period: restart
             self._raw_np.clear()
         raw_row = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
                    est.x2_hat_c)
         self._raw.append(raw_row)
         self._raw_np.append(raw_row)
-        h_s = dp.sg_delay_samples * meas.dt_s                  # the SG filter's delay
+        h_s = plan.sg_delay * meas.dt_s                        # the SG filter's delay
         while self._train and self._train[0][0] < meas.t_s - h_s - dp.window_s:
             self._train.popleft()
             self._pre.popleft()
-        if len(self._raw) < dp.sg_window_samples:
+        if len(self._raw) < plan.sg_window:
             return self._out(meas, False, math.nan, 0.0, STATUS_HOLD)
-        row, u_min, u_span = self._derived_sample()
+        row, u_min, u_span = self._derived_sample(plan)
         if not all(math.isfinite(v) for v in row):
             self.n_rejected += 1
             return self._out(meas, False, math.nan, u_min, STATUS_INVALID_INPUT)
@@ -790,14 +544,14 @@ class PinnFaultEstimator:
         self._pre.append(self._pre_default(row))
         self._t_last_excited = meas.t_s
         self._fill = min(1.0, len(self._train) * meas.dt_s / dp.window_s)
-        if len(self._train) < dp.min_samples:
+        if len(self._train) < plan.min_samples:
             return self._out(meas, False, math.nan, u_min, STATUS_HOLD)
         pre = self._pre.view()
         weights = None
         if dp.window_tau_s > 0.0:
             w = np.exp((pre[:, 5] - pre[-1, 5]) / dp.window_tau_s)
             weights = w * (len(w) / w.sum())
-        loss, status = self._guarded_update(pre, dp.steps_per_sample, pre[-1, :3], weights)
+        loss, status = self._guarded_update(pre, plan.steps, pre[-1, :3], weights)
         self.last_loss = loss
         return self._out(meas, status == STATUS_OK, loss, u_min, status)
 
@@ -818,4 +572,4 @@ def make_estimator(model_cfg: ModelConfig, params: Mapping[str, Any] | None = No
 
 
 __all__ = ["PinnConfig", "PinnFaultEstimator", "PARAMETER_SPECS", "load_pinn_config",
-           "make_estimator", "savgol_coefficients", "FORMULATIONS"]
+           "make_estimator", "savgol_coefficients", "FORMULATIONS", "NODE_NAME"]

@@ -49,58 +49,39 @@ import torch
 
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, strip, validate
+from hrsg_core.schema import ParamSpec, ParamTable, param, specs
 from hrsg_core.signals import STATUS_RESTORED, FaultEstimate, Measurement, StateEstimate
-from hrsg_core.validation import SAFETY_FILE
+from hrsg_core.validation import SAFETY_FILE, SAFETY_PREFIX
 
 NODE_NAME = "hrsg_pinn"
 CHECKPOINT_KIND = "hrsg_pinn_guard_checkpoint"
 CHECKPOINT_VERSION = 1
 
-#: Declared ROS parameters of the PINN's ``safety`` sub-mapping (config/safety.yaml).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("safety.phi_max", "upper end of the plausible band [0, phi_max] of phi_hat; "
-              "outside it the last good weights are restored, dimensionless", float, 0.0, 1.0),
-    ParamSpec("safety.max_phi_rate_per_s", "largest plausible |d phi_hat / dt|, 1/s", float,
-              1.0e-6, 1.0e3),
-    ParamSpec("safety.weight_norm_max", "largest plausible L2 norm of all network weights and "
-              "biases, dimensionless", float, 1.0e-3, 1.0e9),
-    ParamSpec("safety.weight_growth_max", "largest plausible growth factor of the weight norm "
-              "from one good sample to the next, judged against max(last good norm, "
-              "weight_norm_floor), dimensionless", float, 1.0, 1.0e6),
-    ParamSpec("safety.weight_norm_floor", "norm below which growth is not judged relatively "
-              "(a near-zero norm doubles on any ordinary step), dimensionless", float, 0.0, 1.0e6),
-    ParamSpec("safety.max_consecutive_restores", "restores in a row after which the estimate is "
-              "published with confidence 0 and the health is ERROR", int, 1, 100000),
-    ParamSpec("safety.checkpoint_interval_samples", "write a checkpoint every this many good "
-              "samples, samples (0: never)", int, 0, 10_000_000),
-    ParamSpec("safety.checkpoint_path", "checkpoint file (torch.save); empty: no checkpoints",
-              str),
-)
-
-
 @dataclass(frozen=True)
-class GuardConfig:
-    """The PINN's ``safety`` sub-mapping (see :data:`PARAMETER_SPECS`)."""
+class GuardConfig(ParamTable, node=NODE_NAME, prefix=SAFETY_PREFIX, checked=True):
+    """The PINN's ``safety`` sub-mapping (config/safety.yaml)."""
 
-    phi_max: float
-    max_phi_rate_per_s: float
-    weight_norm_max: float
-    weight_growth_max: float
-    weight_norm_floor: float
-    max_consecutive_restores: int
-    checkpoint_interval_samples: int
-    checkpoint_path: str
+    phi_max: float = param("upper end of the plausible band [0, phi_max] of phi_hat; outside it "
+                           "the last good weights are restored, dimensionless", 0.0, 1.0)
+    max_phi_rate_per_s: float = param("largest plausible |d phi_hat / dt|, 1/s", 1.0e-6, 1.0e3)
+    weight_norm_max: float = param("largest plausible L2 norm of all network weights and biases, "
+                                   "dimensionless", 1.0e-3, 1.0e9)
+    weight_growth_max: float = param("largest plausible growth factor of the weight norm from one "
+                                     "good sample to the next, judged against max(last good "
+                                     "norm, weight_norm_floor), dimensionless", 1.0, 1.0e6)
+    weight_norm_floor: float = param("norm below which growth is not judged relatively (a "
+                                     "near-zero norm doubles on any ordinary step), "
+                                     "dimensionless", 0.0, 1.0e6)
+    max_consecutive_restores: int = param("restores in a row after which the estimate is "
+                                          "published with confidence 0 and the health is ERROR",
+                                          1, 100000)
+    checkpoint_interval_samples: int = param("write a checkpoint every this many good samples, "
+                                             "samples (0: never)", 0, 10_000_000)
+    checkpoint_path: str = param("checkpoint file (torch.save); empty: no checkpoints")
 
-    def __post_init__(self) -> None:
-        for spec in PARAMETER_SPECS:
-            spec.check(getattr(self, spec.name.split(".", 1)[1]), "GuardConfig", spec.name)
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any], file: str | Path = "(parameters)",
-                    node: str = NODE_NAME) -> GuardConfig:
-        """From the PINN's ros__parameters (nested or flat); reads ``safety.*`` only."""
-        return cls(**strip(validate(PARAMETER_SPECS, params, file, node, prefix="safety."), "safety."))
+#: Declared ROS parameters of the PINN's ``safety`` sub-mapping (config/safety.yaml).
+PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(GuardConfig, SAFETY_PREFIX)
 
 
 def load_guard_config(path: str | Path | None = None) -> GuardConfig:
@@ -267,7 +248,8 @@ class GuardedEstimator:
                 and self._good_since_checkpoint >= c.checkpoint_interval_samples:
             self.checkpoint(c.checkpoint_path)
 
-    def _restore(self, meas: Measurement, reason: str, loss: float, excitation: float) -> FaultEstimate:
+    def _restore(self, meas: Measurement, reason: str, loss: float,
+                 excitation: float) -> FaultEstimate:
         self.counters["restores"] += 1
         self.counters[reason] += 1
         self.consecutive_restores += 1
@@ -330,7 +312,8 @@ class GuardedEstimator:
         except FileNotFoundError:
             raise CheckpointError(f"{file}: checkpoint not found") from None
         except Exception as exc:  # noqa: BLE001 - torn/corrupt/unsafe file
-            raise CheckpointError(f"{file}: unreadable checkpoint ({type(exc).__name__}: {exc})") from None
+            raise CheckpointError(f"{file}: unreadable checkpoint "
+                                  f"({type(exc).__name__}: {exc})") from None
         if not isinstance(payload, dict) or payload.get("kind") != CHECKPOINT_KIND:
             raise CheckpointError(f"{file}: not a {CHECKPOINT_KIND}")
         if payload.get("version") != CHECKPOINT_VERSION:
@@ -343,13 +326,15 @@ class GuardedEstimator:
             last = guard["last_good"]
             self._last_good = FaultEstimate(**last) if last is not None else None
             self._last_good_phi = float(guard["last_good_phi"])
-            self._last_good_t_s = None if guard["last_good_t_s"] is None else float(guard["last_good_t_s"])
+            t_good = guard["last_good_t_s"]
+            self._last_good_t_s = None if t_good is None else float(t_good)
             self._good_norm = float(guard["good_norm"])
             self.consecutive_restores = int(guard["consecutive_restores"])
             counters = dict(guard["counters"])
         except Exception as exc:  # noqa: BLE001 - shape/formulation mismatch, missing keys
             self.estimator.load_state_dict(before)
-            raise CheckpointError(f"{file}: does not fit this estimator ({type(exc).__name__}: {exc})") from None
+            raise CheckpointError(f"{file}: does not fit this estimator "
+                                  f"({type(exc).__name__}: {exc})") from None
         self.counters.update({k: int(v) for k, v in counters.items() if k in self.counters})
         self._good_state = copy.deepcopy(self.estimator.state_dict())
         self._good_since_checkpoint = 0

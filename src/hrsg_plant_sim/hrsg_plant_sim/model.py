@@ -23,8 +23,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_core.config import ConfigError, read_yaml_file
 from hrsg_core.paths import config_path
+from hrsg_core.schema import ParamSpec, build, param, specs, validate
 from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
 
 
@@ -36,25 +37,23 @@ class ModelParams:
     m_in_kg: the paper's m_in multiplying d6, kg.
     """
 
-    K1: float
-    K2: float
-    K3: float
-    m_in_kg: float
+    K1: float = param("H/Cp, K*(kg/s steam)/(kg/s fuel)", 1e-6, 1e6)
+    K2: float = param("1/(rho_s V_s), 1/kg", 1e-9, 1.0)
+    K3: float = param("1/m_out, 1/kg", 1e-9, 1.0)
+    m_in_kg: float = param("the paper's m_in multiplying d6, kg", 0.0, 1e6)
 
     def scaled(self, K1: float = 1.0, K2: float = 1.0, K3: float = 1.0) -> ModelParams:
         """Model mismatch: a copy with K1, K2, K3 multiplied by the given factors."""
         return replace(self, K1=self.K1 * K1, K2=self.K2 * K2, K3=self.K3 * K3)
 
 
-
-
 @dataclass(frozen=True)
 class ValveParams:
     """Spray valve: range 0..u_max_kg_s, rate limit, position-transmitter noise."""
 
-    u_max_kg_s: float
-    rate_limit_kg_s2: float
-    position_noise_kg_s: float
+    u_max_kg_s: float = param("valve range (spray-flow equivalent), kg/s", 0.01, 1e3)
+    rate_limit_kg_s2: float = param("stroke rate limit, kg/s per s", 1e-6, 1e3)
+    position_noise_kg_s: float = param("position-transmitter noise (std), kg/s", 0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -113,7 +112,7 @@ def steady_x1_c(p: ModelParams, x2_c: float, d: Disturbances) -> float:
     return x2_c + (p.K1 * d.d1 - d.d3) / d.d7
 
 
-def spray_for_setpoint_kg_s(p: ModelParams, x1_ref_c: float, d: Disturbances) -> float:
+def spray_for_setpoint_kg_s(p: ModelParams, x1_ref_c: Any, d: Disturbances) -> Any:
     """Effective spray that holds x1 at ``x1_ref_c`` in steady state (may be < 0: no spray can).
 
     From dx1/dt = 0: x2* = x1_ref - (K1 d1 - d3)/d7; from dx2/dt = 0:
@@ -123,31 +122,19 @@ def spray_for_setpoint_kg_s(p: ModelParams, x1_ref_c: float, d: Disturbances) ->
     return (d.d2 * (d.d4 - x2_star) + p.m_in_kg * d.d6) / (x2_star - d.d5)
 
 
+#: Allowed range of each nominal disturbance in config/plant.yaml (units: signals.Disturbances).
+_NOMINAL_RANGES: dict[str, tuple[float, float]] = {
+    "d1": (0, 1e3), "d2": (0.1, 1e3), "d3": (-1e5, 1e5), "d4": (0, 700), "d5": (0, 400),
+    "d6": (-10, 10), "d7": (0.1, 1e3)}
 
-
-
-
-def _number(raw: Mapping[str, Any], key: str, file: Path, lo: float, hi: float, section: str) -> float:
-    full = f"{section}.{key}"
-    if key not in raw:
-        raise ConfigError(file, full, "missing")
-    value = raw[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(file, full, f"must be a number in [{lo}, {hi}], got {value!r}")
-    x = finite_float(value, file, full, f"a number in [{lo}, {hi}]")
-    if not (lo <= x <= hi):
-        raise ConfigError(file, full, f"{value} is outside the allowed range [{lo}, {hi}]")
-    return x
-
-
-def _section(raw: Mapping[str, Any], name: str, keys: set[str], file: Path) -> Mapping[str, Any]:
-    sec = raw.get(name)
-    if not isinstance(sec, Mapping):
-        raise ConfigError(file, name, "missing or not a mapping")
-    unknown = set(sec) - keys
-    if unknown:
-        raise ConfigError(file, f"{name}.{sorted(unknown)[0]}", f"unknown key (allowed: {sorted(keys)})")
-    return sec
+#: Every key of config/plant.yaml.
+PLANT_FILE_SPECS: tuple[ParamSpec, ...] = (
+    specs(ModelParams, "model.")
+    + tuple(ParamSpec(f"nominal_disturbances.{k}", f"nominal {k}", float, *_NOMINAL_RANGES[k])
+            for k in DISTURBANCE_NAMES)
+    + specs(ValveParams, "valve.")
+    + (ParamSpec("setpoint_c", "outlet temperature setpoint, degC", float, 0.0, 700.0),
+       ParamSpec("integrator.substeps", "RK4 substeps per sample interval", int, 1, 1000)))
 
 
 def load_model_config(path: str | Path | None = None) -> ModelConfig:
@@ -156,30 +143,8 @@ def load_model_config(path: str | Path | None = None) -> ModelConfig:
     raw = read_yaml_file(file)
     if not isinstance(raw, Mapping):
         raise ConfigError(file, "(file)", "top level must be a mapping")
-    allowed = {"model", "nominal_disturbances", "valve", "setpoint_c", "integrator"}
-    unknown = set(raw) - allowed
-    if unknown:
-        raise ConfigError(file, sorted(unknown)[0], f"unknown key (allowed: {sorted(allowed)})")
-    m = _section(raw, "model", {"K1", "K2", "K3", "m_in_kg"}, file)
-    params = ModelParams(
-        K1=_number(m, "K1", file, 1e-6, 1e6, "model"),
-        K2=_number(m, "K2", file, 1e-9, 1.0, "model"),
-        K3=_number(m, "K3", file, 1e-9, 1.0, "model"),
-        m_in_kg=_number(m, "m_in_kg", file, 0.0, 1e6, "model"),
-    )
-    n = _section(raw, "nominal_disturbances", set(DISTURBANCE_NAMES), file)
-    ranges = {"d1": (0, 1e3), "d2": (0.1, 1e3), "d3": (-1e5, 1e5), "d4": (0, 700), "d5": (0, 400),
-              "d6": (-10, 10), "d7": (0.1, 1e3)}
-    nominal = Disturbances(**{k: _number(n, k, file, *ranges[k], "nominal_disturbances")
-                              for k in DISTURBANCE_NAMES})
-    v = _section(raw, "valve", {"u_max_kg_s", "rate_limit_kg_s2", "position_noise_kg_s"}, file)
-    valve = ValveParams(
-        u_max_kg_s=_number(v, "u_max_kg_s", file, 0.01, 1e3, "valve"),
-        rate_limit_kg_s2=_number(v, "rate_limit_kg_s2", file, 1e-6, 1e3, "valve"),
-        position_noise_kg_s=_number(v, "position_noise_kg_s", file, 0.0, 10.0, "valve"),
-    )
-    integ = _section(raw, "integrator", {"substeps"}, file)
-    substeps = int(_number(integ, "substeps", file, 1, 1000, "integrator"))
-    setpoint = _number(raw, "setpoint_c", file, 0.0, 700.0, "(top)")
-    return ModelConfig(params=params, nominal=nominal, valve=valve, setpoint_c=setpoint,
-                       substeps=substeps, source=str(file))
+    v = validate(PLANT_FILE_SPECS, raw, file, "")
+    nominal = Disturbances(**{k: v[f"nominal_disturbances.{k}"] for k in DISTURBANCE_NAMES})
+    return ModelConfig(params=build(ModelParams, v, "model."), nominal=nominal,
+                       valve=build(ValveParams, v, "valve."), setpoint_c=v["setpoint_c"],
+                       substeps=v["integrator.substeps"], source=str(file))

@@ -102,8 +102,9 @@ def _rk4_foh(K1: float, K2: float, K3: float, m_in: float, x1: float, x2: float,
     """RK4 on eq. 2 over one interval, d linear from a* (start) to b* (end), d6 and u held.
 
     Eq. 2 is rewritten with s in [0, 1] as dx1 = A(s) + C(s)(x2 - x1), dx2 = F(s) - G(s) x2 with
-    A = K2 (K1 d1 - d3), C = K2 d7, F = K3 (d2 d4 + u d5 + m_in d6), G = K3 (d2 + u)
-    (tests check it against model.x1_rate_c_s / x2_rate_c_s and solve_ivp).
+    A = K2 (K1 d1 - d3), C = K2 d7, F = K3 (d2 d4 + u d5 + m_in d6), G = K3 (d2 + u).
+    Equal (to rounding) to RK4 on model.x1_rate_c_s / x2_rate_c_s, tested on random states and
+    inputs (tests/unit/test_plant.py); written out because calling them changes the float64 bits.
     """
     e1, e2, e3, e4, e5, e7 = b1 - a1, b2 - a2, b3 - a3, b4 - a4, b5 - a5, b7 - a7
     A0, A1 = K2 * (K1 * a1 - a3), K2 * (K1 * e1 - e3)
@@ -289,7 +290,8 @@ class Plant:
         """
         k = self._k
         if k > self.n_samples:
-            raise RuntimeError(f"scenario {self.scenario.name} is finished ({self.n_samples} samples)")
+            raise RuntimeError(f"scenario {self.scenario.name} is finished "
+                               f"({self.n_samples} samples)")
         t = k * self.dt_s
         meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=self._x1 + self._noise[k],
                            d=self.disturbances(k), u_cmd_kg_s=self._u_cmd,
@@ -303,7 +305,8 @@ class Plant:
         """Valve (clamp, rate limit, fault, leak), then eq. 2 by RK4 from t_k to t_k+1; k += 1."""
         k = self._k
         if k >= self.n_samples:
-            raise RuntimeError(f"scenario {self.scenario.name} is finished ({self.n_samples} samples)")
+            raise RuntimeError(f"scenario {self.scenario.name} is finished "
+                               f"({self.n_samples} samples)")
         u = float(u_cmd_kg_s)
         if not math.isfinite(u):
             raise ValueError(f"valve command must be finite, got {u_cmd_kg_s!r} at sample {k}")
@@ -332,7 +335,8 @@ class Plant:
         disturbances with drift); ``u_cmd_needed_kg_s`` = (u_eff_needed - leak u_max)/(1 - phi).
         """
         n = self.n_samples
-        d = Disturbances(*(np.asarray(getattr(self, f"_d{i}")[:n]) for i in range(1, 8)))
+        d = Disturbances(*(np.asarray(getattr(self, f"_d{i}")[:n])  # type: ignore[arg-type]
+                           for i in range(1, 8)))
         sp = np.asarray(self._setpoint[:n])
         phi = np.asarray(self._phi[:n])
         leak_kg_s = np.asarray(self._leak[:n]) * self.valve.u_max_kg_s

@@ -7,7 +7,7 @@ model mismatch and the seed. Layout::
 
     name: pareh_sar_valve_degradation_1h
     duration_s: 3600          # samples t_k = k dt_s, k = 0 .. n_samples-1, n = floor(duration/dt)
-    dt_s: 1.0
+    dt_s: 1.0                 # within hrsg_core.config.SAMPLE_PERIOD_RANGE_S ([0.5, 10] s)
     warmup_s: 300             # excluded from metrics (default 0)
     converge_window_s: 300    # after each phi jump, excluded from phi_rmse only (default 300)
     seed: 7                   # default 0
@@ -25,7 +25,7 @@ model mismatch and the seed. Layout::
 PWL semantics: linear between points, held outside them; two points at one t are a jump (the
 value at that t is the later point's). Every profile may also be given as a bare number.
 
-Choices the issue left open:
+Choices made here (docs/method-notes.md):
 - ``d6`` (dd4/dt) is derived from the d4 profile unless ``d6`` is given explicitly:
   :meth:`Scenario.disturbances_at` returns the profile's right-hand slope; the simulator uses the
   slope of d4 (drift included) over each sample interval, which is the same number when the d4
@@ -36,7 +36,8 @@ Choices the issue left open:
 - Combined ranges (nominal x scale + offset) are checked where the nominal is known, by
   :meth:`Scenario.check_against` (the simulator calls it).
 
-Every error is a :class:`hrsg_plant_sim.model.ConfigError` naming file, key and allowed range.
+Every error is a :class:`hrsg_core.config.ConfigError` naming file, key and allowed range
+(numbers and sections checked by :func:`hrsg_core.config.check_number` / ``check_mapping``).
 """
 from __future__ import annotations
 
@@ -52,7 +53,13 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_core.config import (
+    ConfigError,
+    check_mapping,
+    check_number,
+    check_sample_period,
+    read_yaml_file,
+)
 from hrsg_core.paths import config_path
 from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
 from hrsg_plant_sim.model import ModelConfig
@@ -296,6 +303,9 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p
+    if p.is_dir():
+        raise ConfigError(p, "(file)", "is a directory, expected a scenario YAML file or the name "
+                          f"of a shipped scenario ({', '.join(list_scenarios())})")
     text = str(name_or_path)
     if "/" not in text and "\\" not in text and not text.endswith((".yaml", ".yml")):
         candidate = scenarios_dir() / f"{text}.yaml"
@@ -313,7 +323,8 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
 
-def apply_overrides(raw: dict[str, Any], overrides: Sequence[str], file: str | Path) -> dict[str, Any]:
+def apply_overrides(raw: dict[str, Any], overrides: Sequence[str],
+                    file: str | Path) -> dict[str, Any]:
     """Apply ``key=value`` strings (dotted keys, YAML values) to ``raw`` in place; returns it."""
     for item in overrides:
         if not isinstance(item, str) or "=" not in item:
@@ -337,7 +348,8 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[str], file: str | P
                 node[part] = nxt
             if not isinstance(nxt, dict):
                 raise ConfigError(file, ".".join(parts[:depth + 1]),
-                                  f"--set {key}: this key holds a {type(nxt).__name__}, not a mapping")
+                                  f"--set {key}: this key holds a {type(nxt).__name__}, "
+                                  "not a mapping")
             node = nxt
         node[parts[-1]] = value
     return raw
@@ -351,28 +363,9 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _num(v: Any, file: Path, key: str, lo: float, hi: float, *, lo_open: bool = False) -> float:
-    rng = f"({lo}, {hi}]" if lo_open else f"[{lo}, {hi}]"
-    if not _is_number(v):
-        raise ConfigError(file, key, f"must be a number in {rng}, got {v!r}")
-    x = finite_float(v, file, key, f"a number in {rng}")
-    if x > hi or x < lo or (lo_open and x == lo):
-        raise ConfigError(file, key, f"{v} is outside the allowed range {rng}")
-    return x
-
-
-def _mapping(v: Any, file: Path, key: str, allowed: Sequence[str]) -> Mapping[str, Any]:
-    if not isinstance(v, Mapping):
-        raise ConfigError(file, key, f"must be a mapping with keys from {sorted(allowed)}, got {v!r}")
-    for k in v:
-        if k not in allowed:
-            raise ConfigError(file, f"{key}.{k}", f"unknown key (allowed: {sorted(allowed)})")
-    return v
-
-
 def _profile(v: Any, file: Path, key: str, lo: float, hi: float) -> Profile:
     if _is_number(v):
-        return Profile.constant(_num(v, file, key, lo, hi))
+        return Profile.constant(check_number(v, file, key, lo, hi))
     if not isinstance(v, list) or not v:
         raise ConfigError(file, key, "must be a number or a non-empty list of [t_s, value] pairs "
                                      f"with values in [{lo}, {hi}]")
@@ -382,10 +375,11 @@ def _profile(v: Any, file: Path, key: str, lo: float, hi: float) -> Profile:
         pkey = f"{key}[{i}]"
         if not isinstance(point, (list, tuple)) or len(point) != 2:
             raise ConfigError(file, pkey, f"must be a pair [t_s, value], got {point!r}")
-        t = _num(point[0], file, f"{pkey}.t_s", 0.0, _T_MAX_S)
-        x = _num(point[1], file, f"{pkey}.value", lo, hi)
+        t = check_number(point[0], file, f"{pkey}.t_s", 0.0, _T_MAX_S)
+        x = check_number(point[1], file, f"{pkey}.value", lo, hi)
         if times and t < times[-1]:
-            raise ConfigError(file, pkey, f"times must be non-decreasing: t = {t} after {times[-1]}")
+            raise ConfigError(file, pkey,
+                              f"times must be non-decreasing: t = {t} after {times[-1]}")
         if len(times) >= 2 and t == times[-1] == times[-2]:
             raise ConfigError(file, pkey, f"more than two points at t = {t} (a jump is two points)")
         times.append(t)
@@ -396,26 +390,23 @@ def _profile(v: Any, file: Path, key: str, lo: float, hi: float) -> Profile:
 def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
     if not isinstance(raw, Mapping):
         raise ConfigError(file, "(file)", "top level must be a mapping")
-    for k in raw:
-        if k not in _TOP_KEYS:
-            raise ConfigError(file, str(k), f"unknown key (allowed: {sorted(_TOP_KEYS)})")
-    for k in ("name", "duration_s", "dt_s", "setpoint_c"):
-        if k not in raw:
-            raise ConfigError(file, k, "missing (required)")
+    check_mapping(raw, file, "", _TOP_KEYS, required=("name", "duration_s", "dt_s", "setpoint_c"))
 
     name = raw["name"]
     if not isinstance(name, str) or not re.match(r"^[A-Za-z0-9_.-]+$", name):
-        raise ConfigError(file, "name", f"must be a non-empty string of [A-Za-z0-9_.-], got {name!r}")
-    dt_s = _num(raw["dt_s"], file, "dt_s", 0.0, 60.0, lo_open=True)
-    duration_s = _num(raw["duration_s"], file, "duration_s", 0.0, _T_MAX_S, lo_open=True)
+        raise ConfigError(file, "name",
+                          f"must be a non-empty string of [A-Za-z0-9_.-], got {name!r}")
+    dt_s = check_sample_period(raw["dt_s"], file, "dt_s")
+    duration_s = check_number(raw["duration_s"], file, "duration_s", 0.0, _T_MAX_S, lo_open=True)
     if duration_s <= dt_s:
         raise ConfigError(file, "duration_s", f"{duration_s} must be > dt_s = {dt_s}")
     if duration_s / dt_s > _MAX_SAMPLES:
         raise ConfigError(file, "duration_s", f"duration_s / dt_s must be <= {_MAX_SAMPLES}")
-    warmup_s = _num(raw.get("warmup_s", 0.0), file, "warmup_s", 0.0, duration_s)
+    warmup_s = check_number(raw.get("warmup_s", 0.0), file, "warmup_s", 0.0, duration_s)
     if warmup_s >= duration_s:
         raise ConfigError(file, "warmup_s", f"{warmup_s} must be < duration_s = {duration_s}")
-    converge_s = _num(raw.get("converge_window_s", 300.0), file, "converge_window_s", 0.0, _T_MAX_S)
+    converge_s = check_number(raw.get("converge_window_s", 300.0), file, "converge_window_s", 0.0,
+                              _T_MAX_S)
     seed = raw.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**63:
         raise ConfigError(file, "seed", f"must be an integer in [0, 2**63), got {seed!r}")
@@ -423,29 +414,30 @@ def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
 
     initial = None
     if raw.get("initial") is not None:
-        ini = _mapping(raw["initial"], file, "initial", ("x1_c", "x2_c"))
+        ini = check_mapping(raw["initial"], file, "initial", ("x1_c", "x2_c"))
         for k in ("x1_c", "x2_c"):
             if k not in ini:
                 raise ConfigError(file, f"initial.{k}", "missing (give both x1_c and x2_c)")
-        initial = InitialState(_num(ini["x1_c"], file, "initial.x1_c", *_TEMP_RANGE),
-                               _num(ini["x2_c"], file, "initial.x2_c", *_TEMP_RANGE))
+        initial = InitialState(check_number(ini["x1_c"], file, "initial.x1_c", *_TEMP_RANGE),
+                               check_number(ini["x2_c"], file, "initial.x2_c", *_TEMP_RANGE))
 
     specs: dict[str, DisturbanceSpec] = {}
     drift = Drift()
     dist = raw.get("disturbances")
     if dist is not None:
-        dist = _mapping(dist, file, "disturbances", (*DISTURBANCE_NAMES, "drift"))
+        dist = check_mapping(dist, file, "disturbances", (*DISTURBANCE_NAMES, "drift"))
         for dname, spec in dist.items():
             key = f"disturbances.{dname}"
             if dname == "drift":
-                dr = _mapping(spec, file, key, ("d1_rel", "d4_c", "tau_s"))
+                dr = check_mapping(spec, file, key, ("d1_rel", "d4_c", "tau_s"))
                 drift = Drift(
-                    d1_rel=_num(dr.get("d1_rel", 0.0), file, f"{key}.d1_rel", 0.0, 0.2),
-                    d4_c=_num(dr.get("d4_c", 0.0), file, f"{key}.d4_c", 0.0, 50.0),
-                    tau_s=_num(dr.get("tau_s", 600.0), file, f"{key}.tau_s", 0.0, 1e6, lo_open=True),
+                    d1_rel=check_number(dr.get("d1_rel", 0.0), file, f"{key}.d1_rel", 0.0, 0.2),
+                    d4_c=check_number(dr.get("d4_c", 0.0), file, f"{key}.d4_c", 0.0, 50.0),
+                    tau_s=check_number(dr.get("tau_s", 600.0), file, f"{key}.tau_s", 0.0, 1e6,
+                                       lo_open=True),
                 )
                 continue
-            sp = _mapping(spec, file, key, ("value", "scale", "offset"))
+            sp = check_mapping(spec, file, key, ("value", "scale", "offset"))
             if not sp:
                 raise ConfigError(file, key, "needs one of value, scale, offset")
             if "value" in sp and ("scale" in sp or "offset" in sp):
@@ -462,7 +454,7 @@ def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
     phi = Profile.constant(0.0)
     leak = Profile.constant(0.0)
     if raw.get("fault") is not None:
-        fault = _mapping(raw["fault"], file, "fault", ("phi", "leak"))
+        fault = check_mapping(raw["fault"], file, "fault", ("phi", "leak"))
         if "phi" in fault:
             phi = _profile(fault["phi"], file, "fault.phi", 0.0, 1.0)
         if "leak" in fault:
@@ -470,14 +462,14 @@ def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
 
     noise_x1_c = 0.1
     if raw.get("noise") is not None:
-        noise = _mapping(raw["noise"], file, "noise", ("x1_c",))
-        noise_x1_c = _num(noise.get("x1_c", 0.1), file, "noise.x1_c", 0.0, 10.0)
+        noise = check_mapping(raw["noise"], file, "noise", ("x1_c",))
+        noise_x1_c = check_number(noise.get("x1_c", 0.1), file, "noise.x1_c", 0.0, 10.0)
 
     mismatch = {"K1": 1.0, "K2": 1.0, "K3": 1.0}
     if raw.get("plant_mismatch") is not None:
-        mm = _mapping(raw["plant_mismatch"], file, "plant_mismatch", ("K1", "K2", "K3"))
+        mm = check_mapping(raw["plant_mismatch"], file, "plant_mismatch", ("K1", "K2", "K3"))
         for k, v in mm.items():
-            mismatch[k] = _num(v, file, f"plant_mismatch.{k}", *_MISMATCH_RANGE)
+            mismatch[k] = check_number(v, file, f"plant_mismatch.{k}", *_MISMATCH_RANGE)
 
     return Scenario(
         name=name, source=str(file), duration_s=duration_s, dt_s=dt_s, warmup_s=warmup_s,
