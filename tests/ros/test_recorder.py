@@ -4,7 +4,7 @@ A publisher process publishes every hrsg_msgs type, /clock and /diagnostics at k
 (tests/ros/msg_samples.py); ``python -m hrsg_bags.recorder --all-hrsg`` records them. The
 bag is read back with rosbags (typestore from the bag's schemas) and with mcap + mcap_ros2,
 and every field is compared with what was published. A SIGKILLed recorder's bag is recovered
-with ``python -m hrsg_bags.bagio recover`` and read back up to its last complete chunk.
+with ``python -m hrsg_bags recover`` and read back up to its last complete chunk.
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ import yaml
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from hrsg_bags import bagio  # noqa: E402
+import hrsg_bags as bags  # noqa: E402
+from hrsg_bags import provenance  # noqa: E402
 from msg_samples import SAMPLE_TOPICS, Proc, assert_same, pick_domain_id, ros_env, sample  # noqa: E402
 
 
@@ -50,8 +51,8 @@ def _stamp_ns(fields: dict[str, Any]) -> int:
 def _check_against_published(bag: Path, counts: dict[str, int] | None, t0_ns: int, t1_ns: int,
                              expect_prefix: bool = False) -> dict[str, int]:
     """Both readers return exactly the published messages (or a prefix of them) in order."""
-    by_rosbags = bagio.read_bag_rosbags(bag)
-    by_mcap = bagio.read_bag_mcap(bag)
+    by_rosbags = bags.read_bag_rosbags(bag)
+    by_mcap = bags.read_bag_mcap(bag)
     assert set(by_rosbags) == set(SAMPLE_TOPICS), sorted(by_rosbags)
     assert set(by_mcap) == set(SAMPLE_TOPICS), sorted(by_mcap)
     got: dict[str, int] = {}
@@ -61,7 +62,7 @@ def _check_against_published(bag: Path, counts: dict[str, int] | None, t0_ns: in
         if counts is not None and not expect_prefix:
             assert len(a) == counts[topic], f"{topic}: {len(a)} recorded, {counts[topic]} published"
         for k, (ra, rb) in enumerate(zip(a, b)):
-            expected = bagio.ros_message_to_dict(sample(topic, k))
+            expected = bags.ros_message_to_dict(sample(topic, k))
             assert_same(ra.fields, expected, f"rosbags {topic}[{k}]")
             assert_same(rb.fields, expected, f"mcap {topic}[{k}]")
             assert ra.log_time_ns == rb.log_time_ns
@@ -82,7 +83,7 @@ def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
     assert meta["files"][0]["message_count"] == meta["message_count"]
     topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
     assert set(topics) == set(SAMPLE_TOPICS)
-    channels = bagio.mcap_channels(bag)
+    channels = bags.mcap_channels(bag)
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     for name, entry in topics.items():
@@ -97,13 +98,13 @@ def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
         assert qos[0]["liveliness"] == "automatic"
         assert set(qos[0]["deadline"]) == {"sec", "nsec"}
         # the type hash is rosidl's, and rosbags computes the same from the bag's own schema
-        assert tm["type_description_hash"] == bagio.type_description_hash(tm["type"])
+        assert tm["type_description_hash"] == bags.type_description_hash(tm["type"])
         ch = channels[name]
         assert ch["schema_name"] == tm["type"] and ch["schema_encoding"] == "ros2msg"
         assert ch["message_encoding"] == "cdr"
         assert ch["metadata"]["topic_type_hash"] == tm["type_description_hash"]
-        assert bagio.qos_profiles_from_yaml(ch["metadata"]["offered_qos_profiles"]) == \
-            bagio.qos_profiles_from_yaml(qos)
+        assert bags.qos_profiles_from_yaml(ch["metadata"]["offered_qos_profiles"]) == \
+            bags.qos_profiles_from_yaml(qos)
         store = get_typestore(Stores.EMPTY)
         store.register(get_types_from_msg(ch["schema_data"], tm["type"]))
         assert store.hash_rihs01(tm["type"]) == tm["type_description_hash"]
@@ -113,20 +114,24 @@ def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> Non
     env = ros_env(pick_domain_id(1))
     bag = tmp_path / "bag"
     t0 = time.time_ns()
-    rec = _recorder(bag, env, "--chunk-size-bytes", "2048")
+    rec = _recorder(bag, env, "--chunk-size-bytes", "2048", "--expect-samples", "6",
+                    "--custom-data", "hrsg_synthetic=true", "hrsg_note=a=b")
     pub = _publisher(env, "--count", "6")
     pub.wait_line("publisher: acked", 60)
     assert pub.wait(20) == 0
     rec.p.send_signal(signal.SIGINT)
     assert rec.wait(30) == 0, "\n".join(rec.all)
     t1 = time.time_ns()
+    # every expected sample is in: a complete recording, with the provenance it was given
+    assert bags.read_metadata(bag)["custom_data"] == {"hrsg_synthetic": "true",
+                                                      "hrsg_note": "a=b"}
     assert any(line.startswith("recorder: closed") for line in rec.all), rec.all
     assert any(line.startswith("recorder: matched /hrsg/measurement publishers=1")
                for line in rec.all), rec.all
     counts = {t: 6 for t in SAMPLE_TOPICS}
     _check_against_published(bag, counts, t0, t1)
     _check_metadata(bag, counts)
-    ok, text = bagio.readers_agree(bag)
+    ok, text = bags.readers_agree(bag)
     assert ok, text
 
 
@@ -136,13 +141,30 @@ def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> 
     rec = _recorder(bag, env)
     rec.p.send_signal(signal.SIGTERM)
     assert rec.wait(30) == 0, "\n".join(rec.all)
-    meta = bagio.read_metadata(bag)
+    meta = bags.read_metadata(bag)
     assert meta["message_count"] == 0
+    # no --expect-samples: nobody said the recording was complete, so it is marked cut short
+    assert meta["custom_data"] == provenance.interruption(provenance.BY_STOP, 0, None)
     names = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
     assert names == set(SAMPLE_TOPICS)
     assert all(t["message_count"] == 0 for t in meta["topics_with_message_count"])
-    assert bagio.read_bag_rosbags(bag) == {t: [] for t in SAMPLE_TOPICS}
-    assert bagio.read_bag_mcap(bag) == {t: [] for t in SAMPLE_TOPICS}
+    assert bags.read_bag_rosbags(bag) == {t: [] for t in SAMPLE_TOPICS}
+    assert bags.read_bag_mcap(bag) == {t: [] for t in SAMPLE_TOPICS}
+
+
+def test_recorder_stopped_before_the_expected_samples_marks_the_bag(tmp_path: Path) -> None:
+    env = ros_env(pick_domain_id(4))
+    bag = tmp_path / "bag"
+    rec = _recorder(bag, env, "--expect-samples", "10", "--custom-data", "hrsg_synthetic=true")
+    pub = _publisher(env, "--count", "6")
+    pub.wait_line("publisher: acked", 60)
+    assert pub.wait(20) == 0
+    rec.p.send_signal(signal.SIGTERM)
+    assert rec.wait(30) == 0, "\n".join(rec.all)
+    last = bags.ros_message_to_dict(sample("/hrsg/measurement", 5))["header"]["stamp"]
+    last_ns = last["sec"] * 1_000_000_000 + last["nanosec"]
+    assert bags.read_metadata(bag)["custom_data"] == {
+        "hrsg_synthetic": "true", **provenance.interruption(provenance.BY_STOP, 6, last_ns)}
 
 
 def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) -> None:
@@ -151,7 +173,8 @@ def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) 
     t0 = time.time_ns()
     rec = _recorder(bag, env, "--chunk-period-s", "0.2", "--chunk-size-bytes", "1000000")
     # batch 1 (k = 0..4), pause > chunk period so it is on disk, batch 2 (k = 5..9), then kill
-    pub = _publisher(env, "--count", "5", "--batches", "2", "--pause-s", "1.0", "--period-s", "0.01")
+    pub = _publisher(env, "--count", "5", "--batches", "2", "--pause-s", "1.0",
+                     "--period-s", "0.01")
     pub.wait_line("publisher: acked first=0", 60)
     pub.wait_line("publisher: acked first=5", 30)
     rec.p.send_signal(signal.SIGKILL)
@@ -159,10 +182,10 @@ def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) 
     pub.wait(20)
     t1 = time.time_ns()
     assert not (bag / "metadata.yaml").exists(), "a killed recorder cannot have closed the bag"
-    with pytest.raises(Exception):
-        bagio.read_bag_rosbags(bag)
+    with pytest.raises(bags.BagError, match="metadata.yaml not found"):
+        bags.read_bag_rosbags(bag)
 
-    result = subprocess.run([sys.executable, "-m", "hrsg_bags.bagio", "recover", str(bag)],
+    result = subprocess.run([sys.executable, "-m", "hrsg_bags", "recover", str(bag)],
                             capture_output=True, text=True, env=env, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "recovered" in result.stdout
@@ -172,12 +195,13 @@ def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) 
     got = _check_against_published(bag, None, t0, t1, expect_prefix=True)
     assert all(n >= 5 for n in got.values()), got
     assert all(n <= 10 for n in got.values()), got
-    meta = bagio.read_metadata(bag)
+    meta = bags.read_metadata(bag)
     assert meta["custom_data"]["hrsg_recovered"] == "true"
+    assert meta["custom_data"]["hrsg_interrupted"] == "true"
     assert meta["message_count"] == sum(got.values())
     _check_metadata(bag, got)
-    ok, text = bagio.readers_agree(bag)
+    ok, text = bags.readers_agree(bag)
     assert ok, text
     # recovering again is a no-op on a complete bag
-    again = bagio.recover(bag)
+    again = bags.recover(bag)
     assert again.already_complete

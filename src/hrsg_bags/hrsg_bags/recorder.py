@@ -16,30 +16,35 @@ Behaviour
   never silently missed.
 * Log time = DDS reception time (system clock, ns); publish time = the message's header stamp
   (``Clock.clock`` for /clock); sequence = publisher's DDS sequence number. See
-  :mod:`hrsg_bags.bagio` for the bag format.
+  :mod:`hrsg_bags.writer` for the bag format.
 * A topic's MCAP channel is created at its first message, with the offered QoS profiles of the
   publishers the graph knows at that moment (``get_publishers_info_by_topic``, as rosbag2) and
   the publisher's type hash. Topics that never got a message are added at close with the
   profiles known then (message_count 0), so metadata.yaml lists every requested topic.
 * Chunks close at ``chunk_size_bytes`` or every ``chunk_period_s`` (steady clock), so a
-  SIGKILL loses at most the last ``chunk_period_s`` of data: ``python -m hrsg_bags.bagio
+  SIGKILL loses at most the last ``chunk_period_s`` of data: ``python -m hrsg_bags
   recover DIR`` restores the rest.
-* The process prints ``recorder: ready`` (stdout, flushed) once every subscription exists,
-  ``recorder: matched TOPIC publishers=N`` when a topic first has a publisher, and on
-  SIGINT/SIGTERM drains pending messages, closes the bag (summary + metadata.yaml) and prints
-  ``recorder: closed DIR messages=N``. Exit code 0 on a clean close.
+* Provenance (:mod:`hrsg_bags.provenance`): ``--custom-data KEY=VALUE ...`` go to metadata.yaml's
+  ``custom_data``; a recording closed with fewer /hrsg/measurement messages than
+  ``--expect-samples N`` (without it: any recording) is marked ``hrsg_interrupted: "true"``
+  with the samples it holds and the stamp of the last.
+* The process (:class:`RecorderNode`, a managed lifecycle node; ``--managed``: it waits for
+  the lifecycle manager, else it configures and activates itself) prints ``recorder: ready``
+  (stdout, flushed) once every subscription exists, ``recorder: matched TOPIC publishers=N``
+  when a topic first has a publisher, and on SIGINT/SIGTERM drains pending messages, closes
+  the bag (summary + metadata.yaml) and prints ``recorder: closed DIR messages=N``. Exit code
+  0 on a clean close.
 * ``--report-links``: the recorder also publishes its subscriptions' MATCHED publisher counts on
   /diagnostics (status ``<node>: links``, one key/value per topic, sent whenever a count
-  changes; the format of :class:`hrsg_ros.graph.LinkReporter`, parsed by
-  ``ros_graph.parse_links``). A volatile reader keeps nothing that was published before it
-  matched the writer, so whoever starts the data flow (``hrsg replay --record``) waits for
-  these counts as well as for the publishers' own link reports.
+  changes; :class:`hrsg_ros.gate.LinkReporter`, parsed by :func:`hrsg_ros.gate.parse_links`).
+  Whoever starts the data flow (``hrsg replay --record``) waits for these counts as well as
+  for the publishers' own link reports.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
-import signal
 import sys
 import threading
 import time
@@ -47,16 +52,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags.bagio import (
-    DEFAULT_CHUNK_SIZE_BYTES,
-    HRSG_TOPIC_TYPES,
-    BagSummary,
-    BagWriter,
-    OfferedQos,
-    TopicSpec,
-    normalize_type_name,
-)
+from hrsg_bags import provenance
+from hrsg_bags.schemas import HRSG_TOPIC_TYPES, OfferedQos, TopicSpec, normalize_type_name
+from hrsg_bags.writer import DEFAULT_CHUNK_SIZE_BYTES, BagSummary, BagWriter
 from hrsg_core import names
+from hrsg_ros.lifecycle import ShellNode
 
 DEFAULT_CHUNK_PERIOD_S = 0.5
 DEFAULT_DEPTH = 1000
@@ -93,7 +93,8 @@ class BagRecorder:
                  chunk_size_bytes: int = DEFAULT_CHUNK_SIZE_BYTES,
                  chunk_period_s: float = DEFAULT_CHUNK_PERIOD_S, depth: int = DEFAULT_DEPTH,
                  best_effort_topics: Sequence[str] = (), compression: str = "none",
-                 log: Callable[[str, bool], None] = _say) -> None:
+                 log: Callable[[str, bool], None] = _say,
+                 custom_data: Mapping[str, str] | None = None) -> None:
         if not topics:
             raise ValueError("no topics to record")
         if chunk_period_s <= 0:
@@ -106,7 +107,7 @@ class BagRecorder:
         self._chunk_period_s = float(chunk_period_s)
         self._log = log
         self._writer = BagWriter(bag_dir, chunk_size_bytes=chunk_size_bytes,
-                                 compression=compression)
+                                 compression=compression, custom_data=custom_data)
         self.bag_dir = self._writer.bag_dir
         self._subscriptions: dict[str, Any] = {}
         self._matched: set[str] = set()
@@ -130,10 +131,7 @@ class BagRecorder:
                              else ReliabilityPolicy.RELIABLE),
                 durability=DurabilityPolicy.VOLATILE)
             events = SubscriptionEventCallbacks(
-                incompatible_qos=lambda info, t=topic: self._log(
-                    f"WARNING incompatible QoS on {t}: a publisher cannot be matched "
-                    f"(last policy kind {info.last_policy_kind}); its messages are NOT "
-                    "recorded (best-effort publisher? use --best-effort)", True))
+                incompatible_qos=functools.partial(self._on_incompatible_qos, topic))
             self._subscriptions[topic] = self._node.create_subscription(
                 cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos,
                 raw=True, event_callbacks=events)
@@ -161,6 +159,15 @@ class BagRecorder:
         """Per topic, messages written so far (topics without any message: 0)."""
         counts = self._writer.topic_counts()
         return {t: counts.get(t, 0) for t in self._topics}
+
+    def mark_interrupted(self, by: str) -> None:
+        """Record in the bag's custom_data that ``by`` (e.g. ``SIGINT``) cut it short, with the
+        /hrsg/measurement messages it holds and the stamp of the last
+        (:func:`hrsg_bags.provenance.interruption`)."""
+        topic = names.TOPIC_MEASUREMENT
+        samples = self._writer.topic_counts().get(topic, 0)
+        self._writer.update_custom_data(provenance.interruption(
+            by, samples, self._writer.last_publish_time_ns(topic)))
 
     def close(self) -> BagSummary:
         """Destroy subscriptions and timer, then close the bag (summary + metadata.yaml)."""
@@ -197,6 +204,11 @@ class BagRecorder:
                       f"installed {type_name} ({local}); the bag stores the publisher's", True)
         return spec
 
+    def _on_incompatible_qos(self, topic: str, info: Any) -> None:
+        self._log(f"WARNING incompatible QoS on {topic}: a publisher cannot be matched "
+                  f"(last policy kind {info.last_policy_kind}); its messages are NOT "
+                  "recorded (best-effort publisher? use --best-effort)", True)
+
     def _on_message(self, topic: str, data: bytes, info: Mapping[str, Any]) -> None:
         if self._closed:
             return
@@ -223,40 +235,6 @@ class BagRecorder:
             self._last_flush = now
 
 
-class RecorderLinkReporter:
-    """Publishes :meth:`BagRecorder.matched_publishers` on /diagnostics as ``<node>: links``
-    whenever a count changes (checked every 0.1 s on a steady timer); ``--report-links``."""
-
-    def __init__(self, node: Any, recorder: BagRecorder) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.clock import Clock, ClockType
-
-        from hrsg_ros import graph as graph
-
-        self._node = node
-        self._recorder = recorder
-        self._array = DiagnosticArray
-        self._name = node.get_name() + names.DIAG_LINKS_SUFFIX
-        self._pub = node.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
-                                          graph.diagnostics_qos())
-        self._last: dict[str, int] | None = None
-        self._timer = node.create_timer(0.1, self.check,
-                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.check()
-
-    def check(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
-        counts = self._recorder.matched_publishers()
-        if counts == self._last:
-            return
-        self._last = counts
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=self._name,
-                                  message="matched publishers per recorded topic")
-        status.values = [KeyValue(key=t, value=str(n)) for t, n in counts.items()]
-        self._pub.publish(self._array(status=[status]))
-
-
 def parse_topics(entries: Sequence[str], all_hrsg: bool) -> tuple[dict[str, str], list[str]]:
     """``/a`` or ``/a:pkg/msg/Type`` entries -> (known topic -> type, topics needing discovery)."""
     topics: dict[str, str] = dict(HRSG_TOPIC_TYPES) if all_hrsg else {}
@@ -274,17 +252,80 @@ def parse_topics(entries: Sequence[str], all_hrsg: bool) -> tuple[dict[str, str]
     return topics, unknown
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m hrsg_bags.recorder``."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+class RecorderNode(ShellNode):
+    """The recorder process's managed lifecycle node (``hrsg_ros.lifecycle.ShellNode``).
 
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i:]
+    ``configure``: resolve the types of topics given without one (graph discovery, up to
+    ``--discover-timeout-s``), create the bag and subscribe; ``activate``: print
+    ``recorder: ready``; ``cleanup``/``shutdown``: close the bag (after :attr:`drain_s` of
+    callbacks served once the stop signal arrived) and print ``recorder: closed``.
+    """
+
+    #: seconds of pending messages drained after SIGINT/SIGTERM, before the bag is closed
+    drain_s = 0.5
+
+    def __init__(self, args: argparse.Namespace, topics: dict[str, str],
+                 unknown: list[str]) -> None:
+        super().__init__(args.node_name)
+        self._args = args
+        self._topics = dict(topics)
+        self._unknown = list(unknown)
+        self.recorder: BagRecorder | None = None
+        self._links: Any = None
+
+    def configure(self) -> None:
+        """Discover missing types, open the bag, subscribe (module docstring)."""
+        from hrsg_ros.gate import LinkReporter
+
+        a = self._args
+        deadline = time.monotonic() + a.discover_timeout_s
+        while self._unknown:
+            known = dict(self.get_topic_names_and_types())
+            for name in [n for n in self._unknown if known.get(n)]:
+                self._topics[name] = known[name][0]
+                self._unknown.remove(name)
+            if self._unknown and time.monotonic() > deadline:
+                raise ValueError(f"no type for {self._unknown} after {a.discover_timeout_s} s; "
+                                 "give /name:pkg/msg/Type")
+            time.sleep(0.1)
+        self.recorder = BagRecorder(self, a.out, self._topics, chunk_size_bytes=a.chunk_size_bytes,
+                                    chunk_period_s=a.chunk_period_s, depth=a.depth,
+                                    best_effort_topics=a.best_effort, compression=a.compression,
+                                    custom_data=provenance.parse_custom_data(a.custom_data))
+        self.recorder.start()
+        if a.report_links:
+            self._links = LinkReporter(self, {}, counts=self.recorder.matched_publishers,
+                                       message="matched publishers per recorded topic")
+
+    def activate(self) -> None:
+        """Announce readiness (every subscription exists)."""
+        assert self.recorder is not None
+        _say(f"recording {len(self._topics)} topics to {self.recorder.bag_dir}: "
+             f"{' '.join(sorted(self._topics))}")
+        _say("ready")
+
+    def release(self) -> None:
+        """Close the bag (summary + metadata.yaml)."""
+        if self.recorder is None:
+            return
+        recorder, self.recorder = self.recorder, None
+        if self._links is not None:
+            self._links.check()
+        samples = recorder.message_counts().get(names.TOPIC_MEASUREMENT, 0)
+        if provenance.stop_is_interruption(samples, self._args.expect_samples):
+            recorder.mark_interrupted(provenance.BY_STOP)
+        summary = recorder.close()
+        _say(f"closed {summary.bag_dir} messages={summary.message_count}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m hrsg_bags.recorder`` (``--managed``: wait for the lifecycle
+    manager; default: configure and activate at once)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hrsg_ros.entry import own_args, run_node
+
+    all_args = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m hrsg_bags.recorder",
                                      description="record topics into a rosbag2 (MCAP) directory")
     parser.add_argument("--out", required=True, help="bag directory to create (must not exist)")
@@ -301,13 +342,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--discover-timeout-s", type=float, default=10.0,
                         help="how long to wait for the type of a topic given without one")
     parser.add_argument("--node-name", default="hrsg_recorder")
+    parser.add_argument("--custom-data", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="custom_data entries of the bag's metadata.yaml (provenance)")
+    parser.add_argument("--expect-samples", type=int, default=None, metavar="N",
+                        help="a recording stopped with fewer /hrsg/measurement messages than N "
+                             "is marked interrupted (default: every stop is)")
     parser.add_argument("--report-links", action="store_true",
                         help="publish the subscriptions' matched publisher counts on /diagnostics "
                              "(status '<node>: links')")
-    args = parser.parse_args(argv)
+    parser.add_argument("--managed", action="store_true",
+                        help="a lifecycle manager configures and activates the recorder")
+    args = parser.parse_args(own_args(all_args))
 
     try:
         topics, unknown = parse_topics(args.topics, args.all_hrsg)
+        provenance.parse_custom_data(args.custom_data)
     except ValueError as exc:
         _say(f"error: {exc}", True)
         return 2
@@ -317,60 +366,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if Path(args.out).exists():
         _say(f"error: {args.out} exists already; a bag is never overwritten", True)
         return 2
-
-    stop = threading.Event()
-
-    def _on_signal(signum: int, _frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    rclpy.init(args=["hrsg_recorder", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(args.node_name)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    rc = 0
-    try:
-        deadline = time.monotonic() + args.discover_timeout_s
-        while unknown and not stop.is_set():
-            graph = dict(node.get_topic_names_and_types())
-            for name in list(unknown):
-                if graph.get(name):
-                    topics[name] = graph[name][0]
-                    unknown.remove(name)
-            if unknown and time.monotonic() > deadline:
-                _say(f"error: no type for {unknown} after {args.discover_timeout_s} s; "
-                     "give /name:pkg/msg/Type", True)
-                return 2
-            executor.spin_once(timeout_sec=0.1)
-        if stop.is_set():
-            return 1
-        recorder = BagRecorder(node, args.out, topics, chunk_size_bytes=args.chunk_size_bytes,
-                               chunk_period_s=args.chunk_period_s, depth=args.depth,
-                               best_effort_topics=args.best_effort,
-                               compression=args.compression)
-        recorder.start()
-        links = RecorderLinkReporter(node, recorder) if args.report_links else None
-        _say(f"recording {len(topics)} topics to {recorder.bag_dir}: {' '.join(sorted(topics))}")
-        _say("ready")
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        # drain what DDS already delivered before closing
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
-        if links is not None:
-            links.check()
-        summary = recorder.close()
-        _say(f"closed {summary.bag_dir} messages={summary.message_count}")
-    except Exception as exc:  # report, do not hide: the bag may then need `bagio recover`
-        _say(f"error: {type(exc).__name__}: {exc}", True)
-        rc = 1
-    finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    # SingleThreadedExecutor: the raw callbacks take the message info (reception time,
+    # sequence number), which rclpy's events executor does not deliver
+    return run_node(lambda: RecorderNode(args, topics, unknown), ["hrsg_recorder", *all_args],
+                    autostart=not args.managed, executor_factory=SingleThreadedExecutor)
 
 
 if __name__ == "__main__":
