@@ -1,4 +1,4 @@
-# DCS historian CSV export -> PlantMeasurement signals (read by hrsg_replay.dcs_csv).
+# DCS historian CSV export -> PlantMeasurement signals (hrsg_replay.dcs_tags, hrsg_replay.dcs_csv).
 #
 # The tag names below are those of OUR synthetic sample export
 # (bags/dcs_sample/pareh_sar_export_synthetic.csv); they are plausible ISA-style names, not the
@@ -19,7 +19,7 @@ timestamp:
   format: auto            # auto: ISO 8601 / "YYYY-mm-dd HH:MM:SS[.fff]" / epoch seconds; or a strptime format
   utc_offset_h: 3.5       # naive timestamps are local time (Iran Standard Time, UTC+03:30)
 resample:
-  dt_s: 1.0               # sample period of the scenarios and the graph
+  dt_s: 1.0               # sample period, s, within hrsg_core.config.SAMPLE_PERIOD_RANGE_S
   method: linear          # linear | hold (sample-and-hold)
   max_gap_s: 10.0         # raw samples further apart than this: the samples between are invalid
   d6_window_s: 10.0       # d6 = causal least-squares slope of d4 over this window

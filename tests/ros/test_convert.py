@@ -1,4 +1,4 @@
-"""hrsg_ros.convert (dataclass <-> message, exact through CDR) and the graph.py helpers."""
+"""hrsg_ros.convert (dataclass <-> message, exact through CDR) and the node-shell kit helpers."""
 from __future__ import annotations
 
 import math
@@ -19,7 +19,7 @@ from hrsg_core.signals import (
     ValveCommand,
 )
 from hrsg_ros import convert as convert
-from hrsg_ros import graph as graph
+from hrsg_ros import gate, lockstep, parameters
 
 T = 1234.1 + 1e-7   # not a whole number of nanoseconds' worth in binary: checks the rounding
 
@@ -41,8 +41,10 @@ def _cdr(msg: object) -> object:
 
 
 CASES = [
-    (Measurement(7, T, 0.1, 540.123456789012, Disturbances(10.1, 60.2, -3.3, 505.4, 170.5, 1e-5, 62.7),
-                 u_cmd_kg_s=2.000000000000001, valve_pos_kg_s=math.nan, valve_pos_valid=False, source=2),
+    (Measurement(7, T, 0.1, 540.123456789012,
+                 Disturbances(10.1, 60.2, -3.3, 505.4, 170.5, 1e-5, 62.7),
+                 u_cmd_kg_s=2.000000000000001, valve_pos_kg_s=math.nan, valve_pos_valid=False,
+                 source=2),
      convert.measurement_to_msg, convert.measurement_from_msg, None),
     (Truth(7, T, 540.1, 494.2, 0.571, 0.15, 2.25, 541.0),
      convert.truth_to_msg, lambda m: convert.truth_from_msg(m, T), None),
@@ -55,7 +57,10 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("value, to_msg, from_msg, t_s", CASES, ids=[type(c[0]).__name__ for c in CASES])
+IDS = [type(c[0]).__name__ for c in CASES]
+
+
+@pytest.mark.parametrize("value, to_msg, from_msg, t_s", CASES, ids=IDS)
 def test_round_trip_is_exact_through_cdr(value, to_msg, from_msg, t_s) -> None:
     msg = to_msg(value) if t_s is None else to_msg(value, t_s)
     back = from_msg(_cdr(msg))
@@ -63,6 +68,34 @@ def test_round_trip_is_exact_through_cdr(value, to_msg, from_msg, t_s) -> None:
     stamp = msg.header.stamp
     assert convert.stamp_nanoseconds(stamp) == round(T * 1e9)
     assert 0 <= stamp.nanosec < 1_000_000_000
+
+
+@pytest.mark.parametrize("value, to_msg, from_msg, t_s", CASES, ids=IDS)
+def test_from_msg_reads_decoded_bag_fields_exactly(value, to_msg, from_msg, t_s) -> None:
+    """The bag readers' plain fields (CDR bytes decoded by mcap_ros2, as BagSource reads them),
+    seen through message_view, convert to the same dataclass as the rclpy message."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    from hrsg_bags.reader import to_plain
+    from hrsg_bags.schemas import message_definition, message_type_name
+
+    msg = to_msg(value) if t_s is None else to_msg(value, t_s)
+    type_name = message_type_name(msg)
+    schema = type("Schema", (), {"id": 1, "name": type_name, "encoding": "ros2msg",
+                                 "data": message_definition(type_name).encode()})()
+    decode = DecoderFactory().decoder_for("cdr", schema)
+    assert decode is not None
+    fields = to_plain(decode(serialize_message(msg)))
+    assert isinstance(fields["header"]["stamp"]["sec"], int)
+    back = from_msg(convert.message_view(fields))
+    assert _same(value, back), (value, back)
+
+
+def test_message_view_names_a_missing_field() -> None:
+    view = convert.message_view({"sample_index": 3, "header": {"stamp": {"sec": 1}}})
+    assert view.sample_index == 3 and view.header.stamp.sec == 1
+    with pytest.raises(AttributeError, match="nanosec"):
+        convert.seconds_from_stamp(view.header.stamp)
 
 
 def test_every_message_field_is_converted() -> None:
@@ -90,7 +123,7 @@ def test_stamp_rejects_invalid_times(bad: float) -> None:
 
 
 def test_sample_buffer() -> None:
-    buf: graph.SampleBuffer[str] = graph.SampleBuffer(3)
+    buf: lockstep.SampleBuffer[str] = lockstep.SampleBuffer(3)
     for k in (2, 0, 1, 5):
         buf.put(k, f"s{k}")
     assert 0 not in buf and {1, 2, 5} == {k for k in (0, 1, 2, 5) if k in buf}
@@ -104,21 +137,22 @@ def test_sample_buffer() -> None:
 
 def test_required_subscribers_round_trip() -> None:
     req = {"/hrsg/truth": {"hrsg_orchestrator", "hrsg_controller"}, "/clock": {"hrsg_pinn"}}
-    text = graph.format_required_subscribers(req)
+    text = gate.format_required_subscribers(req)
     assert text == "/clock=hrsg_pinn;/hrsg/truth=hrsg_controller,hrsg_orchestrator"
-    assert graph.parse_required_subscribers(text) == req
-    assert graph.parse_required_subscribers("") == {}
+    assert gate.parse_required_subscribers(text) == req
+    assert gate.parse_required_subscribers("") == {}
     with pytest.raises(ConfigError):
-        graph.parse_required_subscribers("hrsg/truth")
+        gate.parse_required_subscribers("hrsg/truth")
 
 
 def test_descriptors_carry_description_range_and_read_only() -> None:
-    d = graph.descriptor_for(ParamSpec("k", "gain, kg/s", float, 0.0, 10.0))
+    d = parameters.descriptor_for(ParamSpec("k", "gain, kg/s", float, 0.0, 10.0))
     assert d.read_only and d.description == "gain, kg/s"
     assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 10.0)
-    i = graph.descriptor_for(ParamSpec("n", "count", int, 1, 5), read_only=False)
-    assert not i.read_only and (i.integer_range[0].from_value, i.integer_range[0].to_value) == (1, 5)
-    c = graph.descriptor_for(ParamSpec("m", "mode", str, choices=("a", "b")))
+    i = parameters.descriptor_for(ParamSpec("n", "count", int, 1, 5), read_only=False)
+    assert not i.read_only
+    assert (i.integer_range[0].from_value, i.integer_range[0].to_value) == (1, 5)
+    c = parameters.descriptor_for(ParamSpec("m", "mode", str, choices=("a", "b")))
     assert "one of: a, b" in c.description
 
 
@@ -127,7 +161,7 @@ def test_every_shell_spec_has_a_value_in_graph_yaml() -> None:
     from hrsg_core.paths import config_path
 
     common = flatten(load_ros_parameters("/**", config_path("graph.yaml")))
-    for node, specs in graph.SHELL_SPECS_BY_NODE.items():
+    for node, specs in parameters.SHELL_SPECS_BY_NODE.items():
         own = flatten(load_ros_parameters(node, config_path("graph.yaml"))) if node in (
             names.NODE_PLANT, names.NODE_OBSERVER, names.NODE_CONTROLLER) else {}
         merged = {**common, **own}

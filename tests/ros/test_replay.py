@@ -1,7 +1,7 @@
 """Replay regression: the bags of bags/ replayed with the current code reproduce the estimates
 recorded at their creation — float64 identical (tolerance 0, NaN == NaN).
 
-* In-process (:func:`hrsg_replay.replay.replay_inprocess`) on every full bag, all nodes.
+* In-process (:func:`hrsg_replay.inprocess.replay_inprocess`) on every full bag, all nodes.
 * A deliberately perturbed copy must fail, and the failure message must name the topic, the
   sample, its time and both values.
 * Through the ROS graph (nodes as processes, :mod:`hrsg_replay.player`) on prefixes of the
@@ -22,13 +22,15 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from graph_helpers import lease  # noqa: E402
-from hrsg_bags import bagio
+from hrsg_bags.metadata import read_metadata  # noqa: E402
 from hrsg_bringup.commands import replay as cmd_replay  # noqa: E402
 from hrsg_bringup.tools.make_bags import EVENT_BAGS, SampleSignals, bags_dir, write_signals_bag  # noqa: E402
-from hrsg_replay import replay as rp  # noqa: E402
 from hrsg_replay.bag_source import BagSource  # noqa: E402
+from hrsg_replay.csv_source import CsvSource  # noqa: E402
 from hrsg_replay.graph_replay import run_replay_graph  # noqa: E402
-from hrsg_replay.sources import CsvSource  # noqa: E402
+from hrsg_replay.inprocess import ReplayResult, replay_inprocess  # noqa: E402
+from hrsg_replay.plan import ReplayConfig  # noqa: E402
+from hrsg_replay.regression import compare_results, compare_with_recording  # noqa: E402
 
 BAGS = bags_dir()
 CSV = BAGS / "dcs_sample" / "pareh_sar_export_synthetic.csv"
@@ -39,8 +41,8 @@ REGENERATE = ("if the change is intended, regenerate the bags: "
 @pytest.mark.parametrize("name", EVENT_BAGS)
 def test_inprocess_replay_reproduces_the_recording(name: str) -> None:
     src = BagSource(BAGS / name)
-    res = rp.replay_inprocess(src, rp.ReplayConfig())
-    cmp_ = rp.compare_with_recording(res)
+    res = replay_inprocess(src, ReplayConfig())
+    cmp_ = compare_with_recording(res)
     assert set(cmp_.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate",
                                   "/hrsg/valve_recommendation"}
     assert cmp_.identical, f"{name}: {cmp_.message}\n{REGENERATE}"
@@ -66,8 +68,8 @@ def _perturbed_copy(tmp: Path, n: int) -> Path:
 
 def test_a_perturbed_copy_fails_loudly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = _perturbed_copy(tmp_path, 400)
-    res = rp.replay_inprocess(BagSource(bag), rp.ReplayConfig())
-    cmp_ = rp.compare_with_recording(res)
+    res = replay_inprocess(BagSource(bag), ReplayConfig())
+    cmp_ = compare_with_recording(res)
     assert not cmp_.identical
     first = {}
     for d in cmp_.differences:
@@ -91,9 +93,9 @@ def test_a_perturbed_copy_fails_loudly(tmp_path: Path, capsys: pytest.CaptureFix
     assert repr(fault.got) in err
 
 
-def _graph(spec: str, nodes: tuple[str, ...], n: int, **kw: object) -> rp.ReplayResult:
+def _graph(spec: str, nodes: tuple[str, ...], n: int, **kw: object) -> ReplayResult:
     with lease() as dom:
-        return run_replay_graph(spec, rp.ReplayConfig(nodes=nodes), max_samples=n,
+        return run_replay_graph(spec, ReplayConfig(nodes=nodes), max_samples=n,
                                    domain_id=dom.domain_id, connect_timeout_s=60.0,
                                    stall_timeout_s=60.0, echo=lambda line: None, **kw)
 
@@ -102,16 +104,16 @@ def test_graph_replay_equals_inprocess_and_the_recording(tmp_path: Path) -> None
     n = 150
     out_bag = tmp_path / "replay_bag"
     g = _graph(f"bag:{BAGS / 'abrupt_571'}", ("observer", "pinn"), n, record_dir=out_bag)
-    ref = rp.replay_inprocess(BagSource(BAGS / "abrupt_571", max_samples=n),
-                              rp.ReplayConfig(nodes=("observer", "pinn")))
-    same = rp.compare_results(ref, g)
+    ref = replay_inprocess(BagSource(BAGS / "abrupt_571", max_samples=n),
+                              ReplayConfig(nodes=("observer", "pinn")))
+    same = compare_results(ref, g)
     assert same.identical, same.message
-    rec = rp.compare_with_recording(g)
+    rec = compare_with_recording(g)
     assert rec.identical and set(rec.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate"}, \
         rec.message
     assert g.graph["received"] == {"/hrsg/state_estimate": n, "/hrsg/fault_estimate": n}
     counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in bagio.read_metadata(out_bag)["topics_with_message_count"]}
+              for t in read_metadata(out_bag)["topics_with_message_count"]}
     assert counts["/hrsg/measurement"] == n and counts["/hrsg/fault_estimate"] == n
     assert counts["/hrsg/state_estimate"] == n
 
@@ -120,16 +122,16 @@ def test_graph_replay_feeds_recorded_state_to_the_pinn() -> None:
     n = 60
     g = _graph(f"bag:{BAGS / 'leak_15_shutdown'}", ("pinn",), n)
     assert g.feeds.state_from_recording and not g.feeds.fault_from_recording
-    rec = rp.compare_with_recording(g)
+    rec = compare_with_recording(g)
     assert set(rec.compared) == {"/hrsg/fault_estimate"} and rec.identical, rec.message
 
 
 def test_graph_replay_of_the_dcs_export_across_a_gap() -> None:
     n = 320            # the first gap (47 samples of TI-402) follows replay sample 297
     g = _graph(f"csv:{CSV}", ("observer", "pinn"), n)
-    ref = rp.replay_inprocess(CsvSource(CSV, max_samples=n), rp.ReplayConfig(nodes=("observer", "pinn")))
+    ref = replay_inprocess(CsvSource(CSV, max_samples=n), ReplayConfig(nodes=("observer", "pinn")))
     assert [gp.after_index for gp in g.source.gaps()] == [297]
-    same = rp.compare_results(ref, g)
+    same = compare_results(ref, g)
     assert same.identical, same.message
 
 
@@ -137,7 +139,7 @@ def test_graph_shadow_recommendation_equals_the_recorded_command() -> None:
     n = 80
     g = _graph(f"bag:{BAGS / 'abrupt_571'}", ("observer", "pinn", "controller"), n)
     assert g.recommendations is not None and all(r.shadow for r in g.recommendations)
-    rec = rp.compare_with_recording(g)
+    rec = compare_with_recording(g)
     assert "/hrsg/valve_recommendation" in rec.compared and rec.identical, rec.message
-    ref = rp.replay_inprocess(BagSource(BAGS / "abrupt_571", max_samples=n), rp.ReplayConfig())
-    assert rp.compare_results(ref, g).identical
+    ref = replay_inprocess(BagSource(BAGS / "abrupt_571", max_samples=n), ReplayConfig())
+    assert compare_results(ref, g).identical

@@ -10,14 +10,8 @@ from hypothesis import strategies as st
 
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_DCS_LOG
-from hrsg_replay.dcs_csv import (
-    DcsTagMap,
-    TagSpec,
-    load_tag_map,
-    read_dcs_csv,
-    read_dcs_csv_text,
-    split_header,
-)
+from hrsg_replay.dcs_csv import read_dcs_csv, read_dcs_csv_text, split_header
+from hrsg_replay.dcs_tags import DcsTagMap, TagSpec, load_tag_map
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "bags" / "dcs_sample" / "pareh_sar_export_synthetic.csv"
@@ -119,7 +113,8 @@ def test_gap_longer_than_limit_gives_invalid_samples_not_zeros() -> None:
     gaps = [g for g in res.report.gaps if g.tag == "TI"]
     assert len(gaps) == 1
     g = gaps[0]
-    assert (g.start_t_s, g.end_t_s, g.line_before, g.line_after, g.invalid_samples) == (3, 18, 6, 7, 14)
+    got = (g.start_t_s, g.end_t_s, g.line_before, g.line_after, g.invalid_samples)
+    assert got == (3, 18, 6, 7, 14)
     assert res.report.invalid_by_signal["x1_c"] == 14
     assert res.report.samples_valid == 21 - 17
     _finite_valid(res)
@@ -190,8 +185,9 @@ def test_header_unit_contradicting_the_map_is_an_error() -> None:
     assert not res.report.ok and any("contradicts" in e for e in res.report.errors)
     assert not any(res.valid)
     tags["TI"] = TagSpec("TI", "x1_c", None)
-    res = read_dcs_csv_text(_csv(_rows([0, 1]), HEADER.replace("TI [degC]", "TI [t/h]")), _map(tags=tags))
-    assert any("cannot be converted" in e for e in res.report.errors)
+    res = read_dcs_csv_text(_csv(_rows([0, 1]), HEADER.replace("TI [degC]", "TI [t/h]")),
+                            _map(tags=tags))
+    assert any("does not fit signal x1_c" in e for e in res.report.errors)
 
 
 def test_non_monotonic_timestamps_are_dropped_and_reported() -> None:
@@ -227,7 +223,8 @@ def test_command_of_sample_k_is_the_command_at_t_k_minus_1() -> None:
 
 def test_semicolon_decimal_comma_iso_and_epoch_times() -> None:
     header = HEADER.replace(",", ";")
-    body = "2024-03-01T10:00:00;540,5;10;60;505;170;62;25\n2024-03-01T10:00:01;541,5;10;60;505;170;62;25"
+    body = ("2024-03-01T10:00:00;540,5;10;60;505;170;62;25\n"
+            "2024-03-01T10:00:01;541,5;10;60;505;170;62;25")
     res = read_dcs_csv_text(_csv(body, header), _map(utc_offset_h=3.5))
     assert [m.x1_c for m in res.measurements] == [540.5, 541.5]
     assert res.report.t0_epoch_s == pytest.approx(1709274600.0)   # 06:30 UTC
@@ -295,6 +292,14 @@ def test_tag_map_validation(tmp_path: Path) -> None:
         p.write_text(text)
         with pytest.raises(ConfigError, match=needle):
             load_tag_map(p)
+    section = tmp_path / "section.yaml"
+    section.write_text("timestamp: {colum: Time}\ntags:\n  T: {signal: x1_c}\n")
+    with pytest.raises(ConfigError, match=r"timestamp\.colum: unknown key"):
+        load_tag_map(section)
+    fast = tmp_path / "fast.yaml"
+    fast.write_text("resample: {dt_s: 0.01}\ntags:\n  T: {signal: x1_c}\n")
+    with pytest.raises(ConfigError, match=r"resample\.dt_s: 0\.01 is outside the allowed range"):
+        load_tag_map(fast)
 
 
 # ------------------------------------------------------------------------------------------
@@ -327,7 +332,8 @@ def test_arbitrary_text_never_crashes(text: str) -> None:
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(_TIMES, st.lists(_CELLS, min_size=0, max_size=9)), max_size=25),
        st.sampled_from(["linear", "hold"]))
-def test_arbitrary_rows_never_crash_or_give_non_finite_valid_samples(rows: list, method: str) -> None:
+def test_arbitrary_rows_never_crash_or_give_non_finite_valid_samples(rows: list,
+                                                                     method: str) -> None:
     lines = [HEADER] + [",".join([t, *cells]) for t, cells in rows]
     res = read_dcs_csv_text("\n".join(lines), _map(max_samples=50_000), method=method)
     assert len(res.valid) == len(res.measurements) == res.report.samples_total

@@ -1,4 +1,4 @@
-"""Replay sources (hrsg_replay.sources) and the replay analysis (hrsg_replay.replay),
+"""Replay sources (hrsg_replay.sources, bag_source, csv_source) and the replay analysis
 without a ROS graph. All data synthetic."""
 from __future__ import annotations
 
@@ -9,23 +9,34 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bags import bagio
+import hrsg_bags as bags
 from hrsg_bringup.tools.make_bags import bags_dir, record_closed_loop
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_replay import replay as rp
+from hrsg_replay.analysis import (
+    REPLAY_COLUMNS,
+    lag_minimising_rmse,
+    phi_true_series,
+    shadow_metrics,
+    time_to_within,
+)
 from hrsg_replay.bag_source import BagSource, open_source
-from hrsg_replay.sources import CsvSource, SimulatorSource
+from hrsg_replay.csv_source import CsvSource
+from hrsg_replay.figures import REPLAY_FIGURES
+from hrsg_replay.inprocess import replay_inprocess
+from hrsg_replay.plan import ReplayConfig, ReplayError, parse_nodes, plan_feeds
+from hrsg_replay.regression import compare_with_recording
+from hrsg_replay.sources import SimulatorSource
 from hrsg_ros import convert as convert
 
 CSV = bags_dir() / "dcs_sample" / "pareh_sar_export_synthetic.csv"
 
 
 def _write_bag(tmp: Path, name: str, n: int, nan_at: int | None = None) -> Path:
-    """A short closed-loop recording (bagio.write_bag), optionally with one NaN measurement."""
+    """A short closed-loop recording (bags.write_bag), optionally with one NaN measurement."""
     rec = record_closed_loop(load_scenario("short_test", [f"duration_s={n}", "warmup_s=0"]))
     topics: dict[str, list] = {t: [] for t in ("/hrsg/measurement", "/hrsg/truth",
                                                "/hrsg/state_estimate", "/hrsg/fault_estimate",
@@ -40,7 +51,7 @@ def _write_bag(tmp: Path, name: str, n: int, nan_at: int | None = None) -> Path:
         topics["/hrsg/valve_command"].append(convert.command_to_msg(s.cmd, t))
     topics["/hrsg/truth"].append(convert.truth_to_msg(rec.closing_truth))
     bag = tmp / name
-    bagio.write_bag(bag, topics)
+    bags.write_bag(bag, topics)
     return bag
 
 
@@ -110,34 +121,34 @@ def test_open_source_picks_by_spec(tmp_path: Path) -> None:
 
 def test_plan_feeds_requires_recorded_inputs() -> None:
     src = CsvSource(CSV, max_samples=50)
-    with pytest.raises(rp.ReplayError, match="recorded /hrsg/fault_estimate"):
-        rp.plan_feeds(src, ("observer",))
-    with pytest.raises(rp.ReplayError, match="recorded /hrsg/state_estimate"):
-        rp.plan_feeds(src, ("pinn", "controller"))
-    feeds = rp.plan_feeds(src, ("observer", "pinn", "controller"))
+    with pytest.raises(ReplayError, match="recorded /hrsg/fault_estimate"):
+        plan_feeds(src, ("observer",))
+    with pytest.raises(ReplayError, match="recorded /hrsg/state_estimate"):
+        plan_feeds(src, ("pinn", "controller"))
+    feeds = plan_feeds(src, ("observer", "pinn", "controller"))
     assert not feeds.state_from_recording and not feeds.fault_from_recording
 
 
 def test_config_validation() -> None:
-    assert rp.parse_nodes("pinn, observer") == ("observer", "pinn")
+    assert parse_nodes("pinn, observer") == ("observer", "pinn")
     with pytest.raises(ConfigError, match="observer, pinn, controller"):
-        rp.parse_nodes("observer,plant")
+        parse_nodes("observer,plant")
     with pytest.raises(ConfigError, match="smc-oracle|in a replay"):
-        rp.ReplayConfig(controller="smc-oracle")
+        ReplayConfig(controller="smc-oracle")
 
 
 def test_partial_node_sets_reproduce_the_recording(tmp_path: Path) -> None:
     bag = _write_bag(tmp_path, "b", 80)
     for nodes in (("observer",), ("pinn",), ("controller",), ("observer", "pinn", "controller")):
-        res = rp.replay_inprocess(BagSource(bag), rp.ReplayConfig(nodes=nodes))
-        cmp_ = rp.compare_with_recording(res)
+        res = replay_inprocess(BagSource(bag), ReplayConfig(nodes=nodes))
+        cmp_ = compare_with_recording(res)
         assert cmp_.compared and cmp_.identical, (nodes, cmp_.message)
         assert all(r.shadow for r in res.recommendations or [])
 
 
 def test_replay_across_a_gap_keeps_estimates_finite() -> None:
     src = CsvSource(CSV)
-    res = rp.replay_inprocess(src, rp.ReplayConfig())
+    res = replay_inprocess(src, ReplayConfig())
     for st, fa, rec in zip(res.states, res.faults, res.recommendations):
         assert math.isfinite(st.x1_hat_c) and math.isfinite(st.x2_hat_c)
         assert 0.0 < fa.phi_hat < 1.0 and math.isfinite(rec.u_kg_s)
@@ -155,7 +166,7 @@ def test_phi_true_series_threshold_and_step() -> None:
     phi = np.where(t < 200, 0.0, 0.5)
     rng = np.random.default_rng(0)
     pos = (1 - phi) * u + rng.normal(0, 0.04, t.size)
-    raw, smooth, usable = rp.phi_true_series(t, u, pos, np.ones(t.size, bool), 8.0)
+    raw, smooth, usable = phi_true_series(t, u, pos, np.ones(t.size, bool), 8.0)
     assert np.all(np.isnan(raw[t < 50])) and not usable[t < 50].any()   # u below 10 % of range
     assert abs(np.nanmedian(smooth[(t > 100) & (t < 190)])) < 0.01
     assert abs(np.nanmedian(smooth[(t > 210) & (t < 390)]) - 0.5) < 0.01
@@ -167,14 +178,14 @@ def test_lag_and_time_to_within() -> None:
     t = np.arange(1000.0)
     ref = np.clip((t - 200) / 600, 0, 1) * 0.6
     est = np.concatenate([np.zeros(30), ref[:-30]])
-    lag, err = rp.lag_minimising_rmse(t, est, ref, 1.0)
+    lag, err = lag_minimising_rmse(t, est, ref, 1.0)
     assert lag == 30.0 and err < 1e-12
-    assert rp.lag_minimising_rmse(t, est, np.full(t.size, 0.3), 1.0) == (None, None)
+    assert lag_minimising_rmse(t, est, np.full(t.size, 0.3), 1.0) == (None, None)
     step = np.where(t < 300, 0.0, 0.5)
     conv = np.where(t < 340, 0.0, 0.5)
-    out = rp.time_to_within(t, conv, step)
+    out = time_to_within(t, conv, step)
     assert out["t_event_s"] == 300.0 and out["time_to_within_s"] == 40.0
-    assert rp.time_to_within(t, np.zeros(t.size), step)["status"] == "not_within"
+    assert time_to_within(t, np.zeros(t.size), step)["status"] == "not_within"
 
 
 def test_shadow_metrics() -> None:
@@ -183,7 +194,7 @@ def test_shadow_metrics() -> None:
     rec = [1.0, 2.0, 3.0, 4.0, math.nan]
     dcs = [1.0, 1.0, 3.5, 4.0, 2.0]
     tr = trace_from_columns({"t_s": range(5), "u_rec_kg_s": rec, "u_cmd_kg_s": dcs})
-    m = rp.shadow_metrics(tr, 8.0)
+    m = shadow_metrics(tr, 8.0)
     assert m["n_compared"] == 4 and m["tolerance_kg_s"] == pytest.approx(0.04)
     assert m["frac_more_spray"] == 0.25 and m["frac_less_spray"] == 0.25 and m["frac_same"] == 0.5
     assert m["max_abs_diff_kg_s"] == 1.0 and m["mean_diff_kg_s"] == pytest.approx(0.125)
@@ -192,11 +203,11 @@ def test_shadow_metrics() -> None:
 def test_difference_message_names_topic_time_and_values(tmp_path: Path) -> None:
     bag = _write_bag(tmp_path, "b", 40)
     src = BagSource(bag)
-    res = rp.replay_inprocess(src, rp.ReplayConfig(nodes=("observer", "pinn")))
+    res = replay_inprocess(src, ReplayConfig(nodes=("observer", "pinn")))
     moved = list(res.faults)
     moved[17] = replace(moved[17], phi_hat=moved[17].phi_hat + 1e-12)
     res.faults = moved
-    cmp_ = rp.compare_with_recording(res)
+    cmp_ = compare_with_recording(res)
     assert not cmp_.identical and len(cmp_.differences) == 1
     msg = cmp_.message
     assert "/hrsg/fault_estimate" in msg and "sample 17 (t = 17 s)" in msg and "phi_hat" in msg
@@ -207,18 +218,20 @@ def test_difference_message_names_topic_time_and_values(tmp_path: Path) -> None:
 
 def test_other_controller_is_a_shadow_comparison_not_a_regression(tmp_path: Path) -> None:
     rec = record_closed_loop(load_scenario("short_test", ["duration_s=40", "warmup_s=0"]))
-    topics = {"/hrsg/measurement": [convert.measurement_to_msg(s.meas) for s in rec.samples],
-              "/hrsg/state_estimate": [convert.state_to_msg(s.est, s.meas.t_s) for s in rec.samples],
-              "/hrsg/fault_estimate": [convert.fault_to_msg(s.fault, s.meas.t_s) for s in rec.samples],
-              "/hrsg/valve_command": [convert.command_to_msg(s.cmd, s.meas.t_s) for s in rec.samples]}
+    ss = rec.samples
+    topics = {"/hrsg/measurement": [convert.measurement_to_msg(s.meas) for s in ss],
+              "/hrsg/state_estimate": [convert.state_to_msg(s.est, s.meas.t_s) for s in ss],
+              "/hrsg/fault_estimate": [convert.fault_to_msg(s.fault, s.meas.t_s) for s in ss],
+              "/hrsg/valve_command": [convert.command_to_msg(s.cmd, s.meas.t_s) for s in ss]}
     bag = tmp_path / "b"
-    bagio.write_bag(bag, topics, custom_data={"hrsg_controller": "smc", "hrsg_formulation": "default"})
-    res = rp.replay_inprocess(BagSource(bag), rp.ReplayConfig(controller="pid"))
-    cmp_ = rp.compare_with_recording(res)
+    bags.write_bag(bag, topics,
+                   custom_data={"hrsg_controller": "smc", "hrsg_formulation": "default"})
+    res = replay_inprocess(BagSource(bag), ReplayConfig(controller="pid"))
+    cmp_ = compare_with_recording(res)
     assert cmp_.identical and set(cmp_.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate"}
     assert "shadow comparison" in cmp_.not_compared["/hrsg/valve_recommendation"]
-    paper = rp.compare_with_recording(rp.replay_inprocess(
-        BagSource(bag), rp.ReplayConfig(nodes=("observer", "pinn"), formulation="paper")))
+    paper = compare_with_recording(replay_inprocess(
+        BagSource(bag), ReplayConfig(nodes=("observer", "pinn"), formulation="paper")))
     assert not paper.compared and set(paper.not_compared) == {"/hrsg/state_estimate",
                                                                "/hrsg/fault_estimate"}
 
@@ -230,8 +243,9 @@ def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
     from hrsg_bringup.commands import replay_csv as cmd_replay_csv
 
     out = tmp_path / "out"
-    code = cmd_replay_csv.run([str(CSV), "--tags", str(bags_dir().parent / "config" / "dcs_tags.yaml"),
-                               "--in-process", "--out", str(out), "--max-samples", "400"])
+    tags = bags_dir().parent / "config" / "dcs_tags.yaml"
+    code = cmd_replay_csv.run([str(CSV), "--tags", str(tags), "--in-process", "--out", str(out),
+                               "--max-samples", "400"])
     printed = capsys.readouterr().out
     assert code == 0
     assert "bad rows (dropped): 1 at lines 107" in printed
@@ -244,13 +258,13 @@ def test_replay_csv_command_writes_report_and_metrics(tmp_path: Path,
     assert doc["phi_hat_vs_phi_true"]["n_compared"] > 300
     assert doc["phi_true"]["u_min_kg_s"] == pytest.approx(0.8)
     assert (out / "dcs_report.txt").read_text().startswith("DCS log")
-    for f in ("trace.csv", *rp.REPLAY_FIGURES):
+    for f in ("trace.csv", *REPLAY_FIGURES):
         assert (out / f).is_file(), f
     from hrsg_core.trace import CORE_COLUMNS, read_trace_csv
 
     tr = read_trace_csv(out / "trace.csv")
     assert tuple(tr.columns[:len(CORE_COLUMNS)]) == CORE_COLUMNS
-    assert set(rp.REPLAY_COLUMNS) <= set(tr.columns)
+    assert set(REPLAY_COLUMNS) <= set(tr.columns)
 
 
 def test_inprocess_record_writes_the_replay_bag(tmp_path: Path) -> None:
@@ -259,9 +273,10 @@ def test_inprocess_record_writes_the_replay_bag(tmp_path: Path) -> None:
     bag = _write_bag(tmp_path, "b", 30)
     out = tmp_path / "rec"
     assert cmd_replay.run([str(bag), "--in-process", "--record", str(out), "--check"]) == 0
-    got = bagio.read_bag_mcap(out)
+    got = bags.read_bag_mcap(out)
     assert len(got["/hrsg/valve_recommendation"]) == 30
     assert all(m.fields["shadow"] for m in got["/hrsg/valve_recommendation"])
     assert "/hrsg/valve_command" not in got
     assert [m.fields["sample_index"] for m in got["/hrsg/fault_estimate"]] == list(range(30))
-    assert cmd_replay.run([str(bag), "--in-process", "--record", str(out)]) == 2  # never overwritten
+    # never overwritten
+    assert cmd_replay.run([str(bag), "--in-process", "--record", str(out)]) == 2

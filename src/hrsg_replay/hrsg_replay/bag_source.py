@@ -1,44 +1,50 @@
 """Bag replay source: :class:`BagSource` (a rosbag2 MCAP directory) and :func:`open_source`.
 
-The ROS-free replay interface (:class:`~hrsg_replay.sources.MeasurementSource`,
-:class:`~hrsg_replay.sources.RecordedSource`, the CSV source, the validation and
-renumbering of samples) lives in :mod:`hrsg_replay.sources`; the bag source is here
-because it reads bags with :mod:`hrsg_bags.bagio` and hrsg_plant_sim (the lowest package)
-never imports hrsg_bringup.
+Recorded messages are converted by the graph's own :mod:`hrsg_ros.convert` ``*_from_msg``
+functions (through :func:`~hrsg_ros.convert.message_view`), so a replay reads exactly what the
+nodes published.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags.bagio import BagError, read_bag_mcap, read_metadata
-from hrsg_core.signals import SOURCE_BAG, SOURCE_SIMULATOR
-from hrsg_replay.sources import (
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.provenance import data_label, is_synthetic
+from hrsg_bags.reader import BagMessage, read_bag_mcap
+from hrsg_core.names import (
     TOPIC_COMMAND,
     TOPIC_FAULT,
     TOPIC_MEASUREMENT,
     TOPIC_STATE,
     TOPIC_TRUTH,
-    RecordedSource,
-    SampleKeeper,
-    command_from_fields,
-    fault_from_fields,
-    measurement_from_fields,
-    open_csv_source,
-    state_from_fields,
-    truth_from_fields,
 )
+from hrsg_core.signals import SOURCE_BAG, SOURCE_SIMULATOR
+from hrsg_replay.csv_source import open_csv_source
+from hrsg_replay.sources import RecordedSource, SampleKeeper
+from hrsg_ros import convert
+
+
+def _by_index(messages: list[BagMessage], conv: Callable[[Any], Any]) -> dict[int, Any]:
+    """sample_index -> converted signal (a later message with the same index wins)."""
+    out: dict[int, Any] = {}
+    for m in messages:
+        sig = conv(convert.message_view(m.fields))
+        out[int(sig.sample_index)] = sig
+    return out
 
 
 class BagSource(RecordedSource):
     """A bag directory (rosbag2, MCAP) with at least /hrsg/measurement.
 
     Recorded /hrsg/truth, /hrsg/state_estimate, /hrsg/fault_estimate and /hrsg/valve_command are
-    attached to the measurement with the same ``sample_index`` (a missing one is None). The
-    closing truth (sample index = last measurement's + 1) is kept when the last measurement is.
-    ``metadata`` is the bag's ``rosbag2_bagfile_information``; ``custom_data`` its custom data
-    (``hrsg_synthetic: "true"`` marks the bags of hrsg_bringup.tools.make_bags).
+    attached to the measurement with the same ``sample_index`` (None where missing); the closing
+    truth is the truth of the sample after the last kept one. ``metadata``: the bag's
+    ``rosbag2_bagfile_information``; ``custom_data`` its custom data. Raises BagError for a bag
+    without measurements.
     """
 
     kind = "bag"
@@ -54,21 +60,14 @@ class BagSource(RecordedSource):
         meas_msgs = data.get(TOPIC_MEASUREMENT) or []
         if not meas_msgs:
             raise BagError(f"{self.bag_dir}: no {TOPIC_MEASUREMENT} messages to replay")
-
-        def by_index(topic: str, conv: Any) -> dict[int, Any]:
-            out: dict[int, Any] = {}
-            for m in data.get(topic) or []:
-                sig = conv(m.fields)
-                out[int(sig.sample_index)] = sig
-            return out
-
         self.topics_present = sorted(t for t in topics if data.get(t))
-        truths = by_index(TOPIC_TRUTH, truth_from_fields)
-        states = by_index(TOPIC_STATE, state_from_fields)
-        faults = by_index(TOPIC_FAULT, fault_from_fields)
-        commands = by_index(TOPIC_COMMAND, command_from_fields)
-        measurements = sorted((measurement_from_fields(m.fields) for m in meas_msgs),
-                              key=lambda m: m.sample_index)
+        truths = _by_index(data.get(TOPIC_TRUTH) or [], convert.truth_from_msg)
+        states = _by_index(data.get(TOPIC_STATE) or [], convert.state_from_msg)
+        faults = _by_index(data.get(TOPIC_FAULT) or [], convert.fault_from_msg)
+        commands = _by_index(data.get(TOPIC_COMMAND) or [], convert.command_from_msg)
+        measurements = sorted(
+            (convert.measurement_from_msg(convert.message_view(m.fields)) for m in meas_msgs),
+            key=lambda m: m.sample_index)
         keeper = SampleKeeper(self.source_code, max_samples, validation_file)
         last_kept_src: int | None = None
         for meas in measurements:
@@ -77,20 +76,17 @@ class BagSource(RecordedSource):
             k = meas.sample_index
             if keeper.offer(meas, truths.get(k), states.get(k), faults.get(k), commands.get(k)):
                 last_kept_src = k
-        # Truth of the sample after the last kept one carries the spray over the last kept
-        # interval (the recording's closing truth, or the next sample's when cut short).
         closing = None
         if last_kept_src is not None and last_kept_src + 1 in truths:
             closing = replace(truths[last_kept_src + 1], sample_index=len(keeper.kept))
-        dts = [s.meas.dt_s for s in keeper.kept[:1]] or [measurements[0].dt_s]
-        self.synthetic = self.custom_data.get("hrsg_synthetic", "").lower() == "true" or \
-            all(m.source == SOURCE_SIMULATOR for m in measurements)
+        dt = keeper.kept[0].meas.dt_s if keeper.kept else measurements[0].dt_s
+        self.synthetic = is_synthetic(self.custom_data,
+                                      all(m.source == SOURCE_SIMULATOR for m in measurements))
+        scenario = self.custom_data.get("hrsg_scenario", self.bag_dir.name)
         self.description = (f"bag {self.bag_dir.name}"
-                            + (f" (scenario {self.custom_data['hrsg_scenario']})"
-                               if self.custom_data.get("hrsg_scenario", self.bag_dir.name)
-                               != self.bag_dir.name else "")
-                            + (" — SYNTHETIC data" if self.synthetic else ""))
-        super().__init__(keeper.kept, keeper.skipped, dts[0], closing)
+                            + (f" (scenario {scenario})" if scenario != self.bag_dir.name else "")
+                            + (f" — {data_label(True)}" if self.synthetic else ""))
+        super().__init__(keeper.kept, keeper.skipped, dt, closing)
         self.n_source_samples = len(measurements)
 
     def has(self, topic: str) -> bool:
@@ -98,11 +94,12 @@ class BagSource(RecordedSource):
         return topic in self.topics_present
 
 
-def open_source(spec: str, *, tags: str | Path | None = None, max_samples: int | None = None,
+def open_source(spec: str, *, tags: str | Path | None = None, dt_s: float | None = None,
+                max_samples: int | None = None,
                 validation_file: str | Path | None = None) -> RecordedSource:
-    """A replay source from ``bag:DIR``, ``csv:FILE`` or a bare path (a directory is a bag,
-    a file a CSV). ``tags``: the CSV tag map (default config/dcs_tags.yaml). A CSV is opened by
-    :func:`hrsg_replay.sources.open_csv_source`."""
+    """A replay source from ``bag:DIR``, ``csv:FILE`` or a bare path (a directory is a bag, a
+    file a CSV). ``tags`` and ``dt_s``: the CSV's tag map and resample period (a bag keeps its
+    own period). Raises BagError / ConfigError."""
     kind, sep, rest = spec.partition(":")
     if sep and kind in ("bag", "csv"):
         path = Path(rest)
@@ -111,7 +108,7 @@ def open_source(spec: str, *, tags: str | Path | None = None, max_samples: int |
         kind = "bag" if path.is_dir() else "csv"
     if kind == "bag":
         return BagSource(path, max_samples=max_samples, validation_file=validation_file)
-    return open_csv_source(path, tags=tags, max_samples=max_samples,
+    return open_csv_source(path, tags=tags, dt_s=dt_s, max_samples=max_samples,
                            validation_file=validation_file)
 
 

@@ -1,50 +1,13 @@
-"""Read a DCS historian CSV export into Measurements (ROS-free).
+"""Read a DCS historian CSV export into Measurements on a regular grid (ROS-free).
 
-A plant historian exports tags as CSV: a timestamp column, one column per tag, irregular
-sampling, gaps, and bad-quality markers ("Bad", "I/O Timeout", "#N/A", empty cells...).
-Units stand in the header (``TI-501 [degF]``, ``FI-101 (t/h)``) and/or in the tag map
-``config/dcs_tags.yaml``, which maps a column to one of our signals (``x1_c``, ``d1``..``d7``,
-``u_cmd_kg_s``, ``valve_pos_kg_s``, or ``aux:<name>`` for a tag kept only for reference, e.g. a
-pressure) with unit, scale and offset.
-
-Pipeline (:func:`read_dcs_csv`, :func:`read_dcs_csv_text`)
------------------------------------------------------------
-1. Lines are parsed one by one (``#`` lines are comments; delimiter ``,``, ``;`` or tab, taken
-   from the header line; with ``;`` or tab a decimal comma is accepted). Line numbers in the
-   report are 1-based physical lines of the file.
-2. Timestamps: ISO 8601 / ``YYYY-mm-dd HH:MM:SS[.fff]`` (naive ones are in
-   ``timestamp.utc_offset_h``), a configured ``strptime`` format, or epoch seconds (numbers).
-   A row whose timestamp cannot be read or lies outside 1970..2100 is a *bad row* (dropped).
-3. Time must increase: a row whose timestamp is not after the last kept row's (a historian
-   clock step back, a DST fold, overlapping exports, duplicates) is dropped and reported with
-   its line number (decision: drop and report, never reorder — reordering would silently merge
-   two histories; the report makes the problem visible and the rest stays usable).
-4. Cells: empty or a quality marker (case-insensitive, ``quality_markers`` in the tag map) is a
-   *bad-quality* cell; text that is not a number, a non-finite number, or a value outside the
-   tag's ``range`` is a *bad cell*. Each is counted per tag with line numbers. Bad cells are
-   missing data, never zeros.
-5. Conversion: ``engineering = raw * scale + offset`` in the tag's unit, then to our units:
-   degF/K -> degC, t/h, kg/h, lb/h -> kg/s, bar/kPa/MPa/psi -> bar, ``%`` of valve range ->
-   kg/s via ``valve.u_max_kg_s`` of config/plant.yaml (valve signals only), degF/s, K/s -> degC/s.
-6. Resampling to ``dt_s`` on the grid ``t_k = t0 + k dt_s`` (``t0`` = first kept timestamp):
-   ``linear`` interpolates between the two valid raw samples around ``t_k`` if they are at most
-   ``max_gap_s`` apart; ``hold`` takes the last valid raw sample if it is at most ``max_gap_s``
-   old. Anything else is NaN: gaps (also before a tag's first and after its last valid value)
-   are reported with their time span and the bracketing line numbers.
-7. ``d6`` (dd4/dt) is derived from the resampled ``d4`` when it is not a tag: the causal
-   least-squares slope of ``d4`` over the last ``d6_window_s`` (at least 2 valid samples in the
-   window, all of them valid), so a replay sees only what an online DCS would. ``d3`` (metal
-   heat-storage term) is rarely a tag: ``constants: {d3: 0.0}`` supplies it (reported).
-8. ``u_cmd_kg_s`` of sample k is the command tag at ``t_{k-1}`` (docs/CONTRACTS.md: the
-   command the valve received over [t_{k-1}, t_k)); at k = 0 the value at ``t_0``.
-
-Output: :class:`DcsLogResult` with one :class:`~hrsg_core.signals.Measurement` per grid
-point (``source = SOURCE_DCS_LOG``), ``valid[k]`` (every required signal finite: x1_c, d1..d7,
-u_cmd_kg_s; valve position is optional and carried with ``valve_pos_valid``), per-signal
-masks, aux signals, and a :class:`DcsLogReport`. The reader never raises on bad *data*: a
-missing mapped tag, a unit conflict or an empty file is an error in the report (``ok`` False)
-with all-invalid samples. A malformed *tag map* raises
-:class:`~hrsg_plant_sim.model.ConfigError`.
+:func:`read_dcs_csv` / :func:`read_dcs_csv_text` parse the export (``#`` comments; ``,``, ``;`` or
+tab; a decimal comma with ``;`` or tab), map columns through the tag map
+(:mod:`hrsg_replay.dcs_tags`), convert to our units, drop rows whose timestamp is unreadable or
+not after the previous row's, mask bad-quality and bad cells, resample to ``dt_s`` (``linear`` or
+``hold``, never across more than ``max_gap_s``), derive ``d6`` from ``d4`` when it is not a tag,
+and give sample k the command of ``t_{k-1}``. Bad DATA never raises: it is counted in the
+:class:`~hrsg_replay.dcs_report.DcsLogReport` (errors make ``ok`` False and leave no valid
+sample). ``python -m hrsg_replay.dcs_csv FILE`` prints that report.
 """
 from __future__ import annotations
 
@@ -53,323 +16,32 @@ import csv
 import math
 import re
 import sys
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 
-from hrsg_core.config import ConfigError
-from hrsg_core.paths import config_path
+from hrsg_core.config import SAMPLE_PERIOD_RANGE_S, ConfigError, check_sample_period
 from hrsg_core.signals import SOURCE_DCS_LOG, Disturbances, Measurement
-from hrsg_plant_sim.model import load_model_config
+from hrsg_replay.dcs_report import DcsLogReport, DcsLogResult, Gap, LineIssue, empty_result
+from hrsg_replay.dcs_tags import (
+    REQUIRED_SIGNALS,
+    RESAMPLE_METHODS,
+    SIGNALS,
+    DcsTagMap,
+    TagSpec,
+    load_tag_map,
+    normalize_unit,
+    unit_conversion,
+)
 
-REQUIRED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7", "u_cmd_kg_s")
-OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s",)
-SIGNALS: tuple[str, ...] = REQUIRED_SIGNALS + OPTIONAL_SIGNALS
-DEFAULT_QUALITY_MARKERS: tuple[str, ...] = (
-    "bad", "bad input", "bad quality", "i/o timeout", "io timeout", "#n/a", "n/a", "na", "nan",
-    "null", "none", "comm fail", "no data", "shutdown", "calc failed", "scan off", "pt created",
-    "over range", "under range", "configure", "out of serv", "---", "?")
 _EPOCH_MIN_S = 0.0
 _EPOCH_MAX_S = 4102444800.0          # 2100-01-01T00:00:00Z
 _UNIT_IN_HEADER = re.compile(r"^\s*(.*?)\s*[\[(]\s*([^\])]*?)\s*[\])]\s*$")
 
-# unit -> (quantity, factor, offset): value_in_our_unit = raw * factor + offset
-_UNITS: dict[str, tuple[str, float, float]] = {
-    "degc": ("temperature", 1.0, 0.0), "c": ("temperature", 1.0, 0.0),
-    "°c": ("temperature", 1.0, 0.0), "deg c": ("temperature", 1.0, 0.0),
-    "degf": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0), "f": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0),
-    "°f": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0), "deg f": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0),
-    "k": ("temperature", 1.0, -273.15),
-    "kg/s": ("mass_flow", 1.0, 0.0), "t/h": ("mass_flow", 1000.0 / 3600.0, 0.0),
-    "t/hr": ("mass_flow", 1000.0 / 3600.0, 0.0), "tph": ("mass_flow", 1000.0 / 3600.0, 0.0),
-    "kg/h": ("mass_flow", 1.0 / 3600.0, 0.0), "kg/hr": ("mass_flow", 1.0 / 3600.0, 0.0),
-    "lb/h": ("mass_flow", 0.45359237 / 3600.0, 0.0), "lb/hr": ("mass_flow", 0.45359237 / 3600.0, 0.0),
-    "klb/h": ("mass_flow", 453.59237 / 3600.0, 0.0),
-    "bar": ("pressure", 1.0, 0.0), "kpa": ("pressure", 0.01, 0.0), "mpa": ("pressure", 10.0, 0.0),
-    "psi": ("pressure", 0.0689475729, 0.0), "pa": ("pressure", 1e-5, 0.0),
-    "%": ("percent_valve", 1.0, 0.0), "pct": ("percent_valve", 1.0, 0.0),
-    "degc/s": ("temperature_rate", 1.0, 0.0), "k/s": ("temperature_rate", 1.0, 0.0),
-    "degf/s": ("temperature_rate", 5.0 / 9.0, 0.0), "degc/min": ("temperature_rate", 1.0 / 60.0, 0.0),
-    "k*kg/s": ("heat_storage", 1.0, 0.0), "k kg/s": ("heat_storage", 1.0, 0.0),
-}
-_SIGNAL_QUANTITY: dict[str, str] = {
-    "x1_c": "temperature", "d4": "temperature", "d5": "temperature",
-    "d1": "mass_flow", "d2": "mass_flow", "d7": "mass_flow",
-    "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
-    "d3": "heat_storage", "d6": "temperature_rate",
-}
-_QUANTITY_UNIT = {"temperature": "degC", "mass_flow": "kg/s", "pressure": "bar",
-                  "percent_valve": "%", "temperature_rate": "degC/s", "heat_storage": "K*kg/s"}
-_VALVE_SIGNALS = ("u_cmd_kg_s", "valve_pos_kg_s")
 
-
-def normalize_unit(unit: str) -> str:
-    """Lower-case, no spaces around ``/`` and ``*``; ``deg F`` -> ``degf``."""
-    u = unit.strip().lower()
-    u = re.sub(r"\s*/\s*", "/", u)
-    u = re.sub(r"\s*\*\s*", "*", u)
-    u = re.sub(r"^deg\s+", "deg", u)
-    return u
-
-
-@dataclass(frozen=True)
-class TagSpec:
-    """One column of the export: which signal it carries and how to convert it."""
-
-    column: str
-    signal: str                    # x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s or aux:<name>
-    unit: str | None               # None: from the CSV header
-    scale: float = 1.0
-    offset: float = 0.0
-    range: tuple[float, float] | None = None   # valid range in OUR unit of the signal
-
-
-@dataclass(frozen=True)
-class DcsTagMap:
-    """config/dcs_tags.yaml, validated."""
-
-    tags: dict[str, TagSpec]
-    time_column: str = "Timestamp"
-    time_format: str | None = None
-    utc_offset_h: float = 0.0
-    dt_s: float = 1.0
-    method: str = "linear"
-    max_gap_s: float = 10.0
-    d6_window_s: float = 10.0
-    u_cmd_shift_samples: int = 1
-    max_samples: int = 2_000_000
-    constants: dict[str, float] = field(default_factory=dict)
-    quality_markers: tuple[str, ...] = DEFAULT_QUALITY_MARKERS
-    u_max_kg_s: float = 8.0
-    source: str = "<in code>"
-
-
-def _cfg_number(sec: Mapping[str, Any], key: str, file: str, lo: float, hi: float,
-                default: float | None = None) -> float:
-    if key not in sec:
-        if default is None:
-            raise ConfigError(file, key, "missing")
-        return default
-    v = sec[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo <= float(v) <= hi):
-        raise ConfigError(file, key, f"must be a number in [{lo}, {hi}], got {v!r}")
-    return float(v)
-
-
-def _check_unit_for_signal(unit: str, signal: str, file: str, key: str) -> None:
-    q = _UNITS.get(normalize_unit(unit))
-    if q is None:
-        raise ConfigError(file, key, f"unknown unit {unit!r} (known: {sorted(_UNITS)})")
-    if signal.startswith("aux:"):
-        return
-    want = _SIGNAL_QUANTITY[signal]
-    ok = q[0] == want or (q[0] == "percent_valve" and signal in _VALVE_SIGNALS)
-    if not ok:
-        raise ConfigError(file, key, f"unit {unit!r} ({q[0]}) does not fit signal {signal} ({want})")
-
-
-def load_tag_map(path: str | Path | None = None, plant_yaml: str | Path | None = None) -> DcsTagMap:
-    """Read and validate config/dcs_tags.yaml (``u_max_kg_s`` from config/plant.yaml)."""
-    file = Path(path) if path is not None else config_path("dcs_tags.yaml")
-    fname = str(file)
-    try:
-        raw = yaml.safe_load(file.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
-    if not isinstance(raw, Mapping):
-        raise ConfigError(file, "(file)", "top level must be a mapping")
-    allowed = {"timestamp", "resample", "tags", "constants", "quality_markers", "limits"}
-    unknown = set(raw) - allowed
-    if unknown:
-        raise ConfigError(file, sorted(unknown)[0], f"unknown key (allowed: {sorted(allowed)})")
-    ts = raw.get("timestamp") or {}
-    rs = raw.get("resample") or {}
-    lim = raw.get("limits") or {}
-    if not isinstance(ts, Mapping) or not isinstance(rs, Mapping) or not isinstance(lim, Mapping):
-        raise ConfigError(file, "timestamp/resample/limits", "must be mappings")
-    method = str(rs.get("method", "linear"))
-    if method not in ("linear", "hold"):
-        raise ConfigError(file, "resample.method", f"{method!r}: allowed linear, hold")
-    tags_raw = raw.get("tags")
-    if not isinstance(tags_raw, Mapping) or not tags_raw:
-        raise ConfigError(file, "tags", "missing or empty mapping column -> {signal, unit, ...}")
-    tags: dict[str, TagSpec] = {}
-    seen_signals: dict[str, str] = {}
-    for column, spec in tags_raw.items():
-        key = f"tags.{column}"
-        if not isinstance(spec, Mapping):
-            raise ConfigError(file, key, "must be a mapping {signal, unit, scale, offset, range}")
-        extra = set(spec) - {"signal", "unit", "scale", "offset", "range", "description"}
-        if extra:
-            raise ConfigError(file, f"{key}.{sorted(extra)[0]}", "unknown key")
-        signal = str(spec.get("signal", ""))
-        if signal not in SIGNALS and not (signal.startswith("aux:") and len(signal) > 4):
-            raise ConfigError(file, f"{key}.signal", f"{signal!r}: allowed {list(SIGNALS)} or aux:<name>")
-        if signal in seen_signals:
-            raise ConfigError(file, f"{key}.signal", f"{signal} already mapped from {seen_signals[signal]}")
-        seen_signals[signal] = str(column)
-        unit = spec.get("unit")
-        if unit is not None:
-            _check_unit_for_signal(str(unit), signal, fname, f"{key}.unit")
-        rng = spec.get("range")
-        if rng is not None:
-            if (not isinstance(rng, Sequence) or len(rng) != 2
-                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in rng)
-                    or not rng[0] < rng[1]):
-                raise ConfigError(file, f"{key}.range", f"must be [lo, hi] with lo < hi, got {rng!r}")
-            rng = (float(rng[0]), float(rng[1]))
-        tags[str(column)] = TagSpec(
-            column=str(column), signal=signal, unit=None if unit is None else str(unit),
-            scale=_cfg_number(spec, "scale", fname, -1e9, 1e9, 1.0),
-            offset=_cfg_number(spec, "offset", fname, -1e9, 1e9, 0.0), range=rng)
-    consts_raw = raw.get("constants") or {}
-    if not isinstance(consts_raw, Mapping):
-        raise ConfigError(file, "constants", "must be a mapping signal -> value")
-    constants: dict[str, float] = {}
-    for sig, val in consts_raw.items():
-        if sig not in REQUIRED_SIGNALS:
-            raise ConfigError(file, f"constants.{sig}", f"not a signal; allowed {list(REQUIRED_SIGNALS)}")
-        if sig in seen_signals:
-            raise ConfigError(file, f"constants.{sig}", f"also mapped from tag {seen_signals[sig]}")
-        constants[str(sig)] = _cfg_number(consts_raw, sig, fname, -1e9, 1e9)
-    markers = raw.get("quality_markers", list(DEFAULT_QUALITY_MARKERS))
-    if not isinstance(markers, list) or not all(isinstance(m, str) for m in markers):
-        raise ConfigError(file, "quality_markers", "must be a list of strings")
-    plant = load_model_config(plant_yaml)
-    fmt = ts.get("format")
-    return DcsTagMap(
-        tags=tags, time_column=str(ts.get("column", "Timestamp")),
-        time_format=None if fmt in (None, "auto") else str(fmt),
-        utc_offset_h=_cfg_number(ts, "utc_offset_h", fname, -14, 14, 0.0),
-        dt_s=_cfg_number(rs, "dt_s", fname, 1e-3, 3600.0, 1.0), method=method,
-        max_gap_s=_cfg_number(rs, "max_gap_s", fname, 0.0, 86400.0, 10.0),
-        d6_window_s=_cfg_number(rs, "d6_window_s", fname, 1e-3, 3600.0, 10.0),
-        u_cmd_shift_samples=int(_cfg_number(rs, "u_cmd_shift_samples", fname, 0, 1, 1)),
-        max_samples=int(_cfg_number(lim, "max_samples", fname, 1, 1e8, 2_000_000)),
-        constants=constants, quality_markers=tuple(m.strip().lower() for m in markers),
-        u_max_kg_s=plant.valve.u_max_kg_s, source=str(file))
-
-
-# --------------------------------------------------------------------------------------------
-# Report
-# --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class LineIssue:
-    """A problem at one line (1-based physical line of the file)."""
-
-    line: int
-    reason: str
-    column: str | None = None
-    text: str = ""
-
-
-@dataclass(frozen=True)
-class Gap:
-    """A stretch where a tag had no valid value for longer than allowed."""
-
-    tag: str
-    signal: str
-    start_t_s: float              # seconds since t0
-    end_t_s: float
-    line_before: int | None       # line of the last valid value before the gap (None: start)
-    line_after: int | None        # line of the first valid value after it (None: end of file)
-    invalid_samples: int          # grid samples it made invalid
-
-    @property
-    def duration_s(self) -> float:
-        return self.end_t_s - self.start_t_s
-
-
-@dataclass
-class DcsLogReport:
-    """Everything that was wrong with an export, counted, with line numbers."""
-
-    source: str
-    lines_total: int = 0
-    data_rows: int = 0
-    rows_used: int = 0
-    header_line: int | None = None
-    t0_epoch_s: float | None = None
-    bad_rows: list[LineIssue] = field(default_factory=list)
-    non_monotonic: list[LineIssue] = field(default_factory=list)
-    bad_quality: dict[str, list[LineIssue]] = field(default_factory=dict)
-    bad_values: dict[str, list[LineIssue]] = field(default_factory=dict)
-    unknown_columns: list[str] = field(default_factory=list)
-    missing_tags: list[str] = field(default_factory=list)
-    gaps: list[Gap] = field(default_factory=list)
-    samples_total: int = 0
-    samples_valid: int = 0
-    invalid_by_signal: dict[str, int] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    errors: list[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        """No errors (warnings and bad cells are allowed: they are counted and masked)."""
-        return not self.errors
-
-    def bad_cell_count(self, tag: str | None = None) -> int:
-        tags = [tag] if tag is not None else sorted(set(self.bad_quality) | set(self.bad_values))
-        return sum(len(self.bad_quality.get(t, [])) + len(self.bad_values.get(t, [])) for t in tags)
-
-    def text(self, max_lines: int = 10) -> str:
-        """Human-readable summary (first ``max_lines`` line numbers of each kind)."""
-        def lines(issues: Sequence[LineIssue]) -> str:
-            shown = ", ".join(str(i.line) for i in issues[:max_lines])
-            return shown + (f", ... (+{len(issues) - max_lines})" if len(issues) > max_lines else "")
-
-        out = [f"DCS log {self.source}: {self.data_rows} data rows, {self.rows_used} used; "
-               f"{self.samples_valid}/{self.samples_total} samples valid"
-               + ("" if self.ok else f"; {len(self.errors)} ERROR(S)")]
-        out += [f"  ERROR: {e}" for e in self.errors]
-        out += [f"  warning: {w}" for w in self.warnings]
-        if self.bad_rows:
-            reasons = sorted({i.reason for i in self.bad_rows})
-            out.append(f"  bad rows (dropped): {len(self.bad_rows)} at lines {lines(self.bad_rows)}"
-                       f" ({'; '.join(reasons[:4])})")
-        if self.non_monotonic:
-            out.append(f"  non-monotonic timestamps (dropped): {len(self.non_monotonic)} at lines "
-                       f"{lines(self.non_monotonic)}")
-        for tag in sorted(set(self.bad_quality) | set(self.bad_values)):
-            q, v = self.bad_quality.get(tag, []), self.bad_values.get(tag, [])
-            if q:
-                markers = sorted({i.text for i in q})
-                out.append(f"  {tag}: {len(q)} bad-quality cells {markers[:5]} at lines {lines(q)}")
-            if v:
-                out.append(f"  {tag}: {len(v)} bad values at lines {lines(v)}")
-        for g in self.gaps[:max_lines]:
-            out.append(f"  gap {g.tag} ({g.signal}): {g.start_t_s:.1f}..{g.end_t_s:.1f} s "
-                       f"({g.duration_s:.1f} s, {g.invalid_samples} samples invalid; lines "
-                       f"{g.line_before}..{g.line_after})")
-        if len(self.gaps) > max_lines:
-            out.append(f"  ... {len(self.gaps) - max_lines} more gaps")
-        if self.invalid_by_signal:
-            out.append("  invalid samples by signal: " + ", ".join(
-                f"{s}={n}" for s, n in sorted(self.invalid_by_signal.items()) if n))
-        return "\n".join(out)
-
-
-@dataclass
-class DcsLogResult:
-    """Resampled measurements with their validity and the report."""
-
-    measurements: list[Measurement]
-    valid: list[bool]                       # every required signal finite at this sample
-    signal_valid: dict[str, list[bool]]     # per signal (x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s)
-    aux: dict[str, list[float]]             # aux:<name> signals, NaN where invalid
-    report: DcsLogReport
-
-
-# --------------------------------------------------------------------------------------------
-# Parsing
-# --------------------------------------------------------------------------------------------
 def split_header(name: str) -> tuple[str, str | None]:
     """``"TI-501 [degF]"`` -> ``("TI-501", "degF")``; no unit -> ``(name, None)``."""
     m = _UNIT_IN_HEADER.match(name)
@@ -386,11 +58,8 @@ def _parse_time(text: str, fmt: str | None, tz: timezone) -> float | None:
         if fmt:
             dt = datetime.strptime(s, fmt)
         else:
-            try:
-                value = float(s.replace(",", ".")) if re.fullmatch(r"[+-]?\d+([.,]\d*)?", s) else None
-            except ValueError:
-                value = None
-            if value is not None:
+            if re.fullmatch(r"[+-]?\d+([.,]\d*)?", s):
+                value = float(s.replace(",", "."))
                 return value if _EPOCH_MIN_S <= value <= _EPOCH_MAX_S else None
             dt = datetime.fromisoformat(s.replace("Z", "+00:00") if s.endswith("Z") else s)
         if dt.tzinfo is None:
@@ -421,86 +90,96 @@ def _detect_delimiter(line: str) -> str:
     return best if counts[best] > 0 else ","
 
 
-def _empty_result(report: DcsLogReport) -> DcsLogResult:
-    return DcsLogResult(measurements=[], valid=[], signal_valid={s: [] for s in SIGNALS}, aux={},
-                        report=report)
+def decode_export(raw: bytes) -> tuple[str | None, str | None]:
+    """``(text, None)`` for UTF-8 bytes (a BOM is dropped), else ``(None, why)``: where the first
+    non-UTF-8 byte is, which encoding the file looks like and how to convert it."""
+    try:
+        return raw.decode("utf-8-sig"), None
+    except UnicodeDecodeError as exc:
+        pos = exc.start
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        enc, iconv = "UTF-16", "UTF-16"
+    else:
+        try:
+            raw.decode("cp1252")
+            enc, iconv = "Windows-1252 (Latin-1)", "CP1252"
+        except UnicodeDecodeError:
+            enc, iconv = "ISO-8859-1 (Latin-1)", "LATIN1"
+    line = raw.count(b"\n", 0, pos) + 1
+    col = pos - (raw.rfind(b"\n", 0, pos) + 1) + 1
+    shown = raw[pos:pos + 1].decode("latin-1") if iconv != "UTF-16" else ""
+    return None, (f"not UTF-8 text: byte 0x{raw[pos]:02X} at line {line}, column {col}"
+                  + (f" ({shown!r} in Latin-1)" if shown.isprintable() and shown else "")
+                  + f"; the file looks like {enc}: convert it with "
+                  f"`iconv -f {iconv} -t UTF-8 FILE > FILE.utf8` (or export it as UTF-8)")
 
 
 def read_dcs_csv(path: str | Path, tag_map: DcsTagMap | None = None, *,
                  dt_s: float | None = None, method: str | None = None) -> DcsLogResult:
-    """Read an export file (see the module docstring). Unreadable file -> error in the report."""
+    """Read an export file; an unreadable or non-UTF-8 file is an error in the report."""
     tmap = tag_map if tag_map is not None else load_tag_map()
     p = Path(path)
+    report = DcsLogReport(source=str(p))
     try:
         raw = p.read_bytes()
     except OSError as exc:
-        report = DcsLogReport(source=str(p))
         report.errors.append(f"cannot read {p}: {exc.strerror or exc}")
-        return _empty_result(report)
-    text = raw.decode("utf-8-sig", errors="replace")
+        return empty_result(report)
+    text, problem = decode_export(raw)
+    if text is None:
+        report.errors.append(f"{p}: {problem}")
+        return empty_result(report)
     return read_dcs_csv_text(text, tmap, source=str(p), dt_s=dt_s, method=method)
 
 
-def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
-                      dt_s: float | None = None, method: str | None = None) -> DcsLogResult:
-    """Read export text. Never raises on bad data; see :class:`DcsLogReport`."""
-    report = DcsLogReport(source=source)
-    dt = tag_map.dt_s if dt_s is None else float(dt_s)
-    meth = tag_map.method if method is None else method
-    if not (math.isfinite(dt) and dt > 0):
-        report.errors.append(f"dt_s={dt_s!r} must be a positive number")
-        return _empty_result(report)
-    if meth not in ("linear", "hold"):
-        report.errors.append(f"method {method!r} is not linear or hold")
-        return _empty_result(report)
-    tz = timezone(timedelta(hours=tag_map.utc_offset_h))
-    lines = text.replace("\x00", "").replace("\r\n", "\n").replace("\r", "\n").split("\n")
-    if lines and lines[-1] == "":
-        lines.pop()
-    report.lines_total = len(lines)
+@dataclass(frozen=True)
+class _Header:
+    index: int                       # 0-based line index
+    delim: str
+    names: list[str]
+    units: list[str | None]
+    t_col: int
 
-    # header: first non-comment, non-blank line
-    header_idx = next((i for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")), None)
-    if header_idx is None:
+
+def _read_header(lines: Sequence[str], tag_map: DcsTagMap,
+                 report: DcsLogReport) -> _Header | None:
+    idx = next((i for i, ln in enumerate(lines)
+                if ln.strip() and not ln.lstrip().startswith("#")), None)
+    if idx is None:
         report.errors.append("no header line (file empty or only comments)")
-        return _empty_result(report)
-    report.header_line = header_idx + 1
-    delim = _detect_delimiter(lines[header_idx])
-    decimal_comma = delim != ","
+        return None
+    report.header_line = idx + 1
+    delim = _detect_delimiter(lines[idx])
     try:
-        header = next(csv.reader([lines[header_idx]], delimiter=delim))
+        cells = next(csv.reader([lines[idx]], delimiter=delim))
     except csv.Error as exc:
-        report.errors.append(f"line {header_idx + 1}: unreadable header ({exc})")
-        return _empty_result(report)
-    names: list[str] = []
-    header_units: list[str | None] = []
-    for cell in header:
+        report.errors.append(f"line {idx + 1}: unreadable header ({exc})")
+        return None
+    names, units = [], []
+    for cell in cells:
         n, u = split_header(cell)
         names.append(n)
-        header_units.append(u)
-
-    # time column
+        units.append(u)
     lowered = [n.lower() for n in names]
-    if tag_map.time_column.lower() in lowered:
-        t_col = lowered.index(tag_map.time_column.lower())
-    elif names and re.search(r"time|date", names[0], re.IGNORECASE):
-        t_col = 0
-        report.warnings.append(f"time column {tag_map.time_column!r} not found; using first "
-                               f"column {names[0]!r}")
-    else:
-        report.errors.append(f"line {header_idx + 1}: no time column {tag_map.time_column!r} "
-                             f"in header {names[:8]}")
-        return _empty_result(report)
+    if tag_map.time_column.lower() not in lowered:
+        report.errors.append(
+            f"{tag_map.source}: timestamp.column: {tag_map.time_column!r} is not a column of "
+            f"{report.source} (header line {idx + 1}); columns found: {names[:12]}"
+            + (" ..." if len(names) > 12 else "") + "; set timestamp.column to the time column")
+        return None
+    return _Header(idx, delim, names, units, lowered.index(tag_map.time_column.lower()))
 
-    # map columns to tags
+
+def _usable_tags(h: _Header, tag_map: DcsTagMap, report: DcsLogReport
+                 ) -> tuple[dict[str, int], dict[str, tuple[float, float]]]:
+    """Column index and (factor, offset) to our unit of every mapped tag that can be used."""
     col_of_tag: dict[str, int] = {}
-    tag_factor: dict[str, tuple[float, float]] = {}     # raw -> our unit: raw*f + o (after scale/offset)
-    for j, n in enumerate(names):
-        if j == t_col:
+    for j, n in enumerate(h.names):
+        if j == h.t_col:
             continue
         if n in tag_map.tags:
             if n in col_of_tag:
-                report.errors.append(f"line {header_idx + 1}: column {n!r} appears twice; "
+                report.errors.append(f"line {h.index + 1}: column {n!r} appears twice; "
                                      "the second is ignored")
                 continue
             col_of_tag[n] = j
@@ -508,13 +187,13 @@ def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
             report.unknown_columns.append(n)
     if report.unknown_columns:
         report.warnings.append(f"columns not in the tag map (ignored): {report.unknown_columns}")
-    usable_tags: dict[str, TagSpec] = {}
+    conv: dict[str, tuple[float, float]] = {}
     for tag, spec in tag_map.tags.items():
         if tag not in col_of_tag:
             report.missing_tags.append(tag)
             report.errors.append(f"mapped tag {tag!r} ({spec.signal}) is missing from the file")
             continue
-        hu = header_units[col_of_tag[tag]]
+        hu = h.units[col_of_tag[tag]]
         unit = spec.unit
         if unit is not None and hu is not None and normalize_unit(hu) != normalize_unit(unit):
             report.errors.append(f"tag {tag!r}: header unit {hu!r} contradicts the tag map's "
@@ -524,103 +203,151 @@ def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
         if unit is None:
             report.errors.append(f"tag {tag!r}: no unit in the header or the tag map; tag not used")
             continue
-        q = _UNITS.get(normalize_unit(unit))
-        want = _SIGNAL_QUANTITY.get(spec.signal)
-        if q is None or (want is not None and q[0] != want
-                         and not (q[0] == "percent_valve" and spec.signal in _VALVE_SIGNALS)):
-            report.errors.append(f"tag {tag!r}: unit {unit!r} cannot be converted for signal "
-                                 f"{spec.signal}; tag not used")
-            continue
-        factor, off = q[1], q[2]
-        if q[0] == "percent_valve" and spec.signal in _VALVE_SIGNALS:
-            factor, off = tag_map.u_max_kg_s / 100.0, 0.0
-        usable_tags[tag] = spec
-        tag_factor[tag] = (factor, off)
+        try:
+            conv[tag] = unit_conversion(unit, spec.signal, tag_map.u_max_kg_s)
+        except ValueError as exc:
+            report.errors.append(f"tag {tag!r}: {exc}; tag not used")
+    return {t: col_of_tag[t] for t in conv}, conv
 
-    # rows
+
+def _cell_value(cell: str, lineno: int, tag: str, spec: TagSpec, conv: tuple[float, float],
+                markers: set[str], decimal_comma: bool, report: DcsLogReport) -> float:
+    """The cell in our unit, or NaN with the problem counted in the report."""
+    key = cell.strip().lower()
+    if key == "" or key in markers:
+        report.bad_quality.setdefault(tag, []).append(
+            LineIssue(lineno, "bad quality", tag, cell.strip()[:40] or "<empty>"))
+        return math.nan
+    v = _parse_number(cell, decimal_comma)
+    problem = None
+    value = math.nan
+    if v is None or not math.isfinite(v):
+        problem = "not a finite number"
+    else:
+        with np.errstate(all="ignore"):
+            value = float((v * spec.scale + spec.offset) * conv[0] + conv[1])
+        if not math.isfinite(value):
+            problem = "overflow in conversion"
+        elif spec.range is not None and not (spec.range[0] <= value <= spec.range[1]):
+            problem = f"outside range {list(spec.range)}"
+    if problem is not None:
+        report.bad_values.setdefault(tag, []).append(LineIssue(lineno, problem, tag,
+                                                               cell.strip()[:40]))
+        return math.nan
+    return value
+
+
+def _read_rows(lines: Sequence[str], h: _Header, tag_map: DcsTagMap, cols: dict[str, int],
+               conv: dict[str, tuple[float, float]], report: DcsLogReport
+               ) -> tuple[list[float], list[int], dict[str, list[float]]]:
+    """Epoch times, line numbers and per-tag values (our units, NaN if bad) of the kept rows."""
+    tz = timezone(timedelta(hours=tag_map.utc_offset_h))
     times: list[float] = []
     row_lines: list[int] = []
-    cells: dict[str, list[float]] = {t: [] for t in usable_tags}
+    cells: dict[str, list[float]] = {t: [] for t in cols}
     markers = set(tag_map.quality_markers)
-    last_t = -math.inf
-    ncols = len(names)
-    for i in range(header_idx + 1, len(lines)):
-        line = lines[i]
-        lineno = i + 1
+    last_t, last_line = -math.inf, 0
+    for i in range(h.index + 1, len(lines)):
+        line, lineno = lines[i], i + 1
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         report.data_rows += 1
         try:
-            row = next(csv.reader([line], delimiter=delim))
+            row = next(csv.reader([line], delimiter=h.delim))
         except (csv.Error, StopIteration) as exc:
             report.bad_rows.append(LineIssue(lineno, f"unparseable CSV ({exc})"))
             continue
-        if len(row) <= t_col:
+        if len(row) <= h.t_col:
             report.bad_rows.append(LineIssue(lineno, f"{len(row)} columns, no timestamp"))
             continue
-        t = _parse_time(row[t_col], tag_map.time_format, tz)
+        t = _parse_time(row[h.t_col], tag_map.time_format, tz)
         if t is None:
             report.bad_rows.append(LineIssue(lineno, "unreadable or out-of-range timestamp",
-                                             names[t_col], row[t_col][:40]))
+                                             h.names[h.t_col], row[h.t_col][:40]))
             continue
         if t <= last_t:
-            report.non_monotonic.append(LineIssue(lineno, "timestamp not after the previous row's",
-                                                  names[t_col], row[t_col][:40]))
+            report.non_monotonic.append(LineIssue(
+                lineno, f"timestamp not after line {last_line}'s", h.names[h.t_col],
+                row[h.t_col][:40]))
             continue
-        if len(row) != ncols:
-            report.warnings.append(f"line {lineno}: {len(row)} columns, header has {ncols}")
-        last_t = t
+        if len(row) != len(h.names):
+            report.warnings.append(f"line {lineno}: {len(row)} columns, header has "
+                                   f"{len(h.names)}")
+        last_t, last_line = t, lineno
         times.append(t)
         row_lines.append(lineno)
-        for tag, spec in usable_tags.items():
-            j = col_of_tag[tag]
-            cell = row[j] if j < len(row) else ""
-            key = cell.strip().lower()
-            if key == "" or key in markers:
-                report.bad_quality.setdefault(tag, []).append(
-                    LineIssue(lineno, "bad quality", tag, cell.strip()[:40] or "<empty>"))
-                cells[tag].append(math.nan)
-                continue
-            v = _parse_number(cell, decimal_comma)
-            if v is None or not math.isfinite(v):
-                report.bad_values.setdefault(tag, []).append(
-                    LineIssue(lineno, "not a finite number", tag, cell.strip()[:40]))
-                cells[tag].append(math.nan)
-                continue
-            factor, off = tag_factor[tag]
-            with np.errstate(all="ignore"):
-                value = float((v * spec.scale + spec.offset) * factor + off)
-            if not math.isfinite(value):
-                report.bad_values.setdefault(tag, []).append(
-                    LineIssue(lineno, "overflow in conversion", tag, cell.strip()[:40]))
-                cells[tag].append(math.nan)
-                continue
-            if spec.range is not None and not (spec.range[0] <= value <= spec.range[1]):
-                report.bad_values.setdefault(tag, []).append(
-                    LineIssue(lineno, f"outside range {list(spec.range)}", tag, cell.strip()[:40]))
-                cells[tag].append(math.nan)
-                continue
-            cells[tag].append(value)
-    report.rows_used = len(times)
-    if not times:
-        report.errors.append("no data row with a readable timestamp")
-        return _empty_result(report)
+        for tag, j in cols.items():
+            cells[tag].append(_cell_value(row[j] if j < len(row) else "", lineno, tag,
+                                          tag_map.tags[tag], conv[tag], markers, h.delim != ",",
+                                          report))
+    return times, row_lines, cells
 
+
+def _too_few_rows(report: DcsLogReport) -> str:
+    """Why fewer than 2 rows are usable (the replay needs 2 rows increasing in time)."""
+    n = report.rows_used
+    why = [f"{n} data row{'' if n == 1 else 's'} with a readable timestamp increasing in time: "
+           "need at least 2"]
+    if report.non_monotonic:
+        first = report.non_monotonic[0]
+        why.append(f"rows are not increasing in time from line {first.line} ({first.text!r}, "
+                   f"{first.reason}); {len(report.non_monotonic)} rows dropped for that (rows "
+                   "in reverse time order? sort the export by time)")
+    if report.bad_rows:
+        nb = len(report.bad_rows)
+        why.append(f"{nb} row{'' if nb == 1 else 's'} with an unreadable timestamp, first at "
+                   f"line {report.bad_rows[0].line}")
+    return "; ".join(why)
+
+
+def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
+                      dt_s: float | None = None, method: str | None = None) -> DcsLogResult:
+    """Read export text (module docstring). Never raises on bad data; see the report."""
+    report = DcsLogReport(source=source)
+    dt = tag_map.dt_s if dt_s is None else dt_s
+    meth = tag_map.method if method is None else method
+    try:
+        dt = check_sample_period(dt, source, "dt_s")
+    except ConfigError as exc:
+        report.errors.append(f"dt_s: {exc.problem} (the sample periods the estimators are "
+                             f"built for, {list(SAMPLE_PERIOD_RANGE_S)} s)")
+        return empty_result(report)
+    if meth not in RESAMPLE_METHODS:
+        report.errors.append(f"method {method!r} is not one of {list(RESAMPLE_METHODS)}")
+        return empty_result(report)
+    lines = text.replace("\x00", "").replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    report.lines_total = len(lines)
+    header = _read_header(lines, tag_map, report)
+    if header is None:
+        return empty_result(report)
+    cols, conv = _usable_tags(header, tag_map, report)
+    times, row_lines, cells = _read_rows(lines, header, tag_map, cols, conv, report)
+    report.rows_used = len(times)
+    if times:
+        report.t0_epoch_s = times[0]
+    if len(times) < 2:
+        report.errors.append(_too_few_rows(report))
+        return empty_result(report)
+    return _resample_all(times, row_lines, cells, tag_map, dt, meth, report)
+
+
+def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, list[float]],
+                  tag_map: DcsTagMap, dt: float, meth: str, report: DcsLogReport) -> DcsLogResult:
     t0 = times[0]
-    report.t0_epoch_s = t0
     span = times[-1] - t0
     n = int(math.floor(span / dt + 1e-9)) + 1
     if n > tag_map.max_samples:
         report.errors.append(f"time span {span:.0f} s at dt_s={dt} gives {n} samples, more than "
                              f"limits.max_samples={tag_map.max_samples}; check the timestamps")
-        return _empty_result(report)
+        return empty_result(report)
     grid_rel = np.arange(n, dtype=float) * dt
     t_arr = np.asarray(times) - t0
     line_arr = np.asarray(row_lines)
-
-    # resample each tag
     resampled: dict[str, np.ndarray] = {}
-    for tag, spec in usable_tags.items():
+    for tag in cells:
+        spec = tag_map.tags[tag]
         v = np.asarray(cells[tag], dtype=float)
         ok = np.isfinite(v)
         ts, vs, ls = t_arr[ok], v[ok], line_arr[ok]
@@ -630,7 +357,31 @@ def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
         else:
             _record_gaps(report, tag, spec.signal, ts, ls, grid_rel, out, tag_map.max_gap_s)
         resampled[spec.signal] = out
+    signals = _complete_signals(resampled, tag_map, n, dt, report)
+    valve = signals.get("valve_pos_kg_s", np.full(n, math.nan))
+    sig_valid = {s: np.isfinite(signals[s]) for s in REQUIRED_SIGNALS}
+    sig_valid["valve_pos_kg_s"] = np.isfinite(valve)
+    valid = np.logical_and.reduce([sig_valid[s] for s in REQUIRED_SIGNALS])
+    report.samples_total = n
+    report.samples_valid = int(valid.sum())
+    report.invalid_by_signal = {s: int((~m).sum()) for s, m in sig_valid.items()}
+    measurements: list[Measurement] = []
+    for k in range(n):
+        d = Disturbances(*(float(signals[f"d{i}"][k]) for i in range(1, 8)))
+        vp = float(valve[k])
+        measurements.append(Measurement(
+            sample_index=k, t_s=k * dt, dt_s=dt, x1_c=float(signals["x1_c"][k]), d=d,
+            u_cmd_kg_s=float(signals["u_cmd_kg_s"][k]), valve_pos_kg_s=vp,
+            valve_pos_valid=bool(math.isfinite(vp)), source=SOURCE_DCS_LOG))
+    aux = {sig[4:]: vals.tolist() for sig, vals in resampled.items() if sig.startswith("aux:")}
+    return DcsLogResult(measurements=measurements, valid=[bool(x) for x in valid],
+                        signal_valid={s: [bool(x) for x in m] for s, m in sig_valid.items()},
+                        aux=aux, report=report)
 
+
+def _complete_signals(resampled: dict[str, np.ndarray], tag_map: DcsTagMap, n: int, dt: float,
+                      report: DcsLogReport) -> dict[str, np.ndarray]:
+    """Every signal on the grid: tags, constants, d6 from d4, NaN for the missing; u_cmd shifted."""
     signals: dict[str, np.ndarray] = {}
     for sig in SIGNALS:
         if sig in resampled:
@@ -643,37 +394,17 @@ def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
                                f"{tag_map.d6_window_s:g} s)")
     for sig in tag_map.constants:
         if sig not in resampled:
-            report.warnings.append(f"{sig} not a tag: constant {tag_map.constants[sig]:g} from the tag map")
+            report.warnings.append(f"{sig} not a tag: constant {tag_map.constants[sig]:g} from "
+                                   "the tag map")
     for sig in REQUIRED_SIGNALS:
         if sig not in signals:
             if not any(s.signal == sig for s in tag_map.tags.values()):
                 report.errors.append(f"signal {sig} has no tag and no constant in the tag map")
             signals[sig] = np.full(n, math.nan)
-    if "u_cmd_kg_s" in signals and tag_map.u_cmd_shift_samples == 1 and n > 1:
+    if tag_map.u_cmd_shift_samples == 1 and n > 1:
         u = signals["u_cmd_kg_s"]
         signals["u_cmd_kg_s"] = np.concatenate([u[:1], u[:-1]])
-    valve = signals.get("valve_pos_kg_s", np.full(n, math.nan))
-
-    sig_valid = {s: np.isfinite(signals[s]) for s in REQUIRED_SIGNALS}
-    sig_valid["valve_pos_kg_s"] = np.isfinite(valve)
-    valid = np.logical_and.reduce([sig_valid[s] for s in REQUIRED_SIGNALS])
-    report.samples_total = n
-    report.samples_valid = int(valid.sum())
-    report.invalid_by_signal = {s: int((~m).sum()) for s, m in sig_valid.items()}
-
-    measurements: list[Measurement] = []
-    for k in range(n):
-        d = Disturbances(*(float(signals[f"d{i}"][k]) for i in range(1, 8)))
-        vp = float(valve[k])
-        measurements.append(Measurement(
-            sample_index=k, t_s=k * dt, dt_s=dt, x1_c=float(signals["x1_c"][k]), d=d,
-            u_cmd_kg_s=float(signals["u_cmd_kg_s"][k]), valve_pos_kg_s=vp,
-            valve_pos_valid=bool(math.isfinite(vp)), source=SOURCE_DCS_LOG))
-    aux = {spec.signal[4:]: resampled[spec.signal].tolist()
-           for spec in usable_tags.values() if spec.signal.startswith("aux:")}
-    return DcsLogResult(measurements=measurements, valid=[bool(x) for x in valid],
-                        signal_valid={s: [bool(x) for x in m] for s, m in sig_valid.items()},
-                        aux=aux, report=report)
+    return signals
 
 
 def _resample(ts: np.ndarray, vs: np.ndarray, grid: np.ndarray, method: str,
@@ -760,18 +491,19 @@ def _causal_slope(x: np.ndarray, dt: float, window_s: float) -> np.ndarray:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hrsg_replay.dcs_csv FILE [--tags config/dcs_tags.yaml] [--dt-s 1]``."""
+    """``python -m hrsg_replay.dcs_csv FILE [--tags FILE] [--dt-s S] [--method linear|hold]``:
+    print the report; exit 0 without errors, 1 with, 2 on a bad tag map."""
     parser = argparse.ArgumentParser(prog="python -m hrsg_replay.dcs_csv",
                                      description="read a DCS historian CSV export and report")
     parser.add_argument("csv")
     parser.add_argument("--tags", default=None, help="tag map (default config/dcs_tags.yaml)")
     parser.add_argument("--dt-s", type=float, default=None)
-    parser.add_argument("--method", choices=("linear", "hold"), default=None)
+    parser.add_argument("--method", choices=RESAMPLE_METHODS, default=None)
     args = parser.parse_args(argv)
     try:
         tmap = load_tag_map(args.tags)
     except ConfigError as exc:
-        print(f"dcs_log: config error: {exc}", file=sys.stderr)
+        print(f"dcs_csv: config error: {exc}", file=sys.stderr)
         return 2
     result = read_dcs_csv(args.csv, tmap, dt_s=args.dt_s, method=args.method)
     print(result.report.text())

@@ -1,59 +1,25 @@
-"""Where the measurements come from: simulator, recorded bag, or DCS historian CSV (ROS-free).
+"""The measurement-source interface, the simulator behind it, and recorded samples (ROS-free).
 
-One interface, :class:`MeasurementSource`, serves both uses of a measurement stream:
-
-* **closed loop** (the plant node, the harness): per sample k (docs/CONTRACTS.md steps 1 and 5)
-  ``meas_k, truth_k = source.measure()`` then ``source.apply(u_k)``. The simulator integrates
-  eq. 2 with the command; a replay source ignores it (the recording's valve commands stay what
-  they were: OPEN loop) and only advances to the next sample.
-* **open-loop replay** (``hrsg replay``, :mod:`hrsg_replay.player`): :meth:`samples` iterates
-  :class:`ReplaySample` objects, each with the measurement and, where the recording has them,
-  the recorded truth, state estimate, fault estimate and valve command of the same sample.
-
-Implementations: :class:`SimulatorSource` (a :class:`~hrsg_plant_sim.plant.Plant`),
-:class:`CsvSource` (a historian export read by :mod:`hrsg_replay.dcs_csv`; :func:`open_csv_source`)
-and, in hrsg_bringup (it reads bags with :mod:`hrsg_bags.bagio`, and this package never
-depends on hrsg_bringup), :class:`hrsg_replay.bag_source.BagSource` (a rosbag2 MCAP directory
-as written by ``hrsg run --record`` or ``python -m hrsg_bringup.tools.make_bags``).
-:func:`hrsg_replay.bag_source.open_source` picks one from a ``kind:path`` spec.
-
-Invalid samples are skipped, never passed on
----------------------------------------------
-A replay source keeps only the samples that pass
+:class:`MeasurementSource` serves the closed loop (:meth:`~MeasurementSource.measure`, then
+:meth:`~MeasurementSource.apply`) and open-loop replay (:meth:`~MeasurementSource.samples`).
+A :class:`RecordedSource` (bag: :mod:`hrsg_replay.bag_source`, historian CSV:
+:mod:`hrsg_replay.csv_source`) holds only the samples :class:`SampleKeeper` kept: valid per
 :class:`~hrsg_core.validation.MeasurementValidator` (config/safety.yaml, section
-``hrsg_observer``: finite, plausible ranges, not frozen) and whose time is after the previous kept
-sample's; for a CSV also only those :mod:`~hrsg_replay.dcs_csv` marks valid (every required
-signal present on the resampled grid). Every skipped sample is listed in
-:attr:`MeasurementSource.skipped` with its source index, time and reason, so no estimator ever
-sees a NaN. The kept samples are RENUMBERED 0, 1, 2, ... (``sample_index`` of the measurement and
-of every recorded signal = the replay index) because the lockstep nodes process sample k only
-after k-1; ``t_s`` keeps the source's time, so a skipped stretch is a jump in ``t_s``
-(:meth:`MeasurementSource.gaps`). ``ReplaySample.source_index`` maps back to the source.
-
-What the estimators do across such a gap (their own documented behaviour, nothing added here):
-the SMO propagates eq. 3 over the whole interval ``t_k - t_{k-1}`` (more RK4 substeps as
-needed) with the command of the first sample after the gap held and disturbances and output
-linearly interpolated between the samples on both sides (a bridge, not a reset); the default
-PINN sees a time step different from ``dt_s``, clears its Savitzky-Golay window, and holds
-phi_hat (status HOLD) until the window has refilled (``sg_window_samples`` samples) so that no
-derivative spans the hole; the paper PINN takes its finite difference over the longer interval.
-
-Measurements from a replay source carry ``source = SOURCE_BAG`` (bag) or ``SOURCE_DCS_LOG``
-(CSV); the cores do not read that field.
+``hrsg_observer``) and later than the previous kept one, renumbered 0, 1, 2, ...; every other
+sample is listed in ``skipped`` with its source index, time and reason. ``t_s`` keeps the
+source's time, so a skipped stretch is a gap (:meth:`MeasurementSource.gaps`).
 """
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from hrsg_core.signals import (
-    SOURCE_DCS_LOG,
     SOURCE_SIMULATOR,
-    Disturbances,
     FaultEstimate,
     Measurement,
     StateEstimate,
@@ -61,71 +27,8 @@ from hrsg_core.signals import (
     ValveCommand,
 )
 
-#: Topic names of the graph (docs/CONTRACTS.md), as stored in bags.
-TOPIC_MEASUREMENT = "/hrsg/measurement"
-TOPIC_TRUTH = "/hrsg/truth"
-TOPIC_STATE = "/hrsg/state_estimate"
-TOPIC_FAULT = "/hrsg/fault_estimate"
-TOPIC_COMMAND = "/hrsg/valve_command"
-TOPIC_RECOMMENDATION = "/hrsg/valve_recommendation"
-
 #: Section of config/safety.yaml whose ``validation`` limits decide which samples are kept.
 VALIDATION_NODE = "hrsg_observer"
-
-_NS = 1_000_000_000
-
-
-# --------------------------------------------------------------------------------------------
-# Message fields (plain dicts, as hrsg_bags.bagio's readers return them) -> signals
-# --------------------------------------------------------------------------------------------
-def stamp_seconds(fields: Mapping[str, Any]) -> float:
-    """``header.stamp`` of a decoded message, in seconds."""
-    st = fields["header"]["stamp"]
-    return int(st["sec"]) + int(st["nanosec"]) / _NS
-
-
-def measurement_from_fields(f: Mapping[str, Any]) -> Measurement:
-    """A decoded ``hrsg_msgs/PlantMeasurement`` -> :class:`Measurement` (field for field, as
-    :func:`hrsg_ros.convert.measurement_from_msg`; a test keeps the two equal)."""
-    return Measurement(
-        sample_index=int(f["sample_index"]), t_s=float(f["t_s"]), dt_s=float(f["dt_s"]),
-        x1_c=float(f["x1_c"]),
-        d=Disturbances(d1=float(f["d1_kg_s"]), d2=float(f["d2_kg_s"]), d3=float(f["d3_k_kg_s"]),
-                       d4=float(f["d4_c"]), d5=float(f["d5_c"]), d6=float(f["d6_c_s"]),
-                       d7=float(f["d7_kg_s"])),
-        u_cmd_kg_s=float(f["u_cmd_kg_s"]), valve_pos_kg_s=float(f["valve_pos_kg_s"]),
-        valve_pos_valid=bool(f["valve_pos_valid"]), source=int(f["source"]))
-
-
-def truth_from_fields(f: Mapping[str, Any]) -> Truth:
-    """A decoded ``hrsg_msgs/PlantTruth`` -> :class:`Truth` (``t_s`` from the stamp)."""
-    return Truth(sample_index=int(f["sample_index"]), t_s=stamp_seconds(f), x1_c=float(f["x1_c"]),
-                 x2_c=float(f["x2_c"]), phi=float(f["phi"]), leak_frac=float(f["leak_frac"]),
-                 u_eff_kg_s=float(f["u_eff_kg_s"]), x1_ref_c=float(f["x1_ref_c"]))
-
-
-def state_from_fields(f: Mapping[str, Any]) -> StateEstimate:
-    """A decoded ``hrsg_msgs/StateEstimate`` -> :class:`StateEstimate`."""
-    return StateEstimate(sample_index=int(f["sample_index"]), x1_hat_c=float(f["x1_hat_c"]),
-                         x2_hat_c=float(f["x2_hat_c"]), e1_c=float(f["e1_c"]),
-                         phi_hat_used=float(f["phi_hat_used"]), valid=bool(f["valid"]))
-
-
-def fault_from_fields(f: Mapping[str, Any]) -> FaultEstimate:
-    """A decoded ``hrsg_msgs/FaultEstimate`` -> :class:`FaultEstimate`."""
-    return FaultEstimate(sample_index=int(f["sample_index"]), phi_hat=float(f["phi_hat"]),
-                         confidence=float(f["confidence"]),
-                         learning_active=bool(f["learning_active"]), loss=float(f["loss"]),
-                         excitation_kg_s=float(f["excitation_kg_s"]), status=int(f["status"]))
-
-
-def command_from_fields(f: Mapping[str, Any]) -> ValveCommand:
-    """A decoded ``hrsg_msgs/ValveCommand`` -> :class:`ValveCommand`."""
-    return ValveCommand(sample_index=int(f["sample_index"]), u_kg_s=float(f["u_kg_s"]),
-                        v_unclamped_kg_s=float(f["v_unclamped_kg_s"]),
-                        phi_hat_used=float(f["phi_hat_used"]), mode=str(f["mode"]),
-                        saturated=bool(f["saturated"]), shadow=bool(f["shadow"]))
-
 
 # --------------------------------------------------------------------------------------------
 # Samples
@@ -214,7 +117,8 @@ class MeasurementSource(ABC):
 
     @abstractmethod
     def apply(self, u_cmd_kg_s: float) -> None:
-        """The command for [t_k, t_k+1); the simulator integrates it, a replay ignores it. k += 1."""
+        """The command for [t_k, t_k+1): the simulator integrates it, a replay ignores it;
+        k += 1."""
 
     @abstractmethod
     def closing_truth(self) -> Truth | None:
@@ -356,7 +260,8 @@ class SampleKeeper:
                  validation_file: str | Path | None) -> None:
         from hrsg_core.validation import MeasurementValidator, load_validation_config
 
-        self.validator = MeasurementValidator(load_validation_config(VALIDATION_NODE, validation_file))
+        self.validator = MeasurementValidator(
+            load_validation_config(VALIDATION_NODE, validation_file))
         self.source_code = source_code
         self.max_samples = max_samples
         self.kept: list[ReplaySample] = []
@@ -370,8 +275,9 @@ class SampleKeeper:
     def skip(self, source_index: int, t_s: float, reason: str, detail: str = "") -> None:
         self.skipped.append(SkippedSample(source_index, t_s, reason, detail))
 
-    def offer(self, meas: Measurement, truth: Truth | None = None, state: StateEstimate | None = None,
-              fault: FaultEstimate | None = None, command: ValveCommand | None = None) -> bool:
+    def offer(self, meas: Measurement, truth: Truth | None = None,
+              state: StateEstimate | None = None, fault: FaultEstimate | None = None,
+              command: ValveCommand | None = None) -> bool:
         """Keep the sample (renumbered) if it is valid; returns whether it was kept."""
         src = int(meas.sample_index)
         verdict = self.validator.check(meas, now_s=meas.t_s)
@@ -395,79 +301,5 @@ class SampleKeeper:
         return True
 
 
-class CsvSource(RecordedSource):
-    """A DCS historian CSV export, read and resampled by :func:`hrsg_replay.dcs_csv.read_dcs_csv`.
-
-    ``report`` is the reader's :class:`~hrsg_replay.dcs_csv.DcsLogReport` (bad rows with line
-    numbers, unknown tags, non-monotonic timestamps, gaps). Samples the reader marks invalid are
-    skipped with the signals that were missing. ``synthetic`` is True when the file's leading
-    ``#`` comment says SYNTHETIC (as bags/dcs_sample/ does); otherwise the data is assumed to be
-    a real export.
-    """
-
-    kind = "csv"
-    source_code = SOURCE_DCS_LOG
-
-    def __init__(self, path: str | Path, tag_map: Any = None, *, dt_s: float | None = None,
-                 method: str | None = None, max_samples: int | None = None,
-                 validation_file: str | Path | None = None) -> None:
-        from hrsg_replay.dcs_csv import REQUIRED_SIGNALS, load_tag_map, read_dcs_csv
-
-        self.path = Path(path)
-        tmap = tag_map if tag_map is not None else load_tag_map()
-        self.tag_map = tmap
-        self.result = read_dcs_csv(self.path, tmap, dt_s=dt_s, method=method)
-        self.report = self.result.report
-        keeper = SampleKeeper(self.source_code, max_samples, validation_file)
-        for k, meas in enumerate(self.result.measurements):
-            if keeper.full:
-                break
-            if not self.result.valid[k]:
-                missing = [s for s in REQUIRED_SIGNALS if not self.result.signal_valid[s][k]]
-                keeper.skip(k, meas.t_s, "missing signals", ", ".join(missing))
-                continue
-            keeper.offer(meas)
-        self.synthetic = _says_synthetic(self.path)
-        self.description = (f"DCS export {self.path.name}"
-                            + (" — SYNTHETIC data" if self.synthetic else " (plant data)"))
-        dt = self.result.measurements[0].dt_s if self.result.measurements else tmap.dt_s
-        super().__init__(keeper.kept, keeper.skipped, dt, None)
-
-    @property
-    def t0_epoch_s(self) -> float | None:
-        """Epoch time of t_s = 0 (the export's first kept timestamp)."""
-        return self.report.t0_epoch_s
-
-
-def _says_synthetic(path: Path, max_lines: int = 20) -> bool:
-    try:
-        with path.open(encoding="utf-8-sig", errors="replace") as fh:
-            for _ in range(max_lines):
-                line = fh.readline()
-                if not line:
-                    break
-                if not line.lstrip().startswith("#"):
-                    break
-                if "synthetic" in line.lower():
-                    return True
-    except OSError:
-        return False
-    return False
-
-
-def open_csv_source(path: str | Path, *, tags: str | Path | None = None,
-                    max_samples: int | None = None,
-                    validation_file: str | Path | None = None) -> CsvSource:
-    """A :class:`CsvSource` over ``path``. ``tags``: the tag map file (default
-    config/dcs_tags.yaml). Bags (``bag:DIR``) are opened by
-    :func:`hrsg_replay.bag_source.open_source`, which handles both kinds of spec."""
-    from hrsg_replay.dcs_csv import load_tag_map
-
-    return CsvSource(Path(path), load_tag_map(tags) if tags is not None else None,
-                     max_samples=max_samples, validation_file=validation_file)
-
-
-__all__ = ["MeasurementSource", "SimulatorSource", "RecordedSource", "CsvSource",
-           "ReplaySample", "SkippedSample", "ReplayGap", "SampleKeeper", "open_csv_source",
-           "measurement_from_fields", "truth_from_fields", "state_from_fields",
-           "fault_from_fields", "command_from_fields"]
+__all__ = ["MeasurementSource", "SimulatorSource", "RecordedSource", "ReplaySample",
+           "SkippedSample", "ReplayGap", "SampleKeeper"]

@@ -1,19 +1,16 @@
-"""hrsg_core.signals dataclasses <-> hrsg_msgs messages, field for field.
+"""hrsg_core.signals dataclasses <-> hrsg_msgs messages, field for field: one pair per message.
 
-The ONE place where the graph converts between what the ROS-free cores exchange
-(:mod:`hrsg_core.signals`) and what travels on the topics (``hrsg_msgs``). Every node and
-the orchestrator use it, so the lockstep graph feeds the cores exactly the numbers the
-in-process harness feeds them: every numeric field is float64 on both sides, so a round trip
-``x -> x_to_msg -> x_from_msg`` returns an equal dataclass (NaN stays NaN).
-
-Header stamps carry the SAMPLE time ``t_k = k * dt_s`` (nanoseconds, rounded), i.e. sim time
-under ``use_sim_time``: the plant publishes /clock = t_k before sample k, and every message
-derived from sample k carries the same stamp as the measurement of sample k. Messages other than
-the measurement have no ``t_s`` field, so their ``*_to_msg`` takes the sample time explicitly.
-``PlantTruth`` has no ``t_s`` field either: :func:`truth_from_msg` takes it from the stamp unless
-the caller passes the measurement's exact ``t_s``.
+``x_to_msg`` builds the rclpy message; ``x_from_msg`` reads any object with the message's
+attributes: an rclpy message, or a decoded bag message seen through :func:`message_view`.
+Every numeric field is float64 on both sides, so ``x -> x_to_msg -> x_from_msg`` returns an equal
+dataclass (NaN stays NaN). Header stamps carry the sample time (nanoseconds, rounded); messages
+without a ``t_s`` field take it as an argument of ``*_to_msg``, and :func:`truth_from_msg` takes
+it from the stamp unless the caller passes the measurement's exact ``t_s``.
 """
 from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar, cast
 
 from builtin_interfaces.msg import Time
 
@@ -54,158 +51,114 @@ def stamp_nanoseconds(stamp: Time) -> int:
     return stamp.sec * _NS_PER_S + stamp.nanosec
 
 
-# --- PlantMeasurement ----------------------------------------------------------------------
+class _FieldView:
+    """Read-only attribute access to a message's plain fields (nested mappings as views)."""
+
+    __slots__ = ("_fields",)
+
+    def __init__(self, fields: Mapping[str, Any]) -> None:
+        self._fields = fields
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            value = self._fields[name]
+        except KeyError:
+            raise AttributeError(f"message has no field {name!r}") from None
+        return _FieldView(value) if isinstance(value, Mapping) else value
+
+
+def message_view(fields: Mapping[str, Any]) -> Any:
+    """A decoded message's plain fields (``hrsg_bags.reader.BagMessage.fields``) as an object the
+    ``*_from_msg`` functions accept (``view.header.stamp.sec``). Raises ``AttributeError`` on a
+    field the mapping lacks."""
+    return _FieldView(fields)
+
+
+# Per message: (field, type) of every field the message shares by name with its dataclass
+# (``header`` and ``sample_index`` are written by :func:`_new`); the ONE field mapping.
+_Fields = tuple[tuple[str, Callable[[Any], Any]], ...]
+_MEASUREMENT: _Fields = (("t_s", float), ("dt_s", float), ("x1_c", float), ("u_cmd_kg_s", float),
+                         ("valve_pos_kg_s", float), ("valve_pos_valid", bool), ("source", int))
+#: PlantMeasurement's disturbance fields, in the order of ``Disturbances.as_tuple()`` (d1..d7).
+_DISTURBANCES: tuple[str, ...] = ("d1_kg_s", "d2_kg_s", "d3_k_kg_s", "d4_c", "d5_c", "d6_c_s",
+                                  "d7_kg_s")
+_TRUTH: _Fields = (("x1_c", float), ("x2_c", float), ("phi", float), ("leak_frac", float),
+                   ("u_eff_kg_s", float), ("x1_ref_c", float))
+_STATE: _Fields = (("x1_hat_c", float), ("x2_hat_c", float), ("e1_c", float),
+                   ("phi_hat_used", float), ("valid", bool))
+_FAULT: _Fields = (("phi_hat", float), ("confidence", float), ("learning_active", bool),
+                   ("loss", float), ("excitation_kg_s", float), ("status", int))
+_COMMAND: _Fields = (("u_kg_s", float), ("v_unclamped_kg_s", float), ("phi_hat_used", float),
+                     ("mode", str), ("saturated", bool), ("shadow", bool))
+
+M = TypeVar("M")
+
+
+def _new(cls: Callable[[], M], t_s: float, obj: Any, fields: _Fields) -> M:
+    msg: Any = cls()
+    msg.header.stamp = stamp_from_seconds(t_s)
+    msg.sample_index = int(obj.sample_index)
+    for name, kind in fields:
+        setattr(msg, name, kind(getattr(obj, name)))
+    return cast(M, msg)
+
+
+def _read(msg: Any, fields: _Fields) -> dict[str, Any]:
+    out = {"sample_index": int(msg.sample_index)}
+    out.update({name: kind(getattr(msg, name)) for name, kind in fields})
+    return out
+
 
 def measurement_to_msg(m: Measurement) -> PlantMeasurement:
     """``Measurement`` -> ``PlantMeasurement``; stamp = ``m.t_s``."""
-    msg = PlantMeasurement()
-    msg.header.stamp = stamp_from_seconds(m.t_s)
-    msg.sample_index = int(m.sample_index)
-    msg.t_s = float(m.t_s)
-    msg.dt_s = float(m.dt_s)
-    msg.x1_c = float(m.x1_c)
-    d = m.d
-    msg.d1_kg_s = float(d.d1)
-    msg.d2_kg_s = float(d.d2)
-    msg.d3_k_kg_s = float(d.d3)
-    msg.d4_c = float(d.d4)
-    msg.d5_c = float(d.d5)
-    msg.d6_c_s = float(d.d6)
-    msg.d7_kg_s = float(d.d7)
-    msg.u_cmd_kg_s = float(m.u_cmd_kg_s)
-    msg.valve_pos_kg_s = float(m.valve_pos_kg_s)
-    msg.valve_pos_valid = bool(m.valve_pos_valid)
-    msg.source = int(m.source)
+    msg = _new(PlantMeasurement, m.t_s, m, _MEASUREMENT)
+    for name, value in zip(_DISTURBANCES, m.d.as_tuple()):
+        setattr(msg, name, float(value))
     return msg
 
 
 def measurement_from_msg(msg: PlantMeasurement) -> Measurement:
     """``PlantMeasurement`` -> ``Measurement`` (``t_s`` from the field, not the stamp)."""
-    return Measurement(
-        sample_index=int(msg.sample_index),
-        t_s=float(msg.t_s),
-        dt_s=float(msg.dt_s),
-        x1_c=float(msg.x1_c),
-        d=Disturbances(d1=float(msg.d1_kg_s), d2=float(msg.d2_kg_s), d3=float(msg.d3_k_kg_s),
-                       d4=float(msg.d4_c), d5=float(msg.d5_c), d6=float(msg.d6_c_s),
-                       d7=float(msg.d7_kg_s)),
-        u_cmd_kg_s=float(msg.u_cmd_kg_s),
-        valve_pos_kg_s=float(msg.valve_pos_kg_s),
-        valve_pos_valid=bool(msg.valve_pos_valid),
-        source=int(msg.source),
-    )
+    d = Disturbances(*(float(getattr(msg, name)) for name in _DISTURBANCES))
+    return Measurement(d=d, **_read(msg, _MEASUREMENT))
 
-
-# --- PlantTruth ----------------------------------------------------------------------------
 
 def truth_to_msg(tr: Truth) -> PlantTruth:
     """``Truth`` -> ``PlantTruth``; stamp = ``tr.t_s``."""
-    msg = PlantTruth()
-    msg.header.stamp = stamp_from_seconds(tr.t_s)
-    msg.sample_index = int(tr.sample_index)
-    msg.x1_c = float(tr.x1_c)
-    msg.x2_c = float(tr.x2_c)
-    msg.phi = float(tr.phi)
-    msg.leak_frac = float(tr.leak_frac)
-    msg.u_eff_kg_s = float(tr.u_eff_kg_s)
-    msg.x1_ref_c = float(tr.x1_ref_c)
-    return msg
+    return _new(PlantTruth, tr.t_s, tr, _TRUTH)
 
 
 def truth_from_msg(msg: PlantTruth, t_s: float | None = None) -> Truth:
     """``PlantTruth`` -> ``Truth``; ``t_s`` from the stamp unless given (the message has none)."""
-    return Truth(
-        sample_index=int(msg.sample_index),
-        t_s=seconds_from_stamp(msg.header.stamp) if t_s is None else float(t_s),
-        x1_c=float(msg.x1_c),
-        x2_c=float(msg.x2_c),
-        phi=float(msg.phi),
-        leak_frac=float(msg.leak_frac),
-        u_eff_kg_s=float(msg.u_eff_kg_s),
-        x1_ref_c=float(msg.x1_ref_c),
-    )
+    t = seconds_from_stamp(msg.header.stamp) if t_s is None else float(t_s)
+    return Truth(t_s=t, **_read(msg, _TRUTH))
 
-
-# --- StateEstimate -------------------------------------------------------------------------
 
 def state_to_msg(e: StateEstimate, t_s: float) -> StateEstimateMsg:
     """``StateEstimate`` -> message; stamp = ``t_s``, the time of the sample it estimates."""
-    msg = StateEstimateMsg()
-    msg.header.stamp = stamp_from_seconds(t_s)
-    msg.sample_index = int(e.sample_index)
-    msg.x1_hat_c = float(e.x1_hat_c)
-    msg.x2_hat_c = float(e.x2_hat_c)
-    msg.e1_c = float(e.e1_c)
-    msg.phi_hat_used = float(e.phi_hat_used)
-    msg.valid = bool(e.valid)
-    return msg
+    return _new(StateEstimateMsg, t_s, e, _STATE)
 
 
 def state_from_msg(msg: StateEstimateMsg) -> StateEstimate:
     """``hrsg_msgs/StateEstimate`` -> ``StateEstimate``."""
-    return StateEstimate(
-        sample_index=int(msg.sample_index),
-        x1_hat_c=float(msg.x1_hat_c),
-        x2_hat_c=float(msg.x2_hat_c),
-        e1_c=float(msg.e1_c),
-        phi_hat_used=float(msg.phi_hat_used),
-        valid=bool(msg.valid),
-    )
+    return StateEstimate(**_read(msg, _STATE))
 
-
-# --- FaultEstimate -------------------------------------------------------------------------
 
 def fault_to_msg(f: FaultEstimate, t_s: float) -> FaultEstimateMsg:
     """``FaultEstimate`` -> message; stamp = ``t_s``."""
-    msg = FaultEstimateMsg()
-    msg.header.stamp = stamp_from_seconds(t_s)
-    msg.sample_index = int(f.sample_index)
-    msg.phi_hat = float(f.phi_hat)
-    msg.confidence = float(f.confidence)
-    msg.learning_active = bool(f.learning_active)
-    msg.loss = float(f.loss)
-    msg.excitation_kg_s = float(f.excitation_kg_s)
-    msg.status = int(f.status)
-    return msg
+    return _new(FaultEstimateMsg, t_s, f, _FAULT)
 
 
 def fault_from_msg(msg: FaultEstimateMsg) -> FaultEstimate:
     """``hrsg_msgs/FaultEstimate`` -> ``FaultEstimate``."""
-    return FaultEstimate(
-        sample_index=int(msg.sample_index),
-        phi_hat=float(msg.phi_hat),
-        confidence=float(msg.confidence),
-        learning_active=bool(msg.learning_active),
-        loss=float(msg.loss),
-        excitation_kg_s=float(msg.excitation_kg_s),
-        status=int(msg.status),
-    )
+    return FaultEstimate(**_read(msg, _FAULT))
 
-
-# --- ValveCommand --------------------------------------------------------------------------
 
 def command_to_msg(c: ValveCommand, t_s: float) -> ValveCommandMsg:
     """``ValveCommand`` -> message; stamp = ``t_s`` (the sample the command answers)."""
-    msg = ValveCommandMsg()
-    msg.header.stamp = stamp_from_seconds(t_s)
-    msg.sample_index = int(c.sample_index)
-    msg.u_kg_s = float(c.u_kg_s)
-    msg.v_unclamped_kg_s = float(c.v_unclamped_kg_s)
-    msg.phi_hat_used = float(c.phi_hat_used)
-    msg.mode = str(c.mode)
-    msg.saturated = bool(c.saturated)
-    msg.shadow = bool(c.shadow)
-    return msg
+    return _new(ValveCommandMsg, t_s, c, _COMMAND)
 
 
 def command_from_msg(msg: ValveCommandMsg) -> ValveCommand:
     """``hrsg_msgs/ValveCommand`` -> ``ValveCommand``."""
-    return ValveCommand(
-        sample_index=int(msg.sample_index),
-        u_kg_s=float(msg.u_kg_s),
-        v_unclamped_kg_s=float(msg.v_unclamped_kg_s),
-        phi_hat_used=float(msg.phi_hat_used),
-        mode=str(msg.mode),
-        saturated=bool(msg.saturated),
-        shadow=bool(msg.shadow),
-    )
+    return ValveCommand(**_read(msg, _COMMAND))

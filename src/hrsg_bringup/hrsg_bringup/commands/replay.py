@@ -8,7 +8,7 @@
         [--domain-id N] [--timeout S] [--window N] [--no-plots]
 
 Feeds the bag's /hrsg/measurement (x1, disturbances, valve command and position) to the chosen
-nodes, started as separate processes (:func:`hrsg_replay.replay.run_replay_graph`), in
+nodes, started as separate processes (:func:`hrsg_replay.graph_replay.run_replay_graph`), in
 lockstep, as fast as they go; nodes not chosen are fed from the bag's recorded topic. The
 controller always runs in SHADOW mode (``--shadow`` is the default and the only mode: it
 publishes its recommendation on /hrsg/valve_recommendation with shadow=true and commands
@@ -19,7 +19,7 @@ recorder process; in-process: written directly, stamped with sample times).
 Prints and (``--out DIR``) writes ``metrics.json`` (phi_hat vs phi_true = 1 - valve_pos/u_cmd:
 RMSE, lag, time to within 0.05; shadow recommendation vs the DCS command; regression against the
 estimates recorded in the bag), ``trace.csv`` (the columns of ``hrsg sim`` where they exist) and
-the figures (:data:`hrsg_replay.replay.REPLAY_FIGURES`). ``--check`` exits 1 unless the
+the figures (:data:`hrsg_replay.figures.REPLAY_FIGURES`). ``--check`` exits 1 unless the
 replayed nodes reproduce the recorded values exactly (float64), printing the first differences
 with topic, sample, time and both values.
 
@@ -29,7 +29,6 @@ arguments or an unreadable source; 130 / 143 interrupted.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,13 +41,19 @@ HELP = ("replay a bag's measurements through observer/PINN/controller (open loop
         "mode); phi_hat vs phi_true, shadow vs DCS command")
 
 
-def add_common_arguments(p: argparse.ArgumentParser) -> None:
-    """Arguments shared by ``hrsg replay`` and ``hrsg replay-csv``."""
-    from hrsg_replay.replay import ALL_NODES, FORMULATIONS, REPLAY_CONTROLLERS
+def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
+    """Arguments shared by ``hrsg replay`` and (``csv``) ``hrsg replay-csv``."""
+    from hrsg_bringup.plant_option import add_plant_argument
+    from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
+    from hrsg_replay.plan import ALL_NODES
+
+    add_plant_argument(p)
 
     p.add_argument("--nodes", default=",".join(ALL_NODES),
                    help="nodes to run, comma separated, from observer,pinn,controller "
-                        "(default all); the others are fed from the recording")
+                        + ("(default all; an export has no recorded estimates, so observer and "
+                           "pinn must both run)" if csv else
+                           "(default all); the others are fed from the recording"))
     p.add_argument("--controller", default="smc", choices=REPLAY_CONTROLLERS,
                    help="controller computing the shadow recommendation (default smc)")
     p.add_argument("--formulation", default="default", choices=FORMULATIONS,
@@ -57,14 +62,16 @@ def add_common_arguments(p: argparse.ArgumentParser) -> None:
     sp.add_argument("--scenario", default=None,
                     help="take the controller's setpoint schedule from this scenario")
     sp.add_argument("--setpoint-c", type=float, default=None,
-                    help="constant setpoint for the controller, degC (default: the bag's "
-                         "scenario, else setpoint_c of config/plant.yaml)")
+                    help="constant setpoint for the controller, degC (default: "
+                         + ("" if csv else "the bag's scenario, else ")
+                         + "setpoint_c of config/plant.yaml)")
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
-                   help="ros__parameters file for observer/PINN/controller (default config/nodes.yaml)")
-    p.add_argument("--record", type=Path, default=None, metavar="OUT",
-                   help="record the replay's topics into a new bag directory")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="write metrics.json, trace.csv and the figures here")
+                   help="ros__parameters file for observer/PINN/controller "
+                        "(default config/nodes.yaml)")
+    from hrsg_core.rundir import add_output_arguments
+
+    add_output_arguments(p, out_help="write metrics.json, trace.csv and the figures here",
+                         record_help="record the replay's topics into a bag directory")
     p.add_argument("--in-process", action="store_true",
                    help="run the cores in this process (no ROS): the reference replay")
     p.add_argument("--max-samples", type=int, default=None, metavar="N",
@@ -72,9 +79,11 @@ def add_common_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shadow", action="store_true",
                    help="shadow mode for the controller (the default and only mode of a replay)")
     p.add_argument("--check", action="store_true",
-                   help="exit 1 unless the replayed nodes reproduce the recorded values exactly")
+                   help="exit 1 unless the replayed nodes reproduce the recorded values exactly"
+                        + (" (an export records none: always 1)" if csv else ""))
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one in 1..101)")
+                   help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
+                        "1..101)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="fail if the graph replay takes longer than S wall seconds")
     p.add_argument("--connect-timeout", type=float, default=60.0, metavar="S")
@@ -112,9 +121,8 @@ def summary_lines(doc: dict[str, Any]) -> list[str]:
         if m:
             lines.append(f"  {label}: RMSE {_fmt(m['rmse'])}, bias {_fmt(m['bias'])}, max "
                          f"{_fmt(m['max_abs_err'])} over {m['n_compared']} samples; lag "
-                         f"{_fmt(m['lag_s'], ' s')}; event at {_fmt(m['t_event_s'], ' s')}, "
-                         f"within {m['tol']:g} after {_fmt(m['time_to_within_s'], ' s')} "
-                         f"({m['status']})")
+                         f"{_fmt(m['lag_s'], ' s')}")
+            lines.append("    " + _settling_text(m))
     lines.append(f"  phi_true usable on {100 * pt['frac_usable']:.1f} % of samples "
                  f"(u_cmd >= {pt['u_min_kg_s']:g} kg/s, {pt['smoothing']})")
     if "x2_rmse_c" in doc:
@@ -139,65 +147,87 @@ def summary_lines(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _settling_text(m: dict[str, Any]) -> str:
+    """What ``time_to_within`` found, and where phi_hat ends (the two can disagree)."""
+    tol, hold = m["tol"], m["hold_s"]
+    if m["status"] == "no_event":
+        head = f"no event (the reference never left its start by more than {tol:g})"
+    elif m["status"] == "within":
+        head = (f"event at {_fmt(m['t_event_s'], ' s')}; first held within {tol:g} for "
+                f"{hold:g} s from {_fmt(m['time_to_within_s'], ' s')} after it (once; it may "
+                "leave the band again)")
+    else:
+        head = (f"event at {_fmt(m['t_event_s'], ' s')}; never held within {tol:g} for "
+                f"{hold:g} s")
+    if m.get("end_mean_err") is None:
+        return head
+    return (f"{head}; at the end (last {m['end_window_s']:g} s) phi_hat - reference = "
+            f"{m['end_mean_err']:+.3f} mean, {m['end_max_abs_err']:.3f} max |.|: "
+            + ("within" if m["within_at_end"] else "NOT within") + f" {tol:g}")
+
+
 def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
-                       tags: Path | None = None) -> int:
-    """The shared body of ``hrsg replay`` / ``hrsg replay-csv``."""
-    from hrsg_bags.bagio import BagError
-    from hrsg_replay import replay as rp
+                       tags: Path | None = None, dt_s: float | None = None) -> int:
+    """The shared body of ``hrsg replay`` / ``hrsg replay-csv`` (``tags``, ``dt_s``: the CSV's
+    tag map and resample period); returns the exit status."""
+    from hrsg_bags.errors import BagError
+    from hrsg_bringup.plant_option import apply_plant_argument
+    from hrsg_replay.analysis import replay_metrics
     from hrsg_replay.graph_replay import run_replay_graph
+    from hrsg_replay.inprocess import replay_inprocess
+    from hrsg_replay.outputs import write_replay_bag, write_replay_outputs
+    from hrsg_replay.plan import ReplayConfig, ReplayError, parse_nodes
+    from hrsg_replay.regression import compare_with_recording
 
     err = sys.stderr
+    if apply_plant_argument(args, prog):
+        return 2
     try:
-        cfg = rp.ReplayConfig(nodes=rp.parse_nodes(args.nodes), controller=args.controller,
+        cfg = ReplayConfig(nodes=parse_nodes(args.nodes), controller=args.controller,
                               formulation=args.formulation, scenario=args.scenario,
                               setpoint_c=args.setpoint_c, params_file=args.params)
         if args.max_samples is not None and args.max_samples < 1:
             raise ConfigError("--max-samples", str(args.max_samples), "must be >= 1")
+        from hrsg_core.rundir import check_outputs
+        from hrsg_harness.preflight import check_graph_options
+
+        args.domain_id = check_graph_options(args.domain_id, args.timeout, args.connect_timeout)
+        check_outputs(out=args.out, record=args.record, force=args.force)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=err)
         return 2
-    if args.record is not None and args.record.exists():
-        print(f"{prog}: error: --record {args.record} exists already (a bag is never overwritten)",
-              file=err)
-        return 2
-    if args.out is not None:
-        from hrsg_core.rundir import check_out_dir
-
-        problem = check_out_dir(args.out)
-        if problem:
-            print(f"{prog}: error: --out {problem}", file=err)
-            return 2
     try:
         if args.in_process:
             from hrsg_replay.bag_source import open_source
 
-            source = open_source(spec, tags=tags, max_samples=args.max_samples)
-            result = rp.replay_inprocess(source, cfg, timed=True)
+            source = open_source(spec, tags=tags, dt_s=dt_s, max_samples=args.max_samples)
+            result = replay_inprocess(source, cfg, timed=True)
             if args.record is not None:
-                rp.write_replay_bag(result, args.record)
+                write_replay_bag(result, args.record)
         else:
-            from hrsg_bringup.orchestrator import GraphError, Interrupted
+            from hrsg_bringup.commands.run import graph_failure
+            from hrsg_bringup.orchestrator import GraphError
 
             try:
-                result = run_replay_graph(spec, cfg, tags=tags, max_samples=args.max_samples,
+                result = run_replay_graph(spec, cfg, tags=tags, dt_s=dt_s,
+                                          max_samples=args.max_samples,
                                              record_dir=args.record, domain_id=args.domain_id,
                                              connect_timeout_s=args.connect_timeout,
                                              timeout_s=args.timeout, window=args.window)
-            except Interrupted as exc:
-                print(f"{prog}: {exc}", file=err)
-                return 128 + exc.signum if exc.signum != signal.SIGINT else 130
             except GraphError as exc:
-                print(f"{prog}: error: {exc}", file=err)
-                return 1
-    except (ConfigError, BagError, rp.ReplayError, OSError) as exc:
+                return graph_failure(prog, exc)
+    except (ConfigError, BagError, ReplayError, OSError) as exc:
         print(f"{prog}: error: {exc}", file=err)
         return 2
-    comparison = rp.compare_with_recording(result)
+    comparison = compare_with_recording(result)
     if args.out is not None:
-        doc = rp.write_replay_outputs(result, args.out, plots=not args.no_plots,
-                                      comparison=comparison)
+        from hrsg_core.rundir import save_run
+
+        args.out, doc = save_run(args.out, lambda d: write_replay_outputs(
+            result, d, plots=not args.no_plots, comparison=comparison), force=args.force,
+            warn=lambda line: print(f"{prog}: {line}", file=err))
     else:
-        doc = rp.replay_metrics(result, comparison=comparison)
+        doc = replay_metrics(result, comparison=comparison)
     for line in summary_lines(doc):
         print(line)
     if args.out is not None:

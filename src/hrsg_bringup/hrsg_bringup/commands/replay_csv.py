@@ -2,22 +2,15 @@
 
 ::
 
-    hrsg replay-csv FILE [--tags config/dcs_tags.yaml] [--nodes observer,pinn[,controller]]
+    hrsg replay-csv FILE [--tags config/dcs_tags.yaml] [--dt-s S]
+        [--nodes observer,pinn[,controller]]
         [the other options of hrsg replay]
 
-Reads the export with :mod:`hrsg_replay.dcs_csv` (tag map ``--tags``), prints its counted
-report — bad rows with line numbers, unknown tags, non-monotonic timestamps, bad-quality cells,
-gaps — and replays the VALID samples (:class:`hrsg_replay.sources.CsvSource`: a
-sample missing any required signal, or rejected by the measurement validator of
-config/safety.yaml, is skipped, so no estimator sees a NaN; the rest are renumbered and a
-skipped stretch is a jump in time, which the SMO bridges and after which the PINN refills its
-derivative window with phi_hat held — see that module). An export has no recorded estimates, so
-the observer and the PINN both run; the controller (optional) gives the shadow recommendation,
-compared with the export's own command tag. With ``--out DIR`` the report is also written to
-``DIR/dcs_report.txt``.
-
-Exit status as ``hrsg replay``; 2 also when the export has errors (e.g. a mapped tag missing)
-that leave nothing to replay.
+Prints the export's report (:mod:`hrsg_replay.dcs_csv`) and replays its valid samples
+(:class:`hrsg_replay.csv_source.CsvSource`) through the observer and the PINN (an export has no
+recorded estimates) and, optionally, the controller in shadow mode; ``--out DIR`` also gets
+``dcs_report.txt``. Exit status as ``hrsg replay``; 2 also when a bad ``--tags`` / ``--dt-s`` or
+the export leaves nothing to replay (the message says why).
 """
 from __future__ import annotations
 
@@ -25,7 +18,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
+from hrsg_bags.provenance import data_label
 from hrsg_bringup.commands.replay import add_common_arguments, run_replay_command
 from hrsg_core.config import ConfigError
 
@@ -38,42 +33,67 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", type=Path, help="historian CSV export")
     p.add_argument("--tags", type=Path, default=None,
                    help="tag map (default config/dcs_tags.yaml)")
-    add_common_arguments(p)
+    p.add_argument("--dt-s", type=float, default=None, metavar="S",
+                   help="resample period, s, within the sample periods the estimators are "
+                        "built for (default: resample.dt_s of the tag map)")
+    add_common_arguments(p, csv=True)
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_replay.dcs_csv import load_tag_map
-    from hrsg_replay.sources import CsvSource
+    from hrsg_core.config import check_sample_period
+    from hrsg_replay.csv_source import CsvSource
+    from hrsg_replay.dcs_tags import load_tag_map
 
     prog = "hrsg replay-csv"
     err = sys.stderr
     if not args.file.is_file():
         print(f"{prog}: error: {args.file} is not a file", file=err)
         return 2
+    if args.dt_s is not None:
+        try:
+            check_sample_period(args.dt_s, prog, "--dt-s")
+        except ConfigError as exc:
+            print(f"{prog}: error: --dt-s: {exc.problem} (the sample periods the estimators "
+                  "are built for)", file=err)
+            return 2
     try:
         tag_map = load_tag_map(args.tags)
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=err)
         return 2
-    source = CsvSource(args.file, tag_map, max_samples=args.max_samples)
+    source = CsvSource(args.file, tag_map, dt_s=args.dt_s, max_samples=args.max_samples)
     report = source.report.text(max_lines=20)
     print(report)
     print(f"replaying {source.n_samples} valid samples of {len(source.result.measurements)} "
           f"({len(source.skipped)} skipped: "
           + (", ".join(f"{k} {v}" for k, v in _reasons(source).items()) or "none") + "); "
-          + ("SYNTHETIC data" if source.synthetic else "plant data"))
+          + data_label(source.synthetic))
     for g in source.gaps()[:10]:
         print(f"  replay gap after sample {g.after_index}: {g.t_before_s:g} .. {g.t_after_s:g} s "
               f"({g.missing_samples} samples not replayed; SMO bridges, PINN restarts its window)")
-    if not source.report.ok or source.n_samples == 0:
-        print(f"{prog}: error: nothing to replay ({len(source.report.errors)} error(s) in the "
-              "export report above)", file=err)
+    problem = nothing_to_replay(source)
+    if problem:
+        print(f"{prog}: error: nothing to replay: {problem}", file=err)
         return 2
 
-    code = run_replay_command(args, f"csv:{args.file}", prog, tags=args.tags)
+    code = run_replay_command(args, f"csv:{args.file}", prog, tags=args.tags, dt_s=args.dt_s)
     if args.out is not None and args.out.is_dir():
         (args.out / "dcs_report.txt").write_text(report + "\n")
     return code
+
+
+def nothing_to_replay(source: Any) -> str | None:
+    """Why ``source`` (a CsvSource) cannot be replayed, in one line; None if it can."""
+    errors = source.report.errors
+    if errors:
+        more = f" (+{len(errors) - 2} more errors above)" if len(errors) > 2 else ""
+        return "; ".join(errors[:2]) + more
+    if source.n_samples < 2:
+        total = len(source.result.measurements)
+        why = ", ".join(f"{k}: {v}" for k, v in _reasons(source).items()) or "none skipped"
+        return (f"{source.n_samples} of {total} resampled samples are valid, a replay needs at "
+                f"least 2 ({why})")
+    return None
 
 
 def _reasons(source: object) -> dict[str, int]:
