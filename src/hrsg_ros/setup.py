@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Layer 2, the node-shell kit: QoS, declared parameters, message conversion, diagnostics, lockstep buffer, start gate, lifecycle node base, graph session.",
+    description=("Layer 2, the node-shell kit: QoS, declared parameters, message conversion, "
+                 "diagnostics, lockstep buffer, start gate, lifecycle node base, graph session."),
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

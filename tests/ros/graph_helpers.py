@@ -13,9 +13,11 @@ from typing import Any
 
 import yaml
 
-from hrsg_bringup.orchestrator import child_environment, node_argv, params_files
-from hrsg_ros import graph as graph
+from hrsg_ros import qos
+from hrsg_ros.entry import make_executor
+from hrsg_ros.manager import drive
 from hrsg_ros.procs import DomainLease, ManagedProcess, stop_all
+from hrsg_ros.session import child_environment, node_argv, params_files
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -26,18 +28,33 @@ def hrsg_run_argv(*args: str) -> list[str]:
 
 
 class NodeProcess:
-    """One node of the graph as its own process, with the graph's files plus ``params``."""
+    """One node of the graph as its own process, with the graph's files plus ``params``.
+
+    Entering starts it and, with ``activate`` (default), configures and activates it as the
+    session's lifecycle manager does (TimeoutError / TransitionFailure otherwise).
+    """
 
     def __init__(self, module: str, node: str, domain_id: int, params: Mapping[str, Any],
-                 tmp: Path) -> None:
+                 tmp: Path, activate: bool = True, startup_s: float = 90.0) -> None:
         run_file = tmp / f"{node}_params.yaml"
         run_file.write_text(yaml.safe_dump({node: {"ros__parameters": dict(params)}}))
         self.lines: list[str] = []
+        self.name = node
+        self.domain_id = domain_id
+        self.activate = activate
+        self.startup_s = startup_s
         self.proc = ManagedProcess(node, node_argv(module, params_files(run_file)),
                                    child_environment(domain_id), echo=self.lines.append)
 
     def __enter__(self) -> NodeProcess:
         self.proc.start()
+        if self.activate:
+            try:
+                with ProbeNode(self.domain_id, "hrsg_test_manager") as manager:
+                    drive(manager.node, manager.executor, self.name, timeout_s=self.startup_s)
+            except BaseException:
+                stop_all([self.proc], grace_s=5.0)
+                raise
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -60,16 +77,16 @@ class ProbeNode:
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context)
-        self.executor = graph.make_executor(self.context)
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
 
     def publisher(self, msg_type: type, topic: str, depth: int = 1000) -> Any:
-        return self.node.create_publisher(msg_type, topic, graph.publisher_qos(depth))
+        return self.node.create_publisher(msg_type, topic, qos.publisher_qos(depth))
 
     def collect(self, msg_type: type, topic: str, depth: int = 1000) -> list[Any]:
         """Subscribe reliably; returns the list the messages are appended to."""
         got: list[Any] = []
-        self.node.create_subscription(msg_type, topic, got.append, graph.evaluation_qos(depth))
+        self.node.create_subscription(msg_type, topic, got.append, qos.evaluation_qos(depth))
         return got
 
     def spin_until(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:

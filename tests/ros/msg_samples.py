@@ -1,4 +1,4 @@
-"""Deterministic, non-default sample messages for the ROS tests (shared by test and helper processes).
+"""Deterministic, non-default sample messages for the ROS tests (test and helper processes).
 
 :func:`fill` walks ``get_fields_and_field_types()`` of a message class, so a field added to a
 .msg file later is filled (and therefore checked) without touching the tests; a field of a
@@ -17,13 +17,14 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags.bagio import HRSG_TOPIC_TYPES
+from hrsg_bags.schemas import HRSG_TOPIC_TYPES
 
 # One topic per hrsg_msgs type, plus /clock and /diagnostics (the recorder's --all-hrsg set).
 SAMPLE_TOPICS: dict[str, str] = dict(HRSG_TOPIC_TYPES)
 # Every hrsg_msgs message, from the package's .msg files (a new message is covered automatically).
 HRSG_MSG_TYPES: tuple[str, ...] = tuple(sorted(
-    p.stem for p in (Path(__file__).resolve().parents[2] / "src" / "hrsg_msgs" / "msg").glob("*.msg")))
+    p.stem
+    for p in (Path(__file__).resolve().parents[2] / "src" / "hrsg_msgs" / "msg").glob("*.msg")))
 ROUNDTRIP_TOPICS: dict[str, str] = {f"/roundtrip/{t}": f"hrsg_msgs/msg/{t}" for t in HRSG_MSG_TYPES}
 
 
@@ -149,14 +150,16 @@ class Proc:
                 continue
             if line.startswith(prefix):
                 return line
-        raise AssertionError(f"no line {prefix!r} within {timeout_s} s; output:\n" + "\n".join(self.all))
+        raise AssertionError(f"no line {prefix!r} within {timeout_s} s; output:\n"
+                             + "\n".join(self.all))
 
     def wait(self, timeout_s: float) -> int:
         try:
             return self.p.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             self.p.kill()
-            raise AssertionError("process did not exit; output:\n" + "\n".join(self.all))
+            raise AssertionError("process did not exit; output:\n"
+                                 + "\n".join(self.all)) from None
 
     @classmethod
     def reap(cls) -> None:

@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import rclpy  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from hrsg_bags.bagio import ros_message_to_dict  # noqa: E402
+from hrsg_bags.reader import ros_message_to_dict  # noqa: E402
 from msg_samples import ROUNDTRIP_TOPICS, message_class  # noqa: E402
 
 
@@ -44,7 +44,8 @@ def main() -> int:
     deadline = time.monotonic() + args.timeout_s
     while len(got) < len(ROUNDTRIP_TOPICS):
         if time.monotonic() > deadline:
-            print(f"receiver: timeout, missing {sorted(set(ROUNDTRIP_TOPICS) - set(got))}", flush=True)
+            missing = sorted(set(ROUNDTRIP_TOPICS) - set(got))
+            print(f"receiver: timeout, missing {missing}", flush=True)
             return 3
         rclpy.spin_once(node, timeout_sec=0.05)
     del subs

@@ -23,7 +23,7 @@ from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_ros import graph as graph
+from hrsg_ros import qos
 from hrsg_ros.convert import (
     command_from_msg,
     command_to_msg,
@@ -53,7 +53,7 @@ def _health(diags: list, node: str) -> list[tuple[int, str, dict[str, str]]]:
 def _diagnostics(probe: ProbeNode) -> list:
     got: list = []
     probe.node.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS, got.append,
-                                   graph.diagnostics_qos())
+                                   qos.diagnostics_qos())
     return got
 
 
@@ -72,7 +72,7 @@ def test_observer_health_ok_then_warns_on_a_nan_measurement(tmp_path: Path) -> N
     params = {"initial_phi_hat": 0.0, "diagnostics_period_s": 1.0}
     with lease() as dom, NodeProcess("hrsg_observer.node", names.NODE_OBSERVER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, qos.clock_qos())
         pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
         pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
         ests = probe.collect(StateEstimateMsg, names.TOPIC_STATE)
@@ -81,8 +81,8 @@ def test_observer_health_ok_then_warns_on_a_nan_measurement(tmp_path: Path) -> N
         probe.wait_matched(pub_f, 1, STARTUP_S)
         probe.wait_matched(pub_c, 1, STARTUP_S)
         for m in meas:
-            pub_f.publish(fault_to_msg(FaultEstimate(m.sample_index, 0.0, 1.0, False, math.nan, 2.0),
-                                       m.t_s))
+            pub_f.publish(fault_to_msg(
+                FaultEstimate(m.sample_index, 0.0, 1.0, False, math.nan, 2.0), m.t_s))
 
         def sample(m: Measurement) -> None:
             pub_c.publish(ClockMsg(clock=stamp_from_seconds(m.t_s)))
@@ -124,7 +124,7 @@ def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_
               "diagnostics_period_s": 1.0}
     with lease() as dom, NodeProcess("hrsg_controller.node", names.NODE_CONTROLLER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
+        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, qos.clock_qos())
         pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
         pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
         pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
@@ -140,7 +140,7 @@ def test_controller_realtime_goes_to_its_safe_action_when_measurements_stop(tmp_
             pub_m.publish(measurement_to_msg(m))
             pub_e.publish(state_to_msg(StateEstimate(k, 541.0, 494.0, 0.0, 0.0), t))
             pub_f.publish(fault_to_msg(FaultEstimate(k, 0.0, 1.0, False, math.nan, 2.0), t))
-            probe.spin_until(lambda: len(cmds) > k, 20.0, f"command {k}\n{proc.output()}")
+            probe.spin_until(lambda k=k: len(cmds) > k, 20.0, f"command {k}\n{proc.output()}")
         normal = [command_from_msg(c) for c in cmds]
         assert all("stale" not in c.mode for c in normal), [c.mode for c in normal]
         # the measurement stream stops; the sim clock goes on (stale after 5 dt_s = 5 s)
@@ -176,7 +176,8 @@ def test_plant_applies_the_valve_fallback_on_a_nan_command(tmp_path: Path) -> No
         probe.wait_matched(pub_cmd, 1, STARTUP_S)
         probe.spin_until(lambda: len(meas) >= 1, STARTUP_S, f"sample 0\n{proc.output()}")
         u0 = measurement_from_msg(meas[0]).u_cmd_kg_s
-        pub_cmd.publish(command_to_msg(ValveCommand(0, math.nan, math.nan, 0.0, "test", False), 0.0))
+        pub_cmd.publish(command_to_msg(ValveCommand(0, math.nan, math.nan, 0.0, "test", False),
+                                       0.0))
         probe.spin_until(lambda: len(meas) >= 2, 20.0, f"sample 1\n{proc.output()}")
         pub_cmd.publish(command_to_msg(ValveCommand(1, 1.5, 1.5, 0.0, "test", False), 1.0))
         probe.spin_until(lambda: len(meas) >= 3, 20.0, f"sample 2\n{proc.output()}")

@@ -85,4 +85,5 @@ def test_respawn_refused_in_lockstep() -> None:
     from hrsg_bringup.commands.run import run
 
     assert run(["--scenario", "short_test", "--respawn", "hrsg_pinn"]) == 2
-    assert run(["--scenario", "short_test", "--mode", "realtime", "--respawn", "hrsg_plant_sim"]) == 2
+    assert run(["--scenario", "short_test", "--mode", "realtime",
+                "--respawn", "hrsg_plant_sim"]) == 2

@@ -51,7 +51,8 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
     assert graph_run.received["/hrsg/truth"] == n + 1  # closing truth included
     assert graph_run.received["/hrsg/valve_command"] == n
     assert graph_run.trace.columns == harness.trace.columns
-    differing = {c: _differences(harness.trace[c], graph_run.trace[c]) for c in harness.trace.columns}
+    differing = {c: _differences(harness.trace[c], graph_run.trace[c])
+                 for c in harness.trace.columns}
     assert {c: d for c, d in differing.items() if d} == {}
     # Something happened: the run is not trivially equal (the controller acted, phi_hat moved).
     assert np.nanmax(harness.trace["u_cmd_kg_s"]) > 0.0
@@ -69,7 +70,7 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
 def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
     """``hrsg run --out`` and ``hrsg sim --out``: identical trace.csv, metrics.json equal but for
     wall-clock figures and the run's ``graph`` block; ``--record`` got every sample."""
-    from hrsg_bags.bagio import read_metadata
+    from hrsg_bags.metadata import read_metadata
     from hrsg_bringup.commands import run as cmd_run
     from hrsg_bringup.commands import sim as cmd_sim
 
@@ -87,7 +88,8 @@ def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
                       "/diagnostics": counts["/diagnostics"]}
     assert counts["/diagnostics"] >= 1
     assert cmd_sim.run(common + ["--out", str(tmp_path / "sim")]) == 0
-    assert (tmp_path / "run" / "trace.csv").read_bytes() == (tmp_path / "sim" / "trace.csv").read_bytes()
+    run_csv, sim_csv = tmp_path / "run" / "trace.csv", tmp_path / "sim" / "trace.csv"
+    assert run_csv.read_bytes() == sim_csv.read_bytes()
     run_doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
     sim_doc = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert run_doc.pop("graph")["mode"] == "lockstep"

@@ -17,7 +17,7 @@ import pytest
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from hrsg_bags.bagio import ros_message_to_dict  # noqa: E402
+from hrsg_bags.reader import ros_message_to_dict  # noqa: E402
 from msg_samples import (  # noqa: E402
     HRSG_MSG_TYPES,
     ROUNDTRIP_TOPICS,
@@ -56,7 +56,7 @@ def test_every_msg_file_is_built_and_covered() -> None:
 
 
 def test_samples_are_non_default_in_every_field() -> None:
-    for topic, typ in ROUNDTRIP_TOPICS.items():
+    for typ in ROUNDTRIP_TOPICS.values():
         cls = message_class(typ)
         filled = _leaves(ros_message_to_dict(fill(cls, K)))
         default = _leaves(ros_message_to_dict(cls()))

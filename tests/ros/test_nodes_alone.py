@@ -21,7 +21,6 @@ from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_ros import graph as graph
 from hrsg_ros.convert import (
     command_from_msg,
     fault_from_msg,
@@ -70,7 +69,8 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
             pub_f.publish(fault_to_msg(f, m.t_s))   # arrival order across topics must not matter
             pub_e.publish(state_to_msg(e, m.t_s))
             pub_m.publish(measurement_to_msg(m))
-            probe.spin_until(lambda: len(cmds) == k + 1, 20.0, f"command {k}\n{proc.output()}")
+            probe.spin_until(lambda k=k: len(cmds) == k + 1, 20.0,
+                             f"command {k}\n{proc.output()}")
             u_prev = command_from_msg(cmds[-1]).u_kg_s
         descriptors = _describe(probe, names.NODE_CONTROLLER,
                                 ["smc.paper.k_kg_s", "pid.ti_s", "qos_depth", "controller"])
@@ -117,8 +117,8 @@ def test_observer_node_converges(tmp_path: Path) -> None:
         probe.wait_matched(pub_f, 1, STARTUP_S)
         # All at once, faults first: the node must still process sample k only with phi_hat_{k-1}.
         for m in meas:
-            pub_f.publish(fault_to_msg(FaultEstimate(m.sample_index, 0.0, 1.0, False, math.nan, 2.0),
-                                       m.t_s))
+            pub_f.publish(fault_to_msg(
+                FaultEstimate(m.sample_index, 0.0, 1.0, False, math.nan, 2.0), m.t_s))
         for m in meas:
             pub_m.publish(measurement_to_msg(m))
         probe.spin_until(lambda: len(ests) == len(meas), 30.0, f"all estimates\n{proc.output()}")
@@ -151,7 +151,8 @@ def test_pinn_node_publishes_phi_hat_in_unit_interval(tmp_path: Path) -> None:
         for m, e in zip(meas, est):
             pub_e.publish(state_to_msg(e, m.t_s))
             pub_m.publish(measurement_to_msg(m))
-        probe.spin_until(lambda: len(faults) == len(meas), 60.0, f"all fault estimates\n{proc.output()}")
+        probe.spin_until(lambda: len(faults) == len(meas), 60.0,
+                         f"all fault estimates\n{proc.output()}")
     got = [fault_from_msg(f) for f in faults]
     assert [f.sample_index for f in got] == list(range(len(meas)))
     assert all(0.0 < f.phi_hat < 1.0 for f in got)

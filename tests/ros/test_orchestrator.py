@@ -76,7 +76,7 @@ class HrsgRun:
 
 
 def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> None:
-    from hrsg_bags.bagio import read_bag_rosbags, read_metadata
+    from hrsg_bags import read_bag_rosbags, read_metadata
 
     bag = tmp_path / "bag"
     with lease() as dom:
@@ -99,7 +99,8 @@ def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> N
     alive = {name: pid for name, pid in pids.items() if pid_alive(pid)}
     assert alive == {}, alive
     meta = read_metadata(bag)
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in meta["topics_with_message_count"]}
     assert counts["/hrsg/measurement"] > 0 and counts["/hrsg/valve_command"] > 0
     messages = read_bag_rosbags(bag)
     assert len(messages["/hrsg/measurement"]) == counts["/hrsg/measurement"]
@@ -115,7 +116,8 @@ def test_failing_node_fails_the_run_naming_it(tmp_path: Path) -> None:
     assert status == 1, text
     assert "hrsg run: error: node hrsg_pinn exited with status 1" in text
     # its last log lines are quoted in the error
-    assert "[hrsg_pinn] RuntimeError: hrsg_pinn: test hook fail_at_sample reached at sample 3" in text
+    quoted = "[hrsg_pinn] RuntimeError: hrsg_pinn: test hook fail_at_sample reached at sample 3"
+    assert quoted in text
     assert not any(pid_alive(p) for p in run.child_pids().values())
 
 

@@ -27,16 +27,20 @@ on the sample grid, as the harness does. Nothing else of the scenario is used.
 * ``realtime``: a fault estimate triggers the step of its sample with that sample's
   measurement and state estimate (both precede it in the data flow); smc-oracle uses the truth
   of that sample, or the newest truth when it has not arrived yet. Never goes back in time.
+
+A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the
+parameters and builds the safe controller, ``activate`` starts commanding, ``deactivate``
+hands back: no command is published until it is activated again, and the plant side keeps
+its own fallback for a stale command (``safety.command_loss_action``).
 """
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 
 from hrsg_controller import safety as safety_mod
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
@@ -51,7 +55,8 @@ from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
 from hrsg_ros.convert import (
     command_to_msg,
     fault_from_msg,
@@ -59,24 +64,32 @@ from hrsg_ros.convert import (
     state_from_msg,
     truth_from_msg,
 )
+from hrsg_ros.entry import run_node
+from hrsg_ros.gate import LinkReporter
+from hrsg_ros.lifecycle import ShellNode
+from hrsg_ros.lockstep import FailHook, SampleBuffer
 
-ORACLE = "smc-oracle"
+ORACLE = names.CONTROLLER_ORACLE
 
 
-class ControllerNode(Node):
+class ControllerNode(ShellNode):
     """Measurement + state estimate + fault estimate of sample k -> valve command of sample k."""
 
     def __init__(self) -> None:
         super().__init__(names.NODE_CONTROLLER)
-        algo = graph.declare_specs(self, PARAMETER_SPECS)  # controller, formulation included
-        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.CONTROLLER_SHELL_SPECS)
-        overrides = graph.declare_scenario_overrides(self)
+
+    def configure(self) -> None:
+        """Parameters, safe controller, setpoint schedule, command publisher and inputs."""
+        algo = params.declare_specs(self, PARAMETER_SPECS)  # controller, formulation included
+        shell = params.declare_specs(self,
+                                     params.COMMON_SHELL_SPECS + params.CONTROLLER_SHELL_SPECS)
+        overrides = params.declare_scenario_overrides(self)
         model_cfg = load_model_config(shell["model_config"] or None)
         self.controller_name: str = shell["controller"]
         where = f"node {self.get_name()} parameters"
-        safety = graph.nested_parameters(graph.declare_specs(
+        safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + safety_mod.PARAMETER_SPECS))
-        form, ctrl_params = shell["formulation"], graph.nested_parameters(algo)
+        form, ctrl_params = shell["formulation"], params.nested_parameters(algo)
         # safety layer: validation, fallback PI, clamp and rate limit around the controller
         self._ctrl = safety_mod.SafeController(
             make_controller(self.controller_name, form, ctrl_params, model_cfg),
@@ -93,19 +106,20 @@ class ControllerNode(Node):
         self._dt_s = scenario.dt_s
         self._mode: str = shell["timing_mode"]
         self._oracle = self.controller_name == ORACLE
-        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        self._fail = FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
 
-        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
-        self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
-        self._fault: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
-        self._truth: graph.SampleBuffer[Truth] = graph.SampleBuffer(depth)
+        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
+        self._est: SampleBuffer[StateEstimate] = SampleBuffer(depth)
+        self._fault: SampleBuffer[FaultEstimate] = SampleBuffer(depth)
+        self._truth: SampleBuffer[Truth] = SampleBuffer(depth)
         self._next = 0
         self._shadow: bool = bool(shell["shadow"])
         # shadow mode: no /hrsg/valve_command publisher at all, so nothing can act on the output
         self._out_topic = names.TOPIC_RECOMMENDATION if self._shadow else names.TOPIC_COMMAND
-        self._pub = self.create_publisher(ValveCommandMsg, self._out_topic, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {self._out_topic: self._pub})
+        self._pub = self.create_lifecycle_publisher(ValveCommandMsg, self._out_topic,
+                                                    qos.publisher_qos(depth))
+        self._links = LinkReporter(self, {self._out_topic: self._pub})
         self._last_mode = ""
         self._last_pub_index = -1
         self._stale_commands = 0
@@ -117,18 +131,18 @@ class ControllerNode(Node):
         # plant waits for each command; a timer command would break the sample order).
         self._tick_timer = (self.create_timer(self._dt_s, self._on_tick)
                             if self._mode == names.REALTIME else None)
-        qos = graph.input_qos(self._mode, depth)
+        inputs = qos.input_qos(self._mode, depth)
         self._subs: list[Any] = [
             self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                     self._input(self._meas, measurement_from_msg), qos),
+                                     self._input(self._meas, measurement_from_msg), inputs),
             self.create_subscription(StateEstimateMsg, names.TOPIC_STATE,
-                                     self._input(self._est, state_from_msg), qos),
+                                     self._input(self._est, state_from_msg), inputs),
             self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
-                                     self._input(self._fault, fault_from_msg), qos),
+                                     self._input(self._fault, fault_from_msg), inputs),
         ]
         if self._oracle:  # evaluation only: the true phi replaces the estimate
             self._subs.append(self.create_subscription(
-                PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), qos))
+                PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), inputs))
         self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
                                f"output {self._out_topic}, "
                                f"formulation {shell['formulation']}, scenario setpoint of "
@@ -173,7 +187,7 @@ class ControllerNode(Node):
         """Setpoint at sample k (the harness's sampled profile; beyond it the profile itself)."""
         return self._ref[k] if 0 <= k < len(self._ref) else self._setpoint.at(k * self._dt_s)
 
-    def _input(self, buffer: graph.SampleBuffer[Any], convert: Any):
+    def _input(self, buffer: SampleBuffer[Any], convert: Any) -> Callable[[Any], None]:
         def callback(msg: Any) -> None:
             item = convert(msg)
             if item.sample_index >= self._next:
@@ -204,7 +218,8 @@ class ControllerNode(Node):
                 return
             if self._oracle and k not in self._truth:
                 return
-            self._process(self._meas.pop(k), self._est.pop(k), self._fault.pop(k), self._truth.pop(k))
+            self._process(self._meas.pop(k), self._est.pop(k), self._fault.pop(k),
+                          self._truth.pop(k))
 
     def _process(self, meas: Measurement | None, est: StateEstimate | None,
                  fault: FaultEstimate | None, truth: Truth | None) -> None:
@@ -213,7 +228,8 @@ class ControllerNode(Node):
         self._fail.check(k)
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
-        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = (meas.t_s if self._mode == names.LOCKSTEP
+                 else self.get_clock().now().nanoseconds * 1e-9)
         cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s)
         if self._shadow:
             cmd = replace(cmd, shadow=True)
@@ -223,7 +239,7 @@ class ControllerNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point (``python -m hrsg_controller.node`` and the ``node`` console script)."""
-    return graph.run_node(ControllerNode, args)
+    return run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,9 @@
 
 Run: ``python -m hrsg_observer.node --ros-args --params-file config/nodes.yaml --params-file
 config/graph.yaml``. Algorithm parameters: the ``hrsg_observer`` section of config/nodes.yaml
-(:data:`hrsg_observer.smo.PARAMETER_SPECS`); shell parameters: config/graph.yaml.
+(:data:`hrsg_observer.smo.PARAMETER_SPECS`); shell parameters: config/graph.yaml. A managed
+lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the parameters
+and builds the guarded observer, ``activate`` enables the state-estimate publisher.
 
 Subscribes ``/hrsg/measurement`` and ``/hrsg/fault_estimate``; publishes
 ``/hrsg/state_estimate``. Never reads ``/hrsg/truth``.
@@ -24,10 +26,10 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter_client import AsyncParameterClient
 
 from hrsg_core import names
@@ -41,25 +43,33 @@ from hrsg_observer.guarded import GuardedObserver
 from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
 from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
 from hrsg_ros.convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_ros.entry import run_node
+from hrsg_ros.gate import LinkReporter
+from hrsg_ros.lifecycle import ShellNode
+from hrsg_ros.lockstep import FailHook, SampleBuffer
 
 #: Seconds after which an unanswered request for the PINN's prior is repeated.
 PRIOR_RETRY_S = 1.0
 
 
-class ObserverNode(Node):
+class ObserverNode(ShellNode):
     """Measurement + phi_hat_{k-1} -> state estimate of sample k."""
 
     def __init__(self) -> None:
         super().__init__(names.NODE_OBSERVER)
-        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.OBSERVER_SHELL_SPECS)
-        algo = graph.declare_specs(self, PARAMETER_SPECS)
+
+    def configure(self) -> None:
+        """Parameters, guarded SMO, prior request, publisher and inputs."""
+        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.OBSERVER_SHELL_SPECS)
+        algo = params.declare_specs(self, PARAMETER_SPECS)
         self._where = f"node {self.get_name()} parameters"
-        self._params = graph.nested_parameters(algo)
+        self._params = params.nested_parameters(algo)
         SmoConfig.from_params(self._params, self._where)  # fail at start-up, not at sample 0
         self._model_cfg = load_model_config(shell["model_config"] or None)
-        safety = graph.nested_parameters(graph.declare_specs(
+        safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + val.OBSERVER_SAFETY_SPECS))
         # safety layer (docs/method-notes.md): validator before the SMO, divergence monitor
         self._guarded = GuardedObserver(
@@ -68,34 +78,40 @@ class ObserverNode(Node):
                                              self._where, names.NODE_OBSERVER),
             val.ObserverSafetyConfig.from_params(safety, self._where), file=self._where)
         self._mode: str = shell["timing_mode"]
-        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        self._fail = FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
 
-        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
-        self._faults: graph.SampleBuffer[FaultEstimate] = graph.SampleBuffer(depth)
+        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
+        self._faults: SampleBuffer[FaultEstimate] = SampleBuffer(depth)
         self._next = 0
         self._prior: float | None = None
         self._prior_asked_s: float | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._prior_client: AsyncParameterClient | None = None
-        self._prior_timer = None
+        self._prior_timer: Any = None
         if shell["initial_phi_hat"] >= 0.0:
             self._prior = shell["initial_phi_hat"]
         else:
             self._prior_client = AsyncParameterClient(self, names.NODE_PINN)
-            self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
-        self._pub = self.create_publisher(StateEstimateMsg, names.TOPIC_STATE, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {names.TOPIC_STATE: self._pub})
+        self._pub = self.create_lifecycle_publisher(StateEstimateMsg, names.TOPIC_STATE,
+                                                    qos.publisher_qos(depth))
+        self._links = LinkReporter(self, {names.TOPIC_STATE: self._pub})
         self._respawns = diag.respawn_count_from_env()
         self._health = diag.HealthReporter(self, shell["diagnostics_period_s"], self._health_inputs,
                                            lambda: counters_snapshot(self._guarded.validator))
-        qos = graph.input_qos(self._mode, depth)
+        inputs = qos.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                                  self._on_measurement, qos)
+                                                  self._on_measurement, inputs)
         self._sub_fault = self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
-                                                   self._on_fault, qos)
-        self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} lam2={algo['lam2_c_s']}")
+                                                   self._on_fault, inputs)
+        self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} "
+                               f"lam2={algo['lam2_c_s']}")
+
+    def activate(self) -> None:
+        """Ask the PINN node for its prior (every node is configured by now)."""
+        if self._prior is None and self._prior_timer is None:
+            self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
     def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
         """Safety health: validator rejections, input age, SMO re-initialisations."""
@@ -121,7 +137,7 @@ class ObserverNode(Node):
         self._prior_asked_s = now
         self._prior_client.get_parameters(["phi_hat_prior"], callback=self._got_prior)
 
-    def _got_prior(self, future) -> None:  # rclpy Future of GetParameters.Response
+    def _got_prior(self, future: Any) -> None:  # rclpy Future of GetParameters.Response
         if self._prior is not None:
             return
         values = future.result().values if future.result() is not None else []
@@ -183,7 +199,8 @@ class ObserverNode(Node):
         self._fail.check(k)
         # now_s: the sample time in lockstep (= the sim time at which sample k is handled, and
         # what the harness uses), the node clock in realtime
-        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = (meas.t_s if self._mode == names.LOCKSTEP
+                 else self.get_clock().now().nanoseconds * 1e-9)
         est = self._guarded.step(meas, phi_hat_prev, now_s)
         if est is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(state_to_msg(est, meas.t_s))
@@ -192,7 +209,7 @@ class ObserverNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point (``python -m hrsg_observer.node`` and the ``node`` console script)."""
-    return graph.run_node(ObserverNode, args)
+    return run_node(ObserverNode, args)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
 Run: ``python -m hrsg_pinn.node --ros-args --params-file config/nodes.yaml --params-file
 config/graph.yaml``. Algorithm parameters: the ``hrsg_pinn`` section of config/nodes.yaml
 (:data:`hrsg_pinn.estimator.PARAMETER_SPECS`, ``formulation`` included); shell parameters:
-config/graph.yaml.
+config/graph.yaml, among them ``estimator`` (pinn | rls | ekf: :mod:`hrsg_pinn.estimators`).
 
 Subscribes ``/hrsg/measurement`` and ``/hrsg/state_estimate``; publishes
 ``/hrsg/fault_estimate`` (phi_hat in (0, 1), confidence, learning flag, loss). It learns online
@@ -20,8 +20,11 @@ The node runs torch with one intra-op thread: five graph processes share the CPU
 network's tensors are far too small to gain from threads (an idle OpenMP pool spinning would
 only slow the other nodes); the lockstep equality tests confirm the numbers do not change.
 
-Read-only parameter ``phi_hat_prior``: the estimator's initial phi_hat, which the observer
-uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
+Read-only parameter ``phi_hat_prior`` (declared on ``configure``): the estimator's initial
+phi_hat, which the observer uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
+A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` builds the
+guarded estimator (resuming a checkpoint if one is set and present), ``activate`` enables the
+fault-estimate publisher, ``cleanup``/``shutdown`` write the checkpoint.
 """
 from __future__ import annotations
 
@@ -31,7 +34,6 @@ from pathlib import Path
 
 import torch
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.node import Node
 
 from hrsg_core import names
 from hrsg_core import validation as val
@@ -40,37 +42,48 @@ from hrsg_core.signals import Measurement, StateEstimate
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
+from hrsg_pinn import estimators
 from hrsg_pinn import guard as guard_mod
-from hrsg_pinn.estimator import PARAMETER_SPECS, make_estimator
+from hrsg_pinn.estimator import PARAMETER_SPECS
 from hrsg_pinn.validated import ValidatedEstimator
 from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
 from hrsg_ros.convert import fault_to_msg, measurement_from_msg, state_from_msg
+from hrsg_ros.entry import run_node
+from hrsg_ros.gate import LinkReporter
+from hrsg_ros.lifecycle import ShellNode
+from hrsg_ros.lockstep import FailHook, SampleBuffer
 
 
-class PinnNode(Node):
+class PinnNode(ShellNode):
     """Measurement + state estimate of sample k -> fault estimate of sample k."""
 
     def __init__(self) -> None:
         super().__init__(names.NODE_PINN)
         torch.set_num_threads(1)
-        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
-        algo = graph.declare_specs(self, PARAMETER_SPECS)
+
+    def configure(self) -> None:
+        """Parameters, guarded estimator (checkpoint resumed), prior, publisher and inputs."""
+        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.PINN_SHELL_SPECS)
+        algo = params.declare_specs(self, PARAMETER_SPECS)
         model_cfg = load_model_config(shell["model_config"] or None)
         where = f"node {self.get_name()} parameters"
-        safety = graph.nested_parameters(graph.declare_specs(
+        safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + guard_mod.PARAMETER_SPECS))
         self._guard_cfg = guard_mod.GuardConfig.from_params(safety, where)
-        guarded = guard_mod.GuardedEstimator(
-            make_estimator(model_cfg, graph.nested_parameters(algo), file=where), self._guard_cfg)
+        guarded = estimators.guarded(estimators.make_fault_estimator(
+            shell["estimator"], model_cfg, params.nested_parameters(algo), file=where),
+            self._guard_cfg)
         # phi_hat_prior is the fresh estimator's, also after a respawn: the observer's
         # phi_hat_{-1} must be the same whether or not this process resumed a checkpoint
         prior_phi = float(guarded.phi_hat)
         if self._guard_cfg.checkpoint_path and Path(self._guard_cfg.checkpoint_path).is_file():
             try:
                 resumed = guarded.resume_from(self._guard_cfg.checkpoint_path)
-                self.get_logger().warning(f"resumed from checkpoint {self._guard_cfg.checkpoint_path} "
+                self.get_logger().warning(f"resumed from checkpoint "
+                                          f"{self._guard_cfg.checkpoint_path} "
                                           f"(last good sample {resumed})")
             except guard_mod.CheckpointError as exc:
                 self.get_logger().error(f"checkpoint {self._guard_cfg.checkpoint_path} unusable, "
@@ -79,34 +92,40 @@ class PinnNode(Node):
             guarded, val.ValidationConfig.from_params(safety, model_cfg.valve.u_max_kg_s, where,
                                                       names.NODE_PINN))
         self._mode: str = shell["timing_mode"]
-        self._fail = graph.FailHook(self, shell["fail_at_sample"])
+        self._fail = FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
-        self.declare_parameter(
-            "phi_hat_prior", prior_phi,
-            ParameterDescriptor(description="the estimator's initial phi_hat (before any sample); "
-                                "the observer's phi_hat_{-1} at sample 0",
-                                read_only=True,
-                                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1.0,
-                                                                         step=0.0)]),
-            ignore_override=True)
-
-        self._meas: graph.SampleBuffer[Measurement] = graph.SampleBuffer(depth)
-        self._est: graph.SampleBuffer[StateEstimate] = graph.SampleBuffer(depth)
+        if not self.has_parameter("phi_hat_prior"):
+            self._declare_prior(prior_phi)
+        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
+        self._est: SampleBuffer[StateEstimate] = SampleBuffer(depth)
         self._next = 0
-        self._pub = self.create_publisher(FaultEstimateMsg, names.TOPIC_FAULT, graph.publisher_qos(depth))
-        self._links = graph.LinkReporter(self, {names.TOPIC_FAULT: self._pub})
+        self._pub = self.create_lifecycle_publisher(FaultEstimateMsg, names.TOPIC_FAULT,
+                                                    qos.publisher_qos(depth))
+        self._links = LinkReporter(self, {names.TOPIC_FAULT: self._pub})
         self._respawns = diag.respawn_count_from_env()
         self._learning: bool | None = None      # learning_active of the last fault estimate
         self._learning_since_s: float | None = None  # node time the learning gate last closed
         self._health = diag.HealthReporter(
             self, shell["diagnostics_period_s"], self._health_inputs,
             lambda: counters_snapshot(self._pinn.validator, guard=self._pinn.guard))
-        qos = graph.input_qos(self._mode, depth)
+        inputs = qos.input_qos(self._mode, depth)
         self._sub_meas = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                                  self._on_measurement, qos)
-        self._sub_est = self.create_subscription(StateEstimateMsg, names.TOPIC_STATE, self._on_state, qos)
-        self.get_logger().info(f"{self._mode} mode; formulation {algo['formulation']}, "
+                                                  self._on_measurement, inputs)
+        self._sub_est = self.create_subscription(StateEstimateMsg, names.TOPIC_STATE,
+                                                 self._on_state, inputs)
+        self.get_logger().info(f"{self._mode} mode; estimator {shell['estimator']}, "
+                               f"formulation {algo['formulation']}, "
                                f"phi_hat prior {self._pinn.phi_hat:.6g}")
+
+    def _declare_prior(self, prior_phi: float) -> None:
+        self.declare_parameter(
+            "phi_hat_prior", prior_phi,
+            ParameterDescriptor(description="the estimator's initial phi_hat (before any sample); "
+                                "the observer's phi_hat_{-1} at sample 0",
+                                read_only=True,
+                                floating_point_range=[FloatingPointRange(
+                                    from_value=0.0, to_value=1.0, step=0.0)]),
+            ignore_override=True)
 
     def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
         """Safety health: validator rejections, input age, learning gate, guard restores."""
@@ -148,7 +167,8 @@ class PinnNode(Node):
         assert meas is not None and est is not None
         k = meas.sample_index
         self._fail.check(k)
-        now_s = meas.t_s if self._mode == names.LOCKSTEP else self.get_clock().now().nanoseconds * 1e-9
+        now_s = (meas.t_s if self._mode == names.LOCKSTEP
+                 else self.get_clock().now().nanoseconds * 1e-9)
         fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
         if fault is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(fault_to_msg(fault, meas.t_s))
@@ -158,16 +178,15 @@ class PinnNode(Node):
                 self._learning_since_s = now_s
             self._learning = learning
 
-    def destroy_node(self) -> None:
-        """Checkpoint the last good state on shutdown (if a checkpoint path is set)."""
+    def release(self) -> None:
+        """Checkpoint the last good state (if a checkpoint path is set)."""
         if self._guard_cfg.checkpoint_path:
             self._pinn.guard.checkpoint(self._guard_cfg.checkpoint_path)
-        super().destroy_node()
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point (``python -m hrsg_pinn.node`` and the ``node`` console script)."""
-    return graph.run_node(PinnNode, args)
+    return run_node(PinnNode, args)
 
 
 if __name__ == "__main__":

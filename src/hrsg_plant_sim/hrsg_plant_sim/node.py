@@ -1,8 +1,11 @@
-"""hrsg_plant_sim: the simulated plant as a ROS 2 node (thin shell over :class:`~hrsg_plant_sim.plant.Plant`).
+"""hrsg_plant_sim: the simulated plant as a ROS 2 node (a shell over
+:class:`~hrsg_plant_sim.plant.Plant`).
 
 Run: ``python -m hrsg_plant_sim.node --ros-args --params-file config/graph.yaml
 [--params-file RUN.yaml]`` (parameters: the ``/**`` and ``hrsg_plant_sim`` sections of
-config/graph.yaml; see :data:`hrsg_ros.graph.PLANT_SHELL_SPECS`).
+config/graph.yaml; see :data:`hrsg_ros.parameters.PLANT_SHELL_SPECS`). A managed lifecycle
+node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the parameters and builds the
+plant, ``activate`` enables its publishers, ``deactivate`` pauses the realtime ticks.
 
 Publishes, per sample k (t_k = k dt_s): ``/clock`` = t_k, ``/hrsg/truth`` (evaluation only:
 the observer, PINN and controller never read it, except the documented smc-oracle variant) and
@@ -21,12 +24,11 @@ lockstep mode:
   j. Loop latency (measurement publish -> command arrival, both on the plant's steady clock) and
   ticks that had to reuse an older command are reported on /diagnostics at the end.
 
-Start: nothing is published before ``/hrsg_plant_sim/start`` is called (the orchestrator calls it once
-the graph is connected); the call is refused with the list of unmatched topics while a node
-listed in ``start_subscribers`` (which ``hrsg run`` fills in) is not yet a discovered subscriber,
-while any of this node's publishers has fewer matched subscriptions than the graph shows
-subscribers, while /hrsg/measurement has none, or while no valve-command publisher is matched. ``autostart: true``
-starts on its own as soon as that check passes (for running the nodes by hand).
+Start: nothing is published before ``/hrsg_plant_sim/start`` is called (the session calls it
+once the graph is active and connected); the call is refused, with the list of unmatched
+topics, until the start check of :class:`hrsg_ros.gate.StartGate` passes (``start_subscribers``,
+which ``hrsg run`` fills in; input: a matched valve-command publisher). ``autostart: true``
+starts on its own, once active, as soon as that check passes (for running the nodes by hand).
 
 TEST HOOKS (``test_hooks.*``, off in config/graph.yaml, :mod:`hrsg_ros.fault_hooks`): drop,
 delay, NaN, spike or freeze the published measurements (docs/reliability.md).
@@ -40,26 +42,30 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_srvs.srv import Trigger
 
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counter_delta
-from hrsg_core.signals import Truth
+from hrsg_core.signals import Measurement, Truth, ValveCommand
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_ros import diagnostics as diag
-from hrsg_ros import graph as graph
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
 from hrsg_ros.convert import command_from_msg, measurement_to_msg, stamp_from_seconds, truth_to_msg
+from hrsg_ros.entry import run_node
 from hrsg_ros.fault_hooks import MeasurementHookConfig, MeasurementHooks
+from hrsg_ros.gate import LinkReporter, StartGate, parse_required_subscribers
+from hrsg_ros.lifecycle import ShellNode
+from hrsg_ros.lockstep import FailHook
 
 
 def closing_truth(plant: Plant) -> Truth:
@@ -84,51 +90,60 @@ def percentile(values: Sequence[float], q: float) -> float:
     return ordered[min(rank, len(ordered)) - 1]
 
 
-class PlantNode(Node):
+class PlantNode(ShellNode):
     """Simulates one scenario and exchanges one measurement/command pair per sample."""
 
     def __init__(self) -> None:
         super().__init__(names.NODE_PLANT)
-        p = graph.declare_specs(self, graph.COMMON_SHELL_SPECS + graph.PLANT_SHELL_SPECS)
+
+    def configure(self) -> None:
+        """Parameters, scenario, plant, safety layer; publishers, command input, start gate."""
+        p = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.PLANT_SHELL_SPECS)
         # TEST HOOKS (fault injection into the published measurements; off by default)
         self._hooks = MeasurementHooks(MeasurementHookConfig.from_params(
-            graph.declare_specs(self, graph.PLANT_TEST_HOOK_SPECS)))
+            params.declare_specs(self, params.PLANT_TEST_HOOK_SPECS)))
         if self._hooks.cfg.active:
             self.get_logger().warning(f"TEST HOOKS active: {self._hooks.cfg.describe()}")
         self._delayed: list[tuple[int, PlantMeasurement]] = []  # test hook delay_s: (due ns, msg)
-        self._delay_timer = None
-        overrides = graph.declare_scenario_overrides(self)
-        self._required = graph.parse_required_subscribers(p["start_subscribers"])
+        self._delay_timer: Any = None
+        overrides = params.declare_scenario_overrides(self)
+        required = parse_required_subscribers(p["start_subscribers"])
         self._mode: str = p["timing_mode"]
         self._rate: float = p["rate"]
-        self._fail = graph.FailHook(self, p["fail_at_sample"])
+        self._autostart: bool = p["autostart"]
+        self._fail = FailHook(self, p["fail_at_sample"])
         self.scenario = load_scenario(p["scenario"], overrides)
         model_cfg = load_model_config(p["model_config"] or None)
         self.plant = Plant(self.scenario, model_cfg)
         # safety layer: the valve judges every command (config/safety.yaml, hrsg_plant_sim safety.*)
         self._u_max = model_cfg.valve.u_max_kg_s
         self._valve_cfg = val.ValveSafetyConfig.from_params(
-            graph.nested_parameters(graph.declare_specs(self, val.VALVE_SAFETY_SPECS)),
+            params.nested_parameters(params.declare_specs(self, val.VALVE_SAFETY_SPECS)),
             f"node {self.get_name()} parameters")
-        self._cmd_validator = val.CommandValidator(self._u_max, self._valve_cfg.command_stale_multiple)
+        self._cmd_validator = val.CommandValidator(self._u_max,
+                                                   self._valve_cfg.command_stale_multiple)
         self._cmd_fallbacks = 0     # invalid commands replaced by the valve fallback
         self._stale_ticks = 0       # realtime ticks on the fallback because commands went stale
         self._last_cmd_t_s: float | None = None  # sim time of the last accepted command
         self._n = self.plant.n_samples
         depth = p["qos_depth"]
 
-        self._pub_clock = self.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
-        self._pub_truth = self.create_publisher(PlantTruth, names.TOPIC_TRUTH, graph.publisher_qos(depth))
-        self._pub_meas = self.create_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                               graph.publisher_qos(depth))
+        self._pub_clock = self.create_lifecycle_publisher(ClockMsg, names.TOPIC_CLOCK,
+                                                          qos.clock_qos())
+        self._pub_truth = self.create_lifecycle_publisher(PlantTruth, names.TOPIC_TRUTH,
+                                                          qos.publisher_qos(depth))
+        self._pub_meas = self.create_lifecycle_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                                         qos.publisher_qos(depth))
         self._pub_diag = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
-                                               graph.diagnostics_qos())
-        self._sub_cmd = self.create_subscription(ValveCommandMsg, names.TOPIC_COMMAND, self._on_command,
-                                                 graph.command_input_qos(self._mode, depth))
-        self._srv_start = self.create_service(Trigger, "~/start", self._on_start)
-        self._links = graph.LinkReporter(self, {names.TOPIC_MEASUREMENT: self._pub_meas,
-                                                names.TOPIC_TRUTH: self._pub_truth,
-                                                names.TOPIC_CLOCK: self._pub_clock}, self._pub_diag)
+                                               qos.diagnostics_qos())
+        self._sub_cmd = self.create_subscription(ValveCommandMsg, names.TOPIC_COMMAND,
+                                                 self._on_command,
+                                                 qos.command_input_qos(self._mode, depth))
+        outputs = {names.TOPIC_MEASUREMENT: self._pub_meas, names.TOPIC_TRUTH: self._pub_truth,
+                   names.TOPIC_CLOCK: self._pub_clock}
+        self._gate = StartGate(self, outputs, required, [self._sub_cmd], self._start,
+                               lambda: self._state, lambda: self.is_active)
+        self._links = LinkReporter(self, outputs, self._pub_diag)
         self._respawns = diag.respawn_count_from_env()
         # the plant is the clock source (no sim time): its health timer runs on the steady clock
         self._health = diag.HealthReporter(
@@ -140,7 +155,8 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._state = "waiting"          # waiting -> running -> finished
         self._awaiting: int | None = None  # lockstep: sample whose command we wait for
-        self._latest_u: float = self.plant.u_cmd_kg_s  # realtime: newest command (pre-history first)
+        # realtime: newest command (the pre-history's first)
+        self._latest_u: float = self.plant.u_cmd_kg_s
         self._latest_cmd_index = -1
         self._published_ns: dict[int, int] = {}
         self._latencies_s: list[float] = []
@@ -149,65 +165,56 @@ class PlantNode(Node):
         self._tick_lag_max_s = 0.0
         self._t_start_ns = 0
         self._t_end_ns = 0
-        self._tick_timer = None
-        self._autostart_timer = (self.create_timer(0.05, self._try_autostart, clock=self._steady)
-                                 if p["autostart"] else None)
+        self._tick_timer: Any = None
+        self._autostart_timer: Any = None
         self._publish_status()
         self.get_logger().info(
             f"scenario {self.scenario.name}: {self._n} samples of {self.plant.dt_s} s, "
-            f"{self._mode} mode" + (f" at rate {self._rate}" if self._mode == names.REALTIME else "")
+            f"{self._mode} mode"
+            + (f" at rate {self._rate}" if self._mode == names.REALTIME else "")
             + "; waiting for start")
 
-    # --- start ------------------------------------------------------------------------------
+    # --- lifecycle and start ----------------------------------------------------------------
+    def activate(self) -> None:
+        """Resume the realtime ticks of a running plant; with ``autostart``, start once ready."""
+        if self._state == "running" and self._mode == names.REALTIME:
+            self._start_ticks()
+        if self._autostart and self._state == "waiting":
+            self._autostart_timer = self.create_timer(0.05, self._try_autostart, clock=self._steady)
+
+    def deactivate(self) -> None:
+        """Pause: no more realtime ticks (the publishers are disabled by the base class)."""
+        for timer in (self._tick_timer, self._autostart_timer):
+            if timer is not None:
+                timer.cancel()
+                self.destroy_timer(timer)
+        self._tick_timer = self._autostart_timer = None
+
     def unmatched(self) -> list[str]:
         """Why the graph is not ready yet (empty when it is)."""
-        why = []
-        for pub, topic in ((self._pub_meas, names.TOPIC_MEASUREMENT), (self._pub_truth, names.TOPIC_TRUTH),
-                           (self._pub_clock, names.TOPIC_CLOCK)):
-            seen_nodes = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-            missing = sorted(self._required.get(topic, set()) - seen_nodes)
-            if missing:
-                why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
-            matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
-            need = max(seen, 1) if topic == names.TOPIC_MEASUREMENT else seen
-            if matched < need:
-                why.append(f"{topic}: {matched} of {need} subscribers matched")
-        if self._sub_cmd.get_publisher_count() < 1:
-            why.append(f"{names.TOPIC_COMMAND}: no publisher matched")
-        return why
-
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._state != "waiting":
-            response.success = True
-            response.message = f"already {self._state}"
-            return response
-        why = self.unmatched()
-        if why:
-            response.success = False
-            response.message = "not connected: " + "; ".join(why)
-            return response
-        self._start()
-        response.success = True
-        response.message = f"started: {self._n} samples, {self._mode}"
-        return response
+        return self._gate.unmatched()
 
     def _try_autostart(self) -> None:
-        if self._state == "waiting" and not self.unmatched():
+        if self._gate.ready():
             self._start()
         if self._state != "waiting" and self._autostart_timer is not None:
             self._autostart_timer.cancel()
             self.destroy_timer(self._autostart_timer)
             self._autostart_timer = None
 
-    def _start(self) -> None:
+    def _start(self) -> str:
         self._state = "running"
         self._t_start_ns = self._steady.now().nanoseconds
         self.get_logger().info("started")
         self._publish_status()
         self._publish_sample()
         if self._mode == names.REALTIME:
-            period = self.plant.dt_s / self._rate
-            self._tick_timer = self.create_timer(period, self._on_tick, clock=self._steady)
+            self._start_ticks()
+        return f"started: {self._n} samples, {self._mode}"
+
+    def _start_ticks(self) -> None:
+        period = self.plant.dt_s / self._rate
+        self._tick_timer = self.create_timer(period, self._on_tick, clock=self._steady)
 
     # --- per sample -------------------------------------------------------------------------
     def _publish_sample(self) -> None:
@@ -224,7 +231,7 @@ class PlantNode(Node):
             self._published_ns[k] = self._steady.now().nanoseconds
             self._published_ns.pop(k - 1000, None)
 
-    def _publish_measurement(self, meas) -> None:
+    def _publish_measurement(self, meas: Measurement) -> None:
         """Publish the measurement through the TEST HOOKS (drop, NaN, spike, freeze, delay)."""
         hooked = self._hooks.apply(meas)
         if hooked is None:
@@ -248,7 +255,8 @@ class PlantNode(Node):
         k = cmd.sample_index
         if self._mode == names.LOCKSTEP:
             if k != self._awaiting:
-                self.get_logger().warning(f"ignoring command for sample {k} (waiting for {self._awaiting})")
+                self.get_logger().warning(f"ignoring command for sample {k} "
+                                          f"(waiting for {self._awaiting})")
                 return
             self._commands += 1
             self._awaiting = None
@@ -266,12 +274,12 @@ class PlantNode(Node):
         if k > self._latest_cmd_index:
             self._commands += 1
             self._latest_cmd_index = k
-            self._latest_u = verdict_u if verdict_u is not None else self._fallback_u()
+            self._latest_u = verdict_u if isinstance(verdict_u, float) else self._fallback_u()
 
     #: :meth:`_checked_command` result for a duplicate / out-of-order command (ignored).
     _DROPPED = object()
 
-    def _checked_command(self, cmd) -> object:
+    def _checked_command(self, cmd: ValveCommand) -> object:
         """The command's u if valid; None if invalid (NaN, negative, > u_max: the caller applies
         the valve fallback); :attr:`_DROPPED` for a duplicate or out-of-order sample index."""
         verdict = self._cmd_validator.check(cmd, self.plant.t_s)
@@ -298,9 +306,9 @@ class PlantNode(Node):
                               {"rejected": counters.get("rejected", 0)})["rejected"]
         running = self._state == "running"
         age = (self.plant.t_s - self._last_cmd_t_s) if self._last_cmd_t_s is not None else math.inf
+        paced = running and self._mode == names.REALTIME and self._last_cmd_t_s is not None
         stale_after = (self._valve_cfg.command_stale_multiple * self.plant.dt_s
-                       if running and self._mode == names.REALTIME and self._last_cmd_t_s is not None
-                       else None)
+                       if paced else None)
         return HealthInputs(
             rejected_by_reason=rejected, rejected_since_last=since,
             input_age_s=age if running else 0.0, stale_after_s=stale_after, uptime_s=uptime_s,
@@ -315,12 +323,14 @@ class PlantNode(Node):
         if self._state != "running":
             return
         j = self.plant.k + 1  # the sample this tick produces
-        lag = (self._steady.now().nanoseconds - self._t_start_ns) * 1e-9 - j * self.plant.dt_s / self._rate
+        lag = ((self._steady.now().nanoseconds - self._t_start_ns) * 1e-9
+               - j * self.plant.dt_s / self._rate)
         self._tick_lag_max_s = max(self._tick_lag_max_s, lag)
         if self._latest_cmd_index != j - 1:
             self._late_ticks += 1
         u = self._latest_u
-        if self._cmd_validator.check_age(self.plant.t_s, self.plant.dt_s).reason == val.Reason.STALE:
+        age = self._cmd_validator.check_age(self.plant.t_s, self.plant.dt_s)
+        if age.reason == val.Reason.STALE:
             self._stale_ticks += 1          # commands lost: the valve's own fallback
             u = self._fallback_u()
         self.plant.apply(u)
@@ -380,7 +390,7 @@ class PlantNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point (``python -m hrsg_plant_sim.node`` and the ``node`` console script)."""
-    return graph.run_node(PlantNode, args)
+    return run_node(PlantNode, args)
 
 
 if __name__ == "__main__":

@@ -6,13 +6,13 @@
         [--publish-state] [--publish-fault] --pace TOPIC [TOPIC ...] [--window N]
         --ros-args --params-file config/graph.yaml ...
 
-Node ``hrsg_player``. The samples are those of
-:class:`hrsg_replay.bag_source.BagSource` / ``hrsg_replay.sources.CsvSource`` (invalid ones skipped, the rest
-renumbered), so the player, the in-process replay and the evaluator in ``hrsg replay`` see the
-same sequence. Per replay sample k it publishes ``/clock`` = t_k, then (``--publish-state``,
-``--publish-fault``) the RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k
-for nodes that are not replayed, then ``/hrsg/measurement`` (all through
-:mod:`hrsg_ros.convert`, stamped t_k; RELIABLE + TRANSIENT_LOCAL, depth ``qos_depth``).
+Node ``hrsg_player``. The samples are those of :class:`hrsg_replay.bag_source.BagSource` /
+``hrsg_replay.sources.CsvSource`` (invalid ones skipped, the rest renumbered), so the player,
+the in-process replay and the evaluator in ``hrsg replay`` see the same sequence. Per replay
+sample k it publishes ``/clock`` = t_k, then (``--publish-state``, ``--publish-fault``) the
+RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k for nodes that are not
+replayed, then ``/hrsg/measurement`` (all through :mod:`hrsg_ros.convert`, stamped t_k; RELIABLE
++ TRANSIENT_LOCAL, depth ``qos_depth``).
 
 Lockstep pacing: it subscribes to the outputs of the replayed nodes (``--pace``, e.g.
 /hrsg/fault_estimate) and publishes sample k only while ``k < done + window``, where ``done`` is
@@ -21,10 +21,13 @@ process samples strictly in order from their per-sample buffers, so the window (
 below ``qos_depth``) changes only the speed, never the numbers; it saves the per-sample
 round trip that a window of 1 would cost.
 
+A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` checks the
+options against ``qos_depth``, reads the samples and creates publishers, pacing subscriptions
+and the start gate; ``activate`` enables the publishers.
+
 Start: nothing is published before ``/hrsg_player/start`` (std_srvs/Trigger) is called; it is
-refused while a node of ``--start-subscribers`` is not yet a discovered subscriber of its topic,
-while a publisher has fewer matched subscriptions than the graph shows subscribers, while
-/hrsg/measurement has none, or while a paced topic has no matched publisher. After the last
+refused until the start check of :class:`hrsg_ros.gate.StartGate` passes
+(``--start-subscribers``; inputs: every paced topic has a matched publisher). After the last
 output arrived the player publishes ``finished`` (with ``loop_wall_s``, the time from start to
 the last output) on /diagnostics (``hrsg_player: run``) and idles until SIGINT/SIGTERM.
 """
@@ -37,9 +40,7 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_srvs.srv import Trigger
 
 from hrsg_core import names
 from hrsg_msgs.msg import FaultEstimate as FaultMsg
@@ -49,7 +50,11 @@ from hrsg_msgs.msg import ValveCommand as CommandMsg
 from hrsg_replay.bag_source import open_source
 from hrsg_replay.sources import RecordedSource
 from hrsg_ros import convert as convert
-from hrsg_ros import graph as graph
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
+from hrsg_ros.entry import own_args, run_node
+from hrsg_ros.gate import StartGate, parse_required_subscribers
+from hrsg_ros.lifecycle import ShellNode
 
 NODE_NAME = "hrsg_player"
 DIAG_RUN = f"{NODE_NAME}: run"
@@ -57,45 +62,62 @@ PACE_TYPES: dict[str, type] = {names.TOPIC_STATE: StateMsg, names.TOPIC_FAULT: F
                                names.TOPIC_RECOMMENDATION: CommandMsg}
 
 
-class PlayerNode(Node):
+class PlayerNode(ShellNode):
     """Publishes the samples of ``source`` in lockstep with the replayed nodes' outputs."""
 
     def __init__(self, source: RecordedSource, *, publish_state: bool, publish_fault: bool,
                  pace: Sequence[str], window: int, start_subscribers: str = "") -> None:
         super().__init__(NODE_NAME)
-        self._required = graph.parse_required_subscribers(start_subscribers)
-        shell = graph.declare_specs(self, graph.COMMON_SHELL_SPECS)
+        self._source = source
+        self._publish_state = publish_state
+        self._publish_fault = publish_fault
+        self._pace = list(pace)
+        self._window = window
+        self._start_subscribers = start_subscribers
+
+    def configure(self) -> None:
+        """Check the options, read the samples, create publishers, pacing inputs, start gate."""
+        source, pace, window = self._source, self._pace, self._window
+        publish_state, publish_fault = self._publish_state, self._publish_fault
+        required = parse_required_subscribers(self._start_subscribers)
+        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS)
         depth = int(shell["qos_depth"])
         if not pace:
             raise ValueError("--pace: at least one output topic of a replayed node is needed")
         unknown = [t for t in pace if t not in PACE_TYPES]
         if unknown:
-            raise ValueError(f"--pace {unknown[0]}: not a node output (known: {sorted(PACE_TYPES)})")
+            raise ValueError(f"--pace {unknown[0]}: not a node output "
+                             f"(known: {sorted(PACE_TYPES)})")
         if not 1 <= window < depth:
             raise ValueError(f"--window {window} must be in 1..{depth - 1} (qos_depth)")
         self._samples = source.all_samples()
         self._n = len(self._samples)
-        self._window = window
-        self._publish_state = publish_state
-        self._publish_fault = publish_fault
         for attr, on in (("state", publish_state), ("fault", publish_fault)):
             if on and any(getattr(s, attr) is None for s in self._samples):
                 raise ValueError(f"--publish-{attr}: the source lacks recorded {attr} estimates")
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._pub_clock = self.create_publisher(ClockMsg, names.TOPIC_CLOCK, graph.clock_qos())
-        self._pub_meas = self.create_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                               graph.publisher_qos(depth))
-        self._pub_state = (self.create_publisher(StateMsg, names.TOPIC_STATE, graph.publisher_qos(depth))
-                           if publish_state else None)
-        self._pub_fault = (self.create_publisher(FaultMsg, names.TOPIC_FAULT, graph.publisher_qos(depth))
-                           if publish_fault else None)
+        data = qos.publisher_qos(depth)
+        self._pub_clock = self.create_lifecycle_publisher(ClockMsg, names.TOPIC_CLOCK,
+                                                          qos.clock_qos())
+        self._pub_meas = self.create_lifecycle_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                                         data)
+        outputs: dict[str, Any] = {names.TOPIC_MEASUREMENT: self._pub_meas,
+                                   names.TOPIC_CLOCK: self._pub_clock}
+        self._pub_state = self._pub_fault = None
+        if publish_state:
+            self._pub_state = outputs[names.TOPIC_STATE] = self.create_lifecycle_publisher(
+                StateMsg, names.TOPIC_STATE, data)
+        if publish_fault:
+            self._pub_fault = outputs[names.TOPIC_FAULT] = self.create_lifecycle_publisher(
+                FaultMsg, names.TOPIC_FAULT, data)
         self._pub_diag = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
-                                               graph.diagnostics_qos())
+                                               qos.diagnostics_qos())
         self._seen: dict[str, list[bool]] = {t: [False] * self._n for t in pace}
         self._done_by: dict[str, int] = {t: 0 for t in pace}
         self._subs = [self.create_subscription(PACE_TYPES[t], t, self._on_output(t),
-                                               graph.evaluation_qos(depth)) for t in pace]
-        self._srv = self.create_service(Trigger, "~/start", self._on_start)
+                                               qos.evaluation_qos(depth)) for t in pace]
+        self._gate = StartGate(self, outputs, required, self._subs, self._start,
+                               lambda: self._state, lambda: self.is_active)
         self._state = "waiting"
         self._next = 0
         self._t_start_ns = 0
@@ -108,41 +130,15 @@ class PlayerNode(Node):
     # --- start ------------------------------------------------------------------------------
     def unmatched(self) -> list[str]:
         """Why the graph is not ready (empty when it is)."""
-        why = []
-        pubs = [(self._pub_meas, names.TOPIC_MEASUREMENT), (self._pub_clock, names.TOPIC_CLOCK)]
-        if self._pub_state is not None:
-            pubs.append((self._pub_state, names.TOPIC_STATE))
-        if self._pub_fault is not None:
-            pubs.append((self._pub_fault, names.TOPIC_FAULT))
-        for pub, topic in pubs:
-            seen_nodes = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-            missing = sorted(self._required.get(topic, set()) - seen_nodes)
-            if missing:
-                why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
-            matched, seen = pub.get_subscription_count(), self.count_subscribers(topic)
-            need = max(seen, 1) if topic == names.TOPIC_MEASUREMENT else seen
-            if matched < need:
-                why.append(f"{topic}: {matched} of {need} subscribers matched")
-        for sub in self._subs:
-            if sub.get_publisher_count() < 1:
-                why.append(f"{sub.topic_name}: no publisher matched")
-        return why
+        return self._gate.unmatched()
 
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._state != "waiting":
-            response.success, response.message = True, f"already {self._state}"
-            return response
-        why = self.unmatched()
-        if why:
-            response.success, response.message = False, "not connected: " + "; ".join(why)
-            return response
+    def _start(self) -> str:
         self._state = "running"
         self._t_start_ns = self._steady.now().nanoseconds
         self.get_logger().info("started")
         self._publish_status()
         self._pump()
-        response.success, response.message = True, f"started: {self._n} samples"
-        return response
+        return f"started: {self._n} samples"
 
     # --- lockstep ---------------------------------------------------------------------------
     def _done(self) -> int:
@@ -202,15 +198,13 @@ class PlayerNode(Node):
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m hrsg_replay.player``."""
     args_all = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if "--ros-args" in args_all:
-        i = args_all.index("--ros-args")
-        args_all, ros_args = args_all[:i], args_all[i:]
     parser = argparse.ArgumentParser(prog="python -m hrsg_replay.player",
                                      description="publish a recording's measurements in lockstep")
     parser.add_argument("--source", required=True, help="bag:DIR or csv:FILE")
     parser.add_argument("--tags", default=None, help="CSV tag map (default config/dcs_tags.yaml)")
     parser.add_argument("--max-samples", type=int, default=None)
+    parser.add_argument("--dt-s", type=float, default=None,
+                        help="CSV resample period, s (default: the tag map's)")
     parser.add_argument("--publish-state", action="store_true",
                         help="publish the recorded /hrsg/state_estimate (observer not replayed)")
     parser.add_argument("--publish-fault", action="store_true",
@@ -222,9 +216,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "(the format of the plant's start_subscribers)")
     parser.add_argument("--window", type=int, default=16,
                         help="samples published ahead of the slowest output (default 16)")
-    args = parser.parse_args(args_all)
+    args = parser.parse_args(own_args(args_all))
     try:
-        source = open_source(args.source, tags=args.tags, max_samples=args.max_samples)
+        source = open_source(args.source, tags=args.tags, dt_s=args.dt_s,
+                             max_samples=args.max_samples)
     except Exception as exc:  # report what the source could not read, exit non-zero
         print(f"player: error: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         return 2
@@ -234,7 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           publish_fault=args.publish_fault, pace=args.pace, window=args.window,
                           start_subscribers=args.start_subscribers)
 
-    return graph.run_node(factory, [NODE_NAME, *ros_args])
+    return run_node(factory, [NODE_NAME, *args_all])
 
 
 if __name__ == "__main__":

@@ -74,7 +74,7 @@ class HealthReporter:
         from rclpy.clock import Clock, ClockType
 
         from hrsg_core.health import HealthThresholds
-        from hrsg_ros import graph as graph
+        from hrsg_ros.qos import diagnostics_qos
 
         self._node = node
         self._collect = collect
@@ -87,7 +87,7 @@ class HealthReporter:
         self._hardware_id = hardware_id
         self._thresholds = thresholds if thresholds is not None else HealthThresholds()
         self._pub = publisher if publisher is not None else node.create_publisher(
-            DiagnosticArray, names.TOPIC_DIAGNOSTICS, graph.diagnostics_qos())
+            DiagnosticArray, names.TOPIC_DIAGNOSTICS, diagnostics_qos())
         self.last_report: HealthReport | None = None
         self._timer = node.create_timer(float(period_s), self.publish, clock=self._clock)
 

@@ -1,10 +1,10 @@
 """TEST HOOKS of the plant node: fault injection into the published measurements (ROS-free).
 
-Parameters ``test_hooks.*`` of ``hrsg_plant_sim`` (:data:`hrsg_ros.graph.PLANT_TEST_HOOK_SPECS`),
-all off in config/graph.yaml. They change only what the plant PUBLISHES on /hrsg/measurement:
-the simulated plant, /hrsg/truth and /clock are untouched, so the evaluation sees the true
-outlet temperature. Used by tests/ros/test_fault_injection.py and ``python -m
-hrsg_bringup.tools.fault_matrix``.
+Parameters ``test_hooks.*`` of ``hrsg_plant_sim``
+(:data:`hrsg_ros.parameters.PLANT_TEST_HOOK_SPECS`), all off in config/graph.yaml. They change
+only what the plant PUBLISHES on /hrsg/measurement: the simulated plant, /hrsg/truth and /clock
+are untouched, so the evaluation sees the true outlet temperature. Used by
+tests/ros/test_fault_injection.py and ``python -m hrsg_bringup.tools.fault_matrix``.
 """
 from __future__ import annotations
 
@@ -15,7 +15,22 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from hrsg_core.config import ConfigError
 from hrsg_core.signals import Measurement
+
+
+def parse_sample_list(text: str, name: str = "test_hooks") -> frozenset[int]:
+    """``"3, 10,11"`` -> {3, 10, 11} ("" = empty); ConfigError for anything else."""
+    out = set()
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        try:
+            k = int(item)
+        except ValueError:
+            raise ConfigError(name, item, "expected comma-separated sample indices") from None
+        if k < 0:
+            raise ConfigError(name, item, "sample indices must be >= 0")
+        out.add(k)
+    return frozenset(out)
 
 
 @dataclass(frozen=True)
@@ -31,12 +46,11 @@ class MeasurementHookConfig:
     @classmethod
     def from_params(cls, p: Mapping[str, Any]) -> MeasurementHookConfig:
         """From the flat ``test_hooks.*`` values the node declared."""
-        from hrsg_ros.graph import parse_sample_list
-
         g = lambda name: p[f"test_hooks.{name}"]  # noqa: E731
         return cls(drop_fraction=float(g("drop_fraction")), seed=int(g("seed")),
                    delay_s=float(g("delay_s")),
-                   nan_x1_samples=parse_sample_list(g("nan_x1_samples"), "test_hooks.nan_x1_samples"),
+                   nan_x1_samples=parse_sample_list(g("nan_x1_samples"),
+                                                    "test_hooks.nan_x1_samples"),
                    spike_x1_samples=parse_sample_list(g("spike_x1_samples"),
                                                       "test_hooks.spike_x1_samples"),
                    spike_x1_c=float(g("spike_x1_c")), freeze_x1_from=int(g("freeze_x1_from")))

@@ -1,10 +1,12 @@
-"""Child processes of ``hrsg run``: start, log prefixing, supervision, clean stop; ROS domain leases.
+"""Child processes of a graph session: start, log prefixing, clean stop; ROS domain leases.
 
 ROS-free. :class:`ManagedProcess` runs one command in its own session (so the terminal's Ctrl-C
 reaches only the orchestrator, which then stops the children in order), merges its stdout and
 stderr into one pipe, and a reader thread prints every line prefixed with the child's name while
-keeping the last lines for error reports. :func:`stop_all` sends SIGINT to each child's process
-group, waits, then SIGTERM, then SIGKILL, so no child outlives the run. Should the orchestrator
+keeping the last lines for error reports. :func:`stop_all` sends SIGINT to the process group of
+each child that is up (SIGTERM to one still starting: it ends silently, with no
+KeyboardInterrupt traceback from the middle of an import), waits, then SIGTERM, then SIGKILL,
+so no child outlives the run. Should the orchestrator
 itself be killed (SIGKILL cannot be handled), the kernel sends each child SIGTERM
 (``PR_SET_PDEATHSIG``), which the nodes handle as a clean shutdown.
 
@@ -102,7 +104,8 @@ class DomainLease:
             handle = cls._try(domain_id)
             if handle is not None:
                 return cls(domain_id, handle)
-        raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} "
+        raise RuntimeError(f"no free ROS_DOMAIN_ID in "
+                           f"{DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} "
                            f"(lock files {LOCK_DIR}/hrsg-ros-domain-*.lock)")
 
     def release(self) -> None:
@@ -130,7 +133,9 @@ class ManagedProcess:
         self.argv = list(argv)
         self.env = dict(env)
         self.cwd = cwd
-        self._echo = echo if echo is not None else _print_line
+        self.echo = echo if echo is not None else _print_line
+        #: set by the session once the node answers (its signal handlers are installed)
+        self.up = False
         self._tail: collections.deque[str] = collections.deque(maxlen=tail_lines)
         self._tail_lock = threading.Lock()
         self.popen: subprocess.Popen[str] | None = None
@@ -155,7 +160,7 @@ class ManagedProcess:
             line = line.rstrip("\n")
             with self._tail_lock:
                 self._tail.append(line)
-            self._echo(f"[{self.name}] {line}")
+            self.echo(f"[{self.name}] {line}")
         self.popen.stdout.close()
 
     def poll(self) -> int | None:
@@ -198,14 +203,15 @@ class ManagedProcess:
 
 
 def stop_all(procs: Sequence[ManagedProcess], grace_s: float = 8.0, term_s: float = 3.0) -> None:
-    """SIGINT to every child, wait up to ``grace_s``; then SIGTERM, ``term_s``; then SIGKILL.
+    """SIGINT to every child that is up (SIGTERM to the others), wait up to ``grace_s``; then
+    SIGTERM, ``term_s``; then SIGKILL.
 
     Afterwards every child has been reaped. Signals go to a child's process group only while
     the child itself is alive (its pid, the group id, cannot have been reused then).
     """
     live = [p for p in procs if p.popen is not None]
     for p in live:
-        p.send(signal.SIGINT)
+        p.send(signal.SIGINT if p.up else signal.SIGTERM)
     for sig, budget in ((signal.SIGTERM, grace_s), (signal.SIGKILL, term_s)):
         deadline = time.monotonic() + budget
         for p in live:
@@ -214,7 +220,7 @@ def stop_all(procs: Sequence[ManagedProcess], grace_s: float = 8.0, term_s: floa
         if not rest:
             break
         for p in rest:
-            p._echo(f"[{p.name}] (no exit after {budget:.0f} s, sending {signal.Signals(sig).name})")
+            p.echo(f"[{p.name}] (no exit after {budget:.0f} s, sending {signal.Signals(sig).name})")
             p.send(sig)
     for p in live:
         p.wait(5.0)
