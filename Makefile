@@ -5,10 +5,11 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := help
 OUT ?= out/demo
 
-.PHONY: help setup demo test lock clean report bench
+.PHONY: help setup demo demo-dcs test lock clean report bench
 
 help:
 	@echo "make demo   - set up (first use) and run the demo on the default Pareh-sar scenario (synthetic)"
+	@echo "make demo-dcs - beside a virtual DCS over secured OPC UA (active mode, abrupt fault, synthetic)"
 	@echo "make test   - set up and run all tests"
 	@echo "make setup  - only set up (.venv, colcon build, hrsg command); idempotent"
 	@echo "make report - regenerate docs/results (every scenario x controller x formulation)"
@@ -20,11 +21,14 @@ setup:
 demo: setup
 	@bash scripts/demo.sh "$(OUT)"
 
+demo-dcs: setup
+	@bash scripts/demo-dcs.sh
+
 test: setup
 	@bash scripts/run-tests.sh $(PYTEST_ARGS)
 
 report: setup
-	@. ./env.sh && hrsg report --out docs/results
+	@. ./env.sh && hrsg report --out docs/results --force
 
 bench: setup
 	@. ./env.sh && hrsg bench

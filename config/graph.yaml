@@ -41,9 +41,23 @@ hrsg_observer:
   ros__parameters:
     initial_phi_hat: -1.0       # phi_hat_{-1} at sample 0; -1 = ask hrsg_pinn (phi_hat_prior)
 
+hrsg_pinn:
+  ros__parameters:
+    estimator: pinn             # pinn (the paper's online PINN) | rls | ekf (config/estimators.yaml)
+
 hrsg_controller:
   ros__parameters:
     scenario: pareh_sar_valve_degradation_1h   # the setpoint schedule x1_ref(t) is read from it
     controller: smc             # smc | pid | pi | smc-oracle (evaluation only) | smc-nofault
     formulation: default        # paper | default
     shadow: false               # true: publish only /hrsg/valve_recommendation (shadow=true)
+
+# Run validity (read by hrsg run, not by a node; declared in hrsg_harness.preflight.VALIDITY_SPECS).
+# A graph run with more late realtime ticks (a tick that applied a stale command), or more
+# samples whose command never reached the plant, than these shares of its samples is marked
+# "valid": false (with "invalid_reason") in metrics.json and `hrsg run` exits 3.
+hrsg_orchestrator:
+  ros__parameters:
+    validity:
+      max_late_tick_share: 0.05       # share of samples, 0..1
+      max_missed_command_share: 0.05  # share of samples, 0..1

@@ -31,7 +31,8 @@ def test_sim_writes_metrics_trace_and_plots(tmp_path) -> None:
     assert "synthetic" in r.stdout and "IAE" in r.stdout
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["data"] == "synthetic (hrsg_plant_sim)"
-    assert (doc["scenario"], doc["controller"], doc["formulation"]) == ("short_test", "smc", "default")
+    assert ((doc["scenario"], doc["controller"], doc["formulation"])
+            == ("short_test", "smc", "default"))
     assert doc["n_samples"] == 400 and doc["dt_s"] == 1.0 and doc["seed"] == 1
     for key in ("iae_c_s", "ise_c2_s", "max_abs_err_c", "frac_within_1c", "overshoot_c",
                 "spray_kg", "valve_travel_kg_s", "phi_rmse", "phi_converge_s", "x2_rmse_c",
@@ -56,7 +57,7 @@ def test_bad_scenario_exits_2_names_file_and_key_writes_nothing(tmp_path) -> Non
     r = hrsg("sim", "--scenario", str(bad), "--controller", "smc", "--out", str(out),
              cwd=tmp_path)
     assert r.returncode == 2
-    assert str(bad) in r.stderr and "dt_s" in r.stderr and "(0.0, 60.0]" in r.stderr
+    assert str(bad) in r.stderr and "dt_s: -1.0" in r.stderr and "allowed range" in r.stderr
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.yaml"]
 

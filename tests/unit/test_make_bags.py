@@ -1,4 +1,5 @@
-"""bags/ and hrsg_bringup.tools.make_bags: bit-identical regeneration, contents, provenance (SYNTHETIC).
+"""bags/ and hrsg_bringup.tools.make_bags: bit-identical regeneration, contents, provenance
+(SYNTHETIC).
 
 The event bags are synthetic reconstructions (config/scenarios), regenerated here into a temp
 dir and compared byte for byte (sha256 of every ``.mcap`` and ``metadata.yaml``) with the
@@ -14,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hrsg_bags import bagio
+import hrsg_bags as bags
 from hrsg_bringup.tools.make_bags import (
     BAG_TOPICS,
     EVENT_BAGS,
@@ -32,13 +33,6 @@ from hrsg_core.trace import COLUMNS
 from hrsg_harness.closed_loop import ClosedLoop
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_replay.bag_source import BagSource
-from hrsg_replay.sources import (
-    command_from_fields,
-    fault_from_fields,
-    measurement_from_fields,
-    state_from_fields,
-    truth_from_fields,
-)
 from hrsg_ros import convert as convert
 
 BAGS = bags_dir()
@@ -91,7 +85,7 @@ def test_deterministic_cdr_round_trips_through_rclpy() -> None:
         data = cdr.serialize(msg)
         assert data == cdr.serialize(msg)
         back = deserialize_message(data, type(msg))
-        assert _nan_equal(bagio.ros_message_to_dict(back), bagio.ros_message_to_dict(msg))
+        assert _nan_equal(bags.ros_message_to_dict(back), bags.ros_message_to_dict(msg))
         assert len(data) == len(serialize_message(msg))
 
 
@@ -106,10 +100,11 @@ def _nan_equal(a: object, b: object) -> bool:
 @pytest.mark.parametrize("name", EVENT_BAGS)
 def test_bag_contents_and_provenance(name: str) -> None:
     bag = BAGS / name
-    meta = bagio.read_metadata(bag)
+    meta = bags.read_metadata(bag)
     sc = load_scenario(name)
     n = sc.n_samples
-    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in meta["topics_with_message_count"]}
     assert set(counts) == set(BAG_TOPICS)
     assert counts["/hrsg/truth"] == n + 1 and all(counts[t] == n for t in BAG_TOPICS
                                                   if t != "/hrsg/truth")
@@ -125,12 +120,12 @@ def test_bag_contents_and_provenance(name: str) -> None:
     assert str(repo_root()).encode() not in raw
     size = sum(f.stat().st_size for f in bag_files(bag))
     assert size < 3_000_000, f"{name} is {size} bytes"
-    msgs = bagio.read_bag_mcap(bag, topics=["/hrsg/measurement", "/clock"])
+    msgs = bags.read_bag_mcap(bag, topics=["/hrsg/measurement", "/clock"])
     for m in msgs["/hrsg/measurement"]:
         stamp = m.fields["header"]["stamp"]
         ns = stamp["sec"] * 1_000_000_000 + stamp["nanosec"]
         assert m.log_time_ns == m.publish_time_ns == ns == int(round(m.fields["t_s"] * 1e9))
-    ok, detail = bagio.readers_agree(bag)
+    ok, detail = bags.readers_agree(bag)
     assert ok, detail
 
 
@@ -151,7 +146,8 @@ def test_measured_valve_position_gives_phi_true() -> None:
 
 
 def test_field_converters_match_convert() -> None:
-    """replay_source's ROS-free converters equal hrsg_ros.convert's on the same bytes."""
+    """The bag reader's decoded fields, read by hrsg_ros.convert through message_view, equal
+    the rclpy messages deserialized from the same bytes."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
@@ -163,21 +159,21 @@ def test_field_converters_match_convert() -> None:
         ValveCommand,
     )
 
-    pairs = {"/hrsg/measurement": (PlantMeasurement, convert.measurement_from_msg, measurement_from_fields),
-             "/hrsg/truth": (PlantTruth, convert.truth_from_msg, truth_from_fields),
-             "/hrsg/state_estimate": (StateEstimate, convert.state_from_msg, state_from_fields),
-             "/hrsg/fault_estimate": (FaultEstimate, convert.fault_from_msg, fault_from_fields),
-             "/hrsg/valve_command": (ValveCommand, convert.command_from_msg, command_from_fields)}
+    pairs = {"/hrsg/measurement": (PlantMeasurement, convert.measurement_from_msg),
+             "/hrsg/truth": (PlantTruth, convert.truth_from_msg),
+             "/hrsg/state_estimate": (StateEstimate, convert.state_from_msg),
+             "/hrsg/fault_estimate": (FaultEstimate, convert.fault_from_msg),
+             "/hrsg/valve_command": (ValveCommand, convert.command_from_msg)}
     bag = BAGS / "abrupt_571"
-    decoded = bagio.read_bag_mcap(bag, topics=list(pairs))
+    decoded = bags.read_bag_mcap(bag, topics=list(pairs))
     seen = {t: 0 for t in pairs}
     with open(next(bag.glob("*.mcap")), "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages(topics=list(pairs)):
-            typ, via_ros, via_fields = pairs[channel.topic]
+            typ, from_msg = pairs[channel.topic]
             i = seen[channel.topic]
             if i < 950:
-                a = via_ros(deserialize_message(message.data, typ))
-                b = via_fields(decoded[channel.topic][i].fields)
+                a = from_msg(deserialize_message(message.data, typ))
+                b = from_msg(convert.message_view(decoded[channel.topic][i].fields))
                 assert _nan_equal(a.__dict__, b.__dict__), (channel.topic, i, a, b)
             seen[channel.topic] += 1
     assert all(v > 900 for v in seen.values())
@@ -185,7 +181,7 @@ def test_field_converters_match_convert() -> None:
 
 def test_existing_bag_is_not_overwritten(tmp_path: Path) -> None:
     (tmp_path / "abrupt_571").mkdir()
-    with pytest.raises(bagio.BagError, match="exists already"):
+    with pytest.raises(bags.BagError, match="exists already"):
         make_event_bag("abrupt_571", tmp_path)
 
 

@@ -29,6 +29,12 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hrsg_bringup.commands.replay_csv",
     "hrsg_bringup.commands.report",
     "hrsg_bringup.commands.bench",
+    "hrsg_bringup.commands.dcs_sim",
+    "hrsg_bringup.commands.dcs_pki",
+    "hrsg_bringup.commands.gateway",
+    "hrsg_bringup.commands.sweep",
+    "hrsg_bringup.commands.backfill",
+    "hrsg_bringup.commands.identify",
 )
 
 _REQUIRED = ("COMMAND", "HELP", "add_arguments", "main")

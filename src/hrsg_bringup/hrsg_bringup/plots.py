@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hrsg_core.trace import Trace
+from hrsg_core.trace import Trace, time_axis
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -37,14 +37,6 @@ FIGURE_FILES: tuple[str, ...] = (
 )
 
 _SYNTH = "synthetic data (hrsg_plant_sim)"
-
-
-def _time_scale(trace: Trace) -> tuple[float, str]:
-    """Seconds per plotted time unit and the axis label (minutes for runs over 30 min)."""
-    t = trace["t_s"]
-    if len(t) and t[-1] > 1800.0:
-        return 60.0, "time, min"
-    return 1.0, "time, s"
 
 
 def _title(ax: plt.Axes, what: str, subtitle: str) -> None:
@@ -67,12 +59,23 @@ def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    scale, tlabel = _time_scale(trace)
+    scale, tlabel = time_axis(trace)
     t = trace["t_s"] / scale
     tp = pid_trace["t_s"] / scale if pid_trace is not None else t
     paths: list[Path] = []
 
-    def save(fig: plt.Figure, name: str) -> None:
+    def new() -> tuple[plt.Figure, plt.Axes]:
+        fig, ax = plt.subplots(figsize=(7, 3.4))
+        _shade_warmup(ax, scale, warmup_s)
+        return fig, ax
+
+    def save(fig: plt.Figure, ax: plt.Axes, ylabel: str, title: str, name: str,
+             legend: bool = True) -> None:
+        ax.set_xlabel(tlabel)
+        ax.set_ylabel(ylabel)
+        if legend:
+            ax.legend(loc="best", fontsize=8)
+        _title(ax, title, subtitle)
         fig.tight_layout()
         p = out / name
         fig.savefig(p, dpi=dpi)
@@ -80,55 +83,38 @@ def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
         paths.append(p)
 
     # 1. phi_hat vs phi
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     ax.plot(t, trace["phi"], color="k", lw=1.4, label="phi (true)")
     ax.plot(t, trace["phi_hat"], color="tab:red", lw=1.0, label="phi_hat (PINN)")
     if "phi_confidence" in trace:
         ax.plot(t, trace["phi_confidence"], color="tab:gray", lw=0.7, ls=":", label="confidence")
     ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("loss of effectiveness")
-    ax.legend(loc="best", fontsize=8)
-    _title(ax, f"PINN fault estimate ({controller})", subtitle)
-    save(fig, FIGURE_FILES[0])
+    save(fig, ax, "loss of effectiveness", f"PINN fault estimate ({controller})", FIGURE_FILES[0])
 
     # 2. x2_hat vs x2
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     ax.plot(t, trace["x2_c"], color="k", lw=1.4, label="x2 (true)")
     ax.plot(t, trace["x2_hat_c"], color="tab:blue", lw=1.0, ls="--", label="x2_hat (SMO)")
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("attemperator outlet temperature, degC")
-    ax.legend(loc="best", fontsize=8)
-    _title(ax, f"SMO estimate of x2 ({controller})", subtitle)
-    save(fig, FIGURE_FILES[1])
+    save(fig, ax, "attemperator outlet temperature, degC", f"SMO estimate of x2 ({controller})",
+         FIGURE_FILES[1])
 
     # 3. |x2 - x2_hat|
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     ax.plot(t, np.abs(trace["x2_c"] - trace["x2_hat_c"]), color="tab:blue", lw=1.0)
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("|x2 - x2_hat|, degC")
-    _title(ax, f"Observer estimation error ({controller})", subtitle)
-    save(fig, FIGURE_FILES[2])
+    save(fig, ax, "|x2 - x2_hat|, degC", f"Observer estimation error ({controller})",
+         FIGURE_FILES[2], legend=False)
 
     # 4. x1 vs reference (+ PID)
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     ax.plot(t, trace["x1_ref_c"], color="k", lw=1.2, ls="--", label="x1_ref")
     if pid_trace is not None:
         ax.plot(tp, pid_trace["x1_c"], color="tab:orange", lw=1.0, label="x1 (PID)")
     ax.plot(t, trace["x1_c"], color="tab:green", lw=1.0, label=f"x1 ({controller})")
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("outlet steam temperature, degC")
-    ax.legend(loc="best", fontsize=8)
-    _title(ax, "Controlled outlet temperature", subtitle)
-    save(fig, FIGURE_FILES[3])
+    save(fig, ax, "outlet steam temperature, degC", "Controlled outlet temperature",
+         FIGURE_FILES[3])
 
     # 5. tracking error
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     ax.axhspan(-1.0, 1.0, color="tab:green", alpha=0.12, label="+-1 degC")
     if pid_trace is not None:
         ax.plot(tp, pid_trace["x1_c"] - pid_trace["x1_ref_c"], color="tab:orange", lw=0.9,
@@ -136,15 +122,10 @@ def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
     ax.plot(t, trace["x1_c"] - trace["x1_ref_c"], color="tab:green", lw=1.0,
             label=f"e ({controller})")
     ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("e = x1 - x1_ref, degC")
-    ax.legend(loc="best", fontsize=8)
-    _title(ax, "Tracking error", subtitle)
-    save(fig, FIGURE_FILES[4])
+    save(fig, ax, "e = x1 - x1_ref, degC", "Tracking error", FIGURE_FILES[4])
 
     # 6. valve command
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    _shade_warmup(ax, scale, warmup_s)
+    fig, ax = new()
     if pid_trace is not None:
         ax.step(tp, pid_trace["u_cmd_kg_s"], where="post", color="tab:orange", lw=0.9,
                 label="u (PID)")
@@ -152,11 +133,7 @@ def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
             label=f"u ({controller})")
     if u_max_kg_s is not None:
         ax.axhline(u_max_kg_s, color="0.4", lw=0.7, ls=":", label="valve range")
-    ax.set_xlabel(tlabel)
-    ax.set_ylabel("spray command, kg/s")
-    ax.legend(loc="best", fontsize=8)
-    _title(ax, "Control input", subtitle)
-    save(fig, FIGURE_FILES[5])
+    save(fig, ax, "spray command, kg/s", "Control input", FIGURE_FILES[5])
     return paths
 
 

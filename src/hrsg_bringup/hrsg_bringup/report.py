@@ -4,12 +4,15 @@ Writes into the output directory (default docs/results):
 
 * ``results.md`` — "synthetic data" header, the full metrics table, a paper-vs-default
   side-by-side of the SMC, and the check of the issue's targets (met / not met, with numbers);
+  then the controllers and the fault estimators side by side (:mod:`hrsg_bringup.report_peers`);
 * ``results.json`` — every run's metrics document (as in ``hrsg sim``'s metrics.json);
-* ``figures/*.png`` — the six paper figures for the default scenario (SMC default vs PID).
+* ``figures/*.png`` — the six paper figures for the default scenario (SMC default vs PID),
+  only when the default scenario is among the scenarios run.
 
 Scenarios: config/scenarios/*.yaml except the test-only :data:`TEST_ONLY_SCENARIOS`. Runs are
-spread over at most 2 worker processes (``spawn``; each worker runs torch single-threaded so
-two workers do not oversubscribe the 2 cores).
+spread over at most 2 worker processes, one thread each, by the Dask engine of ``hrsg sweep``
+(:class:`hrsg_sweep.engine.Engine`: an embedded LocalCluster on 127.0.0.1; the harness runs
+torch single-threaded, so two workers do not oversubscribe the 2 cores).
 
 Target checks (all on the formulation ``default``, controller ``smc`` unless stated):
 
@@ -31,7 +34,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-import multiprocessing as mp
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -40,7 +42,11 @@ from typing import Any
 
 import numpy as np
 
+from hrsg_bringup.compare import format_metric
+from hrsg_bringup.report_peers import compute_peers, render_peers
+from hrsg_bringup.report_dt import sample_period_section
 from hrsg_core.metrics import DATA_LABEL, json_safe
+from hrsg_core.names import CONTROLLER_ORACLE
 from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, list_scenarios, load_scenario
@@ -51,7 +57,7 @@ MAX_WORKERS = 2
 TABLE_COLUMNS: tuple[tuple[str, str], ...] = (
     ("iae_c_s", "IAE degC*s"),
     ("max_abs_err_c", "max err degC"),
-    ("frac_within_1c", "within 1 C"),
+    ("frac_within_1c", "within 1 C, %"),
     ("valve_travel_kg_s", "travel kg/s"),
     ("spray_kg", "spray kg"),
     ("phi_rmse", "phi RMSE"),
@@ -71,12 +77,6 @@ class Job:
     controller: str
     formulation: str
     keep_trace: bool = False
-
-
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -104,12 +104,8 @@ def run_job(job: Job) -> dict[str, Any]:
             "error": None}
 
 
-def _fmt(v: Any, digits: int = 4) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.{digits}g}"
-    return str(v)
+def _fmt(v: Any, digits: int = 4, key: str = "") -> str:
+    return format_metric(key, v, none="—", digits=digits)
 
 
 def valve_range_allows(scenario_name: str) -> tuple[bool, str]:
@@ -173,7 +169,7 @@ def target_checks(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
         v = smc.get("x2_rmse_c")
         _check(rows, "x2 RMSE <= 0.5 degC", sc, f"{_fmt(v, 3)} degC",
                None if v is None else v <= 0.5)
-        orc = docs.get((sc, "smc-oracle", "default"))
+        orc = docs.get((sc, CONTROLLER_ORACLE, "default"))
         if orc is not None:
             a, b = smc["iae_c_s"], orc["iae_c_s"]
             ratio = a / b if b > 0 else math.inf
@@ -228,7 +224,7 @@ def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
                 d = docs.get((sc, c, fm))
                 if d is None:
                     continue
-                vals = [_fmt(d.get(k)) for k, _ in TABLE_COLUMNS]
+                vals = [_fmt(d.get(k), key=k) for k, _ in TABLE_COLUMNS]
                 out.append("| " + " | ".join([sc, c, fm] + vals) + " |")
     out += ["", "## SMC: paper formulation vs default, side by side", "",
             "`paper` = eq. 3-7 as printed; `default` = measured-signal PINN residual, excitation "
@@ -243,8 +239,8 @@ def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
         p, d = docs.get((sc, "smc", "paper")), docs.get((sc, "smc", "default"))
         if p is None or d is None:
             continue
-        out.append("| " + " | ".join([sc] + [f"{_fmt(p.get(k))} / {_fmt(d.get(k))}" for k in keys])
-                   + " |")
+        out.append("| " + " | ".join([sc] + [f"{_fmt(p.get(k), key=k)} / {_fmt(d.get(k), key=k)}"
+                                             for k in keys]) + " |")
     out += ["", "## Targets of the issue", "",
             "Checked on `smc`, formulation `default`, honestly: a target not met is marked so.",
             "", "| target | scenario | measured | status |", "|---|---|---|---|"]
@@ -262,9 +258,10 @@ def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
             out.append(f"| {f['scenario']} | {f['controller']} | {f['formulation']} | "
                        f"{f['type']}: {msg} |")
     if figures:
-        out += ["", f"## Figures (scenario `{default_scenario}`, SMC default vs PID, synthetic)", ""]
-        for f in figures:
-            out.append(f"![{Path(f).stem}](figures/{Path(f).name})")
+        out += ["", f"## Figures (scenario `{default_scenario}`, SMC default vs PID, synthetic)",
+                ""]
+        for fig in figures:
+            out.append(f"![{Path(fig).stem}](figures/{Path(fig).name})")
     out.append("")
     return "\n".join(out)
 
@@ -273,13 +270,22 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
                controllers: Sequence[str] = CONTROLLERS, formulations: Sequence[str] = FORMULATIONS,
                workers: int = MAX_WORKERS, default_scenario: str = DEFAULT_SCENARIO,
                progress: Any = None) -> dict[str, Any]:
-    """Run the grid and write results.md, results.json, figures/ into ``out_dir``.
+    """:func:`compute_report`, then :func:`write_report` into ``out_dir``; returns the result."""
+    res = compute_report(scenarios=scenarios, controllers=controllers, formulations=formulations,
+                         workers=workers, default_scenario=default_scenario, progress=progress)
+    write_report(res, out_dir)
+    return res
 
-    Returns ``{"docs": {(scenario, controller, formulation): doc}, "wall_s", "facts",
-    "failed": [runs that raised, with type/message/traceback]}``.
-    """
-    import json
 
+def compute_report(*, scenarios: Sequence[str] | None = None,
+                   controllers: Sequence[str] = CONTROLLERS,
+                   formulations: Sequence[str] = FORMULATIONS, workers: int = MAX_WORKERS,
+                   default_scenario: str = DEFAULT_SCENARIO,
+                   progress: Any = None) -> dict[str, Any]:
+    """Run the grid (nothing written). Returns ``{"docs": {(scenario, controller, formulation):
+    doc}, "wall_s", "facts", "failed": [runs that raised, with type/message/traceback],
+    "plots_for": the scenario of the figures or None, "traces": {controller: trace}}``.
+    ConfigError for an unknown or invalid scenario before anything runs."""
     t0 = time.perf_counter()
     names = list(scenarios) if scenarios is not None else report_scenarios()
     facts = {n: _scenario_facts(n) for n in names}   # validates every scenario first
@@ -290,9 +296,13 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
     jobs.sort(key=lambda j: -facts[j.scenario]["duration_s"])
     workers = max(1, min(int(workers), MAX_WORKERS, len(jobs)))
     results: list[dict[str, Any]] = []
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_init_worker) as pool:
-        for i, r in enumerate(pool.imap_unordered(run_job, jobs), 1):
+    from hrsg_sweep.engine import Engine
+
+    with Engine(workers=workers) as engine:
+        for i, (job, r, lost) in enumerate(engine.map_unordered(run_job, jobs, prefix="report"), 1):
+            if lost is not None:     # the task's worker died too often (hrsg_sweep.engine)
+                r = {"job": job, "doc": None, "trace": None,
+                     "error": {"type": "TaskLost", "message": lost, "traceback": ""}}
             results.append(r)
             if progress is not None:
                 j, d = r["job"], r["doc"]
@@ -306,27 +316,39 @@ def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
     docs = {(r["doc"]["scenario"], r["doc"]["controller"], r["doc"]["formulation"]): r["doc"]
             for r in ok}
     traces = {(r["doc"]["controller"]): r["trace"] for r in ok if r["trace"] is not None}
+    peers = compute_peers(names, workers, progress) if "smc" in controllers else None
+    return {"docs": docs, "wall_s": time.perf_counter() - t0, "facts": facts, "failed": failed,
+            "plots_for": plots_for if "smc" in traces else None, "traces": traces,
+            "peers": peers}
+
+
+def write_report(res: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
+    """Write results.md, results.json and (if the grid ran the default scenario's SMC)
+    figures/ of a :func:`compute_report` result into ``out_dir``; returns the figure paths."""
+    import json
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figures: list[str] = []
-    if plots_for is not None and "smc" in traces:
+    docs, traces, plots_for = res["docs"], res["traces"], res["plots_for"]
+    paths: list[Path] = []
+    if plots_for is not None:
         from hrsg_bringup.plots import plot_paper_figures
 
         sc = load_scenario(plots_for)
-        paths = plot_paper_figures(traces["smc"], out / "figures", controller="smc",
-                                   subtitle=f"scenario {plots_for}, formulation default",
-                                   pid_trace=traces.get("pid"), warmup_s=sc.warmup_s,
-                                   u_max_kg_s=load_model_config().valve.u_max_kg_s)
-        figures = [str(p) for p in paths]
-    wall = time.perf_counter() - t0
+        paths = list(plot_paper_figures(traces["smc"], out / "figures", controller="smc",
+                                        subtitle=f"scenario {plots_for}, formulation default",
+                                        pid_trace=traces.get("pid"), warmup_s=sc.warmup_s,
+                                        u_max_kg_s=load_model_config().valve.u_max_kg_s))
     ordered = [docs[k] for k in sorted(docs)]
     (out / "results.json").write_text(json.dumps(
-        json_safe({"data": DATA_LABEL, "runs": ordered, "failed": failed}), indent=1,
+        json_safe({"data": DATA_LABEL, "runs": ordered, "failed": res["failed"]}), indent=1,
         allow_nan=False) + "\n")
-    (out / "results.md").write_text(render_markdown(docs, facts, wall_s=wall, figures=figures,
-                                                    default_scenario=plots_for or "",
-                                                    failed=failed))
-    return {"docs": docs, "wall_s": wall, "facts": facts, "failed": failed}
+    (out / "results.md").write_text(render_markdown(
+        docs, res["facts"], wall_s=res["wall_s"], figures=[str(p) for p in paths],
+        default_scenario=plots_for or "", failed=res["failed"])
+        + render_peers(docs, res.get("peers"), list(res["facts"]))
+        + sample_period_section(res["facts"]))
+    return paths
 
 
 def iter_docs(path: str | Path) -> Iterable[Mapping[str, Any]]:

@@ -6,6 +6,9 @@ each keyed by its ``sample_index``; the in-process harness calls :meth:`TraceBui
 per sample, the orchestrator calls the per-signal ``record_*`` methods as recorded messages
 arrive (in any order). :meth:`TraceBuilder.build` returns a :class:`Trace` (column name ->
 numpy array), which :func:`write_trace_csv` / :func:`read_trace_csv` store as ``trace.csv``.
+:class:`TraceStream` hands a long run's rows on in blocks instead (to :func:`append_trace_rows`,
+:class:`~hrsg_core.metrics.MetricsAccumulator` and :class:`DecimatedTrace`), so its memory does
+not grow with the run's length.
 
 Row k (t_k = k dt) holds:
 
@@ -32,9 +35,10 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -128,16 +132,18 @@ class Trace:
 class TraceBuilder:
     """Collects per-sample signals into preallocated arrays; :meth:`build` makes the trace.
 
-    ``n_samples`` rows are allocated (sample indices 0 .. n_samples-1). Truth is also accepted
-    for sample index ``n_samples`` (the closing truth after the last command), which only
+    ``n_samples`` rows are allocated, for sample indices ``first_index .. first_index +
+    n_samples - 1`` (a block of a longer run: :class:`TraceStream`). Truth is also accepted
+    for the index after the last row (the closing truth after the last command), which only
     supplies the last row's ``u_eff_kg_s``. Signals with an index outside that range raise
     ``IndexError``; recording the same sample twice overwrites it (last write wins).
     """
 
-    def __init__(self, n_samples: int) -> None:
+    def __init__(self, n_samples: int, first_index: int = 0) -> None:
         if n_samples < 0:
             raise ValueError(f"n_samples must be >= 0, got {n_samples}")
         self.n_samples = int(n_samples)
+        self.first_index = int(first_index)
         n = self.n_samples
         self._f = {name: _empty(column_kind(name), n) for name in COLUMNS}
         # u_eff of the interval ending at sample k, k = 0..n (index n: closing truth).
@@ -158,14 +164,16 @@ class TraceBuilder:
             f["u_cmd_kg_s"], f["v_unclamped_kg_s"], f["phi_hat_used"], f["mode"], f["saturated"])
         self._idx = f["sample_index"]
 
-    def _check(self, k: int, limit: int) -> int:
+    def _check(self, index: int, limit: int) -> int:
+        k = index - self.first_index
         if not 0 <= k < limit:
-            raise IndexError(f"sample_index {k} outside 0..{limit - 1}")
+            raise IndexError(f"sample_index {index} outside {self.first_index}.."
+                             f"{self.first_index + limit - 1}")
         return k
 
     def record_measurement(self, m: Measurement) -> None:
         k = self._check(int(m.sample_index), self.n_samples)
-        self._idx[k] = k
+        self._idx[k] = m.sample_index
         self._t[k] = m.t_s
         self._x1m[k] = m.x1_c
         d = m.d
@@ -253,14 +261,21 @@ def write_trace_csv(trace: Trace, path: str | Path) -> Path:
     0/1, so :func:`read_trace_csv` restores the arrays exactly.
     """
     path = Path(path)
+    with path.open("w", newline="") as fh:
+        append_trace_rows(trace, fh, header=True)
+    return path
+
+
+def append_trace_rows(trace: Trace, fh: TextIO, *, header: bool = False) -> None:
+    """Write ``trace``'s rows (and first the header row if ``header``) to an open text file,
+    formatted as :func:`write_trace_csv` does."""
     cols = list(trace.columns)
     formatted = [_fmt(column_kind(c) if c in COLUMNS else _guess_kind(trace[c]), trace[c])
                  for c in cols]
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
+    writer = csv.writer(fh, lineterminator="\n")
+    if header:
         writer.writerow(cols)
-        writer.writerows(zip(*formatted))
-    return path
+    writer.writerows(zip(*formatted))
 
 
 def _guess_kind(values: np.ndarray) -> str:
@@ -307,7 +322,8 @@ def read_trace_csv(path: str | Path) -> Trace:
             raise ValueError(f"{path}: empty file (no header row)") from None
         rows = list(reader)
     if tuple(header[:len(CORE_COLUMNS)]) != CORE_COLUMNS:
-        raise ValueError(f"{path}: header does not start with the trace columns {list(CORE_COLUMNS)}")
+        raise ValueError(f"{path}: header does not start with the trace columns "
+                         f"{list(CORE_COLUMNS)}")
     for i, row in enumerate(rows):
         if len(row) != len(header):
             raise ValueError(f"{path}: row {i + 2} has {len(row)} fields, header has {len(header)}")
@@ -333,3 +349,81 @@ def trace_from_columns(columns: Mapping[str, Iterable[object]]) -> Trace:
         dtype = {"float": np.float64, "int": np.int64, "bool": bool, "str": object}[kind]
         data[name] = np.asarray(list(values), dtype=dtype)
     return Trace(data=data, columns=tuple(columns))
+
+
+class TraceStream:
+    """A run's trace fed one sample at a time (:meth:`add`) and handed on in blocks of rows.
+
+    Rows are built in blocks of ``block`` samples (:class:`TraceBuilder` with ``first_index``);
+    each finished block (a :class:`Trace`, rows in order, ``u_eff_kg_s`` as in
+    :meth:`TraceBuilder.build`) goes to every callable of ``sinks``, then is dropped, so memory
+    does not depend on ``n_samples``. :meth:`finish` takes the closing effective spray and
+    flushes the last block. Samples must arrive in index order, each exactly once.
+    """
+
+    def __init__(self, n_samples: int, sinks: Iterable[Callable[[Trace], object]],
+                 block: int = 4096) -> None:
+        if block < 1:
+            raise ValueError(f"block must be >= 1, got {block}")
+        self.n_samples = int(n_samples)
+        self.block = int(block)
+        self.sinks = list(sinks)
+        self._next = 0
+        self._builder = self._new_builder(0)
+
+    def _new_builder(self, first: int) -> TraceBuilder:
+        return TraceBuilder(min(self.block, self.n_samples - first), first_index=first)
+
+    def _flush(self) -> None:
+        chunk = self._builder.build()
+        for sink in self.sinks:
+            sink(chunk)
+
+    def add(self, meas: Measurement, truth: Truth, est: StateEstimate, fault: FaultEstimate,
+            cmd: ValveCommand) -> None:
+        """Record sample ``meas.sample_index`` (the next one); raises IndexError otherwise."""
+        k = int(meas.sample_index)
+        if k != self._next:
+            raise IndexError(f"sample_index {k}: expected {self._next}")
+        b = self._builder
+        if k == b.first_index + b.n_samples:       # block full: truth k closes its last row
+            b.record_truth(truth)
+            self._flush()
+            self._builder = b = self._new_builder(k)
+        b.add(meas, truth, est, fault, cmd)
+        self._next = k + 1
+
+    def finish(self, final_u_eff_kg_s: float) -> None:
+        """Close the last row with the plant's effective spray after its last command; flush."""
+        if self._next != self.n_samples:
+            raise ValueError(f"{self._next} of {self.n_samples} samples recorded")
+        self._builder.record_final_u_eff(final_u_eff_kg_s)
+        self._flush()
+
+
+class DecimatedTrace:
+    """A bounded copy of a streamed trace for plots: every ``step``-th row, at most
+    ``max_rows`` rows (``step = ceil(n_samples / max_rows)``). Use as a :class:`TraceStream`
+    sink; :meth:`build` returns the kept rows as a :class:`Trace`."""
+
+    def __init__(self, n_samples: int, max_rows: int = 20000) -> None:
+        self.step = max(1, -(-int(n_samples) // max(1, int(max_rows))))
+        self._parts: list[Trace] = []
+
+    def __call__(self, chunk: Trace) -> None:
+        keep = chunk["sample_index"] % self.step == 0
+        self._parts.append(Trace({c: chunk[c][keep] for c in chunk.columns}, chunk.columns))
+
+    def build(self) -> Trace:
+        if not self._parts:
+            return Trace({c: _empty(column_kind(c), 0) for c in COLUMNS}, COLUMNS)
+        cols = self._parts[0].columns
+        return Trace({c: np.concatenate([p[c] for p in self._parts]) for c in cols}, cols)
+
+
+def time_axis(trace: Trace) -> tuple[float, str]:
+    """Seconds per plotted time unit and the axis label (minutes for runs over 30 min)."""
+    t = trace["t_s"]
+    if len(t) and t[-1] > 1800.0:
+        return 60.0, "time, min"
+    return 1.0, "time, s"

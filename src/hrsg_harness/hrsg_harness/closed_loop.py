@@ -36,7 +36,10 @@ At sample k (t_k = k dt_s)::
   (these tensors are far below torch's parallelisation grain).
 
 The loop itself allocates nothing per sample except the cores' own return values; the trace is
-collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`).
+collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`), or, with
+``trace_csv``, streamed to that file in blocks with the metrics computed online
+(:class:`~hrsg_core.metrics.MetricsAccumulator`) and a bounded decimated copy kept for plots
+(:class:`~hrsg_core.trace.DecimatedTrace`): memory independent of the run's duration.
 """
 from __future__ import annotations
 
@@ -50,24 +53,31 @@ from typing import Any
 
 import numpy as np
 
+from hrsg_core import names
 from hrsg_core.config import ConfigError
-from hrsg_core.metrics import compute_metrics
+from hrsg_core.metrics import MetricsAccumulator, compute_metrics
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
-from hrsg_core.trace import Trace, TraceBuilder
+from hrsg_core.trace import (
+    DecimatedTrace,
+    Trace,
+    TraceBuilder,
+    TraceStream,
+    append_trace_rows,
+)
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
 
 #: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
-CONTROLLERS: tuple[str, ...] = ("smc", "pid", "pi", "smc-oracle", "smc-nofault")
+CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
 #: Formulations: ``paper`` = equations as printed, ``default`` = what we run.
-FORMULATIONS: tuple[str, ...] = ("paper", "default")
+FORMULATIONS: tuple[str, ...] = names.FORMULATIONS
 #: Node sections of config/nodes.yaml the harness reads.
 NODE_SECTIONS: tuple[str, ...] = ("hrsg_observer", "hrsg_pinn", "hrsg_controller")
 
-ORACLE = "smc-oracle"
+ORACLE = names.CONTROLLER_ORACLE
 
 
 def limit_torch_threads(n: int | None = 1) -> int | None:
@@ -109,6 +119,8 @@ class RunResult:
 
     ``wall_s`` covers building the cores, the loop and the trace (not the metrics).
     ``timings_ns`` (only with ``timed=True``): per-sample wall time of each component, ns.
+    ``trace_step``: 1 when ``trace`` holds every sample; k when the run was streamed to
+    ``trace_csv`` and ``trace`` holds every k-th sample (for plots only).
     """
 
     trace: Trace
@@ -118,6 +130,8 @@ class RunResult:
     controller: str = ""
     formulation: str = ""
     timings_ns: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    trace_step: int = 1
+    trace_csv: Path | None = None
 
 
 class ClosedLoop:
@@ -136,15 +150,15 @@ class ClosedLoop:
                  node_params_file: str | Path | None = None,
                  safety_params: Mapping[str, Mapping[str, Any]] | None = None,
                  safety_params_file: str | Path | None = None,
-                 torch_threads: int | None = 1) -> None:
+                 torch_threads: int | None = 1, estimator: str = "pinn") -> None:
         limit_torch_threads(torch_threads)
         from hrsg_controller.factory import make_controller
         from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
         from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
         from hrsg_observer.guarded import GuardedObserver
         from hrsg_observer.smo import SmoConfig
-        from hrsg_pinn.estimator import make_estimator
-        from hrsg_pinn.guard import GuardConfig, GuardedEstimator
+        from hrsg_pinn.estimators import guarded, make_fault_estimator
+        from hrsg_pinn.guard import GuardConfig
         from hrsg_pinn.validated import ValidatedEstimator
 
 
@@ -193,8 +207,8 @@ class ClosedLoop:
         if guard_cfg.checkpoint_path:   # the harness never writes checkpoint files
             guard_cfg = replace(guard_cfg, checkpoint_path="")
         self.pinn = ValidatedEstimator(
-            GuardedEstimator(make_estimator(self.model_cfg, params["hrsg_pinn"],
-                                            formulation=formulation, file=params_file), guard_cfg),
+            guarded(make_fault_estimator(estimator, self.model_cfg, params["hrsg_pinn"],
+                                         formulation=formulation, file=params_file), guard_cfg),
             validation("hrsg_pinn"))
         ctrl_params = params["hrsg_controller"]
         mc = self.model_cfg
@@ -205,16 +219,24 @@ class ClosedLoop:
             u_max, mc.valve.rate_limit_kg_s2,
             lambda: make_controller("pi", formulation, ctrl_params, mc, file=params_file))
         n = scenario.n_samples
-        self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
+        self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s)
         self._used = False
 
     def run(self, *, timed: bool = False,
-            on_sample: Callable[[Measurement, Truth, StateEstimate, FaultEstimate, ValveCommand], None]
-            | None = None) -> RunResult:
+            on_sample: Callable[[Measurement, Truth, StateEstimate, FaultEstimate, ValveCommand],
+                                None] | None = None, trace_csv: str | Path | None = None,
+            progress: Callable[[int], None] | None = None,
+            plot_rows: int = 20000,
+            leak_estimator: Callable[[Measurement, float], float] | None = None) -> RunResult:
         """Run the scenario to the end; ``timed`` also records per-component step times.
 
         ``on_sample(meas, truth, est, fault, cmd)`` is called once per sample, after the plant
-        applied the command (make_bags keeps every signal this way).
+        applied the command (make_bags keeps every signal this way). ``trace_csv``: stream the
+        trace to this file (module docstring); the result's trace is then every k-th sample, at
+        most ``plot_rows`` rows. ``progress(samples_done)`` is called after every block of
+        :data:`PROGRESS_BLOCK` samples. ``leak_estimator(meas_k, x1_ref_k)`` (extension, issue
+        #13; e.g. ``hrsg_diagnosis``): its leak estimate, kg/s, goes to the observer at sample
+        k+1 (none: 0.0, the paper's observer bit for bit).
         """
         if self._used:
             raise RuntimeError("a ClosedLoop runs once; prepare a new one")
@@ -222,17 +244,21 @@ class ClosedLoop:
         t_start = time.perf_counter()
         plant, pinn, ctrl, observer = self.plant, self.pinn, self.ctrl, self.observer
         n = self.scenario.n_samples
-        builder = TraceBuilder(n)
-        ref = self._ref
+        stream = (_Stream(n, Path(trace_csv), self.scenario, plot_rows)
+                  if trace_csv is not None else None)
+        builder: TraceBuilder | TraceStream = (stream.trace if stream is not None
+                                               else TraceBuilder(n))
+        ref = self._ref.tolist() if stream is None else self._ref
         oracle = self.controller_name == ORACLE
         clock = time.perf_counter_ns
         if timed:
             tim = {name: np.zeros(n, dtype=np.int64)
                    for name in ("plant", "smo", "pinn", "controller", "trace")}
-            t_plant, t_smo, t_pinn, t_ctrl, t_trace = (tim[c] for c in
-                                                       ("plant", "smo", "pinn", "controller", "trace"))
+            t_plant, t_smo, t_pinn, t_ctrl, t_trace = (
+                tim[c] for c in ("plant", "smo", "pinn", "controller", "trace"))
 
         phi_prev = pinn.phi_hat
+        leak_prev = 0.0
         measure, apply, smo_step, pinn_step, ctrl_step = (
             plant.measure, plant.apply, observer.step, pinn.step, ctrl.step)
         add = builder.add
@@ -241,12 +267,16 @@ class ClosedLoop:
                 c0 = clock()
                 meas, truth = measure()
                 c1 = clock()
-                est = smo_step(meas, phi_prev, meas.t_s)
+                est = smo_step(meas, phi_prev, meas.t_s, leak_prev)
                 c2 = clock()
+                if est is None:
+                    raise _dropped(k, "observer")
                 fault = pinn_step(meas, est, meas.t_s)
                 c3 = clock()
+                if fault is None:
+                    raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, float(ref[k]), meas.t_s)
                 c4 = clock()
                 apply(cmd.u_kg_s)
                 c5 = clock()
@@ -259,29 +289,78 @@ class ClosedLoop:
                 t_trace[k] = c6 - c5
             else:
                 meas, truth = measure()
-                est = smo_step(meas, phi_prev, meas.t_s)
+                est = smo_step(meas, phi_prev, meas.t_s, leak_prev)
+                if est is None:
+                    raise _dropped(k, "observer")
                 fault = pinn_step(meas, est, meas.t_s)
+                if fault is None:
+                    raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref[k], meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, float(ref[k]), meas.t_s)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
+            if progress is not None and (k + 1) % PROGRESS_BLOCK == 0:
+                progress(k + 1)
             if on_sample is not None:
                 on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
+            if leak_estimator is not None:
+                leak_prev = leak_estimator(meas, float(ref[k]))
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
-        builder.record_final_u_eff(plant.u_eff_kg_s)
-        trace = builder.build()
-        wall = time.perf_counter() - t_start
-        metrics = compute_metrics(trace, self.scenario, wall_s=wall)
+        if stream is not None:
+            stream.trace.finish(plant.u_eff_kg_s)
+            stream.close()
+            trace = stream.plot.build()
+            wall = time.perf_counter() - t_start
+            metrics = stream.metrics.result(wall_s=wall)
+        else:
+            assert isinstance(builder, TraceBuilder)
+            builder.record_final_u_eff(plant.u_eff_kg_s)
+            trace = builder.build()
+            wall = time.perf_counter() - t_start
+            metrics = compute_metrics(trace, self.scenario, wall_s=wall)
         return RunResult(trace=trace, metrics=metrics, wall_s=wall, scenario=self.scenario,
                          controller=self.controller_name, formulation=self.formulation,
-                         timings_ns=tim if timed else None)
+                         timings_ns=tim if timed else None,
+                         trace_step=stream.plot.step if stream is not None else 1,
+                         trace_csv=stream.path if stream is not None else None)
+
+
+def _dropped(k: int, core: str) -> RuntimeError:
+    """The error for a sample a core dropped (the loop feeds each index once, in order)."""
+    return RuntimeError(f"the {core} dropped sample {k} of the closed loop (duplicate or "
+                        "out-of-order index): the harness feeds each sample once, in order")
+
+
+#: Samples between two ``progress`` calls of :meth:`ClosedLoop.run`.
+PROGRESS_BLOCK = 4096
+
+
+class _Stream:
+    """The sinks of a streamed run: trace.csv, online metrics, the decimated plot copy."""
+
+    def __init__(self, n: int, path: Path, scenario: Scenario, plot_rows: int) -> None:
+        self.path = path
+        self.metrics = MetricsAccumulator(scenario)
+        self.plot = DecimatedTrace(n, plot_rows)
+        self._fh = path.open("w", newline="")
+        self._header = True
+        self.trace = TraceStream(n, [self._write, self.metrics.update, self.plot],
+                                 block=PROGRESS_BLOCK)
+
+    def _write(self, chunk: Trace) -> None:
+        append_trace_rows(chunk, self._fh, header=self._header)
+        self._header = False
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "default", *,
                     model_cfg: ModelConfig | None = None,
                     node_params: Mapping[str, Mapping[str, Any]] | None = None,
-                    timed: bool = False, torch_threads: int | None = 1) -> RunResult:
+                    timed: bool = False, torch_threads: int | None = 1,
+                    estimator: str = "pinn") -> RunResult:
     """Run ``scenario`` with ``controller`` (smc|pid|pi|smc-oracle|smc-nofault) in-process.
 
     ``formulation`` (paper|default) selects the PINN's and the controller's formulation.
@@ -291,11 +370,12 @@ def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "def
     per-component step times; ``torch_threads`` see :func:`limit_torch_threads`.
     """
     loop = ClosedLoop(scenario, controller, formulation, model_cfg=model_cfg,
-                      node_params=node_params, torch_threads=torch_threads)
+                      node_params=node_params, torch_threads=torch_threads, estimator=estimator)
     return loop.run(timed=timed)
 
 
-def percentiles_us(samples_ns: np.ndarray, qs: tuple[float, ...] = (50.0, 99.0)) -> dict[str, float]:
+def percentiles_us(samples_ns: np.ndarray,
+                   qs: tuple[float, ...] = (50.0, 99.0)) -> dict[str, float]:
     """``{"p50_us": .., "p99_us": .., "mean_us": .., "n": ..}`` of a per-sample timing array."""
     if samples_ns.size == 0:
         return {**{f"p{q:g}_us": math.nan for q in qs}, "mean_us": math.nan, "n": 0}

@@ -12,11 +12,12 @@
    document ``hrsg run`` writes):
 
    * each file exists, is valid YAML, is a mapping of node sections (one of the four node
-     names, or ``/**`` in graph.yaml only; anything else is a typo ROS would silently ignore)
+     names, or ``/**`` and ``hrsg_orchestrator`` in graph.yaml only; anything else is a typo
+     ROS would silently ignore)
      with a ``ros__parameters`` mapping;
    * every key of a section is a declared parameter of that node *for that file* (the
      :class:`~hrsg_core.schema.ParamSpec` tables of the cores, of the shells in
-     :mod:`hrsg_ros.graph`, and of the safety layer), of the right type and in range;
+     :mod:`hrsg_ros.parameters`, and of the safety layer), of the right type and in range;
    * after merging the files as ROS does (later files win; ``/**`` before the node's own
      section), every declared parameter of every node has a value;
    * the cores' own loaders accept the merged values (cross-field checks, e.g. an odd
@@ -26,6 +27,11 @@
    scenario's ``dt_s`` within every node's ``validation.dt_min_s .. dt_max_s``; its setpoint
    within ``validation.x1_min_c .. x1_max_c``.
 
+Before a graph run also: the environment and options no parameter file holds
+(:func:`check_graph_options`: ``ROS_DOMAIN_ID`` / ``--domain-id`` in 0..232, timeouts > 0 s),
+and the run validity limits of config/graph.yaml's ``hrsg_orchestrator`` section
+(:func:`load_validity_limits`).
+
 Non-fatal findings are returned as warnings (e.g. a noise-free scenario with the frozen-sensor
 check on, which would reject a perfectly steady simulated x1).
 """
@@ -33,6 +39,8 @@ from __future__ import annotations
 
 import functools
 import importlib
+import math
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +68,8 @@ NODE_OBSERVER = "hrsg_observer"
 NODE_PINN = "hrsg_pinn"
 NODE_CONTROLLER = "hrsg_controller"
 NODES: tuple[str, ...] = (NODE_PLANT, NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER)
+#: The orchestrator's section of config/graph.yaml (run validity limits, no node process).
+NODE_ORCHESTRATOR = "hrsg_orchestrator"
 WILDCARD = "/**"
 
 #: Parameters rclpy itself declares on every node.
@@ -119,7 +129,7 @@ def core_specs(node: str) -> tuple[ParamSpec, ...]:
 
 def shell_specs(node: str) -> tuple[ParamSpec, ...]:
     """Node-shell parameters of ``node`` (config/graph.yaml and the run's parameters)."""
-    graph = importlib.import_module("hrsg_ros.graph")
+    graph = importlib.import_module("hrsg_ros.parameters")
     by_node = getattr(graph, "SHELL_SPECS_BY_NODE", None)
     if isinstance(by_node, Mapping) and node in by_node:
         return tuple(by_node[node])
@@ -185,7 +195,8 @@ def read_params_document(file: str | Path) -> dict[str, Any]:
     return dict(raw)
 
 
-def check_params_document(doc: Mapping[str, Any], kind: str, file: str | Path) -> dict[str, dict[str, Any]]:
+def check_params_document(doc: Mapping[str, Any], kind: str,
+                          file: str | Path) -> dict[str, dict[str, Any]]:
     """Validate one parameter document of ``kind`` (nodes/graph/safety/run).
 
     Returns ``{section: {flat name: checked value}}``. Raises ConfigError for an unknown section,
@@ -193,6 +204,8 @@ def check_params_document(doc: Mapping[str, Any], kind: str, file: str | Path) -
     """
     out: dict[str, dict[str, Any]] = {}
     for section, body in doc.items():
+        if section == NODE_ORCHESTRATOR and kind == FILE_GRAPH:
+            continue                 # run validity limits: load_validity_limits
         if section not in NODES and section != WILDCARD:
             raise ConfigError(file, str(section),
                               f"unknown node section (allowed: {[WILDCARD, *NODES]})")
@@ -275,7 +288,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
     homes: dict[str, Path | str] = {}
     # The order the nodes get them (hrsg_bringup.orchestrator): graph.yaml first, because it
     # holds the only ``/**`` section and rcl ranks sections by their first appearance.
-    for kind, path in ((FILE_GRAPH, files.graph), (FILE_NODES, files.nodes), (FILE_SAFETY, files.safety)):
+    for kind, path in ((FILE_GRAPH, files.graph), (FILE_NODES, files.nodes),
+                       (FILE_SAFETY, files.safety)):
         docs.append(check_params_document(read_params_document(path), kind, path))
         homes[kind] = path
     run_file = "(run parameters)"
@@ -295,7 +309,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
 
     for node, loader in _core_loaders().items():
         names = {s.name for s in core_specs(node)}
-        loader(unflatten({k: v for k, v in merged[node].items() if k in names}), homes[FILE_NODES])
+        loader(unflatten({k: v for k, v in merged[node].items() if k in names}),
+               Path(homes[FILE_NODES]))
 
     plant_file = merged[NODE_PLANT].get("model_config") or files.plant
     model_cfg = _as_config_error(lambda: load_model_config(plant_file), plant_file)
@@ -310,7 +325,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
     from hrsg_controller.safety import SafetyConfig
     from hrsg_pinn.guard import GuardConfig
     GuardConfig.from_params(_sub(merged[NODE_PINN], "safety."), safety, NODE_PINN)
-    ctrl = SafetyConfig.from_params(_sub(merged[NODE_CONTROLLER], "safety."), safety, NODE_CONTROLLER)
+    ctrl = SafetyConfig.from_params(_sub(merged[NODE_CONTROLLER], "safety."), safety,
+                                    NODE_CONTROLLER)
     valve = ValveSafetyConfig.from_params(_sub(merged[NODE_PLANT], "safety."), safety, NODE_PLANT)
     if ctrl.fixed_opening_kg_s > u_max:
         raise ConfigError(safety, f"{NODE_CONTROLLER}.safety.fixed_opening_kg_s",
@@ -337,7 +353,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
             warnings.append(f"{node}: scenario {scen.name} has noise.x1_c = 0 and "
                             f"validation.frozen_samples = {v.frozen_samples}: a steady noise-free "
                             f"x1 will be rejected as frozen (set validation.frozen_samples: 0)")
-    return PreflightResult(model_cfg=model_cfg, scenario=scen, node_params=merged, warnings=warnings)
+    return PreflightResult(model_cfg=model_cfg, scenario=scen, node_params=merged,
+                           warnings=warnings)
 
 
 #: Nodes ``hrsg run --respawn`` may restart: the plant is the simulated process and the clock
@@ -364,6 +381,93 @@ def check_respawn(mode: str, nodes: Sequence[str], delay_s: float, max_respawns:
         raise ConfigError("--max-respawns", str(max_respawns), "must be in [1, 100]")
 
 
+#: Largest ROS_DOMAIN_ID the default (Fast DDS / RTPS) discovery ports allow on Linux: the
+#: port of domain 233 would exceed 65535 (ROS 2 docs, "The ROS_DOMAIN_ID").
+ROS_DOMAIN_ID_MAX = 232
+
+
+def check_domain_id(option: int | None, environ: Mapping[str, str] | None = None) -> int | None:
+    """The requested ROS domain: ``--domain-id``, else ``$ROS_DOMAIN_ID``, else None (pick one).
+
+    Raises ConfigError naming the option or the variable unless it is an integer in
+    0..:data:`ROS_DOMAIN_ID_MAX`. An empty or unset variable means "not set".
+    """
+    allowed = f"must be an integer in 0..{ROS_DOMAIN_ID_MAX} (the default DDS discovery ports)"
+    if option is not None:
+        if not 0 <= option <= ROS_DOMAIN_ID_MAX:
+            raise ConfigError("--domain-id", str(option), allowed)
+        return option
+    env = os.environ if environ is None else environ
+    text = env.get("ROS_DOMAIN_ID", "")
+    if not text.strip():
+        return None
+    if not text.strip().isdigit() or not 0 <= int(text) <= ROS_DOMAIN_ID_MAX:
+        raise ConfigError("$ROS_DOMAIN_ID", repr(text), allowed)
+    return int(text)
+
+
+def check_timeout(option: str, value: float | None, *, optional: bool = True) -> float | None:
+    """``value`` if it is a finite number of seconds > 0 (or None when ``optional``), else
+    ConfigError naming ``option``."""
+    if value is None and optional:
+        return None
+    if value is None or not math.isfinite(value) or value <= 0:
+        raise ConfigError(option, str(value), "must be a number of seconds > 0")
+    return float(value)
+
+
+def check_graph_options(domain_id: int | None, timeout_s: float | None,
+                        connect_timeout_s: float) -> int | None:
+    """The checks of a graph run's environment and timeouts before any process starts
+    (:func:`check_domain_id`, :func:`check_timeout`); returns the requested domain."""
+    check_timeout("--timeout", timeout_s)
+    check_timeout("--connect-timeout", connect_timeout_s, optional=False)
+    return check_domain_id(domain_id)
+
+
+@dataclass(frozen=True)
+class ValidityLimits:
+    """When a graph run counts as valid (``hrsg_orchestrator`` section of config/graph.yaml).
+
+    max_late_tick_share: realtime ticks that applied a stale command, share of the samples.
+    max_missed_command_share: samples whose command never reached the plant, share.
+    """
+
+    max_late_tick_share: float
+    max_missed_command_share: float
+
+
+#: Parameters of the ``hrsg_orchestrator`` section of config/graph.yaml.
+VALIDITY_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("validity.max_late_tick_share", "largest share of late ticks of a valid run",
+              float, 0.0, 1.0),
+    ParamSpec("validity.max_missed_command_share", "largest share of samples without a command "
+              "at the plant of a valid run", float, 0.0, 1.0),
+)
+
+
+def load_validity_limits(path: str | Path | None = None) -> ValidityLimits:
+    """The :class:`ValidityLimits` of config/graph.yaml (or ``path``); ConfigError if invalid."""
+    file = Path(path) if path is not None else config_path("graph.yaml")
+    doc = read_params_document(file)
+    body = doc.get(NODE_ORCHESTRATOR)
+    if not isinstance(body, Mapping) or not isinstance(body.get("ros__parameters"), Mapping):
+        raise ConfigError(file, f"{NODE_ORCHESTRATOR}.ros__parameters", "missing or not a mapping")
+    flat = flatten(body["ros__parameters"])
+    table = {s.name: s for s in VALIDITY_SPECS}
+    for name in flat:
+        if name not in table:
+            raise ConfigError(file, f"{NODE_ORCHESTRATOR}.{name}",
+                              f"unknown key (allowed: {sorted(table)})")
+    values = {}
+    for spec in VALIDITY_SPECS:
+        key = f"{NODE_ORCHESTRATOR}.{spec.name}"
+        if spec.name not in flat:
+            raise ConfigError(file, key, f"missing (must be {spec.allowed()}: {spec.description})")
+        values[spec.name.split(".", 1)[1]] = spec.check(flat[spec.name], file, key)
+    return ValidityLimits(**values)
+
+
 T = TypeVar("T")
 
 
@@ -386,7 +490,8 @@ def _sub(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
 
 __all__ = ["preflight", "PreflightFiles", "PreflightResult", "check_params_document",
            "read_params_document", "core_specs", "shell_specs", "safety_specs", "NODES",
-           "check_respawn", "RESPAWNABLE"]
+           "check_respawn", "RESPAWNABLE", "check_domain_id", "check_timeout",
+           "check_graph_options", "ValidityLimits", "load_validity_limits"]
 
 
 def _main(argv: Sequence[str] | None = None) -> int:

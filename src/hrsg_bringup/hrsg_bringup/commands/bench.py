@@ -18,8 +18,14 @@ optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--secti
   1-minute load average (on shared cores the wall figure depends on the other load);
 * ``--graph`` (:mod:`hrsg_bringup.tools.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
   the node graph as separate processes (minutes; run inside ``unshare -n``);
-* ``--replay`` (:mod:`hrsg_replay.replay`): ``replay``, the 1-hour bag through observer + PINN
-  in lockstep, next to the closed-loop harness.
+* ``--replay`` (:mod:`hrsg_bringup.tools.bench_replay`): ``replay``, the 1-hour bag through
+  observer + PINN in lockstep, next to the closed-loop harness;
+* ``--long-run`` (:mod:`hrsg_bringup.tools.bench_long_run`): ``long_run_memory``, peak RSS of
+  ``hrsg sim`` for a 1 h and a 24 h run (minutes);
+* ``--sweep`` (:mod:`hrsg_sweep.bench`): ``sweep`` and ``backfill``, the Dask engine's
+  throughput with 1 and 2 local workers and its overhead per run, back-fill vs replay (minutes);
+* ``--dcs`` (:mod:`hrsg_virtual_dcs.bench`): ``dcs_latency``, DCS tag change -> RemoteOut
+  written over secured OPC UA, p50/p99, at rate 1 and 10, with 14 and 514 subscribed tags.
 
 Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS` (runs by
 default), or ship a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str,
@@ -119,14 +125,20 @@ SECTIONS: dict[str, Callable[[BenchOptions], dict[str, Any]]] = {
 #: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present, and
 #: the ``--FLAG`` that adds their sections to a default run (opt-in).
 SECTION_MODULES: dict[str, str] = {"hrsg_bringup.tools.bench_graph": "graph",
-                                   "hrsg_replay.replay": "replay"}
+                                   "hrsg_bringup.tools.bench_replay": "replay",
+                                   "hrsg_bringup.tools.bench_long_run": "long_run",
+                                   "hrsg_sweep.bench": "sweep",
+                                   "hrsg_virtual_dcs.bench": "dcs"}
 
 
 def optional_sections() -> dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]]:
     """Opt-in flag -> the sections of its module (modules that are not installed: none)."""
     out: dict[str, dict[str, Callable[[BenchOptions], dict[str, Any]]]] = {}
     for name, flag in SECTION_MODULES.items():
-        if importlib.util.find_spec(name) is None:
+        try:
+            if importlib.util.find_spec(name) is None:
+                continue
+        except ModuleNotFoundError:       # its package is not installed
             continue
         out.setdefault(flag, {}).update(importlib.import_module(name).SECTIONS)
     return out
@@ -158,6 +170,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "node processes, minutes; use unshare -n)")
     p.add_argument("--replay", action="store_true",
                    help="also run the replay section (the 1-hour bag through observer + PINN)")
+    p.add_argument("--long-run", action="store_true",
+                   help="also run long_run_memory: peak RSS of hrsg sim for 1 h and 24 h "
+                        "(minutes)")
+    p.add_argument("--sweep", action="store_true",
+                   help="also run the Dask sections sweep and backfill (hrsg_sweep.bench: "
+                        "throughput with 1 and 2 workers, overhead per run; minutes)")
+    p.add_argument("--dcs", action="store_true",
+                   help="also run dcs_latency: DCS tag change -> RemoteOut written over secured "
+                        "OPC UA (hrsg_virtual_dcs.bench; about 2 minutes)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO,
                    help=f"scenario name or file (default {DEFAULT_SCENARIO})")
     p.add_argument("--controller", default="smc", choices=CONTROLLERS)
@@ -169,7 +190,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     sections = all_sections()
-    flags = {f for f in ("graph", "replay") if getattr(args, f, False)}
+    flags = {f for f in ("graph", "replay", "long_run", "sweep", "dcs") if getattr(args, f, False)}
     chosen = list(args.sections) if args.sections else default_sections(flags)
     if args.sections:
         chosen += [s for s in default_sections(flags) if s not in chosen and s not in SECTIONS]

@@ -3,8 +3,8 @@
 ::
 
     hrsg run --scenario NAME|FILE --controller smc|pid|pi|smc-oracle|smc-nofault
-             [--formulation paper|default] [--mode lockstep|realtime] [--rate R]
-             [--record BAG_DIR] [--out DIR] [--set key=value ...] [--timeout S]
+             [--formulation paper|default] [--estimator pinn|rls|ekf]
+             [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR] [--set key=value ...] [--timeout S]
              [--domain-id N] [--no-compare] [--no-plots]
              [--respawn NODE,...|all [--respawn-delay S] [--max-respawns N]]
 
@@ -20,10 +20,18 @@ The PID comparison curves of the figures come from an in-process PID run, as in 
 (``--set hrsg_controller.smc_default.k_kg_s=2``); every other key overrides the scenario
 (``--set duration_s=600``).
 
+Before any process starts: the configuration (preflight), ``ROS_DOMAIN_ID`` / ``--domain-id``
+(0..232), ``--timeout`` / ``--connect-timeout`` (> 0 s) and the output paths (``--out`` new or
+empty unless ``--force``, ``--record`` new; parents writable, room for the outputs:
+:func:`hrsg_core.rundir.check_outputs`). A run with more late ticks or missed commands than
+config/graph.yaml allows (``hrsg_orchestrator.validity``) is written with ``"valid": false``
+and ``"invalid_reason"`` in metrics.json.
+
 Exit status: 0 run complete; 1 a node failed, the graph did not connect, or the run stalled /
 exceeded ``--timeout`` (the message names the node and shows its last log lines); 2 invalid
-configuration (nothing started); 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM. All child
-processes are stopped in every case.
+configuration (nothing started); 3 the run completed but is invalid (late ticks / missed
+commands); 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM. All child processes are stopped
+in every case.
 """
 from __future__ import annotations
 
@@ -47,28 +55,39 @@ from hrsg_bringup.orchestrator import (
 )
 from hrsg_core import names
 from hrsg_core.config import ConfigError
+from hrsg_core.rundir import add_output_arguments
 from hrsg_plant_sim.scenario import list_scenarios
-from hrsg_ros import graph as graph
 
 COMMAND = "run"
 HELP = "run one scenario through the ROS 2 node graph (one process per node)"
 
 
+EPILOG = ("exit status: 0 run complete and valid; 1 a node failed, the graph did not connect, or "
+          "the run stalled / exceeded --timeout; 2 invalid configuration, environment or output "
+          "path (nothing started); 3 the run completed but is invalid: more late ticks or missed "
+          "commands than config/graph.yaml (hrsg_orchestrator.validity) allows (written with "
+          '"valid": false); 130 / 143 interrupted by SIGINT / SIGTERM')
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = EPILOG
+    from hrsg_bringup.plant_option import add_plant_argument
+
+    add_plant_argument(p)
     p.add_argument("--scenario", required=True,
                    help=f"scenario file or shipped name ({', '.join(list_scenarios())})")
     p.add_argument("--controller", default="smc", choices=CONTROLLERS)
     p.add_argument("--formulation", default="default", choices=FORMULATIONS,
                    help="paper = equations as printed; default = what we run (default)")
+    p.add_argument("--estimator", default=names.ESTIMATORS[0], metavar="|".join(names.ESTIMATORS),
+                   help="fault estimator (default pinn, the paper's online PINN)")
     p.add_argument("--mode", default=names.LOCKSTEP, choices=names.TIMING_MODES,
                    help="lockstep: deterministic, equals hrsg sim (default); realtime: the plant "
                         "is paced by the wall clock at dt_s / rate")
     p.add_argument("--rate", type=float, default=1.0,
                    help="realtime: simulated seconds per wall-clock second (default 1)")
-    p.add_argument("--record", type=Path, default=None, metavar="BAG_DIR",
-                   help="record every topic into a rosbag2 (MCAP) directory (must not exist)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="write metrics.json, trace.csv and the figures here")
+    add_output_arguments(p, out_help="write metrics.json, trace.csv and the figures here",
+                         record_help="record every topic into a rosbag2 (MCAP) directory")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario override (duration_s=600) or node parameter "
                         "(hrsg_controller.<name>=...); repeatable")
@@ -77,7 +96,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect-timeout", type=float, default=60.0, metavar="S",
                    help="fail if the graph is not connected within S seconds (default 60)")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else a free one in 1..101)")
+                   help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
+                        "1..101)")
     p.add_argument("--respawn", default="", metavar="NODE[,NODE]",
                    help="realtime: restart these nodes (hrsg_observer, hrsg_pinn, hrsg_controller, "
                         "or 'all') when their process exits (docs/reliability.md)")
@@ -97,11 +117,13 @@ def _graph_block(res: GraphRunResult, cfg: GraphRunConfig) -> dict[str, Any]:
 
 
 def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: bool,
-                  plots: bool) -> dict[str, Any]:
-    """metrics.json, trace.csv, run_params.yaml and the figures (as hrsg sim), atomically."""
-    from hrsg_bringup.commands.sim import COMPARISON_CONTROLLER, COMPARISON_DIR, _write_run
+                  plots: bool, *, force: bool = False,
+                  validity: tuple[bool, str | None] = (True, None)) -> tuple[Path, dict[str, Any]]:
+    """metrics.json, trace.csv, run_params.yaml and the figures (as hrsg sim), atomically
+    (:func:`hrsg_core.rundir.save_run`); returns (the directory written, the document)."""
+    from hrsg_bringup.commands.sim import COMPARISON_CONTROLLER, COMPARISON_DIR, write_run
     from hrsg_core.metrics import metrics_document, write_metrics_json
-    from hrsg_core.rundir import atomic_run_dir
+    from hrsg_core.rundir import save_run
     from hrsg_core.trace import write_trace_csv
     from hrsg_harness.closed_loop import ClosedLoop, RunResult
     from hrsg_plant_sim.model import load_model_config
@@ -109,15 +131,18 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
     scenario = res.scenario
     ref: RunResult | None = None
     if compare and cfg.controller != COMPARISON_CONTROLLER:
-        ref = ClosedLoop(scenario, COMPARISON_CONTROLLER, cfg.formulation).run()
-    with atomic_run_dir(out) as tmp:
-        doc = metrics_document(res.metrics, scenario, cfg.controller, cfg.formulation)
+        ref = ClosedLoop(scenario, COMPARISON_CONTROLLER, cfg.formulation,
+                         estimator=cfg.estimator).run()
+
+    def write(tmp: Path) -> dict[str, Any]:
+        doc = metrics_document(res.metrics, scenario, cfg.controller, cfg.formulation,
+                               valid=validity[0], invalid_reason=validity[1])
         doc["graph"] = _graph_block(res, cfg)
         write_metrics_json(doc, tmp / "metrics.json")
         write_trace_csv(res.trace, tmp / "trace.csv")
         (tmp / "run_params.yaml").write_text(dump_parameters(res.run_params))
         if ref is not None:
-            _write_run(ref, tmp / COMPARISON_DIR, cfg.formulation)
+            write_run(ref, tmp / COMPARISON_DIR, cfg.formulation)
         if plots:
             from hrsg_bringup.plots import plot_paper_figures
 
@@ -127,7 +152,33 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
                          f"({cfg.mode})",
                 pid_trace=ref.trace if ref is not None else None, warmup_s=scenario.warmup_s,
                 u_max_kg_s=load_model_config().valve.u_max_kg_s)
-    return doc
+        return doc
+
+    return save_run(out, write, force=force,
+                    warn=lambda line: print(f"hrsg run: {line}", file=sys.stderr))
+
+
+def run_validity(res: GraphRunResult) -> tuple[bool, str | None]:
+    """``(valid, invalid_reason)`` of a graph run against config/graph.yaml's limits."""
+    from hrsg_core.metrics import run_validity as judge
+    from hrsg_harness.preflight import load_validity_limits
+
+    limits = load_validity_limits()
+    st = res.plant_stats
+    n = res.scenario.n_samples
+    return judge(n, int(st.get("late_ticks", 0)), int(st.get("commands", n)),
+                 max_late_tick_share=limits.max_late_tick_share,
+                 max_missed_command_share=limits.max_missed_command_share)
+
+
+def graph_failure(prog: str, exc: GraphError) -> int:
+    """Print why a graph run failed on stderr; returns the exit status (130 / 128 + signal when
+    interrupted, else 1)."""
+    if isinstance(exc, Interrupted):
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 128 + exc.signum if exc.signum != signal.SIGINT else 130
+    print(f"{prog}: error: {exc}", file=sys.stderr)
+    return 1
 
 
 def _respawn_nodes(text: str) -> tuple[str, ...]:
@@ -138,47 +189,46 @@ def _respawn_nodes(text: str) -> tuple[str, ...]:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_bringup.plant_option import apply_plant_argument
+    from hrsg_core.metrics import metrics_document
+    from hrsg_core.rundir import check_outputs, estimate_run_bytes
+    from hrsg_harness.preflight import check_graph_options, load_validity_limits
+    from hrsg_pinn.estimators import load_peer_config
+
     err = sys.stderr
+    if apply_plant_argument(args, "hrsg run"):
+        return 2
     try:
+        domain_id = check_graph_options(args.domain_id, args.timeout, args.connect_timeout)
         cfg = GraphRunConfig(scenario=args.scenario, controller=args.controller,
-                             formulation=args.formulation, mode=args.mode, rate=args.rate,
+                             formulation=args.formulation, estimator=args.estimator,
+                             mode=args.mode, rate=args.rate,
                              overrides=tuple(args.overrides), record_dir=args.record,
                              timeout_s=args.timeout, connect_timeout_s=args.connect_timeout,
-                             domain_id=args.domain_id,
+                             domain_id=domain_id,
                              respawn=_respawn_nodes(args.respawn),
                              respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns)
         split_overrides(cfg.overrides)
-    except ConfigError as exc:
-        print(f"hrsg run: error: {exc}", file=err)
-        return 2
-    if args.record is not None and args.record.exists():
-        print(f"hrsg run: error: --record {args.record} exists already (a bag is never overwritten)",
-              file=err)
-        return 2
-    if args.out is not None:
-        from hrsg_core.rundir import check_out_dir
-
-        problem = check_out_dir(args.out)
-        if problem:
-            print(f"hrsg run: error: --out {problem}", file=err)
-            return 2
-    try:
+        load_peer_config()           # config/estimators.yaml, read by the estimator node
+        load_validity_limits()
+        check_outputs(out=args.out, record=args.record, force=args.force,
+                      need_bytes=estimate_run_bytes(0, 2))
         res = run_graph(cfg)
     except ConfigError as exc:
         print(f"hrsg run: error: {exc}", file=err)
         return 2
-    except Interrupted as exc:
-        print(f"hrsg run: {exc}", file=err)
-        return 128 + exc.signum if exc.signum != signal.SIGINT else 130
     except GraphError as exc:
-        print(f"hrsg run: error: {exc}", file=err)
-        return 1
+        return graph_failure("hrsg run", exc)
     from hrsg_bringup.commands.sim import format_table
-    from hrsg_core.metrics import metrics_document
 
-    doc = (write_outputs(res, cfg, args.out, not args.no_compare, not args.no_plots)
-           if args.out is not None else metrics_document(res.metrics, res.scenario, cfg.controller,
-                                                         cfg.formulation))
+    valid, reason = run_validity(res)
+    where = args.out
+    if args.out is not None:
+        where, doc = write_outputs(res, cfg, args.out, not args.no_compare, not args.no_plots,
+                                   force=args.force, validity=(valid, reason))
+    else:
+        doc = metrics_document(res.metrics, res.scenario, cfg.controller, cfg.formulation,
+                               valid=valid, invalid_reason=reason)
     sc = res.scenario
     print(f"scenario {sc.name} ({sc.source}), controller {cfg.controller}, formulation "
           f"{cfg.formulation}, {sc.n_samples} samples of {sc.dt_s:g} s, ROS graph {cfg.mode}"
@@ -190,11 +240,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"loop latency (measurement published -> command at the plant): "
               f"p50 {1e3 * float(stats['latency_p50_s']):.2f} ms, "
               f"p99 {1e3 * float(stats['latency_p99_s']):.2f} ms; late ticks {stats['late_ticks']}")
-    if args.out is not None:
-        print(f"wrote {args.out}/metrics.json, trace.csv, run_params.yaml"
+    if where is not None:
+        print(f"wrote {where}/metrics.json, trace.csv, run_params.yaml"
               + ("" if args.no_plots else ", *.png"))
     if args.record is not None:
         print(f"recorded {args.record}")
+    if not valid:
+        print(f"hrsg run: error: invalid run: {reason} (exit 3)", file=err)
+        return 3
     return 0
 
 

@@ -1,7 +1,8 @@
 """Fault injection on the realtime node graph, and the fault matrix of docs/reliability.md.
 
-``python -m hrsg_bringup.tools.fault_matrix --out docs/reliability.md [--rate 10] [--duration 400]``
-runs, on the ``short_test`` scenario (abrupt valve fault phi 0 -> 0.5 at 100 s) in realtime mode:
+``python -m hrsg_bringup.tools.fault_matrix --out docs/reliability.md [--rate 10]
+[--duration 400] [--paths-only]`` runs, on the ``short_test`` scenario (abrupt valve fault
+phi 0 -> 0.5 at 100 s) in realtime mode:
 
 * a baseline (no fault injected);
 * one run with ``--respawn all`` in which the PINN, then the observer, then the controller are
@@ -12,7 +13,10 @@ runs, on the ``short_test`` scenario (abrupt valve fault phi 0 -> 0.5 at 100 s) 
 and writes the matrix: what happened, recovery time (kill -> next command of the respawned
 node / of the loop), invalid commands (NaN, < 0, > u_max, read from the recorded bag) and the
 worst outlet-temperature excursion max |x1 - x1_ref| after warm-up (true x1, /hrsg/truth).
-tests/ros/test_fault_injection.py uses the same functions.
+tests/ros/test_fault_injection.py uses the same functions. The path and option cases
+(:data:`PATH_CASES`: an ``--out`` below a file, an unwritable ``--record`` directory, ...) run
+``hrsg run`` as a user does and record its exit status, first error line and time to refuse;
+``--paths-only`` prints only that table.
 """
 from __future__ import annotations
 
@@ -34,7 +38,6 @@ import numpy as np
 
 from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
 from hrsg_core import names
-from hrsg_ros import graph as graph
 
 SCENARIO = "short_test"
 STARTED = re.compile(r"hrsg run: (?:started|respawned) (\S+) \(pid (\d+)\)")
@@ -52,7 +55,8 @@ class FaultRun:
     kills: list[dict[str, Any]] = field(default_factory=list)   # node, sample, t (monotonic)
     lines: list[str] = field(default_factory=list)
     commands: list[float] = field(default_factory=list)          # every u_kg_s in the bag
-    command_log: list[tuple[float, int, float, str]] = field(default_factory=list)  # wall s, k, u, mode
+    #: wall s, k, u, mode
+    command_log: list[tuple[float, int, float, str]] = field(default_factory=list)
     respawn_diags: int = 0                                       # respawn records in the bag
 
 
@@ -75,13 +79,14 @@ def excursion_c(res: GraphRunResult) -> float:
 
 
 def _read_bag(run: FaultRun, bag: Path) -> None:
-    from hrsg_bags.bagio import read_bag_mcap
+    from hrsg_bags.reader import read_bag_mcap
     from hrsg_bringup.orchestrator import DIAG_RESPAWN
 
     msgs = read_bag_mcap(bag, [names.TOPIC_COMMAND, names.TOPIC_DIAGNOSTICS])
     cmds = msgs.get(names.TOPIC_COMMAND, [])
     run.commands = [float(m.fields["u_kg_s"]) for m in cmds]
-    run.command_log = [(m.log_time_ns * 1e-9, int(m.fields["sample_index"]), float(m.fields["u_kg_s"]),
+    run.command_log = [(m.log_time_ns * 1e-9, int(m.fields["sample_index"]),
+                        float(m.fields["u_kg_s"]),
                         str(m.fields["mode"])) for m in cmds]
     run.respawn_diags = sum(1 for m in msgs.get(names.TOPIC_DIAGNOSTICS, [])
                             for st in m.fields.get("status", []) if st.get("name") == DIAG_RESPAWN)
@@ -184,7 +189,8 @@ def _outage(run: FaultRun, kill: dict[str, Any]) -> None:
     before = [c for c in log if c[0] < t0]
     mode0 = before[-1][3] if before else ""
     times = [t0] + [c[0] for c in log if t0 <= c[0] <= t1 + 1.0]
-    kill["max_command_gap_s"] = max(b - a for a, b in zip(times, times[1:])) if len(times) > 1 else None
+    kill["max_command_gap_s"] = (max(b - a for a, b in zip(times, times[1:]))
+                                 if len(times) > 1 else None)
     during = [c for c in log if t0 <= c[0] < t1]
     kill["commands_during"] = len(during)
     kill["modes_during"] = sorted({c[3] for c in during})
@@ -210,7 +216,9 @@ def kill_schedule(duration_s: int) -> list[tuple[str, int]]:
 
 
 def _fmt(x: float | None, unit: str = "", nd: int = 2) -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}{unit}"
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}f}{unit}"
 
 
 def _modes(run: FaultRun) -> str:
@@ -225,18 +233,20 @@ def matrix_rows(base: FaultRun, runs: Sequence[FaultRun], u_max: float) -> list[
     rows = []
     for run in [base, *runs]:
         res = run.result
-        common = {
+        excursion = excursion_c(res) if res else math.nan
+        common: dict[str, Any] = {
             "run": "completed" if res is not None else f"FAILED: {run.error.splitlines()[0]}",
             "invalid": len(invalid_commands(run.commands, u_max)),
             "received": res.received.get(names.TOPIC_COMMAND, 0) if res else 0,
             "late": res.plant_stats.get("late_ticks", "?") if res else "?",
-            "excursion": excursion_c(res) if res else math.nan,
+            "excursion": excursion,
         }
-        common["vs_base"] = common["excursion"] - ex0
+        common["vs_base"] = excursion - ex0
         if run.kills:
             for k in run.kills:
                 what = (f"respawned after {k.get('detect_s', 0):.2f} s + 0.5 s delay; meanwhile "
-                        f"{k.get('commands_during', 0)} commands ({', '.join(k.get('modes_during', [])) or 'none'})")
+                        f"{k.get('commands_during', 0)} commands "
+                        f"({', '.join(k.get('modes_during', [])) or 'none'})")
                 rows.append(dict(common, fault=f"SIGKILL {k['node']} at sample ~{k['sample']}",
                                  what=what, recovery=k.get("node_output_s"),
                                  restored=k.get("restored_s"), gap=k.get("max_command_gap_s")))
@@ -254,8 +264,9 @@ def format_rows(rows: Sequence[dict[str, Any]], n: int) -> str:
             "vs baseline, C |\n" + "|---" * 11 + "|\n")
     return head + "".join(
         f"| {r['fault']} | {r['run']} | {r['what']} | {_fmt(r['recovery'], ' s')} | "
-        f"{_fmt(r['restored'], ' s')} | {_fmt(r['gap'], ' s')} | {r['invalid']} | {r['received']} | "
-        f"{r['late']} | {_fmt(r['excursion'])} | {_fmt(r['vs_base'])} |\n" for r in rows)
+        f"{_fmt(r['restored'], ' s')} | {_fmt(r['gap'], ' s')} | {r['invalid']} | "
+        f"{r['received']} | {r['late']} | {_fmt(r['excursion'])} | {_fmt(r['vs_base'])} |\n"
+        for r in rows)
 
 
 def build_matrix(rate: float, duration_s: int, domain_id: int, echo: bool = False) -> str:
@@ -269,6 +280,62 @@ def build_matrix(rate: float, duration_s: int, domain_id: int, echo: bool = Fals
     table = format_rows(matrix_rows(base, runs, u_max), duration_s)
     return (table + f"\nThe kill run's bag holds {runs[0].respawn_diags} `hrsg_orchestrator: "
             "respawn` records on /diagnostics.\n")
+
+
+#: Path and option cases: (name, hrsg run arguments with {tmp} for a scratch dir, extra
+#: environment). The scratch dir holds ``afile`` (a file) and ``full/`` (a non-empty dir).
+PATH_CASES: tuple[tuple[str, tuple[str, ...], dict[str, str]], ...] = (
+    ("--out parent is a file", ("--out", "{tmp}/afile/sub"), {}),
+    ("--record parent is a file", ("--record", "{tmp}/afile/bag"), {}),
+    ("--record dir not writable (/sys)", ("--record", "/sys/hrsg_bag"), {}),
+    ("--out not empty (no --force)", ("--out", "{tmp}/full"), {}),
+    ('--out ""', ("--out", ""), {}),
+    ("ROS_DOMAIN_ID=abc", (), {"ROS_DOMAIN_ID": "abc"}),
+    ("ROS_DOMAIN_ID=300", (), {"ROS_DOMAIN_ID": "300"}),
+    ("--timeout 0", ("--timeout", "0"), {}),
+    ("--connect-timeout 0", ("--connect-timeout", "0"), {}),
+)
+
+PATH_HEADER = """
+## Output paths, environment and options (checked before anything starts)
+
+`hrsg run --scenario short_test ...` as a user runs it (`python -m hrsg_bringup.cli`); the same
+checks serve `hrsg sim`, `hrsg replay`, `hrsg replay-csv` and `hrsg report`
+(`hrsg_core.rundir.check_outputs`, `hrsg_harness.preflight.check_graph_options`). *Started* =
+node processes started before the refusal.
+
+"""
+
+
+def run_path_cases() -> list[dict[str, Any]]:
+    """Run every :data:`PATH_CASES` case; one dict per case (exit status, error, time)."""
+    import subprocess
+
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="hrsg-paths-") as tmp:
+        (Path(tmp) / "afile").write_text("x")
+        (Path(tmp) / "full").mkdir()
+        (Path(tmp) / "full" / "metrics.json").write_text("{}")
+        for name, args, env in PATH_CASES:
+            argv = [sys.executable, "-m", "hrsg_bringup.cli", "run", "--scenario", SCENARIO,
+                    *(a.format(tmp=tmp) for a in args)]
+            t0 = time.monotonic()
+            r = subprocess.run(argv, env=dict(os.environ, **env), capture_output=True,
+                               text=True, timeout=120, cwd=tmp)
+            lines = r.stderr.strip().splitlines() or [""]
+            errors = [ln for ln in lines if "error:" in ln]
+            rows.append({"case": name, "status": r.returncode,
+                         "error": (errors[0] if errors else lines[-1]).replace(tmp, "TMP"),
+                         "started": len(STARTED.findall(r.stderr)),
+                         "wall_s": time.monotonic() - t0})
+    return rows
+
+
+def format_path_rows(rows: Sequence[dict[str, Any]]) -> str:
+    head = "| case | exit status | message | started | time to refuse |\n" + "|---" * 5 + "|\n"
+    return head + "".join(
+        f"| {r['case']} | {r['status']} | `{r['error']}` | {r['started']} | "
+        f"{_fmt(r['wall_s'], ' s')} |\n" for r in rows)
 
 
 HEADER = """# Reliability: respawn, fault injection, the fault matrix
@@ -327,7 +394,7 @@ keep the run deterministic and equal to the harness.
 
 ## Fault-injection test hooks (plant, `test_hooks.*`, off in config/graph.yaml)
 
-`hrsg_ros.graph.PLANT_TEST_HOOK_SPECS`, applied by `hrsg_ros.fault_hooks` to
+`hrsg_ros.parameters.PLANT_TEST_HOOK_SPECS`, applied by `hrsg_ros.fault_hooks` to
 the published /hrsg/measurement only (the plant, /hrsg/truth and /clock are untouched):
 `drop_fraction` (seeded by `seed`), `delay_s`, `nan_x1_samples`, `spike_x1_samples` +
 `spike_x1_c`, `freeze_x1_from`. Set with `--set hrsg_plant_sim.test_hooks.drop_fraction=0.1`.
@@ -346,7 +413,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=10.0)
     p.add_argument("--duration", type=int, default=400, help="samples per run (>= 300)")
     p.add_argument("--echo", action="store_true", help="print every line of the runs")
+    p.add_argument("--paths-only", action="store_true",
+                   help="print only the path and option cases (writes nothing)")
     a = p.parse_args(argv)
+    if a.paths_only:
+        print(PATH_HEADER + format_path_rows(run_path_cases()))
+        return 0
     with DomainLease.acquire(None) as dom:
         t0 = time.monotonic()
         table = build_matrix(a.rate, a.duration, dom.domain_id, echo=a.echo)
@@ -364,7 +436,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "the last command). Invalid = NaN, < 0 or > u_max among the commands in the "
             "recorded bag. The excursion (true x1, after the 50 s warm-up) is per run, so the "
             "three kill rows share it. The frozen sensor is rejected only after "
-            "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml).\n\n" + table)
+            "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml).\n\n"
+            + table + PATH_HEADER + format_path_rows(run_path_cases()))
     a.out.write_text(text)
     print(text)
     return 0

@@ -31,7 +31,7 @@ Bit-identical on regeneration
 * Messages are serialized by :class:`DeterministicCdr` (``rosbags``' CDR serializer, with the
   bag's own schemas), not by ``rclpy.serialization``: rmw's serializer leaves the CDR alignment
   padding bytes uninitialised (two serializations of the same message differ), so bags written
-  through :func:`hrsg_bags.bagio.write_bag` are not reproducible byte for byte. The messages
+  through :func:`hrsg_bags.writer.write_bag` are not reproducible byte for byte. The messages
   themselves are built by :mod:`hrsg_ros.convert`, as the nodes build them.
 * ``custom_data`` holds only strings derived from the inputs: ``hrsg_synthetic: "true"``, the
   scenario, controller, formulation, sample count and period, the generating command, and
@@ -63,16 +63,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags.bagio import (
+from hrsg_bags import (
     BagError,
     BagSummary,
     BagWriter,
     OfferedQos,
     TopicSpec,
-    message_definition,
-    message_type_name,
-    normalize_type_name,
 )
+from hrsg_bags.cdr import DeterministicCdr
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 from hrsg_core.trace import Trace
@@ -107,7 +105,7 @@ BAG_TOPICS: dict[str, str] = {
     TOPIC_FAULT: "hrsg_msgs/msg/FaultEstimate",
     TOPIC_COMMAND: "hrsg_msgs/msg/ValveCommand",
 }
-#: What the graph's publishers offer, as a recorder stores it (hrsg_ros.graph: data topics
+#: What the graph's publishers offer, as a recorder stores it (hrsg_ros.qos: data topics
 #: RELIABLE + TRANSIENT_LOCAL; /clock RELIABLE + VOLATILE; DDS does not carry the history).
 DATA_QOS = OfferedQos(reliability="reliable", durability="transient_local")
 CLOCK_QOS = OfferedQos(reliability="reliable", durability="volatile")
@@ -194,52 +192,6 @@ def record_closed_loop(scenario: Scenario, controller: str = DEFAULT_CONTROLLER,
     return RecordedRun(scenario=scenario, controller=controller, formulation=formulation,
                        samples=samples, closing_truth=closing_truth(loop.plant), trace=result.trace,
                        inputs_sha256=inputs_digest(scenario, mc, params, controller, formulation))
-
-
-# --------------------------------------------------------------------------------------------
-# Deterministic CDR
-# --------------------------------------------------------------------------------------------
-class DeterministicCdr:
-    """CDR bytes of rclpy messages with zeroed alignment padding (``rosbags`` serializer).
-
-    Types are registered from :func:`hrsg_bags.bagio.message_definition`, i.e. the schema
-    text the bag stores, so the bytes are exactly what that schema describes. Supports messages
-    whose fields are primitives, strings and nested messages (all types of :data:`BAG_TOPICS`).
-    """
-
-    def __init__(self) -> None:
-        from rosbags.typesys import Stores, get_typestore
-
-        self._store = get_typestore(Stores.EMPTY)
-        self._registered: set[str] = set()
-
-    def _ensure(self, type_name: str) -> None:
-        if type_name in self._registered:
-            return
-        from rosbags.typesys import get_types_from_msg
-
-        self._store.register(get_types_from_msg(message_definition(type_name), type_name))
-        self._registered.add(type_name)
-
-    def _build(self, type_name: str, msg: Any) -> Any:
-        cls = self._store.types[type_name]
-        kwargs: dict[str, Any] = {}
-        for name, typ in msg.get_fields_and_field_types().items():
-            value = getattr(msg, name)
-            if hasattr(value, "get_fields_and_field_types"):
-                kwargs[name] = self._build(normalize_type_name(typ), value)
-            elif isinstance(value, (bool, int, float, str)):
-                kwargs[name] = value
-            else:
-                raise BagError(f"{type_name}.{name}: field type {typ} is not supported by "
-                               "DeterministicCdr (primitives, strings, nested messages only)")
-        return cls(**kwargs)
-
-    def serialize(self, msg: Any) -> bytes:
-        """The CDR payload (little-endian, 4-byte encapsulation header) of an rclpy message."""
-        type_name = message_type_name(msg)
-        self._ensure(type_name)
-        return bytes(self._store.serialize_cdr(self._build(type_name, msg), type_name))
 
 
 # --------------------------------------------------------------------------------------------
