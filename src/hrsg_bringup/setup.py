@@ -8,7 +8,7 @@ _config_root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".
 
 
 def _config_files():
-    """Install the workspace's config/ tree into share/hrsg_bringup/config (for apt/colcon users)."""
+    """Install the config/ tree into share/hrsg_bringup/config (for apt and colcon users)."""
     out = []
     for path in glob.glob(os.path.join(_config_root, "**", "*.yaml"), recursive=True):
         rel = os.path.relpath(os.path.dirname(path), _config_root)
@@ -30,7 +30,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Ties hrsg-ftc together: the hrsg command line and its commands, the run orchestrator, report and plots; developer tools.",
+    description=(
+        "Ties hrsg-ftc together: the hrsg command line and its commands, the run "
+        "orchestrator, report and plots; developer tools."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["hrsg = hrsg_bringup.cli:main"]},
 )

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="One-sided sliding mode controller (paper eq. 7), PID/PI baselines, safety layer and the controller node.",
+    description=(
+        "One-sided sliding mode controller (paper eq. 7), PID/PI baselines, safety layer "
+        "and the controller node."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["controller = hrsg_controller.node:main"]},
 )

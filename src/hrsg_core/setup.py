@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Layer 1, no ROS: signal dataclasses, graph names, configuration errors/YAML/schema, input validation, health, trace and metrics.",
+    description=(
+        "Layer 1, no ROS: signal dataclasses, graph names, configuration "
+        "errors/YAML/schema, input validation, health, trace and metrics."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

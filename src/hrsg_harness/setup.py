@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="The in-process closed loop over the same cores the graph runs, and the preflight check of every configuration.",
+    description=(
+        "The in-process closed loop over the same cores the graph runs, and the preflight"
+        " check of every configuration."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, its guarded wrapper and its node.",
+    description=(
+        "Sliding mode observer (paper eq. 3) estimating the attemperator temperature x2, "
+        "its guarded wrapper and its node."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["observer = hrsg_observer.node:main"]},
 )

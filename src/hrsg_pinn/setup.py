@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Online physics-informed neural network (paper eq. 4-6) estimating the valve fault phi, its guard and its node.",
+    description=(
+        "Online physics-informed neural network (paper eq. 4-6) estimating the valve "
+        "fault phi, its guard and its node."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["pinn = hrsg_pinn.node:main"]},
 )

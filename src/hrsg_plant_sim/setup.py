@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="HRSG superheater/desuperheater plant model (paper eq. 1-2, the one home of the physics), scenarios, simulator and its node.",
+    description=(
+        "HRSG superheater/desuperheater plant model (paper eq. 1-2, the one home of the "
+        "physics), scenarios, simulator and its node."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["plant_sim = hrsg_plant_sim.node:main"]},
 )

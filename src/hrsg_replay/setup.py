@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="Replay of recorded plant data: sources (bag, DCS historian CSV), the player node, in-process and graph replay, analysis.",
+    description=(
+        "Replay of recorded plant data: sources (bag, DCS historian CSV), the player "
+        "node, in-process and graph replay, analysis."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["player = hrsg_replay.player:main"]},
 )
