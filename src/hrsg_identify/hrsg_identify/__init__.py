@@ -1,0 +1,1 @@
+"""Plant identification from DCS historian exports (``hrsg identify``), ROS-free."""
