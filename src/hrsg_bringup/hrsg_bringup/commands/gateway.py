@@ -1,0 +1,191 @@
+"""``hrsg gateway``: observer, PINN and controller beside a DCS, through the OPC UA gateway node.
+
+::
+
+    hrsg gateway --endpoint URL --mode shadow|active [--pki DIR | --insecure] [--record BAG]
+        [--scenario NAME] [--rate R] [--duration S] [--no-respawn] [--domain-id N]
+
+Starts ``hrsg_observer``, ``hrsg_pinn``, ``hrsg_controller`` and ``hrsg_dcs_gateway`` (and the
+recorder with ``--record``; the bag is labelled synthetic when the pinned server certificate
+is the virtual DCS's) through the one graph session (:class:`hrsg_ros.session.GraphSession`:
+processes, lifecycle bring-up in data-flow order with the gateway last, supervision), realtime
+only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn`` turns it off).
+``--scenario`` only gives the controller its setpoint schedule and the sample period (the DCS
+gives everything else). ``shadow``: the controller publishes only its recommendation and the
+gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until ``--duration``
+wall seconds have passed (0: until SIGINT). Credentials: :mod:`hrsg_dcs_gateway.security`
+(file or environment, never argv). Exit 2 for a bad argument or a refused connection (with
+what to fix), 1 when a node fails for good, 0 otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from hrsg_core import names
+from hrsg_core.config import ConfigError
+
+COMMAND = "gateway"
+HELP = "run observer, PINN and controller beside a DCS over OPC UA (shadow or active mode)"
+GRAPH_NODES: dict[str, str] = {
+    names.NODE_OBSERVER: "hrsg_observer.node",
+    names.NODE_PINN: "hrsg_pinn.node",
+    names.NODE_CONTROLLER: "hrsg_controller.node",
+    names.NODE_GATEWAY: "hrsg_dcs_gateway.node",
+}
+RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
+                                    names.TOPIC_FAULT, names.TOPIC_COMMAND,
+                                    names.TOPIC_RECOMMENDATION, names.TOPIC_CLOCK,
+                                    names.TOPIC_DIAGNOSTICS)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--endpoint", required=True, help="opc.tcp URL of the DCS server")
+    p.add_argument("--mode", choices=("shadow", "active"), default="shadow",
+                   help="shadow (default): advisory tags only; active: RemoteOut + Heartbeat "
+                        "while the DCS reports RemotePermissive")
+    p.add_argument("--pki", type=Path, default=None, help="PKI directory (hrsg dcs-pki init)")
+    p.add_argument("--insecure", action="store_true",
+                   help="TEST ONLY: no security (refused with --mode active)")
+    p.add_argument("--record", type=Path, default=None, help="record a bag to this directory")
+    p.add_argument("--scenario", default="pareh_sar_valve_degradation_1h",
+                   help="setpoint schedule and sample period for the controller")
+    p.add_argument("--rate", type=float, default=1.0, help="simulated s per wall s (as the DCS)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="wall seconds to run (0: until SIGINT)")
+    p.add_argument("--command-timeout", type=float, default=3.0,
+                   help="a controller command older than this (sim s) stops the heartbeat")
+    p.add_argument("--no-respawn", action="store_true", help="do not restart a node that exits")
+    p.add_argument("--max-respawns", type=int, default=3)
+    p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--connect-timeout", type=float, default=60.0)
+
+
+def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
+                   epoch_s: float) -> dict[str, Any]:
+    """The run's ros__parameters (node sections win over config/graph.yaml's ``/**``)."""
+    rt = {"timing_mode": names.REALTIME}
+    doc: dict[str, dict[str, Any]] = {
+        names.NODE_OBSERVER: dict(rt),
+        names.NODE_PINN: dict(rt),
+        names.NODE_CONTROLLER: dict(rt, scenario=str(scenario_file), controller="smc",
+                                    shadow=args.mode == "shadow"),
+        names.NODE_GATEWAY: dict(rt, use_sim_time=False, endpoint=args.endpoint, mode=args.mode,
+                                 pki=str(args.pki.resolve()) if args.pki else "",
+                                 insecure=bool(args.insecure), tag_map="", dt_s=float(dt_s),
+                                 rate=float(args.rate), epoch_s=float(epoch_s),
+                                 command_timeout_s=float(args.command_timeout)),
+    }
+    return {node: {"ros__parameters": values} for node, values in doc.items()}
+
+
+def is_virtual_dcs(pki: Path | None) -> bool:
+    """True if the pinned server certificate is the virtual DCS's (its data are synthetic)."""
+    if pki is None:
+        return False
+    from cryptography import x509
+
+    from hrsg_dcs_gateway.security import SERVER_URI, Pki
+
+    cert = x509.load_der_x509_certificate(Pki(pki, "client").pinned_server_cert.read_bytes())
+    try:
+        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return False
+    return SERVER_URI in san.get_values_for_type(x509.UniformResourceIdentifier)
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.mode == "active" and args.insecure:
+        raise ConfigError("--insecure", "--mode active", "active mode refuses an unsecured "
+                          "endpoint: drop --insecure and pass --pki DIR (hrsg dcs-pki init DIR)")
+    if args.pki is None and not args.insecure:
+        raise ConfigError("--pki", "(missing)", "pass --pki DIR (hrsg dcs-pki init DIR); "
+                          "--insecure is for tests in shadow mode only")
+    if not 0.01 <= args.rate <= 1000.0:
+        raise ConfigError("--rate", str(args.rate), "must be in [0.01, 1000]")
+    if args.duration < 0:
+        raise ConfigError("--duration", str(args.duration), "must be >= 0 s")
+    if not args.endpoint.startswith("opc.tcp://"):
+        raise ConfigError("--endpoint", args.endpoint, "must be an opc.tcp:// URL")
+
+
+def main(args: argparse.Namespace) -> int:
+    from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+    from hrsg_ros.procs import DomainLease, ManagedProcess
+    from hrsg_ros.session import (
+        GraphError,
+        GraphSession,
+        Interrupted,
+        Respawner,
+        Signals,
+        TransitionError,
+        child_environment,
+        dump_parameters,
+        node_argv,
+        params_files,
+        requested_domain,
+    )
+
+    prog = "hrsg gateway"
+    say = print
+    try:
+        _check(args)
+        scenario_file = resolve_scenario(args.scenario)
+        scenario = load_scenario(scenario_file)
+    except ConfigError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    epoch = time.time()
+    with tempfile.TemporaryDirectory(prefix="hrsg-gateway-") as tmp, \
+            DomainLease.acquire(requested_domain(args.domain_id)) as lease, Signals() as sigs:
+        run_file = Path(tmp) / "run_params.yaml"
+        run_file.write_text(dump_parameters(run_parameters(args, scenario_file, scenario.dt_s,
+                                                           epoch)), encoding="utf-8")
+        env = child_environment(lease.domain_id)
+        files = params_files(run_file)
+        say(f"{prog}: {args.mode} mode, {args.endpoint}, setpoints of {scenario.name}, "
+            f"rate {args.rate:g}, ROS_DOMAIN_ID={lease.domain_id}")
+        session = GraphSession(prog, "hrsg_gateway_session", lease.domain_id, sigs, say,
+                               connect_timeout_s=args.connect_timeout)
+        try:
+            for name, module in GRAPH_NODES.items():
+                session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
+            if args.record is not None:
+                from hrsg_bags.provenance import SYNTHETIC, data_kind, recorder_args
+
+                synthetic = is_virtual_dcs(args.pki)
+                custom = {SYNTHETIC: str(synthetic).lower(), "hrsg_data": data_kind(synthetic),
+                          "hrsg_source": f"OPC UA {args.endpoint} ({args.mode} mode)"}
+                session.add(ManagedProcess("hrsg_recorder", [
+                    sys.executable, "-m", "hrsg_bags.recorder", "--out", str(args.record),
+                    "--node-name", "hrsg_recorder", "--managed",
+                    *recorder_args(custom, None), "--topics", *RECORDED_TOPICS], env,
+                    echo=say), last=True)
+            session.launch()
+            session.bring_up()
+            if not args.no_respawn:
+                session.respawner = Respawner(
+                    session, list(GRAPH_NODES), 1.0, args.max_respawns,
+                    lambda p, status, n: {"node": p.name, "status": status, "count": n},
+                    lambda rec, p: None)
+            say(f"{prog}: graph up after {time.monotonic() - session.t0:.1f} s")
+            end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
+            while time.monotonic() < end:
+                session.spin_once(0.1)
+                session.check("while running beside the DCS")
+        except Interrupted:
+            say(f"{prog}: interrupted; stopping")
+        except TransitionError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+        except GraphError as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 1
+        finally:
+            session.close()
+    return 0

@@ -1,0 +1,1 @@
+"""OPC UA gateway to a DCS (docs/dcs.md)."""

@@ -1,0 +1,292 @@
+"""hrsg_dcs_gateway: the DCS, read and written over OPC UA, as the graph's data source (a node).
+
+Run: ``python -m hrsg_dcs_gateway.node --ros-args --params-file config/graph.yaml
+--params-file RUN.yaml`` (``hrsg gateway`` writes RUN.yaml; parameters: :data:`GATEWAY_SPECS`).
+A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the tag
+map and connects (:class:`~hrsg_dcs_gateway.bridge.OpcUaBridge`; a missing tag or a refused
+connection fails it with what to fix, nothing written); ``activate`` starts the cycle timer;
+``deactivate`` stops it (so the heartbeat stops and the DCS sheds); ``cleanup`` disconnects.
+
+A sample is taken when a new DCS scan arrived (every measurement tag has a newer source
+timestamp; polled every tenth of ``dt_s / rate``) or 1.5 periods passed without one. Sample k
+counts on from the previous one (re-aligned to round((wall - epoch_s) rate / dt_s) after a
+gap of more than 2, so a respawned gateway continues the numbering). Per sample:
+
+1. ``/clock`` = k dt_s (the gateway is the clock source, like the plant), then
+   ``/hrsg/measurement`` built from the newest tag values (:func:`quality.build_measurement`:
+   Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics);
+2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health;
+3. ``active`` only, when the controller's command for sample k arrives:
+   :class:`~hrsg_dcs_gateway.handover.Handover` decides; if allowed, write ``RemoteOut`` then
+   ``Heartbeat`` + 1 (once per sample). Without a fresh command nothing is written.
+   ``shadow`` never writes either.
+
+Subscribes the controller's output (``/hrsg/valve_command``; shadow:
+``/hrsg/valve_recommendation``),
+``/hrsg/state_estimate``, ``/hrsg/fault_estimate`` and ``/diagnostics`` (an ERROR of any other
+node blocks the handover). Never blocks in a callback: values go into fields, network I/O to the
+bridge's thread. Status ``hrsg_dcs_gateway: dcs`` on /diagnostics every ``diagnostics_period_s``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from hrsg_core import names
+from hrsg_core.config import ConfigError
+from hrsg_core.schema import ParamSpec
+from hrsg_dcs_gateway.bridge import BridgeConfig, BridgeError, OpcUaBridge, variant_of
+from hrsg_dcs_gateway.handover import Handover, HandoverInputs
+from hrsg_dcs_gateway.quality import build_measurement, fresh_value
+from hrsg_dcs_gateway.security import Pki, read_credentials
+from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
+from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
+from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from hrsg_plant_sim.model import load_model_config
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
+from hrsg_ros.convert import measurement_to_msg, stamp_from_seconds
+from hrsg_ros.entry import run_node
+from hrsg_ros.lifecycle import ShellNode
+
+MODES: tuple[str, ...] = ("shadow", "active")
+DIAG_DCS = f"{names.NODE_GATEWAY}: dcs"
+
+#: The gateway's own parameters (besides hrsg_ros.parameters.COMMON_SHELL_SPECS).
+GATEWAY_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("endpoint", "OPC UA endpoint of the DCS server, opc.tcp://host:port/path", str),
+    ParamSpec("mode", "shadow: write only the advisory tags; active: also RemoteOut and "
+              "Heartbeat while the DCS reports RemotePermissive", str, choices=MODES),
+    ParamSpec("pki", "PKI directory (hrsg dcs-pki init): client certificate, key, pinned "
+              "server certificate, credentials", str),
+    ParamSpec("insecure", "TEST ONLY: connect without security (refused in active mode)", bool),
+    ParamSpec("tag_map", "OPC UA tag map file ('' = config/dcs_opcua.yaml)", str),
+    ParamSpec("dt_s", "sample period of the graph, s", float, 0.01, 3600.0),
+    ParamSpec("rate", "simulated seconds per wall-clock second (1 = real time; the virtual DCS "
+              "may run faster)", float, 0.01, 1000.0),
+    ParamSpec("epoch_s", "wall time (Unix s) of sample 0; a respawned gateway continues the "
+              "same sample numbering (0: the time of configure)", float, 0.0, 1e11),
+    ParamSpec("command_timeout_s", "a controller command older than this (sim s) blocks the "
+              "handover", float, 0.01, 3600.0),
+)
+
+
+class GatewayNode(ShellNode):
+    """OPC UA <-> graph (module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(names.NODE_GATEWAY)
+        self.bridge: OpcUaBridge | None = None
+
+    def configure(self) -> None:
+        """Parameters, tag map, security checks, connection; publishers and subscriptions."""
+        p = params.declare_specs(self, params.COMMON_SHELL_SPECS + GATEWAY_SPECS)
+        self._mode: str = p["mode"]
+        if self._mode == "active" and p["insecure"]:
+            raise ConfigError("--mode active", "insecure", "active mode refuses an unsecured "
+                              "endpoint: drop --insecure and pass --pki DIR (hrsg dcs-pki init)")
+        model = load_model_config(p["model_config"] or None)
+        self.tags = load_opcua_tag_map(p["tag_map"] or None, model.valve.u_max_kg_s)
+        self._dt, self._rate = float(p["dt_s"]), float(p["rate"])
+        self._epoch = float(p["epoch_s"]) or time.time()
+        pki = Pki(Path(p["pki"]), "client") if p["pki"] else None
+        creds = None if p["insecure"] else read_credentials(pki)
+        self.bridge = OpcUaBridge(BridgeConfig(p["endpoint"], self.tags, pki, creds,
+                                               bool(p["insecure"]),
+                                               period_s=min(0.1, self._dt / self._rate / 5)))
+        try:
+            self.bridge.start()
+        except BridgeError as exc:
+            self.bridge = None
+            raise ConfigError("endpoint", p["endpoint"], str(exc)) from None
+        self._handover = Handover(model.valve.rate_limit_kg_s2, self._dt, model.valve.u_max_kg_s,
+                                  float(p["command_timeout_s"]))
+        depth = p["qos_depth"]
+        self._pub_clock = self.create_lifecycle_publisher(ClockMsg, names.TOPIC_CLOCK,
+                                                          qos.clock_qos())
+        self._pub_meas = self.create_lifecycle_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                                         qos.publisher_qos(depth))
+        self._pub_diag = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
+                                               qos.diagnostics_qos())
+        cmd_topic = names.TOPIC_COMMAND if self._mode == "active" else names.TOPIC_RECOMMENDATION
+        rt = qos.input_qos(names.REALTIME, depth)
+        self.create_subscription(ValveCommandMsg, cmd_topic, self._on_command, rt)
+        self.create_subscription(StateEstimateMsg, names.TOPIC_STATE, self._on_state, rt)
+        self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT, self._on_fault, rt)
+        self.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS, self._on_diag,
+                                 qos.diagnostics_qos())
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._cmd_u, self._cmd_t = math.nan, -math.inf     # newest command, its arrival (mono s)
+        self._phi_hat, self._x2_hat = math.nan, math.nan
+        self._errors: dict[str, float] = {}                 # node -> mono time of its last ERROR
+        self._invalid: Counter[str] = Counter()
+        self._last_k = -1
+        self._heartbeat = 0
+        self._samples = 0
+        self._last_state, self._last_reason = "", ""
+        self._period = self._dt / self._rate                 # wall seconds per sample
+        self._cmd_timeout = float(p["command_timeout_s"])
+        self._last_scan_ts = -math.inf
+        self._last_sample_mono = -math.inf
+        self._handed_k = -1
+        self._permissive, self._readback, self._bad = False, math.nan, {"(start)": "missing"}
+        self._timer: Any = None
+        self.create_timer(float(p["diagnostics_period_s"]), self._publish_status,
+                          clock=self._steady)
+        how = "UNSECURED" if p["insecure"] else "Basic256Sha256 SignAndEncrypt"
+        self.get_logger().info(f"{self._mode} mode; connected to {p['endpoint']} ({how})")
+
+    def activate(self) -> None:
+        """Start the polling timer (a tenth of the sample period)."""
+        self._timer = self.create_timer(max(0.002, self._period / 10.0), self._on_poll,
+                                        clock=self._steady)
+
+    def deactivate(self) -> None:
+        """Stop the cycle: no more heartbeats (the DCS sheds to its PID)."""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    def release(self) -> None:
+        """Disconnect from the DCS."""
+        if self.bridge is not None:
+            self.bridge.stop()
+            self.bridge = None
+
+    # --- inputs (no I/O but scheduled writes) ----------------------------------------------
+    def _on_command(self, msg: ValveCommandMsg) -> None:
+        self._cmd_u, self._cmd_t = float(msg.u_kg_s), time.monotonic()
+        if self._mode == "active" and int(msg.sample_index) == self._last_k:
+            self._hand_over(self._cmd_u)
+
+    def _on_state(self, msg: StateEstimateMsg) -> None:
+        self._x2_hat = float(msg.x2_hat_c)
+
+    def _on_fault(self, msg: FaultEstimateMsg) -> None:
+        self._phi_hat = float(msg.phi_hat)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            node = st.name.split(":")[0]
+            if node != names.NODE_GATEWAY and st.level == DiagnosticStatus.ERROR:
+                self._errors[node] = time.monotonic()
+
+    # --- the cycle ---------------------------------------------------------------------------
+    def _sample_due(self, latest: dict[str, Any], mono: float) -> bool:
+        """A new DCS scan arrived (every measurement tag has a newer source timestamp than
+        the last sample's), or 1.5 periods passed without one."""
+        stamps = [latest[s.node].source_ts_s if s.node in latest else math.nan
+                  for s in self.tags.measurements.values()]
+        newest_all = min(stamps)
+        if newest_all > self._last_scan_ts:
+            self._last_scan_ts = newest_all
+            return True
+        return mono - self._last_sample_mono >= 1.5 * self._period
+
+    def _on_poll(self) -> None:
+        if self.bridge is None:
+            return
+        latest = self.bridge.snapshot()
+        mono = time.monotonic()
+        if not self._sample_due(latest, mono):
+            return
+        now = time.time()
+        k_wall = int(round((now - self._epoch) / self._period))
+        k = self._last_k + 1
+        if self._last_k < 0 or abs(k_wall - k) > 2:
+            k = k_wall
+        if k <= self._last_k:
+            return
+        self._last_k, self._last_sample_mono = k, mono
+        meas, bad = build_measurement(self.tags, latest, k, self._dt, now)
+        for tag, why in bad.items():
+            self._invalid[f"{tag}:{why}"] += 1
+        self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
+        self._pub_meas.publish(measurement_to_msg(meas))
+        self._samples += 1
+        self._permissive = fresh_value(latest.get(self.tags.block["permissive"].node), now,
+                                       self.tags.staleness_s) is True
+        self._readback, self._bad = meas.u_cmd_kg_s, bad
+        self._write_advisory()
+        if self._mode == "active" and (mono - self._cmd_t) * self._rate > self._cmd_timeout:
+            self._hand_over(math.nan)   # no fresh command: blocked, no write
+
+    def _hand_over(self, command_kg_s: float) -> None:
+        """One handover decision for sample ``_last_k``; writes RemoteOut, then Heartbeat."""
+        if self._handed_k == self._last_k or self.bridge is None:
+            return
+        self._handed_k = self._last_k
+        mono = time.monotonic()
+        recent_error = bool(self._recent_errors())
+        decision = self._handover.cycle(HandoverInputs(
+            permissive=self._permissive, readback_kg_s=self._readback,
+            command_kg_s=command_kg_s, command_age_s=(mono - self._cmd_t) * self._rate,
+            inputs_valid=not self._bad, error=recent_error))
+        if decision.state != self._last_state or decision.reason != self._last_reason:
+            detail = sorted(self._bad) or self._recent_errors()
+            self.get_logger().info(f"handover: {decision.state}" + (
+                f" ({decision.reason}{': ' + ', '.join(detail) if detail else ''})"
+                if decision.reason else ""))
+            self._last_state, self._last_reason = decision.state, decision.reason
+        if decision.remote_out_kg_s is None:
+            return
+        blk = self.tags.block
+        spec = blk["remote_out"]
+        if self.bridge.write(spec, spec.from_ours(decision.remote_out_kg_s),
+                             variant_of("remote_out")):
+            self._heartbeat = (self._heartbeat + 1) % 2**32
+            self.bridge.write(blk["heartbeat"], self._heartbeat, variant_of("heartbeat"))
+
+    def _recent_errors(self) -> list[str]:
+        """Nodes that reported ERROR within the last two samples (+ 1 s)."""
+        mono = time.monotonic()
+        return sorted(n for n, t in self._errors.items() if mono - t <= 2.0 * self._period + 1.0)
+
+    def _write_advisory(self) -> None:
+        assert self.bridge is not None
+        adv = self.tags.advisory
+        level = 2 if self._recent_errors() else (1 if self._bad else 0)
+        values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
+                  "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
+        for key, value in values.items():
+            if key == "health" or math.isfinite(float(value)):
+                self.bridge.write(adv[key], value, variant_of(key))
+
+    def _publish_status(self) -> None:
+        b = self.bridge
+        connected = b is not None and b.connected.is_set()
+        level = (DiagnosticStatus.ERROR if not connected else
+                 DiagnosticStatus.WARN if self._invalid else DiagnosticStatus.OK)
+        values = {"mode": self._mode, "connected": str(connected), "samples": str(self._samples),
+                  "invalid_samples_total": str(sum(self._invalid.values())),
+                  "handover_state": self._handover.state, "heartbeat": str(self._heartbeat),
+                  **{f"invalid.{k}": str(v) for k, v in sorted(self._invalid.items())},
+                  **{f"blocked.{k}": str(v) for k, v in sorted(self._handover.blocked.items())}}
+        if b is not None:
+            values.update(writes=str(b.writes), write_errors=str(b.write_errors),
+                          connects=str(b.connects), last_error=b.last_error)
+        msg = "disconnected" if not connected else f"{self._mode}, {self._handover.state}"
+        st = DiagnosticStatus(level=level, name=DIAG_DCS, message=msg, hardware_id="opcua",
+                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        self._pub_diag.publish(DiagnosticArray(status=[st]))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_dcs_gateway.node``); the graph session configures and
+    activates the node."""
+    return run_node(GatewayNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""Quality and staleness of DCS values (no I/O): OPC UA samples -> a Measurement, invalid -> NaN.
+
+A value is invalid when its tag has no value yet (``missing``), its StatusCode is not Good
+(``bad_status``, ``uncertain_status``), its SOURCE timestamp is missing or older than
+``staleness_s`` (``stale``; a timestamp in the future by more than ``staleness_s`` too), it is
+not a finite number (``nan``) or it is outside the tag's range (``out_of_range``). An invalid
+signal is published as NaN (valve position: ``valve_pos_valid = false``), so the validators
+and safe actions of the observer, PINN and controller apply (config/safety.yaml).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from hrsg_core.signals import SOURCE_LIVE, Disturbances, Measurement
+from hrsg_dcs_gateway.tagmap import OpcUaTagMap, TagSpec
+
+#: Reasons of an invalid value, in the order they are checked.
+REASONS: tuple[str, ...] = ("missing", "bad_status", "uncertain_status", "stale", "nan",
+                            "out_of_range")
+
+
+@dataclass(frozen=True)
+class TagValue:
+    """One received OPC UA value: raw value, StatusCode name, source timestamp (epoch s)."""
+
+    value: object
+    status: str = "Good"
+    source_ts_s: float = math.nan
+
+
+def check(spec: TagSpec, tv: TagValue | None, now_s: float,
+          staleness_s: float) -> tuple[float, str]:
+    """(value in our unit, '') for a valid value, else (NaN, reason of :data:`REASONS`)."""
+    if tv is None:
+        return math.nan, "missing"
+    if not tv.status.startswith("Good"):
+        return math.nan, "uncertain_status" if tv.status.startswith("Uncertain") else "bad_status"
+    age = now_s - tv.source_ts_s
+    if not math.isfinite(age) or abs(age) > staleness_s:
+        return math.nan, "stale"
+    v = tv.value
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+        return math.nan, "nan"
+    x = spec.to_ours(float(v))
+    if not spec.in_range(x):
+        return math.nan, "out_of_range"
+    return x, ""
+
+
+def build_measurement(tags: OpcUaTagMap, latest: Mapping[str, TagValue], k: int, dt_s: float,
+                      now_s: float) -> tuple[Measurement, dict[str, str]]:
+    """Sample k (t = k dt_s) from the newest values by node id; {tag: reason} of invalid ones."""
+    vals: dict[str, float] = {}
+    bad: dict[str, str] = {}
+    for signal, spec in tags.measurements.items():
+        x, why = check(spec, latest.get(spec.node), now_s, tags.staleness_s)
+        vals[signal] = x
+        if why:
+            bad[spec.tag] = why
+    d = Disturbances(*(vals[f"d{i}"] for i in range(1, 8)))
+    pos = vals["valve_pos_kg_s"]
+    meas = Measurement(sample_index=k, t_s=k * dt_s, dt_s=dt_s, x1_c=vals["x1_c"], d=d,
+                       u_cmd_kg_s=vals["u_cmd_kg_s"], valve_pos_kg_s=pos,
+                       valve_pos_valid=math.isfinite(pos), source=SOURCE_LIVE)
+    return meas, bad
+
+
+def fresh_value(tv: TagValue | None, now_s: float, staleness_s: float) -> object | None:
+    """The raw value of a Good, fresh sample (any type: Boolean, String, ...), else None."""
+    if tv is None or not tv.status.startswith("Good"):
+        return None
+    age = now_s - tv.source_ts_s
+    if not math.isfinite(age) or abs(age) > staleness_s:
+        return None
+    return tv.value

@@ -1,0 +1,59 @@
+"""Where the OPC UA security material lives, and how credentials are read (no I/O on import).
+
+``hrsg dcs-pki init DIR`` (hrsg_virtual_dcs.pki) writes::
+
+    DIR/server/cert.der, key.pem     the DCS server's application certificate and key
+    DIR/server/trusted/*.der         client certificates the server trusts
+    DIR/server/users.json            user name -> PBKDF2-SHA256 salt, hash (no clear text)
+    DIR/client/cert.der, key.pem     the gateway's application certificate and key
+    DIR/client/trusted/server.der    the server certificate the gateway pins
+    DIR/client/credentials           "user\\npassword" (mode 0600)
+
+Credentials come from ``$HRSG_OPCUA_USER`` / ``$HRSG_OPCUA_PASSWORD`` when both are set, else
+from the credentials file; never from the command line, never logged.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from hrsg_core.config import ConfigError
+
+SERVER_URI = "urn:hrsg-ftc:virtual-dcs:server"
+CLIENT_URI = "urn:hrsg-ftc:gateway:client"
+ENV_USER = "HRSG_OPCUA_USER"
+ENV_PASSWORD = "HRSG_OPCUA_PASSWORD"
+
+
+class Pki:
+    """The file layout of one side (``server`` or ``client``) under a PKI directory."""
+
+    def __init__(self, root: str | Path, side: str) -> None:
+        self.root, self.side = Path(root), side
+        d = self.root / side
+        self.cert, self.key, self.trusted = d / "cert.der", d / "key.pem", d / "trusted"
+        self.users, self.credentials = d / "users.json", d / "credentials"
+        self.pinned_server_cert = self.trusted / "server.der"
+
+    def require(self, *paths: Path) -> None:
+        """ConfigError naming the first missing file (and the command that makes it)."""
+        for p in paths:
+            if not p.exists():
+                raise ConfigError(p, "(file)", f"missing; create the PKI with `hrsg dcs-pki init "
+                                               f"{self.root}` or copy the {self.side} files there")
+
+
+def read_credentials(pki: Pki | None) -> tuple[str, str]:
+    """(user, password) from the environment or ``pki.credentials`` (module docstring)."""
+    user, pwd = os.environ.get(ENV_USER), os.environ.get(ENV_PASSWORD)
+    if user and pwd:
+        return user, pwd
+    if pki is None:
+        raise ConfigError(f"${ENV_USER}/${ENV_PASSWORD}", "(environment)",
+                          "not set and no --pki directory with client/credentials")
+    pki.require(pki.credentials)
+    lines = pki.credentials.read_text(encoding="utf-8").splitlines()
+    if len(lines) < 2 or not lines[0].strip() or not lines[1]:
+        raise ConfigError(pki.credentials, "(file)", "must hold the user name on line 1 and the "
+                                                     "password on line 2")
+    return lines[0].strip(), lines[1]

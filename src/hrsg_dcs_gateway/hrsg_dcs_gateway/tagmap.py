@@ -1,0 +1,201 @@
+"""The OPC UA tag map (config/dcs_opcua.yaml): the DCS variable, signal and unit of each tag.
+
+:func:`load_opcua_tag_map` validates the file and raises :class:`ConfigError` naming the file, the
+key and what is allowed. Conversions: :meth:`TagSpec.to_ours` (server unit -> our unit, valve
+"%" -> kg/s through ``u_max_kg_s``) and :meth:`TagSpec.from_ours` (its inverse, for writes and
+for the virtual DCS, which publishes in the tag units).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_core.paths import config_path
+
+#: Signals of a PlantMeasurement the ``measurements`` section must map, each exactly once.
+MEASURED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
+                                     "u_cmd_kg_s", "valve_pos_kg_s")
+#: Keys of the ``block`` section (the valve block's handover tags).
+BLOCK_KEYS: tuple[str, ...] = ("pid_output", "mode", "permissive", "setpoint", "remote_out",
+                               "heartbeat")
+#: Keys of the ``advisory`` section.
+ADVISORY_KEYS: tuple[str, ...] = ("valve_recommendation", "phi_hat", "x2_hat", "health")
+#: Block tags the gateway may write in active mode (never in shadow mode).
+ACTIVE_WRITE_KEYS: tuple[str, ...] = ("remote_out", "heartbeat")
+
+# unit -> (quantity, factor, offset): value in our unit = raw * factor + offset
+UNITS: dict[str, tuple[str, float, float]] = {
+    "degC": ("temperature", 1.0, 0.0), "degF": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0),
+    "K": ("temperature", 1.0, -273.15),
+    "kg/s": ("mass_flow", 1.0, 0.0), "t/h": ("mass_flow", 1000.0 / 3600.0, 0.0),
+    "kg/h": ("mass_flow", 1.0 / 3600.0, 0.0),
+    "%": ("percent_valve", 1.0, 0.0),
+    "degC/s": ("temperature_rate", 1.0, 0.0), "K/s": ("temperature_rate", 1.0, 0.0),
+    "K*kg/s": ("heat_storage", 1.0, 0.0), "": ("dimensionless", 1.0, 0.0),
+}
+_SIGNAL_QUANTITY: dict[str, str] = {
+    "x1_c": "temperature", "d4": "temperature", "d5": "temperature", "d1": "mass_flow",
+    "d2": "mass_flow", "d7": "mass_flow", "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
+    "d3": "heat_storage", "d6": "temperature_rate",
+    "pid_output": "mass_flow", "remote_out": "mass_flow", "valve_recommendation": "mass_flow",
+    "setpoint": "temperature", "x2_hat": "temperature",
+    "mode": "dimensionless", "permissive": "dimensionless", "heartbeat": "dimensionless",
+    "phi_hat": "dimensionless", "health": "dimensionless",
+}
+
+
+@dataclass(frozen=True)
+class TagSpec:
+    """One server variable: its tag name, NodeId string identifier, signal and unit."""
+
+    tag: str
+    node: str
+    signal: str
+    unit: str = ""
+    range: tuple[float, float] | None = None   # valid range in OUR unit of the signal
+    u_max_kg_s: float = 8.0
+
+    def _linear(self) -> tuple[float, float]:
+        quantity, factor, offset = UNITS[self.unit]
+        if quantity == "percent_valve":
+            return self.u_max_kg_s / 100.0, 0.0
+        return factor, offset
+
+    def to_ours(self, raw: float) -> float:
+        """Server value (in ``unit``) -> our unit (degC, kg/s, ...)."""
+        factor, offset = self._linear()
+        return float(raw) * factor + offset
+
+    def from_ours(self, value: float) -> float:
+        """Our unit -> the server's ``unit`` (inverse of :meth:`to_ours`)."""
+        factor, offset = self._linear()
+        return (float(value) - offset) / factor
+
+    def in_range(self, value: float) -> bool:
+        """Finite and inside ``range`` (no range: finite)."""
+        if not math.isfinite(value):
+            return False
+        return self.range is None or self.range[0] <= value <= self.range[1]
+
+
+@dataclass(frozen=True)
+class OpcUaTagMap:
+    """config/dcs_opcua.yaml, validated: measurement, block and advisory tags by signal/key."""
+
+    namespace_uri: str
+    staleness_s: float
+    measurements: dict[str, TagSpec]      # signal -> spec
+    block: dict[str, TagSpec]             # BLOCK_KEYS -> spec
+    advisory: dict[str, TagSpec]          # ADVISORY_KEYS -> spec
+    source: str = "<in code>"
+
+    def all_tags(self) -> list[TagSpec]:
+        """Every variable the map names (measurements, block, advisory)."""
+        return [*self.measurements.values(), *self.block.values(), *self.advisory.values()]
+
+    def read_tags(self) -> list[TagSpec]:
+        """What the gateway subscribes to: the measurements and the block's read-back tags."""
+        return [*self.measurements.values(),
+                *(s for k, s in self.block.items() if k not in ACTIVE_WRITE_KEYS)]
+
+
+def _spec(tag: str, raw: Any, signal: str, file: str, key: str, u_max: float) -> TagSpec:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(file, key, f"must be a mapping with 'node' (and 'unit'), got {raw!r}")
+    unknown = set(raw) - {"node", "signal", "unit", "description", "range"}
+    if unknown:
+        raise ConfigError(file, key, f"unknown keys {sorted(unknown)} (allowed: node, signal, "
+                                     "unit, description, range)")
+    node = raw.get("node")
+    if not isinstance(node, str) or not node.strip():
+        raise ConfigError(file, f"{key}.node", "must be the non-empty string identifier of the "
+                                              f"server variable, got {node!r}")
+    unit = raw.get("unit", "")
+    if not isinstance(unit, str) or unit not in UNITS:
+        raise ConfigError(file, f"{key}.unit", f"unknown unit {unit!r} (allowed: "
+                                              f"{sorted(u for u in UNITS if u)})")
+    quantity = UNITS[unit][0]
+    want = _SIGNAL_QUANTITY[signal]
+    valve_pct = quantity == "percent_valve" and want == "mass_flow"
+    if quantity != want and not valve_pct:
+        raise ConfigError(file, f"{key}.unit", f"unit {unit!r} ({quantity}) does not fit "
+                                              f"signal {signal} ({want})")
+    rng = raw.get("range")
+    if rng is not None:
+        if not (isinstance(rng, list) and len(rng) == 2):
+            raise ConfigError(file, f"{key}.range", f"must be [lo, hi], got {rng!r}")
+        lo = finite_float(rng[0], file, f"{key}.range", "a finite number")
+        hi = finite_float(rng[1], file, f"{key}.range", "a finite number")
+        if not lo < hi:
+            raise ConfigError(file, f"{key}.range", f"needs lo < hi, got {rng!r}")
+        rng = (lo, hi)
+    return TagSpec(tag, node.strip(), signal, unit, rng, u_max)
+
+
+def _section(doc: Mapping[str, Any], name: str, file: str) -> Mapping[str, Any]:
+    sec = doc.get(name)
+    if not isinstance(sec, Mapping):
+        raise ConfigError(file, name, "missing (a mapping is required)")
+    return sec
+
+
+def parse_opcua_tag_map(doc: Any, file: str, u_max_kg_s: float) -> OpcUaTagMap:
+    """Validate a parsed tag-map document (see :func:`load_opcua_tag_map`)."""
+    if not isinstance(doc, Mapping):
+        raise ConfigError(file, "(file)", "must be a YAML mapping")
+    unknown = set(doc) - {"namespace_uri", "staleness_s", "measurements", "block", "advisory"}
+    if unknown:
+        raise ConfigError(file, "(top level)", f"unknown keys {sorted(unknown)}")
+    ns = doc.get("namespace_uri")
+    if not isinstance(ns, str) or not ns:
+        raise ConfigError(file, "namespace_uri", f"must be a non-empty string, got {ns!r}")
+    stale = finite_float(doc.get("staleness_s"), file, "staleness_s", "a number of seconds > 0")
+    if not 0.0 < stale <= 3600.0:
+        raise ConfigError(file, "staleness_s", f"must be in (0, 3600] s, got {stale}")
+    meas: dict[str, TagSpec] = {}
+    for tag, raw in _section(doc, "measurements", file).items():
+        key = f"measurements.{tag}"
+        signal = raw.get("signal") if isinstance(raw, Mapping) else None
+        if signal not in MEASURED_SIGNALS:
+            raise ConfigError(file, f"{key}.signal", f"must be one of {list(MEASURED_SIGNALS)}, "
+                                                    f"got {signal!r}")
+        if signal in meas:
+            raise ConfigError(file, f"{key}.signal", f"{signal} is already mapped by tag "
+                                                    f"{meas[signal].tag}")
+        meas[signal] = _spec(str(tag), raw, signal, file, key, u_max_kg_s)
+    missing = [s for s in MEASURED_SIGNALS if s not in meas]
+    if missing:
+        raise ConfigError(file, "measurements", f"no tag for signal(s) {missing}")
+    groups: list[dict[str, TagSpec]] = []
+    for name, keys in (("block", BLOCK_KEYS), ("advisory", ADVISORY_KEYS)):
+        sec = _section(doc, name, file)
+        bad = [k for k in sec if k not in keys] + [k for k in keys if k not in sec]
+        if bad:
+            raise ConfigError(file, name, f"needs exactly the keys {list(keys)} (wrong or "
+                                          f"missing: {bad})")
+        groups.append({k: _spec(str(sec[k].get("node", k)) if isinstance(sec[k], Mapping) else k,
+                                sec[k], k, file, f"{name}.{k}", u_max_kg_s) for k in keys})
+    nodes = [s.node for g in (meas, *groups) for s in g.values()]
+    dup = sorted({n for n in nodes if nodes.count(n) > 1})
+    if dup:
+        raise ConfigError(file, "node", f"node ids used twice: {dup}")
+    return OpcUaTagMap(ns, stale, meas, groups[0], groups[1], file)
+
+
+def load_opcua_tag_map(path: str | Path | None = None,
+                       u_max_kg_s: float | None = None) -> OpcUaTagMap:
+    """Read and validate config/dcs_opcua.yaml (or ``path``).
+
+    ``u_max_kg_s`` (for "%" tags) defaults to ``valve.u_max_kg_s`` of config/plant.yaml.
+    Raises :class:`ConfigError` (file, key, what is allowed).
+    """
+    file = Path(path) if path is not None else config_path("dcs_opcua.yaml")
+    if u_max_kg_s is None:
+        from hrsg_plant_sim.model import load_model_config
+
+        u_max_kg_s = load_model_config().valve.u_max_kg_s
+    return parse_opcua_tag_map(read_yaml_file(file), str(file), float(u_max_kg_s))

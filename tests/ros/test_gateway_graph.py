@@ -1,0 +1,227 @@
+"""``hrsg dcs-sim`` + ``hrsg gateway`` over loopback OPC UA (real asyncua server, real PKI in
+tmp_path, the real node graph): shadow, active vs the lockstep graph, permissive, SIGKILL."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hrsg_harness.closed_loop import run_closed_loop
+from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+from hrsg_virtual_dcs.pki import init_pki
+
+pytestmark = pytest.mark.slow
+
+#: Runs one ``hrsg`` subcommand, importing only its own module (as ``hrsg CMD ...`` does).
+RUNNER = ("import sys, importlib; from hrsg_bringup.cli import build_parser; "
+          "cmd = sys.argv[1]; m = importlib.import_module('hrsg_bringup.commands.' + "
+          "cmd.replace('-', '_')); a = build_parser([m]).parse_args(sys.argv[1:]); "
+          "sys.exit(a._command_main(a))")
+RATE = 10.0
+U_MAX = 8.0
+ABRUPT = ["duration_s=250", "warmup_s=50", "fault.phi=[[0, 0.0], [100, 0.0], [100, 0.571]]"]
+DEGRADATION = ["duration_s=250", "warmup_s=50", "fault.phi=[[0, 0.0], [50, 0.0], [250, 0.3]]"]
+
+
+def hrsg(*argv: str) -> list[str]:
+    return [sys.executable, "-c", RUNNER, *argv]
+
+
+@dataclass
+class Pair:
+    """One dcs-sim process and one gateway process; the gateway's output lines are kept."""
+
+    dcs: subprocess.Popen
+    gw: subprocess.Popen
+    out: Path
+    dcs_log: Path
+    lines: list[str] = field(default_factory=list)
+
+    def read(self) -> None:
+        assert self.gw.stdout is not None
+        for line in self.gw.stdout:
+            self.lines.append(line.rstrip())
+
+    def wait_line(self, pattern: str, count: int = 1, timeout: float = 90.0) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if sum(bool(re.search(pattern, ln)) for ln in self.lines) >= count:
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"no {pattern!r} x{count} in gateway output:\n"
+                             + "\n".join(self.lines[-40:]))
+
+    def finish(self, timeout: float = 120.0) -> tuple[dict, dict[str, np.ndarray]]:
+        assert self.dcs.wait(timeout) == 0, self.dcs_log.read_text()[-3000:]
+        rc = self.gw.wait(timeout)
+        assert rc == 0, "\n".join(self.lines[-40:])
+        summary = json.loads((self.out / "dcs_summary.json").read_text())
+        rows = list(csv.DictReader((self.out / "dcs_trace.csv").read_text().splitlines()[1:]))
+        trace = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+        return summary, trace
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory) -> Path:
+    return init_pki(tmp_path_factory.mktemp("pki"))
+
+
+@pytest.fixture(autouse=True)
+def _stop_leftovers():
+    """A failed test leaves no dcs-sim or gateway process behind."""
+    yield
+    for pair in list(STARTED):
+        for proc, sig in ((pair.gw, signal.SIGINT), (pair.dcs, signal.SIGTERM)):
+            if proc.poll() is None:
+                proc.send_signal(sig)
+        for proc in (pair.gw, pair.dcs):
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        STARTED.remove(pair)
+
+
+STARTED: list[Pair] = []
+
+
+def start_pair(tmp: Path, pki: Path, mode: str, scenario: str, overrides: list[str],
+               wall_s: float, *dcs_args: str) -> Pair:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    url = f"opc.tcp://127.0.0.1:{port}/hrsg/"
+    sets = [a for o in overrides for a in ("--set", o)]
+    out, dcs_log = tmp / "dcs", tmp / "dcs.log"
+    with open(dcs_log, "w") as log:
+        dcs = subprocess.Popen(hrsg("dcs-sim", "--scenario", scenario, *sets, "--endpoint", url,
+                                    "--pki", str(pki), "--rate", str(RATE), "--out", str(out),
+                                    *dcs_args), stdout=log, stderr=subprocess.STDOUT)
+    gw = subprocess.Popen(hrsg("gateway", "--endpoint", url, "--pki", str(pki), "--mode", mode,
+                               "--scenario", scenario, "--rate", str(RATE),
+                               "--duration", str(wall_s)),
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    pair = Pair(dcs, gw, out, dcs_log)
+    STARTED.append(pair)
+    threading.Thread(target=pair.read, daemon=True).start()
+    return pair
+
+
+def lockstep_x1(scenario: str, overrides: list[str]) -> tuple[np.ndarray, float]:
+    """True x1 of the in-process harness (= the lockstep graph, bit for bit) and its IAE."""
+    res = run_closed_loop(load_scenario(resolve_scenario(scenario), overrides), "smc")
+    return np.asarray(res.trace["x1_c"]), float(res.metrics["iae_c_s"])
+
+
+def test_shadow_abrupt_phi_hat_converges_and_only_advisory_is_written(tmp_path, pki):
+    pair = start_pair(tmp_path, pki, "shadow", "abrupt_571", ABRUPT, 30.0, "--permissive")
+    summary, tr = pair.finish()
+    assert summary["client_writes_outside_advisory"] == 0
+    assert summary["client_writes"].get("Advisory.PhiHat", 0) > 200
+    assert summary["remote_pct"] == 0.0 and summary["sheds"] == []
+    after = (tr["t_s"] >= 200.0) & (tr["t_s"] <= 245.0)       # 100 s after the jump at 100 s
+    err = np.abs(tr["phi_hat_advisory"][after] - tr["phi"][after])
+    assert np.isfinite(err).all() and err.max() <= 0.05, err.max()
+
+
+@pytest.mark.parametrize("scenario, overrides", [("abrupt_571", ABRUPT),
+                                                 ("pareh_sar_valve_degradation_1h", DEGRADATION)])
+def test_active_closed_loop_over_opcua_matches_the_lockstep_graph(tmp_path, pki, scenario,
+                                                                  overrides):
+    pair = start_pair(tmp_path, pki, "active", scenario, overrides, 30.0, "--permissive")
+    summary, tr = pair.finish()
+    x1_lockstep, iae_lockstep = lockstep_x1(scenario, overrides)
+    n = min(x1_lockstep.size, tr["x1_c"].size)
+    diff = np.abs(tr["x1_c"][:n] - x1_lockstep[:n])
+    print(f"{scenario}: max |x1 OPC UA - x1 lockstep| = {diff.max():.3f} degC; IAE "
+          f"{summary['iae_c_s']:.1f} vs {iae_lockstep:.1f} degC*s; REMOTE "
+          f"{summary['remote_pct']:.0f} %")
+    assert summary["entries_t_s"] and summary["entries_t_s"][0] <= 60.0
+    assert diff.max() <= 1.0
+
+
+def lifecycle(domain_id: int, node: str, transitions: list[str], timeout: float = 30.0) -> None:
+    """Drive ``node`` through ``transitions`` over lifecycle_msgs (as the session does)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from hrsg_ros.manager import Bringup, LifecycleClient
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        me = rclpy.create_node("test_gateway_lifecycle", context=ctx)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(me)
+        bringup = Bringup(LifecycleClient(me, node), transitions)
+        end = time.monotonic() + timeout
+        while not bringup.step():
+            executor.spin_once(timeout_sec=0.05)
+            assert time.monotonic() < end, bringup.waiting_for()
+        executor.shutdown()
+        me.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_permissive_controller_deactivation_and_gateway_kill_shed_bumplessly(tmp_path, pki):
+    script = tmp_path / "ops.yaml"
+    script.write_text("- {t_s: 0, permissive: true}\n- {t_s: 100, permissive: false}\n"
+                      "- {t_s: 120, permissive: true}\n")
+    pair = start_pair(tmp_path, pki, "active", "abrupt_571",
+                      ["duration_s=500", "warmup_s=50"], 60.0, "--script", str(script),
+                      "--shed-timeout", "5")
+    pair.wait_line(r"handover: following", count=2)              # re-entered after t = 120
+    domain = int(next(re.search(r"ROS_DOMAIN_ID=(\d+)", ln).group(1)
+                      for ln in pair.lines if "ROS_DOMAIN_ID=" in ln))
+    lifecycle(domain, "hrsg_controller", ["deactivate"])          # no commands: no heartbeat
+    pair.wait_line(r"handover: off \(no_fresh_command")
+    time.sleep(1.0)
+    lifecycle(domain, "hrsg_controller", ["activate"])
+    pair.wait_line(r"handover: following", count=3)
+    pid = int(next(re.search(r"started hrsg_dcs_gateway \(pid (\d+)\)", ln).group(1)
+                   for ln in pair.lines if "started hrsg_dcs_gateway" in ln))
+    time.sleep(2.0)
+    os.kill(pid, signal.SIGKILL)
+    pair.wait_line(r"respawned hrsg_dcs_gateway")
+    summary, tr = pair.finish()
+    t, remote, out, beat = tr["t_s"], tr["remote"] > 0.5, tr["out_kg_s"], tr["heartbeat"]
+    sheds = summary["sheds"]
+    # permissive withdrawn at 100 s: LOCAL from the next cycle on, no RemoteOut used until 120 s
+    off = sheds[0]
+    assert off["reason"] == "permissive_off" and 100.0 <= off["t_s"] <= 101.0
+    assert not remote[(t >= 101.0) & (t <= 120.0)].any()
+    # controller deactivated, then the gateway SIGKILLed: each a shed within shed_timeout + one
+    # cycle of the last heartbeat change
+    # (on 2 loaded cores a stall of the pipeline longer than shed_timeout / rate = 0.5 s wall
+    # also sheds, and must be as bumpless: so at least two)
+    timeouts = [s for s in sheds if s["reason"] == "heartbeat_timeout"]
+    assert len(timeouts) >= 2, sheds
+    for s in timeouts:
+        k = int(np.searchsorted(t, s["t_s"]))
+        last_beat_t = t[max(i for i in range(k) if beat[i] != beat[i - 1])]
+        assert s["t_s"] - last_beat_t <= 5.0 + 1.0
+    for s in sheds:
+        assert abs(s["out_after_kg_s"] - s["out_before_kg_s"]) <= 0.01 * U_MAX
+    # every re-entry (after the permissive, the re-activation, the respawn) is bumpless
+    for entry in summary["entries_t_s"][1:]:
+        i = int(np.searchsorted(t, entry))
+        assert abs(out[i] - out[i - 1]) <= 0.4 * 1.0 + 1e-9    # valve rate limit x dt
+    later = [e for e in summary["entries_t_s"] if e > timeouts[-1]["t_s"]]
+    assert later, summary                                     # the respawned gateway re-entered
+    print(f"sheds {[(s['reason'], s['t_s']) for s in sheds]}; entries "
+          f"{summary['entries_t_s']}")

@@ -1,0 +1,236 @@
+"""The virtual DCS server and the gateway's OPC UA bridge over loopback: real asyncua, real
+certificates made in tmp_path, no mocks."""
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import shutil
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from hrsg_bringup.cli import build_parser
+from hrsg_bringup.commands import gateway as gateway_cmd
+from hrsg_dcs_gateway.bridge import BridgeConfig, BridgeError, OpcUaBridge, variant_of
+from hrsg_dcs_gateway.quality import build_measurement
+from hrsg_dcs_gateway.security import CLIENT_URI, Pki, read_credentials
+from hrsg_dcs_gateway.tagmap import OpcUaTagMap, TagSpec, load_opcua_tag_map
+from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+from hrsg_virtual_dcs.dcs import VirtualDcs
+from hrsg_virtual_dcs.pki import init_pki, make_app_cert
+from hrsg_virtual_dcs.server import DcsServer
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class ServerThread:
+    """A DcsServer in its own event loop thread; ticks only when the test says so."""
+
+    def __init__(self, pki_root: Path | None, port: int, insecure: bool = False) -> None:
+        self.url = f"opc.tcp://127.0.0.1:{port}/hrsg/"
+        self.tags = load_opcua_tag_map()
+        sc = load_scenario(resolve_scenario("short_test"), ["duration_s=100", "warmup_s=10"])
+        self.dcs = VirtualDcs(sc, permissive=True)
+        self.server = DcsServer(self.dcs, self.tags, self.url, insecure=insecure,
+                                pki=Pki(pki_root, "server") if pki_root else None)
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self.thread.start()
+        self.call(self.server.start())
+
+    def call(self, coro, timeout: float = 20.0):
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def tick(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.call(self.server.tick())
+
+    def server_writes(self) -> dict[str, int]:
+        """Client writes per tag the server counted."""
+        return dict(self.server.writes)
+
+    def stop(self) -> None:
+        self.call(self.server.stop())
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(5)
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory) -> Path:
+    return init_pki(tmp_path_factory.mktemp("pki"))
+
+
+@pytest.fixture(scope="module")
+def shared_server(pki) -> Iterator[ServerThread]:
+    srv = ServerThread(pki, free_port())
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture()
+def server(shared_server) -> ServerThread:
+    """The module's server with its write counts and injected faults cleared."""
+    shared_server.server.writes.clear()
+    shared_server.server.clear_injections()
+    return shared_server
+
+
+def bridge_for(srv: ServerThread, pki_root: Path, tags: OpcUaTagMap | None = None,
+               creds: tuple[str, str] | None = None, **kw) -> OpcUaBridge:
+    client = Pki(pki_root, "client")
+    return OpcUaBridge(BridgeConfig(srv.url, tags or srv.tags, client,
+                                    creds or read_credentials(client), period_s=0.05, **kw))
+
+
+def wait_for(cond, timeout: float = 10.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_secure_subscription_and_advisory_writes_are_counted(server, pki):
+    b = bridge_for(server, pki)
+    b.start()
+    try:
+        server.tick()
+        node_x1 = server.tags.measurements["x1_c"].node
+        want = server.dcs.meas.x1_c         # the value of the tick just published
+        assert wait_for(lambda: node_x1 in b.snapshot() and b.snapshot()[node_x1].value == want)
+        tv = b.snapshot()[node_x1]
+        assert tv.status == "Good" and abs(time.time() - tv.source_ts_s) < 5.0
+        adv = server.tags.advisory
+        assert b.write(adv["phi_hat"], 0.25, variant_of("phi_hat"))
+        assert b.write(adv["health"], 1, variant_of("health"))
+        assert wait_for(lambda: b.writes == 2)
+        server.tick()
+        assert server.dcs.phi_hat_advisory == 0.25
+        assert server.server_writes() == {adv["phi_hat"].node: 1, adv["health"].node: 1}
+        assert server.server.writes_outside_advisory() == 0
+    finally:
+        b.stop()
+
+
+def test_untrusted_client_certificate_is_refused(server, pki, tmp_path):
+    other = tmp_path / "other"
+    make_app_cert(Pki(other, "client"), "intruder", CLIENT_URI, server=False)
+    shutil.copy(Pki(pki, "client").pinned_server_cert, Pki(other, "client").pinned_server_cert)
+    shutil.copy(Pki(pki, "client").credentials, Pki(other, "client").credentials)
+    with pytest.raises(BridgeError, match="trust"):
+        bridge_for(server, other).start(timeout_s=5.0)
+    assert server.server_writes() == {}
+
+
+def test_wrong_password_is_refused(server, pki):
+    with pytest.raises(BridgeError, match="user name or password"):
+        bridge_for(server, pki, creds=("hrsg-gateway", "not-the-password")).start(timeout_s=5.0)
+
+
+def test_server_certificate_is_pinned(server, pki, tmp_path):
+    impostor = init_pki(tmp_path / "impostor")       # another server's certificate pinned
+    client = tmp_path / "client_copy"
+    shutil.copytree(pki / "client", client / "client")
+    shutil.copy(Pki(impostor, "client").pinned_server_cert,
+                Pki(client, "client").pinned_server_cert)
+    with pytest.raises(BridgeError):
+        bridge_for(server, client, creds=read_credentials(Pki(pki, "client"))).start(timeout_s=5.0)
+
+
+def test_unsecured_client_is_refused_by_the_secured_server(server, pki):
+    b = OpcUaBridge(BridgeConfig(server.url, server.tags, insecure=True))
+    with pytest.raises(BridgeError):
+        b.start(timeout_s=5.0)
+
+
+def test_active_mode_refuses_an_unsecured_endpoint(capsys):
+    parser = build_parser([gateway_cmd])
+    args = parser.parse_args(["gateway", "--endpoint", "opc.tcp://127.0.0.1:1/x", "--mode",
+                              "active", "--insecure"])
+    assert gateway_cmd.main(args) == 2
+    err = capsys.readouterr().err
+    assert "active mode refuses an unsecured endpoint" in err and "--pki" in err
+
+
+def test_missing_tag_at_start_names_the_tag_and_writes_nothing(server, pki):
+    tags = server.tags
+    wrong = dict(tags.block)
+    wrong["heartbeat"] = dataclasses.replace(wrong["heartbeat"], node="FC-601.HeartBeat")
+    bad_map = dataclasses.replace(tags, block=wrong)
+    pattern = r"tag FC-601\.Heartbeat \(node ns=\d+;s=FC-601\.HeartBeat\) does not exist"
+    with pytest.raises(BridgeError, match=pattern):
+        bridge_for(server, pki, tags=bad_map).start(timeout_s=5.0)
+    assert server.server_writes() == {}
+
+
+def test_bad_stale_and_nan_values_become_invalid_samples(server, pki):
+    b = bridge_for(server, pki)
+    b.start()
+    try:
+        m = server.tags.measurements
+        server.server.inject(m["x1_c"].node, status="BadSensorFailure")
+        server.server.inject(m["d5"].node, status="UncertainLastUsableValue")
+        server.server.inject(m["d1"].node, stale=True)
+        server.server.inject(m["d4"].node, nan=True)
+        time.sleep(3.2)                                # the frozen stamp ages past 3 s
+        server.tick()
+        assert wait_for(lambda: b.snapshot().get(m["x1_c"].node) is not None
+                        and b.snapshot()[m["x1_c"].node].status.startswith("Bad"))
+        meas, bad = build_measurement(server.tags, b.snapshot(), 3, 1.0, time.time())
+        assert bad == {"TI-501": "bad_status", "TI-402": "uncertain_status", "FI-101": "stale",
+                       "TI-401": "nan"}
+        server.server.inject(m["x1_c"].node, status="Good")
+        server.tick()
+        assert wait_for(lambda: b.snapshot()[m["x1_c"].node].status == "Good")
+    finally:
+        b.stop()
+
+
+def test_server_restart_reconnects_with_fresh_data_only(pki):
+    port = free_port()
+    srv = ServerThread(pki, port)
+    b = bridge_for(srv, pki)
+    b.start()
+    try:
+        x1 = srv.tags.measurements["x1_c"].node
+        assert wait_for(lambda: x1 in b.snapshot())
+        srv.stop()
+        assert wait_for(lambda: not b.connected.is_set(), 15.0)
+        assert b.snapshot() == {}                      # nothing old may look fresh
+        assert not b.write(srv.tags.advisory["phi_hat"], 0.1, variant_of("phi_hat"))
+        srv2 = ServerThread(pki, port)
+        try:
+            assert wait_for(lambda: b.connected.is_set(), 20.0)
+            srv2.tick()
+            assert wait_for(lambda: x1 in b.snapshot())
+            assert abs(time.time() - b.snapshot()[x1].source_ts_s) < 3.0
+            assert b.connects == 2 and srv2.server_writes() == {}
+        finally:
+            srv2.stop()
+    finally:
+        b.stop()
+
+
+def test_insecure_server_warns(capsys):
+    srv = ServerThread(None, free_port(), insecure=True)
+    try:
+        assert "UNSECURED" in capsys.readouterr().err
+        b = OpcUaBridge(BridgeConfig(srv.url, srv.tags, insecure=True))
+        b.start()
+        b.stop()
+    finally:
+        srv.stop()
+
+
+def test_tag_spec_round_trip_for_writes():
+    spec = TagSpec("FC-601.RemoteOut", "FC-601.RemoteOut", "remote_out", "%", None, 8.0)
+    assert spec.from_ours(2.0) == pytest.approx(25.0) and spec.to_ours(25.0) == pytest.approx(2.0)
