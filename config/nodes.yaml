@@ -58,6 +58,10 @@ hrsg_pinn:
       init_weight_std: 0.01   # std of the initial hidden/output weights
       max_phi_rate_per_s: 0.05  # divergence guard: largest phi_hat change per s of data (x dt_s per sample)
       confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s
+      change_threshold: 0.0   # change detection on the residual, CUSUM threshold in std (0 = off; 40 measured: docs/method-notes.md)
+      change_drift: 1.0       # change detection: CUSUM drift per row, std
+      change_var_tau_s: 100.0 # change detection: running mean square of the residual, time constant, s
+      change_keep_s: 5.0      # on a detected change, drop training rows older than this, s (the window re-opens)
 
 hrsg_controller:
   ros__parameters:
@@ -87,3 +91,5 @@ hrsg_controller:
       identification_step_kg_s: 0.4   # spray step of the step-response identification (5 % of range), kg/s
       filter_tau_s: 0.0       # filter on the measured x1, s
       x1_source: measurement  # measurement | estimate
+    pi_ff:                    # pi-ff / pi-ff-ftc: the tuned PI (pi section) + model feedforward
+      eps: 0.01               # pi-ff-ftc: epsilon in u = v / (1 - phi_hat + eps)

@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 
 from hrsg_bringup.compare import format_metric
-from hrsg_bringup.report_peers import compute_peers, render_peers
 from hrsg_bringup.report_dt import sample_period_section
+from hrsg_bringup.report_peers import compute_peers, render_peers
 from hrsg_core.metrics import DATA_LABEL, json_safe
 from hrsg_core.names import CONTROLLER_ORACLE
 from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS

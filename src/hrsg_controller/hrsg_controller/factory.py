@@ -2,8 +2,10 @@
 
 Names: ``smc`` (eq. 7 with the PINN's phi_hat), ``smc-oracle`` (the harness passes the true
 phi), ``smc-nofault`` (phi_hat forced to 0), ``pid`` (the paper's PID, section 5), ``pi`` (the
-SIMC-tuned PI). ``formulation`` (``paper`` | ``default``) selects eq. 7 as printed or our
-default SMC law (hrsg_controller.smc); the baselines have one law each and ignore it.
+SIMC-tuned PI), ``pi-ff`` / ``pi-ff-ftc`` (that PI plus the model feedforward, without / with
+fault compensation: hrsg_controller.pi_ff). ``formulation`` (``paper`` | ``default``) selects
+eq. 7 as printed or our default SMC law (hrsg_controller.smc); the baselines have one law each
+and ignore it.
 
 Every controller has ``step(meas, est, phi_hat, x1_ref_c) -> ValveCommand`` and
 ``reset(u_init_kg_s=0.0)`` (hrsg_controller.base.Controller).
@@ -16,10 +18,17 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_controller.base import Controller, ValveOutput
+from hrsg_controller.pi_ff import PI_FF_SPECS, make_pi_ff, pi_ff_config_from_params
 from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_params
 from hrsg_controller.smc import SMC_SPECS, VARIANTS, OneSidedSmc, smc_configs_from_params
 from hrsg_core.config import ConfigError
-from hrsg_core.names import CONTROLLER_PID, CONTROLLERS, FORMULATIONS
+from hrsg_core.names import (
+    CONTROLLER_PI_FF,
+    CONTROLLER_PI_FF_FTC,
+    CONTROLLER_PID,
+    CONTROLLERS,
+    FORMULATIONS,
+)
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec, build, param, specs, validate
@@ -43,7 +52,7 @@ class ControllerSettings:
 TOP_SPECS: tuple[ParamSpec, ...] = specs(ControllerSettings)
 
 #: Every parameter of the ``hrsg_controller`` section (for the node's declarations).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = TOP_SPECS + SMC_SPECS + PID_SPECS
+PARAMETER_SPECS: tuple[ParamSpec, ...] = TOP_SPECS + SMC_SPECS + PID_SPECS + PI_FF_SPECS
 
 
 def validate_controller_params(params: Mapping[str, Any],
@@ -86,6 +95,9 @@ def make_controller(name: str, formulation: str, params: Mapping[str, Any] | Non
     pid_cfg, pi_cfg = pid_configs_from_params(flat, file, NODE_NAME)
     if name == CONTROLLER_PID:
         return make_pid(pid_cfg, model_cfg, rate)
+    if name in (CONTROLLER_PI_FF, CONTROLLER_PI_FF_FTC):
+        return make_pi_ff(name, pi_cfg, pi_ff_config_from_params(flat, file, NODE_NAME),
+                          model_cfg, rate, model)
     return make_pi(pi_cfg, model_cfg, rate)
 
 

@@ -15,6 +15,8 @@ TOPIC_COMMAND = "/hrsg/valve_command"
 TOPIC_RECOMMENDATION = "/hrsg/valve_recommendation"
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+#: hrsg_msgs/ValveHealth of the valve and sensor diagnosis (hrsg_diagnosis, issue #13).
+TOPIC_VALVE_HEALTH = "/hrsg/valve_health"
 
 NODE_PLANT = "hrsg_plant_sim"
 NODE_OBSERVER = "hrsg_observer"
@@ -22,6 +24,7 @@ NODE_PINN = "hrsg_pinn"
 NODE_CONTROLLER = "hrsg_controller"
 NODE_ORCHESTRATOR = "hrsg_orchestrator"
 NODE_GATEWAY = "hrsg_dcs_gateway"
+NODE_DIAGNOSIS = "hrsg_diagnosis"
 
 #: std_srvs/Trigger served by the plant: start publishing sample 0 (refused until matched).
 SERVICE_PLANT_START = f"/{NODE_PLANT}/start"
@@ -43,8 +46,11 @@ CONTROLLER_PID = "pid"
 CONTROLLER_PI = "pi"
 CONTROLLER_ORACLE = "smc-oracle"
 CONTROLLER_NOFAULT = "smc-nofault"
+#: The tuned PI plus the model feedforward (what plants run), and that with fault compensation.
+CONTROLLER_PI_FF = "pi-ff"
+CONTROLLER_PI_FF_FTC = "pi-ff-ftc"
 CONTROLLERS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_PID, CONTROLLER_PI, CONTROLLER_ORACLE,
-                                CONTROLLER_NOFAULT)
+                                CONTROLLER_NOFAULT, CONTROLLER_PI_FF, CONTROLLER_PI_FF_FTC)
 #: The SMC variants among :data:`CONTROLLERS` (one control law, three sources of phi_hat).
 SMC_VARIANTS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_ORACLE, CONTROLLER_NOFAULT)
 #: Controllers that need no ground truth (what a replay of recorded or DCS data can run).

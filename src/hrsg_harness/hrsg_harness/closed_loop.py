@@ -218,8 +218,6 @@ class ClosedLoop:
                                    safety=SafetyConfig.from_params(sp["hrsg_controller"], s_file)),
             u_max, mc.valve.rate_limit_kg_s2,
             lambda: make_controller("pi", formulation, ctrl_params, mc, file=params_file))
-        n = scenario.n_samples
-        self._ref = scenario.setpoint.sample(np.arange(n) * scenario.dt_s)
         self._used = False
 
     def run(self, *, timed: bool = False,
@@ -248,7 +246,7 @@ class ClosedLoop:
                   if trace_csv is not None else None)
         builder: TraceBuilder | TraceStream = (stream.trace if stream is not None
                                                else TraceBuilder(n))
-        ref = self._ref.tolist() if stream is None else self._ref
+        ref = plant.setpoint_at               # x1 reference at sample k, degC
         oracle = self.controller_name == ORACLE
         clock = time.perf_counter_ns
         if timed:
@@ -276,7 +274,7 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, float(ref[k]), meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s)
                 c4 = clock()
                 apply(cmd.u_kg_s)
                 c5 = clock()
@@ -296,7 +294,7 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, float(ref[k]), meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
             if progress is not None and (k + 1) % PROGRESS_BLOCK == 0:
@@ -305,7 +303,7 @@ class ClosedLoop:
                 on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
             if leak_estimator is not None:
-                leak_prev = leak_estimator(meas, float(ref[k]))
+                leak_prev = leak_estimator(meas, ref(k))
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
         if stream is not None:
             stream.trace.finish(plant.u_eff_kg_s)

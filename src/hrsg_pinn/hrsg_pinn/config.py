@@ -77,6 +77,16 @@ class DefaultPinnParams:
                                       "data (per sample: this times dt_s), 1/s", 1e-4, 1.0)
     confidence_tau_s: float = param("confidence decay time after the last excited sample, s",
                                     1.0, 1e6)
+    change_threshold: float = param("change detection (hrsg_pinn.residual.ChangeDetector): "
+                                    "CUSUM threshold on the newest row's normalised residual, "
+                                    "standard deviations (0 = off)", 0.0, 1e4)
+    change_drift: float = param("change detection: CUSUM drift per row, standard deviations",
+                                0.0, 100.0)
+    change_var_tau_s: float = param("change detection: time constant of the residual's running "
+                                    "mean square, s", 1.0, 1e5)
+    change_keep_s: float = param("on a detected change, training rows older than this before "
+                                 "the newest row are dropped (the window re-opens), s",
+                                 0.0, 1e5)
 
 
 @dataclass(frozen=True)

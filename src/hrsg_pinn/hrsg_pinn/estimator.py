@@ -43,6 +43,9 @@ counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formu
       Non-finite loss or gradient: last good weights restored, Adam moments cleared (status
       RESTORED). A step moving phih by more than ``max_phi_rate_per_s * dt_s`` is shrunk along
       its direction to exactly that (counted in ``n_clipped``).
+    * **Change detection** (``change_threshold`` > 0; 0 = off): after each update the newest
+      row's residual at the new phih feeds :class:`hrsg_pinn.residual.ChangeDetector`; on a
+      detected change the rows older than ``change_keep_s`` are dropped (the window re-opens).
     * **Confidence** in [0, 1]: ``min(1, n_window dt / window_s)`` at each update, decaying as
       ``exp(-(t - t_last_excited) / confidence_tau_s)`` while held.
 
@@ -82,6 +85,7 @@ from hrsg_pinn.config import (
     sample_plan,
 )
 from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
+from hrsg_pinn.residual import ChangeDetector, measured_row
 from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_plant_sim.model import (
     ModelConfig,
@@ -89,7 +93,6 @@ from hrsg_plant_sim.model import (
     load_model_config,
     spray_for_setpoint_kg_s,
     steady_x2_c,
-    x2_from_x1_rate,
     x2_rate_c_s,
 )
 
@@ -184,6 +187,7 @@ class PinnFaultEstimator:
         self.n_clipped = 0
         self.n_rejected = 0
         self.last_loss = math.nan
+        self._change = ChangeDetector(dp.change_threshold, dp.change_drift, dp.change_var_tau_s)
 
     def _use_period(self, dt_s: float) -> SamplePlan:
         """The sample counts for ``dt_s``; on a new period the buffers are resized to them
@@ -253,7 +257,8 @@ class PinnFaultEstimator:
                 "t_last_excited": self._t_last_excited, "fill": self._fill,
                 "n_updates": self.n_updates, "n_restored": self.n_restored,
                 "n_clipped": self.n_clipped,
-                "n_rejected": self.n_rejected, "last_loss": self.last_loss}
+                "n_rejected": self.n_rejected, "last_loss": self.last_loss,
+                "change": self._change.state_dict()}
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
         """Inverse of :meth:`state_dict` (formulation and hidden size must match the config)."""
@@ -288,6 +293,7 @@ class PinnFaultEstimator:
         self.n_clipped = int(d["n_clipped"])
         self.n_rejected = int(d["n_rejected"])
         self.last_loss = float(d["last_loss"])
+        self._change.load_state_dict(d.get("change", {}))
 
     # -- network -----------------------------------------------------------------------------
     def features(self, x1_c: Any, x2_c: Any, u_kg_s: Any) -> torch.Tensor:
@@ -496,25 +502,9 @@ class PinnFaultEstimator:
         return c
 
     def _derived_sample(self, plan: SamplePlan) -> tuple[tuple[float, ...], float, float]:
-        """Training row for the SG window centre, and the window's min command and span."""
-        raw = self._raw_np.view()          # the rows of _raw; columns: t, dt, x1, u, d1..d7, x2h
-        c0, c1, c2 = self._coeffs(plan)
-        p = self.model
-        x1 = raw[:, 2]
-        x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
-        q = raw[:, 7] - p.K1 * raw[:, 4]                   # d3 - K1 d1
-        d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
-        qs, qd = float(c0 @ q), float(c1 @ q)
-        h = len(raw) - 1 - plan.sg_delay                   # the evaluation sample
-        dc = Disturbances(*raw[h, 4:11].tolist())
-        x2m = float(x2_from_x1_rate(p, x1s, x1d, dc))
-        x2dot = x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2
-        u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
-        u_win = raw[1:, 3]                 # the commands held on the window's intervals
-        u_min = float(u_win.min())
-        row = (float(raw[h, 0]), x1s, float(raw[h, 11]), x2m, x2dot, u_c,
-               dc.d2, dc.d4, dc.d5, dc.d6)
-        return row, u_min, float(u_win.max()) - u_min
+        """Training row for the SG window centre, and the window's min command and span
+        (:func:`hrsg_pinn.residual.measured_row` on the rows of ``_raw``)."""
+        return measured_row(self._raw_np.view(), self._coeffs(plan), self.model, plan.sg_delay)
 
     def _step_default(self, meas: Measurement, est: StateEstimate,
                       plan: SamplePlan) -> FaultEstimate:
@@ -553,6 +543,11 @@ class PinnFaultEstimator:
             weights = w * (len(w) / w.sum())
         loss, status = self._guarded_update(pre, plan.steps, pre[-1, :3], weights)
         self.last_loss = loss
+        if status == STATUS_OK and self._change.update(
+                float(pre[-1, 3] + self._phi_hat * pre[-1, 4]), meas.dt_s):
+            while self._train and self._train[0][0] < row[0] - dp.change_keep_s:
+                self._train.popleft()     # a change: the window re-opens
+                self._pre.popleft()
         return self._out(meas, status == STATUS_OK, loss, u_min, status)
 
 

@@ -44,7 +44,8 @@ from hrsg_replay.plan import (
 )
 from hrsg_ros import session as gs
 from hrsg_ros.gate import format_required_subscribers, missing_endpoints, parse_links
-from hrsg_ros.procs import DomainLease, ManagedProcess
+from hrsg_ros.isolation import claim_domain
+from hrsg_ros.procs import ManagedProcess
 
 
 def replay_run_parameters(cfg: ReplayConfig, feeds: Feeds, setpoint_file: Path) -> dict[str, Any]:
@@ -53,7 +54,8 @@ def replay_run_parameters(cfg: ReplayConfig, feeds: Feeds, setpoint_file: Path) 
         "hrsg_observer": {"timing_mode": "lockstep",
                           "initial_phi_hat": -1.0 if feeds.initial_phi_hat is None
                           else float(feeds.initial_phi_hat)},
-        "hrsg_pinn": {"timing_mode": "lockstep", "formulation": cfg.formulation},
+        "hrsg_pinn": {"timing_mode": "lockstep", "formulation": cfg.formulation,
+                      "estimator": cfg.estimator},
         "hrsg_controller": {"timing_mode": "lockstep", "scenario": str(setpoint_file),
                             "controller": cfg.controller, "formulation": cfg.formulation,
                             "shadow": True},
@@ -189,7 +191,8 @@ class _Evaluator:
                     out.append(f"{topic}: {RECORDER_NODE} has matched "
                                f"{'no' if matched is None else matched} of {len(pubs)} publishers")
         for sub in self._subs:
-            if sub.topic_name != TOPIC_COMMAND and sub.get_publisher_count() < 1:
+            # (resolved names: a shared run's end in the plain one)
+            if not sub.topic_name.endswith(TOPIC_COMMAND) and sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: {EVALUATOR_NODE} subscription not matched")
         return out
 
@@ -235,7 +238,8 @@ def player_argv(spec: str, *, tags: str | Path | None, max_samples: int | None,
 def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = None,
                      dt_s: float | None = None, max_samples: int | None = None,
                      record_dir: Path | None = None,
-                     domain_id: int | None = None, connect_timeout_s: float = 60.0,
+                     domain_id: int | None = None, share_domain: bool = False,
+                     connect_timeout_s: float = 60.0,
                      stall_timeout_s: float = 120.0, timeout_s: float | None = None,
                      window: int = 16, grace_s: float = 8.0,
                      echo: Callable[[str], None] | None = None) -> ReplayResult:
@@ -257,7 +261,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
     requested = gs.requested_domain(domain_id)
     pace = [{OBSERVER: TOPIC_STATE, PINN: TOPIC_FAULT, CONTROLLER: TOPIC_RECOMMENDATION}[k]
             for k in cfg.nodes]
-    with DomainLease.acquire(requested) as lease, gs.Signals() as sigs, \
+    with claim_domain(requested, share_domain) as lease, gs.Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-replay-") as tmp:
         setpoint_file = setpoint.materialize(Path(tmp))
         run_doc = replay_run_parameters(cfg, feeds, setpoint_file)
@@ -269,10 +273,10 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
             files = files[:-1] + [Path(cfg.params_file), run_file]
         env = gs.child_environment(lease.domain_id)
         say(f"hrsg replay: {source.description}: {n} samples ({len(source.skipped)} skipped), "
-            f"nodes {','.join(cfg.nodes)}, lockstep, ROS_DOMAIN_ID={lease.domain_id}")
+            f"nodes {','.join(cfg.nodes)}, lockstep, {lease.describe()}")
         ros_nodes = {NODE_ROS_NAMES[k]: gs.NODE_MODULES[NODE_ROS_NAMES[k]] for k in cfg.nodes}
         with gs.GraphSession("hrsg replay", EVALUATOR_NODE, lease.domain_id, sigs, say,
-                          connect_timeout_s, grace_s) as session:
+                          connect_timeout_s, grace_s, namespace=lease.namespace) as session:
             for name, module in ros_nodes.items():
                 session.add(ManagedProcess(name, gs.node_argv(module, files), env, echo=say))
             session.add(ManagedProcess(PLAYER_NODE, player_argv(

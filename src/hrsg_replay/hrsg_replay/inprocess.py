@@ -90,7 +90,7 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
     in ``timings_ns``. Raises ReplayError / ConfigError before the first sample."""
     from hrsg_controller.factory import make_controller
     from hrsg_observer.smo import SmoConfig, make_observer
-    from hrsg_pinn.estimator import make_estimator
+    from hrsg_pinn.estimators import make_fault_estimator
 
     mc = model_cfg if model_cfg is not None else load_model_config()
     params = dict(node_params) if node_params is not None else load_replay_params(cfg)
@@ -103,7 +103,8 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
     ref = setpoint.reference(n)
     chosen = set(cfg.nodes)
     SmoConfig.from_params(params["hrsg_observer"], pfile)
-    pinn = (make_estimator(mc, params["hrsg_pinn"], formulation=cfg.formulation, file=pfile)
+    pinn = (make_fault_estimator(cfg.estimator, mc, params["hrsg_pinn"],
+                                 formulation=cfg.formulation, file=pfile)
             if PINN in chosen else None)
     ctrl = (make_controller(cfg.controller, cfg.formulation, params["hrsg_controller"], mc,
                             file=pfile) if CONTROLLER in chosen else None)

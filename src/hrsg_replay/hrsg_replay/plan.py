@@ -18,6 +18,7 @@ import yaml
 
 from hrsg_core.config import ConfigError
 from hrsg_core.names import (
+    ESTIMATORS,
     FORMULATIONS,
     NODE_CONTROLLER,
     NODE_OBSERVER,
@@ -72,6 +73,7 @@ class ReplayConfig:
     nodes: tuple[str, ...] = ALL_NODES
     controller: str = "smc"
     formulation: str = "default"
+    estimator: str = ESTIMATORS[0]
     scenario: str | None = None
     setpoint_c: float | None = None
     params_file: Path | None = None
@@ -84,6 +86,11 @@ class ReplayConfig:
         if self.formulation not in FORMULATIONS:
             raise ConfigError("--formulation", self.formulation,
                               f"must be one of {list(FORMULATIONS)}")
+        if self.estimator not in ESTIMATORS:
+            raise ConfigError("--estimator", self.estimator, f"must be one of {list(ESTIMATORS)}")
+        if self.estimator != ESTIMATORS[0] and PINN not in self.nodes:
+            raise ConfigError("--estimator", self.estimator,
+                              "selects the fault estimator node: needs pinn in --nodes")
         if self.setpoint_c is not None and not (0.0 <= self.setpoint_c <= 700.0):
             raise ConfigError("--setpoint-c", str(self.setpoint_c), "must be in [0, 700] degC")
 

@@ -39,8 +39,8 @@ from typing import Any
 
 from hrsg_bringup.compare import format_metric
 from hrsg_core.config import ConfigError
-from hrsg_core.names import ESTIMATORS
 from hrsg_core.metrics import metrics_document, write_metrics_json
+from hrsg_core.names import ESTIMATORS
 from hrsg_core.rundir import add_output_arguments, check_out_dir, estimate_run_bytes, save_run
 from hrsg_core.trace import write_trace_csv
 from hrsg_harness.closed_loop import (

@@ -1,0 +1,211 @@
+"""The default PINN's measured-signal residual as rows, for estimators that fit phi to it.
+
+Per sample (``push``): the Savitzky-Golay window of the last ``sg_window_s`` of samples gives,
+``sg_delay_s`` before the newest sample (hrsg_pinn.estimator's module docstring, ``default``),
+``x2_m`` and ``dx2_m/dt`` from the measured x1 through the x1 line of eq. 2 inverted, and the
+scaled residual of the x2 line of eq. 2 for an effective spray ``(1 - phi) u_c``::
+
+    r(phi) = a + phi b          (dimensionless; scale K3 u_max max(|d4 - d5|, 1) at nominal d)
+
+``a`` is the residual at phi = 0, ``b`` its slope in phi; both are constants of the row, so phi
+enters linearly (least squares on ``a = -b phi``). The excitation gate is the PINN's: the row is
+``excited`` if every command in its SG window is at least ``u_gate_kg_s`` and their span at most
+``u_span_max_kg_s``. A gap in time, a new dt_s or a non-finite input restarts the window.
+Parameters: the ``default`` section of the hrsg_pinn config (:class:`hrsg_pinn.config.
+DefaultPinnParams`).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hrsg_core.signals import Disturbances, Measurement, StateEstimate
+from hrsg_pinn.buffers import RowRing
+from hrsg_pinn.config import PinnConfig, SamplePlan, sample_plan
+from hrsg_pinn.savgol import savgol_coefficients
+from hrsg_plant_sim.model import ModelConfig, ModelParams, x2_from_x1_rate, x2_rate_c_s
+
+#: Columns of a raw row: t, dt, x1, u, d1..d7, x2_hat.
+RAW_WIDTH = 12
+
+
+def residual_scale(model: ModelParams, model_cfg: ModelConfig) -> float:
+    """The residual's scale ``K3 u_max max(|d4 - d5|, 1)`` at the nominal disturbances, degC/s."""
+    n = model_cfg.nominal
+    return model.K3 * model_cfg.valve.u_max_kg_s * max(abs(n.d4 - n.d5), 1.0)
+
+
+def measured_row(raw: np.ndarray, coeffs: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 model: ModelParams, sg_delay: int) -> tuple[tuple[float, ...], float, float]:
+    """Training row of the SG window ``raw`` (rows t, dt, x1, u, d1..d7, x2_hat, oldest first),
+    and the window's min command and command span (kg/s).
+
+    Row: (t_c, x1_s, x2_hat_c, x2_m, dx2_m/dt, u_c, d2, d4, d5, d6) at the evaluation sample c;
+    ``coeffs``: SG weights of x1, x1', x1'' at c."""
+    c0, c1, c2 = coeffs
+    x1 = raw[:, 2]
+    x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
+    q = raw[:, 7] - model.K1 * raw[:, 4]                 # d3 - K1 d1
+    d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
+    qs, qd = float(c0 @ q), float(c1 @ q)
+    h = len(raw) - 1 - sg_delay                          # the evaluation sample
+    dc = Disturbances(*raw[h, 4:11].tolist())
+    x2m = float(x2_from_x1_rate(model, x1s, x1d, dc))
+    x2dot = x1d + (x1dd / model.K2 + qd) / d7s - (x1d / model.K2 + qs) * d7d / d7s ** 2
+    u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
+    u_win = raw[1:, 3]                                   # the commands held on the intervals
+    u_min = float(u_win.min())
+    row = (float(raw[h, 0]), x1s, float(raw[h, 11]), x2m, x2dot, u_c,
+           dc.d2, dc.d4, dc.d5, dc.d6)
+    return row, u_min, float(u_win.max()) - u_min
+
+
+def row_coefficients(model: ModelParams, scale: float, row: tuple[float, ...]) -> tuple[float,
+                                                                                      float]:
+    """(a, b) of a :func:`measured_row` row: scaled residual ``a + phi b``."""
+    _, _, _, x2m, x2dot, u, d2, d4, d5, d6 = row
+    d = Disturbances(d1=0.0, d2=d2, d3=0.0, d4=d4, d5=d5, d6=d6, d7=1.0)
+    base = x2_rate_c_s(model, x2m, 0.0, d)
+    spray = x2_rate_c_s(model, x2m, u, d) - base
+    return (x2dot - base - spray) / scale, spray / scale
+
+
+@dataclass(frozen=True)
+class ResidualRow:
+    """One residual row: evaluation time ``t_s``, coefficients ``a``, ``b`` (r = a + phi b),
+    the SG window's min command and span (kg/s), and whether the gate lets it train."""
+
+    t_s: float
+    a: float
+    b: float
+    u_min_kg_s: float
+    u_span_kg_s: float
+    excited: bool
+
+
+class MeasuredResidual:
+    """The SG window over a sample stream and the residual row of each sample (module doc)."""
+
+    def __init__(self, cfg: PinnConfig, model: ModelParams, model_cfg: ModelConfig) -> None:
+        self.cfg = cfg
+        self.model = model
+        self.scale = residual_scale(model, model_cfg)
+        self.plan: SamplePlan | None = None
+        self._raw = RowRing(1, RAW_WIDTH)
+        self._coeffs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last: tuple[float, float] | None = None     # (t, dt) of the newest raw row
+
+    def clear(self) -> None:
+        """Restart the SG window (after a hole in the data)."""
+        self._raw.clear()
+        self._last = None
+
+    def _use_period(self, dt_s: float) -> SamplePlan:
+        plan = self.plan
+        if plan is None or plan.dt_s != dt_s:
+            plan = sample_plan(self.cfg, dt_s)
+            off = (plan.sg_window - 1) // 2 - plan.sg_delay
+            c0, c1, c2 = (savgol_coefficients(plan.sg_window, self.cfg.default.sg_order, m,
+                                              dt_s, off) for m in (0, 1, 2))
+            self._coeffs = (c0, c1, c2)
+            self._raw = RowRing(plan.sg_window, RAW_WIDTH)
+            self._last = None
+            self.plan = plan
+        return plan
+
+    def push(self, meas: Measurement, est: StateEstimate) -> ResidualRow | None:
+        """Add sample k; its row once the SG window is full (None before, or when the row is
+        not finite). Raises ValueError on a non-finite input or dt_s <= 0 (window restarted)."""
+        raw = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
+               est.x2_hat_c)
+        if not all(math.isfinite(float(v)) for v in raw) or meas.dt_s <= 0.0:
+            self.clear()
+            raise ValueError(f"non-finite input or dt_s <= 0 at sample {meas.sample_index}")
+        plan = self._use_period(float(meas.dt_s))
+        if self._last is not None and (self._last[1] != meas.dt_s or not math.isclose(
+                meas.t_s - self._last[0], meas.dt_s, rel_tol=1e-6, abs_tol=1e-9)):
+            self._raw.clear()                 # a gap, a jump in time: restart
+        self._raw.append(raw)
+        self._last = (meas.t_s, meas.dt_s)
+        if self._raw.n < plan.sg_window:
+            return None
+        assert self._coeffs is not None
+        row, u_min, u_span = measured_row(self._raw.view(), self._coeffs, self.model,
+                                          plan.sg_delay)
+        if not all(math.isfinite(v) for v in row):
+            return None
+        a, b = row_coefficients(self.model, self.scale, row)
+        dp = self.cfg.default
+        return ResidualRow(row[0], a, b, u_min, u_span,
+                           u_min >= dp.u_gate_kg_s and u_span <= dp.u_span_max_kg_s)
+
+    def state_dict(self) -> dict[str, object]:
+        """The buffered raw rows (lists of floats) and the newest (t, dt)."""
+        return {"raw": self._raw.view().tolist(), "last": self._last}
+
+    def load_state_dict(self, d: dict[str, object]) -> None:
+        """Inverse of :meth:`state_dict`."""
+        rows = d["raw"]
+        assert isinstance(rows, list)
+        self.plan = None
+        if rows:
+            self._use_period(float(rows[-1][1]))
+        for r in rows:
+            self._raw.append(tuple(r))
+        last = d["last"]
+        self._last = None if last is None else (float(last[0]), float(last[1]))  # type: ignore[index]
+
+
+class ChangeDetector:
+    """Two-sided CUSUM on a residual normalised by its running mean square (change detection).
+
+    ``update(r, dt_s)``: for the first ``var_tau_s`` of residuals var is their mean square and
+    nothing is judged; after that ``z = r / sqrt(var)``, ``g+ = max(0, g+ + z - drift)``, ``g- =
+    max(0, g- - z - drift)``; when either passes ``threshold`` both restart at 0 and True is
+    returned (a change: the caller re-opens its window); otherwise ``var += alpha (r^2 - var)``,
+    ``alpha = 1 - exp(-dt_s / var_tau_s)``. ``threshold`` 0: off (always False, no state).
+    Units: r and var in the residual's units; threshold and drift in standard deviations.
+    """
+
+    def __init__(self, threshold: float, drift: float, var_tau_s: float) -> None:
+        self.threshold, self.drift, self.var_tau_s = threshold, drift, var_tau_s
+        self.g_pos = self.g_neg = 0.0
+        self.var: float | None = None
+        self.seen_s = 0.0               # residual time seen so far (the warm-up), s
+        self.n_changes = 0
+
+    def update(self, r: float, dt_s: float) -> bool:
+        """Feed one residual; True when a change is detected (class docstring)."""
+        if self.threshold <= 0.0 or not math.isfinite(r):
+            return False
+        if self.seen_s < self.var_tau_s:
+            n = self.seen_s / dt_s
+            self.var = (r * r + n * (self.var or 0.0)) / (n + 1.0)
+            self.seen_s += dt_s
+            return False
+        assert self.var is not None
+        z = r / math.sqrt(self.var) if self.var > 0.0 else 0.0
+        self.g_pos = max(0.0, self.g_pos + z - self.drift)
+        self.g_neg = max(0.0, self.g_neg - z - self.drift)
+        if self.g_pos > self.threshold or self.g_neg > self.threshold:
+            self.g_pos = self.g_neg = 0.0
+            self.n_changes += 1
+            return True
+        self.var += (1.0 - math.exp(-dt_s / self.var_tau_s)) * (r * r - self.var)
+        return False
+
+    def state_dict(self) -> dict[str, float | int | None]:
+        return {"g_pos": self.g_pos, "g_neg": self.g_neg, "var": self.var,
+                "seen_s": self.seen_s, "n_changes": self.n_changes}
+
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`; missing keys (an older checkpoint): a fresh state."""
+        self.g_pos, self.g_neg = float(d.get("g_pos", 0.0)), float(d.get("g_neg", 0.0))
+        var = d.get("var")
+        self.var = None if var is None else float(var)
+        self.seen_s = float(d.get("seen_s", 0.0))
+        self.n_changes = int(d.get("n_changes", 0))
