@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/StateEstimate.msg"
   "msg/FaultEstimate.msg"
   "msg/ValveCommand.msg"
+  "msg/ValveHealth.msg"
   DEPENDENCIES std_msgs
 )
 

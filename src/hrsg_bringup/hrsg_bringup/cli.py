@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "hrsg_bringup.commands.sweep",
     "hrsg_bringup.commands.backfill",
     "hrsg_bringup.commands.identify",
+    "hrsg_bringup.commands.diagnose",
 )
 
 _REQUIRED = ("COMMAND", "HELP", "add_arguments", "main")

@@ -53,10 +53,12 @@ class GuardedObserver:
         self.last_verdict: Verdict | None = None
         self._held: StateEstimate | None = None
 
-    def step(self, meas: Measurement, phi_hat_prev: float, now_s: float) -> StateEstimate | None:
+    def step(self, meas: Measurement, phi_hat_prev: float, now_s: float,
+             leak_hat_kg_s: float = 0.0) -> StateEstimate | None:
         """Estimate of sample ``meas.sample_index``; None when the sample is dropped.
 
         ``now_s``: the caller's clock, s (sim time in lockstep, the node clock in realtime).
+        ``leak_hat_kg_s``: the diagnosis's leak of sample k-1 (SlidingModeObserver.step).
         """
         verdict = self.validator.check(meas, now_s)
         self.last_verdict = verdict
@@ -67,7 +69,7 @@ class GuardedObserver:
                                        else -1, phi_hat_prev)
         if self.smo is None:
             self.smo = make_observer(self.model_cfg, meas, self.smo_params, file=self.file)
-        est = self.smo.step(meas, phi_hat_prev)
+        est = self.smo.step(meas, phi_hat_prev, leak_hat_kg_s)
         self.monitor.check(est)
         if self.monitor.should_reinit:
             fresh = make_observer(self.model_cfg, meas, self.smo_params, file=self.file)

@@ -20,6 +20,9 @@ Discretisation (what :meth:`SlidingModeObserver.step` does at sample k, docs/CON
   K2 d7], [-lam2/delta2, -K3 (d2 + u)]]``), so the stiff injection gains never make RK4 unstable.
 * ``u = meas_k.u_cmd_kg_s`` (the command the valve held over the interval: exact zero-order hold)
   and ``phih = phi_hat_{k-1}`` (held), clipped to [0, 1].
+* Extension beyond the paper (issue #13): an optional additive leak ``leak_hat_kg_s`` (the
+  diagnosis's estimate of sample k-1, held) makes the effective spray ``(1 - phih) u + leak``;
+  the default 0.0 leaves every number of eq. 3 unchanged (bit for bit).
 * Disturbances d1..d7 and the measured output ``y`` are linearly interpolated between sample k-1
   and sample k (first-order hold, ``disturbance_interp: foh``): both samples are known when step k
   runs, and the FOH is the most accurate causal reconstruction of signals the plant sees as
@@ -118,6 +121,7 @@ class SlidingModeObserver:
         self._prev_y_c: float | None = None
         self._prev_d: Disturbances | None = None
         self._phi_used = 0.0
+        self._leak = 0.0
         self.last_substeps = 0
 
     def state_dict(self) -> dict[str, Any]:
@@ -137,11 +141,15 @@ class SlidingModeObserver:
 
     # -- dynamics ----------------------------------------------------------------------------
     def rhs(self, x1h: float, x2h: float, y_c: float | None, u_kg_s: float, phi_hat: float,
-            d: Disturbances) -> tuple[float, float]:
-        """Right-hand side of eq. 3 (``y_c=None``: no injection, open-loop model)."""
+            d: Disturbances, leak_hat_kg_s: float = 0.0) -> tuple[float, float]:
+        """Right-hand side of eq. 3 (``y_c=None``: no injection, open-loop model); effective
+        spray ``(1 - phi_hat) u + leak_hat_kg_s``."""
         p = self.model
         f1 = x1_rate_c_s(p, x1h, x2h, d)
-        f2 = x2_rate_c_s(p, x2h, (1.0 - phi_hat) * u_kg_s, d)
+        ue = (1.0 - phi_hat) * u_kg_s
+        if leak_hat_kg_s:
+            ue += leak_hat_kg_s
+        f2 = x2_rate_c_s(p, x2h, ue, d)
         if y_c is not None:
             e1 = y_c - x1h
             f1 += self.cfg.lam1_c_s * sat(e1 / self.cfg.delta1_c)
@@ -163,8 +171,12 @@ class SlidingModeObserver:
         return math.sqrt(det)  # complex pair: |lambda|^2 = det
 
     # -- the per-sample step -----------------------------------------------------------------
-    def step(self, meas: Measurement, phi_hat: float) -> StateEstimate:
-        """Propagate eq. 3 over [t_{k-1}, t_k] (module docstring) and return the estimate at t_k."""
+    def step(self, meas: Measurement, phi_hat: float,
+             leak_hat_kg_s: float = 0.0) -> StateEstimate:
+        """Propagate eq. 3 over [t_{k-1}, t_k] (module docstring) and return the estimate at t_k.
+
+        ``leak_hat_kg_s``: additive leak of the effective spray, kg/s (non-finite: 0)."""
+        self._leak = float(leak_hat_kg_s) if math.isfinite(leak_hat_kg_s) else 0.0
         phi = float(phi_hat) if math.isfinite(phi_hat) else self._phi_used
         phi = min(1.0, max(0.0, phi))
         y_ok = math.isfinite(meas.x1_c)
@@ -214,6 +226,8 @@ class SlidingModeObserver:
         lam1, lam2 = c.lam1_c_s, c.lam2_c_s
         dl1, dl2 = c.delta1_c, c.delta2_c
         ue = (1.0 - phi) * u
+        if self._leak:
+            ue += self._leak
         pa = d_prev.as_tuple()
         # [va, vb - va] per disturbance; the FOH value at alpha is va + alpha (vb - va)
         a1, a2, a3, a4, a5, a6, a7 = pa

@@ -1,0 +1,52 @@
+# Valve and outlet-transmitter diagnosis (hrsg_diagnosis, issue #13; beyond the paper).
+# Meaning, units and ranges: src/hrsg_diagnosis/hrsg_diagnosis/config.py. Method and limits:
+# docs/method-notes.md "Valve and sensor diagnosis". Thresholds measured on synthetic scenarios
+# (docs/results/diagnosis.md), not plant data.
+hrsg_diagnosis:
+  ros__parameters:
+    setpoint_c: -1.0            # -1 = setpoint_c of config/plant.yaml
+    publish_period_s: 1.0       # ValveHealth every this many s of sample time
+    summary_period_s: 5.0       # /diagnostics summary period (sample time), s
+    estimate:
+      sg_window_s: 30.0         # SG window of the effective-spray inversion, s (31 samples at 1 s)
+      sg_order: 3
+      u_span_max_kg_s: 1.0      # learn only while the command moved <= this within the window
+      u_low_kg_s: 0.8           # closed / low: command <= 10 % of range (leak learned; above: phi)
+      forgetting_tau_s: 300.0   # RLS memory, s
+      p0: 1.0
+      p_max: 100.0              # trace(P)/2 cap: windup guard while a parameter is unseen
+      noise_tau_s: 60.0         # running variance of the prediction error, s
+      phi_tol: 0.05             # phi std at which its confidence is 0.5
+      leak_tol_kg_s: 0.08       # leak std at which its confidence is 0.5 (1 % of range)
+    sensor:
+      window_s: 15.0            # x1 fit-residual window (frozen test), s (>= 15 samples)
+      noise_tau_s: 600.0        # learned healthy residual RMS time constant, s
+      frozen_ratio: 0.2         # frozen if the RMS < 0.2 x the learned healthy RMS
+      min_noise_c: 0.01         # arm the frozen test once the learned RMS >= this, degC
+      track_window_s: 120.0     # tracking / command-travel window (= the response test's), s
+      track_tol_c: 0.5          # the loop "tracks" if RMS |x1 - ref| <= this, degC
+      u_travel_min_kg_s: 0.5    # command travel needed to call the valve ineffective, kg/s
+    isolation:
+      min_confidence: 0.5
+      phi_warn: 0.1
+      stuck_window_s: 120.0     # response test window, s
+      stuck_travel_kg_s: 1.0    # command travel needed to judge the response, kg/s
+      stuck_slope_max: 0.2      # stuck if d(u_eff)/d(u) <= 0.2 over that window
+      stuck_confirm_s: 60.0     # stuck must persist this long, s
+      phi_excess: 0.1           # phi_hat <= -0.1 while spraying: more spray than commanded
+      phi_impossible: 0.2       # phi_hat > 1.2: no valve explains it
+      leak_warn_frac: 0.03      # 3 % of range (0.24 kg/s)
+      leak_impossible_frac: 0.05
+      clear_fraction: 0.7       # hysteresis: clear below 0.7 x the WARN threshold
+      confirm_s: 10.0
+      cold_margin_c: 1.0
+      closed_frac: 0.01
+      warmup_s: 120.0
+    trend:
+      bucket_s: 600.0           # one trend point per 10 min of confident estimates
+      min_bucket_fraction: 0.2
+      window_h: 24.0            # one daily load cycle; a longer window bends the line at an onset
+      min_points: 6
+      band_sigmas: 2.0
+      phi_threshold: 0.5        # maintenance threshold phi >= 0.5
+      leak_threshold_frac: 0.05 # maintenance threshold leak >= 5 % of range

@@ -1,0 +1,94 @@
+"""``hrsg diagnose``: valve and outlet-transmitter diagnosis of a recording, offline.
+
+::
+
+    hrsg diagnose BAG|CSV [--out DIR] [--tags FILE] [--setpoint C] [--force]
+
+Reads a bag directory (``/hrsg/measurement``) or a DCS historian CSV export (through the tag
+map) with :func:`hrsg_replay.bag_source.open_source`, runs the diagnosis of
+:mod:`hrsg_diagnosis` (config/diagnosis.yaml, config/plant.yaml) over every kept sample, and
+writes ``diagnosis.png``, ``diagnosis.md`` and ``diagnosis.json`` into ``--out`` (default
+``out/diagnose/<source name>``). The diagnosis needs only x1, the spray command and d1..d7;
+``--setpoint`` gives the outlet setpoint (default: config/diagnosis.yaml, i.e. plant.yaml's).
+Exit 0; 2 for a missing source, a recording without the needed topic or tags, a bad option or
+a bad config (one line naming what is missing; nothing written).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from hrsg_core.config import ConfigError
+from hrsg_core.rundir import check_out_dir
+
+COMMAND = "diagnose"
+HELP = ("diagnose the spray valve (loss of effectiveness, passing, stuck) and the outlet "
+        "transmitter from a bag or historian CSV; writes a plot, a summary and JSON")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("source", help="bag directory or historian CSV file (bag:DIR / csv:FILE)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default out/diagnose/<source name>)")
+    p.add_argument("--tags", type=Path, default=None,
+                   help="tag map of a CSV (default config/dcs_tags.yaml)")
+    p.add_argument("--setpoint", type=float, default=None,
+                   help="outlet setpoint, degC (default config/diagnosis.yaml)")
+    p.add_argument("--force", action="store_true", help="replace the outputs in a non-empty --out")
+
+
+def main(args: argparse.Namespace) -> int:
+    from hrsg_bags.errors import BagError
+    from hrsg_diagnosis.config import load_diagnosis_config
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+    from hrsg_diagnosis.outputs import write_outputs
+    from hrsg_diagnosis.timeline import Timeline
+    from hrsg_replay.bag_source import open_source
+
+    prog = "hrsg diagnose"
+    err = sys.stderr
+    path = Path(args.source.partition(":")[2] if args.source.startswith(("bag:", "csv:"))
+                else args.source)
+    if not path.exists():
+        print(f"{prog}: error: {path} does not exist (a bag directory or a CSV file)", file=err)
+        return 2
+    if args.setpoint is not None and not (math.isfinite(args.setpoint)
+                                          and 0.0 < args.setpoint < 700.0):
+        print(f"{prog}: error: --setpoint {args.setpoint} must be a temperature in (0, 700) "
+              "degC", file=err)
+        return 2
+    out = args.out if args.out is not None else Path("out/diagnose") / path.stem
+    try:
+        check_out_dir(out, force=args.force)
+        cfg = load_diagnosis_config()
+        if args.setpoint is not None:
+            cfg = replace(cfg, setpoint_c=float(args.setpoint))
+        diag = make_diagnoser(cfg)
+        source = open_source(args.source, tags=args.tags)
+    except (ConfigError, BagError, OSError, ValueError) as exc:
+        print(f"{prog}: error: {exc}", file=err)
+        return 2
+    if source.n_samples == 0:
+        why = (f"; first: {source.skipped[0].reason} {source.skipped[0].detail}".rstrip()
+               if source.skipped else "")
+        print(f"{prog}: error: {path}: no valid samples to diagnose (the diagnosis needs x1, "
+              f"the spray command and d1..d7; {len(source.skipped)} samples rejected{why})",
+              file=err)
+        return 2
+    tl = Timeline()
+    ref = diag.setpoint_c
+    for s in source.samples():
+        h = diag.step(s.meas, ref)
+        tl.add(h, s.meas.x1_c, ref, s.meas.u_cmd_kg_s)
+    skipped = [{"source_index": k.source_index, "t_s": k.t_s, "reason": k.reason,
+                "detail": k.detail} for k in source.skipped]
+    out.mkdir(parents=True, exist_ok=True)
+    files = write_outputs(tl, out, getattr(source, "description", str(path)), diag.forecast(),
+                          source.dt_s, skipped)
+    last = tl.records[-1]
+    print(f"{last.fault_class} ({last.class_confidence:.2f}): {last.message}")
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0

@@ -1,0 +1,316 @@
+"""Measure the valve and sensor diagnosis on seeded synthetic scenarios: docs/results/diagnosis.md.
+
+``python -m hrsg_bringup.tools.diagnosis_study [--out docs/results/diagnosis.md] [--quick]``
+runs every case of :data:`CASES` in the in-process closed loop (SMC + PINN, default
+formulation) with the diagnosis (:mod:`hrsg_diagnosis`) fed every sample and its leak estimate
+given to the observer (``ClosedLoop.run(leak_estimator=...)``), and writes: detection delay per
+case after the fault onset, the confusion table (true class x class published longest after
+onset), leak estimate error, x2_hat RMSE with and without the leak in the observer, false
+alarms over the 24 h healthy run, the forecast on the slow-degradation run at 25 / 50 / 75 %
+of the way to the threshold, and frozen-x1 detection on the fault matrix's case. Transmitter
+faults (frozen, drifting x1) are applied to the measurement the loop sees (the scenario schema
+has none). ``--quick`` skips the two long runs, ``--cases TEXT`` runs only the cases whose name
+contains TEXT. Every number is measured here on SYNTHETIC data.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hrsg_core.signals import Measurement, Truth
+from hrsg_diagnosis.diagnoser import make_diagnoser
+from hrsg_diagnosis.isolation import CLASSES, HEALTHY
+from hrsg_diagnosis.timeline import Timeline
+
+
+@dataclass(frozen=True)
+class Case:
+    """A scenario, the class it should be diagnosed as, the fault onset (s), and an optional
+    transmitter fault: ``("freeze", t0_s)`` or ``("drift", t0_s, rate_c_s)``."""
+
+    name: str
+    scenario: str
+    true_class: str
+    onset_s: float
+    sensor: tuple[Any, ...] | None = None
+    long: bool = False
+
+
+CASES: tuple[Case, ...] = (
+    Case("healthy", "healthy", HEALTHY, math.nan),
+    Case("healthy_24h (drift, 2 % mismatch)", "healthy_24h", HEALTHY, math.nan, long=True),
+    Case("valve degradation 1 h", "pareh_sar_valve_degradation_1h", "loss_of_effectiveness",
+         600.0),
+    Case("abrupt 0 -> 0.571", "abrupt_571", "loss_of_effectiveness", 900.0),
+    Case("2 % mismatch + degradation", "mismatch_2pct", "loss_of_effectiveness", 600.0),
+    Case("passing valve 5 %, low load", "passing_valve_5pct_lowload", "passing_valve", 1200.0),
+    Case("passing valve 10 %, low load", "passing_valve_10pct_lowload", "passing_valve", 1200.0),
+    Case("passing valve 15 %, low load", "passing_valve_15pct_lowload", "passing_valve", 1200.0),
+    Case("leak 15 % at shutdown", "leak_15_shutdown", "passing_valve", 600.0),
+    Case("stuck at 15 %", "stuck_valve", "stuck", 900.0),
+    Case("frozen x1", "frozen_x1", "sensor_fault_x1", 900.0, ("freeze", 900.0)),
+    Case("drifting x1 (-1 degC / 10 min)", "drifting_x1", "sensor_fault_x1", 900.0,
+         ("drift", 900.0, -1.0 / 600.0)),
+    Case("slow degradation, 4 days at 10 s", "slow_degradation_days", "loss_of_effectiveness",
+         43200.0, long=True),
+)
+#: The fault matrix's frozen-x1 case (docs/reliability.md): short_test, frozen from sample 150.
+FAULT_MATRIX_FROZEN = Case("fault matrix: x1 frozen from sample 150", "short_test",
+                           "sensor_fault_x1", 150.0, ("freeze", 150.0))
+#: Slow-degradation truth: phi 0 at 12 h -> 0.6 at 96 h; threshold 0.5 at 82 h.
+SLOW_ONSET_H, SLOW_THRESHOLD_H = 12.0, 82.0
+
+
+def sensor_fault(spec: tuple[Any, ...] | None) -> Callable[[Measurement], Measurement]:
+    """The transmitter fault applied to each measurement (identity for None)."""
+    if spec is None:
+        return lambda m: m
+    held: list[float] = []
+    if spec[0] == "freeze":
+        t0 = float(spec[1])
+
+        def freeze(m: Measurement) -> Measurement:
+            if m.t_s < t0:
+                return m
+            if not held:
+                held.append(m.x1_c)
+            return replace(m, x1_c=held[0])
+        return freeze
+    t0, rate = float(spec[1]), float(spec[2])
+    return lambda m: m if m.t_s < t0 else replace(m, x1_c=m.x1_c + rate * (m.t_s - t0))
+
+
+@dataclass
+class CaseResult:
+    """What one case measured."""
+
+    case: Case
+    timeline: Timeline
+    wall_s: float
+    dt_s: float
+    truth_leak_kg_s: np.ndarray
+    truth_phi: np.ndarray
+    x2_rmse_c: float
+    x2_rmse_no_leak_c: float
+    excursion_c: float
+    forecasts: list[dict[str, float]]
+    x2_error_c: np.ndarray
+
+    @property
+    def x2_rmse_last_600_s_c(self) -> float:
+        """x2_hat RMSE over the last 600 s of the run (the settled estimate)."""
+        t = self.timeline.column("t_s")
+        e = self.x2_error_c[t >= t[-1] - 600.0]
+        return float(np.sqrt(np.mean(e * e)))
+
+    @property
+    def x2_rmse_after_detection_c(self) -> float:
+        """x2_hat RMSE from the first published true class on (NaN if never published)."""
+        t_det = self.case.onset_s + self.detection_s
+        if not math.isfinite(t_det):
+            return math.nan
+        e = self.x2_error_c[self.timeline.column("t_s") >= t_det]
+        return float(np.sqrt(np.mean(e * e))) if e.size else math.nan
+
+    @property
+    def detection_s(self) -> float:
+        """Seconds from the onset to the first published true class (NaN if never)."""
+        c = self.case
+        if not math.isfinite(c.onset_s):
+            return math.nan
+        return self.timeline.first_time(c.true_class, c.onset_s) - c.onset_s
+
+    @property
+    def crossing_delay_s(self) -> float:
+        """Seconds from the time the true fault first reaches its WARN threshold (phi_warn or
+        leak_warn_frac of the range) to the first published true class after the onset
+        (negative: published before the truth got there; NaN if never)."""
+        diag = make_diagnoser()
+        iso = diag.cfg.isolation
+        t = self.timeline.column("t_s")
+        if self.case.true_class == "loss_of_effectiveness":
+            hit = np.nonzero(self.truth_phi >= iso.phi_warn)[0]
+        elif self.case.true_class == "passing_valve":
+            hit = np.nonzero(self.truth_leak_kg_s >= iso.leak_warn_frac * diag.u_max_kg_s)[0]
+        else:
+            return self.detection_s
+        if not hit.size:
+            return math.nan
+        t_cross = float(t[hit[0]])
+        return self.timeline.first_time(self.case.true_class, self.case.onset_s) - t_cross
+
+    def predicted(self) -> str:
+        """The class published longest after the onset (after warm-up for healthy runs)."""
+        t = self.timeline.column("t_s")
+        start = self.case.onset_s if math.isfinite(self.case.onset_s) else t[0]
+        counts: dict[str, float] = {}
+        for r in self.timeline.records:
+            if r.judged and r.t_s >= start:
+                counts[r.fault_class] = counts.get(r.fault_class, 0.0) + 1.0
+        return max(counts, key=lambda k: counts[k]) if counts else "(not judged)"
+
+
+def run_case(case: Case, *, feed_leak: bool = True) -> CaseResult:
+    """Run one case through the closed loop with the diagnosis (module docstring)."""
+    from hrsg_harness.closed_loop import ClosedLoop
+    from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+
+    scenario = load_scenario(resolve_scenario(case.scenario))
+    diag = make_diagnoser()
+    timeline = Timeline()
+    loop = ClosedLoop(scenario, "smc")
+    fault = sensor_fault(case.sensor)
+    measure = loop.plant.measure
+    leaks: list[float] = []
+    phis: list[float] = []
+    forecasts: list[dict[str, float]] = []
+    marks = [SLOW_ONSET_H + f * (SLOW_THRESHOLD_H - SLOW_ONSET_H) for f in (0.25, 0.5, 0.75)]
+
+    def faulty_measure() -> tuple[Measurement, Truth]:
+        meas, truth = measure()
+        return fault(meas), truth
+
+    def on_sample(meas: Measurement, x1_ref: float) -> float:
+        h = diag.step(meas, x1_ref)
+        timeline.add(h, meas.x1_c, x1_ref, meas.u_cmd_kg_s)
+        if case.scenario == "slow_degradation_days" and marks and meas.t_s >= marks[0] * 3600:
+            f = diag.phi_trend.forecast
+            forecasts.append({"t_h": meas.t_s / 3600.0, "fraction": 0.25 * (4 - len(marks)),
+                              "predicted_h": f.hours_to_threshold, "low_h": f.hours_low,
+                              "high_h": f.hours_high, "rate_per_h": f.rate_per_h,
+                              "true_h": SLOW_THRESHOLD_H - meas.t_s / 3600.0,
+                              "phi_fit": f.value})
+            marks.pop(0)
+        return diag.observer_leak_kg_s if feed_leak else 0.0
+
+    def keep_truth(meas: Measurement, truth: Truth, *_: Any) -> None:
+        leaks.append(truth.leak_frac * loop.model_cfg.valve.u_max_kg_s)
+        phis.append(truth.phi)
+
+    loop.plant.measure = faulty_measure  # type: ignore[method-assign]
+    t0 = time.perf_counter()
+    res = loop.run(on_sample=keep_truth, leak_estimator=on_sample)
+    wall = time.perf_counter() - t0
+    tr = res.trace
+    ok = tr["t_s"] >= scenario.warmup_s
+    x2_rmse = float(np.sqrt(np.mean((tr["x2_hat_c"][ok] - tr["x2_c"][ok]) ** 2)))
+    excursion = float(np.max(np.abs(tr["x1_c"][ok] - tr["x1_ref_c"][ok])))
+    return CaseResult(case, timeline, wall, scenario.dt_s, np.asarray(leaks), np.asarray(phis),
+                      x2_rmse, math.nan, excursion, forecasts, tr["x2_hat_c"] - tr["x2_c"])
+
+
+def leak_error_kg_s(r: CaseResult) -> float:
+    """Mean |leak_hat - leak| over the last quarter of the run, kg/s (NaN if no leak)."""
+    if r.case.true_class != "passing_valve":
+        return math.nan
+    hat = r.timeline.column("leak_hat_kg_s")
+    n = len(hat)
+    tail = slice(3 * n // 4, n)
+    return float(np.nanmean(np.abs(hat[tail] - r.truth_leak_kg_s[tail])))
+
+
+def _f(v: float, fmt: str = ".2f") -> str:
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def report(results: list[CaseResult], frozen: CaseResult | None, total_s: float) -> str:
+    """The markdown of docs/results/diagnosis.md."""
+    out = ["# Valve and sensor diagnosis: measured (synthetic data)", "",
+           "Produced by `python -m hrsg_bringup.tools.diagnosis_study` "
+           f"(in-process closed loop, SMC + PINN default, diagnosis config/diagnosis.yaml; "
+           f"{total_s:.0f} s wall on the shared 2-core machine). Every scenario is SYNTHETIC "
+           "(config/scenarios/, seeded); none is plant data. The diagnosis reads only the "
+           "measurement (x1, command, d1..d7) and the setpoint; its leak estimate is fed to "
+           "the observer.", "",
+           "## Per case", "",
+           "| case | true class | published longest after onset | detection delay, s (after "
+           "onset / after the truth reaches the WARN threshold) | leak error, kg/s | "
+           "x2_hat RMSE, degC (leak fed / not fed / fed, after detection / fed, last 600 s) | "
+           "WARN+ samples (episodes) | wall, s |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        n, ep = r.timeline.alarms(r.timeline.records[0].t_s if r.timeline.records else 0.0)
+        out.append(f"| {r.case.name} | {r.case.true_class} | {r.predicted()} | "
+                   f"{_f(r.detection_s, '.0f')} / {_f(r.crossing_delay_s, '.0f')} | "
+                   f"{_f(leak_error_kg_s(r), '.3f')} | "
+                   f"{_f(r.x2_rmse_c)} / {_f(r.x2_rmse_no_leak_c)} / "
+                   f"{_f(r.x2_rmse_after_detection_c)} / {_f(r.x2_rmse_last_600_s_c)} | "
+                   f"{n} ({ep}) | "
+                   f"{r.wall_s:.1f} |")
+    out += ["", "Detection delay: first sample whose published class is the true class, minus "
+            "the onset (the drift cannot be seen before it has grown). x2_hat RMSE after the "
+            "scenario's warm-up; 'not fed' = the same case with the observer's leak input at 0 "
+            "(the paper's observer).", "", "## Confusion table (cases)", "",
+            "| true \\ published | " + " | ".join(CLASSES) + " |",
+            "|---|" + "---|" * len(CLASSES)]
+    for true in CLASSES:
+        row = [sum(1 for r in results if r.case.true_class == true and r.predicted() == c)
+               for c in CLASSES]
+        if any(row) or any(r.case.true_class == true for r in results):
+            out.append(f"| {true} | " + " | ".join(str(v) for v in row) + " |")
+    healthy = [r for r in results if r.case.true_class == HEALTHY]
+    out += ["", "## False alarms (healthy runs)", ""]
+    for r in healthy:
+        warm = r.timeline.records[0].t_s if r.timeline.records else 0.0
+        n, ep = r.timeline.alarms(warm)
+        hours = (r.timeline.records[-1].t_s - warm) / 3600.0 if r.timeline.records else 0.0
+        out.append(f"- {r.case.name}: {n} WARN/ERROR samples in {ep} episodes over "
+                   f"{hours:.1f} simulated hours.")
+    slow = [r for r in results if r.forecasts]
+    if slow:
+        out += ["", "## Forecast on the slow degradation (phi 0 at 12 h -> threshold 0.5 at "
+                "82 h)", "", "| way to threshold | at, h | phi fit | rate, 1/h | predicted "
+                "time to threshold, h | band, h | true, h |", "|---|---|---|---|---|---|---|"]
+        for f in slow[0].forecasts:
+            out.append(f"| {f['fraction'] * 100:.0f} % | {f['t_h']:.1f} | {_f(f['phi_fit'], '.3f')}"
+                       f" | {_f(f['rate_per_h'], '.4f')} | {_f(f['predicted_h'], '.1f')} | "
+                       f"{_f(f['low_h'], '.1f')} .. {_f(f['high_h'], '.1f')} | "
+                       f"{f['true_h']:.1f} |")
+    if frozen is not None:
+        out += ["", "## Frozen x1 on the fault matrix's case", "",
+                f"short_test, x1 frozen from sample 150 (in-process): sensor_fault_x1 published "
+                f"{_f(frozen.detection_s, '.0f')} s after the freeze (the validator's "
+                "frozen-sample rule needs 120 samples). Excursion max |x1 - x1_ref| after "
+                f"warm-up: {frozen.excursion_c:.2f} degC in-process (the realtime graph's fault "
+                "matrix showed 8.70 degC): the diagnosis reports the fault, nothing acts on it "
+                "yet, so the excursion is the controller's, unchanged."]
+    return "\n".join(out) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; exit 0, or 2 for a bad argument."""
+    ap = argparse.ArgumentParser(prog="diagnosis_study", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="docs/results/diagnosis.md")
+    ap.add_argument("--quick", action="store_true", help="skip the 24 h and 4-day runs")
+    ap.add_argument("--cases", default="", help="only the cases whose name contains this")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    results: list[CaseResult] = []
+    for case in CASES:
+        if (case.long and args.quick) or args.cases not in case.name:
+            continue
+        r = run_case(case)
+        if case.true_class == "passing_valve":
+            r.x2_rmse_no_leak_c = run_case(case, feed_leak=False).x2_rmse_c
+        print(f"{case.name}: {r.predicted()} (delay {_f(r.detection_s, '.0f')} s), "
+              f"{r.wall_s:.1f} s", flush=True)
+        results.append(r)
+    frozen = run_case(FAULT_MATRIX_FROZEN)
+    text = report(results, frozen, time.perf_counter() - t0)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

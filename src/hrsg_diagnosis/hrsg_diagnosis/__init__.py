@@ -1,0 +1,1 @@
+"""hrsg_diagnosis: valve and outlet-sensor diagnosis beyond the paper (issue #13)."""

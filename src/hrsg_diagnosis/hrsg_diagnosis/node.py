@@ -1,0 +1,126 @@
+"""hrsg_diagnosis: the valve and outlet-transmitter diagnosis as a ROS 2 node.
+
+Run: ``python -m hrsg_diagnosis.node --ros-args --params-file config/diagnosis.yaml
+--params-file config/graph.yaml``. Algorithm parameters: the ``hrsg_diagnosis`` section of
+config/diagnosis.yaml (:data:`hrsg_diagnosis.config.PARAMETER_SPECS`); shell parameters: the
+``/**`` section of config/graph.yaml. A managed lifecycle node
+(:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the parameters and builds the
+diagnoser, ``activate`` enables the publishers.
+
+Subscribes ``/hrsg/measurement`` only (never the truth). Each measurement newer than the last
+processed one is diagnosed at once (:meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`); a
+``hrsg_msgs/ValveHealth`` goes out on ``/hrsg/valve_health`` every ``publish_period_s`` of
+sample time and whenever the class, the level or ``judged`` changes; the summary
+``hrsg_diagnosis: valve health`` (OK/WARN/ERROR, message, key values) goes on ``/diagnostics``
+every ``summary_period_s`` of sample time and on every level change.
+"""
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+
+from hrsg_core import names
+from hrsg_core.health import Level
+from hrsg_diagnosis import wording
+from hrsg_diagnosis.config import PARAMETER_SPECS, DiagnosisConfig
+from hrsg_diagnosis.diagnoser import Diagnoser, ValveHealth, make_diagnoser
+from hrsg_msgs.msg import PlantMeasurement
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
+from hrsg_plant_sim.model import load_model_config
+from hrsg_ros import diagnostics as diag
+from hrsg_ros import parameters as params
+from hrsg_ros import qos
+from hrsg_ros.convert import measurement_from_msg, stamp_from_seconds
+from hrsg_ros.entry import run_node
+from hrsg_ros.lifecycle import ShellNode
+
+_FIELDS = ("fault_class", "class_confidence", "judged", "phi_hat", "phi_std", "phi_confidence",
+           "leak_hat_kg_s", "leak_std_kg_s", "leak_confidence", "x1_residual_c",
+           "degradation_rate_per_h", "degradation_rate_std_per_h", "time_to_threshold_h",
+           "time_to_threshold_low_h", "time_to_threshold_high_h", "message")
+
+
+def health_to_msg(h: ValveHealth) -> ValveHealthMsg:
+    """ValveHealth dataclass -> hrsg_msgs/ValveHealth (same names; stamp = sample time)."""
+    msg = ValveHealthMsg()
+    msg.header.stamp = stamp_from_seconds(h.t_s)
+    msg.sample_index = int(h.sample_index)
+    msg.level = int(h.level)
+    for name in _FIELDS:
+        setattr(msg, name, getattr(h, name))
+    return msg
+
+
+def summary_values(h: ValveHealth) -> dict[str, object]:
+    """The key values of the /diagnostics summary."""
+    return {"class": h.fault_class, "confidence": h.class_confidence, "judged": h.judged,
+            "phi_hat": h.phi_hat, "phi_confidence": h.phi_confidence,
+            "leak_kg_s": h.leak_hat_kg_s, "leak_confidence": h.leak_confidence,
+            "time_to_threshold_h": h.time_to_threshold_h, "sample_index": h.sample_index}
+
+
+class DiagnosisNode(ShellNode):
+    """Measurement -> ValveHealth and the /diagnostics summary."""
+
+    def __init__(self) -> None:
+        super().__init__(names.NODE_DIAGNOSIS)
+
+    def configure(self) -> None:
+        """Parameters, diagnoser, publishers and the measurement input."""
+        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS)
+        algo = params.nested_parameters(params.declare_specs(self, PARAMETER_SPECS))
+        where = f"node {self.get_name()} parameters"
+        cfg = DiagnosisConfig.from_params(algo, where)
+        self._cfg = cfg
+        self._diag: Diagnoser = make_diagnoser(cfg, load_model_config(shell["model_config"]
+                                                                      or None))
+        depth = shell["qos_depth"]
+        self._pub = self.create_lifecycle_publisher(ValveHealthMsg, names.TOPIC_VALVE_HEALTH,
+                                                    qos.publisher_qos(depth))
+        self._diag_pub = self.create_lifecycle_publisher(
+            DiagnosticArray, names.TOPIC_DIAGNOSTICS, qos.diagnostics_qos())
+        self._sub = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                             self._on_measurement,
+                                             qos.input_qos(shell["timing_mode"], depth))
+        self._next = 0
+        self._last_pub_t: float | None = None
+        self._last_sum_t: float | None = None
+        self._last_key: tuple[str, int, bool] | None = None
+        self.last_health: ValveHealth | None = None
+        self.get_logger().info(f"valve diagnosis on {names.TOPIC_MEASUREMENT} -> "
+                               f"{names.TOPIC_VALVE_HEALTH}")
+
+    def _on_measurement(self, msg: PlantMeasurement) -> None:
+        meas = measurement_from_msg(msg)
+        if meas.sample_index < self._next:
+            return
+        self._next = meas.sample_index + 1
+        h = self._diag.step(meas)
+        self.last_health = h
+        key = (h.fault_class, h.level, h.judged)
+        changed = key != self._last_key
+        cfg = self._cfg
+        if (changed or self._last_pub_t is None
+                or h.t_s - self._last_pub_t >= cfg.publish_period_s - 1e-9):
+            self._pub.publish(health_to_msg(h))
+            self._last_pub_t = h.t_s
+        if ((self._last_key is None or h.level != self._last_key[1])
+                or self._last_sum_t is None
+                or h.t_s - self._last_sum_t >= cfg.summary_period_s - 1e-9):
+            report = wording.summary_report(Level(h.level), h.message, summary_values(h))
+            status = diag.to_diagnostic_status(report, wording.DIAG_VALVE_HEALTH, "")
+            self._diag_pub.publish(diag.to_diagnostic_array([status],
+                                                            stamp_from_seconds(h.t_s)))
+            self._last_sum_t = h.t_s
+        self._last_key = key
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point (``python -m hrsg_diagnosis.node`` and the ``node`` console script)."""
+    return run_node(DiagnosisNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Effective spray and outlet-temperature fit residual from measured signals only (no observer).
+
+:class:`SprayInversion` keeps the last Savitzky-Golay window of samples ``(t, dt, x1, u,
+d1..d7)`` and, once it is full, evaluates at the window's centre sample (the PINN's
+residual, :mod:`hrsg_pinn.estimator` ``default``):
+
+* x2 and dx2/dt from the x1 line of eq. 2 inverted (:func:`hrsg_plant_sim.model.
+  x2_from_x1_rate`; x1, x1', x1'', ``q = d3 - K1 d1`` and d7 from the SG fit, ``q'``/``d7'``
+  their SG derivatives)::
+
+      x2_m    = x1 + (x1'/K2 - K1 d1 + d3) / d7
+      x2dot_m = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2
+
+* the effective spray from the x2 line, affine in it (:func:`hrsg_plant_sim.model.
+  x2_rate_c_s`)::
+
+      u_eff_m = (x2dot_m - x2_rate(x2_m, 0, d)) / (x2_rate(x2_m, 1, d) - x2_rate(x2_m, 0, d))
+
+  paired with the command ``u_c = (u_k + u_k+1) / 2`` held around that sample.
+
+:class:`FitResidual` is the RMS residual of a degree-2 polynomial fit of x1 over a short
+window, scaled to an estimate of the transmitter noise std (zero for a frozen transmitter).
+A gap in time, a new sample period or a non-finite sample restarts both windows.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hrsg_core.signals import Disturbances, Measurement
+from hrsg_pinn.savgol import savgol_coefficients
+from hrsg_plant_sim.model import ModelParams, x2_from_x1_rate, x2_rate_c_s
+
+
+@dataclass(frozen=True)
+class SprayPoint:
+    """One inverted sample: time ``t_s`` of the evaluation sample, effective spray ``u_eff_kg_s``
+    implied by the measured x1, the command ``u_kg_s`` held around it, and the command span
+    (max - min) over the window, kg/s."""
+
+    t_s: float
+    u_eff_kg_s: float
+    u_kg_s: float
+    u_span_kg_s: float
+
+
+def window_samples(window_s: float, dt_s: float) -> int:
+    """Odd number of samples of a window of ``window_s`` seconds at period ``dt_s`` (>= 5)."""
+    return max(5, 2 * round(window_s / (2.0 * dt_s)) + 1)
+
+
+def _contiguous(prev: Measurement | None, meas: Measurement) -> bool:
+    """True if ``meas`` follows ``prev`` by exactly one sample period."""
+    return prev is not None and prev.dt_s == meas.dt_s and math.isclose(
+        meas.t_s - prev.t_s, meas.dt_s, rel_tol=1e-6, abs_tol=1e-9)
+
+
+def measurement_ok(meas: Measurement) -> bool:
+    """True if time, period, x1, command and d1..d7 are all finite (and dt_s > 0)."""
+    vals = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple())
+    return all(math.isfinite(float(v)) for v in vals) and meas.dt_s > 0.0
+
+
+class SprayInversion:
+    """Streaming effective-spray inversion (module docstring)."""
+
+    def __init__(self, model: ModelParams, window_s: float, order: int) -> None:
+        self.model = model
+        self.window_s = float(window_s)
+        self.order = int(order)
+        self._rows: deque[tuple[float, ...]] = deque()
+        self._last: Measurement | None = None
+        self._coef: dict[float, tuple[int, int, np.ndarray]] = {}
+
+    def reset(self) -> None:
+        """Forget the window (after a gap or bad input)."""
+        self._rows.clear()
+        self._last = None
+
+    def _plan(self, dt_s: float) -> tuple[int, int, np.ndarray]:
+        """(window samples, delay, SG weights for x1, x1', x1'' stacked) at ``dt_s``."""
+        plan = self._coef.get(dt_s)
+        if plan is None:
+            n = window_samples(self.window_s, dt_s)
+            delay = (n - 1) // 2
+            w = np.stack([savgol_coefficients(n, self.order, m, dt_s) for m in (0, 1, 2)])
+            plan = (n, delay, w)
+            self._coef[dt_s] = plan
+        return plan
+
+    def push(self, meas: Measurement) -> SprayPoint | None:
+        """Add sample ``meas`` (valid: :func:`measurement_ok`); the inverted point once the
+        window is full and the result is finite, else None."""
+        if not _contiguous(self._last, meas):
+            self._rows.clear()
+        self._last = meas
+        n, delay, w = self._plan(meas.dt_s)
+        self._rows.append((meas.t_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple()))
+        while len(self._rows) > n:
+            self._rows.popleft()
+        if len(self._rows) < n:
+            return None
+        raw = np.asarray(self._rows)
+        p = self.model
+        x1s, x1d, x1dd = w @ raw[:, 1]
+        q = raw[:, 5] - p.K1 * raw[:, 3]                   # d3 - K1 d1
+        qs, qd = w[:2] @ q
+        d7s, d7d = w[:2] @ raw[:, 9]
+        h = n - 1 - delay
+        dc = Disturbances(*raw[h, 3:10].tolist())
+        x2m = float(x2_from_x1_rate(p, float(x1s), float(x1d), dc))
+        x2dot = float(x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2)
+        base = x2_rate_c_s(p, x2m, 0.0, dc)
+        gain = x2_rate_c_s(p, x2m, 1.0, dc) - base
+        u_eff = (x2dot - base) / gain if gain != 0.0 else math.nan
+        u_win = raw[1:, 2]
+        point = SprayPoint(float(raw[h, 0]), float(u_eff), 0.5 * float(raw[h, 2] + raw[h + 1, 2]),
+                           float(u_win.max() - u_win.min()))
+        return point if math.isfinite(point.u_eff_kg_s) else None
+
+
+#: Fewest samples of the fit-residual window (12 degrees of freedom): white noise then falls
+#: below 0.2 x its std over a window with probability below 1e-8, and a frozen test at long
+#: sample periods waits for as many samples instead of judging on a few.
+FIT_MIN_SAMPLES = 15
+
+
+class FitResidual:
+    """RMS residual of a degree-2 least-squares fit of x1 over ``window_s`` (at least
+    :data:`FIT_MIN_SAMPLES` samples; module docstring).
+
+    :meth:`push` returns the residual std estimate in degC (RMS divided by
+    ``sqrt(1 - 3 / n)``, so white noise of std s gives about s) once the window is full, and
+    the newest sample's one-step residual ``x1_k - fit_k``."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = float(window_s)
+        self._x1: deque[float] = deque()
+        self._last: Measurement | None = None
+        self._hat: dict[float, np.ndarray] = {}
+
+    def reset(self) -> None:
+        """Forget the window."""
+        self._x1.clear()
+        self._last = None
+
+    def _residual_matrix(self, n: int) -> np.ndarray:
+        m = self._hat.get(n)
+        if m is None:
+            v = np.vander(np.arange(n, dtype=float) - (n - 1) / 2.0, 3, increasing=True)
+            m = np.eye(n) - v @ np.linalg.pinv(v)
+            self._hat[n] = m
+        return m
+
+    def push(self, meas: Measurement) -> tuple[float, float] | None:
+        """Add ``meas`` (valid); (noise std estimate, newest residual) in degC, or None."""
+        if not _contiguous(self._last, meas):
+            self._x1.clear()
+        self._last = meas
+        n = max(FIT_MIN_SAMPLES, window_samples(self.window_s, meas.dt_s))
+        self._x1.append(meas.x1_c)
+        while len(self._x1) > n:
+            self._x1.popleft()
+        if len(self._x1) < n:
+            return None
+        r = self._residual_matrix(n) @ np.asarray(self._x1)
+        rms = float(np.sqrt(np.mean(r * r) / (1.0 - 3.0 / n)))
+        return rms, float(r[-1])

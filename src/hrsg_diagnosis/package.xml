@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hrsg_diagnosis</name>
+  <version>0.1.0</version>
+  <description>Valve and outlet-sensor diagnosis: two-parameter [phi, leak] estimate, fault isolation, valve-health trend with a maintenance forecast, alarm levels, and the diagnosis node (ValveHealth, /diagnostics).</description>
+  <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_ros</exec_depend>
+  <exec_depend>hrsg_msgs</exec_depend>
+  <exec_depend>hrsg_plant_sim</exec_depend>
+  <exec_depend>hrsg_pinn</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

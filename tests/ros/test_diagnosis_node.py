@@ -1,0 +1,114 @@
+"""The diagnosis node (hrsg_diagnosis.node) in-process: lifecycle, ValveHealth on its own topic
+equal to the ROS-free core sample for sample, the summary on /diagnostics, a bad parameter
+failing configure. Needs hrsg_msgs built with ValveHealth (``make setup``)."""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+
+from hrsg_core import names
+from hrsg_core.paths import config_dir
+
+try:
+    from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
+except ImportError:  # hrsg_msgs not rebuilt yet
+    pytest.skip("hrsg_msgs has no ValveHealth yet: rebuild it (make setup)",
+                allow_module_level=True)
+
+CFG = config_dir()
+
+
+def _measurements(n: int) -> list:
+    from hrsg_harness.closed_loop import ClosedLoop
+    from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+
+    sc = load_scenario(resolve_scenario("passing_valve_15pct_lowload"), [f"duration_s={n}"])
+    out: list = []
+    ClosedLoop(sc, "smc").run(on_sample=lambda m, *_: out.append(m))
+    return out
+
+
+def _spin_until(executor, cond, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not cond():
+        executor.spin_once(timeout_sec=0.05)
+    assert cond(), "timed out"
+
+
+def _start(domain: int, extra: list[str]):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init(args=["--ros-args", "--params-file", str(CFG / "diagnosis.yaml"),
+                     "--params-file", str(CFG / "graph.yaml"), *extra], domain_id=domain)
+    from hrsg_diagnosis.node import DiagnosisNode
+
+    node = DiagnosisNode()
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    return rclpy, node, ex
+
+
+def test_node_publishes_what_the_core_computes(domain: int) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+    from hrsg_diagnosis.wording import DIAG_VALVE_HEALTH
+    from hrsg_msgs.msg import PlantMeasurement
+    from hrsg_ros import qos
+    from hrsg_ros.convert import measurement_to_msg
+
+    meas = _measurements(1600)
+    rclpy, node, ex = _start(domain, ["-p", "hrsg_diagnosis:publish_period_s:=10.0"])
+    try:
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        probe = rclpy.create_node("diag_probe")
+        ex.add_node(probe)
+        got: list = []
+        diags: list = []
+        probe.create_subscription(ValveHealthMsg, names.TOPIC_VALVE_HEALTH, got.append,
+                                  qos.publisher_qos(10000))
+        probe.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS, diags.append,
+                                  qos.diagnostics_qos())
+        pub = probe.create_publisher(PlantMeasurement, names.TOPIC_MEASUREMENT,
+                                     qos.publisher_qos(10000))
+        _spin_until(ex, lambda: pub.get_subscription_count() > 0, 30.0)
+        for m in meas:             # paced: the node's input depth must never overflow
+            pub.publish(measurement_to_msg(m))
+            _spin_until(ex, lambda k=m.sample_index: node.last_health is not None
+                        and node.last_health.sample_index == k, 10.0)
+        _spin_until(ex, lambda: bool(got) and got[-1].sample_index >= len(meas) - 10, 60.0)
+        core = make_diagnoser()
+        expected = {h.sample_index: h for h in (core.step(m) for m in meas)}
+        for msg in got:
+            h = expected[msg.sample_index]
+            assert msg.fault_class == h.fault_class and msg.level == h.level
+            assert (msg.leak_hat_kg_s == h.leak_hat_kg_s
+                    or (math.isnan(msg.leak_hat_kg_s) and math.isnan(h.leak_hat_kg_s)))
+        assert got[-1].fault_class == "passing_valve"
+        assert len(got) < len(meas) / 5            # every 10 s and on each change of class/level
+        statuses = [s for a in diags for s in a.status if s.name == DIAG_VALVE_HEALTH]
+        assert statuses and statuses[-1].level == bytes([got[-1].level])
+        assert any(kv.key == "leak_kg_s" for kv in statuses[-1].values)
+    finally:
+        node.finalize()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+def test_bad_parameter_fails_configure_with_one_line(domain: int, tmp_path: Path) -> None:
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    rclpy, node, ex = _start(domain, ["-p", "hrsg_diagnosis:isolation.phi_warn:=5.0"])
+    try:
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node.failure is not None and "isolation.phi_warn" in node.failure
+    finally:
+        node.finalize()
+        node.destroy_node()
+        rclpy.shutdown()
