@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from graph_helpers import hrsg_run_argv, lease, pid_alive
-from hrsg_bringup.orchestrator import child_environment
+from hrsg_ros.session import child_environment
 
 PID_LINE = re.compile(r"hrsg run: started (\S+) \(pid (\d+)\)")
 

@@ -11,7 +11,7 @@ import subprocess
 import time
 
 from graph_helpers import hrsg_run_argv, lease, pid_alive
-from hrsg_bringup.orchestrator import child_environment
+from hrsg_ros.session import child_environment
 from test_orchestrator import PID_LINE
 
 

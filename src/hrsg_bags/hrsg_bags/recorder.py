@@ -149,7 +149,8 @@ class BagRecorder:
 
     def publisher_counts(self) -> dict[str, int]:
         """Per topic, how many publishers the graph shows."""
-        return {t: self._node.count_publishers(t) for t in self._topics}
+        return {t: self._node.count_publishers(sub.topic_name)   # resolved (remapped) name
+                for t, sub in self._subscriptions.items()}
 
     def matched_publishers(self) -> dict[str, int]:
         """Per topic, how many publishers the recorder's subscription has MATCHED (reader side)."""
@@ -224,7 +225,7 @@ class BagRecorder:
             return
         for topic in self._topics:
             if topic not in self._matched:
-                n = self._node.count_publishers(topic)
+                n = self._node.count_publishers(self._subscriptions[topic].topic_name)
                 if n > 0:
                     self._matched.add(topic)
                     self._log(f"matched {topic} publishers={n}", False)

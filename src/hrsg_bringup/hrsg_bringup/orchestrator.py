@@ -2,9 +2,11 @@
 
 What :func:`run_graph` does, in order:
 
-1. Loads the scenario (with ``--set`` overrides) to know ``n_samples``; takes a ROS domain
-   (the user's ``ROS_DOMAIN_ID``/``--domain-id``, else a free random one in 1..101, see
-   :class:`~hrsg_ros.procs.DomainLease`) and keeps DDS on loopback.
+1. Loads the scenario (with ``--set`` overrides) to know ``n_samples``; claims a ROS domain
+   (:func:`hrsg_ros.isolation.claim_domain`: the user's ``ROS_DOMAIN_ID``/``--domain-id``,
+   refused with :class:`~hrsg_ros.isolation.DomainInUse` while another hrsg run or graph is
+   live there unless ``share_domain``; else a free random one in 1..101) and keeps DDS on
+   loopback. With ``share_domain`` every process runs in the namespace ``/hrsg_run_<id>``.
 2. Writes the run's parameter file ``run_params.yaml`` (timing mode, scenario, controller,
    formulation, rate, node parameter overrides), and starts ``python -m <pkg>.node
    --ros-args --params-file config/graph.yaml --params-file config/nodes.yaml --params-file
@@ -22,11 +24,11 @@ What :func:`run_graph` does, in order:
    (:func:`hrsg_core.metrics.compute_metrics`) and the plant's run statistics.
 
 Failures raise :class:`~hrsg_ros.session.GraphError` subclasses naming the node and showing
-its last log lines: a child that exits (:class:`NodeFailure`), a lifecycle transition that
-fails (:class:`TransitionError`), a graph that does not connect (:class:`ConnectTimeout`), a
-run that stalls or exceeds ``timeout_s`` (:class:`RunTimeout`). SIGINT/SIGTERM raise
-:class:`Interrupted` after the children are stopped. No child process outlives
-:func:`run_graph`.
+its last log lines (all in :mod:`hrsg_ros.session`): a child that exits (``NodeFailure``), a
+lifecycle transition that fails (``TransitionError``), a graph that does not connect
+(``ConnectTimeout``), a run that stalls or exceeds ``timeout_s`` (``RunTimeout``).
+SIGINT/SIGTERM raise ``Interrupted`` after the children are stopped. No child process
+outlives :func:`run_graph`.
 """
 from __future__ import annotations
 
@@ -44,20 +46,16 @@ from hrsg_core.config import ConfigError
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_ros.gate import format_required_subscribers, missing_endpoints, parse_links
-from hrsg_ros.procs import DomainLease, ManagedProcess
+from hrsg_ros.isolation import claim_domain
+from hrsg_ros.procs import ManagedProcess
 from hrsg_ros.session import (
     NODE_MODULES,
-    START_RETRY_S,
-    ConnectTimeout,
     GraphError,
     GraphSession,
-    Interrupted,
     NodeFailure,
     Respawner,
     RunTimeout,
     Signals,
-    TransitionError,
-    check_children,
     child_environment,
     dump_parameters,
     node_argv,
@@ -65,12 +63,6 @@ from hrsg_ros.session import (
     requested_domain,
     shell_depth,
 )
-
-__all__ = ["CONTROLLERS", "FORMULATIONS", "NODE_MODULES", "START_RETRY_S", "ConnectTimeout",
-           "GraphError", "GraphRunConfig", "GraphRunResult", "Interrupted", "NodeFailure",
-           "RunTimeout", "Signals", "TransitionError", "check_children", "child_environment",
-           "dump_parameters", "expected_endpoints", "node_argv", "params_files", "run_graph",
-           "run_parameters", "shell_depth", "split_overrides"]
 
 CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
 FORMULATIONS: tuple[str, ...] = ("paper", "default")
@@ -118,6 +110,8 @@ class GraphRunConfig:
     connect_timeout_s: float = 60.0
     stall_timeout_s: float = 60.0
     domain_id: int | None = None
+    #: run beside other graphs on the domain, in a namespace of its own (docs/graph.md)
+    share_domain: bool = False
     grace_s: float = 8.0
     node_parameters: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     #: realtime only: nodes restarted when their process exits (docs/reliability.md)
@@ -401,7 +395,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
     doc = run_parameters(cfg, scenario_file, scen_over, node_over)
     for warning in run_preflight(scenario_file, scen_over, doc):
         say(f"hrsg run: warning: {warning}")
-    with DomainLease.acquire(requested) as lease, Signals() as sigs, \
+    with claim_domain(requested, cfg.share_domain) as claim, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
         if names.NODE_PINN in cfg.respawn:
             # a respawned PINN resumes from its last checkpoint (hrsg_pinn.node reads it at start)
@@ -413,7 +407,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"
             + dump_parameters(doc))
         files = params_files(params_file)
-        env = child_environment(lease.domain_id)
+        env = child_environment(claim.domain_id)
         env[ENV_RESPAWN_COUNT] = "0"
         if cfg.respawn:
             # UDP loopback only: a SIGKILLed child leaves no shared-memory segment behind that
@@ -423,9 +417,10 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             f"{scenario.dt_s} s), "
             f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"
             + (f" at rate {cfg.rate}" if cfg.mode == names.REALTIME else "")
-            + f", ROS_DOMAIN_ID={lease.domain_id}")
-        with GraphSession("hrsg run", names.NODE_ORCHESTRATOR, lease.domain_id, sigs, say,
-                          cfg.connect_timeout_s, cfg.grace_s) as session:
+            + f", {claim.describe()}")
+        with GraphSession("hrsg run", names.NODE_ORCHESTRATOR, claim.domain_id, sigs, say,
+                          cfg.connect_timeout_s, cfg.grace_s,
+                          namespace=claim.namespace) as session:
             for name, module in NODE_MODULES.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
@@ -468,7 +463,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         metrics = compute_metrics(built, scenario, wall_s)
         return GraphRunResult(scenario=scenario, trace=built, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(trace.plant_status),
-                              received=dict(trace.received), domain_id=lease.domain_id,
+                              received=dict(trace.received), domain_id=claim.domain_id,
                               cpu_s=cpu_run, run_params=doc, params_files=files,
                               respawns=[dict(r) for r in trace.respawns])
 

@@ -124,7 +124,9 @@ class StartGate:
             missing = sorted(self._required.get(topic, set()) - seen_nodes)
             if missing:
                 why.append(f"{topic}: subscriber {', '.join(missing)} not discovered")
-            matched, seen = pub.get_subscription_count(), self._node.count_subscribers(topic)
+            # the publisher's resolved name: count_subscribers applies no remap rule
+            matched = pub.get_subscription_count()
+            seen = self._node.count_subscribers(pub.topic_name)
             need = max(seen, 1) if topic == TOPIC_MEASUREMENT else seen
             if matched < need:
                 why.append(f"{topic}: {matched} of {need} subscribers matched")

@@ -1,7 +1,8 @@
 """The lifecycle manager side: ChangeState/GetState clients and a non-blocking bring-up.
 
 As nav2's lifecycle_manager: each managed node is driven through its transitions over
-``/<node>/change_state`` and ``/<node>/get_state`` (lifecycle_msgs). :class:`Bringup` steps
+``<node>/change_state`` and ``<node>/get_state`` (lifecycle_msgs; relative names, resolved in
+the manager node's namespace, which is the run's). :class:`Bringup` steps
 one node through a list of transitions without blocking the caller's spin loop; a lost reply
 is recovered by asking the node's state again (so a transition is never sent twice), and a
 refused transition raises :class:`TransitionFailure` naming the node and the transition.
@@ -42,8 +43,8 @@ class LifecycleClient:
 
     def __init__(self, node: Any, target: str) -> None:
         self.target = target
-        self._get = node.create_client(GetState, f"/{target}/get_state")
-        self._change = node.create_client(ChangeState, f"/{target}/change_state")
+        self._get = node.create_client(GetState, f"{target}/get_state")
+        self._change = node.create_client(ChangeState, f"{target}/change_state")
 
     def ready(self) -> bool:
         """True once both services are discovered (the node process is up)."""

@@ -10,8 +10,10 @@ so no child outlives the run. Should the orchestrator
 itself be killed (SIGKILL cannot be handled), the kernel sends each child SIGTERM
 (``PR_SET_PDEATHSIG``), which the nodes handle as a clean shutdown.
 
-:class:`DomainLease` picks a ROS_DOMAIN_ID no other ``hrsg run`` on this machine holds, using
-``flock`` on ``/tmp/hrsg-ros-domain-<id>.lock`` (released automatically if the process dies).
+:class:`DomainLease` claims a ROS_DOMAIN_ID among the hrsg runs of this machine with ``flock`` on
+``/tmp/hrsg-ros-domain-<id>.lock`` (released automatically if the process dies): an exclusive
+lock for a run with the plain names (the holder's pid in the file), a shared one for runs in a
+namespace of their own (:mod:`hrsg_ros.isolation`).
 """
 from __future__ import annotations
 
@@ -62,10 +64,16 @@ LOCK_DIR = Path("/tmp")
 
 
 class DomainLease:
-    """An exclusive claim on a ROS_DOMAIN_ID among the hrsg processes of this machine."""
+    """A claim on a ROS_DOMAIN_ID among the hrsg processes of this machine.
 
-    def __init__(self, domain_id: int, handle: IO[str] | None) -> None:
+    ``how``: ``leased`` (exclusive lock taken by this process), ``inherited`` (the exclusive
+    lock is held by an ancestor process, which handed the domain down), ``shared`` (shared lock,
+    or none while a run with the plain names holds the exclusive one).
+    """
+
+    def __init__(self, domain_id: int, handle: IO[str] | None, how: str = "leased") -> None:
         self.domain_id = domain_id
+        self.how = how
         self._handle = handle
 
     @staticmethod
@@ -73,30 +81,45 @@ class DomainLease:
         return LOCK_DIR / f"hrsg-ros-domain-{domain_id}.lock"
 
     @classmethod
-    def _try(cls, domain_id: int) -> IO[str] | None:
+    def _try(cls, domain_id: int, shared: bool = False) -> IO[str] | None:
         path = cls.lock_path(domain_id)
         try:
             handle = open(path, "a+")
         except OSError:
             return None
         try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(handle.fileno(), (fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+                        | fcntl.LOCK_NB)
         except OSError:
             handle.close()
             return None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"{os.getpid()}\n")
-        handle.flush()
+        if not shared:
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"{os.getpid()}\n")
+            handle.flush()
         return handle
+
+    @classmethod
+    def holder(cls, domain_id: int) -> int | None:
+        """The pid an exclusive holder wrote into the lock file (None: none written)."""
+        try:
+            text = cls.lock_path(domain_id).read_text().strip()
+        except OSError:
+            return None
+        return int(text) if text.isdigit() else None
+
+    @staticmethod
+    def _check_range(domain_id: int) -> None:
+        if not 0 <= domain_id <= 232:
+            raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {domain_id}")
 
     @classmethod
     def acquire(cls, requested: int | None = None) -> DomainLease:
         """``requested`` as given (locked if free, used anyway if not: the user chose it), else a
         random free id in 1..101. Raises RuntimeError when every id is taken."""
         if requested is not None:
-            if not 0 <= requested <= 232:
-                raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {requested}")
+            cls._check_range(requested)
             return cls(requested, cls._try(requested))
         ids = list(DOMAIN_RANGE)
         random.SystemRandom().shuffle(ids)
@@ -108,9 +131,29 @@ class DomainLease:
                            f"{DOMAIN_RANGE.start}..{DOMAIN_RANGE.stop - 1} "
                            f"(lock files {LOCK_DIR}/hrsg-ros-domain-*.lock)")
 
+    @classmethod
+    def claim(cls, requested: int, *, share: bool) -> DomainLease | None:
+        """The user's domain ``requested`` (0..232, else ValueError). ``share``: a shared lock if
+        no exclusive holder, else no lock (never None). Not shared: the exclusive lock, or the
+        lease of the ancestor process holding it (``inherited``); None while anyone else
+        holds the lock."""
+        cls._check_range(requested)
+        if share:
+            return cls(requested, cls._try(requested, shared=True), "shared")
+        handle = cls._try(requested)
+        if handle is not None:
+            return cls(requested, handle)
+        pid = cls.holder(requested)
+        if pid is not None and pid in ancestors():
+            return cls(requested, None, "inherited")
+        return None
+
     def release(self) -> None:
         if self._handle is not None:
             try:
+                if self.how == "leased":
+                    self._handle.seek(0)
+                    self._handle.truncate()
                 fcntl.flock(self._handle.fileno(), fcntl.LOCK_UN)
             finally:
                 self._handle.close()
@@ -121,6 +164,18 @@ class DomainLease:
 
     def __exit__(self, *exc: object) -> None:
         self.release()
+
+
+def ancestors(pid: int | None = None) -> list[int]:
+    """``pid`` (default: this process) and its ancestors up to init, from /proc."""
+    out = [os.getpid() if pid is None else pid]
+    while out[-1] > 1 and len(out) < 256:
+        try:
+            stat = Path(f"/proc/{out[-1]}/stat").read_text()
+        except OSError:
+            break
+        out.append(int(stat.rsplit(")", 1)[1].split()[1]))
+    return out
 
 
 class ManagedProcess:

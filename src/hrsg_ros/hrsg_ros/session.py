@@ -18,6 +18,8 @@ clients that subscribe on :attr:`GraphSession.node`. In order:
    then the processes added with ``last=True`` (the recorder).
 
 Failures raise :class:`GraphError` subclasses naming the node, with its last log lines.
+A session with a :class:`~hrsg_ros.isolation.RunNamespace` runs every process (and its own
+node) in that namespace: the data of a run never reaches another run on the same domain.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import math
 import os
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -37,6 +40,7 @@ from hrsg_core import names
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_ros.diagnostics import RESPAWN_ENV
+from hrsg_ros.isolation import RunNamespace
 from hrsg_ros.manager import Bringup, LifecycleClient, TransitionFailure
 from hrsg_ros.procs import ManagedProcess, stop_all
 
@@ -173,6 +177,17 @@ def shell_depth() -> int:
     return int(load_ros_parameters("/**", config_path("graph.yaml"))["qos_depth"])
 
 
+def _error_tail(proc: ManagedProcess, wait_s: float = 2.0) -> list[str]:
+    """``proc``'s last lines once one says "error" (the node logs it before it answers the
+    transition, the reader thread may not have read it yet), or after ``wait_s``."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        tail = proc.tail(wait_s=0.5)
+        if any("error" in line.lower() for line in tail) or time.monotonic() > deadline:
+            return tail
+        time.sleep(0.02)
+
+
 def check_children(procs: Sequence[ManagedProcess], when: str) -> None:
     """Raise :class:`NodeFailure` (name, exit status, last log lines) for the first child that
     has exited; ``when`` says what the graph was doing."""
@@ -183,11 +198,15 @@ def check_children(procs: Sequence[ManagedProcess], when: str) -> None:
 
 
 class GraphSession:
-    """One graph of node processes and the session's own rclpy node (module docstring)."""
+    """One graph of node processes and the session's own rclpy node (module docstring).
+
+    ``namespace``: the run's namespace, applied to the session's node and to every process
+    added (the plain names by default).
+    """
 
     def __init__(self, label: str, node_name: str, domain_id: int, sigs: Signals,
                  say: Callable[[str], None], connect_timeout_s: float = 60.0,
-                 grace_s: float = 8.0) -> None:
+                 grace_s: float = 8.0, namespace: RunNamespace | None = None) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
@@ -200,8 +219,11 @@ class GraphSession:
         self.connect_timeout_s = connect_timeout_s
         self.grace_s = grace_s
         self._rclpy = rclpy
+        self.namespace = namespace if namespace is not None else RunNamespace()
         self.context = Context()
+        ros_args = self.namespace.ros_args()
         rclpy.init(context=self.context, domain_id=domain_id,
+                   args=[label, *ros_args] if ros_args else None,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(node_name, context=self.context)
         self.executor = make_executor(self.context)
@@ -213,13 +235,35 @@ class GraphSession:
         self._pending: list[Bringup] = []
         self.respawner: Respawner | None = None
         self.t0 = time.monotonic()
+        self._params_dir: tempfile.TemporaryDirectory[str] | None = None
+        self._params_copies: dict[Path, Path] = {}
 
     # --- processes ------------------------------------------------------------------------
     def add(self, proc: ManagedProcess, *, last: bool = False) -> ManagedProcess:
-        """Add a managed node process (lifecycle order = order of adding)."""
+        """Add a managed node process (lifecycle order = order of adding). In a namespace, its
+        ``--params-file`` files are replaced by namespaced copies and it gets the namespace
+        arguments."""
+        if self.namespace.namespace:
+            argv = list(proc.argv)
+            for i, arg in enumerate(argv[:-1]):
+                if arg == "--params-file":
+                    argv[i + 1] = str(self._namespaced_params(Path(argv[i + 1])))
+            proc.argv = argv + self.namespace.ros_args()
         (self.last if last else self.procs).append(proc)
         self._clients[proc.name] = LifecycleClient(self.node, proc.name)
         return proc
+
+    def _namespaced_params(self, path: Path) -> Path:
+        """A copy of the parameter file ``path`` with its node keys in the run's namespace."""
+        if self._params_dir is None:
+            self._params_dir = tempfile.TemporaryDirectory(prefix="hrsg-ns-params-")
+        out = Path(self._params_dir.name) / f"{len(self._params_copies)}-{path.name}"
+        if path not in self._params_copies:
+            doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+            out.write_text(dump_parameters({self.namespace.params_key(str(k)): v
+                                            for k, v in doc.items()}), encoding="utf-8")
+            self._params_copies[path] = out
+        return self._params_copies[path]
 
     def all_procs(self) -> list[ManagedProcess]:
         return self.procs + self.last
@@ -255,7 +299,7 @@ class GraphSession:
             return bringup.step()
         except TransitionFailure as exc:
             proc = next(p for p in self.all_procs() if p.name == exc.node)
-            raise TransitionError(exc, proc.tail(wait_s=0.5)) from None
+            raise TransitionError(exc, _error_tail(proc)) from None
 
     def deadline(self) -> float:
         """When the connect timeout ends (counted from :meth:`launch`)."""
@@ -285,11 +329,12 @@ class GraphSession:
     # --- data flow ------------------------------------------------------------------------
     def start_flow(self, missing: Callable[[], list[str]], service: str,
                    guard: Callable[[], None] | None = None, noun: str = "graph") -> None:
-        """Wait until ``missing()`` is empty, then call the std_srvs/Trigger ``service`` until
-        it accepts. ``guard()`` may raise to abort (called every loop)."""
+        """Wait until ``missing()`` is empty, then call the std_srvs/Trigger ``service`` (its
+        plain name, resolved in the run's namespace) until it accepts. ``guard()`` may raise to
+        abort (called every loop)."""
         from std_srvs.srv import Trigger
 
-        client = self.node.create_client(Trigger, service)
+        client = self.node.create_client(Trigger, self.namespace.resolve(service))
         future: Any = None
         asked = 0.0
         last_reply = ""
@@ -336,6 +381,8 @@ class GraphSession:
                 self.node.destroy_node()
             finally:
                 self._rclpy.try_shutdown(context=self.context)
+                if self._params_dir is not None:
+                    self._params_dir.cleanup()
 
     def __enter__(self) -> GraphSession:
         return self

@@ -3,9 +3,10 @@
 ::
 
     hrsg replay BAG [--nodes observer,pinn,controller] [--controller smc|pid|pi|smc-nofault]
-        [--formulation paper|default] [--scenario NAME|FILE | --setpoint-c C] [--params FILE]
+        [--formulation paper|default] [--estimator pinn|rls|ekf]
+        [--scenario NAME|FILE | --setpoint-c C] [--params FILE]
         [--record OUT] [--out DIR] [--in-process] [--max-samples N] [--shadow] [--check]
-        [--domain-id N] [--timeout S] [--window N] [--no-plots]
+        [--domain-id N [--share-domain]] [--timeout S] [--window N] [--no-plots]
 
 Feeds the bag's /hrsg/measurement (x1, disturbances, valve command and position) to the chosen
 nodes, started as separate processes (:func:`hrsg_replay.graph_replay.run_replay_graph`), in
@@ -58,6 +59,8 @@ def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
                    help="controller computing the shadow recommendation (default smc)")
     p.add_argument("--formulation", default="default", choices=FORMULATIONS,
                    help="PINN and controller formulation (default: default)")
+    p.add_argument("--estimator", default="pinn", metavar="pinn|rls|ekf",
+                   help="fault estimator of the pinn node (default pinn, the paper's online PINN)")
     sp = p.add_mutually_exclusive_group()
     sp.add_argument("--scenario", default=None,
                     help="take the controller's setpoint schedule from this scenario")
@@ -84,6 +87,9 @@ def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
                         "1..101)")
+    from hrsg_bringup.commands.run import add_share_domain_argument
+
+    add_share_domain_argument(p)
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="fail if the graph replay takes longer than S wall seconds")
     p.add_argument("--connect-timeout", type=float, default=60.0, metavar="S")
@@ -184,8 +190,12 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
         return 2
     try:
         cfg = ReplayConfig(nodes=parse_nodes(args.nodes), controller=args.controller,
-                              formulation=args.formulation, scenario=args.scenario,
+                              formulation=args.formulation, estimator=args.estimator,
+                              scenario=args.scenario,
                               setpoint_c=args.setpoint_c, params_file=args.params)
+        from hrsg_pinn.estimators import load_peer_config
+
+        load_peer_config()           # config/estimators.yaml, read by the estimator
         if args.max_samples is not None and args.max_samples < 1:
             raise ConfigError("--max-samples", str(args.max_samples), "must be >= 1")
         from hrsg_core.rundir import check_outputs
@@ -206,12 +216,13 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
                 write_replay_bag(result, args.record)
         else:
             from hrsg_bringup.commands.run import graph_failure
-            from hrsg_bringup.orchestrator import GraphError
+            from hrsg_ros.session import GraphError
 
             try:
                 result = run_replay_graph(spec, cfg, tags=tags, dt_s=dt_s,
                                           max_samples=args.max_samples,
                                              record_dir=args.record, domain_id=args.domain_id,
+                                             share_domain=args.share_domain,
                                              connect_timeout_s=args.connect_timeout,
                                              timeout_s=args.timeout, window=args.window)
             except GraphError as exc:

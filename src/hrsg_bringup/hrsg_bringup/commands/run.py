@@ -4,8 +4,9 @@
 
     hrsg run --scenario NAME|FILE --controller smc|pid|pi|smc-oracle|smc-nofault
              [--formulation paper|default] [--estimator pinn|rls|ekf]
-             [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR] [--set key=value ...] [--timeout S]
-             [--domain-id N] [--no-compare] [--no-plots]
+             [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR]
+             [--set key=value ...] [--timeout S]
+             [--domain-id N [--share-domain]] [--no-compare] [--no-plots]
              [--respawn NODE,...|all [--respawn-delay S] [--max-respawns N]]
 
 Starts hrsg_plant_sim, hrsg_observer, hrsg_pinn and hrsg_controller as separate processes
@@ -45,11 +46,8 @@ from typing import Any
 from hrsg_bringup.orchestrator import (
     CONTROLLERS,
     FORMULATIONS,
-    GraphError,
     GraphRunConfig,
     GraphRunResult,
-    Interrupted,
-    dump_parameters,
     run_graph,
     split_overrides,
 )
@@ -57,6 +55,7 @@ from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import add_output_arguments
 from hrsg_plant_sim.scenario import list_scenarios
+from hrsg_ros.session import GraphError, Interrupted, dump_parameters
 
 COMMAND = "run"
 HELP = "run one scenario through the ROS 2 node graph (one process per node)"
@@ -98,6 +97,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
                         "1..101)")
+    add_share_domain_argument(p)
     p.add_argument("--respawn", default="", metavar="NODE[,NODE]",
                    help="realtime: restart these nodes (hrsg_observer, hrsg_pinn, hrsg_controller, "
                         "or 'all') when their process exits (docs/reliability.md)")
@@ -108,6 +108,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-compare", action="store_true",
                    help="skip the in-process PID comparison run of the figures")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
+
+
+def add_share_domain_argument(p: argparse.ArgumentParser) -> None:
+    """``--share-domain`` (``hrsg run``, ``hrsg replay``): docs/graph.md, Isolation."""
+    p.add_argument("--share-domain", action="store_true",
+                   help="run beside other hrsg graphs on the same ROS_DOMAIN_ID, every node in "
+                        "a namespace of its own (/hrsg_run_<id>); without it a domain where "
+                        "another hrsg run or graph is live is refused (exit 2)")
 
 
 def _graph_block(res: GraphRunResult, cfg: GraphRunConfig) -> dict[str, Any]:
@@ -205,7 +213,7 @@ def main(args: argparse.Namespace) -> int:
                              mode=args.mode, rate=args.rate,
                              overrides=tuple(args.overrides), record_dir=args.record,
                              timeout_s=args.timeout, connect_timeout_s=args.connect_timeout,
-                             domain_id=domain_id,
+                             domain_id=domain_id, share_domain=args.share_domain,
                              respawn=_respawn_nodes(args.respawn),
                              respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns)
         split_overrides(cfg.overrides)

@@ -16,7 +16,9 @@ worst outlet-temperature excursion max |x1 - x1_ref| after warm-up (true x1, /hr
 tests/ros/test_fault_injection.py uses the same functions. The path and option cases
 (:data:`PATH_CASES`: an ``--out`` below a file, an unwritable ``--record`` directory, ...) run
 ``hrsg run`` as a user does and record its exit status, first error line and time to refuse;
-``--paths-only`` prints only that table.
+``--paths-only`` prints only that table. The concurrent-graph case
+(:mod:`hrsg_bringup.tools.concurrent_graphs`: two runs on one ``ROS_DOMAIN_ID``, the
+refusals) closes the document; ``--concurrent-only`` prints only that table.
 """
 from __future__ import annotations
 
@@ -405,6 +407,26 @@ Realtime mode (in lockstep a dropped sample stalls the loop).
 """
 
 
+CONCURRENT_HEADER = """
+## Two graphs on one ROS_DOMAIN_ID (`--share-domain`)
+
+`python -m hrsg_bringup.tools.fault_matrix --concurrent-only`
+(`hrsg_bringup.tools.concurrent_graphs`, checked by tests/ros/test_concurrent_graphs.py).
+A run with the plain names refuses a user-given domain held by another hrsg run or with an
+hrsg node live on it (exit 2, nothing started); `--share-domain` runs in its own namespace
+(docs/graph.md, Isolation). *Wall time* includes the CLI's start (imports, preflight).
+
+"""
+
+
+def concurrent_table() -> str:
+    """The concurrent-graph case, run now, as markdown."""
+    from hrsg_bringup.tools.concurrent_graphs import format_case, run_concurrent_case
+
+    with tempfile.TemporaryDirectory(prefix="hrsg-concurrent-") as tmp:
+        return CONCURRENT_HEADER + format_case(run_concurrent_case(Path(tmp)))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from hrsg_ros.procs import DomainLease
 
@@ -415,9 +437,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--echo", action="store_true", help="print every line of the runs")
     p.add_argument("--paths-only", action="store_true",
                    help="print only the path and option cases (writes nothing)")
+    p.add_argument("--concurrent-only", action="store_true",
+                   help="print only the concurrent-graph case (writes nothing)")
     a = p.parse_args(argv)
     if a.paths_only:
         print(PATH_HEADER + format_path_rows(run_path_cases()))
+        return 0
+    if a.concurrent_only:
+        print(concurrent_table())
         return 0
     with DomainLease.acquire(None) as dom:
         t0 = time.monotonic()
@@ -437,7 +464,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "recorded bag. The excursion (true x1, after the 50 s warm-up) is per run, so the "
             "three kill rows share it. The frozen sensor is rejected only after "
             "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml).\n\n"
-            + table + PATH_HEADER + format_path_rows(run_path_cases()))
+            + table + PATH_HEADER + format_path_rows(run_path_cases()) + concurrent_table())
     a.out.write_text(text)
     print(text)
     return 0
