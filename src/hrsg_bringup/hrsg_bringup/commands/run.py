@@ -2,12 +2,12 @@
 
 ::
 
-    hrsg run --scenario NAME|FILE --controller smc|pid|pi|smc-oracle|smc-nofault
+    hrsg run --scenario NAME|FILE --controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-oracle|smc-nofault
              [--formulation paper|default] [--estimator pinn|rls|ekf]
              [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR]
              [--set key=value ...] [--timeout S]
              [--domain-id N [--share-domain]] [--no-compare] [--no-plots]
-             [--respawn NODE,...|all [--respawn-delay S] [--max-respawns N]]
+             [--respawn NODE,...|all | --no-respawn] [--respawn-delay S] [--max-respawns N]
 
 Starts hrsg_plant_sim, hrsg_observer, hrsg_pinn and hrsg_controller as separate processes
 (:mod:`hrsg_bringup.orchestrator`), waits until the graph is connected, starts the plant,
@@ -98,9 +98,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
                         "1..101)")
     add_share_domain_argument(p)
-    p.add_argument("--respawn", default="", metavar="NODE[,NODE]",
+    p.add_argument("--respawn", default=None, metavar="NODE[,NODE]",
                    help="realtime: restart these nodes (hrsg_observer, hrsg_pinn, hrsg_controller, "
-                        "or 'all') when their process exits (docs/reliability.md)")
+                        "or 'all') when their process exits (default in realtime: all; "
+                        "docs/reliability.md)")
+    p.add_argument("--no-respawn", action="store_true",
+                   help="realtime: a node that exits fails the run (no restart)")
     p.add_argument("--respawn-delay", type=float, default=1.0, metavar="S",
                    help="wait S seconds before a respawn (default 1)")
     p.add_argument("--max-respawns", type=int, default=3, metavar="N",
@@ -189,10 +192,20 @@ def graph_failure(prog: str, exc: GraphError) -> int:
     return 1
 
 
-def _respawn_nodes(text: str) -> tuple[str, ...]:
+def respawn_nodes(args: argparse.Namespace) -> tuple[str, ...]:
+    """The nodes to respawn: ``--respawn`` as given, none with ``--no-respawn`` or in lockstep,
+    else (realtime) every respawnable node. Raises ConfigError for both options at once."""
+    from hrsg_core.config import ConfigError
     from hrsg_harness.preflight import RESPAWNABLE
 
-    items = [t.strip() for t in text.split(",") if t.strip()]
+    if args.no_respawn:
+        if args.respawn is not None:
+            raise ConfigError("--no-respawn", "--respawn " + args.respawn,
+                              "give either --respawn NODE,... or --no-respawn")
+        return ()
+    if args.respawn is None:
+        return tuple(RESPAWNABLE) if args.mode == "realtime" else ()
+    items = [t.strip() for t in args.respawn.split(",") if t.strip()]
     return tuple(RESPAWNABLE) if items == ["all"] else tuple(items)
 
 
@@ -214,7 +227,7 @@ def main(args: argparse.Namespace) -> int:
                              overrides=tuple(args.overrides), record_dir=args.record,
                              timeout_s=args.timeout, connect_timeout_s=args.connect_timeout,
                              domain_id=domain_id, share_domain=args.share_domain,
-                             respawn=_respawn_nodes(args.respawn),
+                             respawn=respawn_nodes(args),
                              respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns)
         split_overrides(cfg.overrides)
         load_peer_config()           # config/estimators.yaml, read by the estimator node

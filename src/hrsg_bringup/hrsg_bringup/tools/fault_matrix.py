@@ -345,9 +345,11 @@ HEADER = """# Reliability: respawn, fault injection, the fault matrix
 Produced by `python -m hrsg_bringup.tools.fault_matrix --out docs/reliability.md` (numbers of the
 last run below; tests/ros/test_fault_injection.py checks the same cases with bounds).
 
-## Respawn (`hrsg run --respawn NODE,...|all [--respawn-delay S] [--max-respawns N]`)
+## Respawn (`hrsg run --mode realtime [--respawn NODE,...|all | --no-respawn]`)
 
-* Realtime mode only; `hrsg_observer`, `hrsg_pinn`, `hrsg_controller` may be respawned
+* Realtime mode only, on by default for every respawnable node (`--no-respawn` turns it
+  off, `--respawn` names the nodes, `--respawn-delay S`, `--max-respawns N`);
+  `hrsg_observer`, `hrsg_pinn`, `hrsg_controller` may be respawned
   (the plant is the simulated process and the clock, its state cannot be rebuilt; the recorder
   holds the open bag). Validated before anything starts (`hrsg_harness.preflight.check_respawn`,
   exit 2): unknown node, lockstep mode, delay outside [0, 60] s, max outside [1, 100].
