@@ -109,8 +109,8 @@ def test_graph_replay_equals_inprocess_and_the_recording(tmp_path: Path) -> None
     same = compare_results(ref, g)
     assert same.identical, same.message
     rec = compare_with_recording(g)
-    assert rec.identical and set(rec.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate"}, \
-        rec.message
+    assert rec.identical, rec.message
+    assert set(rec.compared) == {"/hrsg/state_estimate", "/hrsg/fault_estimate"}, rec.message
     assert g.graph["received"] == {"/hrsg/state_estimate": n, "/hrsg/fault_estimate": n}
     counts = {t["topic_metadata"]["name"]: t["message_count"]
               for t in read_metadata(out_bag)["topics_with_message_count"]}
