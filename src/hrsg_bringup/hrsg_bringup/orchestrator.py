@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_core import names
-from hrsg_core.config import ConfigError
+from hrsg_core.config import ConfigError, check_choice
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_ros.gate import format_required_subscribers, missing_endpoints, parse_links
@@ -120,17 +120,10 @@ class GraphRunConfig:
     max_respawns: int = 3
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise ConfigError("--controller", self.controller,
-                              f"must be one of {list(CONTROLLERS)}")
-        if self.formulation not in FORMULATIONS:
-            raise ConfigError("--formulation", self.formulation,
-                              f"must be one of {list(FORMULATIONS)}")
-        if self.estimator not in names.ESTIMATORS:
-            raise ConfigError("--estimator", self.estimator,
-                              f"must be one of {list(names.ESTIMATORS)}")
-        if self.mode not in names.TIMING_MODES:
-            raise ConfigError("--mode", self.mode, f"must be one of {list(names.TIMING_MODES)}")
+        check_choice("--controller", self.controller, CONTROLLERS)
+        check_choice("--formulation", self.formulation, FORMULATIONS)
+        check_choice("--estimator", self.estimator, names.ESTIMATORS)
+        check_choice("--mode", self.mode, names.TIMING_MODES)
         if not (0.01 <= self.rate <= 1000.0):
             raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
         from hrsg_harness.preflight import check_respawn

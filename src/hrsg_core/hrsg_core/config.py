@@ -131,6 +131,15 @@ def check_mapping(value: Any, file: str | Path, key: str, allowed: Iterable[str]
     return value
 
 
+def check_choice(option: str, value: str, allowed: Iterable[str], where: str = "") -> str:
+    """``value`` if it is one of ``allowed``, else ConfigError naming the option and the choices
+    (``where``: an optional suffix, e.g. " in a replay")."""
+    choices = list(allowed)
+    if value not in choices:
+        raise ConfigError(option, value, f"must be one of {choices}{where}")
+    return value
+
+
 def check_sample_period(dt_s: Any, file: str | Path, key: str = "dt_s") -> float:
     """``dt_s`` within :data:`SAMPLE_PERIOD_RANGE_S`, else ConfigError naming file, key, range."""
     return check_number(dt_s, file, key, *SAMPLE_PERIOD_RANGE_S)

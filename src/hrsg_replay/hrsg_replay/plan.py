@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hrsg_core.config import ConfigError
+from hrsg_core.config import ConfigError, check_choice
 from hrsg_core.names import (
     ESTIMATORS,
     FORMULATIONS,
@@ -80,14 +80,9 @@ class ReplayConfig:
 
     def __post_init__(self) -> None:
         parse_nodes(self.nodes)
-        if self.controller not in REPLAY_CONTROLLERS:
-            raise ConfigError("--controller", self.controller,
-                              f"must be one of {list(REPLAY_CONTROLLERS)} in a replay")
-        if self.formulation not in FORMULATIONS:
-            raise ConfigError("--formulation", self.formulation,
-                              f"must be one of {list(FORMULATIONS)}")
-        if self.estimator not in ESTIMATORS:
-            raise ConfigError("--estimator", self.estimator, f"must be one of {list(ESTIMATORS)}")
+        check_choice("--controller", self.controller, REPLAY_CONTROLLERS, " in a replay")
+        check_choice("--formulation", self.formulation, FORMULATIONS)
+        check_choice("--estimator", self.estimator, ESTIMATORS)
         if self.estimator != ESTIMATORS[0] and PINN not in self.nodes:
             raise ConfigError("--estimator", self.estimator,
                               "selects the fault estimator node: needs pinn in --nodes")
