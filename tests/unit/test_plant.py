@@ -1,9 +1,11 @@
 """The simulator: RK4 vs solve_ivp and vs the model's rate functions, steady state, valve, fault,
-leak, mismatch, seeding (step time is a benchmark: hrsg bench)."""
+leak, mismatch, seeding, signals by blocks (step time is a benchmark: hrsg bench; memory:
+test_long_run_memory.py)."""
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -11,11 +13,19 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
+from scipy.signal import lfilter
 
+import hrsg_plant_sim.plant as plant_mod
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import Disturbances
 from hrsg_plant_sim.model import load_model_config, x1_rate_c_s, x2_rate_c_s
-from hrsg_plant_sim.plant import Plant, integrate_interval, nominal_initial_guess, steady_state
+from hrsg_plant_sim.plant import (
+    Plant,
+    integrate_interval,
+    nominal_initial_guess,
+    signal_blocks,
+    steady_state,
+)
 from hrsg_plant_sim.scenario import list_scenarios, load_scenario
 
 CFG = load_model_config()
@@ -247,6 +257,10 @@ def test_shipped_scenarios_need_spray_and_valve_can_hold(name):
     if name == "leak_15_shutdown":
         # the honest point: after shutdown the spray needed is below the leak's flow
         assert dem["u_eff_needed_kg_s"][-1] < 0.6 * dem["leak_kg_s"][-1]
+    elif name == "stuck_valve":
+        # stuck at 15 % from 900 s (phi = 1): the spray needed is above what the valve gives
+        assert dem["u_eff_needed_kg_s"][-1] > 1.2 * dem["leak_kg_s"][-1]
+        assert dem["u_cmd_needed_kg_s"][:900].max() < 0.9 * U_MAX
     else:
         assert dem["u_cmd_needed_kg_s"].max() < 0.9 * U_MAX, "valve range must hold setpoint"
     assert not plant.initial_state().saturated
@@ -294,3 +308,113 @@ def test_plant_integrator_equals_rk4_on_the_model_rate_functions(x1, x2, u, a, b
     got = integrate_interval(p, x1, x2, u, da, db, dt, n)
     ref = _rk4_on_model(p, x1, x2, u, da, db, dt, n)
     assert got == pytest.approx(ref, rel=1e-12, abs=1e-9)
+
+
+# --- signals by blocks ------------------------------------------------------------------------
+
+DRIFTING = dict(duration_s=2000, noise={"x1_c": 0.2}, fault={"phi": [[0, 0.0], [700, 0.0],
+                                                               [700, 0.3], [1500, 0.5]]},
+                setpoint_c=[[0, 540.0], [900, 540.0], [1300, 545.0]],
+                disturbances={"d1": {"scale": [[0, 1.0], [300, 1.0], [300, 1.04]]},
+                              "d4": {"offset": [[0, 0.0], [100, 0.0], [1800, 6.0]]},
+                              "drift": {"d1_rel": 0.01, "d4_c": 2.0, "tau_s": 120}})
+
+
+def _signals_up_front(s, cfg):
+    """Every signal of points 0..n computed at once: one draw per stream, one lfilter each."""
+    n, dt = s.n_samples, s.dt_s
+    t = np.arange(n + 1) * dt
+    s_noise, s_pos, s_drift = np.random.SeedSequence(s.seed).spawn(3)
+    sig = {}
+    for name in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"):
+        spec, nom = s.disturbances.get(name), getattr(cfg.nominal, name)
+        sig[name] = spec.sample(t, nom) if spec is not None else np.full(n + 1, nom)
+    z = np.random.default_rng(s_drift).standard_normal((2, n))
+    a = math.exp(-dt / s.drift.tau_s)
+
+    def ou(zz, std):
+        return np.concatenate(([0.0], lfilter([std * math.sqrt(1.0 - a * a)], [1.0, -a], zz)))
+
+    sig["d1"] = sig["d1"] * (1.0 + ou(z[0], s.drift.d1_rel))
+    sig["d4"] = sig["d4"] + ou(z[1], s.drift.d4_c)
+    slope = np.diff(sig["d4"]) / dt
+    sig["d6"] = np.append(slope, slope[-1])
+    sig["phi"], sig["leak"], sig["setpoint"] = (p.sample(t) for p in (s.phi, s.leak, s.setpoint))
+    sig["noise"] = np.random.default_rng(s_noise).standard_normal(n + 1) * s.noise_x1_c
+    sig["pos_noise"] = (np.random.default_rng(s_pos).standard_normal(n + 1)
+                        * cfg.valve.position_noise_kg_s)
+    return sig
+
+
+def _joined(blocks):
+    parts: dict[str, list] = {}
+    k_next = 0
+    for k0, sig in blocks:
+        assert k0 == k_next
+        k_next = k0 + len(sig["d1"])
+        for c, v in sig.items():
+            parts.setdefault(c, []).append(v)
+    return {c: np.concatenate(v) for c, v in parts.items()}
+
+
+@pytest.mark.parametrize("duration_s", [2000, 2001, 2003])    # last block of 1 or more points
+def test_signals_by_blocks_are_bit_identical_to_all_at_once(tmp_path, duration_s):
+    s = scenario(tmp_path, **dict(DRIFTING, duration_s=duration_s))
+    ref = _signals_up_front(s, CFG)
+    assert ref["d4"].std() > 1.0 and ref["noise"].std() > 0.1     # drift and noise present
+    for size in (1, 2, 7, 1000, 4096, s.n_samples + 1):
+        got = _joined(signal_blocks(s, CFG, size))
+        assert sorted(got) == sorted(ref)
+        for c in ref:
+            assert got[c].tobytes() == ref[c].tobytes(), (size, c)  # float64 bits
+
+
+def test_plant_steps_across_blocks_bit_identical(tmp_path, monkeypatch):
+    s = scenario(tmp_path, **DRIFTING)
+
+    def run():
+        plant, out = Plant(s, CFG), []
+        while True:
+            m, t = plant.measure()
+            out.append((m.x1_c, m.valve_pos_kg_s, m.u_cmd_kg_s, *m.d.as_tuple(), t.x1_c,
+                        t.x2_c, t.phi, t.leak_frac, t.u_eff_kg_s, t.x1_ref_c, plant.setpoint_c,
+                        plant.setpoint_at(plant.k), plant.phi_at(plant.k)))
+            if plant.done:
+                return np.array(out), plant.quasi_steady_demand()
+            plant.apply(2.0 + 1.5 * math.sin(0.01 * plant.k))
+
+    one, dem_one = run()                          # 2001 points: a single block
+    monkeypatch.setattr(plant_mod, "BLOCK_SAMPLES", 64)
+    many, dem_many = run()
+    assert one.tobytes() == many.tobytes()
+    for key, v in dem_one.items():
+        assert v.tobytes() == dem_many[key].tobytes()
+
+
+def test_any_sample_reachable_and_out_of_range_index(tmp_path, monkeypatch):
+    monkeypatch.setattr(plant_mod, "BLOCK_SAMPLES", 64)
+    s = scenario(tmp_path, **DRIFTING)
+    ref = _signals_up_front(s, CFG)
+    plant = Plant(s, CFG)
+    for _ in range(300):
+        plant.apply(2.0)
+    for k in (0, 5, 299, 300, 301, 1000, s.n_samples):      # behind, around and ahead of k
+        d = plant.disturbances(k)
+        assert d.as_tuple() == tuple(float(ref[f"d{i}"][k]) for i in range(1, 8))
+        assert plant.phi_at(k) == ref["phi"][k] and plant.leak_at(k) == ref["leak"][k]
+        assert plant.setpoint_at(k) == ref["setpoint"][k]
+    for k in (-1, s.n_samples + 1):
+        with pytest.raises(IndexError, match="outside 0 .. 2000"):
+            plant.disturbances(k)
+
+
+def test_drift_out_of_range_late_in_the_run_is_config_error_before_sample_0(tmp_path):
+    # d4 is 699 degC from t = 9500 s on (a later block); the drift (std 2 degC) leaves 700 there
+    s = scenario(tmp_path, duration_s=10000, disturbances={
+        "d4": {"value": [[0, 500.0], [9000, 500.0], [9500, 699.0]]},
+        "drift": {"d4_c": 2.0, "tau_s": 60}})
+    with pytest.raises(ConfigError) as exc:
+        Plant(s, CFG)
+    assert exc.value.key == "disturbances.d4" and "signal with drift" in str(exc.value)
+    t_bad = float(re.search(r"at t = (\S+) s", str(exc.value)).group(1))
+    assert 9000 < t_bad <= 10000

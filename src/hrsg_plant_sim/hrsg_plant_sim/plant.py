@@ -25,14 +25,18 @@ t_k; :meth:`Plant.apply` takes the command u_k, moves the valve and integrates e
 - :meth:`Plant.measure` also works at k = n_samples, after the last :meth:`Plant.apply` (the
   closing sample: truth of the last interval's effective spray, for the trace).
 - Randomness: numpy Generators from ``SeedSequence(scenario.seed).spawn(3)``: sensor noise,
-  valve-position noise, drift; all drawn up front, so a run is reproducible sample for sample
-  and :meth:`measure` is idempotent within a sample.
+  valve-position noise, drift (normals 0 .. n-1 for d1, n .. 2n-1 for d4); drawn in order block
+  by block (:func:`signal_blocks`), so a run is reproducible sample for sample, independent of
+  the block size, and :meth:`measure` is idempotent within a sample.
+- Memory: the plant holds one block of signals (:data:`BLOCK_SAMPLES`), whatever the duration;
+  the ranges of the signals with drift are checked over the whole run before sample 0.
 - Measured valve position = the actual spray-flow equivalent (the effective spray above) plus
   Gaussian transmitter noise (not clipped, so it is unbiased near 0).
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -154,15 +158,142 @@ def integrate_interval(p: ModelParams, x1_c: float, x2_c: float, u_eff_kg_s: flo
                     a.d6, float(dt_s), int(substeps))
 
 
-def _ou(z: np.ndarray, std: float, dt_s: float, tau_s: float) -> np.ndarray:
-    """Ornstein-Uhlenbeck path w_0 = 0, w_k = a w_k-1 + std sqrt(1-a^2) z_k-1 (len(z) + 1)."""
-    a = math.exp(-dt_s / tau_s)
-    y = lfilter([std * math.sqrt(1.0 - a * a)], [1.0, -a], z)
-    return np.concatenate(([0.0], y))
+#: Samples per block of the plant's per-sample signals (the plant holds about one block).
+BLOCK_SAMPLES = 4096
+
+#: The per-sample signals, in the order of :class:`_Window`'s lists.
+_CHANNELS = ("d1", "d2", "d3", "d4", "d5", "d6", "d7", "phi", "leak", "setpoint", "noise",
+             "pos_noise")
+
+
+class _OuPath:
+    """Exact-discretised Ornstein-Uhlenbeck path w_0 = 0, w_k = a w_k-1 + std sqrt(1-a^2) z_k-1.
+
+    ``z`` are the standard normals of ``rng`` in draw order; :meth:`extend` continues the path
+    (the lfilter state is carried, so any split into calls gives the same values).
+    """
+
+    def __init__(self, rng: np.random.Generator, std: float, dt_s: float, tau_s: float) -> None:
+        a = math.exp(-dt_s / tau_s)
+        self._b = [std * math.sqrt(1.0 - a * a)]
+        self._a = [1.0, -a]
+        self._zi = np.zeros(1)
+        self._last = 0.0
+        self._rng = rng
+
+    def extend(self, m: int) -> np.ndarray:
+        """The path at the last point returned (w_0 first) and the ``m`` points after it."""
+        y, self._zi = lfilter(self._b, self._a, self._rng.standard_normal(m), zi=self._zi)
+        w = np.concatenate(([self._last], y))
+        self._last = float(w[-1])
+        return w
+
+
+def _skip_normals(rng: np.random.Generator, count: int) -> None:
+    """Draw and drop ``count`` standard normals of ``rng``, block by block."""
+    while count > 0:
+        m = min(count, BLOCK_SAMPLES)
+        rng.standard_normal(m)
+        count -= m
+
+
+def signal_blocks(scenario: Scenario, model_cfg: ModelConfig,
+                  size: int | None = None) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+    """The plant's per-sample signals of points k = 0 .. n_samples, ``size`` points at a time.
+
+    Yields ``(k0, {channel: array})`` for consecutive points k0 .. k0 + len - 1, channels
+    :data:`_CHANNELS`: d1..d7 with drift (d6 the slope of d4 unless the scenario gives d6; the
+    last point repeats the slope before it), phi, leak, setpoint, sensor noise (degC) and valve
+    position noise (kg/s). The random streams are drawn in one order whatever ``size`` is, and
+    every value is elementwise, so the values do not depend on ``size`` (default
+    :data:`BLOCK_SAMPLES`). Raises :class:`ConfigError` at the first point where d1, d2, d4, d5
+    or d7 with drift leaves :data:`SIGNAL_RANGE`.
+    """
+    size = BLOCK_SAMPLES if size is None else int(size)
+    if size < 1:
+        raise ValueError(f"block size must be >= 1, got {size}")
+    n, dt = scenario.n_samples, scenario.dt_s
+    s_noise, s_pos, s_drift = np.random.SeedSequence(scenario.seed).spawn(3)
+    g_noise, g_pos = np.random.default_rng(s_noise), np.random.default_rng(s_pos)
+    g_d4 = np.random.default_rng(s_drift)
+    _skip_normals(g_d4, n)           # the d4 drift takes the drift stream's normals n .. 2n-1
+    dr = scenario.drift
+    w1 = _OuPath(np.random.default_rng(s_drift), dr.d1_rel, dt, dr.tau_s)
+    w4 = _OuPath(g_d4, dr.d4_c, dt, dr.tau_s)
+    nominal = model_cfg.nominal
+    pos_std = model_cfg.valve.position_noise_kg_s
+    slope_last = 0.0
+    for k0 in range(0, n + 1, size):
+        k1 = min(k0 + size, n + 1)
+        ke = min(k1 + 1, n + 1)          # one point ahead for the slope of d4
+        t_ext = np.arange(k0, ke) * dt
+        t = t_ext[:k1 - k0]
+        sig: dict[str, np.ndarray] = {}
+        for name in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"):
+            spec = scenario.disturbances.get(name)
+            tn = t_ext if name == "d4" else t
+            nom = getattr(nominal, name)
+            sig[name] = spec.sample(tn, nom) if spec is not None else np.full(len(tn), nom)
+        w1_ext, w4_ext = w1.extend(ke - 1 - k0), w4.extend(ke - 1 - k0)
+        sig["d1"] = sig["d1"] * (1.0 + w1_ext[:k1 - k0])
+        d4_ext = sig["d4"] + w4_ext
+        sig["d4"] = d4_ext[:k1 - k0]
+        if "d6" not in scenario.disturbances:
+            slope = np.diff(d4_ext) / dt
+            if ke == k1:                 # the closing point k = n repeats the last slope
+                slope = np.append(slope, slope[-1] if slope.size else slope_last)
+            slope_last = float(slope[-1])
+            sig["d6"] = slope
+        for name in ("d1", "d2", "d4", "d5", "d7"):
+            lo, hi = SIGNAL_RANGE[name]
+            bad = np.flatnonzero((sig[name] < lo) | (sig[name] > hi))
+            if bad.size:
+                k = int(bad[0])
+                raise ConfigError(scenario.source, f"disturbances.{name}",
+                                  f"signal with drift {sig[name][k]:.6g} at t = {t[k]:g} s is "
+                                  f"outside the allowed range [{lo}, {hi}]")
+        sig["phi"] = scenario.phi.sample(t)
+        sig["leak"] = scenario.leak.sample(t)
+        sig["setpoint"] = scenario.setpoint.sample(t)
+        sig["noise"] = g_noise.standard_normal(k1 - k0) * scenario.noise_x1_c
+        sig["pos_noise"] = g_pos.standard_normal(k1 - k0) * pos_std
+        yield k0, sig
+
+
+@dataclass(slots=True)
+class _Window:
+    """The signals of points k0 .. k0 + len - 1 as lists (fast scalar access per sample)."""
+
+    k0: int
+    d1: list[float]
+    d2: list[float]
+    d3: list[float]
+    d4: list[float]
+    d5: list[float]
+    d6: list[float]
+    d7: list[float]
+    phi: list[float]
+    leak: list[float]
+    setpoint: list[float]
+    noise: list[float]
+    pos_noise: list[float]
+
+    @classmethod
+    def of(cls, k0: int, sig: dict[str, np.ndarray], keep: _Window | None = None) -> _Window:
+        """Window of block ``sig`` at ``k0``, preceded by the last point of ``keep`` if given."""
+        if keep is None:
+            return cls(k0, *(sig[c].tolist() for c in _CHANNELS))
+        return cls(k0 - 1, *(getattr(keep, c)[-1:] + sig[c].tolist() for c in _CHANNELS))
 
 
 class Plant:
-    """Simulator of one scenario: eq. 2 with mismatched params behind the faulty valve."""
+    """Simulator of one scenario: eq. 2 with mismatched params behind the faulty valve.
+
+    Holds the per-sample signals of about :data:`BLOCK_SAMPLES` samples around the current
+    one (:func:`signal_blocks`), so its memory does not grow with the scenario's duration.
+    Raises :class:`ConfigError` for a scenario out of range (:meth:`Scenario.check_against`,
+    signals with drift) before the first sample.
+    """
 
     def __init__(self, scenario: Scenario, model_cfg: ModelConfig) -> None:
         scenario.check_against(model_cfg)
@@ -174,47 +305,16 @@ class Plant:
         self.n_samples: int = scenario.n_samples
         self.dt_s: float = scenario.dt_s
         self.substeps: int = model_cfg.substeps
-        n, dt = self.n_samples, self.dt_s
-        t = np.arange(n + 1) * dt
-
-        s_noise, s_pos, s_drift = np.random.SeedSequence(scenario.seed).spawn(3)
-        nominal = model_cfg.nominal
-        sig: dict[str, np.ndarray] = {}
-        for name in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"):
-            spec = scenario.disturbances.get(name)
-            nom = getattr(nominal, name)
-            sig[name] = spec.sample(t, nom) if spec is not None else np.full(n + 1, nom)
-        z = np.random.default_rng(s_drift).standard_normal((2, n))
-        dr = scenario.drift
-        self._drift_d1_rel = _ou(z[0], dr.d1_rel, dt, dr.tau_s)
-        self._drift_d4_c = _ou(z[1], dr.d4_c, dt, dr.tau_s)
-        sig["d1"] = sig["d1"] * (1.0 + self._drift_d1_rel)
-        sig["d4"] = sig["d4"] + self._drift_d4_c
-        if "d6" not in scenario.disturbances:
-            slope = np.diff(sig["d4"]) / dt
-            sig["d6"] = np.append(slope, slope[-1])
-        for name in ("d1", "d2", "d4", "d5", "d7"):
-            lo, hi = SIGNAL_RANGE[name]
-            bad = np.flatnonzero((sig[name] < lo) | (sig[name] > hi))
-            if bad.size:
-                k = int(bad[0])
-                raise ConfigError(scenario.source, f"disturbances.{name}",
-                                  f"signal with drift {sig[name][k]:.6g} at t = {t[k]:g} s is "
-                                  f"outside the allowed range [{lo}, {hi}]")
-        self._d1, self._d2, self._d3, self._d4, self._d5, self._d6, self._d7 = (
-            sig[c].tolist() for c in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"))
-        self._phi = scenario.phi.sample(t).tolist()
-        self._leak = scenario.leak.sample(t).tolist()
-        self._setpoint = scenario.setpoint.sample(t).tolist()
-        self._noise = (np.random.default_rng(s_noise).standard_normal(n + 1)
-                       * scenario.noise_x1_c).tolist()
-        self._pos_noise = (np.random.default_rng(s_pos).standard_normal(n + 1)
-                           * self.valve.position_noise_kg_s).tolist()
+        for _ in signal_blocks(scenario, model_cfg):     # every range checked before sample 0
+            pass
+        self._blocks = signal_blocks(scenario, model_cfg)
+        self._w = _Window.of(*next(self._blocks))
 
         # Steady state at t = 0 with d6 from the profile (the drift's first increment is noise).
+        nominal = model_cfg.nominal
         d0 = replace(self.disturbances(0), d6=scenario.disturbances_at(0.0, nominal).d6)
-        ss = steady_state(self.params, d0, self._setpoint[0], self.valve,
-                          self._phi[0], self._leak[0])
+        ss = steady_state(self.params, d0, self._w.setpoint[0], self.valve,
+                          self._w.phi[0], self._w.leak[0])
         if scenario.initial is not None:
             ss = SteadyState(scenario.initial.x1_c, scenario.initial.x2_c, ss.u_eff_kg_s,
                              ss.u_cmd_kg_s, ss.saturated)
@@ -224,6 +324,32 @@ class Plant:
         self._u_eff = ss.u_eff_kg_s          # effective spray over the previous interval
         self._u_requested = ss.u_cmd_kg_s    # last value passed to apply(), before limits
         self._k = 0
+
+    def _next_window(self) -> None:
+        """Replace the window by its last point and the next block (one window in memory)."""
+        w = self._w
+        self._w = _Window(w.k0 + len(w.d1) - 1, *([getattr(w, c)[-1]] for c in _CHANNELS))
+        del w
+        self._w = _Window.of(*next(self._blocks), keep=self._w)
+
+    def _point(self, k: int) -> tuple[_Window, int]:
+        """The window holding point k and k's index in it.
+
+        Points of the window (one block, holding at least the current sample and the one
+        before) are at hand; others (0 <= k <= n_samples) are recomputed from the start of the
+        scenario, O(k). Raises IndexError outside 0 .. n_samples.
+        """
+        w = self._w
+        i = k - w.k0
+        if 0 <= i < len(w.d1):
+            return w, i
+        if not 0 <= k <= self.n_samples:
+            raise IndexError(f"sample {k} is outside 0 .. {self.n_samples} of scenario "
+                             f"{self.scenario.name}")
+        for k0, sig in signal_blocks(self.scenario, self.model_cfg):
+            if k < k0 + len(sig["d1"]):
+                return _Window.of(k0, sig), k - k0
+        raise AssertionError("signal_blocks covers 0 .. n_samples")
 
     # --- state ---------------------------------------------------------------------------
     @property
@@ -264,22 +390,37 @@ class Plant:
     @property
     def setpoint_c(self) -> float:
         """x1 reference at the current sample."""
-        return self._setpoint[min(self._k, self.n_samples)]
+        w, i = self._point(min(self._k, self.n_samples))
+        return w.setpoint[i]
 
     def initial_state(self) -> SteadyState:
         """Initial states and the valve command / effective spray the plant started with."""
         return self._initial
 
     def disturbances(self, k: int) -> Disturbances:
-        """d1..d7 at sample k (0 <= k <= n_samples), drift included, as measured."""
-        return Disturbances(self._d1[k], self._d2[k], self._d3[k], self._d4[k], self._d5[k],
-                            self._d6[k], self._d7[k])
+        """d1..d7 at sample k (0 <= k <= n_samples), drift included, as measured.
+
+        At hand for the current sample and the one before (and the rest of the block),
+        recomputed from the start of the scenario (O(k)) elsewhere; IndexError outside
+        0 .. n_samples.
+        """
+        w, i = self._point(k)
+        return Disturbances(w.d1[i], w.d2[i], w.d3[i], w.d4[i], w.d5[i], w.d6[i], w.d7[i])
 
     def phi_at(self, k: int) -> float:
-        return self._phi[k]
+        """Fault phi at sample k (access as :meth:`disturbances`)."""
+        w, i = self._point(k)
+        return w.phi[i]
 
     def leak_at(self, k: int) -> float:
-        return self._leak[k]
+        """Leak fraction of u_max at sample k (access as :meth:`disturbances`)."""
+        w, i = self._point(k)
+        return w.leak[i]
+
+    def setpoint_at(self, k: int) -> float:
+        """x1 reference at sample k, degC (access as :meth:`disturbances`)."""
+        w, i = self._point(k)
+        return w.setpoint[i]
 
     # --- per-sample contract -------------------------------------------------------------
     def measure(self) -> tuple[Measurement, Truth]:
@@ -293,12 +434,15 @@ class Plant:
             raise RuntimeError(f"scenario {self.scenario.name} is finished "
                                f"({self.n_samples} samples)")
         t = k * self.dt_s
-        meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=self._x1 + self._noise[k],
-                           d=self.disturbances(k), u_cmd_kg_s=self._u_cmd,
-                           valve_pos_kg_s=self._u_eff + self._pos_noise[k], valve_pos_valid=True,
-                           source=SOURCE_SIMULATOR)
-        truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=self._phi[k],
-                      leak_frac=self._leak[k], u_eff_kg_s=self._u_eff, x1_ref_c=self._setpoint[k])
+        w = self._w
+        i = k - w.k0
+        meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=self._x1 + w.noise[i],
+                           d=Disturbances(w.d1[i], w.d2[i], w.d3[i], w.d4[i], w.d5[i], w.d6[i],
+                                          w.d7[i]),
+                           u_cmd_kg_s=self._u_cmd, valve_pos_kg_s=self._u_eff + w.pos_noise[i],
+                           valve_pos_valid=True, source=SOURCE_SIMULATOR)
+        truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=w.phi[i],
+                      leak_frac=w.leak[i], u_eff_kg_s=self._u_eff, x1_ref_c=w.setpoint[i])
         return meas, truth
 
     def apply(self, u_cmd_kg_s: float) -> None:
@@ -314,14 +458,20 @@ class Plant:
         step = v.rate_limit_kg_s2 * self.dt_s
         u_c = min(max(u, 0.0), v.u_max_kg_s)
         u_c = min(max(u_c, self._u_cmd - step), self._u_cmd + step)
-        u_eff = valve_spray_kg_s(u_c, self._phi[k], self._leak[k], v.u_max_kg_s)
+        i = k - self._w.k0
+        if i + 1 >= len(self._w.d1):         # point k + 1 is in the next block
+            self._next_window()
+            i = 0
+        w = self._w
+        u_eff = valve_spray_kg_s(u_c, w.phi[i], w.leak[i], v.u_max_kg_s)
         p = self.params
         j = k + 1
+        d1, d2, d3, d4, d5, d7 = w.d1, w.d2, w.d3, w.d4, w.d5, w.d7
         self._x1, self._x2 = _rk4_foh(
             p.K1, p.K2, p.K3, p.m_in_kg, self._x1, self._x2, u_eff,
-            self._d1[k], self._d2[k], self._d3[k], self._d4[k], self._d5[k], self._d7[k],
-            self._d1[j], self._d2[j], self._d3[j], self._d4[j], self._d5[j], self._d7[j],
-            self._d6[k], self.dt_s, self.substeps)
+            d1[i], d2[i], d3[i], d4[i], d5[i], d7[i],
+            d1[i + 1], d2[i + 1], d3[i + 1], d4[i + 1], d5[i + 1], d7[i + 1],
+            w.d6[i], self.dt_s, self.substeps)
         self._u_requested = u
         self._u_cmd = u_c
         self._u_eff = u_eff
@@ -335,11 +485,14 @@ class Plant:
         disturbances with drift); ``u_cmd_needed_kg_s`` = (u_eff_needed - leak u_max)/(1 - phi).
         """
         n = self.n_samples
-        d = Disturbances(*(np.asarray(getattr(self, f"_d{i}")[:n])  # type: ignore[arg-type]
-                           for i in range(1, 8)))
-        sp = np.asarray(self._setpoint[:n])
-        phi = np.asarray(self._phi[:n])
-        leak_kg_s = np.asarray(self._leak[:n]) * self.valve.u_max_kg_s
+        sig: dict[str, list[np.ndarray]] = {c: [] for c in _CHANNELS}
+        for _, block in signal_blocks(self.scenario, self.model_cfg):
+            for c in _CHANNELS:
+                sig[c].append(block[c])
+        cat = {c: np.concatenate(sig[c])[:n] for c in _CHANNELS}
+        d = Disturbances(*(cat[f"d{i}"] for i in range(1, 8)))  # type: ignore[arg-type]
+        sp, phi = cat["setpoint"], cat["phi"]
+        leak_kg_s = cat["leak"] * self.valve.u_max_kg_s
         need = spray_for_setpoint_kg_s(self.params, sp, d)
         with np.errstate(divide="ignore"):
             cmd = np.where(phi < 1.0, (need - leak_kg_s) / np.maximum(1.0 - phi, 1e-300), np.inf)

@@ -82,6 +82,7 @@ _SCALE_RANGE = (0.0, 10.0)
 SIGNAL_RANGE = {"d1": (0.0, 1e3), "d2": (0.1, 1e3), "d3": (-1e5, 1e5), "d4": _TEMP_RANGE,
                  "d5": (0.0, 400.0), "d6": (-10.0, 10.0), "d7": (0.1, 1e3)}
 _MISMATCH_RANGE = (0.5, 2.0)
+_CHECK_BLOCK = 4096                # grid points per block of Scenario.check_against
 
 
 class Jump(NamedTuple):
@@ -268,21 +269,29 @@ class Scenario:
         return self.phi.jumps(threshold)
 
     def check_against(self, model_cfg: ModelConfig) -> None:
-        """Check the combined disturbance signals (nominal x scale + offset) on the sample grid."""
-        t = np.arange(self.n_samples + 1) * self.dt_s
+        """Check the combined disturbance signals (nominal x scale + offset) on the sample grid.
+
+        Raises :class:`ConfigError` at the first point out of :data:`SIGNAL_RANGE` (channels in
+        the order d1..d7); works through the grid in blocks of :data:`_CHECK_BLOCK` points.
+        """
+        n = self.n_samples
         for name in DISTURBANCE_NAMES:
             spec = self.disturbances.get(name)
             if spec is None:
                 continue
-            sig = spec.sample(t, getattr(model_cfg.nominal, name))
             lo, hi = SIGNAL_RANGE[name]
-            bad = np.flatnonzero((sig < lo) | (sig > hi))
-            if bad.size:
+            for k0 in range(0, n + 1, _CHECK_BLOCK):
+                t = np.arange(k0, min(k0 + _CHECK_BLOCK, n + 1)) * self.dt_s
+                sig = spec.sample(t, getattr(model_cfg.nominal, name))
+                bad = np.flatnonzero((sig < lo) | (sig > hi))
+                if not bad.size:
+                    continue
                 k = int(bad[0])
                 raise ConfigError(self.source, f"disturbances.{name}",
                                   f"resulting signal {sig[k]:.6g} at t = {t[k]:g} s is outside "
                                   f"the allowed range [{lo}, {hi}] (nominal "
-                                  f"{getattr(model_cfg.nominal, name)} from {model_cfg.source})")
+                                  f"{getattr(model_cfg.nominal, name)} from "
+                                  f"{model_cfg.source})")
 
 
 # ----------------------------------------------------------------------------------------------
