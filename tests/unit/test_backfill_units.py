@@ -91,6 +91,10 @@ def test_stitched_backfill_matches_one_whole_replay(export: Path, tmp_path: Path
     trace = np.genfromtxt(out / "unitA" / "trace.csv", delimiter=",", names=True)
     metrics = json.loads((out / "unitA" / "metrics.json").read_text())
     assert metrics["backfill"]["chunks"] == 3 and "SYNTHETIC" in metrics["data"].upper()
+    diag = json.loads((out / "unitA" / "diagnosis" / "diagnosis.json").read_text())
+    assert entry["diagnosis"]["class"] in {"healthy", "loss_of_effectiveness", "passing_valve",
+                                           "stuck", "sensor_fault_x1", "unknown"}
+    assert diag and not (out / "unitA" / "diagnosis" / "diagnosis.png").exists()
 
     src = load_units({"unitA": [export]}, tags)["unitA"]
     cfg = replay_config()

@@ -15,9 +15,11 @@ parallel chunks, stitched into one trace and report per unit.
   (:func:`hrsg_replay.outputs.write_replay_outputs`: metrics.json, trace.csv, figures) into
   ``OUT/<unit>/``, plus ``OUT/backfill.json`` (per unit: files, samples, chunks, the phi_hat
   step at each chunk seam, wall time, simulated hours per wall hour).
-* The setpoint of the shadow controller is a constant (``setpoint_c``, default that of
-  config/plant.yaml). Fault diagnosis is not part of this back-fill: no diagnosis core exists
-  yet; the back-fill runs the observer, the fault estimator and the shadow controller.
+* The valve and sensor diagnosis (:mod:`hrsg_diagnosis`) runs over each unit's whole record
+  as one task per unit (its trend and forecast need the history in order; it is cheap next to
+  the estimator), written to ``OUT/<unit>/diagnosis/`` as ``hrsg diagnose`` writes it.
+* The setpoint of the shadow controller and of the diagnosis is a constant (``setpoint_c``,
+  default that of config/plant.yaml).
 """
 from __future__ import annotations
 
@@ -192,6 +194,22 @@ def stitch(source: UnitSource, cfg: ReplayConfig, parts: Sequence[Mapping[str, A
     return result, seams
 
 
+def diagnose_unit(task: tuple[str, RecordedSource, float | None]) -> dict[str, Any]:
+    """The diagnosis of one unit's record, in order: ``(unit, source, setpoint_c or None)`` ->
+    ``{"unit", "timeline", "forecast"}`` (hrsg_diagnosis.timeline.Timeline, Forecast)."""
+    from hrsg_diagnosis.config import load_diagnosis_config
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+    from hrsg_diagnosis.timeline import Timeline
+
+    unit, source, setpoint_c = task
+    diag = make_diagnoser(load_diagnosis_config())
+    ref = diag.setpoint_c if setpoint_c is None else setpoint_c
+    tl = Timeline()
+    for s in source.samples():
+        tl.add(diag.step(s.meas, ref), s.meas.x1_c, ref, s.meas.u_cmd_kg_s)
+    return {"unit": unit, "timeline": tl, "forecast": diag.forecast()}
+
+
 def replay_config(controller: str = "smc", formulation: str = "default",
                   setpoint_c: float | None = None, params_file: Path | None = None) -> ReplayConfig:
     """The back-fill's replay: observer, PINN, controller in shadow mode, constant setpoint."""
@@ -252,12 +270,15 @@ def run_backfill(units: Mapping[str, UnitSource], cfg: ReplayConfig, out: str | 
             parts[task.chunk.unit].append(res)
             bar.update(ok=1)
         bar.close()
+        diagnoses: dict[str, dict[str, Any]] = {}
+        jobs = [(u, s, cfg.setpoint_c) for u, s in units.items() if u not in errors]
+        for job, res, err in engine.map_unordered(diagnose_unit, jobs, prefix="diagnose"):
+            diagnoses[job[0]] = {"error": err} if err is not None else res
         description = engine.description
     wall = time.perf_counter() - t0
     doc: dict[str, Any] = {"data": "see each unit (synthetic exports are labelled)",
                            "engine": description, "chunk_s": chunk_s, "overlap_s": overlap_s,
-                           "wall_s": wall, "diagnosis": "not run: no diagnosis core exists yet",
-                           "units": {}}
+                           "wall_s": wall, "units": {}}
     sim_total = 0.0
     for unit, src in units.items():
         cpu = sum(p["wall_s"] for p in parts[unit])
@@ -275,8 +296,33 @@ def run_backfill(units: Mapping[str, UnitSource], cfg: ReplayConfig, out: str | 
             write_replay_outputs(result, outdir / unit, plots=plots, extra={"backfill": {
                 "chunks": len(plans[unit]), "chunk_s": chunk_s, "overlap_s": overlap_s,
                 "engine": description, "files": src.files}})
+            entry["diagnosis"] = _write_diagnosis(diagnoses.get(unit), src, outdir / unit, plots)
         doc["units"][unit] = entry
     doc["recording_h"] = sim_total / 3600
     doc["recording_h_per_wall_h"] = sim_total / wall if wall > 0 else None
     write_json(outdir / "backfill.json", doc)
     return doc
+
+
+def _write_diagnosis(res: Mapping[str, Any] | None, src: RecordedSource, unit_dir: Path,
+                     plots: bool) -> dict[str, Any]:
+    """Write ``unit_dir/diagnosis/`` from a :func:`diagnose_unit` result; its JSON entry."""
+    from hrsg_diagnosis.outputs import write_outputs
+
+    if res is None or "timeline" not in res:
+        return {"error": (res or {}).get("error", "not run")}
+    tl, out = res["timeline"], unit_dir / "diagnosis"
+    if not tl.records:
+        return {"error": "no valid samples to diagnose"}
+    out.mkdir(parents=True, exist_ok=True)
+    skipped = [{"source_index": k.source_index, "t_s": k.t_s, "reason": k.reason,
+                "detail": k.detail} for k in src.skipped]
+    files = write_outputs(tl, out, getattr(src, "description", "backfill"), res["forecast"],
+                          src.dt_s, skipped)
+    if not plots:
+        for f in files:
+            if f.suffix == ".png":
+                f.unlink()
+    last = tl.records[-1]
+    return {"class": last.fault_class, "confidence": last.class_confidence,
+            "message": last.message, "out": str(out)}
