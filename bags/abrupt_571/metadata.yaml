@@ -157,8 +157,9 @@ rosbag2_bagfile_information:
     hrsg_scenario: abrupt_571
     hrsg_controller: smc
     hrsg_formulation: default
+    hrsg_estimator: pinn
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
-    hrsg_generator: python -m hrsg_bringup.make_bags --only abrupt_571
-    hrsg_inputs_sha256: 7a2424ccbbfc01e9f551e61177b0766aa8afe4b078e79da4b9c87d18ad8a9eb0
+    hrsg_generator: python -m hrsg_bringup.tools.make_bags --only abrupt_571
+    hrsg_inputs_sha256: b854bc0b063fd0bb28a4a9de491948b7dc9c215ab20ae39afc9f811efca6babc
   ros_distro: jazzy

@@ -157,8 +157,9 @@ rosbag2_bagfile_information:
     hrsg_scenario: leak_15_shutdown
     hrsg_controller: smc
     hrsg_formulation: default
+    hrsg_estimator: pinn
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
-    hrsg_generator: python -m hrsg_bringup.make_bags --only leak_15_shutdown
-    hrsg_inputs_sha256: 66856d3d68662ec7cc5b5c7249bb0fd99c2172e605be9b498be9f91572cbe052
+    hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
+    hrsg_inputs_sha256: 86a8430f4639678cef0ed0eb1ea29cdb59029842a4b5831409f85d550308e01d
   ros_distro: jazzy

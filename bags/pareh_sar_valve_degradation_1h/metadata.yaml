@@ -157,8 +157,9 @@ rosbag2_bagfile_information:
     hrsg_scenario: pareh_sar_valve_degradation_1h
     hrsg_controller: smc
     hrsg_formulation: default
+    hrsg_estimator: pinn
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
-    hrsg_generator: python -m hrsg_bringup.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_inputs_sha256: 1defc88f5a96d7ba52df7b592c70cd659d73cb864f11cdcaba9d7a3b31676d4f
+    hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
+    hrsg_inputs_sha256: 3678dcfc4c853e14f1a1480e295815abc92a2fbff2e9816653fac0b50f149af9
   ros_distro: jazzy

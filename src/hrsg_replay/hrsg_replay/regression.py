@@ -144,28 +144,31 @@ class Comparison:
         return out
 
 
-def recording_config(source: RecordedSource) -> tuple[str | None, str | None]:
-    """(controller, formulation) that made the recording, from the bag's custom_data (None:
-    unknown, e.g. a bag recorded by ``hrsg run --record`` or a CSV)."""
+def recording_config(source: RecordedSource) -> tuple[str | None, str | None, str | None]:
+    """(controller, formulation, estimator) that made the recording, from the bag's custom_data
+    (None: unknown, e.g. a bag recorded by ``hrsg run --record`` or a CSV)."""
     custom = getattr(source, "custom_data", {}) or {}
-    return custom.get("hrsg_controller"), custom.get("hrsg_formulation")
+    return (custom.get("hrsg_controller"), custom.get("hrsg_formulation"),
+            custom.get("hrsg_estimator"))
 
 
 def compare_with_recording(result: ReplayResult, *, rtol: float = 0.0,
                            atol: float = 0.0) -> Comparison:
     """Replayed signals against the recording's, where that is a regression check: the
-    recording has the signal, and the replay runs the configuration that made it (the PINN's
-    formulation — which also feeds the observer — and the controller, per the bag's
-    ``custom_data``; unknown counts as equal)."""
+    recording has the signal, and the replay runs the configuration that made it (the fault
+    estimator and its formulation — which also feed the observer — and the controller, per the
+    bag's ``custom_data``; unknown counts as equal)."""
     samples = result.samples
-    rec_ctrl, rec_form = recording_config(result.source)
+    rec_ctrl, rec_form, rec_est = recording_config(result.source)
     cfg = result.cfg
-    form_ok = rec_form is None or rec_form == cfg.formulation
+    form_ok = ((rec_form is None or rec_form == cfg.formulation)
+               and (rec_est is None or rec_est == cfg.estimator))
     ctrl_ok = rec_ctrl is None or rec_ctrl == cfg.controller
     diffs: list[Difference] = []
     compared: dict[str, int] = {}
     skipped: dict[str, str] = {}
-    form_why = f"formulation {cfg.formulation} replayed, recording made with {rec_form}"
+    form_why = (f"estimator {cfg.estimator}/{cfg.formulation} replayed, recording made with "
+                f"{rec_est or '?'}/{rec_form or '?'}")
     pairs: list[tuple[str, Sequence[Any], Sequence[Any]]] = []
     if result.produced(OBSERVER) and any(s.state is not None for s in samples):
         if form_ok or not result.produced(PINN):

@@ -71,6 +71,7 @@ from hrsg_bags import (
     TopicSpec,
 )
 from hrsg_bags.cdr import DeterministicCdr
+from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 from hrsg_core.trace import Trace
@@ -206,6 +207,7 @@ def bag_custom_data(run: RecordedRun) -> dict[str, str]:
         "hrsg_scenario": sc.name,
         "hrsg_controller": run.controller,
         "hrsg_formulation": run.formulation,
+        "hrsg_estimator": names.ESTIMATORS[0],  # the default fault estimator (the PINN)
         "hrsg_n_samples": str(sc.n_samples),
         "hrsg_dt_s": repr(float(sc.dt_s)),
         "hrsg_generator": f"{GENERATOR} --only {sc.name}",
