@@ -4,9 +4,9 @@ from __future__ import annotations
 import math
 
 import pytest
+import yaml
 from rclpy.serialization import deserialize_message, serialize_message
 
-from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.schema import ParamSpec
 from hrsg_core.signals import (
@@ -160,10 +160,11 @@ def test_every_shell_spec_has_a_value_in_graph_yaml() -> None:
     from hrsg_core.params import flatten, load_ros_parameters
     from hrsg_core.paths import config_path
 
-    common = flatten(load_ros_parameters("/**", config_path("graph.yaml")))
+    graph_yaml = config_path("graph.yaml")
+    sections = set(yaml.safe_load(graph_yaml.read_text()))
+    common = flatten(load_ros_parameters("/**", graph_yaml))
     for node, specs in parameters.SHELL_SPECS_BY_NODE.items():
-        own = flatten(load_ros_parameters(node, config_path("graph.yaml"))) if node in (
-            names.NODE_PLANT, names.NODE_OBSERVER, names.NODE_CONTROLLER) else {}
+        own = flatten(load_ros_parameters(node, graph_yaml)) if node in sections else {}
         merged = {**common, **own}
         for spec in specs:
             assert spec.name in merged, (node, spec.name)
