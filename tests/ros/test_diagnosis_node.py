@@ -7,16 +7,9 @@ import math
 import time
 from pathlib import Path
 
-import pytest
-
 from hrsg_core import names
 from hrsg_core.paths import config_dir
-
-try:
-    from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
-except ImportError:  # hrsg_msgs not rebuilt yet
-    pytest.skip("hrsg_msgs has no ValveHealth yet: rebuild it (make setup)",
-                allow_module_level=True)
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 
 CFG = config_dir()
 

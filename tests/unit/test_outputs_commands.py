@@ -102,8 +102,7 @@ def test_run_bad_output_paths_exit_2(no_graph, afile: Path, tmp_path: Path, caps
 def _a_bag() -> Path:
     bags = sorted(p.parent for p in (Path(__file__).resolve().parents[2] / "bags")
                   .glob("*/metadata.yaml"))
-    if not bags:
-        pytest.skip("no committed bag")
+    assert bags, "the committed event bags under bags/ are missing"
     return bags[0]
 
 
