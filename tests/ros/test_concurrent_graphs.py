@@ -16,10 +16,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from hrsg_bringup.tools.concurrent_graphs import UserRun, run_concurrent_case
 from hrsg_core import names
 from hrsg_ros.isolation import RUN_NAMESPACE_PREFIX, RunNamespace, absolute_topics
 from hrsg_ros.procs import DomainLease
+
+pytestmark = pytest.mark.slow
 
 
 def test_two_graphs_on_one_domain_equal_hrsg_sim_and_a_third_is_refused(tmp_path: Path) -> None:

@@ -21,6 +21,8 @@ from hrsg_bringup.tools.fault_matrix import (
     u_max_kg_s,
 )
 
+pytestmark = pytest.mark.slow
+
 RATE = 10.0
 RECOVERY_S = 20.0     # kill -> the respawned node's next output (2 shared CPUs, torch import)
 EXCURSION_C = 10.0    # max |x1 - x1_ref| after warm-up, degC

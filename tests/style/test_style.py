@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -21,6 +23,7 @@ def test_ruff_lint_and_import_order() -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+@pytest.mark.slow
 def test_mypy_src() -> None:
     out = _run("mypy", "--no-incremental", "--cache-dir", "/dev/null")
     assert out.returncode == 0, out.stdout + out.stderr
