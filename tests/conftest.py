@@ -29,7 +29,7 @@ def domain() -> Iterator[int]:
     """A ROS domain id no other test or run holds, released after the test."""
     from hrsg_ros.procs import DomainLease
 
-    lease = DomainLease.acquire(None)
+    lease = DomainLease.acquire()
     try:
         yield lease.domain_id
     finally:

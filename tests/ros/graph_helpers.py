@@ -114,7 +114,7 @@ class ProbeNode:
 
 def lease() -> DomainLease:
     """A free ROS domain for one test."""
-    return DomainLease.acquire(None)
+    return DomainLease.acquire()
 
 
 def pid_alive(pid: int) -> bool:

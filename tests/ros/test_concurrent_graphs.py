@@ -109,7 +109,7 @@ def _release(proc: subprocess.Popen[str]) -> None:
 
 def test_lease_of_a_users_domain() -> None:
     """Exclusive for the plain names, handed down to descendants only; shared runs beside."""
-    with DomainLease.acquire(None) as free:
+    with DomainLease.acquire() as free:
         d = free.domain_id
         assert DomainLease.holder(d) == os.getpid()
         inherited = DomainLease.claim(d, share=False)     # this process holds it

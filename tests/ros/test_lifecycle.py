@@ -39,8 +39,8 @@ from hrsg_ros.session import (
 )
 
 STARTUP_S = 120.0  # six processes importing rclpy/torch on a busy 2-core machine
-PLAYER = "hrsg_player"
-RECORDER = "hrsg_recorder"
+PLAYER = names.NODE_PLAYER
+RECORDER = names.NODE_RECORDER
 
 
 def _params(tmp: Path, doc: dict) -> list[Path]:

@@ -42,7 +42,7 @@ FUZZ_LOOP = settings(FUZZ, max_examples=50)
 FUZZ_LOADER = settings(FUZZ, max_examples=80,
                        phases=[Phase.explicit, Phase.reuse, Phase.generate])
 SAFETY_CFG = load_controller_safety_config()
-VALIDATION_CFG = load_validation_config("hrsg_observer")
+VALIDATION_CFG = load_validation_config("hrsg_observer", u_max_kg_s=U_MAX)
 
 hostile = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True, allow_subnormal=True),

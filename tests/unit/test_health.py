@@ -61,7 +61,7 @@ def test_counter_delta() -> None:
 
 
 def test_health_inputs_from_a_validator() -> None:
-    v = MeasurementValidator(load_validation_config("hrsg_observer"))
+    v = MeasurementValidator(load_validation_config("hrsg_observer", u_max_kg_s=8.0))
     v.check(meas(0, 540.0), 0.0)
     v.check(meas(1, math.nan), 1.0)
     snap = counters_snapshot(validator=v)

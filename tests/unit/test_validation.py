@@ -27,6 +27,7 @@ from hrsg_core.validation import (
 from hrsg_plant_sim.model import load_model_config
 
 NODES = ("hrsg_observer", "hrsg_pinn", "hrsg_controller", "hrsg_plant_sim")
+U_MAX = load_model_config().valve.u_max_kg_s
 NOMINAL = Disturbances(10.0, 60.0, 0.0, 505.0, 170.0, 0.0, 62.0)
 
 
@@ -38,18 +39,17 @@ def meas(k: int, x1: float = 540.0, dt: float = 1.0, **kw) -> Measurement:
 
 @pytest.fixture
 def cfg() -> ValidationConfig:
-    return load_validation_config("hrsg_controller")
+    return load_validation_config("hrsg_controller", u_max_kg_s=U_MAX)
 
 
 def noisy(k: int) -> float:
     return 540.0 + 0.01 * ((k * 7919) % 13 - 6)
 
 
-def test_every_node_section_loads_and_u_max_comes_from_plant_yaml() -> None:
-    u_max = load_model_config().valve.u_max_kg_s
+def test_every_node_section_loads_with_the_callers_u_max() -> None:
     for node in NODES:
-        c = load_validation_config(node)
-        assert c.u_max_kg_s == u_max
+        c = load_validation_config(node, u_max_kg_s=U_MAX)
+        assert c.u_max_kg_s == U_MAX
         assert c.enabled and c.frozen_samples > 0
 
 
@@ -218,7 +218,7 @@ def test_safety_yaml_is_accepted_by_the_rcl_parameter_parser(tmp_path) -> None:
                     automatically_declare_parameters_from_overrides=True)
         try:
             assert node.get_parameter("validation.frozen_samples").value == \
-                load_validation_config("hrsg_controller").frozen_samples
+                load_validation_config("hrsg_controller", u_max_kg_s=U_MAX).frozen_samples
             assert node.get_parameter("safety.safe_action").value == "fallback-pi"
         finally:
             node.destroy_node()
@@ -315,7 +315,8 @@ def test_directly_built_tables_are_checked() -> None:
     with pytest.raises(ConfigError, match=r"safety\.phi_max.*outside the allowed range"):
         dataclasses.replace(cfg, phi_max=2.0)
     with pytest.raises(ConfigError, match="x1_min_c"):
-        dataclasses.replace(load_validation_config("hrsg_observer"), x1_min_c=5000.0)
+        dataclasses.replace(load_validation_config("hrsg_observer", u_max_kg_s=U_MAX),
+                            x1_min_c=5000.0)
 
 
 def test_duplicated_key_in_a_parameter_file_is_refused(tmp_path) -> None:

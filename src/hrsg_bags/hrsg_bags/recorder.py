@@ -342,7 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--compression", choices=("none", "lz4"), default="none")
     parser.add_argument("--discover-timeout-s", type=float, default=10.0,
                         help="how long to wait for the type of a topic given without one")
-    parser.add_argument("--node-name", default="hrsg_recorder")
+    parser.add_argument("--node-name", default=names.NODE_RECORDER)
     parser.add_argument("--custom-data", nargs="*", default=[], metavar="KEY=VALUE",
                         help="custom_data entries of the bag's metadata.yaml (provenance)")
     parser.add_argument("--expect-samples", type=int, default=None, metavar="N",
@@ -369,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     # SingleThreadedExecutor: the raw callbacks take the message info (reception time,
     # sequence number), which rclpy's events executor does not deliver
-    return run_node(lambda: RecorderNode(args, topics, unknown), ["hrsg_recorder", *all_args],
+    return run_node(lambda: RecorderNode(args, topics, unknown), [names.NODE_RECORDER, *all_args],
                     autostart=not args.managed, executor_factory=SingleThreadedExecutor)
 
 

@@ -25,11 +25,20 @@ NODE_CONTROLLER = "hrsg_controller"
 NODE_ORCHESTRATOR = "hrsg_orchestrator"
 NODE_GATEWAY = "hrsg_dcs_gateway"
 NODE_DIAGNOSIS = "hrsg_diagnosis"
+#: The replay graph: the player (recorded or DCS data onto the topics), the evaluator (the
+#: replay session's own node); the bag recorder of every graph; the gateway session's node.
+NODE_PLAYER = "hrsg_player"
+NODE_REPLAY = "hrsg_replay"
+NODE_RECORDER = "hrsg_recorder"
+NODE_GATEWAY_SESSION = "hrsg_gateway_session"
 
 #: std_srvs/Trigger served by the plant: start publishing sample 0 (refused until matched).
 SERVICE_PLANT_START = f"/{NODE_PLANT}/start"
 #: DiagnosticStatus.name of the plant's run status on /diagnostics.
 DIAG_PLANT_RUN = f"{NODE_PLANT}: run"
+#: The replay player's start service and run status (as the plant's).
+SERVICE_PLAYER_START = f"/{NODE_PLAYER}/start"
+DIAG_PLAYER_RUN = f"{NODE_PLAYER}: run"
 #: Suffix of every node's link status on /diagnostics (``hrsg_pinn: links``), see LinkReporter.
 DIAG_LINKS_SUFFIX = ": links"
 

@@ -151,19 +151,15 @@ class ValidationConfig:
         return cls.from_params({"validation": dict(validation)}, u_max_kg_s, file, node)
 
 
-def load_validation_config(node: str, path: str | Path | None = None,
-                           u_max_kg_s: float | None = None) -> ValidationConfig:
+def load_validation_config(node: str, path: str | Path | None = None, *,
+                           u_max_kg_s: float) -> ValidationConfig:
     """The ``validation`` section of ``node`` in config/safety.yaml (or ``path``).
 
-    ``u_max_kg_s`` defaults to the valve range of config/plant.yaml.
+    ``u_max_kg_s``: the valve range, kg/s (the caller's ``valve.u_max_kg_s`` of its plant
+    model). Raises ConfigError naming the file and key of a bad value.
     """
     file = Path(path) if path is not None else config_path(SAFETY_FILE)
-    params = load_ros_parameters(node, file)
-    if u_max_kg_s is None:
-        from hrsg_plant_sim.model import load_model_config
-
-        u_max_kg_s = load_model_config().valve.u_max_kg_s
-    return ValidationConfig.from_params(params, u_max_kg_s, file, node)
+    return ValidationConfig.from_params(load_ros_parameters(node, file), u_max_kg_s, file, node)
 
 
 #: Declared ROS parameters of the ``validation`` sub-mapping (the same in every node that

@@ -27,15 +27,10 @@ from hrsg_replay.bag_source import open_source
 from hrsg_replay.inprocess import ReplayResult
 from hrsg_replay.plan import (
     CONTROLLER,
-    DIAG_PLAYER_RUN,
-    EVALUATOR_NODE,
     NODE_ROS_NAMES,
     OBSERVER,
     PINN,
     PLAYER_MODULE,
-    PLAYER_NODE,
-    RECORDER_NODE,
-    SERVICE_PLAYER_START,
     Feeds,
     ReplayConfig,
     ReplayError,
@@ -43,7 +38,7 @@ from hrsg_replay.plan import (
     plan_setpoint,
 )
 from hrsg_ros import session as gs
-from hrsg_ros.gate import format_required_subscribers, missing_endpoints, parse_links
+from hrsg_ros.gate import format_required_subscribers, missing_endpoints, take_links
 from hrsg_ros.isolation import claim_domain
 from hrsg_ros.procs import ManagedProcess
 
@@ -51,15 +46,15 @@ from hrsg_ros.procs import ManagedProcess
 def replay_run_parameters(cfg: ReplayConfig, feeds: Feeds, setpoint_file: Path) -> dict[str, Any]:
     """The replay's ros__parameters document (node sections win over config/graph.yaml)."""
     doc: dict[str, dict[str, Any]] = {
-        "hrsg_observer": {"timing_mode": "lockstep",
-                          "initial_phi_hat": -1.0 if feeds.initial_phi_hat is None
-                          else float(feeds.initial_phi_hat)},
-        "hrsg_pinn": {"timing_mode": "lockstep", "formulation": cfg.formulation,
-                      "estimator": cfg.estimator},
-        "hrsg_controller": {"timing_mode": "lockstep", "scenario": str(setpoint_file),
-                            "controller": cfg.controller, "formulation": cfg.formulation,
-                            "shadow": True},
-        PLAYER_NODE: {"use_sim_time": False},
+        names.NODE_OBSERVER: {"timing_mode": "lockstep",
+                              "initial_phi_hat": -1.0 if feeds.initial_phi_hat is None
+                              else float(feeds.initial_phi_hat)},
+        names.NODE_PINN: {"timing_mode": "lockstep", "formulation": cfg.formulation,
+                          "estimator": cfg.estimator},
+        names.NODE_CONTROLLER: {"timing_mode": "lockstep", "scenario": str(setpoint_file),
+                                "controller": cfg.controller, "formulation": cfg.formulation,
+                                "shadow": True},
+        names.NODE_PLAYER: {"use_sim_time": False},
     }
     return {node: {"ros__parameters": params} for node, params in doc.items()}
 
@@ -69,28 +64,28 @@ def replay_expected_endpoints(nodes: Sequence[str], feeds: Feeds,
     """topic -> (publisher nodes, subscriber nodes) of a connected replay graph."""
     ros = {k: NODE_ROS_NAMES[k] for k in nodes}
     chosen = set(nodes)
-    evaluation = {EVALUATOR_NODE} | ({RECORDER_NODE} if recorder else set())
+    evaluation = {names.NODE_REPLAY} | ({names.NODE_RECORDER} if recorder else set())
     consumers = {ros[k] for k in chosen}
     # the recorder records /hrsg/measurement, /clock, the replayed outputs and the recorded
     # inputs the player publishes (run_replay_graph's rec_topics)
-    rec = {RECORDER_NODE} if recorder else set()
+    rec = {names.NODE_RECORDER} if recorder else set()
     exp: dict[str, tuple[set[str], set[str]]] = {
-        TOPIC_MEASUREMENT: ({PLAYER_NODE}, consumers | rec),
-        names.TOPIC_CLOCK: ({PLAYER_NODE}, consumers | rec),
-        names.TOPIC_DIAGNOSTICS: ({PLAYER_NODE}, {EVALUATOR_NODE}),
+        TOPIC_MEASUREMENT: ({names.NODE_PLAYER}, consumers | rec),
+        names.TOPIC_CLOCK: ({names.NODE_PLAYER}, consumers | rec),
+        names.TOPIC_DIAGNOSTICS: ({names.NODE_PLAYER}, {names.NODE_REPLAY}),
     }
     state_subs = {ros[k] for k in chosen & {PINN, CONTROLLER}}
     fault_subs = {ros[k] for k in chosen & {OBSERVER, CONTROLLER}}
     if OBSERVER in chosen:
-        exp[TOPIC_STATE] = ({ros[OBSERVER]}, state_subs | evaluation | {PLAYER_NODE})
+        exp[TOPIC_STATE] = ({ros[OBSERVER]}, state_subs | evaluation | {names.NODE_PLAYER})
     elif feeds.state_from_recording:
-        exp[TOPIC_STATE] = ({PLAYER_NODE}, state_subs | rec)
+        exp[TOPIC_STATE] = ({names.NODE_PLAYER}, state_subs | rec)
     if PINN in chosen:
-        exp[TOPIC_FAULT] = ({ros[PINN]}, fault_subs | evaluation | {PLAYER_NODE})
+        exp[TOPIC_FAULT] = ({ros[PINN]}, fault_subs | evaluation | {names.NODE_PLAYER})
     elif feeds.fault_from_recording:
-        exp[TOPIC_FAULT] = ({PLAYER_NODE}, fault_subs | rec)
+        exp[TOPIC_FAULT] = ({names.NODE_PLAYER}, fault_subs | rec)
     if CONTROLLER in chosen:
-        exp[TOPIC_RECOMMENDATION] = ({ros[CONTROLLER]}, evaluation | {PLAYER_NODE})
+        exp[TOPIC_RECOMMENDATION] = ({ros[CONTROLLER]}, evaluation | {names.NODE_PLAYER})
     return exp
 
 
@@ -99,7 +94,7 @@ def player_start_subscribers(expected: Mapping[str, tuple[set[str], set[str]]]) 
     format of the plant's ``start_subscribers``, :mod:`hrsg_ros.gate`)."""
     return format_required_subscribers(
         {t: set(subs) for t, (pubs, subs) in expected.items()
-         if PLAYER_NODE in pubs and t != names.TOPIC_DIAGNOSTICS})
+         if names.NODE_PLAYER in pubs and t != names.TOPIC_DIAGNOSTICS})
 
 
 class _Evaluator:
@@ -163,12 +158,8 @@ class _Evaluator:
             self.wrong_topic.append(f"sample {msg.sample_index}, shadow={msg.shadow}")
 
     def _on_diag(self, msg: Any) -> None:
-        for st in msg.status:
-            links = parse_links(st)
-            if links is not None:
-                self.links[links[0]] = links[1]
-                continue
-            if st.name == DIAG_PLAYER_RUN:
+        for st in take_links(msg, self.links):
+            if st.name == names.DIAG_PLAYER_RUN:
                 self.player_status = {kv.key: kv.value for kv in st.values}
                 self.last_progress = time.monotonic()
                 if st.message == "finished":
@@ -181,19 +172,19 @@ class _Evaluator:
         # recorder's subscriptions must have matched every publisher, since a volatile reader
         # keeps nothing published before ITS match.
         out = missing_endpoints(self.node, self.expected, self.links,
-                                skip_publishers=frozenset({PLAYER_NODE}))
+                                skip_publishers=frozenset({names.NODE_PLAYER}))
         for topic, (pubs, subs) in self.expected.items():
             if topic == names.TOPIC_DIAGNOSTICS:
                 continue
-            if RECORDER_NODE in subs:
-                matched = self.links.get(RECORDER_NODE, {}).get(topic)
+            if names.NODE_RECORDER in subs:
+                matched = self.links.get(names.NODE_RECORDER, {}).get(topic)
                 if matched is None or matched < len(pubs):
-                    out.append(f"{topic}: {RECORDER_NODE} has matched "
+                    out.append(f"{topic}: {names.NODE_RECORDER} has matched "
                                f"{'no' if matched is None else matched} of {len(pubs)} publishers")
         for sub in self._subs:
             # (resolved names: a shared run's end in the plain one)
             if not sub.topic_name.endswith(TOPIC_COMMAND) and sub.get_publisher_count() < 1:
-                out.append(f"{sub.topic_name}: {EVALUATOR_NODE} subscription not matched")
+                out.append(f"{sub.topic_name}: {names.NODE_REPLAY} subscription not matched")
         return out
 
     def commanding_controller(self) -> bool:
@@ -275,11 +266,11 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
         say(f"hrsg replay: {source.description}: {n} samples ({len(source.skipped)} skipped), "
             f"nodes {','.join(cfg.nodes)}, lockstep, {lease.describe()}")
         ros_nodes = {NODE_ROS_NAMES[k]: gs.NODE_MODULES[NODE_ROS_NAMES[k]] for k in cfg.nodes}
-        with gs.GraphSession("hrsg replay", EVALUATOR_NODE, lease.domain_id, sigs, say,
+        with gs.GraphSession("hrsg replay", names.NODE_REPLAY, lease.domain_id, sigs, say,
                           connect_timeout_s, grace_s, namespace=lease.namespace) as session:
             for name, module in ros_nodes.items():
                 session.add(ManagedProcess(name, gs.node_argv(module, files), env, echo=say))
-            session.add(ManagedProcess(PLAYER_NODE, player_argv(
+            session.add(ManagedProcess(names.NODE_PLAYER, player_argv(
                 spec, tags=tags, max_samples=max_samples, dt_s=dt_s,
                 publish_state=feeds.state_from_recording,
                 publish_fault=feeds.fault_from_recording, pace=pace, window=window,
@@ -292,9 +283,9 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                     rec_topics.append(TOPIC_STATE)
                 if feeds.fault_from_recording:
                     rec_topics.append(TOPIC_FAULT)
-                session.add(ManagedProcess(RECORDER_NODE, [
+                session.add(ManagedProcess(names.NODE_RECORDER, [
                     sys.executable, "-m", "hrsg_bags.recorder", "--out", str(record_dir),
-                    "--node-name", RECORDER_NODE, "--managed", "--report-links",
+                    "--node-name", names.NODE_RECORDER, "--managed", "--report-links",
                     *recorder_args(replay_custom_data(
                         getattr(source, "custom_data", None), synthetic=source.synthetic,
                         description=source.description, nodes=cfg.nodes), n),
@@ -312,7 +303,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
 
             session.launch()
             session.bring_up(noun="replay graph")
-            session.start_flow(ev.missing_endpoints, SERVICE_PLAYER_START, guard=shadow_guard,
+            session.start_flow(ev.missing_endpoints, names.SERVICE_PLAYER_START, guard=shadow_guard,
                                noun="replay graph")
             t0 = session.t0
             t_start = time.monotonic()

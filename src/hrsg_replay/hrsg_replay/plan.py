@@ -39,12 +39,8 @@ ALL_NODES: tuple[str, ...] = (OBSERVER, PINN, CONTROLLER)
 NODE_ROS_NAMES: dict[str, str] = {OBSERVER: NODE_OBSERVER, PINN: NODE_PINN,
                                   CONTROLLER: NODE_CONTROLLER}
 
-PLAYER_NODE = "hrsg_player"
+#: The player's module (its node name: :data:`hrsg_core.names.NODE_PLAYER`).
 PLAYER_MODULE = "hrsg_replay.player"
-DIAG_PLAYER_RUN = f"{PLAYER_NODE}: run"
-SERVICE_PLAYER_START = f"/{PLAYER_NODE}/start"
-EVALUATOR_NODE = "hrsg_replay"
-RECORDER_NODE = "hrsg_recorder"
 
 
 class ReplayError(RuntimeError):

@@ -56,8 +56,8 @@ from hrsg_ros.entry import own_args, run_node
 from hrsg_ros.gate import StartGate, parse_required_subscribers
 from hrsg_ros.lifecycle import ShellNode
 
-NODE_NAME = "hrsg_player"
-DIAG_RUN = f"{NODE_NAME}: run"
+NODE_NAME = names.NODE_PLAYER
+DIAG_RUN = names.DIAG_PLAYER_RUN
 PACE_TYPES: dict[str, type] = {names.TOPIC_STATE: StateMsg, names.TOPIC_FAULT: FaultMsg,
                                names.TOPIC_RECOMMENDATION: CommandMsg}
 

@@ -259,9 +259,10 @@ class SampleKeeper:
     def __init__(self, source_code: int, max_samples: int | None,
                  validation_file: str | Path | None) -> None:
         from hrsg_core.validation import MeasurementValidator, load_validation_config
+        from hrsg_plant_sim.model import load_model_config
 
-        self.validator = MeasurementValidator(
-            load_validation_config(VALIDATION_NODE, validation_file))
+        self.validator = MeasurementValidator(load_validation_config(
+            VALIDATION_NODE, validation_file, u_max_kg_s=load_model_config().valve.u_max_kg_s))
         self.source_code = source_code
         self.max_samples = max_samples
         self.kept: list[ReplaySample] = []

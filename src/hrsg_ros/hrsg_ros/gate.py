@@ -94,6 +94,20 @@ def parse_links(status: Any) -> tuple[str, dict[str, int]] | None:
     return status.name[:-len(DIAG_LINKS_SUFFIX)], counts
 
 
+def take_links(array: Any, links: dict[str, dict[str, int]]) -> list[Any]:
+    """Store the link reports of a DiagnosticArray in ``links`` (node -> topic -> matched
+    count, :func:`parse_links`; a newer report of a node replaces its last one) and return the
+    array's other statuses, in order."""
+    rest = []
+    for status in array.status:
+        parsed = parse_links(status)
+        if parsed is None:
+            rest.append(status)
+        else:
+            links[parsed[0]] = parsed[1]
+    return rest
+
+
 class StartGate:
     """The ``~/start`` service of a data source and its readiness check.
 

@@ -1,7 +1,7 @@
 """One run, one identity on its ROS domain: the domain claim and the run namespace.
 
-:func:`claim_domain` is how ``hrsg run`` and ``hrsg replay`` take a domain, before any
-process starts:
+:func:`claim_domain` is how ``hrsg run``, ``hrsg replay`` and ``hrsg gateway`` take a domain,
+before any process starts:
 
 * no domain given: a free one in 1..101 (:meth:`DomainLease.acquire`, exclusive lock);
 * the user's domain (``--domain-id`` / ``$ROS_DOMAIN_ID``), not shared: its exclusive lock
@@ -81,11 +81,12 @@ class RunNamespace:
 class DomainInUse(ConfigError):
     """The user's domain is in use by another hrsg run or graph; the run starts nothing."""
 
-    def __init__(self, domain_id: int, why: str) -> None:
+    def __init__(self, domain_id: int, why: str, share_option: str | None = SHARE_OPTION) -> None:
+        beside = (f" or add {share_option} to run beside it in a namespace of its own"
+                  if share_option else "")
         super().__init__("ROS_DOMAIN_ID", str(domain_id),
                          f"{why}; run on another domain (--domain-id N, or leave "
-                         f"ROS_DOMAIN_ID unset for a free one) or add {SHARE_OPTION} to run "
-                         "beside it in a namespace of its own")
+                         f"ROS_DOMAIN_ID unset for a free one){beside}")
 
 
 def live_hrsg_nodes(domain_id: int, window_s: float = PROBE_S) -> list[str]:
@@ -138,20 +139,21 @@ class DomainClaim:
         self.release()
 
 
-def claim_domain(requested: int | None, share: bool = False,
-                 probe_s: float = PROBE_S) -> DomainClaim:
-    """The run's domain (module docstring). Raises :class:`DomainInUse`; ValueError for a
+def claim_domain(requested: int | None, share: bool = False, probe_s: float = PROBE_S,
+                 share_option: str | None = SHARE_OPTION) -> DomainClaim:
+    """The run's domain (module docstring). Raises :class:`DomainInUse` (naming
+    ``share_option`` as a way out; None: a command that never shares); ValueError for a
     domain outside 0..232; RuntimeError when no free domain is left."""
     namespace = RunNamespace.new() if share else RunNamespace()
     if requested is None:
-        lease = DomainLease.acquire(None)
+        lease = DomainLease.acquire()
         return DomainClaim(lease.domain_id, namespace, lease)
     claimed = DomainLease.claim(requested, share=share)
     if claimed is None:
         pid = DomainLease.holder(requested)
         raise DomainInUse(requested, "another hrsg run holds it (lock "
                           f"{DomainLease.lock_path(requested)}"
-                          + (f", pid {pid})" if pid is not None else ")"))
+                          + (f", pid {pid})" if pid is not None else ")"), share_option)
     if not share and claimed.how == "leased":
         try:
             live = live_hrsg_nodes(requested, probe_s)
@@ -161,5 +163,6 @@ def claim_domain(requested: int | None, share: bool = False,
         if live:
             claimed.release()
             shown = ", ".join(live[:4]) + (", ..." if len(live) > 4 else "")
-            raise DomainInUse(requested, f"an hrsg graph is live on it (discovered {shown})")
+            raise DomainInUse(requested, f"an hrsg graph is live on it (discovered {shown})",
+                              share_option)
     return DomainClaim(requested, namespace, claimed)

@@ -13,7 +13,8 @@ itself be killed (SIGKILL cannot be handled), the kernel sends each child SIGTER
 :class:`DomainLease` claims a ROS_DOMAIN_ID among the hrsg runs of this machine with ``flock`` on
 ``/tmp/hrsg-ros-domain-<id>.lock`` (released automatically if the process dies): an exclusive
 lock for a run with the plain names (the holder's pid in the file), a shared one for runs in a
-namespace of their own (:mod:`hrsg_ros.isolation`).
+namespace of their own. Commands and tools take a domain through
+:func:`hrsg_ros.isolation.claim_domain`, which adds the live-graph probe.
 """
 from __future__ import annotations
 
@@ -115,12 +116,9 @@ class DomainLease:
             raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {domain_id}")
 
     @classmethod
-    def acquire(cls, requested: int | None = None) -> DomainLease:
-        """``requested`` as given (locked if free, used anyway if not: the user chose it), else a
-        random free id in 1..101. Raises RuntimeError when every id is taken."""
-        if requested is not None:
-            cls._check_range(requested)
-            return cls(requested, cls._try(requested))
+    def acquire(cls) -> DomainLease:
+        """A random free id in :data:`DOMAIN_RANGE`, exclusively locked. Raises RuntimeError
+        when every id is taken. A domain the user chose is claimed with :meth:`claim`."""
         ids = list(DOMAIN_RANGE)
         random.SystemRandom().shuffle(ids)
         for domain_id in ids:

@@ -4,6 +4,7 @@
 
     hrsg gateway --endpoint URL --mode shadow|active [--pki DIR | --insecure] [--record BAG]
         [--scenario NAME] [--rate R] [--duration S] [--no-respawn] [--domain-id N]
+        [--plant FILE]
 
 Starts ``hrsg_observer``, ``hrsg_pinn``, ``hrsg_controller`` and ``hrsg_dcs_gateway`` (and the
 recorder with ``--record``; the bag is labelled synthetic when the pinned server certificate
@@ -14,8 +15,11 @@ only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn``
 gives everything else). ``shadow``: the controller publishes only its recommendation and the
 gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until ``--duration``
 wall seconds have passed (0: until SIGINT). Credentials: :mod:`hrsg_dcs_gateway.security`
-(file or environment, never argv). Exit 2 for a bad argument or a refused connection (with
-what to fix), 1 when a node fails for good, 0 otherwise.
+(file or environment, never argv). ``--plant``: the plant model of every node
+(:mod:`hrsg_bringup.plant_option`). The ROS domain is claimed as for ``hrsg run``
+(:func:`hrsg_ros.isolation.claim_domain`, never shared: the gateway keeps the plain names).
+Exit 2 for a bad argument, a domain in use or a refused connection (with what to fix), 1 when
+a node fails for good, 0 otherwise.
 """
 from __future__ import annotations
 
@@ -44,6 +48,8 @@ RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from hrsg_bringup.plant_option import add_plant_argument
+
     p.add_argument("--endpoint", required=True, help="opc.tcp URL of the DCS server")
     p.add_argument("--mode", choices=("shadow", "active"), default="shadow",
                    help="shadow (default): advisory tags only; active: RemoteOut + Heartbeat "
@@ -63,6 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-respawns", type=int, default=3)
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--connect-timeout", type=float, default=60.0)
+    add_plant_argument(p)
 
 
 def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
@@ -115,8 +122,11 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_bringup.plant_option import apply_plant_argument
+    from hrsg_harness.preflight import check_domain_id
     from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
-    from hrsg_ros.procs import DomainLease, ManagedProcess
+    from hrsg_ros.isolation import claim_domain
+    from hrsg_ros.procs import ManagedProcess
     from hrsg_ros.session import (
         GraphError,
         GraphSession,
@@ -133,24 +143,27 @@ def main(args: argparse.Namespace) -> int:
 
     prog = "hrsg gateway"
     say = print
+    if apply_plant_argument(args, prog):
+        return 2
     try:
         _check(args)
+        requested = requested_domain(check_domain_id(args.domain_id))
         scenario_file = resolve_scenario(args.scenario)
         scenario = load_scenario(scenario_file)
-    except ConfigError as exc:
+        claim = claim_domain(requested, share_option=None)
+    except (ConfigError, RuntimeError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     epoch = time.time()
-    with tempfile.TemporaryDirectory(prefix="hrsg-gateway-") as tmp, \
-            DomainLease.acquire(requested_domain(args.domain_id)) as lease, Signals() as sigs:
+    with claim, tempfile.TemporaryDirectory(prefix="hrsg-gateway-") as tmp, Signals() as sigs:
         run_file = Path(tmp) / "run_params.yaml"
         run_file.write_text(dump_parameters(run_parameters(args, scenario_file, scenario.dt_s,
                                                            epoch)), encoding="utf-8")
-        env = child_environment(lease.domain_id)
+        env = child_environment(claim.domain_id)
         files = params_files(run_file)
         say(f"{prog}: {args.mode} mode, {args.endpoint}, setpoints of {scenario.name}, "
-            f"rate {args.rate:g}, ROS_DOMAIN_ID={lease.domain_id}")
-        session = GraphSession(prog, "hrsg_gateway_session", lease.domain_id, sigs, say,
+            f"rate {args.rate:g}, {claim.describe()}")
+        session = GraphSession(prog, names.NODE_GATEWAY_SESSION, claim.domain_id, sigs, say,
                                connect_timeout_s=args.connect_timeout)
         try:
             for name, module in GRAPH_NODES.items():
@@ -161,9 +174,9 @@ def main(args: argparse.Namespace) -> int:
                 synthetic = is_virtual_dcs(args.pki)
                 custom = {SYNTHETIC: str(synthetic).lower(), "hrsg_data": data_kind(synthetic),
                           "hrsg_source": f"OPC UA {args.endpoint} ({args.mode} mode)"}
-                session.add(ManagedProcess("hrsg_recorder", [
+                session.add(ManagedProcess(names.NODE_RECORDER, [
                     sys.executable, "-m", "hrsg_bags.recorder", "--out", str(args.record),
-                    "--node-name", "hrsg_recorder", "--managed",
+                    "--node-name", names.NODE_RECORDER, "--managed",
                     *recorder_args(custom, None), "--topics", *RECORDED_TOPICS], env,
                     echo=say), last=True)
             session.launch()

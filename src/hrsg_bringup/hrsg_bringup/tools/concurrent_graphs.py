@@ -147,10 +147,10 @@ def run_concurrent_case(tmp: Path, duration_s: int = 200,
                         timeout_s: float = 300.0) -> ConcurrentCase:
     """The case of the module docstring, in the scratch directory ``tmp``."""
     from hrsg_bags.metadata import read_metadata
-    from hrsg_ros.isolation import live_hrsg_nodes
-    from hrsg_ros.procs import DomainLease, stop_all
+    from hrsg_ros.isolation import claim_domain, live_hrsg_nodes
+    from hrsg_ros.procs import stop_all
 
-    lease = DomainLease.acquire(None)
+    lease = claim_domain(None)
     case = ConcurrentCase(lease.domain_id, duration_s)
     env = {"ROS_DOMAIN_ID": str(case.domain_id)}
     common = ["--scenario", SCENARIO, "--controller", "smc", "--set", f"duration_s={duration_s}",

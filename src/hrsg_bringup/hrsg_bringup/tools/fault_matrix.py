@@ -430,7 +430,7 @@ def concurrent_table() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from hrsg_ros.procs import DomainLease
+    from hrsg_ros.isolation import claim_domain
 
     p = argparse.ArgumentParser(prog="python -m hrsg_bringup.tools.fault_matrix")
     p.add_argument("--out", type=Path, required=True)
@@ -448,7 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.concurrent_only:
         print(concurrent_table())
         return 0
-    with DomainLease.acquire(None) as dom:
+    with claim_domain(None) as dom:
         t0 = time.monotonic()
         table = build_matrix(a.rate, a.duration, dom.domain_id, echo=a.echo)
     text = (HEADER + f"Scenario `{SCENARIO}` (phi 0 -> 0.5 at 100 s), controller smc, "
