@@ -10,8 +10,10 @@
   <exec_depend>hrsg_core</exec_depend>
   <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>
+  <exec_depend>hrsg_diagnosis</exec_depend>
   <exec_depend>hrsg_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -180,3 +180,16 @@ def test_operator_script(tmp_path: Path):
     f.write_text("- {t_s: 5, permissive: maybe}\n")
     with pytest.raises(ConfigError, match=r"\[0\]\.permissive"):
         load_operator_script(f)
+
+
+def test_advisory_health_takes_the_valve_diagnosis_into_account():
+    from hrsg_dcs_gateway.advisory import advisory_health
+
+    assert advisory_health(False, False, None) == 0
+    assert advisory_health(False, True, None) == 1
+    assert advisory_health(True, True, None) == 2
+    assert advisory_health(False, False, 1) == 1            # valve WARN raises an OK gateway
+    assert advisory_health(False, False, 2) == 2            # passing valve, outlet cold: ERROR
+    assert advisory_health(False, True, 0) == 1             # a healthy valve lowers nothing
+    assert advisory_health(True, False, 1) == 2
+    assert advisory_health(False, False, 7) == 2            # capped at ERROR

@@ -10,6 +10,12 @@ Subscribes ``/hrsg/measurement``, ``/hrsg/state_estimate``, ``/hrsg/fault_estima
 ``shadow = true``, and no /hrsg/valve_command publisher). docs/CONTRACTS.md step 4:
 ``cmd_k = controller.step(meas_k, est_k, fault_k, x1_ref(t_k))``.
 
+Parameter ``valve_health_input: true`` (default false): also subscribes ``/hrsg/valve_health``
+(the diagnosis) and publishes ``hrsg_controller: heating authority`` on /diagnostics
+(:mod:`hrsg_controller.authority`: WARN when a passing valve keeps the outlet more than
+``heating_authority_margin_c`` below the setpoint with the spray closed) on every level change
+and every ``diagnostics_period_s``. Advice only: the command does not depend on it.
+
 Controllers (parameter ``controller``, built by :func:`hrsg_controller.factory.make_controller`):
 ``smc`` (default), ``pid`` (the plant's baseline), ``pi``, ``smc-nofault`` (phi_hat = 0) and
 ``smc-oracle``, which compensates with the TRUE fault: it additionally subscribes
@@ -41,17 +47,20 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_controller import safety as safety_mod
+from hrsg_controller.authority import DIAG_HEATING_AUTHORITY, AuthorityMonitor, ValveHealthView
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
 from hrsg_core import names
 from hrsg_core import validation as val
-from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_core.health import HealthInputs, HealthReport, counters_snapshot, health_inputs
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario
 from hrsg_ros import diagnostics as diag
@@ -61,6 +70,7 @@ from hrsg_ros.convert import (
     command_to_msg,
     fault_from_msg,
     measurement_from_msg,
+    stamp_from_seconds,
     state_from_msg,
     truth_from_msg,
 )
@@ -70,6 +80,15 @@ from hrsg_ros.lifecycle import ShellNode
 from hrsg_ros.lockstep import FailHook, SampleBuffer
 
 ORACLE = names.CONTROLLER_ORACLE
+#: Closed end of the valve range, kg/s (hrsg_plant_sim.model.ValveParams: range 0..u_max_kg_s).
+U_CLOSED_KG_S = 0.0
+
+
+def valve_health_view(msg: ValveHealthMsg) -> ValveHealthView:
+    """hrsg_msgs/ValveHealth -> what the heating-authority check reads of it."""
+    return ValveHealthView(fault_class=str(msg.fault_class), leak_kg_s=float(msg.leak_hat_kg_s),
+                           judged=bool(msg.judged), level=int(msg.level),
+                           sample_index=int(msg.sample_index))
 
 
 class ControllerNode(ShellNode):
@@ -143,6 +162,16 @@ class ControllerNode(ShellNode):
         if self._oracle:  # evaluation only: the true phi replaces the estimate
             self._subs.append(self.create_subscription(
                 PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), inputs))
+        self._authority: AuthorityMonitor | None = None
+        if shell["valve_health_input"]:  # advice only: nothing below feeds the command
+            self._authority = AuthorityMonitor(shell["heating_authority_margin_c"], U_CLOSED_KG_S)
+            self._authority_pub = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
+                                                        qos.diagnostics_qos())
+            self._subs.append(self.create_subscription(
+                ValveHealthMsg, names.TOPIC_VALVE_HEALTH, self._on_valve_health,
+                qos.input_qos(names.REALTIME, depth)))
+            self._authority_timer = self.create_timer(shell["diagnostics_period_s"],
+                                                      self._repeat_authority)
         self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
                                f"output {self._out_topic}, "
                                f"formulation {shell['formulation']}, scenario setpoint of "
@@ -235,6 +264,23 @@ class ControllerNode(ShellNode):
             cmd = replace(cmd, shadow=True)
         self._publish(cmd, meas.t_s)
         self._next = k + 1
+        if self._authority is not None:
+            report = self._authority.on_sample(k, meas.x1_c, self.x1_ref_c(k), cmd.u_kg_s)
+            if report is not None:
+                self._publish_authority(report, stamp_from_seconds(meas.t_s))
+
+    def _on_valve_health(self, msg: ValveHealthMsg) -> None:
+        if self._authority is not None:
+            self._authority.on_valve_health(valve_health_view(msg))
+
+    def _repeat_authority(self) -> None:
+        """Diagnostics period: repeat the newest heating-authority report."""
+        if self._authority is not None and self._authority.last_report is not None:
+            self._publish_authority(self._authority.last_report, self.get_clock().now().to_msg())
+
+    def _publish_authority(self, report: HealthReport, stamp: Any) -> None:
+        status = diag.to_diagnostic_status(report, DIAG_HEATING_AUTHORITY, "")
+        self._authority_pub.publish(diag.to_diagnostic_array([status], stamp))
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -15,7 +15,9 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
 1. ``/clock`` = k dt_s (the gateway is the clock source, like the plant), then
    ``/hrsg/measurement`` built from the newest tag values (:func:`quality.build_measurement`:
    Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics);
-2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health;
+2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
+   (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
+   level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived);
 3. ``active`` only, when the controller's command for sample k arrives:
    :class:`~hrsg_dcs_gateway.handover.Handover` decides; if allowed, write ``RemoteOut`` then
    ``Heartbeat`` + 1 (once per sample). Without a fresh command nothing is written.
@@ -23,9 +25,10 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
 
 Subscribes the controller's output (``/hrsg/valve_command``; shadow:
 ``/hrsg/valve_recommendation``),
-``/hrsg/state_estimate``, ``/hrsg/fault_estimate`` and ``/diagnostics`` (an ERROR of any other
-node blocks the handover). Never blocks in a callback: values go into fields, network I/O to the
-bridge's thread. Status ``hrsg_dcs_gateway: dcs`` on /diagnostics every ``diagnostics_period_s``.
+``/hrsg/state_estimate``, ``/hrsg/fault_estimate``, ``/hrsg/valve_health`` and ``/diagnostics``
+(an ERROR of any other node blocks the handover). Never blocks in a callback: values go into
+fields, network I/O to the bridge's thread. Status ``hrsg_dcs_gateway: dcs`` on /diagnostics
+every ``diagnostics_period_s``.
 """
 from __future__ import annotations
 
@@ -44,6 +47,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.schema import ParamSpec
+from hrsg_dcs_gateway.advisory import advisory_health
 from hrsg_dcs_gateway.bridge import BridgeConfig, BridgeError, OpcUaBridge, variant_of
 from hrsg_dcs_gateway.handover import Handover, HandoverInputs
 from hrsg_dcs_gateway.quality import build_measurement, fresh_value
@@ -53,6 +57,7 @@ from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
@@ -124,11 +129,15 @@ class GatewayNode(ShellNode):
         self.create_subscription(ValveCommandMsg, cmd_topic, self._on_command, rt)
         self.create_subscription(StateEstimateMsg, names.TOPIC_STATE, self._on_state, rt)
         self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT, self._on_fault, rt)
+        self.create_subscription(ValveHealthMsg, names.TOPIC_VALVE_HEALTH, self._on_valve_health,
+                                 rt)
         self.create_subscription(DiagnosticArray, names.TOPIC_DIAGNOSTICS, self._on_diag,
                                  qos.diagnostics_qos())
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._cmd_u, self._cmd_t = math.nan, -math.inf     # newest command, its arrival (mono s)
         self._phi_hat, self._x2_hat = math.nan, math.nan
+        self._valve_level: int | None = None                # newest ValveHealth level, class
+        self._valve_class = ""
         self._errors: dict[str, float] = {}                 # node -> mono time of its last ERROR
         self._invalid: Counter[str] = Counter()
         self._last_k = -1
@@ -175,6 +184,9 @@ class GatewayNode(ShellNode):
 
     def _on_fault(self, msg: FaultEstimateMsg) -> None:
         self._phi_hat = float(msg.phi_hat)
+
+    def _on_valve_health(self, msg: ValveHealthMsg) -> None:
+        self._valve_level, self._valve_class = int(msg.level), str(msg.fault_class)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -256,7 +268,7 @@ class GatewayNode(ShellNode):
     def _write_advisory(self) -> None:
         assert self.bridge is not None
         adv = self.tags.advisory
-        level = 2 if self._recent_errors() else (1 if self._bad else 0)
+        level = advisory_health(bool(self._recent_errors()), bool(self._bad), self._valve_level)
         values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
                   "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
         for key, value in values.items():
@@ -271,6 +283,8 @@ class GatewayNode(ShellNode):
         values = {"mode": self._mode, "connected": str(connected), "samples": str(self._samples),
                   "invalid_samples_total": str(sum(self._invalid.values())),
                   "handover_state": self._handover.state, "heartbeat": str(self._heartbeat),
+                  "valve_class": self._valve_class or "none",
+                  "valve_level": "none" if self._valve_level is None else str(self._valve_level),
                   **{f"invalid.{k}": str(v) for k, v in sorted(self._invalid.items())},
                   **{f"blocked.{k}": str(v) for k, v in sorted(self._handover.blocked.items())}}
         if b is not None:

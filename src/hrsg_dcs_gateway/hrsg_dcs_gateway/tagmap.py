@@ -1,8 +1,9 @@
 """The OPC UA tag map (config/dcs_opcua.yaml): the DCS variable, signal and unit of each tag.
 
 :func:`load_opcua_tag_map` validates the file and raises :class:`ConfigError` naming the file, the
-key and what is allowed. Conversions: :meth:`TagSpec.to_ours` (server unit -> our unit, valve
-"%" -> kg/s through ``u_max_kg_s``) and :meth:`TagSpec.from_ours` (its inverse, for writes and
+key and what is allowed. Units: the one table :mod:`hrsg_core.units` (shared with the historian
+tag map). Conversions: :meth:`TagSpec.to_ours` (server unit -> our unit, "%" of a flow -> kg/s
+through ``u_max_kg_s``) and :meth:`TagSpec.from_ours` (its inverse, for writes and
 for the virtual DCS, which publishes in the tag units).
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hrsg_core import units
 from hrsg_core.config import ConfigError, finite_float, read_yaml_file
 from hrsg_core.paths import config_path
 
@@ -27,16 +29,7 @@ ADVISORY_KEYS: tuple[str, ...] = ("valve_recommendation", "phi_hat", "x2_hat", "
 #: Block tags the gateway may write in active mode (never in shadow mode).
 ACTIVE_WRITE_KEYS: tuple[str, ...] = ("remote_out", "heartbeat")
 
-# unit -> (quantity, factor, offset): value in our unit = raw * factor + offset
-UNITS: dict[str, tuple[str, float, float]] = {
-    "degC": ("temperature", 1.0, 0.0), "degF": ("temperature", 5.0 / 9.0, -32.0 * 5.0 / 9.0),
-    "K": ("temperature", 1.0, -273.15),
-    "kg/s": ("mass_flow", 1.0, 0.0), "t/h": ("mass_flow", 1000.0 / 3600.0, 0.0),
-    "kg/h": ("mass_flow", 1.0 / 3600.0, 0.0),
-    "%": ("percent_valve", 1.0, 0.0),
-    "degC/s": ("temperature_rate", 1.0, 0.0), "K/s": ("temperature_rate", 1.0, 0.0),
-    "K*kg/s": ("heat_storage", 1.0, 0.0), "": ("dimensionless", 1.0, 0.0),
-}
+# signal/key -> the quantity its unit must measure (hrsg_core.units; "%" fits a mass flow)
 _SIGNAL_QUANTITY: dict[str, str] = {
     "x1_c": "temperature", "d4": "temperature", "d5": "temperature", "d1": "mass_flow",
     "d2": "mass_flow", "d7": "mass_flow", "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
@@ -60,10 +53,8 @@ class TagSpec:
     u_max_kg_s: float = 8.0
 
     def _linear(self) -> tuple[float, float]:
-        quantity, factor, offset = UNITS[self.unit]
-        if quantity == "percent_valve":
-            return self.u_max_kg_s / 100.0, 0.0
-        return factor, offset
+        return units.unit_conversion(self.unit, self.signal, _SIGNAL_QUANTITY.get(self.signal),
+                                     self.u_max_kg_s)
 
     def to_ours(self, raw: float) -> float:
         """Server value (in ``unit``) -> our unit (degC, kg/s, ...)."""
@@ -115,15 +106,13 @@ def _spec(tag: str, raw: Any, signal: str, file: str, key: str, u_max: float) ->
         raise ConfigError(file, f"{key}.node", "must be the non-empty string identifier of the "
                                               f"server variable, got {node!r}")
     unit = raw.get("unit", "")
-    if not isinstance(unit, str) or unit not in UNITS:
-        raise ConfigError(file, f"{key}.unit", f"unknown unit {unit!r} (allowed: "
-                                              f"{sorted(u for u in UNITS if u)})")
-    quantity = UNITS[unit][0]
-    want = _SIGNAL_QUANTITY[signal]
-    valve_pct = quantity == "percent_valve" and want == "mass_flow"
-    if quantity != want and not valve_pct:
-        raise ConfigError(file, f"{key}.unit", f"unit {unit!r} ({quantity}) does not fit "
-                                              f"signal {signal} ({want})")
+    if not isinstance(unit, str):
+        raise ConfigError(file, f"{key}.unit", f"unknown unit {unit!r} (known: "
+                                              f"{units.known_units()})")
+    try:
+        units.unit_conversion(unit, signal, _SIGNAL_QUANTITY[signal], u_max)
+    except ValueError as exc:
+        raise ConfigError(file, f"{key}.unit", str(exc)) from None
     rng = raw.get("range")
     if rng is not None:
         if not (isinstance(rng, list) and len(rng) == 2):

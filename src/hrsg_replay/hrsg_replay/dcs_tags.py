@@ -1,17 +1,18 @@
 """The DCS tag map (config/dcs_tags.yaml): which export column carries which signal, in which unit.
 
 :func:`load_tag_map` validates the file (every problem a :class:`~hrsg_core.config.ConfigError`
-naming the file and the key); :func:`unit_conversion` is the one table from a tag's unit to our
-unit of its signal, used by the validation and by the reader (:mod:`hrsg_replay.dcs_csv`).
+naming the file and the key); :func:`unit_conversion` maps a tag's unit to our unit of its signal
+through the one unit table (:mod:`hrsg_core.units`), for the validation and for the reader
+(:mod:`hrsg_replay.dcs_csv`, which also takes :func:`normalize_unit` from here).
 """
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hrsg_core import units
 from hrsg_core.config import (
     ConfigError,
     check_mapping,
@@ -20,6 +21,7 @@ from hrsg_core.config import (
     read_yaml_file,
 )
 from hrsg_core.paths import config_path
+from hrsg_core.units import normalize_unit as normalize_unit
 from hrsg_plant_sim.model import load_model_config
 
 REQUIRED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
@@ -32,29 +34,6 @@ DEFAULT_QUALITY_MARKERS: tuple[str, ...] = (
     "null", "none", "comm fail", "no data", "shutdown", "calc failed", "scan off", "pt created",
     "over range", "under range", "configure", "out of serv", "---", "?")
 
-_F_TO_C = (5.0 / 9.0, -32.0 * 5.0 / 9.0)
-_T_H = 1000.0 / 3600.0
-_LB_H = 0.45359237 / 3600.0
-# unit -> (quantity, factor, offset): value_in_our_unit = raw * factor + offset
-_UNITS: dict[str, tuple[str, float, float]] = {
-    "degc": ("temperature", 1.0, 0.0), "c": ("temperature", 1.0, 0.0),
-    "°c": ("temperature", 1.0, 0.0), "deg c": ("temperature", 1.0, 0.0),
-    "degf": ("temperature", *_F_TO_C), "f": ("temperature", *_F_TO_C),
-    "°f": ("temperature", *_F_TO_C), "deg f": ("temperature", *_F_TO_C),
-    "k": ("temperature", 1.0, -273.15),
-    "kg/s": ("mass_flow", 1.0, 0.0), "t/h": ("mass_flow", _T_H, 0.0),
-    "t/hr": ("mass_flow", _T_H, 0.0), "tph": ("mass_flow", _T_H, 0.0),
-    "kg/h": ("mass_flow", 1.0 / 3600.0, 0.0), "kg/hr": ("mass_flow", 1.0 / 3600.0, 0.0),
-    "lb/h": ("mass_flow", _LB_H, 0.0), "lb/hr": ("mass_flow", _LB_H, 0.0),
-    "klb/h": ("mass_flow", 1000.0 * _LB_H, 0.0),
-    "bar": ("pressure", 1.0, 0.0), "kpa": ("pressure", 0.01, 0.0), "mpa": ("pressure", 10.0, 0.0),
-    "psi": ("pressure", 0.0689475729, 0.0), "pa": ("pressure", 1e-5, 0.0),
-    "%": ("percent_valve", 1.0, 0.0), "pct": ("percent_valve", 1.0, 0.0),
-    "degc/s": ("temperature_rate", 1.0, 0.0), "k/s": ("temperature_rate", 1.0, 0.0),
-    "degf/s": ("temperature_rate", 5.0 / 9.0, 0.0),
-    "degc/min": ("temperature_rate", 1.0 / 60.0, 0.0),
-    "k*kg/s": ("heat_storage", 1.0, 0.0), "k kg/s": ("heat_storage", 1.0, 0.0),
-}
 _SIGNAL_QUANTITY: dict[str, str] = {
     "x1_c": "temperature", "d4": "temperature", "d5": "temperature",
     "d1": "mass_flow", "d2": "mass_flow", "d7": "mass_flow",
@@ -67,28 +46,13 @@ _TAG_KEYS = ("signal", "unit", "scale", "offset", "range", "description")
 _BIG = 1e9
 
 
-def normalize_unit(unit: str) -> str:
-    """Lower-case, no spaces around ``/`` and ``*``; ``deg F`` -> ``degf``."""
-    u = unit.strip().lower()
-    u = re.sub(r"\s*/\s*", "/", u)
-    u = re.sub(r"\s*\*\s*", "*", u)
-    return re.sub(r"^deg\s+", "deg", u)
-
-
 def unit_conversion(unit: str, signal: str, u_max_kg_s: float) -> tuple[float, float]:
     """(factor, offset) with ``our value = raw * factor + offset`` for ``signal`` (x1_c, d1..d7,
     u_cmd_kg_s, valve_pos_kg_s, aux:<name>); ``%`` of a valve signal is of ``u_max_kg_s``.
-    Raises ``ValueError`` saying why the unit does not fit."""
-    q = _UNITS.get(normalize_unit(unit))
-    if q is None:
-        raise ValueError(f"unknown unit {unit!r} (known: {sorted(_UNITS)})")
-    quantity, factor, offset = q
-    if quantity == "percent_valve" and signal in _VALVE_SIGNALS:
-        return u_max_kg_s / 100.0, 0.0
-    want = _SIGNAL_QUANTITY.get(signal)
-    if want is not None and quantity != want:
-        raise ValueError(f"unit {unit!r} ({quantity}) does not fit signal {signal} ({want})")
-    return factor, offset
+    Raises ``ValueError`` saying why the unit does not fit
+    (:func:`hrsg_core.units.unit_conversion`)."""
+    return units.unit_conversion(unit, signal, _SIGNAL_QUANTITY.get(signal),
+                                 u_max_kg_s if signal in _VALVE_SIGNALS else None)
 
 
 @dataclass(frozen=True)
