@@ -16,6 +16,8 @@ hrsg_diagnosis:
       p0: 1.0
       p_max: 100.0              # trace(P)/2 cap: windup guard while a parameter is unseen
       noise_tau_s: 60.0         # running variance of the prediction error, s
+      change_drift: 1.0         # change test: standardised errors above 1 sigma add up ...
+      change_threshold: 20.0    # ... to 20: re-open the RLS covariance (abrupt change)
       phi_tol: 0.05             # phi std at which its confidence is 0.5
       leak_tol_kg_s: 0.08       # leak std at which its confidence is 0.5 (1 % of range)
     sensor:

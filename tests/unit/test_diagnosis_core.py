@@ -12,7 +12,7 @@ from hrsg_core.config import ConfigError
 from hrsg_core.signals import Disturbances, Measurement
 from hrsg_diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from hrsg_diagnosis.diagnoser import make_diagnoser
-from hrsg_diagnosis.estimate import TwoParamEstimator
+from hrsg_diagnosis.estimate import TwoParamEstimator, shrunk
 from hrsg_diagnosis.isolation import HEALTHY, PASSING_VALVE, SENSOR_FAULT_X1, Isolator
 from hrsg_diagnosis.residual import FitResidual, SprayInversion, SprayPoint
 from hrsg_diagnosis.trend import TrendTracker, hours_to
@@ -114,6 +114,44 @@ def test_regime_estimate_finds_phi_while_spraying_and_leak_while_closed(phi, lea
     later = run(1200, int(4 * cfg.forgetting_tau_s), False)   # long closed again
     assert later.leak_kg_s == pytest.approx(leak, abs=0.03)
     assert later.phi_confidence < spray.phi_confidence
+
+
+def _feed(est: TwoParamEstimator, k0: int, n: int, u: float, ue, seed: int) -> list:
+    rng = np.random.default_rng(seed)
+    return [est.update(SprayPoint(float(k), ue(k) + 0.05 * float(rng.standard_normal()), u, 0.0),
+                       1.0) for k in range(k0, k0 + n)]
+
+
+def test_leak_appearing_while_spraying_is_learned_in_seconds_as_an_additive_excess():
+    cfg = load_diagnosis_config().estimate
+    est = TwoParamEstimator(cfg, 8.0)
+    quiet = _feed(est, 0, 1200, 2.0, lambda k: 2.0, 2)        # healthy, steady spraying
+    assert all(r.excess_kg_s == 0.0 and r.excess_std_kg_s == math.inf for r in quiet)
+    assert est._phi.n_changes == est._excess.n_changes == 0   # noise alone declares no change
+    after = _feed(est, 1200, 20, 2.0, lambda k: 2.0 + 1.2, 3)  # +1.2 kg/s from sample 1200
+    r = after[-1]
+    assert r.excess_kg_s == pytest.approx(1.2, abs=0.1)
+    assert shrunk(r.excess_kg_s, r.excess_std_kg_s) == pytest.approx(1.2, abs=0.1)
+    assert r.phi == pytest.approx(-0.6, abs=0.1)              # the same residual as a fraction
+    closed = _feed(est, 1220, 5, 0.0, lambda k: 1.2, 4)       # valve closes: the leak itself
+    assert closed[-1].excess_kg_s == 0.0 and closed[-1].leak_kg_s == pytest.approx(1.2, abs=0.1)
+
+
+def test_first_closed_samples_give_a_confident_leak_at_once():
+    # after a long spraying stretch the valve closes on a 0.8 kg/s leak: the first prediction
+    # errors are the prior's (leak 0), not noise, and must not set the noise scale that the
+    # confidence is measured against
+    cfg = load_diagnosis_config().estimate
+    est = TwoParamEstimator(cfg, 8.0)
+    _feed(est, 0, 600, 2.0, lambda k: 2.0, 6)
+    r = _feed(est, 600, 15, 0.0, lambda k: 0.8, 5)[-1]
+    assert r.leak_kg_s == pytest.approx(0.8, abs=0.05) and r.leak_confidence > 0.5
+
+
+def test_shrunk_weighs_an_estimate_by_its_standard_deviation():
+    assert shrunk(1.2, 0.0) == 1.2 and shrunk(1.0, 1.0) == 0.5
+    assert shrunk(1.0, math.inf) == 0.0 and shrunk(0.0, 0.1) == 0.0
+    assert shrunk(math.nan, 0.1) == 0.0 and shrunk(0.01, 0.1) < 0.0001
 
 
 def test_stroking_valve_is_not_learned():

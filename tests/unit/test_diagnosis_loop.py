@@ -41,6 +41,14 @@ def test_passing_valve_found_and_leak_makes_x2_hat_right():
     assert fed.x2_rmse_c < 0.5 * plain.x2_rmse_c
 
 
+def test_leak_at_shutdown_x2_hat_rmse_meets_the_issue_target():
+    # issue #13: with the leak in the observer, x2_hat RMSE <= 0.5 degC after warm-up (leak
+    # appearing while the valve sprays, then the valve closing: both regimes)
+    r = run_case(Case("leak15", "leak_15_shutdown", PASSING_VALVE, 600.0))
+    assert r.x2_rmse_c <= 0.5
+    assert r.detection_s < 60.0 and r.predicted() == PASSING_VALVE
+
+
 def test_stuck_valve_is_stuck():
     r = run_case(Case("stuck", "stuck_valve", STUCK, 900.0))
     assert r.predicted() == STUCK and r.detection_s < 300.0

@@ -41,6 +41,11 @@ class EstimateParams:
                          1e-6, 1e9)
     noise_tau_s: float = param("time constant of the running variance of the RLS prediction "
                                "error (scales the parameter standard deviations), s", 1.0, 1e6)
+    change_drift: float = param("CUSUM drift of the change test on the standardised RLS "
+                                "prediction error (errors below it in size never add up)",
+                                0.0, 100.0)
+    change_threshold: float = param("CUSUM level at which a change is declared and the RLS "
+                                    "covariance re-opened to p_max", 0.1, 1e6)
     phi_tol: float = param("phi standard deviation at which its confidence is 0.5", 1e-4, 1.0)
     leak_tol_kg_s: float = param("leak standard deviation at which its confidence is 0.5, kg/s",
                                  1e-4, 100.0)

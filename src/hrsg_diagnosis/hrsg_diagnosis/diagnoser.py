@@ -16,7 +16,7 @@ from hrsg_core.health import Level
 from hrsg_core.signals import Measurement
 from hrsg_diagnosis import wording
 from hrsg_diagnosis.config import DiagnosisConfig, load_diagnosis_config
-from hrsg_diagnosis.estimate import ParamEstimate, TwoParamEstimator
+from hrsg_diagnosis.estimate import ParamEstimate, TwoParamEstimator, shrunk
 from hrsg_diagnosis.isolation import Isolator, Verdict
 from hrsg_diagnosis.residual import FitResidual, SprayInversion, measurement_ok
 from hrsg_diagnosis.trend import Forecast, TrendTracker
@@ -39,6 +39,7 @@ class ValveHealth:
     leak_hat_kg_s: float
     leak_std_kg_s: float
     leak_confidence: float
+    observer_leak_kg_s: float
     x1_residual_c: float
     degradation_rate_per_h: float
     degradation_rate_std_per_h: float
@@ -74,20 +75,19 @@ class Diagnoser:
 
     @property
     def observer_leak_kg_s(self) -> float:
-        """The additive spray the observer should use, kg/s (>= 0): the latest leak estimate
-        whose confidence reached ``isolation.min_confidence``, plus, while the valve sprays
-        and phi_hat < 0 with that confidence, the excess ``-phi_hat u`` (more spray than
-        commanded: a leak seen while open)."""
+        """The additive spray the observer should use, kg/s (>= 0): while the valve is closed
+        or low, the leak estimate (held while it sprays); while it sprays and phi_hat < 0 (more
+        spray than commanded: a leak seen while open), plus the additive excess. Each term is
+        :func:`hrsg_diagnosis.estimate.shrunk` by its standard deviation, so an estimate far
+        from zero counts at once and a noisy one near zero hardly at all."""
         return self._leak_for_observer
 
     def _observer_leak(self, est: ParamEstimate, u_kg_s: float) -> None:
-        c_min = self.cfg.isolation.min_confidence
-        if est.leak_confidence >= c_min:
-            self._leak_base = max(0.0, est.leak_kg_s)
         excess = 0.0
-        if (est.phi_confidence >= c_min and est.phi < 0.0
-                and u_kg_s > self.cfg.estimate.u_low_kg_s):
-            excess = -est.phi * u_kg_s
+        if u_kg_s <= self.cfg.estimate.u_low_kg_s:
+            self._leak_base = shrunk(max(0.0, est.leak_kg_s), est.leak_std_kg_s)
+        elif est.phi < 0.0:
+            excess = shrunk(max(0.0, est.excess_kg_s), est.excess_std_kg_s)
         self._leak_for_observer = self._leak_base + excess
 
     def forecast(self) -> Forecast:
@@ -149,6 +149,7 @@ class Diagnoser:
             leak_hat_kg_s=est.leak_kg_s if est else nan,
             leak_std_kg_s=est.leak_std_kg_s if est else nan,
             leak_confidence=est.leak_confidence if est else 0.0,
+            observer_leak_kg_s=self._leak_for_observer,
             x1_residual_c=residual_c, degradation_rate_per_h=fc.rate_per_h,
             degradation_rate_std_per_h=fc.rate_std_per_h,
             time_to_threshold_h=fc.hours_to_threshold, time_to_threshold_low_h=fc.hours_low,

@@ -11,11 +11,29 @@ its own :class:`hrsg_pinn.rls.RecursiveLeastSquares` (one parameter each, forget
 
     valve closed or low (u <= u_low_kg_s): (u_eff - (1 - phi) u) / u_max = leak / u_max
     valve spraying      (u >  u_low_kg_s): (u_eff - u - leak) / u_max   = -phi u / u_max
+                                           (u_eff - u - leak) / u_max   = excess / u_max
 
-Standard deviations are ``sqrt(P s2)`` with ``s2`` a running variance of that RLS's prediction
-error; confidence ``1 / (1 + (std / tol)^2)``: the parameter not seen in the current regime
-loses confidence as its covariance grows. Points with a command span above
-``u_span_max_kg_s`` (valve stroking) are not learned.
+The third line is the same spraying-regime residual read as an additive excess (kg/s) instead
+of a fraction of the command: a leak that appears while the valve is open adds spray that does
+not scale with u. The excess is reported only from a change declared on it (below) until the
+next closed-regime sample (there the leak itself is learned); otherwise it is 0 with an
+infinite standard deviation.
+
+Standard deviations are ``sqrt(P s2)`` with ``s2`` a running variance of that RLS's normalised
+prediction error ``e^2 / (1 + h^2 P / lam)`` (the a-priori error of an RLS has variance
+``s2 (1 + h^2 P / lam)``: the part due to an uncertain parameter is not counted as noise;
+each term capped at ``3^2 s2``; weight ``max(dt / noise_tau_s, 1 / n)`` over the first n
+updates, the mean of those so far, so no single first error sets the scale);
+confidence ``1 / (1 + (std / tol)^2)``: the parameter not seen in the current regime loses
+confidence as its covariance grows. Points with a command span above ``u_span_max_kg_s``
+(valve stroking) are not learned.
+
+Change detection: a one-sided CUSUM per sign on the standardised error
+``z = e / sqrt(s2 (1 + h^2 P / lam))``: ``g+ <- max(0, g+ + z - change_drift)``,
+``g- <- max(0, g- - z - change_drift)``; once either exceeds ``change_threshold`` the
+covariance is re-opened to ``p_max`` (what was learned before the change is forgotten;
+estimate kept, CUSUM cleared), so an abrupt change (a leak appearing while the valve sprays)
+is learned in a few samples instead of ``forgetting_tau_s``.
 """
 from __future__ import annotations
 
@@ -42,6 +60,13 @@ class ParamEstimate:
     leak_confidence: float
     updated: bool
     error_kg_s: float = math.nan    # prediction error of u_eff before the update, kg/s
+    excess_kg_s: float = 0.0        # additive spray above (1 - phi) u + leak while spraying
+    excess_std_kg_s: float = math.inf
+
+
+#: Standardised errors beyond this count as this in the noise variance (a change must not
+#: inflate the noise scale it is measured against).
+_CLIP_SIGMAS = 3.0
 
 
 class _Scalar:
@@ -51,13 +76,31 @@ class _Scalar:
         self.cfg = cfg
         self.rls = RecursiveLeastSquares(1, 1.0, cfg.p0, p_max=cfg.p_max)
         self.s2: float | None = None
+        self.g_pos = 0.0
+        self.g_neg = 0.0
+        self.n_changes = 0
+        self.n_updates = 0
 
     def update(self, h: float, y: float, dt_s: float) -> float:
-        """Learn ``y = h theta``; the prediction error before the update."""
-        lam = math.exp(-dt_s / self.cfg.forgetting_tau_s)
+        """Learn ``y = h theta``; the prediction error before the update (module docstring:
+        normalised error variance, change detection)."""
+        c = self.cfg
+        lam = math.exp(-dt_s / c.forgetting_tau_s)
+        v = 1.0 + h * h * float(self.rls.P[0, 0]) / lam
         err = self.rls.update((h,), y, forgetting=lam).error
-        alpha = min(1.0, dt_s / self.cfg.noise_tau_s)
-        self.s2 = err * err if self.s2 is None else self.s2 + alpha * (err * err - self.s2)
+        e2 = err * err / v
+        self.n_updates += 1
+        if self.s2 is not None and self.s2 > 0.0:
+            e2 = min(e2, _CLIP_SIGMAS ** 2 * self.s2)
+            z = err / math.sqrt(self.s2 * v)
+            self.g_pos = max(0.0, self.g_pos + z - c.change_drift)
+            self.g_neg = max(0.0, self.g_neg - z - c.change_drift)
+            if max(self.g_pos, self.g_neg) > c.change_threshold:
+                self.rls.P = np.full((1, 1), c.p_max)
+                self.g_pos = self.g_neg = 0.0
+                self.n_changes += 1
+        alpha = max(dt_s / c.noise_tau_s, 1.0 / self.n_updates)
+        self.s2 = e2 if self.s2 is None else self.s2 + min(1.0, alpha) * (e2 - self.s2)
         return err
 
     def age(self, dt_s: float) -> None:
@@ -85,6 +128,8 @@ class TwoParamEstimator:
         """Back to the prior (phi = leak = 0, covariance p0)."""
         self._phi = _Scalar(self.cfg)
         self._leak = _Scalar(self.cfg)
+        self._excess = _Scalar(self.cfg)
+        self._excess_on = False
 
     def update(self, point: SprayPoint, dt_s: float) -> ParamEstimate:
         """Learn from ``point`` in its regime if the command was steady; the estimate."""
@@ -93,14 +138,20 @@ class TwoParamEstimator:
         if point.u_span_kg_s > c.u_span_max_kg_s:
             self._phi.age(dt_s)
             self._leak.age(dt_s)
+            self._excess.age(dt_s)
             return self.current(False)
         if u <= c.u_low_kg_s:
             phi = min(1.0, max(0.0, self._phi.value()))
             err = self._leak.update(1.0, (point.u_eff_kg_s - (1.0 - phi) * u) / um, dt_s)
             self._phi.age(dt_s)
+            self._excess.age(dt_s)
+            self._excess_on = False
         else:
-            err = self._phi.update(-u / um, (point.u_eff_kg_s - u - self._leak.value() * um) / um,
-                                   dt_s)
+            y = (point.u_eff_kg_s - u - self._leak.value() * um) / um
+            err = self._phi.update(-u / um, y, dt_s)
+            n_changes = self._excess.n_changes
+            self._excess.update(1.0, y, dt_s)
+            self._excess_on = self._excess_on or self._excess.n_changes > n_changes
             self._leak.age(dt_s)
         return self.current(True, err * um)
 
@@ -113,7 +164,19 @@ class TwoParamEstimator:
             phi_confidence=_confidence(phi_std, c.phi_tol),
             leak_kg_s=self._leak.value() * um, leak_std_kg_s=leak_std,
             leak_confidence=_confidence(leak_std, c.leak_tol_kg_s), updated=updated,
-            error_kg_s=error_kg_s)
+            error_kg_s=error_kg_s,
+            excess_kg_s=self._excess.value() * um if self._excess_on else 0.0,
+            excess_std_kg_s=self._excess.std() * um if self._excess_on else math.inf)
+
+
+def shrunk(value: float, std: float) -> float:
+    """``value * value^2 / (value^2 + std^2)``: the multiple of an estimate of standard
+    deviation ``std`` with the least expected squared error (the estimate itself standing in
+    for the unknown true value); 0 for a non-finite value or std, or a zero value."""
+    v2 = value * value
+    if not (math.isfinite(v2) and math.isfinite(std)) or v2 == 0.0:
+        return 0.0
+    return value * v2 / (v2 + std * std)
 
 
 def _confidence(std: float, tol: float) -> float:
