@@ -1,11 +1,11 @@
-# Shell parameters of the four node processes (ros__parameters layout: handed to every node with
-# --ros-args --params-file, BEFORE config/nodes.yaml (algorithm parameters), config/safety.yaml
-# and the run's parameters). It must come first: it holds the only `/**` section, and rcl ranks
-# sections by their first appearance across all files, so a `/**` seen after a node's own
-# section would override that node's values.
-# Declared names, types, ranges and meanings: hrsg_bringup.graph.COMMON_SHELL_SPECS,
-# PLANT_SHELL_SPECS, CONTROLLER_SHELL_SPECS. `hrsg run` writes a run_params.yaml with
-# node-specific sections (timing mode, scenario, controller, formulation, rate, --set
+# Shell parameters of the node processes (four; five with `hrsg run --diagnosis`), ros__parameters
+# layout: handed to every node with --ros-args --params-file, BEFORE config/nodes.yaml (algorithm
+# parameters), config/safety.yaml, config/diagnosis.yaml and the run's parameters. It must come
+# first: it holds the only `/**` section, and rcl ranks sections by their first appearance across
+# all files, so a `/**` seen after a node's own section would override that node's values.
+# Declared names, types, ranges and meanings: hrsg_ros.parameters (COMMON_SHELL_SPECS and one
+# table per node, SHELL_SPECS_BY_NODE). `hrsg run` writes a run_params.yaml with node-specific
+# sections (timing mode, scenario, controller, formulation, rate, --set
 # hrsg_<node>.<param>=...), which take precedence over these values.
 # Topics and QoS: docs/graph.md.
 
@@ -40,6 +40,7 @@ hrsg_plant_sim:
 hrsg_observer:
   ros__parameters:
     initial_phi_hat: -1.0       # phi_hat_{-1} at sample 0; -1 = ask hrsg_pinn (phi_hat_prior)
+    diagnosis_leak: false       # true: add the diagnosis's leak (/hrsg/valve_health) to the spray
 
 hrsg_pinn:
   ros__parameters:
@@ -51,6 +52,14 @@ hrsg_controller:
     controller: smc             # smc | pid | pi | smc-oracle (evaluation only) | smc-nofault
     formulation: default        # paper | default
     shadow: false               # true: publish only /hrsg/valve_recommendation (shadow=true)
+    valve_health_input: false   # true: read /hrsg/valve_health, report 'heating authority'
+    heating_authority_margin_c: 1.0   # degC below setpoint = cold (diagnosis: cold_margin_c)
+
+hrsg_diagnosis:
+  ros__parameters:
+    scenario: ""                # setpoint schedule to judge against; "" = setpoint_c of diagnosis.yaml
+    publish_every_sample: false # true: ValveHealth every sample (hrsg run --diagnosis: the observer
+                                #   takes its leak from it); false: every publish_period_s + on change
 
 # Run validity (read by hrsg run, not by a node; declared in hrsg_harness.preflight.VALIDITY_SPECS).
 # A graph run with more late realtime ticks (a tick that applied a stale command), or more

@@ -50,6 +50,26 @@ def test_sim_writes_metrics_trace_and_plots(tmp_path) -> None:
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".run.tmp")]
 
 
+def test_sim_with_diagnosis_feeds_the_observer_and_writes_the_report(tmp_path) -> None:
+    """``--diagnosis``: the passing valve is found, its leak reaches the observer (x2 RMSE below
+    the paper observer's on the same run), diagnosis.png/.md/.json are written."""
+    runs = {}
+    for label, extra in (("paper", ()), ("diag", ("--diagnosis",))):
+        out = tmp_path / label
+        r = hrsg("sim", "--scenario", "leak_15_shutdown", "--controller", "smc", "--set",
+                 "duration_s=900", "--no-compare", "--no-plots", *extra, "--out", str(out),
+                 cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        runs[label] = json.loads((out / "metrics.json").read_text())
+    diag = json.loads((tmp_path / "diag" / "diagnosis.json").read_text())
+    assert diag["last"]["fault_class"] == "passing_valve"
+    assert "synthetic" in diag["source"]
+    assert (tmp_path / "diag" / "diagnosis.png").stat().st_size > 1000
+    assert "passing_valve" in (tmp_path / "diag" / "diagnosis.md").read_text()
+    assert runs["diag"]["x2_rmse_c"] < runs["paper"]["x2_rmse_c"] - 0.3
+    assert not (tmp_path / "paper" / "diagnosis.json").exists()
+
+
 def test_bad_scenario_exits_2_names_file_and_key_writes_nothing(tmp_path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text(SHORT.read_text().replace("dt_s: 1.0", "dt_s: -1.0"))

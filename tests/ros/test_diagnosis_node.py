@@ -45,18 +45,17 @@ def _start(domain: int, extra: list[str]):
     return rclpy, node, ex
 
 
-def test_node_publishes_what_the_core_computes(domain: int) -> None:
+def _drive(domain: int, extra: list[str], meas: list, slack: int = 10) -> tuple[list, list]:
+    """Configure and activate the node, publish ``meas`` paced; (ValveHealth, DiagnosticArray)
+    messages received, once one of the last ``slack`` + 1 samples arrived."""
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.lifecycle import TransitionCallbackReturn
 
-    from hrsg_diagnosis.diagnoser import make_diagnoser
-    from hrsg_diagnosis.wording import DIAG_VALVE_HEALTH
     from hrsg_msgs.msg import PlantMeasurement
     from hrsg_ros import qos
     from hrsg_ros.convert import measurement_to_msg
 
-    meas = _measurements(1600)
-    rclpy, node, ex = _start(domain, ["-p", "hrsg_diagnosis:publish_period_s:=10.0"])
+    rclpy, node, ex = _start(domain, extra)
     try:
         assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
         assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
@@ -75,23 +74,53 @@ def test_node_publishes_what_the_core_computes(domain: int) -> None:
             pub.publish(measurement_to_msg(m))
             _spin_until(ex, lambda k=m.sample_index: node.last_health is not None
                         and node.last_health.sample_index == k, 10.0)
-        _spin_until(ex, lambda: bool(got) and got[-1].sample_index >= len(meas) - 10, 60.0)
-        core = make_diagnoser()
-        expected = {h.sample_index: h for h in (core.step(m) for m in meas)}
-        for msg in got:
-            h = expected[msg.sample_index]
-            assert msg.fault_class == h.fault_class and msg.level == h.level
-            assert (msg.leak_hat_kg_s == h.leak_hat_kg_s
-                    or (math.isnan(msg.leak_hat_kg_s) and math.isnan(h.leak_hat_kg_s)))
-        assert got[-1].fault_class == "passing_valve"
-        assert len(got) < len(meas) / 5            # every 10 s and on each change of class/level
-        statuses = [s for a in diags for s in a.status if s.name == DIAG_VALVE_HEALTH]
-        assert statuses and statuses[-1].level == bytes([got[-1].level])
-        assert any(kv.key == "leak_kg_s" for kv in statuses[-1].values)
+        _spin_until(ex, lambda: bool(got) and got[-1].sample_index >= len(meas) - 1 - slack,
+                    60.0)
+        return got, diags
     finally:
         node.finalize()
         node.destroy_node()
         rclpy.shutdown()
+
+
+def test_node_publishes_what_the_core_computes(domain: int) -> None:
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+    from hrsg_diagnosis.wording import DIAG_VALVE_HEALTH
+
+    meas = _measurements(1600)
+    got, diags = _drive(domain, ["-p", "hrsg_diagnosis:publish_period_s:=10.0"], meas)
+    core = make_diagnoser()
+    expected = {h.sample_index: h for h in (core.step(m) for m in meas)}
+    for msg in got:
+        h = expected[msg.sample_index]
+        assert msg.fault_class == h.fault_class and msg.level == h.level
+        assert (msg.leak_hat_kg_s == h.leak_hat_kg_s
+                or (math.isnan(msg.leak_hat_kg_s) and math.isnan(h.leak_hat_kg_s)))
+    assert got[-1].fault_class == "passing_valve"
+    assert len(got) < len(meas) / 5            # every 10 s and on each change of class/level
+    statuses = [s for a in diags for s in a.status if s.name == DIAG_VALVE_HEALTH]
+    assert statuses and statuses[-1].level == bytes([got[-1].level])
+    assert any(kv.key == "leak_kg_s" for kv in statuses[-1].values)
+
+
+def test_every_sample_against_the_scenario_setpoint(domain: int) -> None:
+    """``publish_every_sample`` (hrsg run --diagnosis): one ValveHealth per sample, with the
+    leak the observer takes; ``scenario``: judged against that scenario's setpoint schedule."""
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+    from hrsg_plant_sim.scenario import load_scenario
+
+    meas = _measurements(1200)
+    step = "setpoint_c=[[0,540],[300,540],[300,538]]"   # not config/diagnosis.yaml's
+    got, _ = _drive(domain, ["-p", "hrsg_diagnosis:publish_every_sample:=true",
+                             "-p", "hrsg_diagnosis:scenario:=passing_valve_15pct_lowload",
+                             "-p", f"hrsg_diagnosis:scenario_overrides:=['{step}']"], meas, 0)
+    ref = load_scenario("passing_valve_15pct_lowload", [step]).setpoint
+    core = make_diagnoser()
+    expected = [core.step(m, ref.at(m.sample_index * m.dt_s)) for m in meas]
+    assert [msg.sample_index for msg in got] == list(range(len(meas)))
+    assert [msg.observer_leak_kg_s for msg in got] == [h.observer_leak_kg_s for h in expected]
+    assert [msg.message for msg in got] == [h.message for h in expected]
+    assert got[-1].observer_leak_kg_s > 0.0
 
 
 def test_bad_parameter_fails_configure_with_one_line(domain: int, tmp_path: Path) -> None:

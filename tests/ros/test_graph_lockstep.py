@@ -99,3 +99,39 @@ def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
     assert run_doc == sim_doc
     params = yaml.safe_load((tmp_path / "run" / "run_params.yaml").read_text())
     assert params["hrsg_controller"]["ros__parameters"]["controller"] == "smc"
+
+
+@pytest.mark.slow
+def test_lockstep_graph_with_diagnosis_equals_harness(tmp_path: Path) -> None:
+    """``hrsg run --diagnosis``: the diagnosis node publishes ValveHealth for every sample, the
+    observer adds its leak of sample k-1, and the trace equals the harness fed by the same
+    diagnosis (``hrsg sim --diagnosis``) bit for bit; the bag holds every ValveHealth."""
+    from hrsg_bags.metadata import read_metadata
+    from hrsg_bringup.commands.sim import DiagnosisFeed
+    from hrsg_harness.closed_loop import ClosedLoop
+
+    overrides = ("duration_s=760",)           # leak 15 % from 600 s: found ~40-80 s later
+    bag = tmp_path / "bag"
+    with lease() as dom:
+        graph_run = run_graph(GraphRunConfig(scenario="leak_15_shutdown", overrides=overrides,
+                                             domain_id=dom.domain_id, timeout_s=180.0,
+                                             diagnosis=True, record_dir=bag),
+                              echo=lambda line: None)
+    scenario = load_scenario("leak_15_shutdown", list(overrides))
+    loop = ClosedLoop(scenario, "smc", "default")
+    feed = DiagnosisFeed(loop.model_cfg)
+    harness = loop.run(leak_estimator=feed)
+    paper = run_closed_loop(scenario, "smc", "default")       # observer without the leak
+    n = scenario.n_samples
+    differing = {c: _differences(harness.trace[c], graph_run.trace[c])
+                 for c in harness.trace.columns}
+    assert {c: d for c, d in differing.items() if d} == {}
+    # the leak reached the observer: x2_hat differs from the paper's observer after the onset
+    late = harness.trace["t_s"] >= 700.0
+    assert np.max(np.abs(harness.trace["x2_hat_c"][late] - paper.trace["x2_hat_c"][late])) > 0.5
+    vh = graph_run.valve_health
+    assert vh is not None and vh["sample_index"] == n - 1
+    assert vh["fault_class"] == "passing_valve" == feed.timeline.records[-1].fault_class
+    counts = {t["topic_metadata"]["name"]: t["message_count"]
+              for t in read_metadata(bag)["topics_with_message_count"]}
+    assert counts["/hrsg/valve_health"] == n

@@ -149,7 +149,7 @@ def test_run_with_too_many_late_ticks_is_invalid_and_exits_3(monkeypatch, capsys
     sc = load_scenario("short_test")
     ref = ClosedLoop(sc, "smc").run()
     fake = SimpleNamespace(scenario=sc, metrics=ref.metrics, trace=ref.trace,
-                           plant_stats={"late_ticks": "390", "commands": "97"})
+                           plant_stats={"late_ticks": "390", "commands": "97"}, valve_health=None)
     monkeypatch.setattr(cmd_run, "run_graph", lambda cfg: fake)
     assert cmd_run.run(["--scenario", "short_test", "--domain-id", "5"]) == 3
     captured = capsys.readouterr()

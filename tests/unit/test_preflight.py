@@ -195,3 +195,27 @@ def test_hostile_content_only_raises_config_error(files: PreflightFiles, tmp_pat
     assert err.file == str(bad)
     files.graph.write_bytes(b"\xff\xfe")
     expect("unreadable", files)
+
+
+def test_diagnosis_run_parameters_pass_and_are_checked(capsys: pytest.CaptureFixture) -> None:
+    """``hrsg run --diagnosis``: the diagnosis node's section (shell parameters + a ``--set
+    hrsg_diagnosis.*`` item over config/diagnosis.yaml) is checked before anything starts."""
+    from hrsg_bringup.commands import run as cmd_run
+    from hrsg_bringup.orchestrator import GraphRunConfig, run_parameters
+    from hrsg_plant_sim.scenario import resolve_scenario
+
+    cfg = GraphRunConfig(scenario=SCENARIO, diagnosis=True)
+    run = run_parameters(cfg, resolve_scenario(SCENARIO), [], {})
+    result = preflight(SCENARIO, [], run)
+    assert result.node_params["hrsg_diagnosis"]["publish_every_sample"] is True
+    assert result.node_params["hrsg_diagnosis"]["isolation.phi_warn"] == 0.1
+    assert result.node_params["hrsg_observer"]["diagnosis_leak"] is True
+    bad = run_parameters(cfg, resolve_scenario(SCENARIO), [],
+                         {"hrsg_diagnosis": {"isolation.phi_warn": 5.0}})
+    with pytest.raises(ConfigError, match=r"\[0\.0, 1\.0\]") as info:
+        preflight(SCENARIO, [], bad)
+    assert info.value.key == "hrsg_diagnosis.isolation.phi_warn"
+    assert cmd_run.run(["--scenario", SCENARIO, "--diagnosis", "--set",
+                        "hrsg_diagnosis.isolation.phi_warn=5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hrsg_diagnosis.isolation.phi_warn" in err[0]

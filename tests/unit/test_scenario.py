@@ -291,3 +291,19 @@ def test_directory_as_scenario_says_directory(tmp_path):
         load_scenario(tmp_path)
     assert "is a directory" in str(exc.value) and "expected a scenario YAML file" in str(exc.value)
     assert "not found" not in str(exc.value)
+
+
+def test_sampled_profile_equals_the_plants_setpoint_bit_for_bit():
+    """SampledProfile (the diagnosis node's setpoint) = Plant.setpoint_at, across its blocks."""
+    from hrsg_plant_sim.model import load_model_config
+    from hrsg_plant_sim.plant import Plant
+    from hrsg_plant_sim.scenario import SampledProfile
+
+    sc = load_scenario(resolve_scenario("short_test"),
+                       ["duration_s=300", "setpoint_c=[[0,540],[37.3,541.7],[100,541.7],"
+                        "[100,539.1],[250,540.3]]"])
+    plant = Plant(sc, load_model_config())
+    sampled = SampledProfile(sc.setpoint, sc.dt_s, block=7)
+    ks = list(range(sc.n_samples)) + [5, 299, 0]          # forwards, then back
+    assert [sampled.at_sample(k) for k in ks] == [plant.setpoint_at(k) for k in ks]
+    assert len({plant.setpoint_at(k) for k in range(sc.n_samples)}) > 100   # ramps were hit

@@ -40,6 +40,7 @@ HRSG_TOPIC_TYPES: dict[str, str] = {
     names.TOPIC_RECOMMENDATION: "hrsg_msgs/msg/ValveCommand",
     names.TOPIC_CLOCK: "rosgraph_msgs/msg/Clock",
     names.TOPIC_DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    names.TOPIC_VALVE_HEALTH: "hrsg_msgs/msg/ValveHealth",
 }
 
 

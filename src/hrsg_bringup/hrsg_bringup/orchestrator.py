@@ -33,6 +33,7 @@ outlives :func:`run_graph`.
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 import tempfile
 import time
@@ -45,7 +46,7 @@ from hrsg_core import names
 from hrsg_core.config import ConfigError, check_choice
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
-from hrsg_ros.gate import format_required_subscribers, missing_endpoints, parse_links
+from hrsg_ros.gate import format_required_subscribers, missing_endpoints, take_links
 from hrsg_ros.isolation import claim_domain
 from hrsg_ros.procs import ManagedProcess
 from hrsg_ros.session import (
@@ -67,8 +68,7 @@ from hrsg_ros.session import (
 CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
 FORMULATIONS: tuple[str, ...] = ("paper", "default")
 
-#: Node name of the recorder process (hrsg_bags.recorder), when recording.
-RECORDER_NODE = "hrsg_recorder"
+#: Module of the recorder process (node name :data:`hrsg_core.names.NODE_RECORDER`).
 RECORDER_MODULE = "hrsg_bags.recorder"
 
 #: Topics the recorder records (everything the graph carries).
@@ -76,6 +76,8 @@ RECORDED_TOPICS: tuple[str, ...] = (
     names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_STATE, names.TOPIC_FAULT,
     names.TOPIC_COMMAND, names.TOPIC_CLOCK, names.TOPIC_DIAGNOSTICS,
 )
+#: The node ``--diagnosis`` adds (hrsg_diagnosis, beyond the paper) and the module it runs.
+DIAGNOSIS_NODE_MODULE = (names.NODE_DIAGNOSIS, "hrsg_diagnosis.node")
 
 #: The output topic of each node ``--respawn`` may restart (its recovery is measured on it).
 RESPAWN_OUTPUT: dict[str, str] = {
@@ -118,6 +120,8 @@ class GraphRunConfig:
     respawn: tuple[str, ...] = ()
     respawn_delay_s: float = 1.0
     max_respawns: int = 3
+    #: also run the valve diagnosis node; the observer takes its leak estimate (docs/graph.md)
+    diagnosis: bool = False
 
     def __post_init__(self) -> None:
         check_choice("--controller", self.controller, CONTROLLERS)
@@ -147,22 +151,31 @@ class GraphRunResult:
     run_params: dict[str, Any]     # the run's ros__parameters document (run_params.yaml)
     params_files: list[Path]       # the --params-file list every node got, in order
     respawns: list[dict[str, Any]] = field(default_factory=list)  # one entry per respawn
+    valve_health: dict[str, Any] | None = None   # --diagnosis: the last ValveHealth, key fields
 
 
 def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str, Any]]]:
     """``--set`` items -> (scenario overrides, {node: {param: value}})."""
     from hrsg_sweep.overrides import split_set_items
 
-    return split_set_items(items, tuple(NODE_MODULES))
+    return split_set_items(items, (*NODE_MODULES, DIAGNOSIS_NODE_MODULE[0]))
 
 
 #: The topics the plant publishes (its start check covers their subscribers).
 PLANT_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_CLOCK)
 
 
-def expected_endpoints(oracle: bool, recorder: bool) -> dict[str, tuple[set[str], set[str]]]:
+def recorded_topics(diagnosis: bool) -> tuple[str, ...]:
+    """The topics the recorder records: everything the graph carries."""
+    return RECORDED_TOPICS + ((names.TOPIC_VALVE_HEALTH,) if diagnosis else ())
+
+
+def expected_endpoints(oracle: bool, recorder: bool,
+                       diagnosis: bool = False) -> dict[str, tuple[set[str], set[str]]]:
     """topic -> (publisher nodes, subscriber nodes) of a connected graph."""
     control = {names.NODE_OBSERVER, names.NODE_PINN, names.NODE_CONTROLLER}
+    if diagnosis:
+        control.add(names.NODE_DIAGNOSIS)
     me = {names.NODE_ORCHESTRATOR}
     table = {
         names.TOPIC_MEASUREMENT: ({names.NODE_PLANT}, control | me),
@@ -176,9 +189,12 @@ def expected_endpoints(oracle: bool, recorder: bool) -> dict[str, tuple[set[str]
         # run status and every node's link status (LinkReporter)
         names.TOPIC_DIAGNOSTICS: ({names.NODE_PLANT} | control, set(me)),
     }
+    if diagnosis:
+        table[names.TOPIC_VALVE_HEALTH] = ({names.NODE_DIAGNOSIS},
+                                           {names.NODE_OBSERVER, names.NODE_CONTROLLER} | me)
     if recorder:
-        for topic in RECORDED_TOPICS:
-            table[topic][1].add(RECORDER_NODE)
+        for topic in recorded_topics(diagnosis):
+            table[topic][1].add(names.NODE_RECORDER)
     return table
 
 
@@ -188,7 +204,7 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
     common = {"timing_mode": cfg.mode, "scenario": str(scenario_file),
               "scenario_overrides": list(scenario_overrides)}
     endpoints = expected_endpoints(cfg.controller == names.CONTROLLER_ORACLE,
-                                   cfg.record_dir is not None)
+                                   cfg.record_dir is not None, cfg.diagnosis)
     doc: dict[str, Any] = {
         names.NODE_PLANT: dict(common, rate=float(cfg.rate),
                                start_subscribers=format_required_subscribers(
@@ -199,6 +215,11 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
                           "estimator": cfg.estimator},
         names.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
     }
+    if cfg.diagnosis:
+        # every sample: the observer waits for health_{k-1} in lockstep (as the harness feeds it)
+        doc[names.NODE_DIAGNOSIS] = dict(common, publish_every_sample=True)
+        doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
+        doc[names.NODE_CONTROLLER]["valve_health_input"] = True   # heating-authority status
     for node, params in list(cfg.node_parameters.items()) + list(node_params.items()):
         doc.setdefault(node, {}).update(params)
     out = {}
@@ -215,7 +236,7 @@ class _TraceCollector:
     """
 
     def __init__(self, node: Any, scenario: Scenario, depth: int, oracle: bool,
-                 recorder: bool, say: Callable[[str], None]) -> None:
+                 recorder: bool, say: Callable[[str], None], diagnosis: bool = False) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         from hrsg_msgs.msg import (
@@ -273,7 +294,15 @@ class _TraceCollector:
         self._subs.append(self.node.create_subscription(
             DiagnosticArray, names.TOPIC_DIAGNOSTICS, self._on_diagnostics,
             qos_mod.diagnostics_qos()))
-        self.expected = expected_endpoints(oracle, recorder)
+        self.expected = expected_endpoints(oracle, recorder, diagnosis)
+        #: the newest hrsg_msgs/ValveHealth (``--diagnosis``) and how many arrived
+        self.valve_health: Any = None
+        self.valve_health_count = 0
+        if diagnosis:
+            from hrsg_msgs.msg import ValveHealth
+
+            self._subs.append(self.node.create_subscription(
+                ValveHealth, names.TOPIC_VALVE_HEALTH, self._on_valve_health, qos))
         self._diag_types = (DiagnosticArray,)
         self._pub_diag = self.node.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                     qos_mod.diagnostics_qos())
@@ -310,6 +339,11 @@ class _TraceCollector:
                                                     self.last_index[names.TOPIC_COMMAND]))]
         self._pub_diag.publish(self._diag_types[0](status=[st]))
 
+    def _on_valve_health(self, msg: Any) -> None:
+        self.valve_health_count += 1
+        if self.valve_health is None or msg.sample_index >= self.valve_health.sample_index:
+            self.valve_health = msg
+
     def _record_command(self, cmd: Any) -> None:
         self.builder.record_command(cmd)
         done = self.received[names.TOPIC_COMMAND]
@@ -317,11 +351,7 @@ class _TraceCollector:
             self._say(f"hrsg run: {done}/{self.n} samples")
 
     def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            links = parse_links(status)
-            if links is not None:
-                self.links[links[0]] = links[1]
-                continue
+        for status in take_links(msg, self.links):
             if status.name == names.DIAG_PLANT_RUN:
                 self.plant_status = {kv.key: kv.value for kv in status.values}
                 if status.message == "finished":
@@ -414,19 +444,22 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         with GraphSession("hrsg run", names.NODE_ORCHESTRATOR, claim.domain_id, sigs, say,
                           cfg.connect_timeout_s, cfg.grace_s,
                           namespace=claim.namespace) as session:
-            for name, module in NODE_MODULES.items():
+            modules = list(NODE_MODULES.items())
+            if cfg.diagnosis:
+                modules.append(DIAGNOSIS_NODE_MODULE)
+            for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
                 from hrsg_bags.provenance import recorder_args, simulator_custom_data
 
-                session.add(ManagedProcess(RECORDER_NODE, [
+                session.add(ManagedProcess(names.NODE_RECORDER, [
                     sys.executable, "-m", RECORDER_MODULE, "--out", str(cfg.record_dir),
-                    "--node-name", RECORDER_NODE, "--managed",
+                    "--node-name", names.NODE_RECORDER, "--managed",
                     *recorder_args(simulator_custom_data(), scenario.n_samples),
-                    "--topics", *RECORDED_TOPICS],
+                    "--topics", *recorded_topics(cfg.diagnosis)],
                     env, echo=say), last=True)
             trace = _TraceCollector(session.node, scenario, depth, oracle,
-                                    cfg.record_dir is not None, say)
+                                    cfg.record_dir is not None, say, cfg.diagnosis)
             session.launch()
             session.bring_up()
             session.start_flow(trace.missing_endpoints, names.SERVICE_PLANT_START)
@@ -458,7 +491,26 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                               startup_s=t_started - t0, plant_stats=dict(trace.plant_status),
                               received=dict(trace.received), domain_id=claim.domain_id,
                               cpu_s=cpu_run, run_params=doc, params_files=files,
-                              respawns=[dict(r) for r in trace.respawns])
+                              respawns=[dict(r) for r in trace.respawns],
+                              valve_health=valve_health_summary(trace.valve_health,
+                                                                trace.valve_health_count))
+
+
+def valve_health_summary(msg: Any, count: int) -> dict[str, Any] | None:
+    """The key fields of a hrsg_msgs/ValveHealth (JSON-ready: non-finite numbers as None)."""
+    if msg is None:
+        return None
+    from hrsg_core.health import Level
+
+    def num(v: float) -> float | None:
+        return float(v) if math.isfinite(v) else None
+
+    return {"sample_index": int(msg.sample_index), "fault_class": msg.fault_class,
+            "class_confidence": float(msg.class_confidence), "level": int(msg.level),
+            "level_name": Level(int(msg.level)).name, "judged": bool(msg.judged),
+            "phi_hat": num(msg.phi_hat), "leak_hat_kg_s": num(msg.leak_hat_kg_s),
+            "time_to_threshold_h": num(msg.time_to_threshold_h), "message": msg.message,
+            "messages_received": int(count)}
 
 
 def _respawner(cfg: GraphRunConfig, session: GraphSession, trace: _TraceCollector) -> Respawner:

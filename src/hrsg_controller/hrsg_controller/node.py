@@ -46,7 +46,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_controller import safety as safety_mod
@@ -62,7 +61,7 @@ from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
-from hrsg_plant_sim.scenario import load_scenario
+from hrsg_plant_sim.scenario import SampledProfile, load_scenario
 from hrsg_ros import diagnostics as diag
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
@@ -119,9 +118,7 @@ class ControllerNode(ShellNode):
             model_cfg.valve.u_max_kg_s, model_cfg.valve.rate_limit_kg_s2,
             lambda: make_controller("pi", form, ctrl_params, model_cfg))
         scenario = load_scenario(shell["scenario"], overrides)
-        n = scenario.n_samples
-        self._ref: list[float] = scenario.setpoint.sample(np.arange(n) * scenario.dt_s).tolist()
-        self._setpoint = scenario.setpoint
+        self._ref = SampledProfile(scenario.setpoint, scenario.dt_s)   # one block in memory
         self._dt_s = scenario.dt_s
         self._mode: str = shell["timing_mode"]
         self._oracle = self.controller_name == ORACLE
@@ -213,8 +210,8 @@ class ControllerNode(ShellNode):
         self._last_pub_index = max(self._last_pub_index, int(cmd.sample_index))
 
     def x1_ref_c(self, k: int) -> float:
-        """Setpoint at sample k (the harness's sampled profile; beyond it the profile itself)."""
-        return self._ref[k] if 0 <= k < len(self._ref) else self._setpoint.at(k * self._dt_s)
+        """Setpoint at sample k >= 0 (sampled as the plant and the harness sample it)."""
+        return self._ref.at_sample(max(0, k))
 
     def _input(self, buffer: SampleBuffer[Any], convert: Any) -> Callable[[Any], None]:
         def callback(msg: Any) -> None:

@@ -8,16 +8,20 @@ config/diagnosis.yaml (:data:`hrsg_diagnosis.config.PARAMETER_SPECS`); shell par
 diagnoser, ``activate`` enables the publishers.
 
 Subscribes ``/hrsg/measurement`` only (never the truth). Each measurement newer than the last
-processed one is diagnosed at once (:meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`); a
-``hrsg_msgs/ValveHealth`` goes out on ``/hrsg/valve_health`` every ``publish_period_s`` of
-sample time and whenever the class, the level or ``judged`` changes; the summary
-``hrsg_diagnosis: valve health`` (OK/WARN/ERROR, message, key values) goes on ``/diagnostics``
-every ``summary_period_s`` of sample time and on every level change.
+processed one is diagnosed at once (:meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`) against
+the setpoint of sample k (the ``scenario`` shell parameter's schedule, as the controller and
+the in-process harness use it; ``""``: ``setpoint_c``). A ``hrsg_msgs/ValveHealth`` goes out
+on ``/hrsg/valve_health`` for every sample with ``publish_every_sample`` (the observer takes
+its leak from it: ``hrsg run --diagnosis``), else every ``publish_period_s`` of sample time and
+whenever the class, the level or ``judged`` changes; the summary ``hrsg_diagnosis: valve
+health`` (OK/WARN/ERROR, message, key values) goes on ``/diagnostics`` every
+``summary_period_s`` of sample time and on every level change.
 """
 from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from dataclasses import fields
 
 from diagnostic_msgs.msg import DiagnosticArray
 
@@ -29,17 +33,18 @@ from hrsg_diagnosis.diagnoser import Diagnoser, ValveHealth, make_diagnoser
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import SampledProfile, load_scenario
 from hrsg_ros import diagnostics as diag
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
 from hrsg_ros.convert import measurement_from_msg, stamp_from_seconds
 from hrsg_ros.entry import run_node
+from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
 
-_FIELDS = ("fault_class", "class_confidence", "judged", "phi_hat", "phi_std", "phi_confidence",
-           "leak_hat_kg_s", "leak_std_kg_s", "leak_confidence", "x1_residual_c",
-           "degradation_rate_per_h", "degradation_rate_std_per_h", "time_to_threshold_h",
-           "time_to_threshold_low_h", "time_to_threshold_high_h", "message")
+#: The fields copied by name (the message mirrors the dataclass; stamp and index apart).
+_FIELDS = tuple(f.name for f in fields(ValveHealth) if f.name not in ("sample_index", "t_s",
+                                                                        "level"))
 
 
 def health_to_msg(h: ValveHealth) -> ValveHealthMsg:
@@ -69,18 +74,26 @@ class DiagnosisNode(ShellNode):
 
     def configure(self) -> None:
         """Parameters, diagnoser, publishers and the measurement input."""
-        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS)
+        shell = params.declare_specs(self, params.COMMON_SHELL_SPECS
+                                     + params.DIAGNOSIS_SHELL_SPECS)
+        overrides = params.declare_scenario_overrides(self)
         algo = params.nested_parameters(params.declare_specs(self, PARAMETER_SPECS))
         where = f"node {self.get_name()} parameters"
         cfg = DiagnosisConfig.from_params(algo, where)
         self._cfg = cfg
         self._diag: Diagnoser = make_diagnoser(cfg, load_model_config(shell["model_config"]
                                                                       or None))
+        self._ref: SampledProfile | None = None
+        if shell["scenario"]:
+            scenario = load_scenario(shell["scenario"], overrides)
+            self._ref = SampledProfile(scenario.setpoint, scenario.dt_s)
+        self._every: bool = bool(shell["publish_every_sample"])
         depth = shell["qos_depth"]
         self._pub = self.create_lifecycle_publisher(ValveHealthMsg, names.TOPIC_VALVE_HEALTH,
                                                     qos.publisher_qos(depth))
         self._diag_pub = self.create_lifecycle_publisher(
             DiagnosticArray, names.TOPIC_DIAGNOSTICS, qos.diagnostics_qos())
+        self._links = LinkReporter(self, {names.TOPIC_VALVE_HEALTH: self._pub})
         self._sub = self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
                                              self._on_measurement,
                                              qos.input_qos(shell["timing_mode"], depth))
@@ -97,12 +110,13 @@ class DiagnosisNode(ShellNode):
         if meas.sample_index < self._next:
             return
         self._next = meas.sample_index + 1
-        h = self._diag.step(meas)
+        ref = self._ref.at_sample(meas.sample_index) if self._ref is not None else None
+        h = self._diag.step(meas, ref)
         self.last_health = h
         key = (h.fault_class, h.level, h.judged)
         changed = key != self._last_key
         cfg = self._cfg
-        if (changed or self._last_pub_t is None
+        if (self._every or changed or self._last_pub_t is None
                 or h.t_s - self._last_pub_t >= cfg.publish_period_s - 1e-9):
             self._pub.publish(health_to_msg(h))
             self._last_pub_t = h.t_s

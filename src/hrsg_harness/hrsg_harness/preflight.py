@@ -49,6 +49,14 @@ from typing import Any, TypeVar
 import yaml
 
 from hrsg_core.config import ConfigError
+from hrsg_core.names import (
+    NODE_CONTROLLER,
+    NODE_DIAGNOSIS,
+    NODE_OBSERVER,
+    NODE_ORCHESTRATOR,
+    NODE_PINN,
+    NODE_PLANT,
+)
 from hrsg_core.params import flatten, unflatten
 from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec
@@ -63,13 +71,11 @@ from hrsg_core.validation import PARAMETER_SPECS as VALIDATION_SPECS
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
 
-NODE_PLANT = "hrsg_plant_sim"
-NODE_OBSERVER = "hrsg_observer"
-NODE_PINN = "hrsg_pinn"
-NODE_CONTROLLER = "hrsg_controller"
+#: The nodes of every run.
 NODES: tuple[str, ...] = (NODE_PLANT, NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER)
-#: The orchestrator's section of config/graph.yaml (run validity limits, no node process).
-NODE_ORCHESTRATOR = "hrsg_orchestrator"
+#: Nodes a run starts on request (``hrsg run --diagnosis``); their algorithm parameters live
+#: in their own file (config/diagnosis.yaml), checked when the run's parameters name the node.
+OPTIONAL_NODES: tuple[str, ...] = (NODE_DIAGNOSIS,)
 WILDCARD = "/**"
 
 #: Parameters rclpy itself declares on every node.
@@ -81,6 +87,7 @@ ROS_BUILTIN_SPECS: tuple[ParamSpec, ...] = (
 STRING_ARRAY_PARAMS: dict[str, tuple[str, ...]] = {
     NODE_PLANT: ("scenario_overrides",),
     NODE_CONTROLLER: ("scenario_overrides",),
+    NODE_DIAGNOSIS: ("scenario_overrides",),
 }
 
 FILE_NODES = "nodes"
@@ -97,6 +104,7 @@ class PreflightFiles:
     nodes: Path = field(default_factory=lambda: config_path("nodes.yaml"))
     graph: Path = field(default_factory=lambda: config_path("graph.yaml"))
     safety: Path = field(default_factory=lambda: config_path("safety.yaml"))
+    diagnosis: Path = field(default_factory=lambda: config_path("diagnosis.yaml"))
 
 
 @dataclass
@@ -124,6 +132,9 @@ def core_specs(node: str) -> tuple[ParamSpec, ...]:
     if node == NODE_CONTROLLER:
         from hrsg_controller.factory import PARAMETER_SPECS
         return tuple(PARAMETER_SPECS)
+    if node == NODE_DIAGNOSIS:    # config/diagnosis.yaml; the run's file may override them
+        from hrsg_diagnosis.config import PARAMETER_SPECS
+        return tuple(PARAMETER_SPECS)
     return ()                     # the plant's numbers live in plant.yaml and the scenario
 
 
@@ -148,6 +159,8 @@ def safety_specs(node: str) -> tuple[ParamSpec, ...]:
     if node == NODE_CONTROLLER:
         from hrsg_controller.safety import PARAMETER_SPECS
         return tuple(VALIDATION_SPECS) + tuple(PARAMETER_SPECS)
+    if node == NODE_DIAGNOSIS:
+        return ()                 # judges every sample itself (hrsg_diagnosis.residual)
     return tuple(VALIDATION_SPECS) + tuple(VALVE_SAFETY_SPECS)
 
 
@@ -206,9 +219,9 @@ def check_params_document(doc: Mapping[str, Any], kind: str,
     for section, body in doc.items():
         if section == NODE_ORCHESTRATOR and kind == FILE_GRAPH:
             continue                 # run validity limits: load_validity_limits
-        if section not in NODES and section != WILDCARD:
-            raise ConfigError(file, str(section),
-                              f"unknown node section (allowed: {[WILDCARD, *NODES]})")
+        if section not in NODES + OPTIONAL_NODES and section != WILDCARD:
+            raise ConfigError(file, str(section), "unknown node section (allowed: "
+                              f"{[WILDCARD, *NODES, *OPTIONAL_NODES]})")
         if section == WILDCARD and kind != FILE_GRAPH:
             raise ConfigError(file, WILDCARD, "a /** section belongs in config/graph.yaml only "
                               "(rcl ranks sections by first appearance: a later /** would "
@@ -337,6 +350,8 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
                           f"{valve.command_fixed_kg_s} is outside the valve range [0, {u_max}] "
                           f"of {model_cfg.source}")
 
+    if run_params is not None and NODE_DIAGNOSIS in run_params:
+        merged[NODE_DIAGNOSIS] = _check_diagnosis(docs, files.diagnosis, homes[FILE_GRAPH])
     scen = _as_config_error(lambda: load_scenario(scenario, list(scenario_overrides)), scenario)
     _as_config_error(lambda: scen.check_against(model_cfg), scen.source)
     sp_lo, sp_hi = scen.setpoint.min(), scen.setpoint.max()
@@ -355,6 +370,25 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
                             f"x1 will be rejected as frozen (set validation.frozen_samples: 0)")
     return PreflightResult(model_cfg=model_cfg, scenario=scen, node_params=merged,
                            warnings=warnings)
+
+
+def _check_diagnosis(docs: Sequence[Mapping[str, Mapping[str, Any]]], file: Path,
+                     graph_file: Path | str) -> dict[str, Any]:
+    """The diagnosis node's merged parameters: its shell parameters (graph.yaml + the run's) and
+    config/diagnosis.yaml under the run's ``--set hrsg_diagnosis.*`` items; ConfigError."""
+    from hrsg_diagnosis.config import DiagnosisConfig
+
+    doc = check_params_document(read_params_document(file), FILE_NODES, file)
+    if NODE_DIAGNOSIS not in doc:
+        raise ConfigError(file, NODE_DIAGNOSIS, "missing section (the diagnosis parameters)")
+    merged = _merge([*docs[:1], doc, *docs[1:]], NODE_DIAGNOSIS)
+    for spec in shell_specs(NODE_DIAGNOSIS):
+        if spec.name not in merged:
+            raise ConfigError(graph_file, f"{NODE_DIAGNOSIS}.{spec.name}",
+                              f"missing (must be {spec.allowed()}: {spec.description})")
+    algo = {s.name for s in core_specs(NODE_DIAGNOSIS)}
+    DiagnosisConfig.from_params(unflatten({k: v for k, v in merged.items() if k in algo}), file)
+    return merged
 
 
 #: Nodes ``hrsg run --respawn`` may restart: the plant is the simulated process and the clock

@@ -14,6 +14,7 @@ float64 phi_confidence              # 0..1, how well the recent data let phi be 
 float64 leak_hat_kg_s               # additive leak (passing valve) flow, kg/s
 float64 leak_std_kg_s               # its standard deviation, kg/s
 float64 leak_confidence             # 0..1, how well the recent data let the leak be seen (valve closed / low)
+float64 observer_leak_kg_s          # additive spray the observer uses at the next sample, kg/s (>= 0)
 float64 x1_residual_c               # one-step model residual of the outlet temperature, degC
 float64 degradation_rate_per_h      # trend of phi_hat, 1/h (NaN: no trend yet)
 float64 degradation_rate_std_per_h  # its standard error, 1/h

@@ -10,14 +10,19 @@ Subscribes ``/hrsg/measurement`` and ``/hrsg/fault_estimate``; publishes
 ``/hrsg/state_estimate``. Never reads ``/hrsg/truth``.
 
 Order of operations (docs/CONTRACTS.md step 2): ``est_k = smo.step(meas_k, phi_hat_{k-1})``.
+With the shell parameter ``diagnosis_leak`` (``hrsg run --diagnosis``; beyond the paper) the
+observer also subscribes ``/hrsg/valve_health`` and adds its ``observer_leak_kg_s`` of sample
+k-1 to the effective spray (0 at k = 0), as the harness with a leak estimator does.
 
 * ``lockstep``: measurements and fault estimates are buffered by ``sample_index``; sample k is
-  processed once meas_k and fault_{k-1} are both present, strictly in order k = 0, 1, 2, ...
-  (never depending on the DDS arrival order across the two topics). For k = 0, phi_hat_{-1} is
-  the PINN's initial estimate, as in the in-process harness: the ``initial_phi_hat`` parameter,
-  or with -1 the ``phi_hat_prior`` parameter of the hrsg_pinn node, fetched at start-up.
+  processed once meas_k and fault_{k-1} (with ``diagnosis_leak`` also health_{k-1}) are
+  present, strictly in order k = 0, 1, 2, ... (never depending on the DDS arrival order across
+  the topics). For k = 0, phi_hat_{-1} is the PINN's initial estimate, as in the in-process
+  harness: the ``initial_phi_hat`` parameter, or with -1 the ``phi_hat_prior`` parameter of the
+  hrsg_pinn node, fetched at start-up.
 * ``realtime``: every measurement newer than the last one is processed at once with the newest
-  fault estimate received so far (or the prior, or 0 before the prior is known).
+  fault estimate received so far (or the prior, or 0 before the prior is known) and the newest
+  leak.
 
 The observer itself is created at the first processed measurement
 (:func:`hrsg_observer.smo.make_observer`, the harness's call).
@@ -39,6 +44,7 @@ from hrsg_core.signals import FaultEstimate, Measurement
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_observer.guarded import GuardedObserver
 from hrsg_observer.smo import PARAMETER_SPECS, SmoConfig
 from hrsg_plant_sim.model import load_model_config
@@ -83,6 +89,8 @@ class ObserverNode(ShellNode):
 
         self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
         self._faults: SampleBuffer[FaultEstimate] = SampleBuffer(depth)
+        self._leaks: SampleBuffer[float] | None = (SampleBuffer(depth) if shell["diagnosis_leak"]
+                                                   else None)
         self._next = 0
         self._prior: float | None = None
         self._prior_asked_s: float | None = None
@@ -105,6 +113,9 @@ class ObserverNode(ShellNode):
                                                   self._on_measurement, inputs)
         self._sub_fault = self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
                                                    self._on_fault, inputs)
+        if self._leaks is not None:
+            self._sub_health = self.create_subscription(ValveHealthMsg, names.TOPIC_VALVE_HEALTH,
+                                                        self._on_health, inputs)
         self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} "
                                f"lam2={algo['lam2_c_s']}")
 
@@ -161,8 +172,11 @@ class ObserverNode(ShellNode):
                 return
             latest = self._faults.latest()
             phi = latest[1].phi_hat if latest is not None else (self._prior or 0.0)
-            self._process(meas, phi)
+            leak = self._leaks.latest() if self._leaks is not None else None
+            self._process(meas, phi, leak[1] if leak is not None else 0.0)
             self._faults.discard_below(meas.sample_index)
+            if self._leaks is not None:
+                self._leaks.discard_below(meas.sample_index)
             return
         if meas.sample_index >= self._next:
             self._meas.put(meas.sample_index, meas)
@@ -176,10 +190,20 @@ class ObserverNode(ShellNode):
         if self._mode == names.LOCKSTEP:
             self._drain()
 
+    def _on_health(self, msg: ValveHealthMsg) -> None:
+        assert self._leaks is not None
+        k = int(msg.sample_index)
+        if self._mode == names.LOCKSTEP and k + 1 < self._next:
+            return
+        self._leaks.put(k, float(msg.observer_leak_kg_s))
+        if self._mode == names.LOCKSTEP:
+            self._drain()
+
     def _drain(self) -> None:
         """Lockstep: process every sample whose inputs are complete, in order."""
         while self._next in self._meas:
             k = self._next
+            leak = 0.0
             if k == 0:
                 if self._prior is None:
                     return
@@ -189,19 +213,26 @@ class ObserverNode(ShellNode):
                 if fault is None:
                     return
                 phi = fault.phi_hat
+                if self._leaks is not None:
+                    got = self._leaks.get(k - 1)
+                    if got is None:
+                        return
+                    leak = got
             meas = self._meas.pop(k)
             assert meas is not None
             self._faults.pop(k - 1)
-            self._process(meas, phi)
+            if self._leaks is not None:
+                self._leaks.pop(k - 1)
+            self._process(meas, phi, leak)
 
-    def _process(self, meas: Measurement, phi_hat_prev: float) -> None:
+    def _process(self, meas: Measurement, phi_hat_prev: float, leak_kg_s: float = 0.0) -> None:
         k = meas.sample_index
         self._fail.check(k)
         # now_s: the sample time in lockstep (= the sim time at which sample k is handled, and
         # what the harness uses), the node clock in realtime
         now_s = (meas.t_s if self._mode == names.LOCKSTEP
                  else self.get_clock().now().nanoseconds * 1e-9)
-        est = self._guarded.step(meas, phi_hat_prev, now_s)
+        est = self._guarded.step(meas, phi_hat_prev, now_s, leak_kg_s)
         if est is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(state_to_msg(est, meas.t_s))
             self._next = k + 1

@@ -164,6 +164,28 @@ class Profile:
         return min(self.values)
 
 
+class SampledProfile:
+    """A :class:`Profile` at the samples t_k = k dt_s, equal bit for bit to the plant's copy
+    (:func:`hrsg_plant_sim.plant.signal_blocks` samples it the same way), computed ``block``
+    samples at a time so that memory does not grow with the run's length."""
+
+    def __init__(self, profile: Profile, dt_s: float, block: int = 4096) -> None:
+        self.profile = profile
+        self.dt_s = float(dt_s)
+        self._block = max(1, int(block))
+        self._k0 = 0
+        self._values: list[float] = []
+
+    def at_sample(self, k: int) -> float:
+        """Value at sample ``k`` >= 0."""
+        i = k - self._k0
+        if not 0 <= i < len(self._values):
+            self._k0, i = k, 0
+            ks = np.arange(k, k + self._block)
+            self._values = self.profile.sample(ks * self.dt_s).tolist()
+        return self._values[i]
+
+
 @dataclass(frozen=True)
 class DisturbanceSpec:
     """One disturbance channel: ``value`` (absolute) or ``nominal * scale + offset``."""

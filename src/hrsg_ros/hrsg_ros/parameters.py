@@ -20,6 +20,7 @@ from hrsg_core.names import (
     ESTIMATORS,
     FORMULATIONS,
     NODE_CONTROLLER,
+    NODE_DIAGNOSIS,
     NODE_OBSERVER,
     NODE_PINN,
     NODE_PLANT,
@@ -84,6 +85,9 @@ OBSERVER_SHELL_SPECS: tuple[ParamSpec, ...] = (
               "exists; -1: ask the PINN node for its prior (parameter phi_hat_prior of "
               "hrsg_pinn), as the in-process harness uses the estimator's initial phi_hat",
               float, -1.0, 1.0),
+    ParamSpec("diagnosis_leak", "take the valve diagnosis's leak estimate (observer_leak_kg_s of "
+              "/hrsg/valve_health, sample k-1) into the effective spray (1 - phi_hat) u + leak; "
+              "false: the paper's observer (leak 0)", bool),
 )
 
 #: The controller shell's own parameters.
@@ -97,6 +101,13 @@ CONTROLLER_SHELL_SPECS: tuple[ParamSpec, ...] = (
               str, choices=FORMULATIONS),
     ParamSpec("shadow", "publish ValveCommand(shadow=true) on /hrsg/valve_recommendation "
               "instead of /hrsg/valve_command; nothing acts on it", bool),
+    ParamSpec("valve_health_input", "subscribe /hrsg/valve_health (the diagnosis) and publish "
+              "'hrsg_controller: heating authority' on /diagnostics: WARN when a passing valve "
+              "keeps the outlet cold with the spray closed (advice only: the command is "
+              "unchanged)", bool),
+    ParamSpec("heating_authority_margin_c", "outlet this far below the setpoint, with a "
+              "passing valve diagnosed and the spray closed, counts as lost heating authority, "
+              "degC (used with valve_health_input)", float, 0.0, 100.0),
 )
 
 
@@ -107,6 +118,14 @@ PINN_SHELL_SPECS: tuple[ParamSpec, ...] = (
               "(hrsg_pinn.estimators)", str, choices=ESTIMATORS),
 )
 
+#: The diagnosis shell's own parameters.
+DIAGNOSIS_SHELL_SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("scenario", "scenario file path or name whose setpoint schedule x1_ref(t) the "
+              "diagnosis judges against; \"\": the setpoint_c of config/diagnosis.yaml", str),
+    ParamSpec("publish_every_sample", "publish ValveHealth for every sample (the observer "
+              "takes its leak from it); false: every publish_period_s and on every change", bool),
+)
+
 #: Every shell parameter of each node (config/graph.yaml + the run's parameters), for preflight.
 #: String arrays (``scenario_overrides`` of plant and controller) are declared separately by
 #: :func:`declare_scenario_overrides` (ParamSpec has no array kind).
@@ -115,6 +134,7 @@ SHELL_SPECS_BY_NODE: dict[str, tuple[ParamSpec, ...]] = {
     NODE_OBSERVER: COMMON_SHELL_SPECS + OBSERVER_SHELL_SPECS,
     NODE_PINN: COMMON_SHELL_SPECS + PINN_SHELL_SPECS,
     NODE_CONTROLLER: COMMON_SHELL_SPECS + CONTROLLER_SHELL_SPECS,
+    NODE_DIAGNOSIS: COMMON_SHELL_SPECS + DIAGNOSIS_SHELL_SPECS,
 }
 
 

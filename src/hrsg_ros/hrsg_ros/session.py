@@ -144,11 +144,13 @@ def requested_domain(domain_id: int | None) -> int | None:
 
 def params_files(run_params_file: Path) -> list[Path]:
     """The parameter files every node gets, in order: config/graph.yaml (the only ``/**``
-    section, so it must come first), nodes.yaml, safety.yaml, then the run's file."""
+    section, so it must come first), nodes.yaml, safety.yaml, diagnosis.yaml (the diagnosis
+    node's section), then the run's file."""
     files = [config_path("graph.yaml"), config_path("nodes.yaml")]
-    safety = config_path("safety.yaml")
-    if safety.is_file():
-        files.append(safety)
+    for name in ("safety.yaml", "diagnosis.yaml"):
+        optional = config_path(name)
+        if optional.is_file():
+            files.append(optional)
     return files + [run_params_file]
 
 

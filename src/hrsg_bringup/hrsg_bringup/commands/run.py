@@ -4,7 +4,7 @@
 
     hrsg run --scenario NAME|FILE --controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-oracle|smc-nofault
              [--formulation paper|default] [--estimator pinn|rls|ekf]
-             [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR]
+             [--mode lockstep|realtime] [--rate R] [--record BAG_DIR] [--out DIR] [--diagnosis]
              [--set key=value ...] [--timeout S]
              [--domain-id N [--share-domain]] [--no-compare] [--no-plots]
              [--respawn NODE,...|all | --no-respawn] [--respawn-delay S] [--max-respawns N]
@@ -16,6 +16,12 @@ builds the trace from the topics, stops everything, prints the metrics table and
 ``run_params.yaml``, the node parameters of the run, and a ``graph`` block in metrics.json).
 The PID comparison curves of the figures come from an in-process PID run, as in ``hrsg sim``
 (``--no-compare`` skips it).
+
+``--diagnosis`` adds the valve diagnosis node (hrsg_diagnosis, beyond the paper): ValveHealth on
+/hrsg/valve_health for every sample (recorded with ``--record``), its summary on /diagnostics,
+the observer takes its leak estimate and the controller says when a passing valve leaves it
+unable to heat; the final verdict is printed and kept in metrics.json's ``graph`` block. In
+lockstep the run equals ``hrsg sim --diagnosis`` bit for bit.
 
 ``--set`` keys starting with a node name set that node's ROS parameter
 (``--set hrsg_controller.smc_default.k_kg_s=2``); every other key overrides the scenario
@@ -108,6 +114,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="wait S seconds before a respawn (default 1)")
     p.add_argument("--max-respawns", type=int, default=3, metavar="N",
                    help="respawns allowed per node; one more exit fails the run (default 3)")
+    p.add_argument("--diagnosis", action="store_true",
+                   help="also run the valve diagnosis node (beyond the paper): ValveHealth, "
+                        "the observer takes its leak estimate")
     p.add_argument("--no-compare", action="store_true",
                    help="skip the in-process PID comparison run of the figures")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
@@ -122,9 +131,13 @@ def add_share_domain_argument(p: argparse.ArgumentParser) -> None:
 
 
 def _graph_block(res: GraphRunResult, cfg: GraphRunConfig) -> dict[str, Any]:
-    return {"runner": "hrsg run (ROS 2 node graph)", "mode": cfg.mode, "rate": cfg.rate,
-            "ros_domain_id": res.domain_id, "startup_s": res.startup_s,
-            "received": res.received, "plant": res.plant_stats}
+    block: dict[str, Any] = {
+        "runner": "hrsg run (ROS 2 node graph)", "mode": cfg.mode, "rate": cfg.rate,
+        "ros_domain_id": res.domain_id, "startup_s": res.startup_s, "received": res.received,
+        "plant": res.plant_stats}
+    if res.valve_health is not None:
+        block["valve_health"] = res.valve_health
+    return block
 
 
 def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: bool,
@@ -228,7 +241,8 @@ def main(args: argparse.Namespace) -> int:
                              timeout_s=args.timeout, connect_timeout_s=args.connect_timeout,
                              domain_id=domain_id, share_domain=args.share_domain,
                              respawn=respawn_nodes(args),
-                             respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns)
+                             respawn_delay_s=args.respawn_delay, max_respawns=args.max_respawns,
+                             diagnosis=args.diagnosis)
         split_overrides(cfg.overrides)
         load_peer_config()           # config/estimators.yaml, read by the estimator node
         load_validity_limits()
@@ -261,6 +275,10 @@ def main(args: argparse.Namespace) -> int:
         print(f"loop latency (measurement published -> command at the plant): "
               f"p50 {1e3 * float(stats['latency_p50_s']):.2f} ms, "
               f"p99 {1e3 * float(stats['latency_p99_s']):.2f} ms; late ticks {stats['late_ticks']}")
+    vh = res.valve_health
+    if vh is not None:
+        print(f"valve health at sample {vh['sample_index']}: {vh['fault_class']} "
+              f"({vh['level_name']}, confidence {vh['class_confidence']:.2f}): {vh['message']}")
     if where is not None:
         print(f"wrote {where}/metrics.json, trace.csv, run_params.yaml"
               + ("" if args.no_plots else ", *.png"))

@@ -4,13 +4,16 @@
 
     hrsg sim --scenario NAME|FILE --controller smc|pid|pi|smc-oracle|smc-nofault
              [--formulation paper|default] [--estimator pinn|rls|ekf] [--set key=value ...]
-             [--params FILE]
+             [--params FILE] [--diagnosis]
              [--no-compare] [--no-plots] --out DIR
 
 Writes ``DIR/metrics.json``, ``DIR/trace.csv`` and the six figures (:mod:`hrsg_bringup.plots`);
 unless ``--no-compare`` (or the controller is ``pid`` itself) it also runs the plant's PID on the
 same scenario for the paper's comparison figures and writes that run to ``DIR/comparison_pid/``
-(its own metrics.json and trace.csv). Prints a short metrics table.
+(its own metrics.json and trace.csv). Prints a short metrics table. ``--diagnosis`` also runs
+the valve diagnosis (:mod:`hrsg_diagnosis`, beyond the paper) on the measurement; the observer
+takes its leak estimate of the sample before, as in ``hrsg run --diagnosis``; it writes
+``diagnosis.png``, ``diagnosis.md`` and ``diagnosis.json`` as ``hrsg diagnose`` does.
 
 Every input is validated before anything runs: a bad scenario, ``--set`` override, node
 parameter file, plant config or output directory prints ``hrsg sim: error: <file or option>:
@@ -98,6 +101,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="ros__parameters file for observer/PINN/controller "
                         "(default config/nodes.yaml)")
+    p.add_argument("--diagnosis", action="store_true",
+                   help="also run the valve diagnosis (beyond the paper): the observer takes "
+                        "its leak estimate; writes diagnosis.png/.md/.json")
     p.add_argument("--no-compare", action="store_true",
                    help="skip the PID comparison run (the figures then show this controller only)")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
@@ -158,12 +164,37 @@ class Progress:
               f"{(self.n - done) / rate / 60:.1f} min left", file=sys.stderr, flush=True)
 
 
-def _run(loop: ClosedLoop, staging: Path | None, label: str) -> RunResult:
+class DiagnosisFeed:
+    """The valve diagnosis beside the closed loop: ``feed(meas_k, x1_ref_k)`` diagnoses sample
+    k, keeps its record and returns the leak the observer takes at k+1, kg/s."""
+
+    def __init__(self, model_cfg: Any) -> None:
+        from hrsg_diagnosis.diagnoser import make_diagnoser
+        from hrsg_diagnosis.timeline import Timeline
+
+        self.diagnoser = make_diagnoser(model_cfg=model_cfg)   # ConfigError: diagnosis.yaml
+        self.timeline = Timeline()
+
+    def __call__(self, meas: Any, x1_ref_c: float) -> float:
+        h = self.diagnoser.step(meas, x1_ref_c)
+        self.timeline.add(h, meas.x1_c, x1_ref_c, meas.u_cmd_kg_s)
+        return h.observer_leak_kg_s
+
+    def write(self, out: Path, source: str, dt_s: float) -> None:
+        """diagnosis.png, .md, .json into ``out``."""
+        from hrsg_diagnosis.outputs import write_outputs
+
+        write_outputs(self.timeline, out, source, self.diagnoser.forecast(), dt_s, [])
+
+
+def _run(loop: ClosedLoop, staging: Path | None, label: str,
+         feed: DiagnosisFeed | None = None) -> RunResult:
     sc = loop.scenario
     progress = Progress(label, sc.n_samples, sc.dt_s)
     if staging is None:
-        return loop.run(progress=progress)
-    return loop.run(progress=progress, trace_csv=staging / f"{label}.trace.csv")
+        return loop.run(progress=progress, leak_estimator=feed)
+    return loop.run(progress=progress, trace_csv=staging / f"{label}.trace.csv",
+                    leak_estimator=feed)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -184,6 +215,7 @@ def main(args: argparse.Namespace) -> int:
             compare = ClosedLoop(scenario, COMPARISON_CONTROLLER, args.formulation,
                                  model_cfg=model_cfg, node_params=node_params,
                                  node_params_file=args.params, estimator=args.estimator)
+        feed = DiagnosisFeed(model_cfg) if args.diagnosis else None
         check_out_dir(args.out, force=args.force, need_bytes=estimate_run_bytes(
             scenario.n_samples, 2 if compare is not None else 1))
     except ConfigError as exc:
@@ -195,13 +227,15 @@ def main(args: argparse.Namespace) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{args.out.name}.stream-", dir=args.out.parent))
     try:
-        result = _run(loop, staging, args.controller)
+        result = _run(loop, staging, args.controller, feed)
         ref = _run(compare, staging, COMPARISON_CONTROLLER) if compare is not None else None
 
         def write(d: Path) -> dict[str, dict[str, Any]]:
             cols = {args.controller: write_run(result, d, args.formulation)}
             if ref is not None:
                 cols[COMPARISON_CONTROLLER] = write_run(ref, d / COMPARISON_DIR, args.formulation)
+            if feed is not None:
+                feed.write(d, f"hrsg sim {scenario.name} (synthetic)", scenario.dt_s)
             if not args.no_plots:
                 from hrsg_bringup.plots import plot_paper_figures
 
@@ -223,6 +257,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"wrote {where}/metrics.json, trace.csv"
           + ("" if args.no_plots else ", *.png")
           + (f", {COMPARISON_DIR}/" if ref is not None else "")
+          + (", diagnosis.png/.md/.json" if feed is not None else "")
           + (f" (figures from every {result.trace_step}th sample)" if result.trace_step > 1
              and not args.no_plots else ""))
     return 0
