@@ -98,7 +98,7 @@ STARTED: list[Pair] = []
 
 
 def start_pair(tmp: Path, pki: Path, mode: str, scenario: str, overrides: list[str],
-               wall_s: float, *dcs_args: str) -> Pair:
+               wall_s: float, *dcs_args: str, gateway_args: tuple[str, ...] = ()) -> Pair:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -111,7 +111,7 @@ def start_pair(tmp: Path, pki: Path, mode: str, scenario: str, overrides: list[s
                                     *dcs_args), stdout=log, stderr=subprocess.STDOUT)
     gw = subprocess.Popen(hrsg("gateway", "--endpoint", url, "--pki", str(pki), "--mode", mode,
                                "--scenario", scenario, "--rate", str(RATE),
-                               "--duration", str(wall_s)),
+                               "--duration", str(wall_s), *gateway_args),
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                           env=dict(os.environ, PYTHONUNBUFFERED="1"))
     pair = Pair(dcs, gw, out, dcs_log)
@@ -127,8 +127,14 @@ def lockstep_x1(scenario: str, overrides: list[str]) -> tuple[np.ndarray, float]
 
 
 def test_shadow_abrupt_phi_hat_converges_and_only_advisory_is_written(tmp_path, pki):
-    pair = start_pair(tmp_path, pki, "shadow", "abrupt_571", ABRUPT, 30.0, "--permissive")
+    """Also with ``--diagnosis``: the advisory health tag carries the valve's level (OK before
+    the jump, at least WARN at the end: loss of effectiveness 0.571)."""
+    pair = start_pair(tmp_path, pki, "shadow", "abrupt_571", ABRUPT, 30.0, "--permissive",
+                      gateway_args=("--diagnosis",))
     summary, tr = pair.finish()
+    before = (tr["t_s"] >= 20.0) & (tr["t_s"] < 100.0)
+    assert (tr["health_advisory"][before] == 0).all()
+    assert tr["health_advisory"][-1] >= 1
     assert summary["client_writes_outside_advisory"] == 0
     assert summary["client_writes"].get("Advisory.PhiHat", 0) > 200
     assert summary["remote_pct"] == 0.0 and summary["sheds"] == []

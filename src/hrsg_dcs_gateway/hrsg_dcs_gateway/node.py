@@ -26,7 +26,8 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
 Subscribes the controller's output (``/hrsg/valve_command``; shadow:
 ``/hrsg/valve_recommendation``),
 ``/hrsg/state_estimate``, ``/hrsg/fault_estimate``, ``/hrsg/valve_health`` and ``/diagnostics``
-(an ERROR of any other node blocks the handover). Never blocks in a callback: values go into
+(an ERROR of any other node blocks the handover; the valve diagnosis's does not: it is about the
+valve, and reaches the health tag through ValveHealth). Never blocks in a callback: values go into
 fields, network I/O to the bridge's thread. Status ``hrsg_dcs_gateway: dcs`` on /diagnostics
 every ``diagnostics_period_s``.
 """
@@ -191,7 +192,10 @@ class GatewayNode(ShellNode):
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
             node = st.name.split(":")[0]
-            if node != names.NODE_GATEWAY and st.level == DiagnosticStatus.ERROR:
+            # the valve diagnosis's ERROR is about the valve (the health tag carries it via
+            # ValveHealth), not a failing node: it does not block the handover
+            if (node not in (names.NODE_GATEWAY, names.NODE_DIAGNOSIS)
+                    and st.level == DiagnosticStatus.ERROR):
                 self._errors[node] = time.monotonic()
 
     # --- the cycle ---------------------------------------------------------------------------

@@ -91,6 +91,7 @@ class DcsRecord:
     remote_out_kg_s: list[float] = field(default_factory=list)
     heartbeat: list[int] = field(default_factory=list)
     phi_hat_advisory: list[float] = field(default_factory=list)
+    health_advisory: list[int] = field(default_factory=list)
 
     def write_csv(self, path: Path) -> None:
         """One row per DCS cycle (SYNTHETIC data), columns as the fields."""
@@ -126,6 +127,7 @@ class VirtualDcs:
         self.heartbeat = 0
         self.remote_out_kg_s = math.nan
         self.phi_hat_advisory = math.nan     # what the gateway last wrote to Advisory.PhiHat
+        self.health_advisory = 0             # ... and to Advisory.Health (0 OK, 1 WARN, 2 ERROR)
         self._script = list(script)
         self.record = DcsRecord()
         self.meas, self.truth = self.plant.measure()
@@ -181,6 +183,7 @@ class VirtualDcs:
         r.remote_out_kg_s.append(self.remote_out_kg_s)
         r.heartbeat.append(self.heartbeat)
         r.phi_hat_advisory.append(self.phi_hat_advisory)
+        r.health_advisory.append(self.health_advisory)
 
     def step(self) -> tuple[Measurement, Truth]:
         """One DCS cycle (module docstring); returns the new sample's measurement and truth."""

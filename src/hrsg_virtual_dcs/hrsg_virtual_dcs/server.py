@@ -203,7 +203,8 @@ class DcsServer:
         self.published_at = time.time()
 
     async def read_gateway_inputs(self) -> None:
-        """Copy ``RemoteOut`` and ``Heartbeat`` from the address space into the DCS."""
+        """Copy ``RemoteOut``, ``Heartbeat`` and the advisory phi_hat and health from the
+        address space into the DCS (its record)."""
         b = self.tags.block
         ro = await self._nodes[b["remote_out"].node].read_data_value()
         hb = await self._nodes[b["heartbeat"].node].read_value()
@@ -215,6 +216,8 @@ class DcsServer:
         self.dcs.heartbeat = int(hb) if isinstance(hb, int) else 0
         phi = await self._nodes[self.tags.advisory["phi_hat"].node].read_value()
         self.dcs.phi_hat_advisory = phi if isinstance(phi, float) else float("nan")
+        health = await self._nodes[self.tags.advisory["health"].node].read_value()
+        self.dcs.health_advisory = health if isinstance(health, int) else 0
 
     async def tick(self) -> None:
         """One DCS cycle: gateway inputs -> :meth:`VirtualDcs.step` -> publish."""

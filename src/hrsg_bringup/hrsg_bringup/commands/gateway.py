@@ -4,7 +4,7 @@
 
     hrsg gateway --endpoint URL --mode shadow|active [--pki DIR | --insecure] [--record BAG]
         [--scenario NAME] [--rate R] [--duration S] [--no-respawn] [--domain-id N]
-        [--plant FILE]
+        [--plant FILE] [--diagnosis]
 
 Starts ``hrsg_observer``, ``hrsg_pinn``, ``hrsg_controller`` and ``hrsg_dcs_gateway`` (and the
 recorder with ``--record``; the bag is labelled synthetic when the pinned server certificate
@@ -15,7 +15,10 @@ only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn``
 gives everything else). ``shadow``: the controller publishes only its recommendation and the
 gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until ``--duration``
 wall seconds have passed (0: until SIGINT). Credentials: :mod:`hrsg_dcs_gateway.security`
-(file or environment, never argv). ``--plant``: the plant model of every node
+(file or environment, never argv). ``--diagnosis`` adds the valve diagnosis node (as ``hrsg
+run --diagnosis``): the observer takes its leak estimate, the controller says when a passing
+valve leaves it unable to heat, and the advisory health tag carries the valve's level.
+``--plant``: the plant model of every node
 (:mod:`hrsg_bringup.plant_option`). The ROS domain is claimed as for ``hrsg run``
 (:func:`hrsg_ros.isolation.claim_domain`, never shared: the gateway keeps the plain names).
 Exit 2 for a bad argument, a domain in use or a refused connection (with what to fix), 1 when
@@ -41,10 +44,20 @@ GRAPH_NODES: dict[str, str] = {
     names.NODE_CONTROLLER: "hrsg_controller.node",
     names.NODE_GATEWAY: "hrsg_dcs_gateway.node",
 }
+DIAGNOSIS_NODE: tuple[str, str] = (names.NODE_DIAGNOSIS, "hrsg_diagnosis.node")
 RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
                                     names.TOPIC_FAULT, names.TOPIC_COMMAND,
                                     names.TOPIC_RECOMMENDATION, names.TOPIC_CLOCK,
                                     names.TOPIC_DIAGNOSTICS)
+
+
+def graph_nodes(diagnosis: bool) -> dict[str, str]:
+    """Node name -> module of the gateway's graph, in bring-up order (the gateway last)."""
+    nodes = dict(GRAPH_NODES)
+    if not diagnosis:
+        return nodes
+    gateway = nodes.pop(names.NODE_GATEWAY)
+    return nodes | {DIAGNOSIS_NODE[0]: DIAGNOSIS_NODE[1], names.NODE_GATEWAY: gateway}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,6 +82,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-respawns", type=int, default=3)
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--connect-timeout", type=float, default=60.0)
+    p.add_argument("--diagnosis", action="store_true",
+                   help="also run the valve diagnosis node (beyond the paper); the advisory "
+                        "health tag then carries the valve's level")
     add_plant_argument(p)
 
 
@@ -87,6 +103,11 @@ def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
                                  rate=float(args.rate), epoch_s=float(epoch_s),
                                  command_timeout_s=float(args.command_timeout)),
     }
+    if args.diagnosis:
+        doc[names.NODE_DIAGNOSIS] = dict(rt, scenario=str(scenario_file),
+                                         publish_every_sample=True)
+        doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
+        doc[names.NODE_CONTROLLER]["valve_health_input"] = True
     return {node: {"ros__parameters": values} for node, values in doc.items()}
 
 
@@ -166,7 +187,8 @@ def main(args: argparse.Namespace) -> int:
         session = GraphSession(prog, names.NODE_GATEWAY_SESSION, claim.domain_id, sigs, say,
                                connect_timeout_s=args.connect_timeout)
         try:
-            for name, module in GRAPH_NODES.items():
+            nodes = graph_nodes(args.diagnosis)
+            for name, module in nodes.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if args.record is not None:
                 from hrsg_bags.provenance import SYNTHETIC, data_kind, recorder_args
@@ -177,13 +199,14 @@ def main(args: argparse.Namespace) -> int:
                 session.add(ManagedProcess(names.NODE_RECORDER, [
                     sys.executable, "-m", "hrsg_bags.recorder", "--out", str(args.record),
                     "--node-name", names.NODE_RECORDER, "--managed",
-                    *recorder_args(custom, None), "--topics", *RECORDED_TOPICS], env,
+                    *recorder_args(custom, None), "--topics", *RECORDED_TOPICS,
+                    *((names.TOPIC_VALVE_HEALTH,) if args.diagnosis else ())], env,
                     echo=say), last=True)
             session.launch()
             session.bring_up()
             if not args.no_respawn:
                 session.respawner = Respawner(
-                    session, list(GRAPH_NODES), 1.0, args.max_respawns,
+                    session, list(nodes), 1.0, args.max_respawns,
                     lambda p, status, n: {"node": p.name, "status": status, "count": n},
                     lambda rec, p: None)
             say(f"{prog}: graph up after {time.monotonic() - session.t0:.1f} s")
