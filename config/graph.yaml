@@ -54,6 +54,7 @@ hrsg_controller:
     shadow: false               # true: publish only /hrsg/valve_recommendation (shadow=true)
     valve_health_input: false   # true: read /hrsg/valve_health, report 'heating authority'
     heating_authority_margin_c: 1.0   # degC below setpoint = cold (diagnosis: cold_margin_c)
+    sensor_fault_action: false  # true: a diagnosed x1 transmitter fault -> the safe action
 
 hrsg_diagnosis:
   ros__parameters:

@@ -101,37 +101,63 @@ def test_hrsg_run_writes_what_hrsg_sim_writes(tmp_path: Path) -> None:
     assert params["hrsg_controller"]["ros__parameters"]["controller"] == "smc"
 
 
+DIAGNOSIS_CASES = [
+    # (scenario, overrides, x1 frozen from sample (-1: no), class at the end, sample checked)
+    ("leak_15_shutdown", ("duration_s=760",), -1, "passing_valve", 700),
+    ("short_test", ("duration_s=300",), 150, "sensor_fault_x1", 200),
+]
+
+
 @pytest.mark.slow
-def test_lockstep_graph_with_diagnosis_equals_harness(tmp_path: Path) -> None:
+@pytest.mark.parametrize("scenario, overrides, freeze, last_class, late_k", DIAGNOSIS_CASES,
+                         ids=[c[0] for c in DIAGNOSIS_CASES])
+def test_lockstep_graph_with_diagnosis_equals_harness(tmp_path: Path, scenario: str,
+                                                      overrides: tuple[str, ...], freeze: int,
+                                                      last_class: str, late_k: int) -> None:
     """``hrsg run --diagnosis``: the diagnosis node publishes ValveHealth for every sample, the
-    observer adds its leak of sample k-1, and the trace equals the harness fed by the same
-    diagnosis (``hrsg sim --diagnosis``) bit for bit; the bag holds every ValveHealth."""
+    observer adds its leak of sample k-1, the controller distrusts a diagnosed frozen x1 from
+    sample k+1 (plant test hook ``freeze_x1_from``; in the harness the same hook on the
+    measurement), and the trace equals the harness fed by the same diagnosis (``hrsg sim
+    --diagnosis``) bit for bit; the bag holds every ValveHealth."""
     from hrsg_bags.metadata import read_metadata
     from hrsg_bringup.commands.sim import DiagnosisFeed
     from hrsg_harness.closed_loop import ClosedLoop
+    from hrsg_ros.fault_hooks import MeasurementHookConfig, MeasurementHooks
 
-    overrides = ("duration_s=760",)           # leak 15 % from 600 s: found ~40-80 s later
+    hook = (f"hrsg_plant_sim.test_hooks.freeze_x1_from={freeze}",) if freeze >= 0 else ()
     bag = tmp_path / "bag"
     with lease() as dom:
-        graph_run = run_graph(GraphRunConfig(scenario="leak_15_shutdown", overrides=overrides,
+        graph_run = run_graph(GraphRunConfig(scenario=scenario, overrides=overrides + hook,
                                              domain_id=dom.domain_id, timeout_s=180.0,
                                              diagnosis=True, record_dir=bag),
                               echo=lambda line: None)
-    scenario = load_scenario("leak_15_shutdown", list(overrides))
-    loop = ClosedLoop(scenario, "smc", "default")
-    feed = DiagnosisFeed(loop.model_cfg)
-    harness = loop.run(leak_estimator=feed)
-    paper = run_closed_loop(scenario, "smc", "default")       # observer without the leak
-    n = scenario.n_samples
+    sc = load_scenario(scenario, list(overrides))
+    runs = {}
+    for label, fed in (("diagnosis", True), ("paper", False)):
+        loop = ClosedLoop(sc, "smc", "default")
+        hooks = MeasurementHooks(MeasurementHookConfig(freeze_x1_from=freeze))
+        measure = loop.plant.measure
+
+        def hooked(measure=measure, hooks=hooks):  # type: ignore[no-untyped-def]
+            meas, truth = measure()
+            return hooks.apply(meas), truth
+
+        loop.plant.measure = hooked  # type: ignore[method-assign]
+        feed = DiagnosisFeed(loop.model_cfg) if fed else None
+        runs[label] = (loop.run(diagnosis=feed, sensor_fault_action=fed), feed)
+    harness, feed = runs["diagnosis"]
+    paper = runs["paper"][0]
+    n = sc.n_samples
     differing = {c: _differences(harness.trace[c], graph_run.trace[c])
                  for c in harness.trace.columns}
     assert {c: d for c, d in differing.items() if d} == {}
-    # the leak reached the observer: x2_hat differs from the paper's observer after the onset
-    late = harness.trace["t_s"] >= 700.0
-    assert np.max(np.abs(harness.trace["x2_hat_c"][late] - paper.trace["x2_hat_c"][late])) > 0.5
+    # the diagnosis acted: observer (leak) or controller (x1 distrusted) differ from the paper's
+    late = harness.trace["sample_index"] >= late_k
+    assert (np.max(np.abs(harness.trace["x2_hat_c"][late] - paper.trace["x2_hat_c"][late])) > 0.5
+            or any(m.endswith("x1-diagnosed") for m in harness.trace["mode"][late]))
     vh = graph_run.valve_health
-    assert vh is not None and vh["sample_index"] == n - 1
-    assert vh["fault_class"] == "passing_valve" == feed.timeline.records[-1].fault_class
+    assert feed is not None and vh is not None and vh["sample_index"] == n - 1
+    assert vh["fault_class"] == last_class == feed.timeline.records[-1].fault_class
     counts = {t["topic_metadata"]["name"]: t["message_count"]
               for t in read_metadata(bag)["topics_with_message_count"]}
     assert counts["/hrsg/valve_health"] == n

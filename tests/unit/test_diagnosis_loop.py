@@ -10,21 +10,24 @@ import pytest
 
 from hrsg_bringup.tools.diagnosis_study import Case, run_case
 from hrsg_core.paths import config_dir
-from hrsg_diagnosis.isolation import PASSING_VALVE, SENSOR_FAULT_X1, STUCK
+from hrsg_diagnosis.isolation import HEALTHY, PASSING_VALVE, SENSOR_FAULT_X1, STUCK
 from hrsg_harness.closed_loop import ClosedLoop
 from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 
 ROOT = config_dir().parent
 
 
-def _trace(name: str, overrides: list[str], leak=None):
+def _trace(name: str, overrides: list[str], diagnosis=None):
     loop = ClosedLoop(load_scenario(resolve_scenario(name), overrides), "smc")
-    return loop.run(leak_estimator=leak).trace
+    return loop.run(diagnosis=diagnosis, sensor_fault_action=True).trace
 
 
 def test_leak_input_at_zero_changes_nothing_bit_for_bit():
+    from types import SimpleNamespace
+
+    healthy = SimpleNamespace(observer_leak_kg_s=0.0, fault_class=HEALTHY, judged=True, level=0)
     a = _trace("short_test", ["duration_s=200"])
-    b = _trace("short_test", ["duration_s=200"], leak=lambda m, r: 0.0)
+    b = _trace("short_test", ["duration_s=200"], diagnosis=lambda m, r: healthy)
     for col in ("x1_c", "x2_hat_c", "x1_hat_c", "phi_hat", "u_cmd_kg_s"):
         assert np.array_equal(a[col], b[col], equal_nan=True), col
 
@@ -57,6 +60,17 @@ def test_stuck_valve_is_stuck():
 def test_frozen_x1_within_30_s_long_before_the_120_sample_rule():
     r = run_case(Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0, ("freeze", 150.0)))
     assert r.detection_s <= 30.0
+
+
+def test_a_diagnosed_frozen_x1_puts_the_controller_in_its_safe_action_at_once():
+    """sensor_fault_action: the safety layer distrusts x1 from the sample after the verdict
+    (mode ``hold:measurement-x1-diagnosed``), long before the validator's 120-sample rule."""
+    case = Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0, ("freeze", 150.0))
+    acted, alone = run_case(case), run_case(case, act=False)
+    first = acted.first_mode_time("hold:measurement-x1-diagnosed")
+    assert first is not None and 150.0 < first <= 150.0 + acted.detection_s + 1.0
+    assert alone.first_mode_time("hold:measurement-x1-diagnosed") is None
+    assert acted.excursion_c < alone.excursion_c
 
 
 @pytest.fixture()

@@ -70,8 +70,10 @@ def test_monitor_reports_on_level_change_and_keeps_the_newest_valve_health() -> 
         AuthorityMonitor(-1.0, 0.0)
 
 
-def test_class_name_is_the_diagnosis_s() -> None:
-    from hrsg_controller.authority import PASSING_VALVE
-    from hrsg_diagnosis import isolation
+def test_only_a_judged_sensor_fault_at_error_makes_x1_unusable() -> None:
+    from hrsg_controller.authority import x1_diagnosed_faulty
 
-    assert PASSING_VALVE == isolation.PASSING_VALVE
+    assert x1_diagnosed_faulty("sensor_fault_x1", True, 2)
+    assert not x1_diagnosed_faulty("sensor_fault_x1", False, 2)
+    assert not x1_diagnosed_faulty("sensor_fault_x1", True, 1)
+    assert not x1_diagnosed_faulty("passing_valve", True, 2)

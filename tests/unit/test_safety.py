@@ -193,6 +193,20 @@ def test_invalid_measurement_holds_last_command(cfg: ControllerSafetyConfig) -> 
     assert cmd.sample_index == 5 and sc.degraded
 
 
+def test_diagnosed_x1_fault_makes_a_good_looking_measurement_unusable(
+        cfg: ControllerSafetyConfig) -> None:
+    """x1_diagnosed_faulty (the valve diagnosis's sensor_fault_x1): the sample the validator
+    accepts is treated as unusable (hold, no fallback PI on that x1), then recovery."""
+    sc = make(cfg, recovery_samples=2)
+    last = run_good(sc, 0, 5, x1=541.0)[-1].u_kg_s
+    cmds = [sc.step(meas(k, x1=541.0), est(k), fault(k), 540.0, x1_diagnosed_faulty=True)
+            for k in range(5, 8)]
+    assert {c.mode for c in cmds} == {"hold:measurement-x1-diagnosed"}
+    assert all(c.u_kg_s == last for c in cmds) and sc.degraded
+    modes = [c.mode for c in run_good(sc, 8, 3, x1=541.0)]
+    assert modes[0].endswith(":recovering") and modes[-1] == "smc" and not sc.degraded
+
+
 def test_estimate_problem_switches_to_fallback_pi_bumplessly(cfg: ControllerSafetyConfig) -> None:
     inner = Proportional()
     sc = make(cfg, inner)

@@ -219,7 +219,8 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
         # every sample: the observer waits for health_{k-1} in lockstep (as the harness feeds it)
         doc[names.NODE_DIAGNOSIS] = dict(common, publish_every_sample=True)
         doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
-        doc[names.NODE_CONTROLLER]["valve_health_input"] = True   # heating-authority status
+        # heating-authority status; a diagnosed x1 transmitter fault -> the safe action
+        doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
     for node, params in list(cfg.node_parameters.items()) + list(node_params.items()):
         doc.setdefault(node, {}).update(params)
     out = {}

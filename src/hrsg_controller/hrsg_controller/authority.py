@@ -10,8 +10,10 @@ when all of
 * the controller's command is at the closed end (``u_kg_s <= u_min_kg_s`` within float rounding),
 * the measured outlet is more than ``margin_c`` below the setpoint,
 
-and OK otherwise (with why). No ROS: the controller node feeds it /hrsg/valve_health and its own
-samples.
+and OK otherwise (with why). :func:`x1_diagnosed_faulty` is the one rule by which a diagnosed
+outlet-transmitter fault makes the measurement unusable for the controller (the node's
+``sensor_fault_action``, the harness's ``sensor_fault_action``). No ROS: the controller node
+feeds it /hrsg/valve_health and its own samples.
 """
 from __future__ import annotations
 
@@ -19,12 +21,11 @@ from dataclasses import dataclass
 
 from hrsg_core import names
 from hrsg_core.health import HealthReport, Level
+from hrsg_diagnosis.isolation import PASSING_VALVE, SENSOR_FAULT_X1
 from hrsg_diagnosis.wording import passing_valve_advice
 
 #: DiagnosticStatus.name of the controller's heating-authority status on /diagnostics.
 DIAG_HEATING_AUTHORITY = f"{names.NODE_CONTROLLER}: heating authority"
-#: The fault class of hrsg_diagnosis.isolation for a valve that leaks when told to close.
-PASSING_VALVE = "passing_valve"
 #: Float rounding allowed when comparing the command with the closed end, kg/s.
 _CLOSED_TOL_KG_S = 1e-9
 
@@ -48,6 +49,12 @@ def lost_authority(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, 
         return False
     closed = u_kg_s <= u_min_kg_s + _CLOSED_TOL_KG_S
     return bool(closed and x1_c < x1_ref_c - margin_c)
+
+
+def x1_diagnosed_faulty(fault_class: str, judged: bool, level: int) -> bool:
+    """True when the diagnosis judged the outlet transmitter faulty at ERROR: the controller's
+    safety layer then treats the measurement as unusable (``SafeController.step``)."""
+    return bool(judged and fault_class == SENSOR_FAULT_X1 and level >= Level.ERROR)
 
 
 def assess(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, u_kg_s: float,

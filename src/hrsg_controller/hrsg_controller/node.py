@@ -14,7 +14,11 @@ Parameter ``valve_health_input: true`` (default false): also subscribes ``/hrsg/
 (the diagnosis) and publishes ``hrsg_controller: heating authority`` on /diagnostics
 (:mod:`hrsg_controller.authority`: WARN when a passing valve keeps the outlet more than
 ``heating_authority_margin_c`` below the setpoint with the spray closed) on every level change
-and every ``diagnostics_period_s``. Advice only: the command does not depend on it.
+and every ``diagnostics_period_s``. Advice only: the command does not depend on it. With
+``sensor_fault_action: true`` as well, a judged ``sensor_fault_x1`` ERROR of health_{k-1}
+(:func:`hrsg_controller.authority.x1_diagnosed_faulty`) makes meas_k unusable for the safety
+layer (``hold:measurement-x1-diagnosed``, as the harness with ``sensor_fault_action``); in
+lockstep sample k then also waits for health_{k-1}.
 
 Controllers (parameter ``controller``, built by :func:`hrsg_controller.factory.make_controller`):
 ``smc`` (default), ``pid`` (the plant's baseline), ``pi``, ``smc-nofault`` (phi_hat = 0) and
@@ -49,7 +53,12 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_controller import safety as safety_mod
-from hrsg_controller.authority import DIAG_HEATING_AUTHORITY, AuthorityMonitor, ValveHealthView
+from hrsg_controller.authority import (
+    DIAG_HEATING_AUTHORITY,
+    AuthorityMonitor,
+    ValveHealthView,
+    x1_diagnosed_faulty,
+)
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
 from hrsg_core import names
 from hrsg_core import validation as val
@@ -160,13 +169,18 @@ class ControllerNode(ShellNode):
             self._subs.append(self.create_subscription(
                 PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), inputs))
         self._authority: AuthorityMonitor | None = None
-        if shell["valve_health_input"]:  # advice only: nothing below feeds the command
+        #: sensor_fault_action: x1_diagnosed_faulty of each sample's valve health
+        self._x1_faulty: SampleBuffer[bool] | None = None
+        if shell["valve_health_input"]:  # the heating-authority status is advice only
             self._authority = AuthorityMonitor(shell["heating_authority_margin_c"], U_CLOSED_KG_S)
             self._authority_pub = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                         qos.diagnostics_qos())
+            acts = bool(shell["sensor_fault_action"])
+            if acts:
+                self._x1_faulty = SampleBuffer(depth)
             self._subs.append(self.create_subscription(
                 ValveHealthMsg, names.TOPIC_VALVE_HEALTH, self._on_valve_health,
-                qos.input_qos(names.REALTIME, depth)))
+                inputs if acts else qos.input_qos(names.REALTIME, depth)))
             self._authority_timer = self.create_timer(shell["diagnostics_period_s"],
                                                       self._repeat_authority)
         self.get_logger().info(f"{self._mode} mode; controller {self.controller_name}, "
@@ -234,7 +248,8 @@ class ControllerNode(ShellNode):
             if self._oracle and truth is None:
                 newest = self._truth.latest()
                 truth = newest[1] if newest is not None else None
-            self._process(meas, est, latest[1], truth)
+            health = self._x1_faulty.latest() if self._x1_faulty is not None else None
+            self._process(meas, est, latest[1], truth, health is not None and health[1])
             for buf in (self._meas, self._est, self._fault, self._truth):
                 buf.discard_below(k + 1)
             return
@@ -244,11 +259,19 @@ class ControllerNode(ShellNode):
                 return
             if self._oracle and k not in self._truth:
                 return
+            x1_faulty = False
+            if self._x1_faulty is not None and k > 0:   # health_{k-1}, as the harness feeds it
+                got = self._x1_faulty.get(k - 1)
+                if got is None:
+                    return
+                x1_faulty = got
+                self._x1_faulty.discard_below(k)
             self._process(self._meas.pop(k), self._est.pop(k), self._fault.pop(k),
-                          self._truth.pop(k))
+                          self._truth.pop(k), x1_faulty)
 
     def _process(self, meas: Measurement | None, est: StateEstimate | None,
-                 fault: FaultEstimate | None, truth: Truth | None) -> None:
+                 fault: FaultEstimate | None, truth: Truth | None,
+                 x1_faulty: bool = False) -> None:
         assert meas is not None and est is not None and fault is not None
         k = meas.sample_index
         self._fail.check(k)
@@ -256,7 +279,7 @@ class ControllerNode(ShellNode):
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
         now_s = (meas.t_s if self._mode == names.LOCKSTEP
                  else self.get_clock().now().nanoseconds * 1e-9)
-        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s)
+        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s, x1_faulty)
         if self._shadow:
             cmd = replace(cmd, shadow=True)
         self._publish(cmd, meas.t_s)
@@ -267,8 +290,13 @@ class ControllerNode(ShellNode):
                 self._publish_authority(report, stamp_from_seconds(meas.t_s))
 
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
+        view = valve_health_view(msg)
         if self._authority is not None:
-            self._authority.on_valve_health(valve_health_view(msg))
+            self._authority.on_valve_health(view)
+        if self._x1_faulty is not None and view.sample_index + 1 >= self._next:
+            self._x1_faulty.put(view.sample_index, x1_diagnosed_faulty(
+                view.fault_class, view.judged, view.level))
+            self._drain()
 
     def _repeat_authority(self) -> None:
         """Diagnostics period: repeat the newest heating-authority report."""

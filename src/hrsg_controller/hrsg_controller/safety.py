@@ -401,11 +401,15 @@ class SafeController:
 
     # -- the per-sample step ---------------------------------------------------------------
     def step(self, meas: Measurement, est: StateEstimate | None, fault: FaultEstimate | None,
-             x1_ref_c: float, now_s: float | None = None) -> ValveCommand:
+             x1_ref_c: float, now_s: float | None = None,
+             x1_diagnosed_faulty: bool = False) -> ValveCommand:
         """Command for sample ``meas.sample_index`` (module docstring). Never raises.
 
         ``now_s``: caller's clock in s (default ``meas.t_s``), used for staleness and
         ``hold_timeout_s``. ``fault`` None means no fault estimate is available.
+        ``x1_diagnosed_faulty``: the valve diagnosis judged the outlet transmitter faulty
+        (:func:`hrsg_controller.authority.x1_diagnosed_faulty`): the measurement is treated as
+        unusable, as one the validator rejects (reason ``measurement-x1-diagnosed``).
         """
         self.counters["samples"] += 1
         if now_s is None:
@@ -424,8 +428,9 @@ class SafeController:
         if verdict.ok and self._u_last is None and _finite(meas.u_cmd_kg_s):
             self._u_last = min(self.u_max_kg_s, max(0.0, float(meas.u_cmd_kg_s)))
         ref_ok = _finite(x1_ref_c)
-        if not verdict.ok:
-            self._enter_degraded(f"measurement-{verdict.code}")
+        if not verdict.ok or x1_diagnosed_faulty:
+            self._enter_degraded(f"measurement-{verdict.code}" if not verdict.ok
+                                 else "measurement-x1-diagnosed")
             return self._safe_action(meas, est, x1_ref_c, False, now_s, dt_s, index,
                                      self._degraded_reason)
         if not ref_ok:

@@ -225,16 +225,21 @@ class ClosedLoop:
                                 None] | None = None, trace_csv: str | Path | None = None,
             progress: Callable[[int], None] | None = None,
             plot_rows: int = 20000,
-            leak_estimator: Callable[[Measurement, float], float] | None = None) -> RunResult:
+            diagnosis: Callable[[Measurement, float], Any] | None = None,
+            sensor_fault_action: bool = False) -> RunResult:
         """Run the scenario to the end; ``timed`` also records per-component step times.
 
         ``on_sample(meas, truth, est, fault, cmd)`` is called once per sample, after the plant
         applied the command (make_bags keeps every signal this way). ``trace_csv``: stream the
         trace to this file (module docstring); the result's trace is then every k-th sample, at
         most ``plot_rows`` rows. ``progress(samples_done)`` is called after every block of
-        :data:`PROGRESS_BLOCK` samples. ``leak_estimator(meas_k, x1_ref_k)`` (extension, issue
-        #13; e.g. ``hrsg_diagnosis``): its leak estimate, kg/s, goes to the observer at sample
-        k+1 (none: 0.0, the paper's observer bit for bit).
+        :data:`PROGRESS_BLOCK` samples. ``diagnosis(meas_k, x1_ref_k)`` (beyond the paper, e.g.
+        :meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`) returns sample k's valve health: its
+        ``observer_leak_kg_s`` goes to the observer at sample k+1, and with
+        ``sensor_fault_action`` a diagnosed outlet-transmitter fault
+        (:func:`hrsg_controller.authority.x1_diagnosed_faulty` of its ``fault_class``,
+        ``judged``, ``level``) makes the controller treat meas_{k+1} as unusable. None: the
+        paper's loop bit for bit.
         """
         if self._used:
             raise RuntimeError("a ClosedLoop runs once; prepare a new one")
@@ -256,7 +261,10 @@ class ClosedLoop:
                 tim[c] for c in ("plant", "smo", "pinn", "controller", "trace"))
 
         phi_prev = pinn.phi_hat
+        from hrsg_controller.authority import x1_diagnosed_faulty
+
         leak_prev = 0.0
+        x1_bad = False                        # the diagnosis distrusts x1 (sample k-1's verdict)
         measure, apply, smo_step, pinn_step, ctrl_step = (
             plant.measure, plant.apply, observer.step, pinn.step, ctrl.step)
         add = builder.add
@@ -274,7 +282,7 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
                 c4 = clock()
                 apply(cmd.u_kg_s)
                 c5 = clock()
@@ -294,7 +302,7 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s)
+                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
             if progress is not None and (k + 1) % PROGRESS_BLOCK == 0:
@@ -302,8 +310,11 @@ class ClosedLoop:
             if on_sample is not None:
                 on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
-            if leak_estimator is not None:
-                leak_prev = leak_estimator(meas, ref(k))
+            if diagnosis is not None:
+                health = diagnosis(meas, ref(k))
+                leak_prev = health.observer_leak_kg_s
+                x1_bad = sensor_fault_action and x1_diagnosed_faulty(
+                    health.fault_class, health.judged, health.level)
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
         if stream is not None:
             stream.trace.finish(plant.u_eff_kg_s)

@@ -108,6 +108,10 @@ CONTROLLER_SHELL_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("heating_authority_margin_c", "outlet this far below the setpoint, with a "
               "passing valve diagnosed and the spray closed, counts as lost heating authority, "
               "degC (used with valve_health_input)", float, 0.0, 100.0),
+    ParamSpec("sensor_fault_action", "with valve_health_input: a judged sensor_fault_x1 ERROR "
+              "of health_{k-1} makes the measurement of sample k unusable (the safety layer's "
+              "safe action, as for a sample the validator rejects); lockstep waits for "
+              "health_{k-1}", bool),
 )
 
 

@@ -107,7 +107,7 @@ def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
         doc[names.NODE_DIAGNOSIS] = dict(rt, scenario=str(scenario_file),
                                          publish_every_sample=True)
         doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
-        doc[names.NODE_CONTROLLER]["valve_health_input"] = True
+        doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
     return {node: {"ros__parameters": values} for node, values in doc.items()}
 
 

@@ -166,7 +166,8 @@ class Progress:
 
 class DiagnosisFeed:
     """The valve diagnosis beside the closed loop: ``feed(meas_k, x1_ref_k)`` diagnoses sample
-    k, keeps its record and returns the leak the observer takes at k+1, kg/s."""
+    k, keeps its record and returns its valve health (the observer takes its leak at k+1, the
+    controller distrusts x1 at k+1 on a diagnosed transmitter fault: ``ClosedLoop.run``)."""
 
     def __init__(self, model_cfg: Any) -> None:
         from hrsg_diagnosis.diagnoser import make_diagnoser
@@ -175,10 +176,10 @@ class DiagnosisFeed:
         self.diagnoser = make_diagnoser(model_cfg=model_cfg)   # ConfigError: diagnosis.yaml
         self.timeline = Timeline()
 
-    def __call__(self, meas: Any, x1_ref_c: float) -> float:
+    def __call__(self, meas: Any, x1_ref_c: float) -> Any:
         h = self.diagnoser.step(meas, x1_ref_c)
         self.timeline.add(h, meas.x1_c, x1_ref_c, meas.u_cmd_kg_s)
-        return h.observer_leak_kg_s
+        return h
 
     def write(self, out: Path, source: str, dt_s: float) -> None:
         """diagnosis.png, .md, .json into ``out``."""
@@ -191,10 +192,11 @@ def _run(loop: ClosedLoop, staging: Path | None, label: str,
          feed: DiagnosisFeed | None = None) -> RunResult:
     sc = loop.scenario
     progress = Progress(label, sc.n_samples, sc.dt_s)
+    act = feed is not None
     if staging is None:
-        return loop.run(progress=progress, leak_estimator=feed)
+        return loop.run(progress=progress, diagnosis=feed, sensor_fault_action=act)
     return loop.run(progress=progress, trace_csv=staging / f"{label}.trace.csv",
-                    leak_estimator=feed)
+                    diagnosis=feed, sensor_fault_action=act)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -3,7 +3,9 @@
 ``python -m hrsg_bringup.tools.diagnosis_study [--out docs/results/diagnosis.md] [--quick]``
 runs every case of :data:`CASES` in the in-process closed loop (SMC + PINN, default
 formulation) with the diagnosis (:mod:`hrsg_diagnosis`) fed every sample and its leak estimate
-given to the observer (``ClosedLoop.run(leak_estimator=...)``), and writes: detection delay per
+given to the observer and a diagnosed transmitter fault to the controller's safety layer
+(``ClosedLoop.run(diagnosis=..., sensor_fault_action=True)``, as ``hrsg sim --diagnosis``), and
+writes: detection delay per
 case after the fault onset, the confusion table (true class x class published longest after
 onset), leak estimate error, x2_hat RMSE with and without the leak in the observer, false
 alarms over the 24 h healthy run, the forecast on the slow-degradation run at 25 / 50 / 75 %
@@ -26,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from hrsg_core.signals import Measurement, Truth
-from hrsg_diagnosis.diagnoser import make_diagnoser
+from hrsg_diagnosis.diagnoser import ValveHealth, make_diagnoser
 from hrsg_diagnosis.isolation import CLASSES, HEALTHY
 from hrsg_diagnosis.timeline import Timeline
 
@@ -103,6 +105,13 @@ class CaseResult:
     excursion_c: float
     forecasts: list[dict[str, float]]
     x2_error_c: np.ndarray
+    t_s: np.ndarray           # the trace's sample times, s
+    modes: list[str]          # the controller's command mode per sample
+
+    def first_mode_time(self, mode: str) -> float | None:
+        """Time of the first sample whose command mode is ``mode``, s (None: never)."""
+        return next((float(t) for t, m in zip(self.t_s, self.modes, strict=True) if m == mode),
+                    None)
 
     @property
     def x2_rmse_last_600_s_c(self) -> float:
@@ -158,8 +167,10 @@ class CaseResult:
         return max(counts, key=lambda k: counts[k]) if counts else "(not judged)"
 
 
-def run_case(case: Case, *, feed_leak: bool = True) -> CaseResult:
-    """Run one case through the closed loop with the diagnosis (module docstring)."""
+def run_case(case: Case, *, feed_leak: bool = True, act: bool = True) -> CaseResult:
+    """Run one case through the closed loop with the diagnosis (module docstring);
+    ``feed_leak``: its leak goes to the observer; ``act``: a diagnosed transmitter fault makes
+    the controller's safety layer take its safe action (``sensor_fault_action``)."""
     from hrsg_harness.closed_loop import ClosedLoop
     from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 
@@ -178,7 +189,7 @@ def run_case(case: Case, *, feed_leak: bool = True) -> CaseResult:
         meas, truth = measure()
         return fault(meas), truth
 
-    def on_sample(meas: Measurement, x1_ref: float) -> float:
+    def on_sample(meas: Measurement, x1_ref: float) -> ValveHealth:
         h = diag.step(meas, x1_ref)
         timeline.add(h, meas.x1_c, x1_ref, meas.u_cmd_kg_s)
         if case.scenario == "slow_degradation_days" and marks and meas.t_s >= marks[0] * 3600:
@@ -189,7 +200,7 @@ def run_case(case: Case, *, feed_leak: bool = True) -> CaseResult:
                               "true_h": SLOW_THRESHOLD_H - meas.t_s / 3600.0,
                               "phi_fit": f.value})
             marks.pop(0)
-        return diag.observer_leak_kg_s if feed_leak else 0.0
+        return h if feed_leak else replace(h, observer_leak_kg_s=0.0)
 
     def keep_truth(meas: Measurement, truth: Truth, *_: Any) -> None:
         leaks.append(truth.leak_frac * loop.model_cfg.valve.u_max_kg_s)
@@ -197,14 +208,15 @@ def run_case(case: Case, *, feed_leak: bool = True) -> CaseResult:
 
     loop.plant.measure = faulty_measure  # type: ignore[method-assign]
     t0 = time.perf_counter()
-    res = loop.run(on_sample=keep_truth, leak_estimator=on_sample)
+    res = loop.run(on_sample=keep_truth, diagnosis=on_sample, sensor_fault_action=act)
     wall = time.perf_counter() - t0
     tr = res.trace
     ok = tr["t_s"] >= scenario.warmup_s
     x2_rmse = float(np.sqrt(np.mean((tr["x2_hat_c"][ok] - tr["x2_c"][ok]) ** 2)))
     excursion = float(np.max(np.abs(tr["x1_c"][ok] - tr["x1_ref_c"][ok])))
     return CaseResult(case, timeline, wall, scenario.dt_s, np.asarray(leaks), np.asarray(phis),
-                      x2_rmse, math.nan, excursion, forecasts, tr["x2_hat_c"] - tr["x2_c"])
+                      x2_rmse, math.nan, excursion, forecasts, tr["x2_hat_c"] - tr["x2_c"],
+                      np.asarray(tr["t_s"]), [str(m) for m in tr["mode"]])
 
 
 def leak_error_kg_s(r: CaseResult) -> float:
@@ -221,7 +233,8 @@ def _f(v: float, fmt: str = ".2f") -> str:
     return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
 
-def report(results: list[CaseResult], frozen: CaseResult | None, total_s: float) -> str:
+def report(results: list[CaseResult], frozen: tuple[CaseResult, CaseResult] | None,
+           total_s: float) -> str:
     """The markdown of docs/results/diagnosis.md."""
     out = ["# Valve and sensor diagnosis: measured (synthetic data)", "",
            "Produced by `python -m hrsg_bringup.tools.diagnosis_study` "
@@ -275,13 +288,15 @@ def report(results: list[CaseResult], frozen: CaseResult | None, total_s: float)
                        f"{_f(f['low_h'], '.1f')} .. {_f(f['high_h'], '.1f')} | "
                        f"{f['true_h']:.1f} |")
     if frozen is not None:
+        acted, alone = frozen
         out += ["", "## Frozen x1 on the fault matrix's case", "",
                 f"short_test, x1 frozen from sample 150 (in-process): sensor_fault_x1 published "
-                f"{_f(frozen.detection_s, '.0f')} s after the freeze (the validator's "
-                "frozen-sample rule needs 120 samples). Excursion max |x1 - x1_ref| after "
-                f"warm-up: {frozen.excursion_c:.2f} degC in-process (the realtime graph's fault "
-                "matrix showed 8.70 degC): the diagnosis reports the fault, nothing acts on it "
-                "yet, so the excursion is the controller's, unchanged."]
+                f"{_f(acted.detection_s, '.0f')} s after the freeze (the validator's "
+                "frozen-sample rule needs 120 samples). Excursion max |x1 - x1_ref| (true x1) "
+                f"after warm-up: {acted.excursion_c:.2f} degC when the controller's safety layer "
+                "takes its safe action on the diagnosis (hold, then the fixed opening after "
+                f"hold_timeout_s), {alone.excursion_c:.2f} degC when only the validator's rule "
+                "acts (the SMC runs on the frozen reading for 120 samples)."]
     return "\n".join(out) + "\n"
 
 
@@ -303,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{case.name}: {r.predicted()} (delay {_f(r.detection_s, '.0f')} s), "
               f"{r.wall_s:.1f} s", flush=True)
         results.append(r)
-    frozen = run_case(FAULT_MATRIX_FROZEN)
+    frozen = (run_case(FAULT_MATRIX_FROZEN), run_case(FAULT_MATRIX_FROZEN, act=False))
     text = report(results, frozen, time.perf_counter() - t0)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

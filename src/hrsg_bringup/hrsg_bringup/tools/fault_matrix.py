@@ -97,10 +97,12 @@ def _read_bag(run: FaultRun, bag: Path) -> None:
 def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_id: int,
                hooks: dict[str, Any] | None = None, kills: Sequence[tuple[str, int]] = (),
                respawn: Sequence[str] = (), extra_sets: Sequence[str] = (),
-               timeout_s: float = 150.0, echo: bool = False) -> FaultRun:
+               timeout_s: float = 150.0, echo: bool = False,
+               diagnosis: bool = False) -> FaultRun:
     """A realtime run of ``short_test`` with plant TEST HOOKS ``hooks`` ({name: value} under
     ``test_hooks.``) and SIGKILLs ``kills`` ((node, sample) in order; the sample is estimated
-    from the wall time since the plant started: t * rate / dt_s). Records a bag."""
+    from the wall time since the plant started: t * rate / dt_s), with the valve diagnosis
+    node when ``diagnosis`` (``hrsg run --diagnosis``). Records a bag."""
     run = FaultRun(name)
     pids: dict[str, int] = {}
     connected: list[float] = []
@@ -126,7 +128,7 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
         cfg = GraphRunConfig(scenario=SCENARIO, controller="smc", mode=names.REALTIME, rate=rate,
                              overrides=tuple(sets), record_dir=bag, timeout_s=timeout_s,
                              domain_id=domain_id, respawn=tuple(respawn), respawn_delay_s=0.5,
-                             max_respawns=3)
+                             max_respawns=3, diagnosis=diagnosis)
         box: dict[str, Any] = {}
 
         def target() -> None:
@@ -209,6 +211,11 @@ HOOK_CASES: tuple[tuple[str, dict[str, Any]], ...] = (
      {"nan_x1_samples": "150,151,250", "spike_x1_samples": "160,200,260", "spike_x1_c": 30.0}),
     ("x1 frozen from sample 150", {"freeze_x1_from": 150}),
 )
+#: Hook cases run again with ``--diagnosis`` (its sensor_fault_x1 verdict reaches the
+#: controller's safety layer long before the validator's 120-sample rule).
+DIAGNOSIS_CASES: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("x1 frozen from sample 150, with --diagnosis", {"freeze_x1_from": 150}),
+)
 
 
 def kill_schedule(duration_s: int) -> list[tuple[str, int]]:
@@ -279,6 +286,9 @@ def build_matrix(rate: float, duration_s: int, domain_id: int, echo: bool = Fals
     for name, hooks in HOOK_CASES:
         runs.append(run_faults(name, rate=rate, duration_s=duration_s, domain_id=domain_id,
                                hooks=hooks, echo=echo))
+    for name, hooks in DIAGNOSIS_CASES:
+        runs.append(run_faults(name, rate=rate, duration_s=duration_s, domain_id=domain_id,
+                               hooks=hooks, echo=echo, diagnosis=True))
     table = format_rows(matrix_rows(base, runs, u_max), duration_s)
     return (table + f"\nThe kill run's bag holds {runs[0].respawn_diags} `hrsg_orchestrator: "
             "respawn` records on /diagnostics.\n")
@@ -465,7 +475,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             "the last command). Invalid = NaN, < 0 or > u_max among the commands in the "
             "recorded bag. The excursion (true x1, after the 50 s warm-up) is per run, so the "
             "three kill rows share it. The frozen sensor is rejected only after "
-            "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml).\n\n"
+            "`validation.frozen_samples` = 120 bit-identical samples (config/safety.yaml); "
+            "with `--diagnosis` the diagnosis's sensor_fault_x1 verdict (about 26 samples "
+            "after the freeze) puts the controller's safety layer in its safe action "
+            "(`measurement-x1-diagnosed`: hold, then the fixed opening).\n\n"
             + table + PATH_HEADER + format_path_rows(run_path_cases()) + concurrent_table())
     a.out.write_text(text)
     print(text)
