@@ -242,7 +242,7 @@ def report(results: list[CaseResult], frozen: tuple[CaseResult, CaseResult] | No
            f"{total_s:.0f} s wall on the shared 2-core machine). Every scenario is SYNTHETIC "
            "(config/scenarios/, seeded); none is plant data. The diagnosis reads only the "
            "measurement (x1, command, d1..d7) and the setpoint; its leak estimate is fed to "
-           "the observer.", "",
+           "the observer, a diagnosed transmitter fault to the controller's safety layer.", "",
            "## Per case", "",
            "| case | true class | published longest after onset | detection delay, s (after "
            "onset / after the truth reaches the WARN threshold) | leak error, kg/s | "
