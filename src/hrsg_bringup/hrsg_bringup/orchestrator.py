@@ -84,6 +84,7 @@ RESPAWN_OUTPUT: dict[str, str] = {
     names.NODE_OBSERVER: names.TOPIC_STATE,
     names.NODE_PINN: names.TOPIC_FAULT,
     names.NODE_CONTROLLER: names.TOPIC_COMMAND,
+    names.NODE_DIAGNOSIS: names.TOPIC_VALVE_HEALTH,
 }
 #: DiagnosticStatus.name of the orchestrator's respawn records on /diagnostics.
 DIAG_RESPAWN = f"{names.NODE_ORCHESTRATOR}: respawn"
@@ -342,6 +343,8 @@ class _TraceCollector:
 
     def _on_valve_health(self, msg: Any) -> None:
         self.valve_health_count += 1
+        if self.respawns:
+            self._note_resume(names.TOPIC_VALVE_HEALTH, int(msg.sample_index))
         if self.valve_health is None or msg.sample_index >= self.valve_health.sample_index:
             self.valve_health = msg
 

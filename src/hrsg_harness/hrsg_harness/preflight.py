@@ -392,8 +392,9 @@ def _check_diagnosis(docs: Sequence[Mapping[str, Mapping[str, Any]]], file: Path
 
 
 #: Nodes ``hrsg run --respawn`` may restart: the plant is the simulated process and the clock
-#: (its state cannot be rebuilt), the recorder holds the open bag.
-RESPAWNABLE: tuple[str, ...] = (NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER)
+#: (its state cannot be rebuilt), the recorder holds the open bag. The diagnosis (``--diagnosis``
+#: only) restarts with an empty history and learns again.
+RESPAWNABLE: tuple[str, ...] = (NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER, NODE_DIAGNOSIS)
 
 
 def check_respawn(mode: str, nodes: Sequence[str], delay_s: float, max_respawns: int) -> None:
