@@ -112,6 +112,16 @@ class ProbeNode:
         self.close()
 
 
+def controller_inputs(probe: ProbeNode) -> tuple[Any, Any, Any]:
+    """Publishers of the controller node's inputs: measurement, state and fault estimate."""
+    from hrsg_core import names
+    from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, StateEstimate
+
+    return (probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT),
+            probe.publisher(StateEstimate, names.TOPIC_STATE),
+            probe.publisher(FaultEstimate, names.TOPIC_FAULT))
+
+
 def lease() -> DomainLease:
     """A free ROS domain for one test."""
     return DomainLease.acquire()

@@ -9,14 +9,11 @@ from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 
-from graph_helpers import NodeProcess, ProbeNode, lease
+from graph_helpers import NodeProcess, ProbeNode, controller_inputs, lease
 from hrsg_controller.authority import DIAG_HEATING_AUTHORITY
 from hrsg_core import names
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 from hrsg_diagnosis.wording import passing_valve_advice
-from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
-from hrsg_msgs.msg import PlantMeasurement
-from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
 from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
@@ -36,9 +33,7 @@ def test_controller_reports_lost_heating_authority_with_a_passing_valve(tmp_path
               "valve_health_input": True, "heating_authority_margin_c": 1.0}
     with lease() as dom, NodeProcess("hrsg_controller.node", names.NODE_CONTROLLER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
-        pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
-        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        pub_m, pub_e, pub_f = controller_inputs(probe)
         pub_v = probe.publisher(ValveHealthMsg, names.TOPIC_VALVE_HEALTH)
         cmds = probe.collect(ValveCommandMsg, names.TOPIC_COMMAND)
         diags = probe.collect(DiagnosticArray, names.TOPIC_DIAGNOSTICS, depth=10)

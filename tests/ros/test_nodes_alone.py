@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graph_helpers import NodeProcess, ProbeNode, lease
+from graph_helpers import NodeProcess, ProbeNode, controller_inputs, lease
 from hrsg_core import names
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
@@ -53,9 +53,7 @@ def test_controller_node_never_sprays_below_the_setpoint_in_paper_mode(tmp_path:
     x1 = np.concatenate([np.linspace(532.0, 539.9, 30), np.linspace(540.5, 545.0, 10)])
     with lease() as dom, NodeProcess("hrsg_controller.node", names.NODE_CONTROLLER, dom.domain_id,
                                      params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
-        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
-        pub_e = probe.publisher(StateEstimateMsg, names.TOPIC_STATE)
-        pub_f = probe.publisher(FaultEstimateMsg, names.TOPIC_FAULT)
+        pub_m, pub_e, pub_f = controller_inputs(probe)
         cmds = probe.collect(ValveCommandMsg, names.TOPIC_COMMAND)
         for pub in (pub_m, pub_e, pub_f):
             probe.wait_matched(pub, 1, STARTUP_S)
