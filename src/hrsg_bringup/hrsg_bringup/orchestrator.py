@@ -434,12 +434,8 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"
             + dump_parameters(doc))
         files = params_files(params_file)
-        env = child_environment(claim.domain_id)
+        env = child_environment(claim.domain_id, respawn=bool(cfg.respawn))
         env[ENV_RESPAWN_COUNT] = "0"
-        if cfg.respawn:
-            # UDP loopback only: a SIGKILLed child leaves no shared-memory segment behind that
-            # a restarted one (or its peers) could trip over (docs/reliability.md)
-            env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
         say(f"hrsg run: scenario {scenario.name} ({scenario.n_samples} samples of "
             f"{scenario.dt_s} s), "
             f"controller {cfg.controller}, formulation {cfg.formulation}, {cfg.mode} mode"

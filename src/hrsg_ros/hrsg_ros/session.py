@@ -123,14 +123,21 @@ class Signals:
             signal.signal(sig, handler)
 
 
-def child_environment(domain_id: int) -> dict[str, str]:
-    """The children's environment: ours + domain, loopback discovery, unbuffered output."""
+def child_environment(domain_id: int, *, respawn: bool = False) -> dict[str, str]:
+    """The children's environment: ours + domain, loopback discovery, unbuffered output.
+
+    ``respawn`` (a graph whose nodes may be killed and restarted): the UDP loopback transport
+    only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` unless the user set it), so a SIGKILLed child
+    leaves no shared-memory segment behind that a restarted one or a later graph could trip
+    over (docs/reliability.md)."""
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
+    if respawn:
+        env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     return env
 
 

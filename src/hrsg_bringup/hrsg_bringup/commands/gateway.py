@@ -180,7 +180,7 @@ def main(args: argparse.Namespace) -> int:
         run_file = Path(tmp) / "run_params.yaml"
         run_file.write_text(dump_parameters(run_parameters(args, scenario_file, scenario.dt_s,
                                                            epoch)), encoding="utf-8")
-        env = child_environment(claim.domain_id)
+        env = child_environment(claim.domain_id, respawn=not args.no_respawn)
         files = params_files(run_file)
         say(f"{prog}: {args.mode} mode, {args.endpoint}, setpoints of {scenario.name}, "
             f"rate {args.rate:g}, {claim.describe()}")

@@ -390,7 +390,8 @@ A SIGKILLed Fast DDS participant leaves its shared-memory segments and port file
 of dead pids" would mean re-implementing Fast DDS' own segment-lock liveness check (or
 shipping `fastdds shm clean`, which the rclpy PyPI wheels do not provide) and racing the live
 participants that share the port segments. We chose instead to run every child of a
-`--respawn` run with the UDP loopback transport only (`FASTDDS_BUILTIN_TRANSPORTS=UDPv4`,
+`--respawn` run (and of `hrsg gateway`, whose respawn is on unless `--no-respawn`) with the UDP
+loopback transport only (`FASTDDS_BUILTIN_TRANSPORTS=UDPv4`,
 unless the user set it): a killed process leaves nothing behind but sockets, which the kernel
 closes, so the restarted node starts from a clean state, and its peers drop the dead
 participant's proxies through ordinary DDS liveliness. The orchestrator's own participant
