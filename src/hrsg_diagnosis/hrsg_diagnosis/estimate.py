@@ -28,10 +28,9 @@ confidence ``1 / (1 + (std / tol)^2)``: the parameter not seen in the current re
 confidence as its covariance grows. Points with a command span above ``u_span_max_kg_s``
 (valve stroking) are not learned.
 
-Change detection: a one-sided CUSUM per sign on the standardised error
-``z = e / sqrt(s2 (1 + h^2 P / lam))``: ``g+ <- max(0, g+ + z - change_drift)``,
-``g- <- max(0, g- - z - change_drift)``; once either exceeds ``change_threshold`` the
-covariance is re-opened to ``p_max`` (what was learned before the change is forgotten;
+Change detection: the two-sided :class:`hrsg_pinn.cusum.Cusum` (``change_drift``,
+``change_threshold``) on the standardised error ``z = e / sqrt(s2 (1 + h^2 P / lam))``; on a
+change the covariance is re-opened to ``p_max`` (what was learned before the change is forgotten;
 estimate kept, CUSUM cleared), so an abrupt change (a leak appearing while the valve sprays)
 is learned in a few samples instead of ``forgetting_tau_s``.
 """
@@ -44,6 +43,7 @@ import numpy as np
 
 from hrsg_diagnosis.config import EstimateParams
 from hrsg_diagnosis.residual import SprayPoint
+from hrsg_pinn.cusum import Cusum
 from hrsg_pinn.rls import RecursiveLeastSquares
 
 
@@ -76,9 +76,7 @@ class _Scalar:
         self.cfg = cfg
         self.rls = RecursiveLeastSquares(1, 1.0, cfg.p0, p_max=cfg.p_max)
         self.s2: float | None = None
-        self.g_pos = 0.0
-        self.g_neg = 0.0
-        self.n_changes = 0
+        self.change = Cusum(cfg.change_threshold, cfg.change_drift)
         self.n_updates = 0
 
     def update(self, h: float, y: float, dt_s: float) -> float:
@@ -92,16 +90,16 @@ class _Scalar:
         self.n_updates += 1
         if self.s2 is not None and self.s2 > 0.0:
             e2 = min(e2, _CLIP_SIGMAS ** 2 * self.s2)
-            z = err / math.sqrt(self.s2 * v)
-            self.g_pos = max(0.0, self.g_pos + z - c.change_drift)
-            self.g_neg = max(0.0, self.g_neg - z - c.change_drift)
-            if max(self.g_pos, self.g_neg) > c.change_threshold:
+            if self.change.step(err / math.sqrt(self.s2 * v)):
                 self.rls.P = np.full((1, 1), c.p_max)
-                self.g_pos = self.g_neg = 0.0
-                self.n_changes += 1
         alpha = max(dt_s / c.noise_tau_s, 1.0 / self.n_updates)
         self.s2 = e2 if self.s2 is None else self.s2 + min(1.0, alpha) * (e2 - self.s2)
         return err
+
+    @property
+    def n_changes(self) -> int:
+        """Changes declared so far."""
+        return self.change.n_changes
 
     def age(self, dt_s: float) -> None:
         """A sample in the other regime: the covariance grows as under forgetting (capped)."""

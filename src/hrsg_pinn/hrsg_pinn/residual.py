@@ -26,6 +26,7 @@ import numpy as np
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
 from hrsg_pinn.buffers import RowRing
 from hrsg_pinn.config import PinnConfig, SamplePlan, sample_plan
+from hrsg_pinn.cusum import Cusum
 from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_plant_sim.model import ModelConfig, ModelParams, x2_from_x1_rate, x2_rate_c_s
 
@@ -164,19 +165,18 @@ class ChangeDetector:
     """Two-sided CUSUM on a residual normalised by its running mean square (change detection).
 
     ``update(r, dt_s)``: for the first ``var_tau_s`` of residuals var is their mean square and
-    nothing is judged; after that ``z = r / sqrt(var)``, ``g+ = max(0, g+ + z - drift)``, ``g- =
-    max(0, g- - z - drift)``; when either passes ``threshold`` both restart at 0 and True is
-    returned (a change: the caller re-opens its window); otherwise ``var += alpha (r^2 - var)``,
+    nothing is judged; after that ``z = r / sqrt(var)`` goes to a :class:`hrsg_pinn.cusum.Cusum`
+    (drift, threshold); on a change True is returned (the caller re-opens its window);
+    otherwise ``var += alpha (r^2 - var)``,
     ``alpha = 1 - exp(-dt_s / var_tau_s)``. ``threshold`` 0: off (always False, no state).
     Units: r and var in the residual's units; threshold and drift in standard deviations.
     """
 
     def __init__(self, threshold: float, drift: float, var_tau_s: float) -> None:
-        self.threshold, self.drift, self.var_tau_s = threshold, drift, var_tau_s
-        self.g_pos = self.g_neg = 0.0
+        self.threshold, self.var_tau_s = threshold, var_tau_s
+        self.cusum = Cusum(threshold, drift)
         self.var: float | None = None
         self.seen_s = 0.0               # residual time seen so far (the warm-up), s
-        self.n_changes = 0
 
     def update(self, r: float, dt_s: float) -> bool:
         """Feed one residual; True when a change is detected (class docstring)."""
@@ -189,23 +189,26 @@ class ChangeDetector:
             return False
         assert self.var is not None
         z = r / math.sqrt(self.var) if self.var > 0.0 else 0.0
-        self.g_pos = max(0.0, self.g_pos + z - self.drift)
-        self.g_neg = max(0.0, self.g_neg - z - self.drift)
-        if self.g_pos > self.threshold or self.g_neg > self.threshold:
-            self.g_pos = self.g_neg = 0.0
-            self.n_changes += 1
+        if self.cusum.step(z):
             return True
         self.var += (1.0 - math.exp(-dt_s / self.var_tau_s)) * (r * r - self.var)
         return False
 
+    @property
+    def n_changes(self) -> int:
+        """Changes declared so far."""
+        return self.cusum.n_changes
+
     def state_dict(self) -> dict[str, float | int | None]:
-        return {"g_pos": self.g_pos, "g_neg": self.g_neg, "var": self.var,
-                "seen_s": self.seen_s, "n_changes": self.n_changes}
+        c = self.cusum
+        return {"g_pos": c.g_pos, "g_neg": c.g_neg, "var": self.var,
+                "seen_s": self.seen_s, "n_changes": c.n_changes}
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
         """Inverse of :meth:`state_dict`; missing keys (an older checkpoint): a fresh state."""
-        self.g_pos, self.g_neg = float(d.get("g_pos", 0.0)), float(d.get("g_neg", 0.0))
+        c = self.cusum
+        c.g_pos, c.g_neg = float(d.get("g_pos", 0.0)), float(d.get("g_neg", 0.0))
         var = d.get("var")
         self.var = None if var is None else float(var)
         self.seen_s = float(d.get("seen_s", 0.0))
-        self.n_changes = int(d.get("n_changes", 0))
+        c.n_changes = int(d.get("n_changes", 0))
