@@ -50,6 +50,7 @@ from hrsg_ros.gate import format_required_subscribers, missing_endpoints, take_l
 from hrsg_ros.isolation import claim_domain
 from hrsg_ros.procs import ManagedProcess
 from hrsg_ros.session import (
+    DIAGNOSIS_NODE,
     NODE_MODULES,
     GraphError,
     GraphSession,
@@ -57,6 +58,7 @@ from hrsg_ros.session import (
     Respawner,
     RunTimeout,
     Signals,
+    add_diagnosis,
     child_environment,
     dump_parameters,
     node_argv,
@@ -76,8 +78,6 @@ RECORDED_TOPICS: tuple[str, ...] = (
     names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_STATE, names.TOPIC_FAULT,
     names.TOPIC_COMMAND, names.TOPIC_CLOCK, names.TOPIC_DIAGNOSTICS,
 )
-#: The node ``--diagnosis`` adds (hrsg_diagnosis, beyond the paper) and the module it runs.
-DIAGNOSIS_NODE_MODULE = (names.NODE_DIAGNOSIS, "hrsg_diagnosis.node")
 
 #: The output topic of each node ``--respawn`` may restart (its recovery is measured on it).
 RESPAWN_OUTPUT: dict[str, str] = {
@@ -159,7 +159,7 @@ def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str
     """``--set`` items -> (scenario overrides, {node: {param: value}})."""
     from hrsg_sweep.overrides import split_set_items
 
-    return split_set_items(items, (*NODE_MODULES, DIAGNOSIS_NODE_MODULE[0]))
+    return split_set_items(items, (*NODE_MODULES, DIAGNOSIS_NODE[0]))
 
 
 #: The topics the plant publishes (its start check covers their subscribers).
@@ -217,11 +217,7 @@ def run_parameters(cfg: GraphRunConfig, scenario_file: Path, scenario_overrides:
         names.NODE_CONTROLLER: dict(common, controller=cfg.controller, formulation=cfg.formulation),
     }
     if cfg.diagnosis:
-        # every sample: the observer waits for health_{k-1} in lockstep (as the harness feeds it)
-        doc[names.NODE_DIAGNOSIS] = dict(common, publish_every_sample=True)
-        doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
-        # heating-authority status; a diagnosed x1 transmitter fault -> the safe action
-        doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
+        add_diagnosis(doc, common)
     for node, params in list(cfg.node_parameters.items()) + list(node_params.items()):
         doc.setdefault(node, {}).update(params)
     out = {}
@@ -446,7 +442,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                           namespace=claim.namespace) as session:
             modules = list(NODE_MODULES.items())
             if cfg.diagnosis:
-                modules.append(DIAGNOSIS_NODE_MODULE)
+                modules.append(DIAGNOSIS_NODE)
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:

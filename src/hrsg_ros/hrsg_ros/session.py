@@ -51,6 +51,20 @@ NODE_MODULES: dict[str, str] = {
     names.NODE_PINN: "hrsg_pinn.node",
     names.NODE_CONTROLLER: "hrsg_controller.node",
 }
+#: The node a graph starts on request (``--diagnosis``) and its module.
+DIAGNOSIS_NODE: tuple[str, str] = (names.NODE_DIAGNOSIS, "hrsg_diagnosis.node")
+
+
+def add_diagnosis(doc: dict[str, dict[str, Any]], section: Mapping[str, Any]) -> None:
+    """Add the diagnosis node's ``section`` to a run's {node: parameters} document and couple
+    the other nodes to it: ValveHealth every sample (the observer waits for health_{k-1} in
+    lockstep, as the harness feeds it), the observer takes its leak, the controller its
+    heating-authority status and the safe action on a diagnosed x1 transmitter fault."""
+    doc[names.NODE_DIAGNOSIS] = dict(section, publish_every_sample=True)
+    doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
+    doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
+
+
 #: Seconds after which an unanswered start request is sent again (the service is idempotent).
 START_RETRY_S = 2.0
 

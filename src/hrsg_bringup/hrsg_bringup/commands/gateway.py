@@ -44,7 +44,6 @@ GRAPH_NODES: dict[str, str] = {
     names.NODE_CONTROLLER: "hrsg_controller.node",
     names.NODE_GATEWAY: "hrsg_dcs_gateway.node",
 }
-DIAGNOSIS_NODE: tuple[str, str] = (names.NODE_DIAGNOSIS, "hrsg_diagnosis.node")
 RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
                                     names.TOPIC_FAULT, names.TOPIC_COMMAND,
                                     names.TOPIC_RECOMMENDATION, names.TOPIC_CLOCK,
@@ -53,6 +52,8 @@ RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
 
 def graph_nodes(diagnosis: bool) -> dict[str, str]:
     """Node name -> module of the gateway's graph, in bring-up order (the gateway last)."""
+    from hrsg_ros.session import DIAGNOSIS_NODE
+
     nodes = dict(GRAPH_NODES)
     if not diagnosis:
         return nodes
@@ -104,10 +105,9 @@ def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
                                  command_timeout_s=float(args.command_timeout)),
     }
     if args.diagnosis:
-        doc[names.NODE_DIAGNOSIS] = dict(rt, scenario=str(scenario_file),
-                                         publish_every_sample=True)
-        doc[names.NODE_OBSERVER]["diagnosis_leak"] = True
-        doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
+        from hrsg_ros.session import add_diagnosis
+
+        add_diagnosis(doc, dict(rt, scenario=str(scenario_file)))
     return {node: {"ros__parameters": values} for node, values in doc.items()}
 
 
