@@ -17,13 +17,8 @@ from hrsg_diagnosis.isolation import HEALTHY, PASSING_VALVE, SENSOR_FAULT_X1, Is
 from hrsg_diagnosis.residual import FitResidual, SprayInversion, SprayPoint
 from hrsg_diagnosis.trend import TrendTracker, hours_to
 from hrsg_diagnosis.wording import passing_valve_advice
-from hrsg_plant_sim.model import (
-    load_model_config,
-    steady_x1_c,
-    steady_x2_c,
-    x1_rate_c_s,
-    x2_rate_c_s,
-)
+from hrsg_plant_sim.model import load_model_config, steady_x1_c, steady_x2_c
+from hrsg_plant_sim.plant import integrate_interval
 
 
 def open_loop(u_of_t, phi: float, leak_kg_s: float, n: int, dt: float = 1.0,
@@ -41,18 +36,7 @@ def open_loop(u_of_t, phi: float, leak_kg_s: float, n: int, dt: float = 1.0,
         t = k * dt
         u = u_of_t(t)
         out.append(Measurement(k, t, dt, x1 + noise_c * float(rng.standard_normal()), d, u))
-        ue = (1 - phi) * u + leak_kg_s
-        h = dt / 20
-
-        def f(a: float, b: float, ue: float = ue) -> tuple[float, float]:
-            return x1_rate_c_s(p, a, b, d), x2_rate_c_s(p, b, ue, d)
-        for _ in range(20):
-            k1 = f(x1, x2)
-            k2 = f(x1 + h / 2 * k1[0], x2 + h / 2 * k1[1])
-            k3 = f(x1 + h / 2 * k2[0], x2 + h / 2 * k2[1])
-            k4 = f(x1 + h * k3[0], x2 + h * k3[1])
-            x1 += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-            x2 += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        x1, x2 = integrate_interval(p, x1, x2, (1 - phi) * u + leak_kg_s, d, d, dt, 20)
     return out
 
 
