@@ -13,7 +13,6 @@ import queue
 import subprocess
 import threading
 import time
-import uuid
 from pathlib import Path
 from typing import Any
 
@@ -111,13 +110,6 @@ def ros_env(domain_id: int) -> dict[str, str]:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     return env
-
-
-def pick_domain_id(offset: int) -> int:
-    """A ROS_DOMAIN_ID for one test (0..101 are valid with default ports; stay in 60..99)."""
-    return 60 + (os.getpid() * 7 + offset + uuid.uuid4().int) % 40
-
-
 
 
 class Proc:

@@ -25,7 +25,6 @@ from msg_samples import (  # noqa: E402
     assert_same,
     fill,
     message_class,
-    pick_domain_id,
     ros_env,
 )
 
@@ -65,8 +64,8 @@ def test_samples_are_non_default_in_every_field() -> None:
         assert not same, f"{typ}: fields left at their default: {same}"
 
 
-def test_each_hrsg_msgs_type_round_trips_between_processes() -> None:
-    env = ros_env(pick_domain_id(11))
+def test_each_hrsg_msgs_type_round_trips_between_processes(domain: int) -> None:
+    env = ros_env(domain)
     recv = Proc([sys.executable, str(HERE / "recv_samples.py"), "--timeout-s", "40"], env)
     recv.wait_line("receiver: ready", 30)
     pub = Proc([sys.executable, str(HERE / "pub_samples.py"), "--set", "roundtrip",

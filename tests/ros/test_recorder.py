@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE))
 
 import hrsg_bags as bags  # noqa: E402
 from hrsg_bags import provenance  # noqa: E402
-from msg_samples import SAMPLE_TOPICS, Proc, assert_same, pick_domain_id, ros_env, sample  # noqa: E402
+from msg_samples import SAMPLE_TOPICS, Proc, assert_same, ros_env, sample  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -110,8 +110,8 @@ def _check_metadata(bag: Path, counts: dict[str, int]) -> None:
         assert store.hash_rihs01(tm["type"]) == tm["type_description_hash"]
 
 
-def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> None:
-    env = ros_env(pick_domain_id(1))
+def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path, domain: int) -> None:
+    env = ros_env(domain)
     bag = tmp_path / "bag"
     t0 = time.time_ns()
     rec = _recorder(bag, env, "--chunk-size-bytes", "2048", "--expect-samples", "6",
@@ -135,8 +135,8 @@ def test_recorder_records_every_type_and_closes_on_sigint(tmp_path: Path) -> Non
     assert ok, text
 
 
-def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> None:
-    env = ros_env(pick_domain_id(2))
+def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path, domain: int) -> None:
+    env = ros_env(domain)
     bag = tmp_path / "bag"
     rec = _recorder(bag, env)
     rec.p.send_signal(signal.SIGTERM)
@@ -152,8 +152,9 @@ def test_recorder_closes_cleanly_on_sigterm_with_no_messages(tmp_path: Path) -> 
     assert bags.read_bag_mcap(bag) == {t: [] for t in SAMPLE_TOPICS}
 
 
-def test_recorder_stopped_before_the_expected_samples_marks_the_bag(tmp_path: Path) -> None:
-    env = ros_env(pick_domain_id(4))
+def test_recorder_stopped_before_the_expected_samples_marks_the_bag(tmp_path: Path,
+                                                                   domain: int) -> None:
+    env = ros_env(domain)
     bag = tmp_path / "bag"
     rec = _recorder(bag, env, "--expect-samples", "10", "--custom-data", "hrsg_synthetic=true")
     pub = _publisher(env, "--count", "6")
@@ -167,8 +168,9 @@ def test_recorder_stopped_before_the_expected_samples_marks_the_bag(tmp_path: Pa
         "hrsg_synthetic": "true", **provenance.interruption(provenance.BY_STOP, 6, last_ns)}
 
 
-def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path) -> None:
-    env = ros_env(pick_domain_id(3))
+def test_sigkilled_recorder_bag_recovers_to_last_complete_chunk(tmp_path: Path,
+                                                                 domain: int) -> None:
+    env = ros_env(domain)
     bag = tmp_path / "bag"
     t0 = time.time_ns()
     rec = _recorder(bag, env, "--chunk-period-s", "0.2", "--chunk-size-bytes", "1000000")
