@@ -296,6 +296,7 @@ class _TraceCollector:
         #: the newest hrsg_msgs/ValveHealth (``--diagnosis``) and how many arrived
         self.valve_health: Any = None
         self.valve_health_count = 0
+        self.diagnosis = diagnosis
         if diagnosis:
             from hrsg_msgs.msg import ValveHealth
 
@@ -367,7 +368,12 @@ class _TraceCollector:
         return out
 
     def complete(self) -> bool:
-        """Every sample of every topic received (closing truth included)."""
+        """Every sample of every topic received (closing truth included) and, with the
+        diagnosis, the ValveHealth of the last sample (no node waits for it, so it can come
+        after the last command)."""
+        if self.diagnosis and (self.valve_health is None
+                               or self.valve_health.sample_index < self.n - 1):
+            return False
         return all(self.received[t] == len(flags) for t, flags in self.seen.items())
 
     def progress(self) -> str:
@@ -384,6 +390,10 @@ class _TraceCollector:
             for topic, node in producers:
                 if not self.seen[topic][k]:
                     return f"sample {k}: no {topic} from {node}"
+        if self.diagnosis and (self.valve_health is None
+                               or self.valve_health.sample_index < self.n - 1):
+            return (f"sample {self.n - 1}: no {names.TOPIC_VALVE_HEALTH} from "
+                    f"{names.NODE_DIAGNOSIS}")
         return "all samples received"
 
 
