@@ -176,7 +176,8 @@ def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str
     be discovered by ``node``, and each publisher's link report (``links``: node -> topic ->
     matched subscriber count, from /diagnostics) must show all its subscribers matched.
     Publishers in ``skip_publishers`` are checked for discovery only; /diagnostics for
-    discovery only.
+    discovery only. A publisher of a data topic (any but /diagnostics) from a node outside
+    ``expected`` is reported too: its messages would mix into the run's.
     """
     out: list[str] = []
     for topic, (pubs, subs) in expected.items():
@@ -184,6 +185,10 @@ def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str
         have_s = {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}
         out += [f"{topic}: no publisher {p}" for p in sorted(pubs - have_p)]
         out += [f"{topic}: no subscriber {s}" for s in sorted(subs - have_s)]
+        if topic != TOPIC_DIAGNOSTICS:
+            out += [f"{topic}: publisher {p} is not part of this run (another graph on this "
+                    "ROS domain? give each run its own ROS_DOMAIN_ID or namespace)"
+                    for p in sorted(have_p - pubs)]
     for topic, (pubs, subs) in expected.items():
         if topic == TOPIC_DIAGNOSTICS:
             continue

@@ -1,0 +1,43 @@
+"""The start gate's readiness check (:func:`hrsg_ros.gate.missing_endpoints`) on a real graph:
+a publisher of a run's data topic from a node outside the run keeps the run from starting."""
+from __future__ import annotations
+
+from graph_helpers import ProbeNode, lease
+from hrsg_core import names
+from hrsg_ros.gate import missing_endpoints
+
+
+def _settle(session: ProbeNode, expected: dict, want: str) -> list[str]:
+    out: list[str] = []
+
+    def seen() -> bool:
+        nonlocal out
+        out = missing_endpoints(session.node, expected, {})
+        return any(want in line for line in out)
+
+    session.spin_until(seen, 30.0, want)
+    return out
+
+
+def test_a_publisher_outside_the_run_is_named_and_blocks_the_start() -> None:
+    from hrsg_msgs.msg import PlantMeasurement
+
+    expected = {names.TOPIC_MEASUREMENT: ({"hrsg_test_source"}, {"hrsg_test_session"})}
+    with lease() as dom, ProbeNode(dom.domain_id, "hrsg_test_session") as session, \
+            ProbeNode(dom.domain_id, "hrsg_test_source") as source, \
+            ProbeNode(dom.domain_id, "hrsg_test_intruder") as intruder:
+        session.collect(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        source.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        pub = intruder.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        out = _settle(session, expected, "hrsg_test_intruder")
+        assert (f"{names.TOPIC_MEASUREMENT}: publisher hrsg_test_intruder is not part of this "
+                "run") in "\n".join(out)
+        assert not any("hrsg_test_source" in line and "not part" in line for line in out)
+        # the intruder gone: what is left is the source's missing link report only
+        intruder.node.destroy_publisher(pub)
+        session.spin_until(lambda: not any(
+            "intruder" in line for line in missing_endpoints(session.node, expected, {})),
+            30.0, "the intruder's publisher to vanish")
+        assert missing_endpoints(session.node, expected, {}) == [
+            f"{names.TOPIC_MEASUREMENT}: publisher hrsg_test_source has matched no of 1 "
+            "subscribers"]
