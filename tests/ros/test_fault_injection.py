@@ -33,7 +33,8 @@ def _check_run(run, n: int) -> float:
     res = run.result
     assert res.plant_stats["state"] == "finished"
     assert int(res.plant_stats["n_samples"]) == n
-    assert run.commands, "no command in the bag"
+    assert run.commands, "no command in the bag; recorder and respawn lines:\n" + "\n".join(
+        line for line in run.lines if "recorder" in line or "respawn" in line or "back:" in line)
     bad = invalid_commands(run.commands, u_max_kg_s())
     assert not bad, f"invalid commands published: {bad[:10]}"
     ex = excursion_c(res)
@@ -50,7 +51,8 @@ def test_kill_pinn_observer_controller_respawn() -> None:
     ex = _check_run(run, n)
     res = run.result
     assert [k["node"] for k in run.kills] == list(KILL_ORDER), run.kills
-    assert [r["node"] for r in res.respawns] == list(KILL_ORDER), res.respawns
+    assert [r["node"] for r in res.respawns] == list(KILL_ORDER), (res.respawns, "\n".join(
+        [line for line in run.lines if "respawn" in line or "exit" in line][-30:]))
     for kill, rec in zip(run.kills, res.respawns):
         assert rec["exit_status"] == -9 and rec["count"] == 1
         assert kill["node_output_s"] is not None and kill["node_output_s"] < RECOVERY_S, kill
