@@ -41,3 +41,21 @@ def test_a_publisher_outside_the_run_is_named_and_blocks_the_start() -> None:
         assert missing_endpoints(session.node, expected, {}) == [
             f"{names.TOPIC_MEASUREMENT}: publisher hrsg_test_source has matched no of 1 "
             "subscribers"]
+
+
+def test_reader_unmatched_names_each_topic_the_recorder_has_not_matched() -> None:
+    from hrsg_ros.gate import reader_unmatched
+
+    rec = names.NODE_RECORDER
+    expected = {names.TOPIC_MEASUREMENT: ({"a"}, {rec, "b"}),
+                names.TOPIC_COMMAND: ({"c", "d"}, {rec}),
+                names.TOPIC_STATE: ({"e"}, {"b"}),                  # not recorded
+                names.TOPIC_DIAGNOSTICS: ({"a", "c"}, {rec})}      # never checked
+    links = {rec: {names.TOPIC_MEASUREMENT: 1, names.TOPIC_COMMAND: 1}}
+    assert reader_unmatched(expected, links, rec) == [
+        f"{names.TOPIC_COMMAND}: {rec} has matched 1 of 2 publishers"]
+    assert reader_unmatched(expected, {}, rec) == [
+        f"{names.TOPIC_MEASUREMENT}: {rec} has matched no of 1 publishers",
+        f"{names.TOPIC_COMMAND}: {rec} has matched no of 2 publishers"]
+    links[rec][names.TOPIC_COMMAND] = 2
+    assert reader_unmatched(expected, links, rec) == []

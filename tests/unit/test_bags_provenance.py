@@ -122,3 +122,17 @@ def test_replay_record_carries_the_source_provenance(case: str, tmp_path: Path) 
     else:
         assert prov.INTERRUPTED not in got
     assert len(bags.read_bag_mcap(out, topics=["/hrsg/measurement"])["/hrsg/measurement"]) == n
+
+
+def test_recorder_command_line_of_a_managed_child() -> None:
+    import sys
+
+    from hrsg_bags import recorder
+
+    argv = recorder.command("/tmp/b", ["/hrsg/measurement", "/clock"],
+                            custom_data={"hrsg_synthetic": "true"}, expected_samples=7)
+    assert argv[:3] == [sys.executable, "-m", "hrsg_bags.recorder"]
+    assert argv[3:] == ["--out", "/tmp/b", "--node-name", "hrsg_recorder", "--managed",
+                        "--report-links", "--custom-data", "hrsg_synthetic=true",
+                        "--expect-samples", "7", "--topics", "/hrsg/measurement", "/clock"]
+    assert "--report-links" not in recorder.command("/tmp/b", ["/clock"], report_links=False)

@@ -236,6 +236,19 @@ class BagRecorder:
             self._last_flush = now
 
 
+def command(out: str | Path, topics: Sequence[str], *,
+            custom_data: Mapping[str, str] | None = None, expected_samples: int | None = None,
+            report_links: bool = True) -> list[str]:
+    """The command line of a recorder child a session manages (``--managed``, node name
+    :data:`hrsg_core.names.NODE_RECORDER`): bag ``out``, ``topics``, provenance
+    ``custom_data``, ``expected_samples`` (:func:`hrsg_bags.provenance.recorder_args`) and,
+    with ``report_links``, its matched publishers on /diagnostics."""
+    return [sys.executable, "-m", "hrsg_bags.recorder", "--out", str(out),
+            "--node-name", names.NODE_RECORDER, "--managed",
+            *(["--report-links"] if report_links else []),
+            *provenance.recorder_args(custom_data or {}, expected_samples), "--topics", *topics]
+
+
 def parse_topics(entries: Sequence[str], all_hrsg: bool) -> tuple[dict[str, str], list[str]]:
     """``/a`` or ``/a:pkg/msg/Type`` entries -> (known topic -> type, topics needing discovery)."""
     topics: dict[str, str] = dict(HRSG_TOPIC_TYPES) if all_hrsg else {}

@@ -46,7 +46,12 @@ from hrsg_core import names
 from hrsg_core.config import ConfigError, check_choice
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
-from hrsg_ros.gate import format_required_subscribers, missing_endpoints, take_links
+from hrsg_ros.gate import (
+    format_required_subscribers,
+    missing_endpoints,
+    reader_unmatched,
+    take_links,
+)
 from hrsg_ros.isolation import claim_domain
 from hrsg_ros.procs import ManagedProcess
 from hrsg_ros.session import (
@@ -362,6 +367,7 @@ class _TraceCollector:
     def missing_endpoints(self) -> list[str]:
         """What the graph still lacks (empty when every expected endpoint is visible)."""
         out = missing_endpoints(self.node, self.expected, self.links)
+        out += reader_unmatched(self.expected, self.links, names.NODE_RECORDER)
         for sub in self._subs:
             if sub.get_publisher_count() < 1:
                 out.append(f"{sub.topic_name}: orchestrator subscription not matched")
@@ -456,13 +462,12 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
-                from hrsg_bags.provenance import recorder_args, simulator_custom_data
+                from hrsg_bags import recorder as bag_recorder
+                from hrsg_bags.provenance import simulator_custom_data
 
-                session.add(ManagedProcess(names.NODE_RECORDER, [
-                    sys.executable, "-m", RECORDER_MODULE, "--out", str(cfg.record_dir),
-                    "--node-name", names.NODE_RECORDER, "--managed",
-                    *recorder_args(simulator_custom_data(), scenario.n_samples),
-                    "--topics", *recorded_topics(cfg.diagnosis)],
+                session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
+                    cfg.record_dir, recorded_topics(cfg.diagnosis),
+                    custom_data=simulator_custom_data(), expected_samples=scenario.n_samples),
                     env, echo=say), last=True)
             trace = _TraceCollector(session.node, scenario, depth, oracle,
                                     cfg.record_dir is not None, say, cfg.diagnosis)

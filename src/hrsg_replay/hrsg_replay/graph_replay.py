@@ -13,7 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags.provenance import recorder_args, replay_custom_data
+from hrsg_bags import recorder as bag_recorder
+from hrsg_bags.provenance import replay_custom_data
 from hrsg_core import names
 from hrsg_core.names import (
     TOPIC_COMMAND,
@@ -38,7 +39,12 @@ from hrsg_replay.plan import (
     plan_setpoint,
 )
 from hrsg_ros import session as gs
-from hrsg_ros.gate import format_required_subscribers, missing_endpoints, take_links
+from hrsg_ros.gate import (
+    format_required_subscribers,
+    missing_endpoints,
+    reader_unmatched,
+    take_links,
+)
 from hrsg_ros.isolation import claim_domain
 from hrsg_ros.procs import ManagedProcess
 
@@ -173,14 +179,7 @@ class _Evaluator:
         # keeps nothing published before ITS match.
         out = missing_endpoints(self.node, self.expected, self.links,
                                 skip_publishers=frozenset({names.NODE_PLAYER}))
-        for topic, (pubs, subs) in self.expected.items():
-            if topic == names.TOPIC_DIAGNOSTICS:
-                continue
-            if names.NODE_RECORDER in subs:
-                matched = self.links.get(names.NODE_RECORDER, {}).get(topic)
-                if matched is None or matched < len(pubs):
-                    out.append(f"{topic}: {names.NODE_RECORDER} has matched "
-                               f"{'no' if matched is None else matched} of {len(pubs)} publishers")
+        out += reader_unmatched(self.expected, self.links, names.NODE_RECORDER)
         for sub in self._subs:
             # (resolved names: a shared run's end in the plain one)
             if not sub.topic_name.endswith(TOPIC_COMMAND) and sub.get_publisher_count() < 1:
@@ -283,13 +282,11 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                     rec_topics.append(TOPIC_STATE)
                 if feeds.fault_from_recording:
                     rec_topics.append(TOPIC_FAULT)
-                session.add(ManagedProcess(names.NODE_RECORDER, [
-                    sys.executable, "-m", "hrsg_bags.recorder", "--out", str(record_dir),
-                    "--node-name", names.NODE_RECORDER, "--managed", "--report-links",
-                    *recorder_args(replay_custom_data(
+                session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
+                    record_dir, rec_topics, custom_data=replay_custom_data(
                         getattr(source, "custom_data", None), synthetic=source.synthetic,
-                        description=source.description, nodes=cfg.nodes), n),
-                    "--topics", *rec_topics], env, echo=say), last=True)
+                        description=source.description, nodes=cfg.nodes),
+                    expected_samples=n), env, echo=say), last=True)
             ev = _Evaluator(session.node, n, cfg.nodes, depth, record_dir is not None, feeds)
 
             def shadow_guard() -> None:

@@ -167,6 +167,24 @@ class StartGate:
         return response
 
 
+def reader_unmatched(expected: Mapping[str, tuple[set[str], set[str]]],
+                     links: Mapping[str, Mapping[str, int]], reader: str) -> list[str]:
+    """Topics on which subscriber node ``reader`` (one that reports its subscriptions' matched
+    publishers, as ``python -m hrsg_bags.recorder --report-links``) has not yet matched every
+    expected publisher. A volatile reader keeps nothing published before ITS side matched,
+    so a recorder must be matched on its own side before the data flows. /diagnostics is
+    not checked."""
+    out: list[str] = []
+    for topic, (pubs, subs) in expected.items():
+        if topic == TOPIC_DIAGNOSTICS or reader not in subs:
+            continue
+        matched = links.get(reader, {}).get(topic)
+        if matched is None or matched < len(pubs):
+            out.append(f"{topic}: {reader} has matched "
+                       f"{'no' if matched is None else matched} of {len(pubs)} publishers")
+    return out
+
+
 def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str]]],
                       links: Mapping[str, Mapping[str, int]],
                       skip_publishers: frozenset[str] = frozenset()) -> list[str]:

@@ -191,16 +191,16 @@ def main(args: argparse.Namespace) -> int:
             for name, module in nodes.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if args.record is not None:
-                from hrsg_bags.provenance import SYNTHETIC, data_kind, recorder_args
+                from hrsg_bags import recorder as bag_recorder
+                from hrsg_bags.provenance import SYNTHETIC, data_kind
 
                 synthetic = is_virtual_dcs(args.pki)
                 custom = {SYNTHETIC: str(synthetic).lower(), "hrsg_data": data_kind(synthetic),
                           "hrsg_source": f"OPC UA {args.endpoint} ({args.mode} mode)"}
-                session.add(ManagedProcess(names.NODE_RECORDER, [
-                    sys.executable, "-m", "hrsg_bags.recorder", "--out", str(args.record),
-                    "--node-name", names.NODE_RECORDER, "--managed",
-                    *recorder_args(custom, None), "--topics", *RECORDED_TOPICS,
-                    *((names.TOPIC_VALVE_HEALTH,) if args.diagnosis else ())], env,
+                topics = [*RECORDED_TOPICS,
+                          *((names.TOPIC_VALVE_HEALTH,) if args.diagnosis else ())]
+                session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
+                    args.record, topics, custom_data=custom, report_links=False), env,
                     echo=say), last=True)
             session.launch()
             session.bring_up()
