@@ -17,6 +17,7 @@ from hrsg_core.signals import (
     StateEstimate,
     Truth,
     ValveCommand,
+    ValveHealth,
 )
 from hrsg_ros import convert as convert
 from hrsg_ros import gate, lockstep, parameters
@@ -54,6 +55,10 @@ CASES = [
      convert.fault_to_msg, convert.fault_from_msg, T),
     (ValveCommand(7, 3.25, 3.5, 0.4, "smc:phi0-fault-stale", True, shadow=True),
      convert.command_to_msg, convert.command_from_msg, T),
+    (ValveHealth(7, T, "passing_valve", 0.93, 2, True, 0.1, 0.02, 0.3, 0.61, 0.05, 0.88, 0.55,
+                 -0.4, math.nan, math.nan, math.inf, 10.5, 30.25,
+                 "passing valve: leak 0.61 kg/s (ERROR)"),
+     convert.valve_health_to_msg, lambda m: convert.valve_health_from_msg(m, T), None),
 ]
 
 

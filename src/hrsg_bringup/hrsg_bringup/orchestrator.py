@@ -44,6 +44,7 @@ from typing import Any
 
 from hrsg_core import names
 from hrsg_core.config import ConfigError, check_choice
+from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_ros.gate import (
@@ -298,8 +299,8 @@ class _TraceCollector:
             DiagnosticArray, names.TOPIC_DIAGNOSTICS, self._on_diagnostics,
             qos_mod.diagnostics_qos()))
         self.expected = expected_endpoints(oracle, recorder, diagnosis)
-        #: the newest hrsg_msgs/ValveHealth (``--diagnosis``) and how many arrived
-        self.valve_health: Any = None
+        #: the newest valve diagnosis (``--diagnosis``) and how many ValveHealth arrived
+        self.valve_health: ValveHealth | None = None
         self.valve_health_count = 0
         self.diagnosis = diagnosis
         if diagnosis:
@@ -344,11 +345,14 @@ class _TraceCollector:
         self._pub_diag.publish(self._diag_types[0](status=[st]))
 
     def _on_valve_health(self, msg: Any) -> None:
+        from hrsg_ros.convert import valve_health_from_msg
+
+        h = valve_health_from_msg(msg)
         self.valve_health_count += 1
         if self.respawns:
-            self._note_resume(names.TOPIC_VALVE_HEALTH, int(msg.sample_index))
-        if self.valve_health is None or msg.sample_index >= self.valve_health.sample_index:
-            self.valve_health = msg
+            self._note_resume(names.TOPIC_VALVE_HEALTH, h.sample_index)
+        if self.valve_health is None or h.sample_index >= self.valve_health.sample_index:
+            self.valve_health = h
 
     def _record_command(self, cmd: Any) -> None:
         self.builder.record_command(cmd)
@@ -507,20 +511,21 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                                                                 trace.valve_health_count))
 
 
-def valve_health_summary(msg: Any, count: int) -> dict[str, Any] | None:
-    """The key fields of a hrsg_msgs/ValveHealth (JSON-ready: non-finite numbers as None)."""
-    if msg is None:
+def valve_health_summary(h: ValveHealth | None, count: int) -> dict[str, Any] | None:
+    """The key fields of one sample's valve diagnosis (JSON-ready: non-finite numbers as None)
+    and how many ValveHealth messages arrived."""
+    if h is None:
         return None
     from hrsg_core.health import Level
 
     def num(v: float) -> float | None:
         return float(v) if math.isfinite(v) else None
 
-    return {"sample_index": int(msg.sample_index), "fault_class": msg.fault_class,
-            "class_confidence": float(msg.class_confidence), "level": int(msg.level),
-            "level_name": Level(int(msg.level)).name, "judged": bool(msg.judged),
-            "phi_hat": num(msg.phi_hat), "leak_hat_kg_s": num(msg.leak_hat_kg_s),
-            "time_to_threshold_h": num(msg.time_to_threshold_h), "message": msg.message,
+    return {"sample_index": h.sample_index, "fault_class": h.fault_class,
+            "class_confidence": h.class_confidence, "level": h.level,
+            "level_name": Level(h.level).name, "judged": h.judged,
+            "phi_hat": num(h.phi_hat), "leak_hat_kg_s": num(h.leak_hat_kg_s),
+            "time_to_threshold_h": num(h.time_to_threshold_h), "message": h.message,
             "messages_received": int(count)}
 
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from hrsg_core import names
 from hrsg_core.health import HealthReport, Level
+from hrsg_core.signals import ValveHealth
 from hrsg_diagnosis.isolation import PASSING_VALVE, SENSOR_FAULT_X1
 from hrsg_diagnosis.wording import passing_valve_advice
 
@@ -40,6 +41,12 @@ class ValveHealthView:
     judged: bool
     level: int
     sample_index: int = -1
+
+    @classmethod
+    def of(cls, h: ValveHealth) -> ValveHealthView:
+        """The view of one sample's diagnosis (its estimated leak, ``leak_hat_kg_s``)."""
+        return cls(fault_class=h.fault_class, leak_kg_s=h.leak_hat_kg_s, judged=h.judged,
+                   level=h.level, sample_index=h.sample_index)
 
 
 def lost_authority(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, u_kg_s: float,

@@ -81,6 +81,7 @@ from hrsg_ros.convert import (
     stamp_from_seconds,
     state_from_msg,
     truth_from_msg,
+    valve_health_from_msg,
 )
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
@@ -90,13 +91,6 @@ from hrsg_ros.lockstep import FailHook, SampleBuffer
 ORACLE = names.CONTROLLER_ORACLE
 #: Closed end of the valve range, kg/s (hrsg_plant_sim.model.ValveParams: range 0..u_max_kg_s).
 U_CLOSED_KG_S = 0.0
-
-
-def valve_health_view(msg: ValveHealthMsg) -> ValveHealthView:
-    """hrsg_msgs/ValveHealth -> what the heating-authority check reads of it."""
-    return ValveHealthView(fault_class=str(msg.fault_class), leak_kg_s=float(msg.leak_hat_kg_s),
-                           judged=bool(msg.judged), level=int(msg.level),
-                           sample_index=int(msg.sample_index))
 
 
 class ControllerNode(ShellNode):
@@ -290,7 +284,7 @@ class ControllerNode(ShellNode):
                 self._publish_authority(report, stamp_from_seconds(meas.t_s))
 
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
-        view = valve_health_view(msg)
+        view = ValveHealthView.of(valve_health_from_msg(msg))
         if self._authority is not None:
             self._authority.on_valve_health(view)
         if self._x1_faulty is not None and view.sample_index + 1 >= self._next:

@@ -126,3 +126,30 @@ class ValveCommand:
     mode: str
     saturated: bool
     shadow: bool = False
+
+
+@dataclass(frozen=True)
+class ValveHealth:
+    """Valve diagnosis of one sample (hrsg_msgs/ValveHealth, same names and units; the
+    message carries ``t_s`` in its stamp). ``level``: 0 OK, 1 WARN, 2 ERROR (REP-107)."""
+
+    sample_index: int
+    t_s: float
+    fault_class: str
+    class_confidence: float
+    level: int
+    judged: bool
+    phi_hat: float
+    phi_std: float
+    phi_confidence: float
+    leak_hat_kg_s: float
+    leak_std_kg_s: float
+    leak_confidence: float
+    observer_leak_kg_s: float
+    x1_residual_c: float
+    degradation_rate_per_h: float
+    degradation_rate_std_per_h: float
+    time_to_threshold_h: float
+    time_to_threshold_low_h: float
+    time_to_threshold_high_h: float
+    message: str

@@ -62,7 +62,7 @@ from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
-from hrsg_ros.convert import measurement_to_msg, stamp_from_seconds
+from hrsg_ros.convert import measurement_to_msg, stamp_from_seconds, valve_health_from_msg
 from hrsg_ros.entry import run_node
 from hrsg_ros.lifecycle import ShellNode
 
@@ -187,7 +187,8 @@ class GatewayNode(ShellNode):
         self._phi_hat = float(msg.phi_hat)
 
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
-        self._valve_level, self._valve_class = int(msg.level), str(msg.fault_class)
+        h = valve_health_from_msg(msg)
+        self._valve_level, self._valve_class = h.level, h.fault_class
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:

@@ -10,10 +10,9 @@ Inputs: the measurement (x1, command, d1..d7) and the outlet setpoint; no observ
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from hrsg_core.health import Level
-from hrsg_core.signals import Measurement
+from hrsg_core.signals import Measurement, ValveHealth
 from hrsg_diagnosis import wording
 from hrsg_diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from hrsg_diagnosis.estimate import ParamEstimate, TwoParamEstimator, shrunk
@@ -21,32 +20,6 @@ from hrsg_diagnosis.isolation import Isolator, Verdict
 from hrsg_diagnosis.residual import FitResidual, SprayInversion, measurement_ok
 from hrsg_diagnosis.trend import Forecast, TrendTracker
 from hrsg_plant_sim.model import ModelConfig, ModelParams, load_model_config
-
-
-@dataclass(frozen=True)
-class ValveHealth:
-    """One sample's diagnosis (hrsg_msgs/ValveHealth, same names and units)."""
-
-    sample_index: int
-    t_s: float
-    fault_class: str
-    class_confidence: float
-    level: int
-    judged: bool
-    phi_hat: float
-    phi_std: float
-    phi_confidence: float
-    leak_hat_kg_s: float
-    leak_std_kg_s: float
-    leak_confidence: float
-    observer_leak_kg_s: float
-    x1_residual_c: float
-    degradation_rate_per_h: float
-    degradation_rate_std_per_h: float
-    time_to_threshold_h: float
-    time_to_threshold_low_h: float
-    time_to_threshold_high_h: float
-    message: str
 
 
 class Diagnoser:

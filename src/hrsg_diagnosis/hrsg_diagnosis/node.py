@@ -21,15 +21,15 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from dataclasses import fields
 
 from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_core import names
 from hrsg_core.health import Level
+from hrsg_core.signals import ValveHealth
 from hrsg_diagnosis import wording
 from hrsg_diagnosis.config import PARAMETER_SPECS, DiagnosisConfig
-from hrsg_diagnosis.diagnoser import Diagnoser, ValveHealth, make_diagnoser
+from hrsg_diagnosis.diagnoser import Diagnoser, make_diagnoser
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 from hrsg_plant_sim.model import load_model_config
@@ -37,25 +37,10 @@ from hrsg_plant_sim.scenario import SampledProfile, load_scenario
 from hrsg_ros import diagnostics as diag
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
-from hrsg_ros.convert import measurement_from_msg, stamp_from_seconds
+from hrsg_ros.convert import measurement_from_msg, stamp_from_seconds, valve_health_to_msg
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
-
-#: The fields copied by name (the message mirrors the dataclass; stamp and index apart).
-_FIELDS = tuple(f.name for f in fields(ValveHealth) if f.name not in ("sample_index", "t_s",
-                                                                        "level"))
-
-
-def health_to_msg(h: ValveHealth) -> ValveHealthMsg:
-    """ValveHealth dataclass -> hrsg_msgs/ValveHealth (same names; stamp = sample time)."""
-    msg = ValveHealthMsg()
-    msg.header.stamp = stamp_from_seconds(h.t_s)
-    msg.sample_index = int(h.sample_index)
-    msg.level = int(h.level)
-    for name in _FIELDS:
-        setattr(msg, name, getattr(h, name))
-    return msg
 
 
 def summary_values(h: ValveHealth) -> dict[str, object]:
@@ -118,7 +103,7 @@ class DiagnosisNode(ShellNode):
         cfg = self._cfg
         if (self._every or changed or self._last_pub_t is None
                 or h.t_s - self._last_pub_t >= cfg.publish_period_s - 1e-9):
-            self._pub.publish(health_to_msg(h))
+            self._pub.publish(valve_health_to_msg(h))
             self._last_pub_t = h.t_s
         if ((self._last_key is None or h.level != self._last_key[1])
                 or self._last_sum_t is None

@@ -1,6 +1,6 @@
 """A diagnosis run as arrays: per-sample verdicts, class episodes, unjudged stretches, summary.
 
-:class:`Timeline` collects :class:`hrsg_diagnosis.diagnoser.ValveHealth` records (plus the
+:class:`Timeline` collects :class:`hrsg_core.signals.ValveHealth` records (plus the
 command and the measured outlet for the plot) and derives what ``hrsg diagnose`` and the study
 report: the episodes (maximal runs of one published class), the stretches where the diagnosis
 could not judge (start-up, gaps, bad samples), and a JSON-ready summary.
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hrsg_core.health import Level
-from hrsg_diagnosis.diagnoser import ValveHealth
+from hrsg_core.signals import ValveHealth
 
 _NUMERIC = tuple(f.name for f in fields(ValveHealth)
                  if f.name not in ("fault_class", "message", "judged"))

@@ -51,7 +51,12 @@ from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import diagnostics as diag
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
-from hrsg_ros.convert import fault_from_msg, measurement_from_msg, state_to_msg
+from hrsg_ros.convert import (
+    fault_from_msg,
+    measurement_from_msg,
+    state_to_msg,
+    valve_health_from_msg,
+)
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
@@ -192,10 +197,11 @@ class ObserverNode(ShellNode):
 
     def _on_health(self, msg: ValveHealthMsg) -> None:
         assert self._leaks is not None
-        k = int(msg.sample_index)
+        h = valve_health_from_msg(msg)
+        k = h.sample_index
         if self._mode == names.LOCKSTEP and k + 1 < self._next:
             return
-        self._leaks.put(k, float(msg.observer_leak_kg_s))
+        self._leaks.put(k, h.observer_leak_kg_s)
         if self._mode == names.LOCKSTEP:
             self._drain()
 

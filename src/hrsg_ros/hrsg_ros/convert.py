@@ -4,8 +4,8 @@
 attributes: an rclpy message, or a decoded bag message seen through :func:`message_view`.
 Every numeric field is float64 on both sides, so ``x -> x_to_msg -> x_from_msg`` returns an equal
 dataclass (NaN stays NaN). Header stamps carry the sample time (nanoseconds, rounded); messages
-without a ``t_s`` field take it as an argument of ``*_to_msg``, and :func:`truth_from_msg` takes
-it from the stamp unless the caller passes the measurement's exact ``t_s``.
+without a ``t_s`` field take it as an argument of ``*_to_msg``, and :func:`truth_from_msg` and
+:func:`valve_health_from_msg` take it from the stamp unless the caller passes the exact ``t_s``.
 """
 from __future__ import annotations
 
@@ -21,11 +21,13 @@ from hrsg_core.signals import (
     StateEstimate,
     Truth,
     ValveCommand,
+    ValveHealth,
 )
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_msgs.msg import ValveCommand as ValveCommandMsg
+from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
 
 _NS_PER_S = 1_000_000_000
 
@@ -90,6 +92,14 @@ _FAULT: _Fields = (("phi_hat", float), ("confidence", float), ("learning_active"
                    ("loss", float), ("excitation_kg_s", float), ("status", int))
 _COMMAND: _Fields = (("u_kg_s", float), ("v_unclamped_kg_s", float), ("phi_hat_used", float),
                      ("mode", str), ("saturated", bool), ("shadow", bool))
+_HEALTH: _Fields = (("fault_class", str), ("class_confidence", float), ("level", int),
+                    ("judged", bool), ("phi_hat", float), ("phi_std", float),
+                    ("phi_confidence", float), ("leak_hat_kg_s", float), ("leak_std_kg_s", float),
+                    ("leak_confidence", float), ("observer_leak_kg_s", float),
+                    ("x1_residual_c", float), ("degradation_rate_per_h", float),
+                    ("degradation_rate_std_per_h", float), ("time_to_threshold_h", float),
+                    ("time_to_threshold_low_h", float), ("time_to_threshold_high_h", float),
+                    ("message", str))
 
 M = TypeVar("M")
 
@@ -162,3 +172,15 @@ def command_to_msg(c: ValveCommand, t_s: float) -> ValveCommandMsg:
 def command_from_msg(msg: ValveCommandMsg) -> ValveCommand:
     """``hrsg_msgs/ValveCommand`` -> ``ValveCommand``."""
     return ValveCommand(**_read(msg, _COMMAND))
+
+
+def valve_health_to_msg(h: ValveHealth) -> ValveHealthMsg:
+    """``ValveHealth`` -> ``hrsg_msgs/ValveHealth``; stamp = ``h.t_s``."""
+    return _new(ValveHealthMsg, h.t_s, h, _HEALTH)
+
+
+def valve_health_from_msg(msg: ValveHealthMsg, t_s: float | None = None) -> ValveHealth:
+    """``hrsg_msgs/ValveHealth`` -> ``ValveHealth``; ``t_s`` from the stamp unless given (the
+    message has none)."""
+    t = seconds_from_stamp(msg.header.stamp) if t_s is None else float(t_s)
+    return ValveHealth(t_s=t, **_read(msg, _HEALTH))

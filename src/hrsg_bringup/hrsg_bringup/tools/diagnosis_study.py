@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from hrsg_core.signals import Measurement, Truth
-from hrsg_diagnosis.diagnoser import ValveHealth, make_diagnoser
+from hrsg_core.signals import Measurement, Truth, ValveHealth
+from hrsg_diagnosis.diagnoser import make_diagnoser
 from hrsg_diagnosis.isolation import CLASSES, HEALTHY
 from hrsg_diagnosis.timeline import Timeline
 
