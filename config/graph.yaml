@@ -61,6 +61,9 @@ hrsg_diagnosis:
     scenario: ""                # setpoint schedule to judge against; "" = setpoint_c of diagnosis.yaml
     publish_every_sample: false # true: ValveHealth every sample (hrsg run --diagnosis: the observer
                                 #   takes its leak from it); false: every publish_period_s + on change
+    checkpoint_path: ""         # state saved here and resumed at configure ("" = none; hrsg run
+                                #   and hrsg gateway set one for a respawned diagnosis)
+    checkpoint_interval_samples: 60
 
 # Run validity (read by hrsg run, not by a node; declared in hrsg_harness.preflight.VALIDITY_SPECS).
 # A graph run with more late realtime ticks (a tick that applied a stale command), or more

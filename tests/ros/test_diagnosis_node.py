@@ -74,7 +74,8 @@ def _drive(domain: int, extra: list[str], meas: list, slack: int = 10) -> tuple[
             pub.publish(measurement_to_msg(m))
             _spin_until(ex, lambda k=m.sample_index: node.last_health is not None
                         and node.last_health.sample_index == k, 10.0)
-        _spin_until(ex, lambda: bool(got) and got[-1].sample_index >= len(meas) - 1 - slack,
+        last = meas[-1].sample_index
+        _spin_until(ex, lambda: bool(got) and got[-1].sample_index >= last - slack,
                     60.0)
         return got, diags
     finally:
@@ -134,3 +135,33 @@ def test_bad_parameter_fails_configure_with_one_line(domain: int, tmp_path: Path
         node.finalize()
         node.destroy_node()
         rclpy.shutdown()
+
+
+def test_a_restarted_node_resumes_its_checkpoint_bit_for_bit(domain: int,
+                                                              tmp_path: Path) -> None:
+    """``checkpoint_path``: the node saves its state (here every 100 samples and at shutdown)
+    and a new node resumes it: it goes on as if it had never stopped (the trend included);
+    a checkpoint of another setup is refused and the node starts fresh."""
+    from hrsg_diagnosis.diagnoser import make_diagnoser
+
+    meas = _measurements(1300)
+    ckpt = tmp_path / "diagnosis.ckpt"
+    common = ["-p", "hrsg_diagnosis:publish_every_sample:=true",
+              "-p", f"hrsg_diagnosis:checkpoint_path:={ckpt}",
+              "-p", "hrsg_diagnosis:checkpoint_interval_samples:=100"]
+    first, _ = _drive(domain, common, meas[:700], 0)
+    assert ckpt.is_file() and [m.sample_index for m in first] == list(range(700))
+    second, _ = _drive(domain, common, meas[700:], 0)
+    core = make_diagnoser()
+    expected = [core.step(m) for m in meas]
+    assert [m.sample_index for m in second] == list(range(700, 1300))
+    for msg in second:
+        h = expected[msg.sample_index]
+        assert (msg.fault_class, msg.level, msg.message, msg.observer_leak_kg_s) == \
+            (h.fault_class, h.level, h.message, h.observer_leak_kg_s)
+    assert second[-1].fault_class == "passing_valve"
+    # another setpoint: the checkpoint is not used; the fresh node is not judged at first
+    other, _ = _drive(domain, [*common, "-p", "hrsg_diagnosis:setpoint_c:=530.0"],
+                      meas[:5], 0)
+    assert [m.sample_index for m in other] == list(range(5))
+    assert not any(m.judged for m in other)

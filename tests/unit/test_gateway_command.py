@@ -74,3 +74,23 @@ def test_domain_held_by_another_hrsg_run_is_refused(
                           "holds it") and f"pid {other.pid}" in err
     assert err.count("\n") == 1
     assert "--share-domain" not in err and "--domain-id N" in err
+
+
+def test_respawned_pinn_and_diagnosis_get_a_checkpoint_in_the_run_directory(tmp_path) -> None:
+    """hrsg run / hrsg gateway: each respawned node that resumes from a checkpoint gets a file
+    in the run's temporary directory, unless the user named one; others are left alone."""
+    from hrsg_core import names
+    from hrsg_ros.session import add_checkpoints
+
+    doc = {names.NODE_PINN: {"ros__parameters": {"timing_mode": "realtime"}},
+           names.NODE_DIAGNOSIS: {"ros__parameters": {"checkpoint_path": "/keep/me.pkl"}},
+           names.NODE_OBSERVER: {"ros__parameters": {}}}
+    add_checkpoints(doc, [names.NODE_PINN, names.NODE_DIAGNOSIS, names.NODE_OBSERVER],
+                    tmp_path)
+    assert doc[names.NODE_PINN]["ros__parameters"]["safety.checkpoint_path"] == \
+        str(tmp_path / "pinn_checkpoint.pt")
+    assert doc[names.NODE_DIAGNOSIS]["ros__parameters"]["checkpoint_path"] == "/keep/me.pkl"
+    assert doc[names.NODE_OBSERVER]["ros__parameters"] == {}
+    no_diagnosis = {names.NODE_PINN: {"ros__parameters": {}}}
+    add_checkpoints(no_diagnosis, [names.NODE_DIAGNOSIS], tmp_path)
+    assert no_diagnosis == {names.NODE_PINN: {"ros__parameters": {}}}

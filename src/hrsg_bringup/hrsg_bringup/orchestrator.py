@@ -64,6 +64,7 @@ from hrsg_ros.session import (
     Respawner,
     RunTimeout,
     Signals,
+    add_checkpoints,
     add_diagnosis,
     child_environment,
     dump_parameters,
@@ -440,11 +441,8 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
         say(f"hrsg run: warning: {warning}")
     with claim_domain(requested, cfg.share_domain) as claim, Signals() as sigs, \
             tempfile.TemporaryDirectory(prefix="hrsg-run-") as tmp:
-        if names.NODE_PINN in cfg.respawn:
-            # a respawned PINN resumes from its last checkpoint (hrsg_pinn.node reads it at start)
-            pinn = doc.setdefault(names.NODE_PINN, {"ros__parameters": {}})["ros__parameters"]
-            if not pinn.get("safety.checkpoint_path"):
-                pinn["safety.checkpoint_path"] = str(Path(tmp) / "pinn_checkpoint.pt")
+        # a respawned PINN or diagnosis resumes from its predecessor's checkpoint
+        add_checkpoints(doc, cfg.respawn, tmp)
         params_file = Path(tmp) / "run_params.yaml"
         params_file.write_text(
             "# Written by hrsg run: the run's node parameters (win over config/graph.yaml).\n"

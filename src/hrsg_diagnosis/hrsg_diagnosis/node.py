@@ -16,18 +16,25 @@ its leak from it: ``hrsg run --diagnosis``), else every ``publish_period_s`` of 
 whenever the class, the level or ``judged`` changes; the summary ``hrsg_diagnosis: valve
 health`` (OK/WARN/ERROR, message, key values) goes on ``/diagnostics`` every
 ``summary_period_s`` of sample time and on every level change.
+
+With ``checkpoint_path`` set, the diagnosis state (:mod:`hrsg_diagnosis.checkpoint`) is saved
+every ``checkpoint_interval_samples`` samples and at cleanup, and ``configure`` resumes it (a
+respawned node keeps its history, trend and forecast; samples up to the saved one are
+skipped, the gap after it restarts the windows). A checkpoint of another setup is logged as
+unusable and the node starts fresh.
 """
 from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_core import names
 from hrsg_core.health import Level
 from hrsg_core.signals import ValveHealth
-from hrsg_diagnosis import wording
+from hrsg_diagnosis import checkpoint, wording
 from hrsg_diagnosis.config import PARAMETER_SPECS, DiagnosisConfig
 from hrsg_diagnosis.diagnoser import Diagnoser, make_diagnoser
 from hrsg_msgs.msg import PlantMeasurement
@@ -83,12 +90,39 @@ class DiagnosisNode(ShellNode):
                                              self._on_measurement,
                                              qos.input_qos(shell["timing_mode"], depth))
         self._next = 0
+        self._checkpoint: str = shell["checkpoint_path"]
+        self._checkpoint_every: int = shell["checkpoint_interval_samples"]
+        self._saved_k = -1
+        if self._checkpoint and Path(self._checkpoint).is_file():
+            self._resume(self._checkpoint)
         self._last_pub_t: float | None = None
         self._last_sum_t: float | None = None
         self._last_key: tuple[str, int, bool] | None = None
         self.last_health: ValveHealth | None = None
         self.get_logger().info(f"valve diagnosis on {names.TOPIC_MEASUREMENT} -> "
                                f"{names.TOPIC_VALVE_HEALTH}")
+
+    def _resume(self, path: str) -> None:
+        try:
+            self._diag, last = checkpoint.load(path, self._diag)
+        except (checkpoint.CheckpointError, OSError) as exc:
+            self.get_logger().error(f"checkpoint {path} unusable, starting fresh: {exc}")
+            return
+        self._next = last + 1
+        self._saved_k = last
+        self.get_logger().warning(f"resumed from checkpoint {path} (last sample {last})")
+
+    def _save(self, k: int) -> None:
+        try:
+            checkpoint.save(self._checkpoint, self._diag, k)
+        except OSError as exc:
+            self.get_logger().error(f"checkpoint {self._checkpoint} not written: {exc}")
+        self._saved_k = k
+
+    def release(self) -> None:
+        """Checkpoint the last sample taken (if a checkpoint path is set)."""
+        if self._checkpoint and self._next - 1 > self._saved_k:
+            self._save(self._next - 1)
 
     def _on_measurement(self, msg: PlantMeasurement) -> None:
         meas = measurement_from_msg(msg)
@@ -98,6 +132,8 @@ class DiagnosisNode(ShellNode):
         ref = self._ref.at_sample(meas.sample_index) if self._ref is not None else None
         h = self._diag.step(meas, ref)
         self.last_health = h
+        if self._checkpoint and meas.sample_index - self._saved_k >= self._checkpoint_every:
+            self._save(meas.sample_index)
         key = (h.fault_class, h.level, h.judged)
         changed = key != self._last_key
         cfg = self._cfg

@@ -128,6 +128,11 @@ DIAGNOSIS_SHELL_SPECS: tuple[ParamSpec, ...] = (
               "diagnosis judges against; \"\": the setpoint_c of config/diagnosis.yaml", str),
     ParamSpec("publish_every_sample", "publish ValveHealth for every sample (the observer "
               "takes its leak from it); false: every publish_period_s and on every change", bool),
+    ParamSpec("checkpoint_path", "file the diagnosis state is saved to (every "
+              "checkpoint_interval_samples and at cleanup) and resumed from at configure "
+              "(hrsg_diagnosis.checkpoint); \"\": none", str),
+    ParamSpec("checkpoint_interval_samples", "samples between two checkpoints", int, 1,
+              1_000_000),
 )
 
 #: Every shell parameter of each node (config/graph.yaml + the run's parameters), for preflight.

@@ -65,6 +65,27 @@ def add_diagnosis(doc: dict[str, dict[str, Any]], section: Mapping[str, Any]) ->
     doc[names.NODE_CONTROLLER].update(valve_health_input=True, sensor_fault_action=True)
 
 
+#: Per node that resumes its state after a respawn: its checkpoint parameter and file name.
+CHECKPOINTS: dict[str, tuple[str, str]] = {
+    names.NODE_PINN: ("safety.checkpoint_path", "pinn_checkpoint.pt"),
+    names.NODE_DIAGNOSIS: ("checkpoint_path", "diagnosis_checkpoint.pkl"),
+}
+
+
+def add_checkpoints(doc: dict[str, dict[str, Any]], respawned: Sequence[str],
+                    directory: str | Path) -> None:
+    """Give each node of ``respawned`` that resumes from a checkpoint (:data:`CHECKPOINTS`) and
+    has a section in the run's ``{node: {"ros__parameters": ...}}`` document a checkpoint
+    file in ``directory``, unless its parameters name one: a respawned process then resumes
+    its predecessor's state."""
+    for node in respawned:
+        if node in CHECKPOINTS and node in doc:
+            key, file = CHECKPOINTS[node]
+            values = doc[node].setdefault("ros__parameters", {})
+            if not values.get(key):
+                values[key] = str(Path(directory) / file)
+
+
 #: Seconds after which an unanswered start request is sent again (the service is idempotent).
 START_RETRY_S = 2.0
 

@@ -155,6 +155,7 @@ def main(args: argparse.Namespace) -> int:
         Respawner,
         Signals,
         TransitionError,
+        add_checkpoints,
         child_environment,
         dump_parameters,
         node_argv,
@@ -178,8 +179,10 @@ def main(args: argparse.Namespace) -> int:
     epoch = time.time()
     with claim, tempfile.TemporaryDirectory(prefix="hrsg-gateway-") as tmp, Signals() as sigs:
         run_file = Path(tmp) / "run_params.yaml"
-        run_file.write_text(dump_parameters(run_parameters(args, scenario_file, scenario.dt_s,
-                                                           epoch)), encoding="utf-8")
+        doc = run_parameters(args, scenario_file, scenario.dt_s, epoch)
+        if not args.no_respawn:  # a respawned PINN or diagnosis resumes from its checkpoint
+            add_checkpoints(doc, list(graph_nodes(args.diagnosis)), tmp)
+        run_file.write_text(dump_parameters(doc), encoding="utf-8")
         env = child_environment(claim.domain_id, respawn=not args.no_respawn)
         files = params_files(run_file)
         say(f"{prog}: {args.mode} mode, {args.endpoint}, setpoints of {scenario.name}, "

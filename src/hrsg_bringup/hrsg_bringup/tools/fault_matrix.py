@@ -378,6 +378,12 @@ last run below; tests/ros/test_fault_injection.py checks the same cases with bou
   `phi_hat_prior` stays the fresh estimator's. A SIGKILL loses the samples since the last
   checkpoint (the fault matrix uses an interval of 20 samples). The temporary run dir (not
   `--out`, which is written atomically after the run) is removed at the end.
+* Diagnosis (`--diagnosis`): the same with its `checkpoint_path`
+  (`<temporary run dir>/diagnosis_checkpoint.pkl`, every `checkpoint_interval_samples`,
+  default 60, and at cleanup; `hrsg_diagnosis.checkpoint`): the respawned node resumes its
+  history, trend and forecast, skips the samples it had taken and restarts its windows at
+  the gap. `hrsg gateway` sets both checkpoints (PINN and diagnosis) in its temporary
+  directory when it respawns (its default).
 * A respawned observer asks the PINN for `phi_hat_prior` again, then uses the newest fault
   estimate; the controller needs nothing from its past. Nodes pick up the newest latched
   samples (realtime inputs: KEEP_LAST(5), transient local) and never go back in time; the
