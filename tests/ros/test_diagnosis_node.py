@@ -56,6 +56,7 @@ def _drive(domain: int, extra: list[str], meas: list, slack: int = 10) -> tuple[
     from hrsg_ros.convert import measurement_to_msg
 
     rclpy, node, ex = _start(domain, extra)
+    probe = None
     try:
         assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
         assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
@@ -79,9 +80,18 @@ def _drive(domain: int, extra: list[str], meas: list, slack: int = 10) -> tuple[
                     60.0)
         return got, diags
     finally:
-        node.finalize()
-        node.destroy_node()
-        rclpy.shutdown()
+        _close(rclpy, ex, node, probe)
+
+
+def _close(rclpy, ex, node, probe=None) -> None:
+    """Finalize and destroy the nodes, then shut the context down: a node left alive keeps its
+    DDS participant, and its publishers stay on the domain after the test has released it."""
+    node.finalize()
+    if probe is not None:
+        probe.destroy_node()
+    ex.shutdown(timeout_sec=1.0)
+    node.destroy_node()
+    rclpy.shutdown()
 
 
 def test_node_publishes_what_the_core_computes(domain: int) -> None:
@@ -102,6 +112,7 @@ def test_node_publishes_what_the_core_computes(domain: int) -> None:
     statuses = [s for a in diags for s in a.status if s.name == DIAG_VALVE_HEALTH]
     assert statuses and statuses[-1].level == bytes([got[-1].level])
     assert any(kv.key == "leak_kg_s" for kv in statuses[-1].values)
+    _check_gone(domain)
 
 
 def test_every_sample_against_the_scenario_setpoint(domain: int) -> None:
@@ -132,9 +143,7 @@ def test_bad_parameter_fails_configure_with_one_line(domain: int, tmp_path: Path
         assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
         assert node.failure is not None and "isolation.phi_warn" in node.failure
     finally:
-        node.finalize()
-        node.destroy_node()
-        rclpy.shutdown()
+        _close(rclpy, ex, node)
 
 
 def test_a_restarted_node_resumes_its_checkpoint_bit_for_bit(domain: int,
@@ -165,3 +174,16 @@ def test_a_restarted_node_resumes_its_checkpoint_bit_for_bit(domain: int,
                       meas[:5], 0)
     assert [m.sample_index for m in other] == list(range(5))
     assert not any(m.judged for m in other)
+
+
+def _check_gone(domain: int) -> None:
+    """No endpoint of the closed in-process nodes remains on ``domain`` (a leftover publisher
+    would feed the next test that takes this domain; the start gate would refuse it)."""
+    from graph_helpers import ProbeNode
+
+    with ProbeNode(domain, "hrsg_test_after") as after:
+        def gone() -> bool:
+            pubs = after.node.get_publishers_info_by_topic(names.TOPIC_MEASUREMENT)
+            health = after.node.get_publishers_info_by_topic(names.TOPIC_VALVE_HEALTH)
+            return not pubs and not health
+        after.spin_until(gone, 10.0, "the closed nodes' publishers to leave the domain")

@@ -173,13 +173,15 @@ def lifecycle(domain_id: int, node: str, transitions: list[str], timeout: float 
         me = rclpy.create_node("test_gateway_lifecycle", context=ctx)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(me)
-        bringup = Bringup(LifecycleClient(me, node), transitions)
-        end = time.monotonic() + timeout
-        while not bringup.step():
-            executor.spin_once(timeout_sec=0.05)
-            assert time.monotonic() < end, bringup.waiting_for()
-        executor.shutdown()
-        me.destroy_node()
+        try:
+            bringup = Bringup(LifecycleClient(me, node), transitions)
+            end = time.monotonic() + timeout
+            while not bringup.step():
+                executor.spin_once(timeout_sec=0.05)
+                assert time.monotonic() < end, bringup.waiting_for()
+        finally:   # a node left alive keeps its participant on the domain after the test
+            executor.shutdown()
+            me.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
 
