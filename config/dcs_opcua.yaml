@@ -85,3 +85,8 @@ advisory:                 # written in both modes (never acted on by the DCS)
   phi_hat:              {node: "Advisory.PhiHat"}          # estimated valve fault, 0..1
   x2_hat:               {node: "Advisory.X2Hat", unit: degC}
   health:               {node: "Advisory.Health"}          # Int32: 0 OK, 1 WARN, 2 ERROR
+  # optional (hrsg gateway --diagnosis): the valve diagnosis's verdict
+  valve_class:          {node: "Advisory.ValveClass"}      # Int32: -1 no verdict, 0 healthy,
+                        # 1 loss of effectiveness, 2 passing valve, 3 stuck, 4 x1 sensor fault,
+                        # 5 unknown (hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES)
+  valve_leak:           {node: "Advisory.ValveLeak", unit: "%"}   # estimated passing flow

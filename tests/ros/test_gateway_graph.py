@@ -128,13 +128,20 @@ def lockstep_x1(scenario: str, overrides: list[str]) -> tuple[np.ndarray, float]
 
 def test_shadow_abrupt_phi_hat_converges_and_only_advisory_is_written(tmp_path, pki):
     """Also with ``--diagnosis``: the advisory health tag carries the valve's level (OK before
-    the jump, at least WARN at the end: loss of effectiveness 0.571)."""
+    the jump, at least WARN at the end: loss of effectiveness 0.571), the valve class tag its
+    verdict (no verdict or healthy before the jump, loss of effectiveness at the end)."""
+    from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS, VALVE_CLASS_CODES
+
     pair = start_pair(tmp_path, pki, "shadow", "abrupt_571", ABRUPT, 30.0, "--permissive",
                       gateway_args=("--diagnosis",))
     summary, tr = pair.finish()
     before = (tr["t_s"] >= 20.0) & (tr["t_s"] < 100.0)
     assert (tr["health_advisory"][before] == 0).all()
     assert tr["health_advisory"][-1] >= 1
+    assert set(tr["valve_class_advisory"][before]) <= {NO_VALVE_CLASS,
+                                                       VALVE_CLASS_CODES["healthy"]}
+    assert tr["valve_class_advisory"][-1] == VALVE_CLASS_CODES["loss_of_effectiveness"]
+    assert summary["client_writes"].get("Advisory.ValveClass", 0) > 200
     assert summary["client_writes_outside_advisory"] == 0
     assert summary["client_writes"].get("Advisory.PhiHat", 0) > 200
     assert summary["remote_pct"] == 0.0 and summary["sheds"] == []

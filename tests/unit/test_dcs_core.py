@@ -46,6 +46,8 @@ def test_tag_map_loads_with_the_units_of_the_csv_tag_map():
     (lambda d: d["measurements"]["FI-101"].update(colour="red"), "measurements.FI-101"),
     (lambda d: d["block"].pop("heartbeat"), "block"),
     (lambda d: d["advisory"]["phi_hat"].update(node="TI-501.PV"), "node"),
+    (lambda d: d["advisory"].update(valve_colour={"node": "Advisory.Colour"}), "advisory"),
+    (lambda d: d["advisory"]["valve_leak"].update(unit="degC"), "advisory.valve_leak.unit"),
     (lambda d: d.update(staleness_s=0), "staleness_s"),
     (lambda d: d["measurements"]["TI-501"].update(range=[700, 300]), "measurements.TI-501.range"),
 ])
@@ -193,3 +195,28 @@ def test_advisory_health_takes_the_valve_diagnosis_into_account():
     assert advisory_health(False, True, 0) == 1             # a healthy valve lowers nothing
     assert advisory_health(True, False, 1) == 2
     assert advisory_health(False, False, 7) == 2            # capped at ERROR
+
+
+def test_valve_advisory_tags_are_optional_and_their_class_codes_fixed():
+    from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS, VALVE_CLASS_CODES, valve_class_code
+    from hrsg_dcs_gateway.bridge import variant_of
+    from hrsg_diagnosis.isolation import CLASSES
+
+    tags = load_opcua_tag_map(u_max_kg_s=U_MAX)          # the shipped map has both
+    assert tags.advisory["valve_class"].node == "Advisory.ValveClass"
+    assert tags.advisory["valve_leak"].to_ours(10.0) == pytest.approx(0.8)   # % of 8 kg/s
+    doc = _doc()
+    for key in ("valve_class", "valve_leak"):
+        del doc["advisory"][key]
+    assert set(parse_opcua_tag_map(doc, "x.yaml", U_MAX).advisory) == {
+        "valve_recommendation", "phi_hat", "x2_hat", "health"}
+    # one code per class of the diagnosis, never reused; "no verdict" apart
+    assert set(VALVE_CLASS_CODES) == set(CLASSES)
+    assert sorted(VALVE_CLASS_CODES.values()) == list(range(len(CLASSES)))
+    assert VALVE_CLASS_CODES["passing_valve"] == 2
+    assert valve_class_code("passing_valve", True) == 2
+    assert valve_class_code("passing_valve", False) == NO_VALVE_CLASS == -1
+    assert valve_class_code(None, True) == NO_VALVE_CLASS
+    with pytest.raises(ValueError, match="'leaking' has no advisory code"):
+        valve_class_code("leaking", True)
+    assert variant_of("valve_class").name == "Int32" and variant_of("valve_leak").name == "Double"

@@ -287,7 +287,12 @@ class OpcUaBridge:
                 delay = min(delay * 2.0, 5.0)
 
 
+#: Advisory keys whose value is an integer code (always written, never NaN).
+INT_ADVISORY_KEYS: tuple[str, ...] = ("health", "valve_class")
+
+
 def variant_of(key: str) -> ua.VariantType:
     """OPC UA type of a block/advisory key's value."""
-    return {"heartbeat": ua.VariantType.UInt32,
-            "health": ua.VariantType.Int32}.get(key, ua.VariantType.Double)
+    if key in INT_ADVISORY_KEYS:
+        return ua.VariantType.Int32
+    return {"heartbeat": ua.VariantType.UInt32}.get(key, ua.VariantType.Double)

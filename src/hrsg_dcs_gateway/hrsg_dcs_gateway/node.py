@@ -17,7 +17,9 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
    Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics);
 2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
    (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
-   level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived);
+   level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived) and,
+   when the tag map has them, that ValveHealth's class code
+   (:func:`~hrsg_dcs_gateway.advisory.valve_class_code`) and estimated leak;
 3. ``active`` only, when the controller's command for sample k arrives:
    :class:`~hrsg_dcs_gateway.handover.Handover` decides; if allowed, write ``RemoteOut`` then
    ``Heartbeat`` + 1 (once per sample). Without a fresh command nothing is written.
@@ -48,8 +50,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.schema import ParamSpec
-from hrsg_dcs_gateway.advisory import advisory_health
-from hrsg_dcs_gateway.bridge import BridgeConfig, BridgeError, OpcUaBridge, variant_of
+from hrsg_dcs_gateway.advisory import advisory_health, valve_class_code
+from hrsg_dcs_gateway.bridge import (
+    INT_ADVISORY_KEYS,
+    BridgeConfig,
+    BridgeError,
+    OpcUaBridge,
+    variant_of,
+)
 from hrsg_dcs_gateway.handover import Handover, HandoverInputs
 from hrsg_dcs_gateway.quality import build_measurement, fresh_value
 from hrsg_dcs_gateway.security import Pki, read_credentials
@@ -139,6 +147,8 @@ class GatewayNode(ShellNode):
         self._phi_hat, self._x2_hat = math.nan, math.nan
         self._valve_level: int | None = None                # newest ValveHealth level, class
         self._valve_class = ""
+        self._valve_judged = False
+        self._valve_leak_kg_s = math.nan
         self._errors: dict[str, float] = {}                 # node -> mono time of its last ERROR
         self._invalid: Counter[str] = Counter()
         self._last_k = -1
@@ -189,6 +199,7 @@ class GatewayNode(ShellNode):
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
         h = valve_health_from_msg(msg)
         self._valve_level, self._valve_class = h.level, h.fault_class
+        self._valve_judged, self._valve_leak_kg_s = h.judged, h.leak_hat_kg_s
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -276,8 +287,13 @@ class GatewayNode(ShellNode):
         level = advisory_health(bool(self._recent_errors()), bool(self._bad), self._valve_level)
         values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
                   "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
+        if "valve_class" in adv:
+            values["valve_class"] = valve_class_code(self._valve_class or None,
+                                                     self._valve_judged)
+        if "valve_leak" in adv:
+            values["valve_leak"] = adv["valve_leak"].from_ours(self._valve_leak_kg_s)
         for key, value in values.items():
-            if key == "health" or math.isfinite(float(value)):
+            if key in INT_ADVISORY_KEYS or math.isfinite(float(value)):
                 self.bridge.write(adv[key], value, variant_of(key))
 
     def _publish_status(self) -> None:

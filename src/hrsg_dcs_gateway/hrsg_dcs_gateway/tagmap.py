@@ -26,6 +26,10 @@ BLOCK_KEYS: tuple[str, ...] = ("pid_output", "mode", "permissive", "setpoint", "
                                "heartbeat")
 #: Keys of the ``advisory`` section.
 ADVISORY_KEYS: tuple[str, ...] = ("valve_recommendation", "phi_hat", "x2_hat", "health")
+#: Keys the ``advisory`` section may add (written with ``hrsg gateway --diagnosis``): the valve
+#: diagnosis's class (Int32 code, :data:`hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES`) and its
+#: estimated leak (passing valve flow).
+OPTIONAL_ADVISORY_KEYS: tuple[str, ...] = ("valve_class", "valve_leak")
 #: Block tags the gateway may write in active mode (never in shadow mode).
 ACTIVE_WRITE_KEYS: tuple[str, ...] = ("remote_out", "heartbeat")
 
@@ -38,6 +42,7 @@ _SIGNAL_QUANTITY: dict[str, str] = {
     "setpoint": "temperature", "x2_hat": "temperature",
     "mode": "dimensionless", "permissive": "dimensionless", "heartbeat": "dimensionless",
     "phi_hat": "dimensionless", "health": "dimensionless",
+    "valve_class": "dimensionless", "valve_leak": "mass_flow",
 }
 
 
@@ -81,7 +86,7 @@ class OpcUaTagMap:
     staleness_s: float
     measurements: dict[str, TagSpec]      # signal -> spec
     block: dict[str, TagSpec]             # BLOCK_KEYS -> spec
-    advisory: dict[str, TagSpec]          # ADVISORY_KEYS -> spec
+    advisory: dict[str, TagSpec]          # ADVISORY_KEYS (+ OPTIONAL_ADVISORY_KEYS) -> spec
     source: str = "<in code>"
 
     def all_tags(self) -> list[TagSpec]:
@@ -160,14 +165,18 @@ def parse_opcua_tag_map(doc: Any, file: str, u_max_kg_s: float) -> OpcUaTagMap:
     if missing:
         raise ConfigError(file, "measurements", f"no tag for signal(s) {missing}")
     groups: list[dict[str, TagSpec]] = []
-    for name, keys in (("block", BLOCK_KEYS), ("advisory", ADVISORY_KEYS)):
+    for name, keys, optional in (("block", BLOCK_KEYS, ()),
+                                 ("advisory", ADVISORY_KEYS, OPTIONAL_ADVISORY_KEYS)):
         sec = _section(doc, name, file)
-        bad = [k for k in sec if k not in keys] + [k for k in keys if k not in sec]
+        bad = ([k for k in sec if k not in keys and k not in optional]
+               + [k for k in keys if k not in sec])
         if bad:
-            raise ConfigError(file, name, f"needs exactly the keys {list(keys)} (wrong or "
-                                          f"missing: {bad})")
+            allowed = f" (and optionally {list(optional)})" if optional else ""
+            raise ConfigError(file, name, f"needs exactly the keys {list(keys)}{allowed} (wrong "
+                                          f"or missing: {bad})")
         groups.append({k: _spec(str(sec[k].get("node", k)) if isinstance(sec[k], Mapping) else k,
-                                sec[k], k, file, f"{name}.{k}", u_max_kg_s) for k in keys})
+                                sec[k], k, file, f"{name}.{k}", u_max_kg_s)
+                       for k in (*keys, *optional) if k in sec})
     nodes = [s.node for g in (meas, *groups) for s in g.values()]
     dup = sorted({n for n in nodes if nodes.count(n) > 1})
     if dup:

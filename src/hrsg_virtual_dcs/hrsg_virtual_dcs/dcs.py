@@ -92,6 +92,8 @@ class DcsRecord:
     heartbeat: list[int] = field(default_factory=list)
     phi_hat_advisory: list[float] = field(default_factory=list)
     health_advisory: list[int] = field(default_factory=list)
+    valve_class_advisory: list[int] = field(default_factory=list)
+    valve_leak_advisory_kg_s: list[float] = field(default_factory=list)
 
     def write_csv(self, path: Path) -> None:
         """One row per DCS cycle (SYNTHETIC data), columns as the fields."""
@@ -128,6 +130,8 @@ class VirtualDcs:
         self.remote_out_kg_s = math.nan
         self.phi_hat_advisory = math.nan     # what the gateway last wrote to Advisory.PhiHat
         self.health_advisory = 0             # ... and to Advisory.Health (0 OK, 1 WARN, 2 ERROR)
+        self.valve_class_advisory = -1       # ... Advisory.ValveClass (-1: none; if mapped)
+        self.valve_leak_advisory_kg_s = math.nan   # ... Advisory.ValveLeak, kg/s (if mapped)
         self._script = list(script)
         self.record = DcsRecord()
         self.meas, self.truth = self.plant.measure()
@@ -184,6 +188,8 @@ class VirtualDcs:
         r.heartbeat.append(self.heartbeat)
         r.phi_hat_advisory.append(self.phi_hat_advisory)
         r.health_advisory.append(self.health_advisory)
+        r.valve_class_advisory.append(self.valve_class_advisory)
+        r.valve_leak_advisory_kg_s.append(self.valve_leak_advisory_kg_s)
 
     def step(self) -> tuple[Measurement, Truth]:
         """One DCS cycle (module docstring); returns the new sample's measurement and truth."""

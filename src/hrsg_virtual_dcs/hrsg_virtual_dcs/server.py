@@ -32,19 +32,25 @@ from asyncua.crypto.truststore import TrustStore
 from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
 from asyncua.server.user_managers import UserManager
 
-from hrsg_dcs_gateway.bridge import node_id
+from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS
+from hrsg_dcs_gateway.bridge import node_id, variant_of
 from hrsg_dcs_gateway.security import SERVER_URI, Pki
-from hrsg_dcs_gateway.tagmap import ACTIVE_WRITE_KEYS, ADVISORY_KEYS, OpcUaTagMap, TagSpec
+from hrsg_dcs_gateway.tagmap import (
+    ACTIVE_WRITE_KEYS,
+    ADVISORY_KEYS,
+    OPTIONAL_ADVISORY_KEYS,
+    OpcUaTagMap,
+    TagSpec,
+)
 from hrsg_virtual_dcs.dcs import VirtualDcs
 from hrsg_virtual_dcs.pki import check_password
 
 INSECURE_WARNING = ("WARNING: virtual DCS with an UNSECURED endpoint (--insecure): no "
                     "encryption, no authentication. For tests only; never beside a plant.")
 _VARIANT: dict[str, ua.VariantType] = {"mode": ua.VariantType.String,
-                                       "permissive": ua.VariantType.Boolean,
-                                       "heartbeat": ua.VariantType.UInt32,
-                                       "health": ua.VariantType.Int32}
-_INITIAL: dict[str, Any] = {"mode": "LOCAL", "permissive": False, "heartbeat": 0, "health": 0}
+                                       "permissive": ua.VariantType.Boolean}
+_INITIAL: dict[str, Any] = {"mode": "LOCAL", "permissive": False, "heartbeat": 0, "health": 0,
+                            "valve_class": NO_VALVE_CLASS}
 
 
 class PasswordUsers(UserManager):
@@ -119,9 +125,9 @@ class DcsServer:
         folder = await srv.nodes.objects.add_folder(node_id("HRSG", self.ns), "HRSG")
         keyed = ([(s.signal, s) for s in self.tags.measurements.values()]
                  + list(self.tags.block.items()) + list(self.tags.advisory.items()))
-        writable = set(ACTIVE_WRITE_KEYS) | set(ADVISORY_KEYS)
+        writable = set(ACTIVE_WRITE_KEYS) | set(ADVISORY_KEYS) | set(OPTIONAL_ADVISORY_KEYS)
         for key, spec in keyed:
-            vt = _VARIANT.get(key, ua.VariantType.Double)
+            vt = _VARIANT.get(key) or variant_of(key)
             init = _INITIAL.get(key, 0.0)
             var = await folder.add_variable(node_id(spec.node, self.ns), spec.node,
                                             ua.Variant(init, vt))
@@ -203,8 +209,8 @@ class DcsServer:
         self.published_at = time.time()
 
     async def read_gateway_inputs(self) -> None:
-        """Copy ``RemoteOut``, ``Heartbeat`` and the advisory phi_hat and health from the
-        address space into the DCS (its record)."""
+        """Copy ``RemoteOut``, ``Heartbeat`` and the advisory phi_hat, health and (if mapped)
+        valve class and leak from the address space into the DCS (its record)."""
         b = self.tags.block
         ro = await self._nodes[b["remote_out"].node].read_data_value()
         hb = await self._nodes[b["heartbeat"].node].read_value()
@@ -216,8 +222,16 @@ class DcsServer:
         self.dcs.heartbeat = int(hb) if isinstance(hb, int) else 0
         phi = await self._nodes[self.tags.advisory["phi_hat"].node].read_value()
         self.dcs.phi_hat_advisory = phi if isinstance(phi, float) else float("nan")
-        health = await self._nodes[self.tags.advisory["health"].node].read_value()
+        adv = self.tags.advisory
+        health = await self._nodes[adv["health"].node].read_value()
         self.dcs.health_advisory = health if isinstance(health, int) else 0
+        if "valve_class" in adv:
+            code = await self._nodes[adv["valve_class"].node].read_value()
+            self.dcs.valve_class_advisory = code if isinstance(code, int) else NO_VALVE_CLASS
+        if "valve_leak" in adv:
+            leak = await self._nodes[adv["valve_leak"].node].read_value()
+            self.dcs.valve_leak_advisory_kg_s = (adv["valve_leak"].to_ours(leak)
+                                                 if isinstance(leak, float) else float("nan"))
 
     async def tick(self) -> None:
         """One DCS cycle: gateway inputs -> :meth:`VirtualDcs.step` -> publish."""
