@@ -38,9 +38,11 @@ def test_a_publisher_outside_the_run_is_named_and_blocks_the_start() -> None:
         session.spin_until(lambda: not any(
             "intruder" in line for line in missing_endpoints(session.node, expected, {})),
             30.0, "the intruder's publisher to vanish")
-        assert missing_endpoints(session.node, expected, {}) == [
-            f"{names.TOPIC_MEASUREMENT}: publisher hrsg_test_source has matched no of 1 "
-            "subscribers"]
+        left = [f"{names.TOPIC_MEASUREMENT}: publisher hrsg_test_source has matched no of 1 "
+                "subscribers"]
+        # (an endpoint can show as _NODE_NAME_UNKNOWN_ until its node names are announced)
+        session.spin_until(lambda: missing_endpoints(session.node, expected, {}) == left,
+                           30.0, f"only {left}")
 
 
 def test_reader_unmatched_names_each_topic_the_recorder_has_not_matched() -> None:

@@ -167,6 +167,12 @@ class StartGate:
         return response
 
 
+#: The node name rmw reports for an endpoint whose participant has not announced its nodes
+#: (yet): a process still starting, or a DDS participant that is no ROS node.
+_NODE_NAME_UNKNOWN = "_NODE_NAME_UNKNOWN_"
+_UNIDENTIFIED = "not identified yet: a process still starting, or a non-ROS DDS participant; "
+
+
 def reader_unmatched(expected: Mapping[str, tuple[set[str], set[str]]],
                      links: Mapping[str, Mapping[str, int]], reader: str) -> list[str]:
     """Topics on which subscriber node ``reader`` (one that reports its subscriptions' matched
@@ -204,9 +210,10 @@ def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str
         out += [f"{topic}: no publisher {p}" for p in sorted(pubs - have_p)]
         out += [f"{topic}: no subscriber {s}" for s in sorted(subs - have_s)]
         if topic != TOPIC_DIAGNOSTICS:
-            out += [f"{topic}: publisher {p} is not part of this run (another graph on this "
-                    "ROS domain? give each run its own ROS_DOMAIN_ID or namespace)"
-                    for p in sorted(have_p - pubs)]
+            out += [f"{topic}: publisher {p} is not part of this run ("
+                    + (_UNIDENTIFIED if p == _NODE_NAME_UNKNOWN else "")
+                    + "another graph on this ROS domain? give each run its own ROS_DOMAIN_ID "
+                    "or namespace)" for p in sorted(have_p - pubs)]
     for topic, (pubs, subs) in expected.items():
         if topic == TOPIC_DIAGNOSTICS:
             continue
