@@ -258,9 +258,12 @@ class _TraceCollector:
         n = scenario.n_samples
         self.n = n
         self.builder = TraceBuilder(n)
+        # with the diagnosis, its ValveHealth of every sample too (no node waits for the
+        # last one, so it can come after the last command)
         self.seen = {topic: [False] * (n + 1 if topic == names.TOPIC_TRUTH else n)
                      for topic in (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH, names.TOPIC_STATE,
-                                   names.TOPIC_FAULT, names.TOPIC_COMMAND)}
+                                   names.TOPIC_FAULT, names.TOPIC_COMMAND,
+                                   *((names.TOPIC_VALVE_HEALTH,) if diagnosis else ()))}
         self.received = {topic: 0 for topic in self.seen}
         self.last_progress = time.monotonic()
         self.plant_status: dict[str, str] = {}
@@ -287,28 +290,28 @@ class _TraceCollector:
             return callback
 
         b = self.builder
-        data = ((PlantMeasurement, names.TOPIC_MEASUREMENT, convert.measurement_from_msg,
+        data: list[tuple[Any, str, Callable[..., Any], Callable[[Any], None]]] = [
+                (PlantMeasurement, names.TOPIC_MEASUREMENT, convert.measurement_from_msg,
                  b.record_measurement),
                 (PlantTruth, names.TOPIC_TRUTH, convert.truth_from_msg, b.record_truth),
                 (StateEstimate, names.TOPIC_STATE, convert.state_from_msg, b.record_state),
                 (FaultEstimate, names.TOPIC_FAULT, convert.fault_from_msg, b.record_fault),
                 (ValveCommand, names.TOPIC_COMMAND, convert.command_from_msg,
-                 self._record_command))
+                 self._record_command)]
+        if diagnosis:
+            from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
+
+            data.append((ValveHealthMsg, names.TOPIC_VALVE_HEALTH, convert.valve_health_from_msg,
+                         self._record_valve_health))
+        #: the newest valve diagnosis (``--diagnosis``) and how many ValveHealth arrived
+        self.valve_health: ValveHealth | None = None
+        self.valve_health_count = 0
         self._subs = [self.node.create_subscription(typ, topic, on(topic, conv, record), qos)
                       for typ, topic, conv, record in data]
         self._subs.append(self.node.create_subscription(
             DiagnosticArray, names.TOPIC_DIAGNOSTICS, self._on_diagnostics,
             qos_mod.diagnostics_qos()))
         self.expected = expected_endpoints(oracle, recorder, diagnosis)
-        #: the newest valve diagnosis (``--diagnosis``) and how many ValveHealth arrived
-        self.valve_health: ValveHealth | None = None
-        self.valve_health_count = 0
-        self.diagnosis = diagnosis
-        if diagnosis:
-            from hrsg_msgs.msg import ValveHealth
-
-            self._subs.append(self.node.create_subscription(
-                ValveHealth, names.TOPIC_VALVE_HEALTH, self._on_valve_health, qos))
         self._diag_types = (DiagnosticArray,)
         self._pub_diag = self.node.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                     qos_mod.diagnostics_qos())
@@ -345,13 +348,8 @@ class _TraceCollector:
                                                     self.last_index[names.TOPIC_COMMAND]))]
         self._pub_diag.publish(self._diag_types[0](status=[st]))
 
-    def _on_valve_health(self, msg: Any) -> None:
-        from hrsg_ros.convert import valve_health_from_msg
-
-        h = valve_health_from_msg(msg)
+    def _record_valve_health(self, h: ValveHealth) -> None:
         self.valve_health_count += 1
-        if self.respawns:
-            self._note_resume(names.TOPIC_VALVE_HEALTH, h.sample_index)
         if self.valve_health is None or h.sample_index >= self.valve_health.sample_index:
             self.valve_health = h
 
@@ -379,12 +377,7 @@ class _TraceCollector:
         return out
 
     def complete(self) -> bool:
-        """Every sample of every topic received (closing truth included) and, with the
-        diagnosis, the ValveHealth of the last sample (no node waits for it, so it can come
-        after the last command)."""
-        if self.diagnosis and (self.valve_health is None
-                               or self.valve_health.sample_index < self.n - 1):
-            return False
+        """Every sample of every topic received (closing truth included)."""
         return all(self.received[t] == len(flags) for t, flags in self.seen.items())
 
     def progress(self) -> str:
@@ -396,15 +389,12 @@ class _TraceCollector:
         producers = [(names.TOPIC_MEASUREMENT, names.NODE_PLANT),
                      (names.TOPIC_STATE, names.NODE_OBSERVER),
                      (names.TOPIC_FAULT, names.NODE_PINN),
-                     (names.TOPIC_COMMAND, names.NODE_CONTROLLER)]
+                     (names.TOPIC_COMMAND, names.NODE_CONTROLLER),
+                     (names.TOPIC_VALVE_HEALTH, names.NODE_DIAGNOSIS)]
         for k in range(self.n):
             for topic, node in producers:
-                if not self.seen[topic][k]:
+                if topic in self.seen and not self.seen[topic][k]:
                     return f"sample {k}: no {topic} from {node}"
-        if self.diagnosis and (self.valve_health is None
-                               or self.valve_health.sample_index < self.n - 1):
-            return (f"sample {self.n - 1}: no {names.TOPIC_VALVE_HEALTH} from "
-                    f"{names.NODE_DIAGNOSIS}")
         return "all samples received"
 
 
