@@ -9,14 +9,23 @@ import pytest
 from hrsg_controller.authority import (
     DIAG_HEATING_AUTHORITY,
     AuthorityMonitor,
-    ValveHealthView,
     assess,
     lost_authority,
 )
 from hrsg_core.health import Level
+from hrsg_core.signals import ValveHealth
 from hrsg_diagnosis.wording import passing_valve_advice
 
-PASSING = ValveHealthView("passing_valve", 1.2, True, 2, 100)
+
+def _health(fault_class: str, leak_kg_s: float, judged: bool, level: int,
+            sample_index: int = -1) -> ValveHealth:
+    """A valve diagnosis with what the check reads; the rest NaN/empty."""
+    nan = math.nan
+    return ValveHealth(sample_index, 0.0, fault_class, 1.0, level, judged, nan, nan, 0.0,
+                       leak_kg_s, nan, 0.0, 0.0, nan, nan, nan, nan, nan, nan, "")
+
+
+PASSING = _health("passing_valve", 1.2, True, 2, 100)
 
 
 def test_passing_valve_closed_and_cold_is_a_warn_with_the_diagnosis_wording() -> None:
@@ -32,9 +41,9 @@ def test_passing_valve_closed_and_cold_is_a_warn_with_the_diagnosis_wording() ->
 
 @pytest.mark.parametrize("valve, x1, u, why", [
     (None, 535.0, 0.0, "no valve health received"),
-    (ValveHealthView("passing_valve", 1.2, False, 0), 535.0, 0.0, "not judged"),
-    (ValveHealthView("loss_of_effectiveness", 0.0, True, 1), 535.0, 0.0, "no passing valve"),
-    (ValveHealthView("healthy", 0.0, True, 0), 535.0, 0.0, "no passing valve"),
+    (_health("passing_valve", 1.2, False, 0), 535.0, 0.0, "not judged"),
+    (_health("loss_of_effectiveness", 0.0, True, 1), 535.0, 0.0, "no passing valve"),
+    (_health("healthy", 0.0, True, 0), 535.0, 0.0, "no passing valve"),
     (PASSING, 539.5, 0.0, "keeps the setpoint"),     # within the 1 degC margin
     (PASSING, 541.0, 0.0, "keeps the setpoint"),     # too hot: cooling still works
     (PASSING, 535.0, 0.05, "spray is open"),         # the controller still sprays
@@ -59,7 +68,7 @@ def test_monitor_reports_on_level_change_and_keeps_the_newest_valve_health() -> 
     assert first is not None and first.level == Level.OK          # the first report always
     assert mon.on_sample(1, 535.0, 540.0, 0.0) is None             # same level: nothing new
     mon.on_valve_health(PASSING)
-    mon.on_valve_health(ValveHealthView("healthy", 0.0, True, 0, 99))   # older: ignored
+    mon.on_valve_health(_health("healthy", 0.0, True, 0, 99))   # older: ignored
     warn = mon.on_sample(2, 535.0, 540.0, 0.0)
     assert warn is not None and warn.level == Level.WARN
     assert mon.on_sample(3, 534.0, 540.0, 0.0) is None
@@ -73,7 +82,7 @@ def test_monitor_reports_on_level_change_and_keeps_the_newest_valve_health() -> 
 def test_only_a_judged_sensor_fault_at_error_makes_x1_unusable() -> None:
     from hrsg_controller.authority import x1_diagnosed_faulty
 
-    assert x1_diagnosed_faulty("sensor_fault_x1", True, 2)
-    assert not x1_diagnosed_faulty("sensor_fault_x1", False, 2)
-    assert not x1_diagnosed_faulty("sensor_fault_x1", True, 1)
-    assert not x1_diagnosed_faulty("passing_valve", True, 2)
+    assert x1_diagnosed_faulty(_health("sensor_fault_x1", 0.0, True, 2))
+    assert not x1_diagnosed_faulty(_health("sensor_fault_x1", 0.0, False, 2))
+    assert not x1_diagnosed_faulty(_health("sensor_fault_x1", 0.0, True, 1))
+    assert not x1_diagnosed_faulty(_health("passing_valve", 0.0, True, 2))

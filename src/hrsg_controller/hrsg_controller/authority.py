@@ -17,8 +17,6 @@ feeds it /hrsg/valve_health and its own samples.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from hrsg_core import names
 from hrsg_core.health import HealthReport, Level
 from hrsg_core.signals import ValveHealth
@@ -31,25 +29,7 @@ DIAG_HEATING_AUTHORITY = f"{names.NODE_CONTROLLER}: heating authority"
 _CLOSED_TOL_KG_S = 1e-9
 
 
-@dataclass(frozen=True)
-class ValveHealthView:
-    """What the check needs of one hrsg_msgs/ValveHealth: class, leak (kg/s), judged, level
-    (0 OK, 1 WARN, 2 ERROR) and its sample index."""
-
-    fault_class: str
-    leak_kg_s: float
-    judged: bool
-    level: int
-    sample_index: int = -1
-
-    @classmethod
-    def of(cls, h: ValveHealth) -> ValveHealthView:
-        """The view of one sample's diagnosis (its estimated leak, ``leak_hat_kg_s``)."""
-        return cls(fault_class=h.fault_class, leak_kg_s=h.leak_hat_kg_s, judged=h.judged,
-                   level=h.level, sample_index=h.sample_index)
-
-
-def lost_authority(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, u_kg_s: float,
+def lost_authority(valve: ValveHealth | None, x1_c: float, x1_ref_c: float, u_kg_s: float,
                    u_min_kg_s: float, margin_c: float) -> bool:
     """True when the three conditions of the module docstring hold (NaN inputs: False)."""
     if valve is None or not valve.judged or valve.fault_class != PASSING_VALVE:
@@ -58,13 +38,13 @@ def lost_authority(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, 
     return bool(closed and x1_c < x1_ref_c - margin_c)
 
 
-def x1_diagnosed_faulty(fault_class: str, judged: bool, level: int) -> bool:
-    """True when the diagnosis judged the outlet transmitter faulty at ERROR: the controller's
-    safety layer then treats the measurement as unusable (``SafeController.step``)."""
-    return bool(judged and fault_class == SENSOR_FAULT_X1 and level >= Level.ERROR)
+def x1_diagnosed_faulty(h: ValveHealth) -> bool:
+    """True when the diagnosis ``h`` judged the outlet transmitter faulty at ERROR: the
+    controller's safety layer then treats the measurement as unusable (``SafeController.step``)."""
+    return bool(h.judged and h.fault_class == SENSOR_FAULT_X1 and h.level >= Level.ERROR)
 
 
-def assess(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, u_kg_s: float,
+def assess(valve: ValveHealth | None, x1_c: float, x1_ref_c: float, u_kg_s: float,
            u_min_kg_s: float, margin_c: float, sample_index: int = -1) -> HealthReport:
     """The heating-authority report of one controller sample (module docstring).
 
@@ -78,11 +58,11 @@ def assess(valve: ValveHealthView | None, x1_c: float, x1_ref_c: float, u_kg_s: 
               "valve_level": "none" if valve is None else str(int(valve.level)),
               "valve_sample_index": "none" if valve is None else str(valve.sample_index)}
     if valve is not None:
-        values["leak_kg_s"] = f"{valve.leak_kg_s:.6g}"
+        values["leak_kg_s"] = f"{valve.leak_hat_kg_s:.6g}"
     if lost_authority(valve, x1_c, x1_ref_c, u_kg_s, u_min_kg_s, margin_c):
         assert valve is not None
         return HealthReport(Level.WARN, "passing valve, cannot heat: "
-                            + passing_valve_advice(x1_c, x1_ref_c, valve.leak_kg_s), values)
+                            + passing_valve_advice(x1_c, x1_ref_c, valve.leak_hat_kg_s), values)
     if valve is None:
         why = "no valve health received yet"
     elif not valve.judged:
@@ -108,13 +88,13 @@ class AuthorityMonitor:
             raise ValueError(f"heating-authority margin must be >= 0 degC, got {margin_c}")
         self.margin_c = float(margin_c)
         self.u_min_kg_s = float(u_min_kg_s)
-        self.valve: ValveHealthView | None = None
+        self.valve: ValveHealth | None = None
         self.last_report: HealthReport | None = None
 
-    def on_valve_health(self, view: ValveHealthView) -> None:
-        """Keep ``view`` unless an already kept one is of a later sample."""
-        if self.valve is None or view.sample_index >= self.valve.sample_index:
-            self.valve = view
+    def on_valve_health(self, h: ValveHealth) -> None:
+        """Keep ``h`` unless an already kept one is of a later sample."""
+        if self.valve is None or h.sample_index >= self.valve.sample_index:
+            self.valve = h
 
     def on_sample(self, sample_index: int, x1_c: float, x1_ref_c: float,
                   u_kg_s: float) -> HealthReport | None:

@@ -56,7 +56,6 @@ from hrsg_controller import safety as safety_mod
 from hrsg_controller.authority import (
     DIAG_HEATING_AUTHORITY,
     AuthorityMonitor,
-    ValveHealthView,
     x1_diagnosed_faulty,
 )
 from hrsg_controller.factory import PARAMETER_SPECS, make_controller
@@ -284,12 +283,11 @@ class ControllerNode(ShellNode):
                 self._publish_authority(report, stamp_from_seconds(meas.t_s))
 
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
-        view = ValveHealthView.of(valve_health_from_msg(msg))
+        h = valve_health_from_msg(msg)
         if self._authority is not None:
-            self._authority.on_valve_health(view)
-        if self._x1_faulty is not None and view.sample_index + 1 >= self._next:
-            self._x1_faulty.put(view.sample_index, x1_diagnosed_faulty(
-                view.fault_class, view.judged, view.level))
+            self._authority.on_valve_health(h)
+        if self._x1_faulty is not None and h.sample_index + 1 >= self._next:
+            self._x1_faulty.put(h.sample_index, x1_diagnosed_faulty(h))
             self._drain()
 
     def _repeat_authority(self) -> None:

@@ -58,7 +58,14 @@ from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
+from hrsg_core.signals import (
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    Truth,
+    ValveCommand,
+    ValveHealth,
+)
 from hrsg_core.trace import (
     DecimatedTrace,
     Trace,
@@ -225,7 +232,7 @@ class ClosedLoop:
                                 None] | None = None, trace_csv: str | Path | None = None,
             progress: Callable[[int], None] | None = None,
             plot_rows: int = 20000,
-            diagnosis: Callable[[Measurement, float], Any] | None = None,
+            diagnosis: Callable[[Measurement, float], ValveHealth] | None = None,
             sensor_fault_action: bool = False) -> RunResult:
         """Run the scenario to the end; ``timed`` also records per-component step times.
 
@@ -237,9 +244,8 @@ class ClosedLoop:
         :meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`) returns sample k's valve health: its
         ``observer_leak_kg_s`` goes to the observer at sample k+1, and with
         ``sensor_fault_action`` a diagnosed outlet-transmitter fault
-        (:func:`hrsg_controller.authority.x1_diagnosed_faulty` of its ``fault_class``,
-        ``judged``, ``level``) makes the controller treat meas_{k+1} as unusable. None: the
-        paper's loop bit for bit.
+        (:func:`hrsg_controller.authority.x1_diagnosed_faulty`) makes the controller treat
+        meas_{k+1} as unusable. None: the paper's loop bit for bit.
         """
         if self._used:
             raise RuntimeError("a ClosedLoop runs once; prepare a new one")
@@ -313,8 +319,7 @@ class ClosedLoop:
             if diagnosis is not None:
                 health = diagnosis(meas, ref(k))
                 leak_prev = health.observer_leak_kg_s
-                x1_bad = sensor_fault_action and x1_diagnosed_faulty(
-                    health.fault_class, health.judged, health.level)
+                x1_bad = sensor_fault_action and x1_diagnosed_faulty(health)
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
         if stream is not None:
             stream.trace.finish(plant.u_eff_kg_s)

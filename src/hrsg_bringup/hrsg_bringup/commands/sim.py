@@ -45,6 +45,7 @@ from hrsg_core.config import ConfigError
 from hrsg_core.metrics import metrics_document, write_metrics_json
 from hrsg_core.names import ESTIMATORS
 from hrsg_core.rundir import add_output_arguments, check_out_dir, estimate_run_bytes, save_run
+from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import write_trace_csv
 from hrsg_harness.closed_loop import (
     CONTROLLERS,
@@ -176,7 +177,7 @@ class DiagnosisFeed:
         self.diagnoser = make_diagnoser(model_cfg=model_cfg)   # ConfigError: diagnosis.yaml
         self.timeline = Timeline()
 
-    def __call__(self, meas: Any, x1_ref_c: float) -> Any:
+    def __call__(self, meas: Any, x1_ref_c: float) -> ValveHealth:
         h = self.diagnoser.step(meas, x1_ref_c)
         self.timeline.add(h, meas.x1_c, x1_ref_c, meas.u_cmd_kg_s)
         return h
