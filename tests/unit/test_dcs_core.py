@@ -198,6 +198,7 @@ def test_advisory_health_takes_the_valve_diagnosis_into_account():
 
 
 def test_valve_advisory_tags_are_optional_and_their_class_codes_fixed():
+    from hrsg_core.signals import ValveHealth
     from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS, VALVE_CLASS_CODES, valve_class_code
     from hrsg_dcs_gateway.bridge import variant_of
     from hrsg_diagnosis.isolation import CLASSES
@@ -214,9 +215,14 @@ def test_valve_advisory_tags_are_optional_and_their_class_codes_fixed():
     assert set(VALVE_CLASS_CODES) == set(CLASSES)
     assert sorted(VALVE_CLASS_CODES.values()) == list(range(len(CLASSES)))
     assert VALVE_CLASS_CODES["passing_valve"] == 2
-    assert valve_class_code("passing_valve", True) == 2
-    assert valve_class_code("passing_valve", False) == NO_VALVE_CLASS == -1
-    assert valve_class_code(None, True) == NO_VALVE_CLASS
+    def health(fault_class: str, judged: bool) -> ValveHealth:
+        nan = math.nan
+        return ValveHealth(0, 0.0, fault_class, 1.0, 0, judged, nan, nan, 0.0, nan, nan, 0.0,
+                           0.0, nan, nan, nan, nan, nan, nan, "")
+
+    assert valve_class_code(health("passing_valve", True)) == 2
+    assert valve_class_code(health("passing_valve", False)) == NO_VALVE_CLASS == -1
+    assert valve_class_code(None) == NO_VALVE_CLASS
     with pytest.raises(ValueError, match="'leaking' has no advisory code"):
-        valve_class_code("leaking", True)
+        valve_class_code(health("leaking", True))
     assert variant_of("valve_class").name == "Int32" and variant_of("valve_leak").name == "Double"

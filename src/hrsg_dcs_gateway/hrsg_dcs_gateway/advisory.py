@@ -7,6 +7,7 @@ No ROS, no OPC UA: the gateway node calls these once per sample.
 from __future__ import annotations
 
 from hrsg_core.health import Level
+from hrsg_core.signals import ValveHealth
 from hrsg_diagnosis import isolation
 
 #: Int32 code of each valve diagnosis class on ``advisory.valve_class`` (a DCS shows integer
@@ -21,16 +22,16 @@ VALVE_CLASS_CODES: dict[str, int] = {
 NO_VALVE_CLASS = -1
 
 
-def valve_class_code(fault_class: str | None, judged: bool) -> int:
-    """The Int32 code of a ValveHealth's ``fault_class`` (:data:`VALVE_CLASS_CODES`);
-    :data:`NO_VALVE_CLASS` when none arrived or it is not judged. An unknown class name
+def valve_class_code(h: ValveHealth | None) -> int:
+    """The Int32 code of a valve diagnosis's ``fault_class`` (:data:`VALVE_CLASS_CODES`);
+    :data:`NO_VALVE_CLASS` when none arrived (None) or it is not judged. An unknown class name
     raises ValueError (a class added to the diagnosis needs a code here)."""
-    if fault_class is None or not judged:
+    if h is None or not h.judged:
         return NO_VALVE_CLASS
     try:
-        return VALVE_CLASS_CODES[fault_class]
+        return VALVE_CLASS_CODES[h.fault_class]
     except KeyError:
-        raise ValueError(f"valve class {fault_class!r} has no advisory code (known: "
+        raise ValueError(f"valve class {h.fault_class!r} has no advisory code (known: "
                          f"{sorted(VALVE_CLASS_CODES)})") from None
 
 

@@ -50,6 +50,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.schema import ParamSpec
+from hrsg_core.signals import ValveHealth
 from hrsg_dcs_gateway.advisory import advisory_health, valve_class_code
 from hrsg_dcs_gateway.bridge import (
     INT_ADVISORY_KEYS,
@@ -145,10 +146,7 @@ class GatewayNode(ShellNode):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._cmd_u, self._cmd_t = math.nan, -math.inf     # newest command, its arrival (mono s)
         self._phi_hat, self._x2_hat = math.nan, math.nan
-        self._valve_level: int | None = None                # newest ValveHealth level, class
-        self._valve_class = ""
-        self._valve_judged = False
-        self._valve_leak_kg_s = math.nan
+        self._valve: ValveHealth | None = None              # the newest valve diagnosis
         self._errors: dict[str, float] = {}                 # node -> mono time of its last ERROR
         self._invalid: Counter[str] = Counter()
         self._last_k = -1
@@ -197,9 +195,7 @@ class GatewayNode(ShellNode):
         self._phi_hat = float(msg.phi_hat)
 
     def _on_valve_health(self, msg: ValveHealthMsg) -> None:
-        h = valve_health_from_msg(msg)
-        self._valve_level, self._valve_class = h.level, h.fault_class
-        self._valve_judged, self._valve_leak_kg_s = h.judged, h.leak_hat_kg_s
+        self._valve = valve_health_from_msg(msg)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -284,14 +280,16 @@ class GatewayNode(ShellNode):
     def _write_advisory(self) -> None:
         assert self.bridge is not None
         adv = self.tags.advisory
-        level = advisory_health(bool(self._recent_errors()), bool(self._bad), self._valve_level)
+        valve = self._valve
+        level = advisory_health(bool(self._recent_errors()), bool(self._bad),
+                                None if valve is None else valve.level)
         values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
                   "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
         if "valve_class" in adv:
-            values["valve_class"] = valve_class_code(self._valve_class or None,
-                                                     self._valve_judged)
+            values["valve_class"] = valve_class_code(valve)
         if "valve_leak" in adv:
-            values["valve_leak"] = adv["valve_leak"].from_ours(self._valve_leak_kg_s)
+            values["valve_leak"] = adv["valve_leak"].from_ours(
+                math.nan if valve is None else valve.leak_hat_kg_s)
         for key, value in values.items():
             if key in INT_ADVISORY_KEYS or math.isfinite(float(value)):
                 self.bridge.write(adv[key], value, variant_of(key))
@@ -304,8 +302,8 @@ class GatewayNode(ShellNode):
         values = {"mode": self._mode, "connected": str(connected), "samples": str(self._samples),
                   "invalid_samples_total": str(sum(self._invalid.values())),
                   "handover_state": self._handover.state, "heartbeat": str(self._heartbeat),
-                  "valve_class": self._valve_class or "none",
-                  "valve_level": "none" if self._valve_level is None else str(self._valve_level),
+                  "valve_class": "none" if self._valve is None else self._valve.fault_class,
+                  "valve_level": "none" if self._valve is None else str(self._valve.level),
                   **{f"invalid.{k}": str(v) for k, v in sorted(self._invalid.items())},
                   **{f"blocked.{k}": str(v) for k, v in sorted(self._handover.blocked.items())}}
         if b is not None:
