@@ -393,7 +393,7 @@ def _check_diagnosis(docs: Sequence[Mapping[str, Mapping[str, Any]]], file: Path
 
 #: Nodes ``hrsg run --respawn`` may restart: the plant is the simulated process and the clock
 #: (its state cannot be rebuilt), the recorder holds the open bag. The diagnosis (``--diagnosis``
-#: only) restarts with an empty history and learns again.
+#: only) resumes from its checkpoint (``hrsg_ros.session.add_checkpoints``).
 RESPAWNABLE: tuple[str, ...] = (NODE_OBSERVER, NODE_PINN, NODE_CONTROLLER, NODE_DIAGNOSIS)
 
 
