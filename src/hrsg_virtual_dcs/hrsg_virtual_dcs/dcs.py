@@ -30,6 +30,7 @@ from hrsg_core.config import ConfigError, finite_float, read_yaml_file
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.signals import Measurement, StateEstimate, Truth
+from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
@@ -130,7 +131,7 @@ class VirtualDcs:
         self.remote_out_kg_s = math.nan
         self.phi_hat_advisory = math.nan     # what the gateway last wrote to Advisory.PhiHat
         self.health_advisory = 0             # ... and to Advisory.Health (0 OK, 1 WARN, 2 ERROR)
-        self.valve_class_advisory = -1       # ... Advisory.ValveClass (-1: none; if mapped)
+        self.valve_class_advisory = NO_VALVE_CLASS   # ... Advisory.ValveClass (if mapped)
         self.valve_leak_advisory_kg_s = math.nan   # ... Advisory.ValveLeak, kg/s (if mapped)
         self._script = list(script)
         self.record = DcsRecord()

@@ -37,8 +37,6 @@ from hrsg_dcs_gateway.bridge import node_id, variant_of
 from hrsg_dcs_gateway.security import SERVER_URI, Pki
 from hrsg_dcs_gateway.tagmap import (
     ACTIVE_WRITE_KEYS,
-    ADVISORY_KEYS,
-    OPTIONAL_ADVISORY_KEYS,
     OpcUaTagMap,
     TagSpec,
 )
@@ -125,7 +123,7 @@ class DcsServer:
         folder = await srv.nodes.objects.add_folder(node_id("HRSG", self.ns), "HRSG")
         keyed = ([(s.signal, s) for s in self.tags.measurements.values()]
                  + list(self.tags.block.items()) + list(self.tags.advisory.items()))
-        writable = set(ACTIVE_WRITE_KEYS) | set(ADVISORY_KEYS) | set(OPTIONAL_ADVISORY_KEYS)
+        writable = set(ACTIVE_WRITE_KEYS) | set(self.tags.advisory)   # every mapped one
         for key, spec in keyed:
             vt = _VARIANT.get(key) or variant_of(key)
             init = _INITIAL.get(key, 0.0)
