@@ -190,3 +190,44 @@ def test_plant_applies_the_valve_fallback_on_a_nan_command(tmp_path: Path) -> No
     assert math.isfinite(m1.u_cmd_kg_s) and 0.0 <= m1.u_cmd_kg_s <= u_max
     assert abs(m1.u_cmd_kg_s - u0) < 1e-9   # command_loss_action: hold (config/safety.yaml)
     assert measurement_from_msg(meas[2]).sample_index == 2
+
+
+def test_startup_grace_counts_from_the_first_clock_not_from_the_process_start() -> None:
+    """A node on sim time that waited longer than its startup grace for the graph to start is not
+    reported as "no input received" at the first /clock (its input arrives with that clock); it
+    is once the clock has run for the grace without an input."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from hrsg_core.health import HealthInputs
+    from hrsg_ros.diagnostics import HealthReporter
+
+    grace_s = 0.5
+    with lease() as dom, ProbeNode(dom.domain_id) as probe:
+        node = rclpy.create_node("hrsg_test_reporter", context=probe.context,
+                                 parameter_overrides=[Parameter("use_sim_time", value=True)])
+        try:
+            probe.executor.add_node(node)
+            reporter = HealthReporter(
+                node, 0.2, lambda now_s, running_s, prev: HealthInputs(
+                    running_s=running_s, startup_grace_s=grace_s), lambda: None)
+            pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, qos.clock_qos())
+            diags = _diagnostics(probe)
+            probe.spin_until(lambda: pub_c.get_subscription_count() >= 1, 30.0, "/clock matched")
+            deadline_spin(probe, 3 * grace_s)            # the process waits for the graph
+            assert reporter.last_report is None          # no clock, no report
+            t = 20.0
+            pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
+            probe.spin_until(lambda: bool(_health(diags, "hrsg_test_reporter")), 10.0,
+                             "the first report")
+            first = _health(diags, "hrsg_test_reporter")[0]
+            assert first[0] == 0, first
+            for _ in range(30):
+                t += 0.1
+                pub_c.publish(ClockMsg(clock=stamp_from_seconds(t)))
+                deadline_spin(probe, 0.1)
+            late = _health(diags, "hrsg_test_reporter")[-1]
+            assert late[0] == 2 and late[1].startswith("no input received in"), late
+        finally:
+            probe.executor.remove_node(node)
+            node.destroy_node()

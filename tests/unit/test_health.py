@@ -25,13 +25,13 @@ def meas(k: int, x1: float) -> Measurement:
 
 
 def test_levels() -> None:
-    ok = build_health_report(HealthInputs(input_age_s=0.5, stale_after_s=5.0, uptime_s=10))
+    ok = build_health_report(HealthInputs(input_age_s=0.5, stale_after_s=5.0, running_s=10))
     assert ok.level is Level.OK and ok.message == "ok"
     stale = build_health_report(HealthInputs(input_age_s=6.0, stale_after_s=5.0))
     assert stale.level is Level.ERROR and "stale" in stale.message
-    never = build_health_report(HealthInputs(uptime_s=30.0, startup_grace_s=10.0))
+    never = build_health_report(HealthInputs(running_s=30.0, startup_grace_s=10.0))
     assert never.level is Level.ERROR and "no input" in never.message
-    young = build_health_report(HealthInputs(uptime_s=3.0, startup_grace_s=10.0))
+    young = build_health_report(HealthInputs(running_s=3.0, startup_grace_s=10.0))
     assert young.level is Level.OK
     warn = build_health_report(HealthInputs(input_age_s=0.0, stale_after_s=5.0,
                                             rejected_since_last=2, fallback_engaged=True,
@@ -65,16 +65,16 @@ def test_health_inputs_from_a_validator() -> None:
     v.check(meas(0, 540.0), 0.0)
     v.check(meas(1, math.nan), 1.0)
     snap = counters_snapshot(validator=v)
-    first = health_inputs(now_s=1.5, uptime_s=2.0, validator=v)
+    first = health_inputs(now_s=1.5, running_s=2.0, validator=v)
     assert first.rejected_by_reason["non-finite"] == 1 and first.rejected_since_last == 1
     assert first.input_age_s == pytest.approx(1.5) and first.stale_after_s == 5.0
     r = build_health_report(first)
     assert r.level is Level.WARN and r.values["rejected.non-finite"] == "1"
     v.check(meas(2, 540.1), 2.0)
-    second = health_inputs(now_s=2.0, uptime_s=3.0, validator=v, previous_counters=snap)
+    second = health_inputs(now_s=2.0, running_s=3.0, validator=v, previous_counters=snap)
     assert second.rejected_since_last == 0
     assert build_health_report(second).level is Level.OK
-    late = health_inputs(now_s=20.0, uptime_s=21.0, validator=v, previous_counters=snap)
+    late = health_inputs(now_s=20.0, running_s=21.0, validator=v, previous_counters=snap)
     assert build_health_report(late).level is Level.ERROR
 
 

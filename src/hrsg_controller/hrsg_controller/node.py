@@ -181,10 +181,10 @@ class ControllerNode(ShellNode):
                                f"formulation {shell['formulation']}, scenario setpoint of "
                                f"{scenario.name}")
 
-    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+    def _health_inputs(self, now_s: float, running_s: float, previous: dict | None) -> HealthInputs:
         """Safety health: validator rejections, input age, fallback engaged and command mode."""
         c = self._ctrl.counters
-        return health_inputs(now_s, uptime_s, safe_controller=self._ctrl,
+        return health_inputs(now_s, running_s, safe_controller=self._ctrl,
                              previous_counters=previous, respawn_count=self._respawns,
                              extra={"mode": self._last_mode,
                                     "safe_action": self._ctrl.cfg.safety.safe_action,

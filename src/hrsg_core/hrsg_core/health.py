@@ -8,8 +8,8 @@ at its diagnostics rate; :func:`hrsg_ros.diagnostics.to_diagnostic_status` turns
 Levels (same numbers as ``diagnostic_msgs/DiagnosticStatus``): OK = 0, WARN = 1, ERROR = 2.
 Rules, each contributing a message part; the report's level is the worst:
 
-* ERROR: input stale (``input_age_s > stale_after_s``); no input ever received after the
-  node's startup grace (``input_age_s`` infinite and ``uptime_s > stale_after_s``);
+* ERROR: input stale (``input_age_s > stale_after_s``); no input ever received within the
+  startup grace (``input_age_s`` infinite and ``running_s > startup_grace_s``);
   ``consecutive_restores >= max_consecutive_restores`` (the estimator keeps diverging);
   a respawn count at or above ``max_respawns``.
 * WARN: samples rejected since the last report; the fallback controller engaged; a restore since
@@ -62,7 +62,9 @@ class HealthInputs:
     ``rejected_since_last``: rejections since the previous report (see :func:`counter_delta`);
     ``input_age_s``: seconds since the last accepted input (inf: never); ``stale_after_s``: the
     staleness limit (None: unknown yet, e.g. before the first sample; then only the startup grace
-    applies with ``startup_grace_s``); ``uptime_s``: seconds since the node started;
+    applies with ``startup_grace_s``); ``running_s``: seconds since the node's clock began
+    running (its first report; on sim time, the first ``/clock``: a node that waited for the
+    graph to start is not late for its input);
     ``learning_active``: the PINN's gate state (None for nodes that do not learn) and
     ``learning_idle_s`` how long it has been closed; ``fallback_engaged`` / ``degraded_reason``:
     the SafeController's state (None for other nodes); ``restores`` (cumulative),
@@ -75,7 +77,7 @@ class HealthInputs:
     rejected_since_last: int = 0
     input_age_s: float = math.inf
     stale_after_s: float | None = None
-    uptime_s: float = 0.0
+    running_s: float = 0.0
     startup_grace_s: float = 10.0
     learning_active: bool | None = None
     learning_idle_s: float = 0.0
@@ -125,8 +127,8 @@ def build_health_report(inputs: HealthInputs,
         else:
             raise_to(Level.ERROR, f"input stale ({_fmt(age)} s > {_fmt(inputs.stale_after_s)} s)")
     elif (inputs.stale_after_s is None and math.isinf(age)
-          and inputs.uptime_s > inputs.startup_grace_s):
-        raise_to(Level.ERROR, f"no input received in {_fmt(inputs.uptime_s)} s")
+          and inputs.running_s > inputs.startup_grace_s):
+        raise_to(Level.ERROR, f"no input received in {_fmt(inputs.running_s)} s")
     if inputs.consecutive_restores >= thresholds.max_consecutive_restores:
         raise_to(Level.ERROR,
                  f"estimator diverging ({inputs.consecutive_restores} restores in a row)")
@@ -167,7 +169,7 @@ def build_health_report(inputs: HealthInputs,
     return HealthReport(level=level, message=message, values=values)
 
 
-def health_inputs(now_s: float, uptime_s: float, validator: Any = None,
+def health_inputs(now_s: float, running_s: float, validator: Any = None,
                   previous_counters: Mapping[str, int] | None = None,
                   safe_controller: Any = None, guard: Any = None, learning: Any = None,
                   learning_idle_s: float = 0.0, respawn_count: int = 0,
@@ -212,7 +214,7 @@ def health_inputs(now_s: float, uptime_s: float, validator: Any = None,
                                        {"restores": restores})["restores"]
     return HealthInputs(
         rejected_by_reason=rejected, rejected_since_last=since, input_age_s=age,
-        stale_after_s=stale_after, uptime_s=uptime_s, startup_grace_s=startup_grace_s,
+        stale_after_s=stale_after, running_s=running_s, startup_grace_s=startup_grace_s,
         learning_active=learning, learning_idle_s=learning_idle_s, fallback_engaged=fallback,
         degraded_reason=reason, restores=restores, restores_since_last=restores_since,
         consecutive_restores=consecutive, respawn_count=respawn_count, extra=dict(extra or {}))

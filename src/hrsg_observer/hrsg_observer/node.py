@@ -129,10 +129,10 @@ class ObserverNode(ShellNode):
         if self._prior is None and self._prior_timer is None:
             self._prior_timer = self.create_timer(0.05, self._ask_prior, clock=self._steady)
 
-    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+    def _health_inputs(self, now_s: float, running_s: float, previous: dict | None) -> HealthInputs:
         """Safety health: validator rejections, input age, SMO re-initialisations."""
         mon = self._guarded.monitor.counters
-        return health_inputs(now_s, uptime_s, validator=self._guarded.validator,
+        return health_inputs(now_s, running_s, validator=self._guarded.validator,
                              previous_counters=previous, respawn_count=self._respawns,
                              extra={"diverged_estimates": str(mon.get("diverged", 0)),
                                     "reinits": str(mon.get("reinits", 0))})

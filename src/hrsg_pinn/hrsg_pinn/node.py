@@ -127,12 +127,12 @@ class PinnNode(ShellNode):
                                     from_value=0.0, to_value=1.0, step=0.0)]),
             ignore_override=True)
 
-    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+    def _health_inputs(self, now_s: float, running_s: float, previous: dict | None) -> HealthInputs:
         """Safety health: validator rejections, input age, learning gate, guard restores."""
         idle = 0.0
         if self._learning is False and self._learning_since_s is not None:
             idle = max(0.0, now_s - self._learning_since_s)
-        return health_inputs(now_s, uptime_s, validator=self._pinn.validator,
+        return health_inputs(now_s, running_s, validator=self._pinn.validator,
                              previous_counters=previous, guard=self._pinn.guard,
                              learning=self._learning, learning_idle_s=idle,
                              respawn_count=self._respawns)

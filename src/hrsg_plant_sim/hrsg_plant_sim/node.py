@@ -298,7 +298,7 @@ class PlantNode(ShellNode):
         """What the valve applies instead of an invalid or lost command, kg/s."""
         return val.valve_fallback_kg_s(self._valve_cfg, self.plant.u_cmd_kg_s, self._u_max)
 
-    def _health_inputs(self, now_s: float, uptime_s: float, previous: dict | None) -> HealthInputs:
+    def _health_inputs(self, now_s: float, running_s: float, previous: dict | None) -> HealthInputs:
         """Safety health of the valve side: rejected commands, command age, fallbacks."""
         counters = self._cmd_validator.counters
         rejected = {k: v for k, v in counters.items() if k not in ("accepted", "rejected")}
@@ -311,7 +311,7 @@ class PlantNode(ShellNode):
                        if paced else None)
         return HealthInputs(
             rejected_by_reason=rejected, rejected_since_last=since,
-            input_age_s=age if running else 0.0, stale_after_s=stale_after, uptime_s=uptime_s,
+            input_age_s=age if running else 0.0, stale_after_s=stale_after, running_s=running_s,
             startup_grace_s=math.inf, respawn_count=self._respawns,
             extra={"state": self._state, "command_fallbacks": str(self._cmd_fallbacks),
                    "stale_ticks": str(self._stale_ticks),

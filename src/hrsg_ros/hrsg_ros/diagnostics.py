@@ -61,11 +61,14 @@ def respawn_count_from_env(environ: Any = None) -> int:
 class HealthReporter:
     """Publishes a node's safety health (``<node>: health``) on /diagnostics every ``period_s``.
 
-    ``collect(now_s, uptime_s, previous)`` returns the :class:`~hrsg_core.health.HealthInputs`
+    ``collect(now_s, running_s, previous)`` returns the :class:`~hrsg_core.health.HealthInputs`
     (``previous``: what ``snapshot()`` returned at the previous report, for the "since the last
     report" deltas). The timer runs on ``clock`` (default: the node clock, i.e. sim time for the
-    nodes on ``use_sim_time``: in lockstep it follows /clock). Uptime is measured on a steady
-    clock. Reading the counters changes no state, so the numbers of a run are unaffected.
+    nodes on ``use_sim_time``: in lockstep it follows /clock). ``running_s`` is steady time since
+    the first report, i.e. since the node's clock began running (the first /clock on sim time):
+    the startup grace for a node's first input counts from when the graph feeds it, not from
+    its process start. Reading the counters changes no state, so the numbers of a run are
+    unaffected.
     """
 
     def __init__(self, node: Any, period_s: float, collect: Callable[[float, float, Any], Any],
@@ -81,7 +84,7 @@ class HealthReporter:
         self._snapshot = snapshot
         self._clock = clock if clock is not None else node.get_clock()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._t0_ns = self._steady.now().nanoseconds
+        self._t0_ns: int | None = None   # steady time of the first report
         self._previous: Any = None
         self._name = node.get_name() + DIAG_HEALTH_SUFFIX
         self._hardware_id = hardware_id
@@ -96,8 +99,11 @@ class HealthReporter:
         from hrsg_core.health import build_health_report
 
         now = self._clock.now()
-        uptime_s = (self._steady.now().nanoseconds - self._t0_ns) * 1e-9
-        inputs = self._collect(now.nanoseconds * 1e-9, uptime_s, self._previous)
+        steady_ns = self._steady.now().nanoseconds
+        if self._t0_ns is None:
+            self._t0_ns = steady_ns
+        running_s = (steady_ns - self._t0_ns) * 1e-9
+        inputs = self._collect(now.nanoseconds * 1e-9, running_s, self._previous)
         self._previous = self._snapshot()
         report = build_health_report(inputs, self._thresholds)
         self.last_report = report
