@@ -231,3 +231,27 @@ def test_startup_grace_counts_from_the_first_clock_not_from_the_process_start() 
         finally:
             probe.executor.remove_node(node)
             node.destroy_node()
+
+
+def test_a_sample_handled_before_the_first_clock_is_not_stale_at_the_first_report(
+        tmp_path: Path) -> None:
+    """On sim time a node's clock reads 0 until its first /clock, which can arrive after the
+    first measurement (another topic). That sample is handled at its own time, so the first
+    report, at the first /clock two samples later, sees an input 2 s old, not 89 s."""
+    m = replace(_measurements(1)[0], sample_index=87, t_s=87.0)
+    params = {"timing_mode": "realtime", "initial_phi_hat": 0.0, "diagnostics_period_s": 1.0}
+    with lease() as dom, NodeProcess("hrsg_observer.node", names.NODE_OBSERVER, dom.domain_id,
+                                     params, tmp_path) as proc, ProbeNode(dom.domain_id) as probe:
+        pub_c = probe.node.create_publisher(ClockMsg, names.TOPIC_CLOCK, qos.clock_qos())
+        pub_m = probe.publisher(PlantMeasurement, names.TOPIC_MEASUREMENT)
+        ests = probe.collect(StateEstimateMsg, names.TOPIC_STATE)
+        diags = _diagnostics(probe)
+        probe.wait_matched(pub_m, 1, STARTUP_S)
+        probe.wait_matched(pub_c, 1, STARTUP_S)
+        pub_m.publish(measurement_to_msg(m))                 # before any /clock
+        probe.spin_until(lambda: len(ests) == 1, 20.0, f"the estimate\n{proc.output()}")
+        pub_c.publish(ClockMsg(clock=stamp_from_seconds(89.0)))
+        probe.spin_until(lambda: bool(_health(diags, names.NODE_OBSERVER)), 20.0,
+                         f"a health report\n{proc.output()}")
+        level, message, values = _health(diags, names.NODE_OBSERVER)[0]
+    assert (level, float(values["input_age_s"])) == (0, 2.0), message

@@ -270,8 +270,7 @@ class ControllerNode(ShellNode):
         self._fail.check(k)
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
-        now_s = (meas.t_s if self._mode == names.LOCKSTEP
-                 else self.get_clock().now().nanoseconds * 1e-9)
+        now_s = self.handling_time_s(self._mode, meas.t_s)
         cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s, x1_faulty)
         if self._shadow:
             cmd = replace(cmd, shadow=True)

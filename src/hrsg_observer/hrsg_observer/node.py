@@ -234,10 +234,7 @@ class ObserverNode(ShellNode):
     def _process(self, meas: Measurement, phi_hat_prev: float, leak_kg_s: float = 0.0) -> None:
         k = meas.sample_index
         self._fail.check(k)
-        # now_s: the sample time in lockstep (= the sim time at which sample k is handled, and
-        # what the harness uses), the node clock in realtime
-        now_s = (meas.t_s if self._mode == names.LOCKSTEP
-                 else self.get_clock().now().nanoseconds * 1e-9)
+        now_s = self.handling_time_s(self._mode, meas.t_s)
         est = self._guarded.step(meas, phi_hat_prev, now_s, leak_kg_s)
         if est is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(state_to_msg(est, meas.t_s))

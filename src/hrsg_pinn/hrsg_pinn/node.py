@@ -167,8 +167,7 @@ class PinnNode(ShellNode):
         assert meas is not None and est is not None
         k = meas.sample_index
         self._fail.check(k)
-        now_s = (meas.t_s if self._mode == names.LOCKSTEP
-                 else self.get_clock().now().nanoseconds * 1e-9)
+        now_s = self.handling_time_s(self._mode, meas.t_s)
         fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
         if fault is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(fault_to_msg(fault, meas.t_s))

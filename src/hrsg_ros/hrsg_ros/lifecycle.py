@@ -20,6 +20,7 @@ from typing import Any
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.lifecycle.publisher import LifecyclePublisher
 
+from hrsg_core import names
 from hrsg_core.config import ConfigError
 
 _KINDS = ("publishers", "subscriptions", "timers", "services", "clients")
@@ -52,6 +53,15 @@ class ShellNode(LifecycleNode):
 
     def release(self) -> None:
         """Release what :meth:`configure` built beyond ROS entities (called on cleanup)."""
+
+    def handling_time_s(self, mode: str, t_s: float) -> float:
+        """When an input of sample time ``t_s`` (s) is handled, s: ``t_s`` in lockstep (the
+        harness's time base); in realtime the node clock, never earlier than ``t_s``: on sim
+        time the clock reads 0 until the node's first /clock, which can come after the first
+        sample (another topic), and no sample is handled before its own time."""
+        if mode == names.LOCKSTEP:
+            return t_s
+        return max(self.get_clock().now().nanoseconds * 1e-9, t_s)
 
     @property
     def is_active(self) -> bool:
