@@ -135,9 +135,11 @@ def test_shadow_abrupt_phi_hat_converges_and_only_advisory_is_written(tmp_path, 
     pair = start_pair(tmp_path, pki, "shadow", "abrupt_571", ABRUPT, 30.0, "--permissive",
                       gateway_args=("--diagnosis",))
     summary, tr = pair.finish()
+    health_log = "\n".join(ln for ln in pair.lines if "advisory health" in ln)
     before = (tr["t_s"] >= 20.0) & (tr["t_s"] < 100.0)
-    assert (tr["health_advisory"][before] == 0).all()
+    assert (tr["health_advisory"][before] == 0).all(), health_log
     assert tr["health_advisory"][-1] >= 1
+    assert "advisory health ERROR: valve loss_of_effectiveness (ERROR)" in health_log, health_log
     assert set(tr["valve_class_advisory"][before]) <= {NO_VALVE_CLASS,
                                                        VALVE_CLASS_CODES["healthy"]}
     assert tr["valve_class_advisory"][-1] == VALVE_CLASS_CODES["loss_of_effectiveness"]

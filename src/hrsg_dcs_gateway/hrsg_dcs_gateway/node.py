@@ -31,7 +31,8 @@ Subscribes the controller's output (``/hrsg/valve_command``; shadow:
 (an ERROR of any other node blocks the handover; the valve diagnosis's does not: it is about the
 valve, and reaches the health tag through ValveHealth). Never blocks in a callback: values go into
 fields, network I/O to the bridge's thread. Status ``hrsg_dcs_gateway: dcs`` on /diagnostics
-every ``diagnostics_period_s``.
+every ``diagnostics_period_s``; the health tag's level and its causes are logged on each
+change.
 """
 from __future__ import annotations
 
@@ -49,6 +50,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from hrsg_core import names
 from hrsg_core.config import ConfigError
+from hrsg_core.health import Level
 from hrsg_core.schema import ParamSpec
 from hrsg_core.signals import ValveHealth
 from hrsg_dcs_gateway.advisory import advisory_health, valve_class_code
@@ -147,7 +149,9 @@ class GatewayNode(ShellNode):
         self._cmd_u, self._cmd_t = math.nan, -math.inf     # newest command, its arrival (mono s)
         self._phi_hat, self._x2_hat = math.nan, math.nan
         self._valve: ValveHealth | None = None              # the newest valve diagnosis
-        self._errors: dict[str, float] = {}                 # node -> mono time of its last ERROR
+        #: node -> (mono time, "<status name>: <message>") of its last ERROR on /diagnostics
+        self._errors: dict[str, tuple[float, str]] = {}
+        self._health_logged: tuple[Any, ...] | None = None   # level and causes last logged
         self._invalid: Counter[str] = Counter()
         self._last_k = -1
         self._heartbeat = 0
@@ -204,7 +208,7 @@ class GatewayNode(ShellNode):
             # ValveHealth), not a failing node: it does not block the handover
             if (node not in (names.NODE_GATEWAY, names.NODE_DIAGNOSIS)
                     and st.level == DiagnosticStatus.ERROR):
-                self._errors[node] = time.monotonic()
+                self._errors[node] = (time.monotonic(), f"{st.name}: {st.message}")
 
     # --- the cycle ---------------------------------------------------------------------------
     def _sample_due(self, latest: dict[str, Any], mono: float) -> bool:
@@ -275,7 +279,25 @@ class GatewayNode(ShellNode):
     def _recent_errors(self) -> list[str]:
         """Nodes that reported ERROR within the last two samples (+ 1 s)."""
         mono = time.monotonic()
-        return sorted(n for n, t in self._errors.items() if mono - t <= 2.0 * self._period + 1.0)
+        return sorted(n for n, (t, _) in self._errors.items()
+                      if mono - t <= 2.0 * self._period + 1.0)
+
+    def _log_health(self, level: int) -> None:
+        """Log the advisory health level with its causes (nodes in ERROR with their message,
+        invalid tags, the valve verdict) whenever the level or the set of causes changes."""
+        nodes = self._recent_errors()
+        valve = self._valve
+        verdict = (f"valve {valve.fault_class} ({Level(valve.level).name})"
+                   if valve is not None and valve.level > 0 else "")
+        key = (level, tuple(nodes), tuple(sorted(self._bad)), verdict)
+        if key == self._health_logged:
+            return
+        self._health_logged = key
+        causes = ([self._errors[n][1] for n in nodes]
+                  + [f"{tag} {why}" for tag, why in sorted(self._bad.items())]
+                  + ([verdict] if verdict else []))
+        self.get_logger().info(f"advisory health {Level(level).name}"
+                               + (f": {'; '.join(causes)}" if causes else ""))
 
     def _write_advisory(self) -> None:
         assert self.bridge is not None
@@ -283,6 +305,7 @@ class GatewayNode(ShellNode):
         valve = self._valve
         level = advisory_health(bool(self._recent_errors()), bool(self._bad),
                                 None if valve is None else valve.level)
+        self._log_health(level)
         values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
                   "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
         if "valve_class" in adv:
