@@ -10,6 +10,8 @@ this scenario, docs/reliability.md).
 """
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from graph_helpers import lease
@@ -42,6 +44,18 @@ def _check_run(run, n: int) -> float:
     return ex
 
 
+def _modes_after(run, t0: float) -> str:
+    """The command modes from wall time ``t0`` on, as runs: ``mode xN`` (from the bag)."""
+    runs: list[list] = []
+    for c in sorted(run.command_log):
+        if c[0] >= t0:
+            if runs and runs[-1][0] == c[3]:
+                runs[-1][1] += 1
+            else:
+                runs.append([c[3], 1])
+    return ", ".join(f"{m} x{n}" for m, n in runs)
+
+
 def test_kill_pinn_observer_controller_respawn() -> None:
     n = 320
     kills = [(KILL_ORDER[0], 60), (KILL_ORDER[1], 140), (KILL_ORDER[2], 220)]
@@ -54,9 +68,12 @@ def test_kill_pinn_observer_controller_respawn() -> None:
     assert [r["node"] for r in res.respawns] == list(KILL_ORDER), (res.respawns, "\n".join(
         [line for line in run.lines if "respawn" in line or "exit" in line][-30:]))
     for kill, rec in zip(run.kills, res.respawns):
-        assert rec["exit_status"] == -9 and rec["count"] == 1
-        assert kill["node_output_s"] is not None and kill["node_output_s"] < RECOVERY_S, kill
-        assert kill["restored_s"] is not None and kill["restored_s"] < RECOVERY_S + 5.0, kill
+        # the whole record (and the modes after the kill) as text: pytest shortens a dict
+        why = json.dumps({k: v for k, v in kill.items() if k not in ("t", "wall")}) + (
+            "\nmodes after the kill: " + _modes_after(run, kill["wall"]))
+        assert rec["exit_status"] == -9 and rec["count"] == 1, why
+        assert kill["node_output_s"] is not None and kill["node_output_s"] < RECOVERY_S, why
+        assert kill["restored_s"] is not None and kill["restored_s"] < RECOVERY_S + 5.0, why
     text = "\n".join(run.lines)
     for node in KILL_ORDER:
         assert f"respawning {node} (1/3) after exit -9" in text

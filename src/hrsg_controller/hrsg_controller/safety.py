@@ -85,6 +85,12 @@ NODE_NAME = "hrsg_controller"
 
 SAFE_ACTIONS: tuple[str, ...] = ("fallback-pi", "hold", "fixed")
 
+
+def is_safe_action_mode(mode: str) -> bool:
+    """True for a command mode of the safe action (``<action>:<reason>``, e.g.
+    ``hold:measurement-stale``), False for the inner controller's (``smc``, ``smc:phi0-...``)."""
+    return mode.split(":", 1)[0] in SAFE_ACTIONS
+
 @dataclass(frozen=True)
 class SafetyConfig(ParamTable, node=NODE_NAME, prefix=SAFETY_PREFIX, checked=True):
     """The controller's ``safety`` sub-mapping (config/safety.yaml)."""

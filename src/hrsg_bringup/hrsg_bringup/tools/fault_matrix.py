@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from hrsg_bringup.orchestrator import GraphRunConfig, GraphRunResult, run_graph
+from hrsg_controller.safety import is_safe_action_mode
 from hrsg_core import names
 
 SCENARIO = "short_test"
@@ -143,7 +144,7 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
         previous: str | None = None
         for node, sample in kills:
             # the next kill waits for the sample AND for the previous victim to be back
-            # (its first output after the respawn), so the recoveries do not overlap
+            # (its first output after the respawn); the loop may still be recovering
             while th.is_alive():
                 with lock:
                     back = previous is None or any(
@@ -184,13 +185,15 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
 
 def _outage(run: FaultRun, kill: dict[str, Any]) -> None:
     """From the bag: longest gap between commands from the kill until the respawned node's
-    first output (+ 1 s), the commands sent meanwhile and their modes, and the first
-    command in the pre-kill mode after the node came back ("loop restored")."""
+    first output (+ 1 s), the commands sent meanwhile and their modes, and the first command
+    in the pre-kill mode after the node came back ("loop restored"). The pre-kill mode is the
+    last normal one (the inner controller's, not a safe action): a kill can come while the loop
+    still recovers from the previous one."""
     log = sorted(run.command_log)
     t0 = kill["wall"]
     back = kill.get("node_output_s")
     t1 = t0 + (back if back is not None else 30.0)
-    before = [c for c in log if c[0] < t0]
+    before = [c for c in log if c[0] < t0 and not is_safe_action_mode(c[3])]
     mode0 = before[-1][3] if before else ""
     times = [t0] + [c[0] for c in log if t0 <= c[0] <= t1 + 1.0]
     kill["max_command_gap_s"] = (max(b - a for a, b in zip(times, times[1:]))
@@ -473,10 +476,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{1e3 / a.rate:.0f} ms), respawn delay 0.5 s; u_max {u_max_kg_s():g} kg/s; "
             f"{os.cpu_count()} CPUs; matrix produced in {time.monotonic() - t0:.0f} s. "
             "Times are wall-clock seconds from the SIGKILL (sent by the "
-            "matrix; each kill waits until the previous victim is back): *next output* = the "
+            "matrix; each kill waits until the previous victim is back, i.e. has published "
+            "again): *next output* = the "
             "respawned node's first message on its output topic (its Python + torch + rclpy "
             "start on 2 shared CPUs, DDS discovery, checkpoint resume); *first command in the "
-            "pre-kill mode* = the loop back in normal operation; *longest command gap* = the "
+            "pre-kill mode* = the loop back in normal operation (the pre-kill mode is the last "
+            "inner-controller mode before the kill, not a safe action: \"back\" is the "
+            "victim's first output, and the loop may still be recovering from it when the "
+            "next kill comes); *longest command gap* = the "
             "longest time without any valve command meanwhile (the controller's stale-input "
             "safe action keeps commanding while the observer or PINN is away; the plant holds "
             "the last command). Invalid = NaN, < 0 or > u_max among the commands in the "
