@@ -142,6 +142,16 @@ def _wait_gone(pids: dict[str, int], timeout_s: float) -> dict[str, int]:
     return alive
 
 
+def _proc_state(pid: int) -> str:
+    """State, wait channel and last output of a live process, for a failure message."""
+    try:
+        state = Path(f"/proc/{pid}/status").read_text().splitlines()[2]
+        wchan = Path(f"/proc/{pid}/wchan").read_text()
+    except OSError as exc:
+        return f"pid {pid}: {exc}"
+    return f"pid {pid}: {state}, wchan {wchan}"
+
+
 def test_killed_orchestrator_leaves_no_orphans() -> None:
     """SIGKILL cannot be handled: the kernel's parent-death signal stops the nodes anyway."""
     with lease() as dom:
@@ -154,6 +164,7 @@ def test_killed_orchestrator_leaves_no_orphans() -> None:
             run.proc.kill()
             run.proc.wait(timeout=10.0)
             alive = _wait_gone(pids, 20.0)
+            where = {name: _proc_state(pid) for name, pid in alive.items()}
         finally:
             run.stop()
-    assert alive == {}, alive
+    assert alive == {}, f"{where}\n" + "\n".join(run.lines[-30:])
