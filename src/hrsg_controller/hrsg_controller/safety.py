@@ -91,6 +91,7 @@ def is_safe_action_mode(mode: str) -> bool:
     ``hold:measurement-stale``), False for the inner controller's (``smc``, ``smc:phi0-...``)."""
     return mode.split(":", 1)[0] in SAFE_ACTIONS
 
+
 @dataclass(frozen=True)
 class SafetyConfig(ParamTable, node=NODE_NAME, prefix=SAFETY_PREFIX, checked=True):
     """The controller's ``safety`` sub-mapping (config/safety.yaml)."""

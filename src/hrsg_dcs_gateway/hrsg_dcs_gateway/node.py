@@ -282,10 +282,9 @@ class GatewayNode(ShellNode):
         return sorted(n for n, (t, _) in self._errors.items()
                       if mono - t <= 2.0 * self._period + 1.0)
 
-    def _log_health(self, level: int) -> None:
-        """Log the advisory health level with its causes (nodes in ERROR with their message,
+    def _log_health(self, level: int, nodes: list[str]) -> None:
+        """Log the advisory health level with its causes (``nodes`` in ERROR with their message,
         invalid tags, the valve verdict) whenever the level or the set of causes changes."""
-        nodes = self._recent_errors()
         valve = self._valve
         verdict = (f"valve {valve.fault_class} ({Level(valve.level).name})"
                    if valve is not None and valve.level > 0 else "")
@@ -303,9 +302,10 @@ class GatewayNode(ShellNode):
         assert self.bridge is not None
         adv = self.tags.advisory
         valve = self._valve
-        level = advisory_health(bool(self._recent_errors()), bool(self._bad),
+        errors = self._recent_errors()
+        level = advisory_health(bool(errors), bool(self._bad),
                                 None if valve is None else valve.level)
-        self._log_health(level)
+        self._log_health(level, errors)
         values = {"valve_recommendation": adv["valve_recommendation"].from_ours(self._cmd_u),
                   "phi_hat": self._phi_hat, "x2_hat": self._x2_hat, "health": level}
         if "valve_class" in adv:
