@@ -7,8 +7,8 @@ import math
 import pytest
 
 from hrsg_bringup.tools.valve_study import SJStiction
-from hrsg_controller import base
 from hrsg_controller.factory import load_controller_params, make_controller
+from hrsg_core import shaping
 from hrsg_core.config import ConfigError
 from hrsg_core.params import flatten
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
@@ -19,18 +19,18 @@ NOM = CFG.nominal
 
 
 def test_gap_play_and_lowpass_by_hand() -> None:
-    assert base.gap(0.04, 0.05) == 0.0 and base.gap(-0.05, 0.05) == 0.0
-    assert base.gap(0.25, 0.05) == pytest.approx(0.2) and base.gap(-0.25, 0.05) == -0.2
-    assert base.gap(0.3, 0.0) == 0.3
-    assert base.play(2.0, None, 0.5) == 2.0            # first sample passes
-    assert base.play(2.25, 2.0, 0.5) == 2.0            # inside the band: held
-    assert base.play(3.0, 2.0, 0.5) == 2.5             # leaves it: follows at the band
-    assert base.play(1.0, 2.5, 0.5) == 1.5
-    assert base.play(7.0, 2.0, 0.0) == 7.0
+    assert shaping.gap(0.04, 0.05) == 0.0 and shaping.gap(-0.05, 0.05) == 0.0
+    assert shaping.gap(0.25, 0.05) == pytest.approx(0.2) and shaping.gap(-0.25, 0.05) == -0.2
+    assert shaping.gap(0.3, 0.0) == 0.3
+    assert shaping.play(2.0, None, 0.5) == 2.0            # first sample passes
+    assert shaping.play(2.25, 2.0, 0.5) == 2.0            # inside the band: held
+    assert shaping.play(3.0, 2.0, 0.5) == 2.5             # leaves it: follows at the band
+    assert shaping.play(1.0, 2.5, 0.5) == 1.5
+    assert shaping.play(7.0, 2.0, 0.0) == 7.0
     a = 1.0 - math.exp(-1.0 / 10.0)
-    assert base.lowpass(None, 5.0, 1.0, 10.0) == 5.0
-    assert base.lowpass(0.0, 1.0, 1.0, 10.0) == pytest.approx(a)
-    assert base.lowpass(0.0, 1.0, 1.0, 0.0) == 1.0
+    assert shaping.lowpass(None, 5.0, 1.0, 10.0) == 5.0
+    assert shaping.lowpass(0.0, 1.0, 1.0, 10.0) == pytest.approx(a)
+    assert shaping.lowpass(0.0, 1.0, 1.0, 0.0) == 1.0
 
 
 def test_sj_stiction_sticks_slips_and_jumps_by_hand() -> None:

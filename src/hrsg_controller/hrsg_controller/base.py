@@ -22,16 +22,18 @@ so the controller's anti-windup sees what the valve will really do. ``saturated`
 either limit acted.
 
 Valve-friendly shaping shared by the default SMC and ``pi-ff`` (docs/method-notes.md, "Valve
-duty"): :func:`lowpass` (first-order filter, exact discretisation), :func:`play` (a play
-operator, for the feedforward: open loop, so it cannot limit-cycle) and :func:`gap` (gap
-action, a dead zone on the control error).
+duty"): :class:`FeedforwardShaper` (a play operator, then a first-order filter, on the model
+feedforward: open loop, so it cannot limit-cycle); the filter, play operator and gap action
+themselves are :mod:`hrsg_core.shaping`.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
+from hrsg_core.shaping import lowpass, play
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ValveParams
 
@@ -99,37 +101,26 @@ class ValveOutput:
         return Limited(u, at_max, at_min, saturated)
 
 
-def lowpass(prev: float | None, x: float, dt_s: float, tau_s: float) -> float:
-    """One step of the first-order filter ``y += (1 - exp(-dt/tau)) (x - y)``; ``x`` itself when
-    ``tau_s <= 0``, at the first sample (``prev`` None) or when ``prev`` is not finite."""
-    if tau_s <= 0.0 or prev is None or not math.isfinite(prev):
-        return x
-    return prev + (1.0 - math.exp(-dt_s / tau_s)) * (x - prev)
+class FeedforwardShaper:
+    """The model feedforward as the law uses it: ``lowpass(play(v_ff, band_kg_s), tau_s)``
+    (:func:`~hrsg_core.shaping.play`, :func:`~hrsg_core.shaping.lowpass`), with its state."""
 
+    def __init__(self, band_kg_s: float, tau_s: float) -> None:
+        self.band_kg_s, self.tau_s = float(band_kg_s), float(tau_s)
+        self.raw: float | None = None
+        self.out: float | None = None
 
-def play(x: float, held: float | None, band: float) -> float:
-    """Play operator (backlash) of half-width ``band`` on a signal: the output ``held`` stays
-    while |x - held| <= band, then follows x at the distance band. ``x`` itself when
-    ``band <= 0``, at the first sample (``held`` None) or for non-finite values."""
-    if band <= 0.0 or held is None or not (math.isfinite(held) and math.isfinite(x)):
-        return x
-    if x > held + band:
-        return x - band
-    if x < held - band:
-        return x + band
-    return held
+    def step(self, v_ff_kg_s: float, dt_s: float) -> float:
+        """The shaped feedforward of this sample, kg/s."""
+        self.raw = play(v_ff_kg_s, self.raw, self.band_kg_s)
+        self.out = lowpass(self.out, self.raw, dt_s, self.tau_s)
+        return self.out
 
+    def state_dict(self) -> dict[str, float | None]:
+        return {"ff": self.out, "ff_raw": self.raw}
 
-def gap(e: float, gap_c: float) -> float:
-    """Gap action (a dead zone) on a control error: 0 within +-gap_c, else e minus the gap
-    (continuous, slope 1 outside); ``gap_c <= 0``: e."""
-    if gap_c <= 0.0:
-        return e
-    if e > gap_c:
-        return e - gap_c
-    if e < -gap_c:
-        return e + gap_c
-    return 0.0
+    def load_state_dict(self, d: Mapping[str, Any]) -> None:
+        self.out, self.raw = d.get("ff"), d.get("ff_raw")
 
 
 def initial_command(meas: Measurement, u_init_kg_s: float | None, u_max_kg_s: float) -> float:

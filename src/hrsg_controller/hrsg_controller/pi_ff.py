@@ -8,7 +8,8 @@ filtered; gains Kc, Ti of the SIMC-tuned ``pi``, :func:`hrsg_controller.pid.simc
     v_ff = lowpass(play(max(0, spray_for_setpoint(x1_ref, d1..d5, d7; d6 = 0)),
                         feedforward_band_kg_s), feedforward_tau_s)
            (the default SMC's feedforward: the steady effective spray eq. 2 needs at the setpoint)
-    eg   = gap(e, gap_c)    (gap action: 0 within +-gap_c, e -+ gap_c outside; base.gap)
+    eg   = gap(e, gap_c)    (gap action: 0 within +-gap_c, e -+ gap_c outside;
+           hrsg_core.shaping.gap)
     v    = v_ff + Kc eg + I
     u    = v / D,   D = 1 (pi-ff) or 1 - phi_hat + eps (pi-ff-ftc)       then valve_output(u)
     I   <- I + Kc dt / Ti eg  unless the valve is at (or rate-limited toward) its upper limit and
@@ -37,6 +38,7 @@ from hrsg_controller import base
 from hrsg_controller.pid import PiConfig, PidGains, identify_process, simc_pi
 from hrsg_core.names import CONTROLLER_PI_FF_FTC
 from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.shaping import gap, lowpass
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelConfig, ModelParams, spray_for_setpoint_kg_s
 
@@ -98,8 +100,8 @@ class PiFeedforward:
         self.integral_kg_s = 0.0
         self.output.reset(u_init_kg_s)
         self._xf: float | None = None
-        self._ff: float | None = None
-        self._ff_raw: float | None = None
+        self._ff = base.FeedforwardShaper(self.ff_cfg.feedforward_band_kg_s,
+                                          self.ff_cfg.feedforward_tau_s)
         self._phi_used = 0.0
 
     def _denominator(self, fault: base.FaultInput) -> float:
@@ -115,10 +117,7 @@ class PiFeedforward:
         """One sample of the law; ``phi_hat`` is used by pi-ff-ftc only."""
         denom = self._denominator(phi_hat)
         phi_used = self._phi_used if self.compensate else 0.0
-        self._ff_raw = base.play(steady_feedforward_kg_s(self.model, x1_ref_c, meas.d),
-                                 self._ff_raw, self.ff_cfg.feedforward_band_kg_s)
-        v_ff = self._ff = base.lowpass(self._ff, self._ff_raw, meas.dt_s,
-                                       self.ff_cfg.feedforward_tau_s)
+        v_ff = self._ff.step(steady_feedforward_kg_s(self.model, x1_ref_c, meas.d), meas.dt_s)
         if not self._started:
             u0 = base.initial_command(meas, self._u_init, self.output.u_max_kg_s)
             self.integral_kg_s = u0 * denom - v_ff
@@ -132,11 +131,8 @@ class PiFeedforward:
             self.gains, self._gains_dt = self._gains_of(dt), dt
         g = self.gains
         assert g is not None
-        tau = self.cfg.filter_tau_s
-        xf = x if self._xf is None or tau <= 0.0 else (
-            self._xf + (1.0 - math.exp(-dt / tau)) * (x - self._xf))
-        self._xf = xf
-        e = base.gap(xf - x1_ref_c, self.ff_cfg.gap_c)
+        xf = self._xf = lowpass(self._xf, x, dt, self.cfg.filter_tau_s)
+        e = gap(xf - x1_ref_c, self.ff_cfg.gap_c)
         v = v_ff + g.kc_kg_s_per_c * e + self.integral_kg_s
         u = v / denom
         lim = self.output.limit(u, meas)
@@ -148,8 +144,8 @@ class PiFeedforward:
 
     def state_dict(self) -> dict[str, Any]:
         return {"integral_kg_s": self.integral_kg_s, "xf": self._xf, "phi_used": self._phi_used,
-                "last_u_kg_s": self.output.last_u_kg_s, "started": self._started,
-                "ff": self._ff, "ff_raw": self._ff_raw}
+                "last_u_kg_s": self.output.last_u_kg_s,
+                "started": self._started} | self._ff.state_dict()
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
         self.integral_kg_s = float(d["integral_kg_s"])
@@ -157,7 +153,7 @@ class PiFeedforward:
         self._phi_used = float(d["phi_used"])
         self.output.last_u_kg_s = float(d["last_u_kg_s"])
         self._started = bool(d["started"])
-        self._ff, self._ff_raw = d.get("ff"), d.get("ff_raw")
+        self._ff.load_state_dict(d)
 
 
 def make_pi_ff(name: str, pi_cfg: PiConfig, ff_cfg: PiFfConfig, model_cfg: ModelConfig,

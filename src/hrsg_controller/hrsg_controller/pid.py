@@ -57,6 +57,7 @@ from hrsg_controller.base import (
 from hrsg_core.names import CONTROLLER_PI, CONTROLLER_PID
 from hrsg_core.params import flatten
 from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.shaping import lowpass
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import (
     ModelConfig,
@@ -308,10 +309,7 @@ class PidController:
             self.gains, self._gains_dt = self._gains_of(dt), dt
         g = self.gains
         assert g is not None      # set just above
-        if self._xf is None or self.filter_tau_s <= 0.0:
-            xf = x
-        else:
-            xf = self._xf + (1.0 - math.exp(-dt / self.filter_tau_s)) * (x - self._xf)
+        xf = lowpass(self._xf, x, dt, self.filter_tau_s)
         self._xf_prev, self._xf = self._xf, xf
         e = xf - x1_ref_c
         deriv = 0.0

@@ -66,17 +66,16 @@ from typing import Any
 
 from hrsg_controller.base import (
     FaultInput,
+    FeedforwardShaper,
     ValveOutput,
-    gap,
     initial_command,
-    lowpass,
     make_command,
     phi_of,
-    play,
     x1_for_control,
 )
 from hrsg_core.names import CONTROLLER_NOFAULT, CONTROLLER_ORACLE, FORMULATIONS, SMC_VARIANTS
 from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.shaping import gap, lowpass, play
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
 
@@ -179,8 +178,8 @@ class OneSidedSmc:
         self.last_v_sw_kg_s = 0.0
         self._x1f: float | None = None
         self._e1_ms: float | None = None
-        self._ff: float | None = None
-        self._ff_raw: float | None = None
+        self._ff = FeedforwardShaper(self.default.feedforward_band_kg_s,
+                                     self.default.feedforward_tau_s)
 
     def _phi(self, phi_hat: float) -> float:
         if self.name == CONTROLLER_NOFAULT:
@@ -239,9 +238,7 @@ class OneSidedSmc:
             rate = r if math.isfinite(r) else 0.0
         s = e + c.tau_s_s * rate
         v_sw = c.k_kg_s * min(1.0, (s - gap_c) / c.delta_c) if s > gap_c else 0.0
-        self._ff_raw = play(self._feedforward(x1_ref_c, meas), self._ff_raw,
-                            c.feedforward_band_kg_s)
-        v_ff = self._ff = lowpass(self._ff, self._ff_raw, dt, c.feedforward_tau_s)
+        v_ff = self._ff.step(self._feedforward(x1_ref_c, meas), dt)
         denom = 1.0 - phi + c.eps
         v_eq = max(0.0, v_ff + self.z_kg_s)
         u = (v_eq + v_sw) / denom
@@ -272,13 +269,13 @@ class OneSidedSmc:
     def state_dict(self) -> dict[str, Any]:
         return {"z_kg_s": self.z_kg_s, "phi_used": self._phi_used,
                 "last_u_kg_s": self.output.last_u_kg_s, "started": self._started,
-                "x1f": self._x1f, "ff": self._ff, "ff_raw": self._ff_raw,
-                "e1_ms": self._e1_ms}
+                "x1f": self._x1f, "e1_ms": self._e1_ms} | self._ff.state_dict()
 
     def load_state_dict(self, d: Mapping[str, Any]) -> None:
         self.z_kg_s = float(d["z_kg_s"])
         self._phi_used = float(d["phi_used"])
         self.output.last_u_kg_s = float(d["last_u_kg_s"])
         self._started = bool(d["started"])
-        self._x1f, self._ff, self._ff_raw = d.get("x1f"), d.get("ff"), d.get("ff_raw")
+        self._x1f = d.get("x1f")
+        self._ff.load_state_dict(d)
         self._e1_ms = d.get("e1_ms")

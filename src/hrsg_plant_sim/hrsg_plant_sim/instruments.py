@@ -27,6 +27,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hrsg_core.shaping import play
+
 
 def quantise(x: float, step: float) -> float:
     """``x`` rounded to the nearest multiple of ``step`` (``step`` 0: ``x`` unchanged)."""
@@ -57,10 +59,7 @@ class Backlash:
         self.y = float(y0)
 
     def step(self, u: float) -> float:
-        if u - self.y > self.half:
-            self.y = u - self.half
-        elif self.y - u > self.half:
-            self.y = u + self.half
+        self.y = play(u, self.y, self.half)
         return self.y
 
 
