@@ -1,7 +1,8 @@
-"""Two independent bag readers, and the check that they agree.
+"""Bag readers: the streaming :func:`messages`, two whole-bag readers and their agreement check.
 
-:func:`read_bag_rosbags` uses ``rosbags`` with a typestore built from the bag's own schemas;
-:func:`read_bag_mcap` uses ``mcap`` + ``mcap_ros2``'s decoder (CRCs checked). Both return, per
+:func:`messages` yields ``(topic, BagMessage)`` in log-time order, one MCAP chunk at a time
+(memory flat in bag length; CRCs checked). :func:`read_bag_mcap` (``mcap`` + ``mcap_ros2``)
+and :func:`read_bag_rosbags` (``rosbags``, a typestore from the bag's own schemas) return, per
 topic, a list of :class:`BagMessage` with fields as plain dicts/lists/scalars. A bag that is
 cut short, corrupt, or has an hrsg topic of another type raises :class:`BagError` with one
 line naming the file and the fault (for a cut-short file: the recover command), never a
@@ -151,10 +152,27 @@ def read_bag_rosbags(bag_dir: str | Path,
     return out
 
 
-def read_bag_mcap(bag_dir: str | Path,
-                  topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
-    """Read a bag's MCAP with ``mcap`` + ``mcap_ros2.decoder`` (CRCs checked)."""
-    path, wanted, out = _start(bag_dir, topics)
+def _time_bound(name: str, value: int | None) -> int | None:
+    """A log-time bound in ns (None: open); raises ValueError for anything else."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{name}={value!r}: a log time must be an int of ns >= 0 or None")
+    return value
+
+
+def messages(bag_dir: str | Path, topics: Iterable[str] | None = None,
+             start: int | None = None, stop: int | None = None
+             ) -> Iterator[tuple[str, BagMessage]]:
+    """``(topic, message)`` of a bag in log-time order, decoded one chunk at a time.
+
+    ``topics``: the topics to yield (None: all); ``start`` (inclusive) and ``stop``
+    (exclusive): log-time bounds in ns (None: open). Every channel's type is checked before
+    the first message. Raises :class:`BagError` for a damaged bag, ValueError for a bad bound.
+    """
+    lo, hi = _time_bound("start", start), _time_bound("stop", stop)
+    path = _checked(bag_dir)
+    wanted = sorted(frozenset(topics)) if topics is not None else None
     with _reading(bag_dir, path), open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
@@ -163,12 +181,21 @@ def read_bag_mcap(bag_dir: str | Path,
         for ch in summary.channels.values():
             schema = summary.schemas.get(ch.schema_id)
             check_topic_type(path, ch.topic, schema.name if schema else "")
-            if wanted is None or ch.topic in wanted:
-                out.setdefault(ch.topic, [])
         for _schema, channel, message, decoded in reader.iter_decoded_messages(
-                topics=sorted(wanted) if wanted is not None else None):
-            out.setdefault(channel.topic, []).append(
-                BagMessage(int(message.log_time), int(message.publish_time), to_plain(decoded)))
+                topics=wanted, starting_at=lo, ending_before=hi):
+            yield channel.topic, BagMessage(int(message.log_time), int(message.publish_time),
+                                            to_plain(decoded))
+
+
+def read_bag_mcap(bag_dir: str | Path,
+                  topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
+    """The whole bag (or ``topics`` of it) in memory, per topic, read by :func:`messages`;
+    every asked-for topic the bag has is a key, also one without messages."""
+    wanted = frozenset(topics) if topics is not None else None
+    out: dict[str, list[BagMessage]] = {
+        topic: [] for topic in bag_topic_types(bag_dir) if wanted is None or topic in wanted}
+    for topic, msg in messages(bag_dir, topics=wanted):
+        out.setdefault(topic, []).append(msg)
     return out
 
 

@@ -1,8 +1,8 @@
 """Bag replay source: :class:`BagSource` (a rosbag2 MCAP directory) and :func:`open_source`.
 
-Recorded messages are converted by the graph's own :mod:`hrsg_ros.convert` ``*_from_msg``
-functions (through :func:`~hrsg_ros.convert.message_view`), so a replay reads exactly what the
-nodes published.
+The bag is streamed (:func:`hrsg_bags.reader.messages`) and each recorded message converted by
+the graph's own :mod:`hrsg_ros.convert` ``*_from_msg`` functions (through
+:func:`~hrsg_ros.convert.message_view`), so a replay reads exactly what the nodes published.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Any
 from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
 from hrsg_bags.provenance import data_label, is_synthetic
-from hrsg_bags.reader import BagMessage, read_bag_mcap
+from hrsg_bags.reader import messages
 from hrsg_core.names import (
     TOPIC_COMMAND,
     TOPIC_FAULT,
@@ -22,19 +22,19 @@ from hrsg_core.names import (
     TOPIC_STATE,
     TOPIC_TRUTH,
 )
-from hrsg_core.signals import SOURCE_BAG, SOURCE_SIMULATOR
+from hrsg_core.signals import SOURCE_BAG, SOURCE_SIMULATOR, Measurement
 from hrsg_replay.csv_source import open_csv_source
 from hrsg_replay.sources import RecordedSource, SampleKeeper
 from hrsg_ros import convert
 
 
-def _by_index(messages: list[BagMessage], conv: Callable[[Any], Any]) -> dict[int, Any]:
-    """sample_index -> converted signal (a later message with the same index wins)."""
-    out: dict[int, Any] = {}
-    for m in messages:
-        sig = conv(convert.message_view(m.fields))
-        out[int(sig.sample_index)] = sig
-    return out
+#: Recorded signals attached to a measurement by ``sample_index``, and their converters.
+_ATTACHED: dict[str, Callable[[Any], Any]] = {
+    TOPIC_TRUTH: convert.truth_from_msg,
+    TOPIC_STATE: convert.state_from_msg,
+    TOPIC_FAULT: convert.fault_from_msg,
+    TOPIC_COMMAND: convert.command_from_msg,
+}
 
 
 class BagSource(RecordedSource):
@@ -55,19 +55,24 @@ class BagSource(RecordedSource):
         self.bag_dir = Path(bag_dir)
         self.metadata = read_metadata(self.bag_dir)
         self.custom_data: dict[str, str] = dict(self.metadata.get("custom_data") or {})
-        topics = (TOPIC_MEASUREMENT, TOPIC_TRUTH, TOPIC_STATE, TOPIC_FAULT, TOPIC_COMMAND)
-        data = read_bag_mcap(self.bag_dir, topics=topics)
-        meas_msgs = data.get(TOPIC_MEASUREMENT) or []
-        if not meas_msgs:
+        topics = (TOPIC_MEASUREMENT, *_ATTACHED)
+        # topic -> sample_index -> signal (a later message with the same index wins)
+        by_index: dict[str, dict[int, Any]] = {topic: {} for topic in _ATTACHED}
+        meas_list: list[Measurement] = []
+        for topic, msg in messages(self.bag_dir, topics=topics):
+            view = convert.message_view(msg.fields)
+            if topic == TOPIC_MEASUREMENT:
+                meas_list.append(convert.measurement_from_msg(view))
+            else:
+                sig = _ATTACHED[topic](view)
+                by_index[topic][int(sig.sample_index)] = sig
+        if not meas_list:
             raise BagError(f"{self.bag_dir}: no {TOPIC_MEASUREMENT} messages to replay")
-        self.topics_present = sorted(t for t in topics if data.get(t))
-        truths = _by_index(data.get(TOPIC_TRUTH) or [], convert.truth_from_msg)
-        states = _by_index(data.get(TOPIC_STATE) or [], convert.state_from_msg)
-        faults = _by_index(data.get(TOPIC_FAULT) or [], convert.fault_from_msg)
-        commands = _by_index(data.get(TOPIC_COMMAND) or [], convert.command_from_msg)
-        measurements = sorted(
-            (convert.measurement_from_msg(convert.message_view(m.fields)) for m in meas_msgs),
-            key=lambda m: m.sample_index)
+        self.topics_present = sorted(t for t in topics
+                                     if (meas_list if t == TOPIC_MEASUREMENT else by_index[t]))
+        truths, states = by_index[TOPIC_TRUTH], by_index[TOPIC_STATE]
+        faults, commands = by_index[TOPIC_FAULT], by_index[TOPIC_COMMAND]
+        measurements = sorted(meas_list, key=lambda m: m.sample_index)
         keeper = SampleKeeper(self.source_code, max_samples, validation_file)
         last_kept_src: int | None = None
         for meas in measurements:

@@ -2,8 +2,8 @@
 
 As a process::
 
-    python -m hrsg_bags.recorder --out DIR --all-hrsg
-    python -m hrsg_bags.recorder --out DIR --topics /hrsg/measurement /my/topic:std_msgs/msg/Float64
+    python -m hrsg_recorder.recorder --out DIR --all-hrsg
+    python -m hrsg_recorder.recorder --out DIR --topics /hrsg/measurement /my/topic:std_msgs/msg/Float64
 
 As a class inside another rclpy process: ``BagRecorder(node, DIR, {topic: type}).start()``,
 spin the node, then ``close()``.
@@ -241,7 +241,7 @@ def command(out: str | Path, topics: Sequence[str], *,
     :data:`hrsg_core.names.NODE_RECORDER`): bag ``out``, ``topics``, provenance
     ``custom_data``, ``expected_samples`` (:func:`hrsg_bags.provenance.recorder_args`) and,
     with ``report_links``, its matched publishers on /diagnostics."""
-    return [sys.executable, "-m", "hrsg_bags.recorder", "--out", str(out),
+    return [sys.executable, "-m", "hrsg_recorder.recorder", "--out", str(out),
             "--node-name", names.NODE_RECORDER, "--managed",
             *(["--report-links"] if report_links else []),
             *provenance.recorder_args(custom_data or {}, expected_samples), "--topics", *topics]
@@ -331,14 +331,14 @@ class RecorderNode(ShellNode):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m hrsg_bags.recorder`` (``--managed``: wait for the lifecycle
+    """Entry point of ``python -m hrsg_recorder.recorder`` (``--managed``: wait for the lifecycle
     manager; default: configure and activate at once)."""
     from rclpy.executors import SingleThreadedExecutor
 
     from hrsg_ros.entry import own_args, run_node
 
     all_args = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog="python -m hrsg_bags.recorder",
+    parser = argparse.ArgumentParser(prog="python -m hrsg_recorder.recorder",
                                      description="record topics into a rosbag2 (MCAP) directory")
     parser.add_argument("--out", required=True, help="bag directory to create (must not exist)")
     parser.add_argument("--topics", nargs="*", default=[],
