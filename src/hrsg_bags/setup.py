@@ -14,7 +14,6 @@ setup(
     zip_safe=True,
     maintainer="hrsg-ftc maintainers",
     maintainer_email="maintainers@hrsg-ftc.dev",
-    description="rosbag2 MCAP bags: writer, readers, recovery, provenance, recorder node.",
+    description="rosbag2 MCAP bags: writer, readers, recovery, provenance (no rclpy).",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["recorder = hrsg_bags.recorder:main"]},
 )

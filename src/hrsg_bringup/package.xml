@@ -16,6 +16,7 @@
   <exec_depend>hrsg_pinn</exec_depend>
   <exec_depend>hrsg_controller</exec_depend>
   <exec_depend>hrsg_bags</exec_depend>
+  <exec_depend>hrsg_recorder</exec_depend>
   <exec_depend>hrsg_harness</exec_depend>
   <exec_depend>hrsg_replay</exec_depend>
   <exec_depend>hrsg_sweep</exec_depend>

@@ -89,7 +89,7 @@ def test_every_node_answers_get_state_and_the_controller_hands_back(tmp_path: Pa
             "--max-samples", "20", "--pace", names.TOPIC_STATE, "--ros-args",
             *[a for f in files for a in ("--params-file", str(f))]], env, echo=lines.append))
         session.add(ManagedProcess(RECORDER, [
-            sys.executable, "-m", "hrsg_bags.recorder", "--out", str(tmp_path / "bag"),
+            sys.executable, "-m", "hrsg_recorder.recorder", "--out", str(tmp_path / "bag"),
             "--managed", "--topics", names.TOPIC_COMMAND], env, echo=lines.append), last=True)
         session.launch()
         every = [*NODE_MODULES, PLAYER, RECORDER]

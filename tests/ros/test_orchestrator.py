@@ -76,7 +76,8 @@ class HrsgRun:
 
 
 def test_ctrl_c_stops_every_child_and_leaves_a_readable_bag(tmp_path: Path) -> None:
-    from hrsg_bags import read_bag_rosbags, read_metadata
+    from hrsg_bags.metadata import read_metadata
+    from hrsg_bags.reader import read_bag_rosbags
 
     bag = tmp_path / "bag"
     with lease() as dom:

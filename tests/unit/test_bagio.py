@@ -10,7 +10,13 @@ import yaml
 from mcap.reader import make_reader
 from rosgraph_msgs.msg import Clock
 
-import hrsg_bags as bags
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.reader import read_bag_mcap, read_bag_rosbags, readers_agree, ros_message_to_dict
+from hrsg_bags.recover import recover
+from hrsg_bags.schemas import OfferedQos, TopicSpec, interface_file, message_definition, qos_profiles_from_yaml, qos_profiles_to_yaml, stamp_field, type_description_hash
+from hrsg_bags.writer import BagWriter
+from hrsg_recorder.offline import write_bag
 from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, ValveCommand
 
 
@@ -57,39 +63,39 @@ def test_write_bag_reads_back_identically_with_both_readers(tmp_path: Path) -> N
     meas = [_measurement(k) for k in range(20)]
     cmds = [(5_000 + k, _command(k)) for k in range(20)]       # explicit log times
     clock = [Clock(clock=_measurement(k).header.stamp) for k in range(3)]
-    summary = bags.write_bag(bag, {"/hrsg/measurement": meas, "/hrsg/valve_command": cmds,
+    summary = write_bag(bag, {"/hrsg/measurement": meas, "/hrsg/valve_command": cmds,
                                     "/clock": clock, "/hrsg/truth": []}, chunk_size_bytes=1024)
     assert summary.message_count == 43
     assert summary.topic_counts == {"/hrsg/measurement": 20, "/hrsg/valve_command": 20,
                                     "/clock": 3, "/hrsg/truth": 0}
-    for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+    for read in (read_bag_rosbags, read_bag_mcap):
         got = read(bag)
         assert set(got) == {"/hrsg/measurement", "/hrsg/valve_command", "/clock", "/hrsg/truth"}
         assert got["/hrsg/truth"] == []
         for k, m in enumerate(got["/hrsg/measurement"]):
-            assert _same(m.fields, bags.ros_message_to_dict(meas[k]))
+            assert _same(m.fields, ros_message_to_dict(meas[k]))
             assert m.log_time_ns == (100 + k) * 1_000_000_000 + 250_000_000   # default: stamp
         for k, m in enumerate(got["/hrsg/valve_command"]):
-            assert _same(m.fields, bags.ros_message_to_dict(cmds[k][1]))
+            assert _same(m.fields, ros_message_to_dict(cmds[k][1]))
             assert m.log_time_ns == 5_000 + k
         assert [m.fields["clock"]["sec"] for m in got["/clock"]] == [100, 101, 102]
-    mc = bags.read_bag_mcap(bag)
+    mc = read_bag_mcap(bag)
     # publish time = header stamp even where the log time was given explicitly
     assert [m.publish_time_ns for m in mc["/hrsg/valve_command"]] == \
         [(100 + k) * 1_000_000_000 for k in range(20)]
     with open(bag / "b_0.mcap", "rb") as f:
         s = make_reader(f).get_summary()
     assert s is not None and len(s.chunk_indexes) > 3, "small chunk size gives several chunks"
-    ok, text = bags.readers_agree(bag)
+    ok, text = readers_agree(bag)
     assert ok, text
 
 
 def test_metadata_is_rosbag2_version_9_jazzy(tmp_path: Path) -> None:
     bag = tmp_path / "m"
-    qos = bags.OfferedQos(history="keep_last", depth=7, reliability="best_effort",
+    qos = OfferedQos(history="keep_last", depth=7, reliability="best_effort",
                            durability="transient_local", deadline_ns=1_500_000_000)
-    bags.write_bag(bag, {"/hrsg/measurement": [_measurement(0), _measurement(5)]},
-                    qos={"/hrsg/measurement": [qos, bags.OfferedQos()]},
+    write_bag(bag, {"/hrsg/measurement": [_measurement(0), _measurement(5)]},
+                    qos={"/hrsg/measurement": [qos, OfferedQos()]},
                     custom_data={"scenario": "healthy"})
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
@@ -122,30 +128,30 @@ def test_metadata_is_rosbag2_version_9_jazzy(tmp_path: Path) -> None:
 
 
 def test_qos_yaml_round_trip_and_version_8_integers() -> None:
-    profiles = (bags.OfferedQos(), bags.OfferedQos(history="keep_all", reliability="best_effort"))
-    assert bags.qos_profiles_from_yaml(bags.qos_profiles_to_yaml(profiles)) == profiles
-    assert bags.qos_profiles_from_yaml("") == () and bags.qos_profiles_to_yaml(()) == "[]"
+    profiles = (OfferedQos(), OfferedQos(history="keep_all", reliability="best_effort"))
+    assert qos_profiles_from_yaml(qos_profiles_to_yaml(profiles)) == profiles
+    assert qos_profiles_from_yaml("") == () and qos_profiles_to_yaml(()) == "[]"
     v8 = ("- history: 1\n  depth: 10\n  reliability: 2\n  durability: 1\n"
           "  deadline: {sec: 0, nsec: 0}\n  lifespan: {sec: 0, nsec: 0}\n  liveliness: 1\n"
           "  liveliness_lease_duration: {sec: 0, nsec: 0}\n"
           "  avoid_ros_namespace_conventions: false")
-    (q,) = bags.qos_profiles_from_yaml(v8)
+    (q,) = qos_profiles_from_yaml(v8)
     assert (q.history, q.reliability, q.durability, q.liveliness) == \
         ("keep_last", "best_effort", "transient_local", "automatic")
 
 
 def test_message_definition_is_rosbag2_concatenation() -> None:
-    text = bags.message_definition("hrsg_msgs/msg/FaultEstimate")
-    own = bags.interface_file("hrsg_msgs/msg/FaultEstimate", ".msg").read_text()
-    header = bags.interface_file("std_msgs/msg/Header", ".msg").read_text()
-    time_msg = bags.interface_file("builtin_interfaces/msg/Time", ".msg").read_text()
+    text = message_definition("hrsg_msgs/msg/FaultEstimate")
+    own = interface_file("hrsg_msgs/msg/FaultEstimate", ".msg").read_text()
+    header = interface_file("std_msgs/msg/Header", ".msg").read_text()
+    time_msg = interface_file("builtin_interfaces/msg/Time", ".msg").read_text()
     sep = "=" * 80
     assert text == (own + f"\n{sep}\nMSG: std_msgs/Header\n" + header
                     + f"\n{sep}\nMSG: builtin_interfaces/Time\n" + time_msg)
-    assert bags.stamp_field(text) == "header"
-    assert bags.stamp_field(bags.message_definition("rosgraph_msgs/Clock")) == "time"
-    with pytest.raises(bags.BagError):
-        bags.message_definition("hrsg_msgs/msg/NoSuchType")
+    assert stamp_field(text) == "header"
+    assert stamp_field(message_definition("rosgraph_msgs/Clock")) == "time"
+    with pytest.raises(BagError):
+        message_definition("hrsg_msgs/msg/NoSuchType")
 
 
 @pytest.mark.parametrize("type_name", [
@@ -156,8 +162,8 @@ def test_schema_hash_from_bag_text_matches_rosidl(type_name: str) -> None:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(bags.message_definition(type_name), type_name))
-    assert store.hash_rihs01(type_name) == bags.type_description_hash(type_name)
+    store.register(get_types_from_msg(message_definition(type_name), type_name))
+    assert store.hash_rihs01(type_name) == type_description_hash(type_name)
 
 
 def test_readers_use_the_bags_own_schema(tmp_path: Path) -> None:
@@ -168,17 +174,17 @@ def test_readers_use_the_bags_own_schema(tmp_path: Path) -> None:
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(definition, "nowhere_msgs/msg/Reading"))
     cls = store.types["nowhere_msgs/msg/Reading"]
-    spec = bags.TopicSpec("/r", "nowhere_msgs/msg/Reading", definition, "RIHS01_" + "0" * 64)
+    spec = TopicSpec("/r", "nowhere_msgs/msg/Reading", definition, "RIHS01_" + "0" * 64)
     import numpy as np
 
-    with bags.BagWriter(tmp_path / "c") as w:
+    with BagWriter(tmp_path / "c") as w:
         w.add_topic(spec)
         for k in range(3):
             raw = store.serialize_cdr(cls(temperature_c=500.5 + k, tag=f"TI-{k}",
                                           counts=np.array([k, -k], dtype=np.int32)),
                                       "nowhere_msgs/msg/Reading")
             w.write("/r", raw, 10 + k)
-    for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+    for read in (read_bag_rosbags, read_bag_mcap):
         got = read(tmp_path / "c")["/r"]
         assert [m.fields for m in got] == [
             {"temperature_c": 500.5 + k, "tag": f"TI-{k}", "counts": [k, -k]} for k in range(3)]
@@ -198,7 +204,7 @@ def _write_reference(bag: Path, n: int, chunk_size: int) -> list[FaultEstimate]:
         f.excitation_kg_s = 2.0
         f.status = k % 4
         msgs.append(f)
-    bags.write_bag(bag, {"/hrsg/fault_estimate": msgs}, chunk_size_bytes=chunk_size)
+    write_bag(bag, {"/hrsg/fault_estimate": msgs}, chunk_size_bytes=chunk_size)
     return msgs
 
 
@@ -216,25 +222,25 @@ def test_recover_truncated_file_keeps_every_complete_chunk(tmp_path: Path) -> No
         bag = tmp_path / f"cut{i}"
         bag.mkdir()
         (bag / f"cut{i}_0.mcap").write_bytes(data[:cut])
-        report = bags.recover(bag)
+        report = recover(bag)
         complete = [t for e, t in ends if e <= cut]
         expected = [m for m in msgs if complete and
                     m.header.stamp.sec * 1_000_000_000 <= complete[-1]]
         assert report.complete_chunks == len(complete), cut
         assert report.messages_recovered == len(expected), cut
-        for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+        for read in (read_bag_rosbags, read_bag_mcap):
             got = read(bag).get("/hrsg/fault_estimate", [])
             assert len(got) == len(expected), (cut, read.__name__)
             for m, want in zip(got, expected):
-                assert _same(m.fields, bags.ros_message_to_dict(want))
-        meta = bags.read_metadata(bag)
+                assert _same(m.fields, ros_message_to_dict(want))
+        meta = read_metadata(bag)
         assert meta["message_count"] == len(expected)
         assert meta["custom_data"]["hrsg_recovered"] == "true"
         assert (bag / f"cut{i}_0.mcap.truncated").read_bytes() == data[:cut]
         if expected:
             tm = meta["topics_with_message_count"][0]["topic_metadata"]
-            assert tm["type_description_hash"] == bags.type_description_hash(tm["type"])
-            assert tm["offered_qos_profiles"] == [bags.OfferedQos().to_yaml_dict()]
+            assert tm["type_description_hash"] == type_description_hash(tm["type"])
+            assert tm["offered_qos_profiles"] == [OfferedQos().to_yaml_dict()]
 
 
 def test_recover_killed_writer_up_to_last_flushed_chunk(tmp_path: Path) -> None:
@@ -242,8 +248,8 @@ def test_recover_killed_writer_up_to_last_flushed_chunk(tmp_path: Path) -> None:
     from rclpy.serialization import serialize_message
 
     bag = tmp_path / "k"
-    w = bags.BagWriter(bag, chunk_size_bytes=10_000_000)
-    w.add_topic(bags.TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
+    w = BagWriter(bag, chunk_size_bytes=10_000_000)
+    w.add_topic(TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
     for k in range(7):
         w.write("/hrsg/measurement", serialize_message(_measurement(k)), 10 + k)
     w.flush_chunk()
@@ -252,16 +258,16 @@ def test_recover_killed_writer_up_to_last_flushed_chunk(tmp_path: Path) -> None:
     snapshot = (bag / "k_0.mcap").read_bytes()           # what a SIGKILL would leave on disk
     w.abort()
     (bag / "k_0.mcap").write_bytes(snapshot)
-    with pytest.raises(bags.BagError, match="metadata.yaml not found"):
-        bags.read_bag_rosbags(bag)
-    report = bags.recover(bag, keep_original=False)
+    with pytest.raises(BagError, match="metadata.yaml not found"):
+        read_bag_rosbags(bag)
+    report = recover(bag, keep_original=False)
     assert report.messages_recovered == 7 and report.complete_chunks == 1
     assert not list(bag.glob("*.truncated"))
-    for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+    for read in (read_bag_rosbags, read_bag_mcap):
         got = read(bag)["/hrsg/measurement"]
         assert [m.fields["sample_index"] for m in got] == list(range(7))
         assert [m.log_time_ns for m in got] == list(range(10, 17))
-    assert [m.publish_time_ns for m in bags.read_bag_mcap(bag)["/hrsg/measurement"]] == \
+    assert [m.publish_time_ns for m in read_bag_mcap(bag)["/hrsg/measurement"]] == \
         [(100 + k) * 1_000_000_000 + 250_000_000 for k in range(7)]
 
 
@@ -270,18 +276,18 @@ def test_chunks_closed_by_size_reach_the_disk_at_once(tmp_path: Path) -> None:
     from rclpy.serialization import serialize_message
 
     bag = tmp_path / "s"
-    w = bags.BagWriter(bag, chunk_size_bytes=1500)
-    w.add_topic(bags.TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
+    w = BagWriter(bag, chunk_size_bytes=1500)
+    w.add_topic(TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
     n = 40
     for k in range(n):
         w.write("/hrsg/measurement", serialize_message(_measurement(k)), 10 + k)
     snapshot = (bag / "s_0.mcap").read_bytes()           # the process "dies" here
     w.abort()
     (bag / "s_0.mcap").write_bytes(snapshot)
-    report = bags.recover(bag)
+    report = recover(bag)
     assert report.complete_chunks >= 3
     assert 3 * 10 <= report.messages_recovered < n, report.text()
-    for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+    for read in (read_bag_rosbags, read_bag_mcap):
         got = read(bag)["/hrsg/measurement"]
         assert [m.fields["sample_index"] for m in got] == list(range(report.messages_recovered))
 
@@ -298,12 +304,12 @@ def test_recover_stops_at_a_corrupt_chunk(tmp_path: Path) -> None:
     bag = tmp_path / "bad"
     bag.mkdir()
     (bag / "bad_0.mcap").write_bytes(bytes(bad))
-    report = bags.recover(bag)
+    report = recover(bag)
     assert report.complete_chunks == 2
     assert "CRC" in report.stop_reason.upper() or "crc" in report.stop_reason
     end_ns = chunks[1].message_end_time
     expected = [m for m in msgs if m.header.stamp.sec * 1_000_000_000 <= end_ns]
-    for read in (bags.read_bag_rosbags, bags.read_bag_mcap):
+    for read in (read_bag_rosbags, read_bag_mcap):
         assert len(read(bag)["/hrsg/fault_estimate"]) == len(expected)
 
 
@@ -311,27 +317,27 @@ def test_recover_leaves_complete_bags_and_rejects_non_mcap(tmp_path: Path) -> No
     ref = tmp_path / "ok"
     _write_reference(ref, 5, 4096)
     before = (ref / "ok_0.mcap").read_bytes()
-    assert bags.recover(ref).already_complete
+    assert recover(ref).already_complete
     assert (ref / "ok_0.mcap").read_bytes() == before
-    forced = bags.recover(ref, force=True)
+    forced = recover(ref, force=True)
     assert forced.messages_recovered == 5 and not forced.already_complete
     junk = tmp_path / "junk"
     junk.mkdir()
     (junk / "junk_0.mcap").write_bytes(b"not an mcap file at all")
-    with pytest.raises(bags.BagError, match="not an MCAP"):
-        bags.recover(junk)
-    with pytest.raises(bags.BagError):
-        bags.recover(tmp_path / "missing")
+    with pytest.raises(BagError, match="not an MCAP"):
+        recover(junk)
+    with pytest.raises(BagError):
+        recover(tmp_path / "missing")
 
 
 def test_writer_refuses_to_overwrite_and_rejects_unknown_topics(tmp_path: Path) -> None:
-    bags.write_bag(tmp_path / "x", {"/hrsg/measurement": [_measurement(1)]})
-    with pytest.raises(bags.BagError, match="exists"):
-        bags.write_bag(tmp_path / "x", {"/hrsg/measurement": [_measurement(1)]})
-    with pytest.raises(bags.BagError, match="type unknown"):
-        bags.write_bag(tmp_path / "y", {"/not/known": []})
-    with bags.BagWriter(tmp_path / "z") as w:
-        with pytest.raises(bags.BagError, match="not added"):
+    write_bag(tmp_path / "x", {"/hrsg/measurement": [_measurement(1)]})
+    with pytest.raises(BagError, match="exists"):
+        write_bag(tmp_path / "x", {"/hrsg/measurement": [_measurement(1)]})
+    with pytest.raises(BagError, match="type unknown"):
+        write_bag(tmp_path / "y", {"/not/known": []})
+    with BagWriter(tmp_path / "z") as w:
+        with pytest.raises(BagError, match="not added"):
             w.write("/hrsg/measurement", b"\x00\x01\x00\x00", 1)
     shutil.rmtree(tmp_path / "z")
 

@@ -13,7 +13,10 @@ import pytest
 from mcap.reader import make_reader
 from std_msgs.msg import Float64
 
-import hrsg_bags as bags
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.reader import mcap_channels, read_bag_mcap, read_bag_rosbags
+from hrsg_recorder.offline import write_bag
 from hrsg_msgs.msg import PlantMeasurement
 
 N = 60
@@ -32,7 +35,7 @@ def _measurement(k: int) -> PlantMeasurement:
 
 def _good_bag(bag: Path) -> Path:
     """A complete bag of N measurements in several chunks; returns its MCAP file."""
-    bags.write_bag(bag, {"/hrsg/measurement": [_measurement(k) for k in range(N)]},
+    write_bag(bag, {"/hrsg/measurement": [_measurement(k) for k in range(N)]},
                    chunk_size_bytes=700, custom_data={"hrsg_synthetic": "true"})
     return bag / f"{bag.name}_0.mcap"
 
@@ -85,7 +88,7 @@ def _missing_metadata(bag: Path) -> str:
 
 
 def _wrong_type(bag: Path) -> str:
-    bags.write_bag(bag, {"/hrsg/measurement": [(k * 1_000_000_000, Float64(data=float(k)))
+    write_bag(bag, {"/hrsg/measurement": [(k * 1_000_000_000, Float64(data=float(k)))
                                                for k in range(N)]})
     return re.escape(f"{bag / 'metadata.yaml'}: topic /hrsg/measurement is recorded as "
                      "std_msgs/msg/Float64, but /hrsg/measurement carries "
@@ -113,11 +116,11 @@ def test_readers_raise_one_line_naming_the_file(fault: str, tmp_path: Path) -> N
 
     bag = tmp_path / "bag"
     pattern = FAULTS[fault](bag)
-    readers: list[Callable[[Path], object]] = [bags.read_bag_mcap, BagSource]
+    readers: list[Callable[[Path], object]] = [read_bag_mcap, BagSource]
     if fault != "flipped_bytes":        # these two read no chunk CRC (rosbags; summary only)
-        readers += [bags.read_bag_rosbags, bags.mcap_channels]
+        readers += [read_bag_rosbags, mcap_channels]
     for read in readers:
-        with pytest.raises(bags.BagError) as err:
+        with pytest.raises(BagError) as err:
             read(bag)
         _one_line(str(err.value), str(tmp_path), pattern)
 
@@ -165,17 +168,17 @@ def test_the_advised_recovery_gives_a_readable_bag(tmp_path: Path) -> None:
     for fault in ("truncated", "flipped_bytes"):
         bag = tmp_path / fault
         FAULTS[fault](bag)
-        with pytest.raises(bags.BagError) as err:
-            bags.read_bag_mcap(bag)
+        with pytest.raises(BagError) as err:
+            read_bag_mcap(bag)
         argv = re.search(r"`python -m (hrsg_bags recover [^`]*)`", str(err.value))
         assert argv, err.value
         out = subprocess.run([sys.executable, "-m", *argv.group(1).split()],
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
-        got = bags.read_bag_mcap(bag)["/hrsg/measurement"]
+        got = read_bag_mcap(bag)["/hrsg/measurement"]
         assert 0 < len(got) < N, fault
         assert [m.fields["sample_index"] for m in got] == list(range(len(got)))
-        assert bags.read_metadata(bag)["custom_data"]["hrsg_interrupted"] == "true"
+        assert read_metadata(bag)["custom_data"]["hrsg_interrupted"] == "true"
 
 
 def test_info_of_what_is_not_a_bag(tmp_path: Path) -> None:

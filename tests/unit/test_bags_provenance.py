@@ -8,7 +8,13 @@ from pathlib import Path
 
 import pytest
 
-import hrsg_bags as bags
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.reader import read_bag_mcap
+from hrsg_bags.recover import recover
+from hrsg_bags.schemas import TopicSpec
+from hrsg_bags.writer import BagWriter
+from hrsg_recorder.offline import write_bag
 from hrsg_bags import provenance as prov
 from hrsg_core.signals import SOURCE_DCS_LOG
 from hrsg_msgs.msg import PlantMeasurement
@@ -50,8 +56,8 @@ def test_recovered_killed_writer_is_marked_interrupted(tmp_path: Path) -> None:
     from rclpy.serialization import serialize_message
 
     bag = tmp_path / "k"
-    w = bags.BagWriter(bag, chunk_size_bytes=10_000_000, custom_data={"hrsg_synthetic": "true"})
-    w.add_topic(bags.TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
+    w = BagWriter(bag, chunk_size_bytes=10_000_000, custom_data={"hrsg_synthetic": "true"})
+    w.add_topic(TopicSpec.local("/hrsg/measurement", "hrsg_msgs/msg/PlantMeasurement"))
     for k in range(7):
         w.write("/hrsg/measurement", serialize_message(_measurement(k)), 100 + k)
     w.flush_chunk()
@@ -59,8 +65,8 @@ def test_recovered_killed_writer_is_marked_interrupted(tmp_path: Path) -> None:
     snapshot = (bag / "k_0.mcap").read_bytes()             # what a SIGKILL leaves on disk
     w.abort()
     (bag / "k_0.mcap").write_bytes(snapshot)
-    bags.recover(bag)
-    custom = bags.read_metadata(bag)["custom_data"]
+    recover(bag)
+    custom = read_metadata(bag)["custom_data"]
     assert custom[prov.RECOVERED] == "true"
     assert custom[prov.INTERRUPTED] == "true"
     assert custom[prov.INTERRUPTED_BY] == prov.BY_RECOVERY
@@ -70,15 +76,15 @@ def test_recovered_killed_writer_is_marked_interrupted(tmp_path: Path) -> None:
 
 def test_recovered_cut_copy_keeps_its_metadata_provenance(tmp_path: Path) -> None:
     bag = tmp_path / "c"
-    bags.write_bag(bag, {"/hrsg/measurement": [_measurement(k) for k in range(40)]},
+    write_bag(bag, {"/hrsg/measurement": [_measurement(k) for k in range(40)]},
                    chunk_size_bytes=600,
                    custom_data={"hrsg_synthetic": "true", "hrsg_scenario": "abrupt_571"})
     mcap = bag / "c_0.mcap"
     mcap.write_bytes(mcap.read_bytes()[:-200])             # cut inside the summary section
-    with pytest.raises(bags.BagError, match="truncated MCAP"):
-        bags.read_bag_mcap(bag)
-    report = bags.recover(bag)
-    custom = bags.read_metadata(bag)["custom_data"]
+    with pytest.raises(BagError, match="truncated MCAP"):
+        read_bag_mcap(bag)
+    report = recover(bag)
+    custom = read_metadata(bag)["custom_data"]
     assert custom["hrsg_synthetic"] == "true" and custom["hrsg_scenario"] == "abrupt_571"
     assert custom[prov.INTERRUPTED] == "true"
     assert custom[prov.INTERRUPTED_SAMPLES] == str(report.messages_recovered)
@@ -110,7 +116,7 @@ def test_replay_record_carries_the_source_provenance(case: str, tmp_path: Path) 
     out = tmp_path / "out"
     assert cmd_replay.run([str(src), "--in-process", "--nodes", "observer",
                            "--record", str(out)]) == 0
-    got = bags.read_metadata(out)["custom_data"]
+    got = read_metadata(out)["custom_data"]
     assert got[prov.NODES] == "observer" and got[prov.REPLAY_OF].startswith("bag src")
     if case == "plant":
         assert got[prov.SYNTHETIC] == "false" and got[prov.DATA] == "plant data"
@@ -121,17 +127,17 @@ def test_replay_record_carries_the_source_provenance(case: str, tmp_path: Path) 
         assert {k: got[k] for k in prov.INTERRUPTION_KEYS} == cut
     else:
         assert prov.INTERRUPTED not in got
-    assert len(bags.read_bag_mcap(out, topics=["/hrsg/measurement"])["/hrsg/measurement"]) == n
+    assert len(read_bag_mcap(out, topics=["/hrsg/measurement"])["/hrsg/measurement"]) == n
 
 
 def test_recorder_command_line_of_a_managed_child() -> None:
     import sys
 
-    from hrsg_bags import recorder
+    from hrsg_recorder import recorder
 
     argv = recorder.command("/tmp/b", ["/hrsg/measurement", "/clock"],
                             custom_data={"hrsg_synthetic": "true"}, expected_samples=7)
-    assert argv[:3] == [sys.executable, "-m", "hrsg_bags.recorder"]
+    assert argv[:3] == [sys.executable, "-m", "hrsg_recorder.recorder"]
     assert argv[3:] == ["--out", "/tmp/b", "--node-name", "hrsg_recorder", "--managed",
                         "--report-links", "--custom-data", "hrsg_synthetic=true",
                         "--expect-samples", "7", "--topics", "/hrsg/measurement", "/clock"]

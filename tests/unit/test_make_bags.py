@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hrsg_bags as bags
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.reader import read_bag_mcap, readers_agree, ros_message_to_dict
 from hrsg_bags.compare import compare_bags
 from hrsg_bringup.tools.make_bags import (
     BAG_TOPICS,
@@ -119,7 +121,7 @@ def test_deterministic_cdr_round_trips_through_rclpy() -> None:
         data = cdr.serialize(msg)
         assert data == cdr.serialize(msg)
         back = deserialize_message(data, type(msg))
-        assert _nan_equal(bags.ros_message_to_dict(back), bags.ros_message_to_dict(msg))
+        assert _nan_equal(ros_message_to_dict(back), ros_message_to_dict(msg))
         assert len(data) == len(serialize_message(msg))
 
 
@@ -134,7 +136,7 @@ def _nan_equal(a: object, b: object) -> bool:
 @pytest.mark.parametrize("name", EVENT_BAGS)
 def test_bag_contents_and_provenance(name: str) -> None:
     bag = BAGS / name
-    meta = bags.read_metadata(bag)
+    meta = read_metadata(bag)
     sc = load_scenario(name)
     n = sc.n_samples
     counts = {t["topic_metadata"]["name"]: t["message_count"]
@@ -154,12 +156,12 @@ def test_bag_contents_and_provenance(name: str) -> None:
     assert str(repo_root()).encode() not in raw
     size = sum(f.stat().st_size for f in bag_files(bag))
     assert size < 3_000_000, f"{name} is {size} bytes"
-    msgs = bags.read_bag_mcap(bag, topics=["/hrsg/measurement", "/clock"])
+    msgs = read_bag_mcap(bag, topics=["/hrsg/measurement", "/clock"])
     for m in msgs["/hrsg/measurement"]:
         stamp = m.fields["header"]["stamp"]
         ns = stamp["sec"] * 1_000_000_000 + stamp["nanosec"]
         assert m.log_time_ns == m.publish_time_ns == ns == int(round(m.fields["t_s"] * 1e9))
-    ok, detail = bags.readers_agree(bag)
+    ok, detail = readers_agree(bag)
     assert ok, detail
 
 
@@ -199,7 +201,7 @@ def test_field_converters_match_convert() -> None:
              "/hrsg/fault_estimate": (FaultEstimate, convert.fault_from_msg),
              "/hrsg/valve_command": (ValveCommand, convert.command_from_msg)}
     bag = BAGS / "abrupt_571"
-    decoded = bags.read_bag_mcap(bag, topics=list(pairs))
+    decoded = read_bag_mcap(bag, topics=list(pairs))
     seen = {t: 0 for t in pairs}
     with open(next(bag.glob("*.mcap")), "rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages(topics=list(pairs)):
@@ -215,7 +217,7 @@ def test_field_converters_match_convert() -> None:
 
 def test_existing_bag_is_not_overwritten(tmp_path: Path) -> None:
     (tmp_path / "abrupt_571").mkdir()
-    with pytest.raises(bags.BagError, match="exists already"):
+    with pytest.raises(BagError, match="exists already"):
         make_event_bag("abrupt_571", tmp_path)
 
 

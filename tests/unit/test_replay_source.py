@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hrsg_bags as bags
+from hrsg_bags.reader import read_bag_mcap
+from hrsg_recorder.offline import write_bag
 from hrsg_bringup.tools.make_bags import bags_dir, record_closed_loop
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
@@ -37,7 +38,7 @@ CSV = bags_dir() / "dcs_sample" / "pareh_sar_export_synthetic.csv"
 
 
 def _write_bag(tmp: Path, name: str, n: int, nan_at: int | None = None) -> Path:
-    """A short closed-loop recording (bags.write_bag), optionally with one NaN measurement."""
+    """A short closed-loop recording (write_bag), optionally with one NaN measurement."""
     rec = record_closed_loop(load_scenario("short_test", [f"duration_s={n}", "warmup_s=0"]))
     topics: dict[str, list] = {t: [] for t in ("/hrsg/measurement", "/hrsg/truth",
                                                "/hrsg/state_estimate", "/hrsg/fault_estimate",
@@ -52,7 +53,7 @@ def _write_bag(tmp: Path, name: str, n: int, nan_at: int | None = None) -> Path:
         topics["/hrsg/valve_command"].append(convert.command_to_msg(s.cmd, t))
     topics["/hrsg/truth"].append(convert.truth_to_msg(rec.closing_truth))
     bag = tmp / name
-    bags.write_bag(bag, topics)
+    write_bag(bag, topics)
     return bag
 
 
@@ -225,7 +226,7 @@ def test_other_controller_is_a_shadow_comparison_not_a_regression(tmp_path: Path
               "/hrsg/fault_estimate": [convert.fault_to_msg(s.fault, s.meas.t_s) for s in ss],
               "/hrsg/valve_command": [convert.command_to_msg(s.cmd, s.meas.t_s) for s in ss]}
     bag = tmp_path / "b"
-    bags.write_bag(bag, topics,
+    write_bag(bag, topics,
                    custom_data={"hrsg_controller": "smc", "hrsg_formulation": "default"})
     res = replay_inprocess(BagSource(bag), ReplayConfig(controller="pid"))
     cmp_ = compare_with_recording(res)
@@ -274,7 +275,7 @@ def test_inprocess_record_writes_the_replay_bag(tmp_path: Path) -> None:
     bag = _write_bag(tmp_path, "b", 30)
     out = tmp_path / "rec"
     assert cmd_replay.run([str(bag), "--in-process", "--record", str(out), "--check"]) == 0
-    got = bags.read_bag_mcap(out)
+    got = read_bag_mcap(out)
     assert len(got["/hrsg/valve_recommendation"]) == 30
     assert all(m.fields["shadow"] for m in got["/hrsg/valve_recommendation"])
     assert "/hrsg/valve_command" not in got

@@ -1,43 +1,16 @@
-"""hrsg_bags: rosbag2 (metadata v9, MCAP) bags of the hrsg graph.
+"""hrsg_bags: rosbag2 (metadata v9, MCAP) bags of the hrsg graph; pure I/O, no rclpy.
 
-Modules: :mod:`~hrsg_bags.errors`, :mod:`~hrsg_bags.schemas` (definitions, hashes, QoS),
-:mod:`~hrsg_bags.metadata`, :mod:`~hrsg_bags.writer`, :mod:`~hrsg_bags.reader`,
-:mod:`~hrsg_bags.recover`, :mod:`~hrsg_bags.provenance`, the recorder node
-:mod:`~hrsg_bags.recorder`; ``python -m hrsg_bags {info,recover} DIR``. The names below are
-re-exported from them.
+Read a bag with :func:`messages` (streaming, ``(topic, BagMessage)`` in log-time order), write one
+with :class:`BagWriter`, check it with :func:`read_metadata`, restore a cut-short one with
+:func:`recover`; every fault is a one-line :class:`BagError`. The rest lives in the modules:
+:mod:`~hrsg_bags.schemas` (definitions, hashes, QoS), :mod:`~hrsg_bags.reader` (whole-bag
+readers), :mod:`~hrsg_bags.provenance`, :mod:`~hrsg_bags.compare`, :mod:`~hrsg_bags.cdr`;
+``python -m hrsg_bags {info,recover} DIR``. The recorder node is :mod:`hrsg_recorder`.
 """
-from hrsg_bags.errors import RECOVER_COMMAND, BagError
-from hrsg_bags.metadata import METADATA_FILE, read_metadata
-from hrsg_bags.reader import (
-    BagMessage,
-    mcap_channels,
-    read_bag_mcap,
-    read_bag_rosbags,
-    readers_agree,
-    ros_message_to_dict,
-    to_plain,
-)
-from hrsg_bags.recover import RecoveryReport, recover
-from hrsg_bags.schemas import (
-    HRSG_TOPIC_TYPES,
-    OfferedQos,
-    TopicSpec,
-    interface_file,
-    message_definition,
-    message_type_name,
-    normalize_type_name,
-    qos_profiles_from_yaml,
-    qos_profiles_to_yaml,
-    stamp_field,
-    type_description_hash,
-)
-from hrsg_bags.writer import DEFAULT_CHUNK_SIZE_BYTES, BagSummary, BagWriter, write_bag
+from hrsg_bags.errors import BagError
+from hrsg_bags.metadata import read_metadata
+from hrsg_bags.reader import BagMessage, messages
+from hrsg_bags.recover import recover
+from hrsg_bags.writer import BagWriter
 
-__all__ = [
-    "DEFAULT_CHUNK_SIZE_BYTES", "HRSG_TOPIC_TYPES", "METADATA_FILE", "RECOVER_COMMAND",
-    "BagError", "BagMessage", "BagSummary", "BagWriter", "OfferedQos", "RecoveryReport",
-    "TopicSpec", "interface_file", "mcap_channels", "message_definition", "message_type_name",
-    "normalize_type_name", "qos_profiles_from_yaml", "qos_profiles_to_yaml", "read_bag_mcap",
-    "read_bag_rosbags", "read_metadata", "readers_agree", "recover", "ros_message_to_dict",
-    "stamp_field", "to_plain", "type_description_hash", "write_bag",
-]
+__all__ = ["BagError", "BagMessage", "BagWriter", "messages", "read_metadata", "recover"]

@@ -103,7 +103,7 @@ def recovered(previous: Mapping[str, str] | None, recovery: str, samples: int,
 
 
 def recorder_args(custom_data: Mapping[str, str], expected_samples: int | None) -> list[str]:
-    """Arguments of ``python -m hrsg_bags.recorder`` that give it ``custom_data`` and the
+    """Arguments of ``python -m hrsg_recorder.recorder`` that give it ``custom_data`` and the
     number of /hrsg/measurement messages a complete recording holds."""
     args = ["--custom-data", *(f"{k}={v}" for k, v in custom_data.items())] if custom_data else []
     if expected_samples is not None:

@@ -79,7 +79,7 @@ CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
 FORMULATIONS: tuple[str, ...] = ("paper", "default")
 
 #: Module of the recorder process (node name :data:`hrsg_core.names.NODE_RECORDER`).
-RECORDER_MODULE = "hrsg_bags.recorder"
+RECORDER_MODULE = "hrsg_recorder.recorder"
 
 #: Topics the recorder records (everything the graph carries).
 RECORDED_TOPICS: tuple[str, ...] = (
@@ -464,7 +464,7 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
-                from hrsg_bags import recorder as bag_recorder
+                from hrsg_recorder import recorder as bag_recorder
                 from hrsg_bags.provenance import simulator_custom_data
 
                 session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(

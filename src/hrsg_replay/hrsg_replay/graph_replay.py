@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags import recorder as bag_recorder
+from hrsg_recorder import recorder as bag_recorder
 from hrsg_bags.provenance import replay_custom_data
 from hrsg_core import names
 from hrsg_core.names import (

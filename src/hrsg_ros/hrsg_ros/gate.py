@@ -176,7 +176,7 @@ _UNIDENTIFIED = "not identified yet: a process still starting, or a non-ROS DDS 
 def reader_unmatched(expected: Mapping[str, tuple[set[str], set[str]]],
                      links: Mapping[str, Mapping[str, int]], reader: str) -> list[str]:
     """Topics on which subscriber node ``reader`` (one that reports its subscriptions' matched
-    publishers, as ``python -m hrsg_bags.recorder --report-links``) has not yet matched every
+    publishers, as ``python -m hrsg_recorder.recorder --report-links``) has not yet matched every
     expected publisher. A volatile reader keeps nothing published before ITS side matched,
     so a recorder must be matched on its own side before the data flows. /diagnostics is
     not checked."""

@@ -309,7 +309,7 @@ def main(args: argparse.Namespace) -> int:
             for name, module in nodes.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if args.record is not None:
-                from hrsg_bags import recorder as bag_recorder
+                from hrsg_recorder import recorder as bag_recorder
                 from hrsg_bags.provenance import SYNTHETIC, data_kind
 
                 synthetic = is_virtual_dcs(args.pki)

@@ -31,7 +31,7 @@ Bit-identical on regeneration
 * Messages are serialized by :class:`DeterministicCdr` (``rosbags``' CDR serializer, with the
   bag's own schemas), not by ``rclpy.serialization``: rmw's serializer leaves the CDR alignment
   padding bytes uninitialised (two serializations of the same message differ), so bags written
-  through :func:`hrsg_bags.writer.write_bag` are not reproducible byte for byte. The messages
+  through :func:`hrsg_recorder.offline.write_bag` are not reproducible byte for byte. The messages
   themselves are built by :mod:`hrsg_ros.convert`, as the nodes build them.
 * ``custom_data`` holds only strings derived from the inputs: ``hrsg_synthetic: "true"``, the
   scenario, controller, formulation, sample count and period, the generating command, and
@@ -63,13 +63,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from hrsg_bags import (
-    BagError,
-    BagSummary,
-    BagWriter,
-    OfferedQos,
-    TopicSpec,
-)
+from hrsg_bags.errors import BagError
+from hrsg_bags.schemas import OfferedQos, TopicSpec
+from hrsg_bags.writer import BagSummary, BagWriter
 from hrsg_bags.cdr import DeterministicCdr
 from hrsg_core import names
 from hrsg_core.config import ConfigError
