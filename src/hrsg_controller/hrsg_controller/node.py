@@ -85,7 +85,7 @@ from hrsg_ros.convert import (
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
-from hrsg_ros.lockstep import FailHook, SampleBuffer
+from hrsg_ros.lockstep import SAME_OR_NEWEST, FailHook, SampleAligner
 
 ORACLE = names.CONTROLLER_ORACLE
 #: Closed end of the valve range, kg/s (hrsg_plant_sim.model.ValveParams: range 0..u_max_kg_s).
@@ -127,11 +127,11 @@ class ControllerNode(ShellNode):
         self._fail = FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
 
-        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
-        self._est: SampleBuffer[StateEstimate] = SampleBuffer(depth)
-        self._fault: SampleBuffer[FaultEstimate] = SampleBuffer(depth)
-        self._truth: SampleBuffer[Truth] = SampleBuffer(depth)
-        self._next = 0
+        # sample k: meas_k, est_k, fault_k (smc-oracle: truth_k) and, with sensor_fault_action,
+        # x1_diagnosed_faulty of health_{k-1}; realtime: the newest fault estimate triggers
+        self._align = SampleAligner(self._mode, depth, self._on_sample, trigger="fault")
+        for name in ("meas", "est", "fault"):
+            self._align.add(name)
         self._shadow: bool = bool(shell["shadow"])
         # shadow mode: no /hrsg/valve_command publisher at all, so nothing can act on the output
         self._out_topic = names.TOPIC_RECOMMENDATION if self._shadow else names.TOPIC_COMMAND
@@ -152,25 +152,27 @@ class ControllerNode(ShellNode):
         inputs = qos.input_qos(self._mode, depth)
         self._subs: list[Any] = [
             self.create_subscription(PlantMeasurement, names.TOPIC_MEASUREMENT,
-                                     self._input(self._meas, measurement_from_msg), inputs),
+                                     self._input("meas", measurement_from_msg), inputs),
             self.create_subscription(StateEstimateMsg, names.TOPIC_STATE,
-                                     self._input(self._est, state_from_msg), inputs),
+                                     self._input("est", state_from_msg), inputs),
             self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
-                                     self._input(self._fault, fault_from_msg), inputs),
+                                     self._input("fault", fault_from_msg), inputs),
         ]
         if self._oracle:  # evaluation only: the true phi replaces the estimate
+            self._align.add("truth", realtime=SAME_OR_NEWEST)
             self._subs.append(self.create_subscription(
-                PlantTruth, names.TOPIC_TRUTH, self._input(self._truth, truth_from_msg), inputs))
+                PlantTruth, names.TOPIC_TRUTH, self._input("truth", truth_from_msg), inputs))
         self._authority: AuthorityMonitor | None = None
-        #: sensor_fault_action: x1_diagnosed_faulty of each sample's valve health
-        self._x1_faulty: SampleBuffer[bool] | None = None
+        #: sensor_fault_action: the sample waits for x1_diagnosed_faulty of health_{k-1}
+        self._x1_faulty = False
         if shell["valve_health_input"]:  # the heating-authority status is advice only
             self._authority = AuthorityMonitor(shell["heating_authority_margin_c"], U_CLOSED_KG_S)
             self._authority_pub = self.create_publisher(DiagnosticArray, names.TOPIC_DIAGNOSTICS,
                                                         qos.diagnostics_qos())
             acts = bool(shell["sensor_fault_action"])
             if acts:
-                self._x1_faulty = SampleBuffer(depth)
+                self._x1_faulty = True
+                self._align.add("x1_faulty", lag=1, first=lambda: False, default=lambda: False)
             self._subs.append(self.create_subscription(
                 ValveHealthMsg, names.TOPIC_VALVE_HEALTH, self._on_valve_health,
                 inputs if acts else qos.input_qos(names.REALTIME, depth)))
@@ -220,47 +222,15 @@ class ControllerNode(ShellNode):
         """Setpoint at sample k >= 0 (sampled as the plant and the harness sample it)."""
         return self._ref.at_sample(max(0, k))
 
-    def _input(self, buffer: SampleBuffer[Any], convert: Any) -> Callable[[Any], None]:
+    def _input(self, name: str, convert: Any) -> Callable[[Any], None]:
         def callback(msg: Any) -> None:
             item = convert(msg)
-            if item.sample_index >= self._next:
-                buffer.put(item.sample_index, item)
-                self._drain()
+            self._align.put(name, item.sample_index, item)
         return callback
 
-    def _drain(self) -> None:
-        if self._mode == names.REALTIME:
-            latest = self._fault.latest()
-            if latest is None or latest[0] < self._next:
-                return
-            k = latest[0]
-            meas, est = self._meas.get(k), self._est.get(k)
-            if meas is None or est is None:
-                return
-            truth = self._truth.get(k)
-            if self._oracle and truth is None:
-                newest = self._truth.latest()
-                truth = newest[1] if newest is not None else None
-            health = self._x1_faulty.latest() if self._x1_faulty is not None else None
-            self._process(meas, est, latest[1], truth, health is not None and health[1])
-            for buf in (self._meas, self._est, self._fault, self._truth):
-                buf.discard_below(k + 1)
-            return
-        while True:
-            k = self._next
-            if k not in self._meas or k not in self._est or k not in self._fault:
-                return
-            if self._oracle and k not in self._truth:
-                return
-            x1_faulty = False
-            if self._x1_faulty is not None and k > 0:   # health_{k-1}, as the harness feeds it
-                got = self._x1_faulty.get(k - 1)
-                if got is None:
-                    return
-                x1_faulty = got
-                self._x1_faulty.discard_below(k)
-            self._process(self._meas.pop(k), self._est.pop(k), self._fault.pop(k),
-                          self._truth.pop(k), x1_faulty)
+    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
+        self._process(items["meas"], items["est"], items["fault"], items.get("truth"),
+                      bool(items.get("x1_faulty", False)))
 
     def _process(self, meas: Measurement | None, est: StateEstimate | None,
                  fault: FaultEstimate | None, truth: Truth | None,
@@ -275,7 +245,7 @@ class ControllerNode(ShellNode):
         if self._shadow:
             cmd = replace(cmd, shadow=True)
         self._publish(cmd, meas.t_s)
-        self._next = k + 1
+        self._align.advance(k)
         if self._authority is not None:
             report = self._authority.on_sample(k, meas.x1_c, self.x1_ref_c(k), cmd.u_kg_s)
             if report is not None:
@@ -285,9 +255,8 @@ class ControllerNode(ShellNode):
         h = valve_health_from_msg(msg)
         if self._authority is not None:
             self._authority.on_valve_health(h)
-        if self._x1_faulty is not None and h.sample_index + 1 >= self._next:
-            self._x1_faulty.put(h.sample_index, x1_diagnosed_faulty(h))
-            self._drain()
+        if self._x1_faulty:
+            self._align.put("x1_faulty", h.sample_index, x1_diagnosed_faulty(h))
 
     def _repeat_authority(self) -> None:
         """Diagnostics period: repeat the newest heating-authority report."""

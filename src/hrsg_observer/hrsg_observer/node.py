@@ -40,7 +40,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_core.signals import FaultEstimate, Measurement
+from hrsg_core.signals import Measurement
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
@@ -60,7 +60,7 @@ from hrsg_ros.convert import (
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
-from hrsg_ros.lockstep import FailHook, SampleBuffer
+from hrsg_ros.lockstep import FailHook, SampleAligner
 
 #: Seconds after which an unanswered request for the PINN's prior is repeated.
 PRIOR_RETRY_S = 1.0
@@ -92,12 +92,15 @@ class ObserverNode(ShellNode):
         self._fail = FailHook(self, shell["fail_at_sample"])
         depth = shell["qos_depth"]
 
-        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
-        self._faults: SampleBuffer[FaultEstimate] = SampleBuffer(depth)
-        self._leaks: SampleBuffer[float] | None = (SampleBuffer(depth) if shell["diagnosis_leak"]
-                                                   else None)
-        self._next = 0
         self._prior: float | None = None
+        # sample k: meas_k, phi_hat_{k-1} (k = 0: the prior) and leak_{k-1} (k = 0: none)
+        self._align = SampleAligner(self._mode, depth, self._on_sample, trigger="meas")
+        self._align.add("meas")
+        self._align.add("phi", lag=1, first=lambda: self._prior,
+                        default=lambda: self._prior or 0.0)
+        self._leaks = bool(shell["diagnosis_leak"])
+        if self._leaks:
+            self._align.add("leak", lag=1, first=lambda: 0.0, default=lambda: 0.0)
         self._prior_asked_s: float | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._prior_client: AsyncParameterClient | None = None
@@ -118,7 +121,7 @@ class ObserverNode(ShellNode):
                                                   self._on_measurement, inputs)
         self._sub_fault = self.create_subscription(FaultEstimateMsg, names.TOPIC_FAULT,
                                                    self._on_fault, inputs)
-        if self._leaks is not None:
+        if self._leaks:
             self._sub_health = self.create_subscription(ValveHealthMsg, names.TOPIC_VALVE_HEALTH,
                                                         self._on_health, inputs)
         self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} "
@@ -162,7 +165,7 @@ class ObserverNode(ShellNode):
             self.get_logger().info(f"phi_hat prior from {names.NODE_PINN}: {self._prior}")
             if self._prior_timer is not None:
                 self._prior_timer.cancel()
-            self._drain()
+            self._align.drain()
 
     @property
     def prior(self) -> float | None:
@@ -172,64 +175,18 @@ class ObserverNode(ShellNode):
     # --- inputs ------------------------------------------------------------------------------
     def _on_measurement(self, msg: PlantMeasurement) -> None:
         meas = measurement_from_msg(msg)
-        if self._mode == names.REALTIME:
-            if meas.sample_index < self._next:
-                return
-            latest = self._faults.latest()
-            phi = latest[1].phi_hat if latest is not None else (self._prior or 0.0)
-            leak = self._leaks.latest() if self._leaks is not None else None
-            self._process(meas, phi, leak[1] if leak is not None else 0.0)
-            self._faults.discard_below(meas.sample_index)
-            if self._leaks is not None:
-                self._leaks.discard_below(meas.sample_index)
-            return
-        if meas.sample_index >= self._next:
-            self._meas.put(meas.sample_index, meas)
-            self._drain()
+        self._align.put("meas", meas.sample_index, meas)
 
     def _on_fault(self, msg: FaultEstimateMsg) -> None:
         fault = fault_from_msg(msg)
-        if self._mode == names.LOCKSTEP and fault.sample_index + 1 < self._next:
-            return
-        self._faults.put(fault.sample_index, fault)
-        if self._mode == names.LOCKSTEP:
-            self._drain()
+        self._align.put("phi", fault.sample_index, fault.phi_hat)
 
     def _on_health(self, msg: ValveHealthMsg) -> None:
-        assert self._leaks is not None
         h = valve_health_from_msg(msg)
-        k = h.sample_index
-        if self._mode == names.LOCKSTEP and k + 1 < self._next:
-            return
-        self._leaks.put(k, h.observer_leak_kg_s)
-        if self._mode == names.LOCKSTEP:
-            self._drain()
+        self._align.put("leak", h.sample_index, h.observer_leak_kg_s)
 
-    def _drain(self) -> None:
-        """Lockstep: process every sample whose inputs are complete, in order."""
-        while self._next in self._meas:
-            k = self._next
-            leak = 0.0
-            if k == 0:
-                if self._prior is None:
-                    return
-                phi = self._prior
-            else:
-                fault = self._faults.get(k - 1)
-                if fault is None:
-                    return
-                phi = fault.phi_hat
-                if self._leaks is not None:
-                    got = self._leaks.get(k - 1)
-                    if got is None:
-                        return
-                    leak = got
-            meas = self._meas.pop(k)
-            assert meas is not None
-            self._faults.pop(k - 1)
-            if self._leaks is not None:
-                self._leaks.pop(k - 1)
-            self._process(meas, phi, leak)
+    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
+        self._process(items["meas"], items["phi"], items.get("leak", 0.0))
 
     def _process(self, meas: Measurement, phi_hat_prev: float, leak_kg_s: float = 0.0) -> None:
         k = meas.sample_index
@@ -238,7 +195,7 @@ class ObserverNode(ShellNode):
         est = self._guarded.step(meas, phi_hat_prev, now_s, leak_kg_s)
         if est is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(state_to_msg(est, meas.t_s))
-            self._next = k + 1
+            self._align.advance(k)
 
 
 def main(args: Sequence[str] | None = None) -> int:

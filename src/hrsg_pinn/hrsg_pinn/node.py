@@ -31,6 +31,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import torch
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
@@ -54,7 +55,7 @@ from hrsg_ros.convert import fault_to_msg, measurement_from_msg, state_from_msg
 from hrsg_ros.entry import run_node
 from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
-from hrsg_ros.lockstep import FailHook, SampleBuffer
+from hrsg_ros.lockstep import FailHook, SampleAligner
 
 
 class PinnNode(ShellNode):
@@ -96,9 +97,10 @@ class PinnNode(ShellNode):
         depth = shell["qos_depth"]
         if not self.has_parameter("phi_hat_prior"):
             self._declare_prior(prior_phi)
-        self._meas: SampleBuffer[Measurement] = SampleBuffer(depth)
-        self._est: SampleBuffer[StateEstimate] = SampleBuffer(depth)
-        self._next = 0
+        # sample k: meas_k and est_k; realtime: the newest estimate with its measurement
+        self._align = SampleAligner(self._mode, depth, self._on_sample, trigger="est")
+        self._align.add("meas")
+        self._align.add("est")
         self._pub = self.create_lifecycle_publisher(FaultEstimateMsg, names.TOPIC_FAULT,
                                                     qos.publisher_qos(depth))
         self._links = LinkReporter(self, {names.TOPIC_FAULT: self._pub})
@@ -139,29 +141,14 @@ class PinnNode(ShellNode):
 
     def _on_measurement(self, msg: PlantMeasurement) -> None:
         meas = measurement_from_msg(msg)
-        if meas.sample_index >= self._next:
-            self._meas.put(meas.sample_index, meas)
-            self._drain()
+        self._align.put("meas", meas.sample_index, meas)
 
     def _on_state(self, msg: StateEstimateMsg) -> None:
         est = state_from_msg(msg)
-        if est.sample_index >= self._next:
-            self._est.put(est.sample_index, est)
-            self._drain()
+        self._align.put("est", est.sample_index, est)
 
-    def _drain(self) -> None:
-        if self._mode == names.REALTIME:
-            latest = self._est.latest()
-            if latest is None or latest[0] < self._next or latest[0] not in self._meas:
-                return
-            k = latest[0]
-            self._process(self._meas.pop(k), self._est.pop(k))
-            self._meas.discard_below(k + 1)
-            self._est.discard_below(k + 1)
-            return
-        while self._next in self._meas and self._next in self._est:
-            k = self._next
-            self._process(self._meas.pop(k), self._est.pop(k))
+    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
+        self._process(items["meas"], items["est"])
 
     def _process(self, meas: Measurement | None, est: StateEstimate | None) -> None:
         assert meas is not None and est is not None
@@ -171,7 +158,7 @@ class PinnNode(ShellNode):
         fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
         if fault is not None:  # None: duplicate / out-of-order sample, dropped
             self._pub.publish(fault_to_msg(fault, meas.t_s))
-            self._next = k + 1
+            self._align.advance(k)
             learning = bool(fault.learning_active)
             if not learning and self._learning is not False:
                 self._learning_since_s = now_s

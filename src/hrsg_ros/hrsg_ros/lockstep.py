@@ -1,12 +1,16 @@
-"""Per-sample processing of the node shells: the input buffer and the fail-at-sample test hook.
+"""Per-sample processing of the node shells: input buffer, sample alignment, fail-at-sample hook.
 
 Lockstep nodes never depend on the DDS arrival order ACROSS topics: every input goes into a
-:class:`SampleBuffer` keyed by ``sample_index``, and sample k is processed once all its inputs
-are present, strictly in order.
+:class:`SampleBuffer` keyed by ``sample_index``, and :class:`SampleAligner` hands sample k over
+once all its inputs are present, strictly in order.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
+
+from hrsg_core import names
 
 T = TypeVar("T")
 
@@ -57,6 +61,124 @@ class SampleBuffer(Generic[T]):
         """Forget every sample older than ``k``."""
         for old in [i for i in self._items if i < k]:
             del self._items[old]
+
+
+#: How a realtime sample takes an input: the item of the same sample (the sample waits for it),
+#: the newest item of any sample, or the same sample's item if there, else the newest.
+SAME, NEWEST, SAME_OR_NEWEST = "same", "newest", "same_or_newest"
+
+
+@dataclass
+class _Input:
+    buffer: SampleBuffer[Any]
+    lag: int
+    first: Callable[[], Any] | None
+    realtime: str
+    default: Callable[[], Any] | None
+
+
+class SampleAligner:
+    """Lines a node's inputs up by ``sample_index`` and calls ``on_sample(k, items)`` once per
+    complete sample (``items``: input name -> item).
+
+    Inputs are registered with :meth:`add`: ``lag`` 0 takes sample k's item, 1 sample k-1's
+    (``first()`` stands in for k < lag; None: wait). :meth:`put` stores an item (items of samples
+    already handled are dropped) and hands over what became complete.
+
+    * lockstep: sample ``next`` is handed over once every input has its item, in order; the
+      items are removed.
+    * realtime: the newest item of the ``trigger`` input, if its sample k >= ``next``, is handed
+      over once the ``SAME`` inputs have sample k; ``NEWEST`` inputs give their newest item
+      (``default()`` if none); older items are forgotten. Only a lag-0 input's item triggers.
+
+    ``next``: the first sample not yet handled; ``on_sample`` sets it (:meth:`advance`) when it
+    has handled a sample. Raises ValueError for an unknown mode, input or lag.
+    """
+
+    def __init__(self, mode: str, capacity: int, on_sample: Callable[[int, dict[str, Any]], None],
+                 trigger: str) -> None:
+        if mode not in (names.LOCKSTEP, names.REALTIME):
+            raise ValueError(f"timing mode {mode!r}: expected {names.LOCKSTEP} or {names.REALTIME}")
+        self.mode = mode
+        self.capacity = capacity
+        self.next = 0
+        self._on_sample = on_sample
+        self._trigger = trigger
+        self._inputs: dict[str, _Input] = {}
+
+    def add(self, name: str, *, lag: int = 0, first: Callable[[], Any] | None = None,
+            realtime: str | None = None, default: Callable[[], Any] | None = None) -> None:
+        """Register input ``name`` (see the class docstring); ``realtime`` defaults to
+        ``SAME`` for lag 0 and ``NEWEST`` for lag 1."""
+        if lag not in (0, 1):
+            raise ValueError(f"input {name}: lag {lag} must be 0 or 1")
+        mode = realtime or (SAME if lag == 0 else NEWEST)
+        if mode not in (SAME, NEWEST, SAME_OR_NEWEST):
+            raise ValueError(f"input {name}: realtime {mode!r} is not one of "
+                             f"{SAME}, {NEWEST}, {SAME_OR_NEWEST}")
+        self._inputs[name] = _Input(SampleBuffer(self.capacity), lag, first, mode, default)
+
+    def buffer(self, name: str) -> SampleBuffer[Any]:
+        """The buffer of input ``name``."""
+        return self._inputs[name].buffer
+
+    def advance(self, k: int) -> None:
+        """Sample ``k`` is handled: the next one is k+1."""
+        self.next = k + 1
+
+    def put(self, name: str, k: int, item: Any) -> None:
+        """Store input ``name``'s ``item`` of sample ``k`` and hand over what is complete."""
+        inp = self._inputs[name]
+        if self.mode == names.REALTIME and inp.lag:
+            inp.buffer.put(k, item)          # the newest one is used, however late
+            return
+        if k + inp.lag < self.next:
+            return
+        inp.buffer.put(k, item)
+        self.drain()
+
+    def drain(self) -> None:
+        """Hand over every sample that is complete (lockstep) or the newest one (realtime)."""
+        if self.mode == names.REALTIME:
+            self._drain_realtime()
+            return
+        while True:
+            k = self.next
+            items: dict[str, Any] = {}
+            for name, inp in self._inputs.items():
+                j = k - inp.lag
+                item = (inp.first() if inp.first is not None else None) if j < 0 \
+                    else inp.buffer.get(j)
+                if item is None:
+                    return
+                items[name] = item
+            for inp in self._inputs.values():
+                j = k - inp.lag
+                if j >= 0:
+                    inp.buffer.pop(j)
+                    inp.buffer.discard_below(j)
+            self._on_sample(k, items)
+            if self.next <= k:               # not handled: wait for new items
+                return
+
+    def _drain_realtime(self) -> None:
+        latest = self._inputs[self._trigger].buffer.latest()
+        if latest is None or latest[0] < self.next:
+            return
+        k = latest[0]
+        items: dict[str, Any] = {}
+        for name, inp in self._inputs.items():
+            item = inp.buffer.get(k) if inp.realtime != NEWEST else None
+            if item is None and inp.realtime == SAME:
+                return
+            if item is None:
+                newest = inp.buffer.latest()
+                item = newest[1] if newest is not None else (
+                    inp.default() if inp.default is not None else None)
+            items[name] = item
+        self._on_sample(k, items)
+        for inp in self._inputs.values():
+            inp.buffer.discard_below(k + 1 - inp.lag)
 
 
 class FailHook:
