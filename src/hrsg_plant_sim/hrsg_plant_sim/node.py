@@ -63,7 +63,7 @@ from hrsg_ros import qos
 from hrsg_ros.convert import command_from_msg, measurement_to_msg, stamp_from_seconds, truth_to_msg
 from hrsg_ros.entry import run_node
 from hrsg_ros.fault_hooks import MeasurementHookConfig, MeasurementHooks
-from hrsg_ros.gate import LinkReporter, StartGate, parse_required_subscribers
+from hrsg_ros.gate import LinkReporter, SourceRun, StartGate, parse_required_subscribers
 from hrsg_ros.lifecycle import ShellNode
 from hrsg_ros.lockstep import FailHook
 
@@ -141,8 +141,9 @@ class PlantNode(ShellNode):
                                                  qos.command_input_qos(self._mode, depth))
         outputs = {names.TOPIC_MEASUREMENT: self._pub_meas, names.TOPIC_TRUTH: self._pub_truth,
                    names.TOPIC_CLOCK: self._pub_clock}
+        self._run = SourceRun(self, self._publish_status)   # waiting -> running -> finished
         self._gate = StartGate(self, outputs, required, [self._sub_cmd], self._start,
-                               lambda: self._state, lambda: self.is_active)
+                               lambda: self._run.state, lambda: self.is_active)
         self._links = LinkReporter(self, outputs, self._pub_diag)
         self._respawns = diag.respawn_count_from_env()
         # the plant is the clock source (no sim time): its health timer runs on the steady clock
@@ -153,7 +154,6 @@ class PlantNode(ShellNode):
             hardware_id=self.scenario.name)
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._state = "waiting"          # waiting -> running -> finished
         self._awaiting: int | None = None  # lockstep: sample whose command we wait for
         # realtime: newest command (the pre-history's first)
         self._latest_u: float = self.plant.u_cmd_kg_s
@@ -163,8 +163,6 @@ class PlantNode(ShellNode):
         self._late_ticks = 0
         self._commands = 0
         self._tick_lag_max_s = 0.0
-        self._t_start_ns = 0
-        self._t_end_ns = 0
         self._tick_timer: Any = None
         self._autostart_timer: Any = None
         self._publish_status()
@@ -177,9 +175,9 @@ class PlantNode(ShellNode):
     # --- lifecycle and start ----------------------------------------------------------------
     def activate(self) -> None:
         """Resume the realtime ticks of a running plant; with ``autostart``, start once ready."""
-        if self._state == "running" and self._mode == names.REALTIME:
+        if self._run.state == "running" and self._mode == names.REALTIME:
             self._start_ticks()
-        if self._autostart and self._state == "waiting":
+        if self._autostart and self._run.state == "waiting":
             self._autostart_timer = self.create_timer(0.05, self._try_autostart, clock=self._steady)
 
     def deactivate(self) -> None:
@@ -197,17 +195,13 @@ class PlantNode(ShellNode):
     def _try_autostart(self) -> None:
         if self._gate.ready():
             self._start()
-        if self._state != "waiting" and self._autostart_timer is not None:
+        if self._run.state != "waiting" and self._autostart_timer is not None:
             self._autostart_timer.cancel()
             self.destroy_timer(self._autostart_timer)
             self._autostart_timer = None
 
     def _start(self) -> str:
-        self._state = "running"
-        self._t_start_ns = self._steady.now().nanoseconds
-        self.get_logger().info("started")
-        self._publish_status()
-        self._publish_sample()
+        self._run.start(self._publish_sample)
         if self._mode == names.REALTIME:
             self._start_ticks()
         return f"started: {self._n} samples, {self._mode}"
@@ -304,7 +298,7 @@ class PlantNode(ShellNode):
         rejected = {k: v for k, v in counters.items() if k not in ("accepted", "rejected")}
         since = counter_delta({"rejected": (previous or {}).get("rejected", 0)},
                               {"rejected": counters.get("rejected", 0)})["rejected"]
-        running = self._state == "running"
+        running = self._run.state == "running"
         age = (self.plant.t_s - self._last_cmd_t_s) if self._last_cmd_t_s is not None else math.inf
         paced = running and self._mode == names.REALTIME and self._last_cmd_t_s is not None
         stale_after = (self._valve_cfg.command_stale_multiple * self.plant.dt_s
@@ -313,18 +307,17 @@ class PlantNode(ShellNode):
             rejected_by_reason=rejected, rejected_since_last=since,
             input_age_s=age if running else 0.0, stale_after_s=stale_after, running_s=running_s,
             startup_grace_s=math.inf, respawn_count=self._respawns,
-            extra={"state": self._state, "command_fallbacks": str(self._cmd_fallbacks),
+            extra={"state": self._run.state, "command_fallbacks": str(self._cmd_fallbacks),
                    "stale_ticks": str(self._stale_ticks),
                    "command_loss_action": self._valve_cfg.command_loss_action,
                    "u_cmd_kg_s": repr(self.plant.u_cmd_kg_s)})
 
     def _on_tick(self) -> None:
         """Realtime: apply the newest command over [t_k, t_k+1), then publish sample k+1."""
-        if self._state != "running":
+        if self._run.state != "running":
             return
         j = self.plant.k + 1  # the sample this tick produces
-        lag = ((self._steady.now().nanoseconds - self._t_start_ns) * 1e-9
-               - j * self.plant.dt_s / self._rate)
+        lag = self._run.elapsed_s() - j * self.plant.dt_s / self._rate
         self._tick_lag_max_s = max(self._tick_lag_max_s, lag)
         if self._latest_cmd_index != j - 1:
             self._late_ticks += 1
@@ -343,13 +336,13 @@ class PlantNode(ShellNode):
             self._publish_sample()
 
     def _finish(self) -> None:
-        self._t_end_ns = self._steady.now().nanoseconds
-        if self._tick_timer is not None:
-            self._tick_timer.cancel()
-        self._pub_truth.publish(truth_to_msg(closing_truth(self.plant)))
-        self._state = "finished"
-        self._publish_status()
-        loop_s = (self._t_end_ns - self._t_start_ns) * 1e-9
+        def last_step() -> None:
+            if self._tick_timer is not None:
+                self._tick_timer.cancel()
+            self._pub_truth.publish(truth_to_msg(closing_truth(self.plant)))
+
+        self._run.finish(last_step)
+        loop_s = self._run.wall_s
         extra = ""
         if self._mode == names.REALTIME:
             extra = (f", loop latency p50 {percentile(self._latencies_s, 50) * 1e3:.2f} ms, "
@@ -361,12 +354,12 @@ class PlantNode(ShellNode):
     def status_values(self) -> dict[str, str]:
         """The run status as /diagnostics key/values."""
         values = {
-            "state": self._state, "mode": self._mode, "scenario": self.scenario.name,
+            "state": self._run.state, "mode": self._mode, "scenario": self.scenario.name,
             "n_samples": str(self._n), "sample_index": str(self.plant.k),
             "commands": str(self._commands), "rate": repr(self._rate),
         }
-        if self._state == "finished":
-            values["loop_wall_s"] = repr((self._t_end_ns - self._t_start_ns) * 1e-9)
+        if self._run.state == "finished":
+            values["loop_wall_s"] = repr(self._run.wall_s)
             if self._mode == names.REALTIME:
                 lat = self._latencies_s
                 values.update({
@@ -381,7 +374,7 @@ class PlantNode(ShellNode):
 
     def _publish_status(self) -> None:
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name=names.DIAG_PLANT_RUN,
-                                  message=self._state, hardware_id=self.scenario.name)
+                                  message=self._run.state, hardware_id=self.scenario.name)
         status.values = [KeyValue(key=k, value=v) for k, v in self.status_values().items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = stamp_from_seconds(self.plant.t_s)

@@ -39,7 +39,6 @@ from collections.abc import Sequence
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from hrsg_core import names
@@ -53,7 +52,7 @@ from hrsg_ros import convert as convert
 from hrsg_ros import parameters as params
 from hrsg_ros import qos
 from hrsg_ros.entry import own_args, run_node
-from hrsg_ros.gate import StartGate, parse_required_subscribers
+from hrsg_ros.gate import SourceRun, StartGate, parse_required_subscribers
 from hrsg_ros.lifecycle import ShellNode
 
 NODE_NAME = names.NODE_PLAYER
@@ -95,7 +94,6 @@ class PlayerNode(ShellNode):
         for attr, on in (("state", publish_state), ("fault", publish_fault)):
             if on and any(getattr(s, attr) is None for s in self._samples):
                 raise ValueError(f"--publish-{attr}: the source lacks recorded {attr} estimates")
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         data = qos.publisher_qos(depth)
         self._pub_clock = self.create_lifecycle_publisher(ClockMsg, names.TOPIC_CLOCK,
                                                           qos.clock_qos())
@@ -116,12 +114,10 @@ class PlayerNode(ShellNode):
         self._done_by: dict[str, int] = {t: 0 for t in pace}
         self._subs = [self.create_subscription(PACE_TYPES[t], t, self._on_output(t),
                                                qos.evaluation_qos(depth)) for t in pace]
+        self._run = SourceRun(self, self._publish_status)   # waiting -> running -> finished
         self._gate = StartGate(self, outputs, required, self._subs, self._start,
-                               lambda: self._state, lambda: self.is_active)
-        self._state = "waiting"
+                               lambda: self._run.state, lambda: self.is_active)
         self._next = 0
-        self._t_start_ns = 0
-        self._t_end_ns = 0
         self._publish_status()
         self.get_logger().info(f"{source.description}: {self._n} samples "
                                f"({len(source.skipped)} skipped), window {window}, pacing on "
@@ -133,11 +129,7 @@ class PlayerNode(ShellNode):
         return self._gate.unmatched()
 
     def _start(self) -> str:
-        self._state = "running"
-        self._t_start_ns = self._steady.now().nanoseconds
-        self.get_logger().info("started")
-        self._publish_status()
-        self._pump()
+        self._run.start(self._pump)
         return f"started: {self._n} samples"
 
     # --- lockstep ---------------------------------------------------------------------------
@@ -145,7 +137,7 @@ class PlayerNode(ShellNode):
         return min(self._done_by.values())
 
     def _pump(self) -> None:
-        if self._state != "running":
+        if self._run.state != "running":
             return
         limit = min(self._n, self._done() + self._window)
         while self._next < limit:
@@ -176,21 +168,19 @@ class PlayerNode(ShellNode):
         return callback
 
     def _finish(self) -> None:
-        if self._state == "finished":
+        if self._run.state == "finished":
             return
-        self._t_end_ns = self._steady.now().nanoseconds
-        self._state = "finished"
-        self._publish_status()
-        self.get_logger().info(f"finished {self._n} samples in "
-                               f"{(self._t_end_ns - self._t_start_ns) * 1e-9:.3f} s")
+        self._run.finish()
+        self.get_logger().info(f"finished {self._n} samples in {self._run.wall_s:.3f} s")
 
     def _publish_status(self) -> None:
-        values = {"state": self._state, "n_samples": str(self._n), "published": str(self._next),
+        values = {"state": self._run.state, "n_samples": str(self._n),
+                  "published": str(self._next),
                   "done": str(self._done()), "window": str(self._window)}
-        if self._state == "finished":
-            values["loop_wall_s"] = repr((self._t_end_ns - self._t_start_ns) * 1e-9)
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DIAG_RUN, message=self._state,
-                                  hardware_id=NODE_NAME)
+        if self._run.state == "finished":
+            values["loop_wall_s"] = repr(self._run.wall_s)
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DIAG_RUN,
+                                  message=self._run.state, hardware_id=NODE_NAME)
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         self._pub_diag.publish(DiagnosticArray(status=[status]))
 

@@ -223,3 +223,44 @@ def missing_endpoints(node: Node, expected: Mapping[str, tuple[set[str], set[str
                 out.append(f"{topic}: publisher {name} has matched "
                            f"{'no' if matched is None else matched} of {len(subs)} subscribers")
     return out
+
+
+class SourceRun:
+    """Run state of a data source node (plant, player): ``waiting`` -> ``running`` ->
+    ``finished``, with the start and end of its loop on the steady clock.
+
+    ``publish_status()``: the node's run-status publication, called at start and finish.
+    """
+
+    def __init__(self, node: Node, publish_status: Callable[[], None]) -> None:
+        self._node = node
+        self._publish_status = publish_status
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.state = "waiting"
+        self.t_start_ns = 0
+        self.t_end_ns = 0
+
+    def start(self, first_step: Callable[[], None]) -> None:
+        """Running from now: log, publish the status, then take ``first_step()``."""
+        self.state = "running"
+        self.t_start_ns = self.steady.now().nanoseconds
+        self._node.get_logger().info("started")
+        self._publish_status()
+        first_step()
+
+    def finish(self, last_step: Callable[[], None] | None = None) -> None:
+        """The loop ends now; ``last_step()`` (if any), then finished and the status."""
+        self.t_end_ns = self.steady.now().nanoseconds
+        if last_step is not None:
+            last_step()
+        self.state = "finished"
+        self._publish_status()
+
+    def elapsed_s(self) -> float:
+        """Steady seconds since the start."""
+        return (self.steady.now().nanoseconds - self.t_start_ns) * 1e-9
+
+    @property
+    def wall_s(self) -> float:
+        """Steady seconds from start to finish."""
+        return (self.t_end_ns - self.t_start_ns) * 1e-9
