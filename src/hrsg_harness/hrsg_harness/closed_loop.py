@@ -259,7 +259,7 @@ class ClosedLoop:
                                                else TraceBuilder(n))
         ref = plant.setpoint_at               # x1 reference at sample k, degC
         oracle = self.controller_name == ORACLE
-        clock = time.perf_counter_ns
+        clock = time.perf_counter_ns if timed else _no_clock   # one loop body for both
         if timed:
             tim = {name: np.zeros(n, dtype=np.int64)
                    for name in ("plant", "smo", "pinn", "controller", "trace")}
@@ -275,42 +275,30 @@ class ClosedLoop:
             plant.measure, plant.apply, observer.step, pinn.step, ctrl.step)
         add = builder.add
         for k in range(n):
+            c0 = clock()
+            meas, truth = measure()
+            c1 = clock()
+            est = smo_step(meas, phi_prev, meas.t_s, leak_prev)
+            c2 = clock()
+            if est is None:
+                raise _dropped(k, "observer")
+            fault = pinn_step(meas, est, meas.t_s)
+            c3 = clock()
+            if fault is None:
+                raise _dropped(k, "PINN")
+            f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
+            cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
+            c4 = clock()
+            apply(cmd.u_kg_s)
+            c5 = clock()
+            add(meas, truth, est, fault, cmd)
+            c6 = clock()
             if timed:
-                c0 = clock()
-                meas, truth = measure()
-                c1 = clock()
-                est = smo_step(meas, phi_prev, meas.t_s, leak_prev)
-                c2 = clock()
-                if est is None:
-                    raise _dropped(k, "observer")
-                fault = pinn_step(meas, est, meas.t_s)
-                c3 = clock()
-                if fault is None:
-                    raise _dropped(k, "PINN")
-                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
-                c4 = clock()
-                apply(cmd.u_kg_s)
-                c5 = clock()
-                add(meas, truth, est, fault, cmd)
-                c6 = clock()
                 t_plant[k] = (c1 - c0) + (c5 - c4)
                 t_smo[k] = c2 - c1
                 t_pinn[k] = c3 - c2
                 t_ctrl[k] = c4 - c3
                 t_trace[k] = c6 - c5
-            else:
-                meas, truth = measure()
-                est = smo_step(meas, phi_prev, meas.t_s, leak_prev)
-                if est is None:
-                    raise _dropped(k, "observer")
-                fault = pinn_step(meas, est, meas.t_s)
-                if fault is None:
-                    raise _dropped(k, "PINN")
-                f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
-                apply(cmd.u_kg_s)
-                add(meas, truth, est, fault, cmd)
             if progress is not None and (k + 1) % PROGRESS_BLOCK == 0:
                 progress(k + 1)
             if on_sample is not None:
@@ -339,6 +327,11 @@ class ClosedLoop:
                          timings_ns=tim if timed else None,
                          trace_step=stream.plot.step if stream is not None else 1,
                          trace_csv=stream.path if stream is not None else None)
+
+
+def _no_clock() -> int:
+    """The untimed run's clock: no reading."""
+    return 0
 
 
 def _dropped(k: int, core: str) -> RuntimeError:
