@@ -1,4 +1,4 @@
-# DCS historian CSV export -> PlantMeasurement signals (hrsg_replay.dcs_tags, hrsg_replay.dcs_csv).
+# DCS historian CSV export -> PlantMeasurement signals (hrsg_historian.dcs_tags, hrsg_historian.dcs_csv).
 #
 # The tag names below are those of OUR synthetic sample export
 # (bags/dcs_sample/pareh_sar_export_synthetic.csv); they are plausible ISA-style names, not the

@@ -19,6 +19,7 @@
   <exec_depend>hrsg_recorder</exec_depend>
   <exec_depend>hrsg_harness</exec_depend>
   <exec_depend>hrsg_replay</exec_depend>
+  <exec_depend>hrsg_historian</exec_depend>
   <exec_depend>hrsg_sweep</exec_depend>
   <exec_depend>hrsg_identify</exec_depend>
   <exec_depend>std_msgs</exec_depend>

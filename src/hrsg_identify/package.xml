@@ -9,7 +9,7 @@
 
   <exec_depend>hrsg_core</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>
-  <exec_depend>hrsg_replay</exec_depend>
+  <exec_depend>hrsg_historian</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -10,6 +10,7 @@
   <exec_depend>hrsg_core</exec_depend>
   <exec_depend>hrsg_ros</exec_depend>
   <exec_depend>hrsg_bags</exec_depend>
+  <exec_depend>hrsg_historian</exec_depend>
   <exec_depend>hrsg_recorder</exec_depend>
   <exec_depend>hrsg_harness</exec_depend>
   <exec_depend>hrsg_plant_sim</exec_depend>

@@ -11,6 +11,7 @@
   <exec_depend>hrsg_plant_sim</exec_depend>
   <exec_depend>hrsg_harness</exec_depend>
   <exec_depend>hrsg_replay</exec_depend>
+  <exec_depend>hrsg_historian</exec_depend>
   <exec_depend>hrsg_diagnosis</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from hrsg_replay.dcs_csv import read_dcs_csv_text
-from hrsg_replay.dcs_tags import DcsTagMap, TagSpec
+from hrsg_historian.dcs_csv import read_dcs_csv_text
+from hrsg_historian.dcs_tags import DcsTagMap, TagSpec
 
 HEADER = "Timestamp,TI [degC],F1 [kg/s],F2 [kg/s],T4 [degC],T5 [degC],F7 [kg/s],U [%]"
 NOMINAL = "540,10,60,505,170,62,25"

@@ -1,4 +1,4 @@
-"""hrsg_replay.dcs_csv: historian CSV -> Measurements, with a counted report, never a crash."""
+"""hrsg_historian.dcs_csv: historian CSV -> Measurements, with a counted report, never a crash."""
 from __future__ import annotations
 
 import math
@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_DCS_LOG
-from hrsg_replay.dcs_csv import read_dcs_csv, read_dcs_csv_text, split_header
-from hrsg_replay.dcs_tags import DcsTagMap, TagSpec, load_tag_map
+from hrsg_historian.dcs_csv import read_dcs_csv, read_dcs_csv_text, split_header
+from hrsg_historian.dcs_tags import DcsTagMap, TagSpec, load_tag_map
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE = ROOT / "bags" / "dcs_sample" / "pareh_sar_export_synthetic.csv"

@@ -8,7 +8,7 @@ from hrsg_core import units
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
 from hrsg_dcs_gateway.tagmap import parse_opcua_tag_map
-from hrsg_replay.dcs_tags import normalize_unit, unit_conversion
+from hrsg_historian.dcs_tags import normalize_unit, unit_conversion
 
 U_MAX = 8.0
 

@@ -1,6 +1,6 @@
 """Engineering units of DCS tags: the one table from a tag's unit to our unit of its quantity.
 
-Used by the historian tag map (:mod:`hrsg_replay.dcs_tags`) and the OPC UA tag map
+Used by the historian tag map (:mod:`hrsg_historian.dcs_tags`) and the OPC UA tag map
 (:mod:`hrsg_dcs_gateway.tagmap`). Our units: degC, kg/s, bar, degC/s, K*kg/s. A unit is looked
 up after :func:`normalize_unit` (case, spaces around ``/`` and ``*``, ``deg F``). ``%`` is
 ``percent_valve``: a share of the valve range, converted to kg/s only for a valve signal (the

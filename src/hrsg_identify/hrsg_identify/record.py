@@ -1,6 +1,6 @@
 """A historian record prepared for identification: DCS CSV exports -> one checked time series.
 
-:func:`load_record` reads each export through the DCS CSV reader (:mod:`hrsg_replay.dcs_csv`:
+:func:`load_record` reads each export through the DCS CSV reader (:mod:`hrsg_historian.dcs_csv`:
 same units, quality markers, gaps and resampling as ``hrsg replay-csv``), joins the files in
 time order (a file boundary is a break: every stretch is simulated from its own start), cuts
 the optional window and checks that the values make physical sense (:func:`check_physics`).
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hrsg_replay.dcs_csv import read_dcs_csv
-from hrsg_replay.dcs_report import DcsLogReport
-from hrsg_replay.dcs_tags import DcsTagMap
+from hrsg_historian.dcs_csv import read_dcs_csv
+from hrsg_historian.dcs_report import DcsLogReport
+from hrsg_historian.dcs_tags import DcsTagMap
 
 #: Name of the aux signal (``signal: aux:x2_c`` in the tag map) holding the measured x2, degC.
 X2_AUX = "x2_c"

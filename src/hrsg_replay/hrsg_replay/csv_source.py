@@ -5,16 +5,16 @@ from pathlib import Path
 
 from hrsg_bags.provenance import data_label
 from hrsg_core.signals import SOURCE_DCS_LOG
-from hrsg_replay.dcs_csv import read_dcs_csv
-from hrsg_replay.dcs_tags import REQUIRED_SIGNALS, DcsTagMap, load_tag_map
+from hrsg_historian.dcs_csv import read_dcs_csv
+from hrsg_historian.dcs_tags import REQUIRED_SIGNALS, DcsTagMap, load_tag_map
 from hrsg_replay.sources import RecordedSource, SampleKeeper
 
 
 class CsvSource(RecordedSource):
-    """A historian export resampled by :func:`hrsg_replay.dcs_csv.read_dcs_csv` (period ``dt_s``,
+    """A historian export resampled by :func:`hrsg_historian.dcs_csv.read_dcs_csv` (period ``dt_s``,
     default the tag map's).
 
-    ``report``: the reader's :class:`~hrsg_replay.dcs_report.DcsLogReport`. Samples the reader
+    ``report``: the reader's :class:`~hrsg_historian.dcs_report.DcsLogReport`. Samples the reader
     marks invalid are skipped with the signals that were missing. ``synthetic``: the file's
     leading ``#`` comment says SYNTHETIC (as bags/dcs_sample/ does); otherwise plant data.
     """

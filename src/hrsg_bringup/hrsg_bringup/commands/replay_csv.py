@@ -6,7 +6,7 @@
         [--nodes observer,pinn[,controller]]
         [the other options of hrsg replay]
 
-Prints the export's report (:mod:`hrsg_replay.dcs_csv`) and replays its valid samples
+Prints the export's report (:mod:`hrsg_historian.dcs_csv`) and replays its valid samples
 (:class:`hrsg_replay.csv_source.CsvSource`) through the observer and the PINN (an export has no
 recorded estimates) and, optionally, the controller in shadow mode; ``--out DIR`` also gets
 ``dcs_report.txt``. Exit status as ``hrsg replay``; 2 also when a bad ``--tags`` / ``--dt-s`` or
@@ -42,7 +42,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from hrsg_core.config import check_sample_period
     from hrsg_replay.csv_source import CsvSource
-    from hrsg_replay.dcs_tags import load_tag_map
+    from hrsg_historian.dcs_tags import load_tag_map
 
     prog = "hrsg replay-csv"
     err = sys.stderr

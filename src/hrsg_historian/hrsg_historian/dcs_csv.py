@@ -2,12 +2,12 @@
 
 :func:`read_dcs_csv` / :func:`read_dcs_csv_text` parse the export (``#`` comments; ``,``, ``;`` or
 tab; a decimal comma with ``;`` or tab), map columns through the tag map
-(:mod:`hrsg_replay.dcs_tags`), convert to our units, drop rows whose timestamp is unreadable or
+(:mod:`hrsg_historian.dcs_tags`), convert to our units, drop rows whose timestamp is unreadable or
 not after the previous row's, mask bad-quality and bad cells, resample to ``dt_s`` (``linear`` or
 ``hold``, never across more than ``max_gap_s``), derive ``d6`` from ``d4`` when it is not a tag,
 and give sample k the command of ``t_{k-1}``. Bad DATA never raises: it is counted in the
-:class:`~hrsg_replay.dcs_report.DcsLogReport` (errors make ``ok`` False and leave no valid
-sample). ``python -m hrsg_replay.dcs_csv FILE`` prints that report.
+:class:`~hrsg_historian.dcs_report.DcsLogReport` (errors make ``ok`` False and leave no valid
+sample). ``python -m hrsg_historian.dcs_csv FILE`` prints that report.
 """
 from __future__ import annotations
 
@@ -25,8 +25,8 @@ import numpy as np
 
 from hrsg_core.config import SAMPLE_PERIOD_RANGE_S, ConfigError, check_sample_period
 from hrsg_core.signals import SOURCE_DCS_LOG, Disturbances, Measurement
-from hrsg_replay.dcs_report import DcsLogReport, DcsLogResult, Gap, LineIssue, empty_result
-from hrsg_replay.dcs_tags import (
+from hrsg_historian.dcs_report import DcsLogReport, DcsLogResult, Gap, LineIssue, empty_result
+from hrsg_historian.dcs_tags import (
     REQUIRED_SIGNALS,
     RESAMPLE_METHODS,
     SIGNALS,
@@ -521,9 +521,9 @@ def _causal_slope(x: np.ndarray, dt: float, window_s: float) -> np.ndarray:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m hrsg_replay.dcs_csv FILE [--tags FILE] [--dt-s S] [--method linear|hold]``:
+    """``python -m hrsg_historian.dcs_csv FILE [--tags FILE] [--dt-s S] [--method linear|hold]``:
     print the report; exit 0 without errors, 1 with, 2 on a bad tag map."""
-    parser = argparse.ArgumentParser(prog="python -m hrsg_replay.dcs_csv",
+    parser = argparse.ArgumentParser(prog="python -m hrsg_historian.dcs_csv",
                                      description="read a DCS historian CSV export and report")
     parser.add_argument("csv")
     parser.add_argument("--tags", default=None, help="tag map (default config/dcs_tags.yaml)")

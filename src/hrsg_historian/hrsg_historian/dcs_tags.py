@@ -3,7 +3,7 @@
 :func:`load_tag_map` validates the file (every problem a :class:`~hrsg_core.config.ConfigError`
 naming the file and the key); :func:`unit_conversion` maps a tag's unit to our unit of its signal
 through the one unit table (:mod:`hrsg_core.units`), for the validation and for the reader
-(:mod:`hrsg_replay.dcs_csv`, which also takes :func:`normalize_unit` from here).
+(:mod:`hrsg_historian.dcs_csv`, which also takes :func:`normalize_unit` from here).
 """
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from hrsg_core.signals import Measurement
-from hrsg_replay.dcs_tags import SIGNALS
+from hrsg_historian.dcs_tags import SIGNALS
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>hrsg_historian</name>
+  <version>0.1.0</version>
+  <description>DCS historian CSV exports (ROS-free): the tag map (config/dcs_tags.yaml), the reader that resamples an export into Measurements, and its counted report; used by replay, back-fill and identification.</description>
+  <maintainer email="maintainers@hrsg-ftc.dev">hrsg-ftc maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>hrsg_core</exec_depend>
+  <exec_depend>hrsg_plant_sim</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
