@@ -166,10 +166,6 @@ def descriptor_for(spec: ParamSpec, read_only: bool = True) -> ParameterDescript
     return desc
 
 
-_PARAM_TYPES = {float: Parameter.Type.DOUBLE, int: Parameter.Type.INTEGER,
-                bool: Parameter.Type.BOOL, str: Parameter.Type.STRING}
-
-
 def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True) -> dict[str, Any]:
     """Declare every spec on ``node`` (no default: the value must come from a params file).
 
@@ -180,26 +176,33 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True
     type or out of range.
     """
     values: dict[str, Any] = {}
-    overrides = node._parameter_overrides  # rclpy keeps the --params-file values here
     where = f"node {node.get_name()}"
     for spec in specs:
         if node.has_parameter(spec.name):  # shared by a core table and a shell table
             values[spec.name] = spec.check(node.get_parameter(spec.name).value, where, spec.name)
             continue
-        override = overrides.get(spec.name)
-        if spec.kind is float and override is not None and override.type_ == Parameter.Type.INTEGER:
-            overrides[spec.name] = Parameter(spec.name, Parameter.Type.DOUBLE,
-                                             float(override.value))
-        try:
-            param = node.declare_parameter(spec.name, _PARAM_TYPES[spec.kind],
-                                           descriptor_for(spec, read_only))
-        except Exception as exc:  # rclpy raises several exception types for bad overrides
-            raise ConfigError(where, spec.name, f"must be {spec.allowed()}: {exc}") from None
-        if param.type_ == Parameter.Type.NOT_SET:
+        given = _given_value(node, spec.name)
+        if given is None:
             raise ConfigError(where, spec.name,
                               f"not set (must be {spec.allowed()}; pass a --params-file)")
+        if spec.kind is float and isinstance(given, int) and not isinstance(given, bool):
+            given = float(given)
+        try:
+            param = node.declare_parameter(spec.name, given, descriptor_for(spec, read_only),
+                                           ignore_override=True)
+        except Exception as exc:  # rclpy raises several exception types for bad values
+            raise ConfigError(where, spec.name, f"must be {spec.allowed()}: {exc}") from None
         values[spec.name] = spec.check(param.value, where, spec.name)
     return values
+
+
+def _given_value(node: Node, name: str) -> Any:
+    """The value the params file / command line gives ``name`` (None: none), read through a
+    dynamically typed declaration that is withdrawn at once (public rclpy API only)."""
+    probe = node.declare_parameter(name, None, ParameterDescriptor(name=name, dynamic_typing=True))
+    value = probe.value
+    node.undeclare_parameter(name)
+    return value
 
 
 def declare_scenario_overrides(node: Node) -> list[str]:
