@@ -21,7 +21,8 @@ optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--secti
 * ``--replay`` (:mod:`hrsg_bringup.tools.bench_replay`): ``replay``, the 1-hour bag through
   observer + PINN in lockstep, next to the closed-loop harness;
 * ``--long-run`` (:mod:`hrsg_bringup.tools.bench_long_run`): ``long_run_memory``, peak RSS of
-  ``hrsg sim`` for a 1 h and a 24 h run (minutes);
+  ``hrsg sim`` for a 1 h and a 24 h run, and ``bag_read_memory``, peak memory of reading a
+  synthetic 1 h and 24 h bag streamed and whole (minutes);
 * ``--sweep`` (:mod:`hrsg_sweep.bench`): ``sweep`` and ``backfill``, the Dask engine's
   throughput with 1 and 2 local workers and its overhead per run, back-fill vs replay (minutes);
 * ``--dcs`` (:mod:`hrsg_virtual_dcs.bench`): ``dcs_latency``, DCS tag change -> RemoteOut
@@ -171,8 +172,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replay", action="store_true",
                    help="also run the replay section (the 1-hour bag through observer + PINN)")
     p.add_argument("--long-run", action="store_true",
-                   help="also run long_run_memory: peak RSS of hrsg sim for 1 h and 24 h "
-                        "(minutes)")
+                   help="also run long_run_memory and bag_read_memory: peak memory of hrsg "
+                        "sim and of reading a bag, 1 h against 24 h (minutes)")
     p.add_argument("--sweep", action="store_true",
                    help="also run the Dask sections sweep and backfill (hrsg_sweep.bench: "
                         "throughput with 1 and 2 workers, overhead per run; minutes)")
