@@ -9,8 +9,9 @@ from hrsg_bringup import cli
 from hrsg_core.rundir import atomic_run_dir
 
 
-def test_missing_command_module_is_skipped() -> None:
-    assert cli.load_command_modules(["hrsg_bringup.cmd_no_such_command_xyz"]) == []
+def test_missing_command_module_is_an_error() -> None:
+    with pytest.raises(ModuleNotFoundError, match="no_such_command_xyz"):
+        cli.load_command_modules(["hrsg_bringup.commands.no_such_command_xyz"])
 
 
 def test_import_error_inside_existing_module_propagates(tmp_path, monkeypatch) -> None:

@@ -117,13 +117,8 @@ class BagWriter:
                           "topic_type_hash": spec.type_hash})
             self._topics[spec.name] = _TopicState(spec, channel_id, stamp_field(spec.definition))
 
-    def set_custom_data(self, key: str, value: str) -> None:
-        """A ``custom_data`` entry of metadata.yaml (strings only, as rosbag2)."""
-        with self._lock:
-            self._custom_data[str(key)] = str(value)
-
     def update_custom_data(self, entries: Mapping[str, str]) -> None:
-        """Several ``custom_data`` entries at once (see :meth:`set_custom_data`)."""
+        """``custom_data`` entries of metadata.yaml (strings only, as rosbag2)."""
         with self._lock:
             self._custom_data.update({str(k): str(v) for k, v in entries.items()})
 

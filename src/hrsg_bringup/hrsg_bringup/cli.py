@@ -1,6 +1,6 @@
 """The single ``hrsg`` command: ``hrsg <subcommand> ...`` (``python -m hrsg_bringup.cli``).
 
-Each subcommand lives in its own module ``hrsg_bringup.cmd_<name>`` listed in
+Each subcommand lives in its own module ``hrsg_bringup.commands.<name>`` listed in
 :data:`COMMAND_MODULES`, which exports:
 
 * ``COMMAND: str`` — the subcommand name (``replay_csv`` -> ``replay-csv``),
@@ -8,15 +8,13 @@ Each subcommand lives in its own module ``hrsg_bringup.cmd_<name>`` listed in
 * ``add_arguments(parser: argparse.ArgumentParser) -> None``,
 * ``main(args: argparse.Namespace) -> int`` — the exit code.
 
-A listed module that does not exist (yet) is skipped; any error raised while importing a module
-that DOES exist (including an ImportError of one of its own dependencies) propagates, so a
-broken subcommand is never silently missing.
+Any error raised while importing a listed module (including an ImportError of one of its own
+dependencies) propagates, so a broken subcommand is never silently missing.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -43,11 +41,9 @@ _REQUIRED = ("COMMAND", "HELP", "add_arguments", "main")
 
 
 def load_command_modules(names: Sequence[str] = COMMAND_MODULES) -> list[ModuleType]:
-    """Import the command modules that exist; skip only those whose file is absent."""
+    """Import the command modules; raises AttributeError for one that lacks an export."""
     mods: list[ModuleType] = []
     for name in names:
-        if importlib.util.find_spec(name) is None:
-            continue
         mod = importlib.import_module(name)  # real errors inside the module propagate
         missing = [a for a in _REQUIRED if not hasattr(mod, a)]
         if missing:

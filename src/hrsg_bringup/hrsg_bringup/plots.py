@@ -135,8 +135,3 @@ def plot_paper_figures(trace: Trace, out_dir: str | Path, *, controller: str,
         ax.axhline(u_max_kg_s, color="0.4", lw=0.7, ls=":", label="valve range")
     save(fig, ax, "spray command, kg/s", "Control input", FIGURE_FILES[5])
     return paths
-
-
-def expected_figures(out_dir: str | Path) -> Sequence[Path]:
-    """The paths :func:`plot_paper_figures` writes into ``out_dir``."""
-    return [Path(out_dir) / f for f in FIGURE_FILES]

@@ -274,17 +274,6 @@ def render_markdown(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
     return "\n".join(out)
 
 
-def run_report(out_dir: str | Path, *, scenarios: Sequence[str] | None = None,
-               controllers: Sequence[str] = CONTROLLERS, formulations: Sequence[str] = FORMULATIONS,
-               workers: int = MAX_WORKERS, default_scenario: str = DEFAULT_SCENARIO,
-               progress: Any = None) -> dict[str, Any]:
-    """:func:`compute_report`, then :func:`write_report` into ``out_dir``; returns the result."""
-    res = compute_report(scenarios=scenarios, controllers=controllers, formulations=formulations,
-                         workers=workers, default_scenario=default_scenario, progress=progress)
-    write_report(res, out_dir)
-    return res
-
-
 def compute_report(*, scenarios: Sequence[str] | None = None,
                    controllers: Sequence[str] = CONTROLLERS,
                    formulations: Sequence[str] = FORMULATIONS, workers: int = MAX_WORKERS,
@@ -363,10 +352,3 @@ def write_report(res: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
         + valve_section(docs, scen, kinds, VALVE_FIGURE if valve_fig is not None else None)
         + sample_period_section(res["facts"]))
     return paths + ([valve_fig] if valve_fig is not None else [])
-
-
-def iter_docs(path: str | Path) -> Iterable[Mapping[str, Any]]:
-    """Run documents of a results.json."""
-    import json
-
-    return json.loads(Path(path).read_text())["runs"]

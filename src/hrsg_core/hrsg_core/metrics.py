@@ -517,10 +517,6 @@ def write_metrics_json(doc: Mapping[str, Any], path: str | Path) -> Path:
     return path
 
 
-def read_metrics_json(path: str | Path) -> dict[str, Any]:
-    return json.loads(Path(path).read_text())
-
-
 def scenario_name(scenario: Any) -> str:
     """The scenario's name (``scenario.name``, else the stem of ``scenario.source``)."""
     name = getattr(scenario, "name", None)

@@ -224,11 +224,6 @@ class MeasurementValidator:
         return dict(self._counters)
 
     @property
-    def last_dt_s(self) -> float | None:
-        """dt_s of the last accepted sample (None before the first)."""
-        return self._last_dt_s
-
-    @property
     def stale_after_s(self) -> float | None:
         """Age beyond which the stream is stale, s (None before the first accepted sample)."""
         if self._last_dt_s is None:

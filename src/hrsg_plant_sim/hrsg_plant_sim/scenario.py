@@ -226,10 +226,6 @@ class DisturbanceSpec:
         o = self.offset.sample(t) if self.offset is not None else 0.0
         return nominal * s + o + np.zeros_like(t)
 
-    def jump_times(self) -> list[float]:
-        profiles = [p for p in (self.value, self.scale, self.offset) if p is not None]
-        return sorted({j.t_s for p in profiles for j in p.jumps()})
-
 
 @dataclass(frozen=True)
 class Drift:
@@ -279,9 +275,6 @@ class Scenario:
     def n_samples(self) -> int:
         """Number of samples k = 0 .. n-1 (t_k < duration_s)."""
         return int(math.floor(self.duration_s / self.dt_s + 1e-9))
-
-    def t_at(self, k: int) -> float:
-        return k * self.dt_s
 
     def setpoint_at(self, t_s: float) -> float:
         """x1 reference at ``t_s``, degC."""

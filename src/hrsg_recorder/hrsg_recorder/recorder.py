@@ -141,15 +141,6 @@ class BagRecorder:
         """Recorded topic -> type."""
         return dict(self._topics)
 
-    def subscriptions_ready(self) -> bool:
-        """True when every subscription exists."""
-        return len(self._subscriptions) == len(self._topics)
-
-    def publisher_counts(self) -> dict[str, int]:
-        """Per topic, how many publishers the graph shows."""
-        return {t: self._node.count_publishers(sub.topic_name)   # resolved (remapped) name
-                for t, sub in self._subscriptions.items()}
-
     def matched_publishers(self) -> dict[str, int]:
         """Per topic, how many publishers the recorder's subscription has MATCHED (reader side)."""
         return {t: sub.get_publisher_count() for t, sub in self._subscriptions.items()}

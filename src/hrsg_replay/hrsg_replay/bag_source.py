@@ -94,10 +94,6 @@ class BagSource(RecordedSource):
         super().__init__(keeper.kept, keeper.skipped, dt, closing)
         self.n_source_samples = len(measurements)
 
-    def has(self, topic: str) -> bool:
-        """Whether the bag carries messages on ``topic``."""
-        return topic in self.topics_present
-
 
 def open_source(spec: str, *, tags: str | Path | None = None, dt_s: float | None = None,
                 max_samples: int | None = None,

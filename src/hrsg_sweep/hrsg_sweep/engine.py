@@ -170,7 +170,3 @@ def auto_batch_size(n_runs: int, workers: int, *, tasks_per_worker: int = 8,
                     most: int = 20) -> int:
     """Runs per task: about ``tasks_per_worker`` tasks per worker, 1 .. ``most`` runs each."""
     return max(1, min(most, -(-n_runs // max(1, workers * tasks_per_worker))))
-
-
-def flatten_results(parts: Iterable[list[T]]) -> list[T]:
-    return [x for part in parts for x in part]
