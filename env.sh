@@ -11,6 +11,7 @@ _hrsg_py="$_hrsg_msgs/lib/python3.11/site-packages"
 for _p in "$_hrsg_root"/src/hrsg_*/setup.py; do   # every Python package of src/
   _hrsg_py="$_hrsg_py:${_p%/setup.py}"
 done
+_hrsg_py="$_hrsg_py:$_hrsg_root/dev"               # studies and benches (hrsg_dev)
 export PYTHONPATH="$_hrsg_py${PYTHONPATH:+:$PYTHONPATH}"
 export HRSG_CONFIG_DIR="${HRSG_CONFIG_DIR:-$_hrsg_root/config}"
 # DDS stays on loopback unless the user configured a plant network.

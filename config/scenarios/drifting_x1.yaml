@@ -1,7 +1,7 @@
 # SYNTHETIC scenario (not plant data), for the valve diagnosis (issue #13): healthy valve with
 # load moves; from 900 s the outlet-temperature transmitter DRIFTS, reading low by 1 degC per
 # 10 minutes (noise unchanged). The scenario schema has no sensor faults: the drift is applied
-# to the published measurement by hrsg_bringup.tools.diagnosis_study (its CASES table,
+# to the published measurement by hrsg_dev.diagnosis_study (its CASES table,
 # "drifting_x1": -1/600 degC/s from t = 900 s). Fuel +5 % at 1500 s.
 name: drifting_x1
 duration_s: 3000

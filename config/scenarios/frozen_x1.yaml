@@ -1,7 +1,7 @@
 # SYNTHETIC scenario (not plant data), for the valve diagnosis (issue #13): healthy valve with
 # load moves; the outlet-temperature transmitter FREEZES at 900 s (holds its last reading). The
 # scenario schema has no sensor faults: the freeze is applied to the published measurement by
-# hrsg_bringup.tools.diagnosis_study (its CASES table, "frozen_x1": freeze from t = 900 s),
+# hrsg_dev.diagnosis_study (its CASES table, "frozen_x1": freeze from t = 900 s),
 # as the plant node's test hook freeze_x1_from does in the graph. Fuel +5 % at 1000 s.
 name: frozen_x1
 duration_s: 1800

@@ -4,7 +4,7 @@ Two ``hrsg run`` at once on the same ``$ROS_DOMAIN_ID`` (one with the plain name
 ``--share-domain`` in its own namespace, recording a bag) both write exactly what ``hrsg sim``
 writes; a plain run while another ``hrsg run`` holds the domain, and a plain run while an hrsg
 node is live on the domain, are refused with one line (exit 2) before any process starts
-(hrsg_bringup.tools.concurrent_graphs, the fault matrix's case); the shared run's bag has the
+(hrsg_dev.concurrent_graphs, the fault matrix's case); the shared run's bag has the
 standard names and replays, in a namespaced replay graph, float64-identical. The lease: exclusive
 for the plain names, handed down to descendants only, shared beside.
 """
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from hrsg_bringup.tools.concurrent_graphs import UserRun, run_concurrent_case
+from hrsg_dev.concurrent_graphs import UserRun, run_concurrent_case
 from hrsg_core import names
 from hrsg_ros.isolation import RUN_NAMESPACE_PREFIX, RunNamespace, absolute_topics
 from hrsg_ros.procs import DomainLease

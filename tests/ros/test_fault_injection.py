@@ -15,7 +15,7 @@ import json
 import pytest
 
 from graph_helpers import lease
-from hrsg_bringup.tools.fault_matrix import (
+from hrsg_dev.fault_matrix import (
     KILL_ORDER,
     excursion_c,
     invalid_commands,

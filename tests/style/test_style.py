@@ -1,4 +1,4 @@
-"""Lint and types as tests (as ros2/demos' test_flake8 / test_mypy): 0 findings over src/.
+"""Lint and types as tests (as ros2/demos' test_flake8 / test_mypy): 0 findings over src/, dev/.
 
 Configuration: pyproject.toml ([tool.ruff], [tool.mypy]).
 """
@@ -19,7 +19,7 @@ def _run(*argv: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_ruff_lint_and_import_order() -> None:
-    out = _run("ruff", "check", "--no-cache", "src", "tests")
+    out = _run("ruff", "check", "--no-cache", "src", "dev", "tests")
     assert out.returncode == 0, out.stdout + out.stderr
 
 

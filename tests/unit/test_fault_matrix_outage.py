@@ -1,7 +1,7 @@
-"""The fault matrix's outage figures from a command log (hrsg_bringup.tools.fault_matrix)."""
+"""The fault matrix's outage figures from a command log (hrsg_dev.fault_matrix)."""
 from __future__ import annotations
 
-from hrsg_bringup.tools.fault_matrix import FaultRun, _outage
+from hrsg_dev.fault_matrix import FaultRun, _outage
 from hrsg_controller.safety import is_safe_action_mode
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from hrsg_bringup.tools import identify_coverage as cov
+from hrsg_dev import identify_coverage as cov
 from hrsg_identify.fit import PARAMS
 
 

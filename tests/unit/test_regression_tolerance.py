@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import hrsg_pinn.estimator as pinn_estimator
-from hrsg_bringup.tools.kernel_spread import nudged
+from hrsg_dev.kernel_spread import nudged
 from hrsg_bringup.tools.make_bags import SampleSignals, bags_dir, write_signals_bag
 from hrsg_core.names import TOPIC_STATE
 from hrsg_core.tolerance import CROSS_MACHINE, EXACT, Spread, Tolerance, unit_of

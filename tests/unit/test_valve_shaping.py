@@ -1,12 +1,12 @@
 """Valve-friendly shaping of the default SMC and pi-ff (gap, feedforward play, PV filter) and
-the study's stiction model (hrsg_controller.base, smc, pi_ff; hrsg_bringup.tools.valve_study)."""
+the study's stiction model (hrsg_controller.base, smc, pi_ff; hrsg_dev.valve_study)."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from hrsg_bringup.tools.valve_study import SJStiction
+from hrsg_dev.valve_study import SJStiction
 from hrsg_controller.factory import load_controller_params, make_controller
 from hrsg_core import shaping
 from hrsg_core.config import ConfigError

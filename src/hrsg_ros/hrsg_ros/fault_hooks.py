@@ -4,7 +4,7 @@ Parameters ``test_hooks.*`` of ``hrsg_plant_sim``
 (:data:`hrsg_ros.parameters.PLANT_TEST_HOOK_SPECS`), all off in config/graph.yaml. They change
 only what the plant PUBLISHES on /hrsg/measurement: the simulated plant, /hrsg/truth and /clock
 are untouched, so the evaluation sees the true outlet temperature. Used by
-tests/ros/test_fault_injection.py and ``python -m hrsg_bringup.tools.fault_matrix``.
+tests/ros/test_fault_injection.py and ``python -m hrsg_dev.fault_matrix``.
 """
 from __future__ import annotations
 

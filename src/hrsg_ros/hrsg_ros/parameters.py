@@ -59,7 +59,7 @@ PLANT_SHELL_SPECS: tuple[ParamSpec, ...] = (
 
 #: TEST HOOKS of the plant shell (fault injection into its measurement publishing), all off in
 #: config/graph.yaml. Used by tests/ros/test_fault_injection.py and ``python -m
-#: hrsg_bringup.tools.fault_matrix``; never part of a normal run. They alter only the published
+#: hrsg_dev.fault_matrix``; never part of a normal run. They alter only the published
 #: ``/hrsg/measurement`` (the simulated plant, /hrsg/truth and /clock are untouched). Realtime
 #: mode: in lockstep a dropped measurement stalls the loop (the plant waits for its command).
 PLANT_TEST_HOOK_SPECS: tuple[ParamSpec, ...] = (

@@ -16,11 +16,11 @@ optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--secti
 * ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
   factor (simulated s per wall s), plus process CPU time and the CPU-based factor and the
   1-minute load average (on shared cores the wall figure depends on the other load);
-* ``--graph`` (:mod:`hrsg_bringup.tools.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
+* ``--graph`` (:mod:`hrsg_dev.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
   the node graph as separate processes (minutes; run inside ``unshare -n``);
-* ``--replay`` (:mod:`hrsg_bringup.tools.bench_replay`): ``replay``, the 1-hour bag through
+* ``--replay`` (:mod:`hrsg_dev.bench_replay`): ``replay``, the 1-hour bag through
   observer + PINN in lockstep, next to the closed-loop harness;
-* ``--long-run`` (:mod:`hrsg_bringup.tools.bench_long_run`): ``long_run_memory``, peak RSS of
+* ``--long-run`` (:mod:`hrsg_dev.bench_long_run`): ``long_run_memory``, peak RSS of
   ``hrsg sim`` for a 1 h and a 24 h run, and ``bag_read_memory``, peak memory of reading a
   synthetic 1 h and 24 h bag streamed and whole (minutes);
 * ``--sweep`` (:mod:`hrsg_sweep.bench`): ``sweep`` and ``backfill``, the Dask engine's
@@ -125,9 +125,9 @@ SECTIONS: dict[str, Callable[[BenchOptions], dict[str, Any]]] = {
 
 #: Optional modules contributing sections (each exports ``SECTIONS``), loaded if present, and
 #: the ``--FLAG`` that adds their sections to a default run (opt-in).
-SECTION_MODULES: dict[str, str] = {"hrsg_bringup.tools.bench_graph": "graph",
-                                   "hrsg_bringup.tools.bench_replay": "replay",
-                                   "hrsg_bringup.tools.bench_long_run": "long_run",
+SECTION_MODULES: dict[str, str] = {"hrsg_dev.bench_graph": "graph",
+                                   "hrsg_dev.bench_replay": "replay",
+                                   "hrsg_dev.bench_long_run": "long_run",
                                    "hrsg_sweep.bench": "sweep",
                                    "hrsg_virtual_dcs.bench": "dcs"}
 

@@ -3,7 +3,7 @@ tolerance (docs/CONTRACTS.md, "Cross-machine regression").
 
 ::
 
-    python -m hrsg_bringup.tools.kernel_spread [--variants plain,Sandybridge,nudge:1] [--json]
+    python -m hrsg_dev.kernel_spread [--variants plain,Sandybridge,nudge:1] [--json]
 
 Each variant replays every event bag in-process (all nodes) in a child process and compares it
 with the recording (:func:`hrsg_replay.regression.compare_with_recording`):
@@ -74,7 +74,7 @@ def run_variant(variant: str) -> dict[str, Any]:
     env = dict(os.environ)
     if variant not in ("plain",) and not variant.startswith("nudge:"):
         env["OPENBLAS_CORETYPE"] = variant
-    proc = subprocess.run([sys.executable, "-m", "hrsg_bringup.tools.kernel_spread", "--child",
+    proc = subprocess.run([sys.executable, "-m", "hrsg_dev.kernel_spread", "--child",
                            variant], env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1:] or ["failed"]}
@@ -83,7 +83,7 @@ def run_variant(variant: str) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hrsg_bringup.tools.kernel_spread",
+    ap = argparse.ArgumentParser(prog="python -m hrsg_dev.kernel_spread",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--variants", default=",".join(DEFAULT_VARIANTS))
     ap.add_argument("--json", action="store_true", help="print the whole result as JSON")

@@ -1,6 +1,6 @@
 """Measure the valve and sensor diagnosis on seeded synthetic scenarios: docs/results/diagnosis.md.
 
-``python -m hrsg_bringup.tools.diagnosis_study [--out docs/results/diagnosis.md] [--quick]``
+``python -m hrsg_dev.diagnosis_study [--out docs/results/diagnosis.md] [--quick]``
 runs every case of :data:`CASES` in the in-process closed loop (SMC + PINN, default
 formulation) with the diagnosis (:mod:`hrsg_diagnosis`) fed every sample and its leak estimate
 given to the observer and a diagnosed transmitter fault to the controller's safety layer
@@ -237,7 +237,7 @@ def report(results: list[CaseResult], frozen: tuple[CaseResult, CaseResult] | No
            total_s: float) -> str:
     """The markdown of docs/results/diagnosis.md."""
     out = ["# Valve and sensor diagnosis: measured (synthetic data)", "",
-           "Produced by `python -m hrsg_bringup.tools.diagnosis_study` "
+           "Produced by `python -m hrsg_dev.diagnosis_study` "
            f"(in-process closed loop, SMC + PINN default, diagnosis config/diagnosis.yaml; "
            f"{total_s:.0f} s wall on the shared 2-core machine). Every scenario is SYNTHETIC "
            "(config/scenarios/, seeded); none is plant data. The diagnosis reads only the "

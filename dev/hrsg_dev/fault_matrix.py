@@ -1,6 +1,6 @@
 """Fault injection on the realtime node graph, and the fault matrix of docs/reliability.md.
 
-``python -m hrsg_bringup.tools.fault_matrix --out docs/reliability.md [--rate 10]
+``python -m hrsg_dev.fault_matrix --out docs/reliability.md [--rate 10]
 [--duration 400] [--paths-only]`` runs, on the ``short_test`` scenario (abrupt valve fault
 phi 0 -> 0.5 at 100 s) in realtime mode:
 
@@ -17,7 +17,7 @@ tests/ros/test_fault_injection.py uses the same functions. The path and option c
 (:data:`PATH_CASES`: an ``--out`` below a file, an unwritable ``--record`` directory, ...) run
 ``hrsg run`` as a user does and record its exit status, first error line and time to refuse;
 ``--paths-only`` prints only that table. The concurrent-graph case
-(:mod:`hrsg_bringup.tools.concurrent_graphs`: two runs on one ``ROS_DOMAIN_ID``, the
+(:mod:`hrsg_dev.concurrent_graphs`: two runs on one ``ROS_DOMAIN_ID``, the
 refusals) closes the document; ``--concurrent-only`` prints only that table.
 """
 from __future__ import annotations
@@ -355,7 +355,7 @@ def format_path_rows(rows: Sequence[dict[str, Any]]) -> str:
 
 HEADER = """# Reliability: respawn, fault injection, the fault matrix
 
-Produced by `python -m hrsg_bringup.tools.fault_matrix --out docs/reliability.md` (numbers of the
+Produced by `python -m hrsg_dev.fault_matrix --out docs/reliability.md` (numbers of the
 last run below; tests/ros/test_fault_injection.py checks the same cases with bounds).
 
 ## Respawn (`hrsg run --mode realtime [--respawn NODE,...|all | --no-respawn]`)
@@ -432,8 +432,8 @@ Realtime mode (in lockstep a dropped sample stalls the loop).
 CONCURRENT_HEADER = """
 ## Two graphs on one ROS_DOMAIN_ID (`--share-domain`)
 
-`python -m hrsg_bringup.tools.fault_matrix --concurrent-only`
-(`hrsg_bringup.tools.concurrent_graphs`, checked by tests/ros/test_concurrent_graphs.py).
+`python -m hrsg_dev.fault_matrix --concurrent-only`
+(`hrsg_dev.concurrent_graphs`, checked by tests/ros/test_concurrent_graphs.py).
 A run with the plain names refuses a user-given domain held by another hrsg run or with an
 hrsg node live on it (exit 2, nothing started); `--share-domain` runs in its own namespace
 (docs/graph.md, Isolation). *Wall time* includes the CLI's start (imports, preflight).
@@ -443,7 +443,7 @@ hrsg node live on it (exit 2, nothing started); `--share-domain` runs in its own
 
 def concurrent_table() -> str:
     """The concurrent-graph case, run now, as markdown."""
-    from hrsg_bringup.tools.concurrent_graphs import format_case, run_concurrent_case
+    from hrsg_dev.concurrent_graphs import format_case, run_concurrent_case
 
     with tempfile.TemporaryDirectory(prefix="hrsg-concurrent-") as tmp:
         return CONCURRENT_HEADER + format_case(run_concurrent_case(Path(tmp)))
@@ -452,7 +452,7 @@ def concurrent_table() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     from hrsg_ros.isolation import claim_domain
 
-    p = argparse.ArgumentParser(prog="python -m hrsg_bringup.tools.fault_matrix")
+    p = argparse.ArgumentParser(prog="python -m hrsg_dev.fault_matrix")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--rate", type=float, default=10.0)
     p.add_argument("--duration", type=int, default=400, help="samples per run (>= 300)")

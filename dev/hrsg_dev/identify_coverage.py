@@ -2,7 +2,7 @@
 
 ::
 
-    python -m hrsg_bringup.tools.identify_coverage [--records 50] [--workers 2]
+    python -m hrsg_dev.identify_coverage [--records 50] [--workers 2]
         [--tag-sets alternate|both] [--out docs/results/identify.md]
         [--json docs/results/identify_coverage.jsonl]
 
@@ -163,7 +163,7 @@ def report_lines(results: Sequence[dict[str, Any]], wall_s: float, workers: int,
     cases = [r["case"] for r in results]
     durs = [c["duration_s"] / 3600.0 for c in cases]
     lines = [MARK_BEGIN, "## Coverage of the 95 % intervals (identifiability analysis)", "",
-             f"**SYNTHETIC.** `python -m hrsg_bringup.tools.identify_coverage --records {n} "
+             f"**SYNTHETIC.** `python -m hrsg_dev.identify_coverage --records {n} "
              f"--workers {workers} --tag-sets {tag_mode}`: {n} seeded records "
              f"({min(durs):.1f}..{max(durs):.1f} h; "
              "K1, K2, K3, m_in each x U(0.9, 1.1); x1 noise 0.05..0.2 degC; drift x0.5..2; "

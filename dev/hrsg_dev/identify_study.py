@@ -2,7 +2,7 @@
 
 ::
 
-    python -m hrsg_bringup.tools.identify_study [--out docs/results/identify.md] [--seeds 4]
+    python -m hrsg_dev.identify_study [--out docs/results/identify.md] [--seeds 4]
 
 Writes a markdown report with three measurements (all data synthetic, from the commissioning
 generator :mod:`hrsg_bringup.tools.make_commissioning`):
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hrsg_bringup.tools.identify_coverage import MARK_BEGIN, MARK_END
+from hrsg_dev.identify_coverage import MARK_BEGIN, MARK_END
 from hrsg_bringup.tools.make_commissioning import CSV_NAME, true_model, write_dataset
 from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_identify.fit import PARAMS
@@ -216,7 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 + scenario_section(work, base))
     head = ["# `hrsg identify` measured on synthetic records", "",
             "**All data here is SYNTHETIC** (the hrsg-ftc simulator; no plant data). Generated "
-            f"by `python -m hrsg_bringup.tools.identify_study --seeds {a.seeds}` in "
+            f"by `python -m hrsg_dev.identify_study --seeds {a.seeds}` in "
             f"{time.perf_counter() - t0:.0f} s. Method and limits: docs/identify.md.", ""]
     a.out.parent.mkdir(parents=True, exist_ok=True)
     old = a.out.read_text(encoding="utf-8") if a.out.exists() else ""

@@ -1,6 +1,6 @@
 """Valve duty of the controllers on seeded synthetic scenarios, with and without a sticky valve.
 
-``python -m hrsg_bringup.tools.valve_study [--out FILE.md] [--cases TEXT] [--set KEY=VALUE ...]``
+``python -m hrsg_dev.valve_study [--out FILE.md] [--cases TEXT] [--set KEY=VALUE ...]``
 runs every case of :data:`CASES` in the in-process closed loop (shipped config/nodes.yaml unless
 ``--set hrsg_controller.<key>=<value>`` overrides a controller parameter) and prints / writes a
 markdown table: IAE, max error, reversals per hour, full strokes per hour, time at the rate
@@ -174,7 +174,7 @@ def _cell(key: str, v: Any) -> str:
 
 def render(rows: Sequence[tuple[Case, str, Mapping[str, Any]]], sets: Sequence[str]) -> str:
     out = [f"# Valve duty — {DATA_LABEL}", "",
-           "`python -m hrsg_bringup.tools.valve_study`; in-process closed loop, formulation "
+           "`python -m hrsg_dev.valve_study`; in-process closed loop, formulation "
            "`default`, config/nodes.yaml" + (f" with {', '.join(sets)}" if sets else "") + ". "
            "Reversal: a command turn by more than 0.1 % of the range; strokes: travel / range; "
            "osc. index: Hägglund's detector on x1 (> 10: oscillating).", "",

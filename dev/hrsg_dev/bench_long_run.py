@@ -111,7 +111,7 @@ def read_peak(bag_dir: Path, how: str) -> dict[str, Any]:
     """Read ``bag_dir`` in a child process (``how``: one of :data:`BAG_READS`): messages,
     wall s, the child's peak RSS (MB, ``ru_maxrss``) and peak Python allocation (MB,
     ``tracemalloc``, the reading only)."""
-    code = ("import sys; from hrsg_bringup.tools.bench_long_run import _read_in_child; "
+    code = ("import sys; from hrsg_dev.bench_long_run import _read_in_child; "
             "_read_in_child(sys.argv[1], sys.argv[2])")
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-c", code, str(bag_dir), how],
