@@ -1,6 +1,9 @@
 """Deterministic CDR bytes of rclpy messages, for bags whose bytes must not depend on the run."""
 from __future__ import annotations
 
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_types_from_msg
+
 from typing import Any
 
 from hrsg_bags.errors import BagError
@@ -16,7 +19,6 @@ class DeterministicCdr:
     """
 
     def __init__(self) -> None:
-        from rosbags.typesys import Stores, get_typestore
 
         self._store = get_typestore(Stores.EMPTY)
         self._registered: set[str] = set()
@@ -24,7 +26,6 @@ class DeterministicCdr:
     def _ensure(self, type_name: str) -> None:
         if type_name in self._registered:
             return
-        from rosbags.typesys import get_types_from_msg
 
         self._store.register(get_types_from_msg(message_definition(type_name), type_name))
         self._registered.add(type_name)

@@ -10,6 +10,9 @@ reader library's traceback.
 """
 from __future__ import annotations
 
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.rosbag2 import Reader
+
 import dataclasses
 import math
 from collections.abc import Iterable, Iterator
@@ -120,7 +123,6 @@ def _start(bag_dir: str | Path, topics: Iterable[str] | None
 
 def _rosbags_typestore(reader: Any, path: Path) -> Any:
     """A ``rosbags`` typestore holding the types of the bag's own schemas only."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)
     registered: set[str] = set()
@@ -138,7 +140,6 @@ def _rosbags_typestore(reader: Any, path: Path) -> Any:
 def read_bag_rosbags(bag_dir: str | Path,
                      topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
     """Read a bag with ``rosbags``; types are registered from the bag's own schemas only."""
-    from rosbags.rosbag2 import Reader
 
     path, wanted, out = _start(bag_dir, topics)
     with _reading(bag_dir, path), Reader(Path(bag_dir)) as reader:

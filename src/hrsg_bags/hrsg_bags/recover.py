@@ -8,6 +8,8 @@ bag recovered and interrupted (:mod:`hrsg_bags.provenance`). The damaged origina
 """
 from __future__ import annotations
 
+from mcap.reader import make_reader
+
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -137,7 +139,6 @@ def _previous_custom_data(bag: Path) -> dict[str, str] | None:
 
 def _summary_ok(path: Path) -> bool:
     """True if the MCAP ends with a valid footer and summary both readers can use."""
-    from mcap.reader import make_reader
 
     try:
         with open(path, "rb") as f:

@@ -30,10 +30,8 @@ At sample k (t_k = k dt_s)::
   the scenario's ``plant_mismatch``.
 
 * torch runs single-threaded (``torch.set_num_threads(1)``, process-global) unless the caller
-  passes ``torch_threads=None`` or sets ``HRSG_TORCH_THREADS``: the PINN's tensors are tiny, and
-  with 2 intra-op threads on the 2 shared cores the loop ran 7x slower (measured: real-time
-  factor 56 vs 384 on the 1200 s cut of the default scenario). Results do not depend on it
-  (these tensors are far below torch's parallelisation grain).
+  passes ``torch_threads=None`` or sets ``HRSG_TORCH_THREADS`` (why: docs/method-notes.md, long
+  runs and torch threads). Results do not depend on it.
 
 The loop itself allocates nothing per sample except the cores' own return values; the trace is
 collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`), or, with
@@ -42,6 +40,8 @@ collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`), or,
 (:class:`~hrsg_core.trace.DecimatedTrace`): memory independent of the run's duration.
 """
 from __future__ import annotations
+
+from hrsg_controller.authority import x1_diagnosed_faulty
 
 import math
 import os
@@ -267,8 +267,6 @@ class ClosedLoop:
                 tim[c] for c in ("plant", "smo", "pinn", "controller", "trace"))
 
         phi_prev = pinn.phi_hat
-        from hrsg_controller.authority import x1_diagnosed_faulty
-
         leak_prev = 0.0
         x1_bad = False                        # the diagnosis distrusts x1 (sample k-1's verdict)
         measure, apply, smo_step, pinn_step, ctrl_step = (
@@ -370,7 +368,7 @@ def run_closed_loop(scenario: Scenario, controller: str, formulation: str = "def
                     node_params: Mapping[str, Mapping[str, Any]] | None = None,
                     timed: bool = False, torch_threads: int | None = 1,
                     estimator: str = "pinn") -> RunResult:
-    """Run ``scenario`` with ``controller`` (smc|pid|pi|smc-oracle|smc-nofault) in-process.
+    """Run ``scenario`` with ``controller`` (one of :data:`CONTROLLERS`) in-process.
 
     ``formulation`` (paper|default) selects the PINN's and the controller's formulation.
     ``model_cfg`` defaults to config/plant.yaml, ``node_params`` (``{node: ros__parameters}``

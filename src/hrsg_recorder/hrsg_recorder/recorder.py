@@ -42,6 +42,13 @@ Behaviour
 """
 from __future__ import annotations
 
+from rclpy.executors import SingleThreadedExecutor
+from hrsg_ros.entry import own_args, run_node
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from hrsg_ros.gate import LinkReporter
+
 import argparse
 import functools
 import sys
@@ -118,9 +125,6 @@ class BagRecorder:
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
         """Create every subscription and the chunk timer. After this, the recorder is ready."""
-        from rclpy.clock import Clock, ClockType
-        from rclpy.event_handler import SubscriptionEventCallbacks
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         for topic, cls in self._classes.items():
             qos = QoSProfile(
@@ -278,7 +282,6 @@ class RecorderNode(ShellNode):
 
     def configure(self) -> None:
         """Discover missing types, open the bag, subscribe (module docstring)."""
-        from hrsg_ros.gate import LinkReporter
 
         a = self._args
         deadline = time.monotonic() + a.discover_timeout_s
@@ -324,9 +327,7 @@ class RecorderNode(ShellNode):
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m hrsg_recorder.recorder`` (``--managed``: wait for the lifecycle
     manager; default: configure and activate at once)."""
-    from rclpy.executors import SingleThreadedExecutor
 
-    from hrsg_ros.entry import own_args, run_node
 
     all_args = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(prog="python -m hrsg_recorder.recorder",

@@ -5,6 +5,8 @@ Definitions (phi_true, lag, time to within, end state, shadow pairing): docs/met
 """
 from __future__ import annotations
 
+from hrsg_harness.closed_loop import percentiles_us
+
 from collections.abc import Iterable
 from typing import Any
 
@@ -317,7 +319,6 @@ def replay_metrics(result: ReplayResult, trace: Trace | None = None,
                              "not_compared": cmp_.not_compared,
                              "first_differences": [d.text() for d in cmp_.differences[:5]]}
     if result.timings_ns is not None:
-        from hrsg_harness.closed_loop import percentiles_us
 
         doc["timings_us"] = {k: percentiles_us(v) for k, v in result.timings_ns.items()
                              if k == "smo" and result.produced(OBSERVER)

@@ -6,6 +6,13 @@ the session's node. Failures raise :class:`~hrsg_ros.session.GraphError` subclas
 """
 from __future__ import annotations
 
+from diagnostic_msgs.msg import DiagnosticArray
+from hrsg_msgs.msg import FaultEstimate as FaultMsg
+from hrsg_msgs.msg import StateEstimate as StateMsg
+from hrsg_msgs.msg import ValveCommand as CommandMsg
+from hrsg_ros import convert as convert
+from hrsg_ros import qos as qos_mod
+
 import sys
 import tempfile
 import time
@@ -113,13 +120,7 @@ class _Evaluator:
 
     def __init__(self, node: Any, n: int, nodes: Sequence[str], depth: int,
                  recorder: bool, feeds: Feeds, live: bool = False) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
 
-        from hrsg_msgs.msg import FaultEstimate as FaultMsg
-        from hrsg_msgs.msg import StateEstimate as StateMsg
-        from hrsg_msgs.msg import ValveCommand as CommandMsg
-        from hrsg_ros import convert as convert
-        from hrsg_ros import qos as qos_mod
 
         self.node = node
         self.n = n
@@ -297,7 +298,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                         description=source.description, nodes=cfg.nodes),
                     expected_samples=n), env, echo=say), last=True)
             if live is not None:
-                from hrsg_live import node as live_node
+                from hrsg_live import node as live_node  # foxglove: loaded only with --live
 
                 session.add(ManagedProcess(names.NODE_LIVE, live_node.command(
                     live, str(setpoint_file), depth=depth), env, echo=say), last=True,

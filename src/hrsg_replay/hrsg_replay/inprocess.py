@@ -8,6 +8,10 @@ chosen is replaced by its recorded signal (:func:`hrsg_replay.plan.plan_feeds`).
 """
 from __future__ import annotations
 
+from hrsg_controller.factory import make_controller
+from hrsg_observer.smo import SmoConfig, make_observer
+from hrsg_pinn.estimators import make_fault_estimator
+
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -88,9 +92,6 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
                      timed: bool = False) -> ReplayResult:
     """The replay of ``source`` with ``cfg`` (module docstring); ``timed``: per-sample step times
     in ``timings_ns``. Raises ReplayError / ConfigError before the first sample."""
-    from hrsg_controller.factory import make_controller
-    from hrsg_observer.smo import SmoConfig, make_observer
-    from hrsg_pinn.estimators import make_fault_estimator
 
     mc = model_cfg if model_cfg is not None else load_model_config()
     params = dict(node_params) if node_params is not None else load_replay_params(cfg)

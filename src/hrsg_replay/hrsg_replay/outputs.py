@@ -1,6 +1,12 @@
 """A replay's outputs: metrics.json, trace.csv and the figures, or its signals as a bag."""
 from __future__ import annotations
 
+from rosgraph_msgs.msg import Clock
+from hrsg_bags.cdr import DeterministicCdr
+from hrsg_bags.schemas import OfferedQos, TopicSpec
+from hrsg_bags.writer import BagWriter
+from hrsg_ros import convert
+
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -48,12 +54,7 @@ def write_replay_bag(result: ReplayResult, bag_dir: str | Path) -> Path:
     """The replay's measurements, /clock and the replayed nodes' topics (the controller's on
     /hrsg/valve_recommendation) as a new bag, stamped with sample times. Raises BagError if
     ``bag_dir`` exists."""
-    from rosgraph_msgs.msg import Clock
 
-    from hrsg_bags.cdr import DeterministicCdr
-    from hrsg_bags.schemas import OfferedQos, TopicSpec
-    from hrsg_bags.writer import BagWriter
-    from hrsg_ros import convert
 
     cdr = DeterministicCdr()
     topics = {TOPIC_CLOCK: "rosgraph_msgs/msg/Clock",

@@ -7,6 +7,8 @@ config/plant.yaml), sampled at the recording's ``dt_s`` (:func:`plan_setpoint`).
 """
 from __future__ import annotations
 
+from hrsg_harness.closed_loop import load_node_params
+
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -197,7 +199,6 @@ def _scenario_plan(source: RecordedSource, scenario: Scenario, file: Path,
 
 def load_replay_params(cfg: ReplayConfig) -> dict[str, dict[str, Any]]:
     """The node parameters (observer, PINN, controller) of a replay."""
-    from hrsg_harness.closed_loop import load_node_params
 
     return load_node_params(cfg.params_file)
 

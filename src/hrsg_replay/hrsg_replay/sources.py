@@ -11,6 +11,9 @@ source's time, so a skipped stretch is a gap (:meth:`MeasurementSource.gaps`).
 """
 from __future__ import annotations
 
+from hrsg_core.validation import MeasurementValidator, load_validation_config
+from hrsg_plant_sim.model import load_model_config
+
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
@@ -258,8 +261,6 @@ class SampleKeeper:
 
     def __init__(self, source_code: int, max_samples: int | None,
                  validation_file: str | Path | None) -> None:
-        from hrsg_core.validation import MeasurementValidator, load_validation_config
-        from hrsg_plant_sim.model import load_model_config
 
         self.validator = MeasurementValidator(load_validation_config(
             VALIDATION_NODE, validation_file, u_max_kg_s=load_model_config().valve.u_max_kg_s))

@@ -3,7 +3,7 @@
 ::
 
     hrsg backfill [UNIT=]CSV ... --out DIR [--tags config/dcs_tags.yaml] [--chunk-h H]
-                  [--overlap-min M] [--controller smc|pid|pi|smc-nofault]
+                  [--overlap-min M] [--controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-nofault]
                   [--formulation paper|default] [--setpoint-c C] [--params FILE]
                   [--scheduler tcp://HOST:8786] [--workers N] [--plant FILE] [--no-plots]
 

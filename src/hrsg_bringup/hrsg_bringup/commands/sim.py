@@ -2,7 +2,7 @@
 
 ::
 
-    hrsg sim --scenario NAME|FILE --controller smc|pid|pi|smc-oracle|smc-nofault
+    hrsg sim --scenario NAME|FILE --controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-oracle|smc-nofault
              [--formulation paper|default] [--estimator pinn|rls|ekf] [--set key=value ...]
              [--params FILE] [--diagnosis]
              [--no-compare] [--no-plots] --out DIR
