@@ -19,7 +19,6 @@ class DeterministicCdr:
     """
 
     def __init__(self) -> None:
-
         self._store = get_typestore(Stores.EMPTY)
         self._registered: set[str] = set()
 

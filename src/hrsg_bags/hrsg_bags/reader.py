@@ -140,7 +140,6 @@ def _rosbags_typestore(reader: Any, path: Path) -> Any:
 def read_bag_rosbags(bag_dir: str | Path,
                      topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
     """Read a bag with ``rosbags``; types are registered from the bag's own schemas only."""
-
     path, wanted, out = _start(bag_dir, topics)
     with _reading(bag_dir, path), Reader(Path(bag_dir)) as reader:
         store = _rosbags_typestore(reader, path)

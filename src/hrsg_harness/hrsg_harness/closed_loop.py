@@ -168,7 +168,6 @@ class ClosedLoop:
         from hrsg_pinn.guard import GuardConfig
         from hrsg_pinn.validated import ValidatedEstimator
 
-
         if node_params_file is not None:
             params_file: Path | str = Path(node_params_file)
         elif node_params is not None:

@@ -125,7 +125,6 @@ class BagRecorder:
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
         """Create every subscription and the chunk timer. After this, the recorder is ready."""
-
         for topic, cls in self._classes.items():
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST, depth=self._depth,
@@ -282,7 +281,6 @@ class RecorderNode(ShellNode):
 
     def configure(self) -> None:
         """Discover missing types, open the bag, subscribe (module docstring)."""
-
         a = self._args
         deadline = time.monotonic() + a.discover_timeout_s
         while self._unknown:
