@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hrsg_dev.identify_coverage import MARK_BEGIN, MARK_END
 from hrsg_bringup.tools.make_commissioning import CSV_NAME, true_model, write_dataset
+from hrsg_dev.identify_coverage import MARK_BEGIN, MARK_END
 from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_identify.fit import PARAMS
 from hrsg_identify.pipeline import Identification, identify

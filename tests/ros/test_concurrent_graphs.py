@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from hrsg_dev.concurrent_graphs import UserRun, run_concurrent_case
 from hrsg_core import names
+from hrsg_dev.concurrent_graphs import UserRun, run_concurrent_case
 from hrsg_ros.isolation import RUN_NAMESPACE_PREFIX, RunNamespace, absolute_topics
 from hrsg_ros.procs import DomainLease
 

@@ -21,12 +21,18 @@ import yaml
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
+from hrsg_bags import provenance  # noqa: E402
 from hrsg_bags.errors import BagError  # noqa: E402
 from hrsg_bags.metadata import read_metadata  # noqa: E402
-from hrsg_bags.reader import mcap_channels, read_bag_mcap, read_bag_rosbags, readers_agree, ros_message_to_dict  # noqa: E402
+from hrsg_bags.reader import (  # noqa: E402
+    mcap_channels,
+    read_bag_mcap,
+    read_bag_rosbags,
+    readers_agree,
+    ros_message_to_dict,
+)
 from hrsg_bags.recover import recover  # noqa: E402
 from hrsg_bags.schemas import qos_profiles_from_yaml, type_description_hash  # noqa: E402
-from hrsg_bags import provenance  # noqa: E402
 from msg_samples import SAMPLE_TOPICS, Proc, assert_same, ros_env, sample  # noqa: E402
 
 

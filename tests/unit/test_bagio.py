@@ -14,10 +14,19 @@ from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
 from hrsg_bags.reader import read_bag_mcap, read_bag_rosbags, readers_agree, ros_message_to_dict
 from hrsg_bags.recover import recover
-from hrsg_bags.schemas import OfferedQos, TopicSpec, interface_file, message_definition, qos_profiles_from_yaml, qos_profiles_to_yaml, stamp_field, type_description_hash
+from hrsg_bags.schemas import (
+    OfferedQos,
+    TopicSpec,
+    interface_file,
+    message_definition,
+    qos_profiles_from_yaml,
+    qos_profiles_to_yaml,
+    stamp_field,
+    type_description_hash,
+)
 from hrsg_bags.writer import BagWriter
-from hrsg_recorder.offline import write_bag
 from hrsg_msgs.msg import FaultEstimate, PlantMeasurement, ValveCommand
+from hrsg_recorder.offline import write_bag
 
 
 def _measurement(k: int) -> PlantMeasurement:

@@ -16,8 +16,8 @@ from std_msgs.msg import Float64
 from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
 from hrsg_bags.reader import mcap_channels, read_bag_mcap, read_bag_rosbags
-from hrsg_recorder.offline import write_bag
 from hrsg_msgs.msg import PlantMeasurement
+from hrsg_recorder.offline import write_bag
 
 N = 60
 

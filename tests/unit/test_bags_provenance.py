@@ -8,16 +8,16 @@ from pathlib import Path
 
 import pytest
 
+from hrsg_bags import provenance as prov
 from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
 from hrsg_bags.reader import read_bag_mcap
 from hrsg_bags.recover import recover
 from hrsg_bags.schemas import TopicSpec
 from hrsg_bags.writer import BagWriter
-from hrsg_recorder.offline import write_bag
-from hrsg_bags import provenance as prov
 from hrsg_core.signals import SOURCE_DCS_LOG
 from hrsg_msgs.msg import PlantMeasurement
+from hrsg_recorder.offline import write_bag
 
 SECOND = 1_000_000_000
 

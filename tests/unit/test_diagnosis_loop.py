@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from hrsg_dev.diagnosis_study import Case, run_case
 from hrsg_core.paths import config_dir
+from hrsg_dev.diagnosis_study import Case, run_case
 from hrsg_diagnosis.isolation import HEALTHY, PASSING_VALVE, SENSOR_FAULT_X1, STUCK
 from hrsg_harness.closed_loop import ClosedLoop
 from hrsg_plant_sim.scenario import load_scenario, resolve_scenario

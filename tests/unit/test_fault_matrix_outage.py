@@ -1,8 +1,8 @@
 """The fault matrix's outage figures from a command log (hrsg_dev.fault_matrix)."""
 from __future__ import annotations
 
-from hrsg_dev.fault_matrix import FaultRun, _outage
 from hrsg_controller.safety import is_safe_action_mode
+from hrsg_dev.fault_matrix import FaultRun, _outage
 
 
 def _log(modes: list[str], t0: float = 100.0) -> list[tuple[float, int, float, str]]:

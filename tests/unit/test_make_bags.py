@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hrsg_bags.compare import compare_bags
 from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
 from hrsg_bags.reader import read_bag_mcap, readers_agree, ros_message_to_dict
-from hrsg_bags.compare import compare_bags
 from hrsg_bringup.tools.make_bags import (
     BAG_TOPICS,
     EVENT_BAGS,

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 import hrsg_pinn.estimator as pinn_estimator
-from hrsg_dev.kernel_spread import nudged
 from hrsg_bringup.tools.make_bags import SampleSignals, bags_dir, write_signals_bag
 from hrsg_core.names import TOPIC_STATE
 from hrsg_core.tolerance import CROSS_MACHINE, EXACT, Spread, Tolerance, unit_of
+from hrsg_dev.kernel_spread import nudged
 from hrsg_replay.bag_source import BagSource
 from hrsg_replay.inprocess import load_replay_params, replay_inprocess
 from hrsg_replay.plan import ReplayConfig

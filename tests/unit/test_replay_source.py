@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from hrsg_bags.reader import read_bag_mcap
-from hrsg_recorder.offline import write_bag
 from hrsg_bringup.tools.make_bags import bags_dir, record_closed_loop
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_BAG, SOURCE_DCS_LOG
@@ -18,6 +17,7 @@ from hrsg_core.tolerance import EXACT
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import load_scenario
+from hrsg_recorder.offline import write_bag
 from hrsg_replay.analysis import (
     REPLAY_COLUMNS,
     lag_minimising_rmse,

@@ -1,10 +1,9 @@
 """Deterministic CDR bytes of rclpy messages, for bags whose bytes must not depend on the run."""
 from __future__ import annotations
 
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys import get_types_from_msg
-
 from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hrsg_bags.errors import BagError
 from hrsg_bags.schemas import message_definition, message_type_name, normalize_type_name

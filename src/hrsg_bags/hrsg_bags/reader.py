@@ -10,9 +10,6 @@ reader library's traceback.
 """
 from __future__ import annotations
 
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.rosbag2 import Reader
-
 import dataclasses
 import math
 from collections.abc import Iterable, Iterator
@@ -23,6 +20,8 @@ from typing import Any
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from hrsg_bags.errors import BagError, describe, recover_hint
 from hrsg_bags.metadata import read_metadata, storage_file

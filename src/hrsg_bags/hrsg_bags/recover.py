@@ -8,13 +8,12 @@ bag recovered and interrupted (:mod:`hrsg_bags.provenance`). The damaged origina
 """
 from __future__ import annotations
 
-from mcap.reader import make_reader
-
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 

@@ -464,8 +464,8 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
-                from hrsg_recorder import recorder as bag_recorder
                 from hrsg_bags.provenance import simulator_custom_data
+                from hrsg_recorder import recorder as bag_recorder
 
                 session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
                     cfg.record_dir, recorded_topics(cfg.diagnosis),

@@ -17,7 +17,6 @@ appear only when a PID trace is passed (``hrsg sim`` runs a PID comparison by de
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np

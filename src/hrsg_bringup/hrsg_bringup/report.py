@@ -37,7 +37,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any

@@ -41,8 +41,6 @@ collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`), or,
 """
 from __future__ import annotations
 
-from hrsg_controller.authority import x1_diagnosed_faulty
-
 import math
 import os
 import time
@@ -53,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from hrsg_controller.authority import x1_diagnosed_faulty
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hrsg_historian.dcs_tags import load_tag_map
 from hrsg_identify.excitation import Excitation, excitation
 from hrsg_identify.fit import (
     BURN_IN_S,
@@ -45,7 +46,6 @@ from hrsg_identify.plan import DEFAULT_BAND_C, BumpPlan, make_plan
 from hrsg_identify.record import IdentifyError, Record, load_record
 from hrsg_identify.valve import ValveFindings, valve_findings
 from hrsg_plant_sim.model import ModelConfig, ModelParams
-from hrsg_historian.dcs_tags import load_tag_map
 
 MIN_STRETCH_S = 600.0
 MIN_FIT_S = 1800.0

@@ -3,7 +3,7 @@
 As a process::
 
     python -m hrsg_recorder.recorder --out DIR --all-hrsg
-    python -m hrsg_recorder.recorder --out DIR --topics /hrsg/measurement /my/topic:std_msgs/msg/Float64
+    python -m hrsg_recorder.recorder --out DIR --topics /hrsg/measurement /a:std_msgs/msg/Float64
 
 As a class inside another rclpy process: ``BagRecorder(node, DIR, {topic: type}).start()``,
 spin the node, then ``close()``.
@@ -42,13 +42,6 @@ Behaviour
 """
 from __future__ import annotations
 
-from rclpy.executors import SingleThreadedExecutor
-from hrsg_ros.entry import own_args, run_node
-from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from hrsg_ros.gate import LinkReporter
-
 import argparse
 import functools
 import sys
@@ -57,6 +50,11 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from hrsg_bags import provenance
 from hrsg_bags.schemas import (
@@ -68,6 +66,8 @@ from hrsg_bags.schemas import (
 )
 from hrsg_bags.writer import DEFAULT_CHUNK_SIZE_BYTES, BagSummary, BagWriter
 from hrsg_core import names
+from hrsg_ros.entry import own_args, run_node
+from hrsg_ros.gate import LinkReporter
 from hrsg_ros.lifecycle import ShellNode
 
 DEFAULT_CHUNK_PERIOD_S = 0.5

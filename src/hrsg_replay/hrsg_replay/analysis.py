@@ -5,8 +5,6 @@ Definitions (phi_true, lag, time to within, end state, shadow pairing): docs/met
 """
 from __future__ import annotations
 
-from hrsg_harness.closed_loop import percentiles_us
-
 from collections.abc import Iterable
 from typing import Any
 
@@ -16,6 +14,7 @@ from hrsg_bags.provenance import data_kind
 from hrsg_core.duty import ValveLike, command_duty
 from hrsg_core.names import TOPIC_FAULT, TOPIC_STATE
 from hrsg_core.trace import COLUMNS, Trace, TraceBuilder
+from hrsg_harness.closed_loop import percentiles_us
 from hrsg_replay.inprocess import ReplayResult
 from hrsg_replay.plan import CONTROLLER, OBSERVER, PINN
 from hrsg_replay.regression import Comparison, compare_with_recording

@@ -27,7 +27,6 @@ from hrsg_replay.csv_source import open_csv_source
 from hrsg_replay.sources import RecordedSource, SampleKeeper
 from hrsg_ros import convert
 
-
 #: Recorded signals attached to a measurement by ``sample_index``, and their converters.
 _ATTACHED: dict[str, Callable[[Any], Any]] = {
     TOPIC_TRUTH: convert.truth_from_msg,

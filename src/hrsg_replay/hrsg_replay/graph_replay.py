@@ -6,13 +6,6 @@ the session's node. Failures raise :class:`~hrsg_ros.session.GraphError` subclas
 """
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray
-from hrsg_msgs.msg import FaultEstimate as FaultMsg
-from hrsg_msgs.msg import StateEstimate as StateMsg
-from hrsg_msgs.msg import ValveCommand as CommandMsg
-from hrsg_ros import convert as convert
-from hrsg_ros import qos as qos_mod
-
 import sys
 import tempfile
 import time
@@ -20,7 +13,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hrsg_recorder import recorder as bag_recorder
+from diagnostic_msgs.msg import DiagnosticArray
+
 from hrsg_bags.provenance import replay_custom_data
 from hrsg_core import names
 from hrsg_core.names import (
@@ -31,7 +25,11 @@ from hrsg_core.names import (
     TOPIC_STATE,
 )
 from hrsg_live.address import LiveAddress
+from hrsg_msgs.msg import FaultEstimate as FaultMsg
+from hrsg_msgs.msg import StateEstimate as StateMsg
+from hrsg_msgs.msg import ValveCommand as CommandMsg
 from hrsg_plant_sim.model import load_model_config
+from hrsg_recorder import recorder as bag_recorder
 from hrsg_replay.bag_source import open_source
 from hrsg_replay.inprocess import ReplayResult
 from hrsg_replay.plan import (
@@ -46,6 +44,8 @@ from hrsg_replay.plan import (
     plan_feeds,
     plan_setpoint,
 )
+from hrsg_ros import convert as convert
+from hrsg_ros import qos as qos_mod
 from hrsg_ros import session as gs
 from hrsg_ros.gate import (
     format_required_subscribers,

@@ -8,10 +8,6 @@ chosen is replaced by its recorded signal (:func:`hrsg_replay.plan.plan_feeds`).
 """
 from __future__ import annotations
 
-from hrsg_controller.factory import make_controller
-from hrsg_observer.smo import SmoConfig, make_observer
-from hrsg_pinn.estimators import make_fault_estimator
-
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -20,8 +16,11 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from hrsg_controller.factory import make_controller
 from hrsg_core.paths import config_path
 from hrsg_core.signals import FaultEstimate, StateEstimate, ValveCommand
+from hrsg_observer.smo import SmoConfig, make_observer
+from hrsg_pinn.estimators import make_fault_estimator
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_replay.plan import (
     CONTROLLER,

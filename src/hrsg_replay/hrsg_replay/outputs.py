@@ -1,17 +1,16 @@
 """A replay's outputs: metrics.json, trace.csv and the figures, or its signals as a bag."""
 from __future__ import annotations
 
-from rosgraph_msgs.msg import Clock
-from hrsg_bags.cdr import DeterministicCdr
-from hrsg_bags.schemas import OfferedQos, TopicSpec
-from hrsg_bags.writer import BagWriter
-from hrsg_ros import convert
-
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from rosgraph_msgs.msg import Clock
+
+from hrsg_bags.cdr import DeterministicCdr
 from hrsg_bags.provenance import data_label, replay_custom_data
+from hrsg_bags.schemas import OfferedQos, TopicSpec
+from hrsg_bags.writer import BagWriter
 from hrsg_core.metrics import write_metrics_json
 from hrsg_core.names import (
     TOPIC_CLOCK,
@@ -27,6 +26,7 @@ from hrsg_replay.figures import plot_replay
 from hrsg_replay.inprocess import ReplayResult
 from hrsg_replay.plan import OBSERVER, PINN
 from hrsg_replay.regression import Comparison
+from hrsg_ros import convert
 
 
 def write_replay_outputs(result: ReplayResult, out: str | Path, *, plots: bool = True,

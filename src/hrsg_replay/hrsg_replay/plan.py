@@ -7,8 +7,6 @@ config/plant.yaml), sampled at the recording's ``dt_s`` (:func:`plan_setpoint`).
 """
 from __future__ import annotations
 
-from hrsg_harness.closed_loop import load_node_params
-
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,6 +27,7 @@ from hrsg_core.names import (
     TOPIC_FAULT,
     TOPIC_STATE,
 )
+from hrsg_harness.closed_loop import load_node_params
 from hrsg_plant_sim.model import ModelConfig
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_replay.sources import RecordedSource

@@ -11,9 +11,6 @@ source's time, so a skipped stretch is a gap (:meth:`MeasurementSource.gaps`).
 """
 from __future__ import annotations
 
-from hrsg_core.validation import MeasurementValidator, load_validation_config
-from hrsg_plant_sim.model import load_model_config
-
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Iterator, Sequence
@@ -29,6 +26,8 @@ from hrsg_core.signals import (
     Truth,
     ValveCommand,
 )
+from hrsg_core.validation import MeasurementValidator, load_validation_config
+from hrsg_plant_sim.model import load_model_config
 
 #: Section of config/safety.yaml whose ``validation`` limits decide which samples are kept.
 VALIDATION_NODE = "hrsg_observer"

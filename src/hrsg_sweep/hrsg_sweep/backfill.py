@@ -262,8 +262,8 @@ def load_inputs(cfg: ReplayConfig, units: Mapping[str, RecordedSource]
 def load_units(inputs: Mapping[str, Sequence[Path]],
                tags: str | Path | None) -> dict[str, UnitSource]:
     """Read every export (ConfigError for a bad tag map or an export with nothing to replay)."""
-    from hrsg_replay.csv_source import CsvSource
     from hrsg_historian.dcs_tags import load_tag_map
+    from hrsg_replay.csv_source import CsvSource
 
     tag_map = load_tag_map(tags)
     units: dict[str, UnitSource] = {}

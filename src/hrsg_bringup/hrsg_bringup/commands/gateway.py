@@ -309,8 +309,8 @@ def main(args: argparse.Namespace) -> int:
             for name, module in nodes.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if args.record is not None:
-                from hrsg_recorder import recorder as bag_recorder
                 from hrsg_bags.provenance import SYNTHETIC, data_kind
+                from hrsg_recorder import recorder as bag_recorder
 
                 synthetic = is_virtual_dcs(args.pki)
                 custom = {SYNTHETIC: str(synthetic).lower(), "hrsg_data": data_kind(synthetic),

@@ -3,7 +3,8 @@
 ::
 
     hrsg replay BAG [--nodes observer,pinn,controller]
-        [--controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-nofault] [--formulation paper|default] [--estimator pinn|rls|ekf]
+        [--controller smc|pid|pi|pi-ff|pi-ff-ftc|smc-nofault] [--formulation paper|default]
+        [--estimator pinn|rls|ekf]
         [--scenario NAME|FILE | --setpoint-c C] [--params FILE]
         [--record OUT] [--out DIR] [--in-process] [--max-samples N] [--shadow] [--check]
         [--domain-id N [--share-domain]] [--timeout S] [--window N] [--no-plots]

@@ -41,8 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from hrsg_core.config import check_sample_period
-    from hrsg_replay.csv_source import CsvSource
     from hrsg_historian.dcs_tags import load_tag_map
+    from hrsg_replay.csv_source import CsvSource
 
     prog = "hrsg replay-csv"
     err = sys.stderr

@@ -63,10 +63,10 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from hrsg_bags.cdr import DeterministicCdr
 from hrsg_bags.errors import BagError
 from hrsg_bags.schemas import OfferedQos, TopicSpec
 from hrsg_bags.writer import BagSummary, BagWriter
-from hrsg_bags.cdr import DeterministicCdr
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
