@@ -12,7 +12,13 @@ from rosgraph_msgs.msg import Clock
 
 from hrsg_bags.errors import BagError
 from hrsg_bags.metadata import read_metadata
-from hrsg_bags.reader import read_bag_mcap, read_bag_rosbags, readers_agree, ros_message_to_dict
+from hrsg_bags.reader import (
+    messages,
+    read_bag_mcap,
+    read_bag_rosbags,
+    readers_agree,
+    ros_message_to_dict,
+)
 from hrsg_bags.recover import recover
 from hrsg_bags.schemas import (
     OfferedQos,
@@ -97,6 +103,29 @@ def test_write_bag_reads_back_identically_with_both_readers(tmp_path: Path) -> N
     assert s is not None and len(s.chunk_indexes) > 3, "small chunk size gives several chunks"
     ok, text = readers_agree(bag)
     assert ok, text
+
+def test_messages_streams_a_window_of_topics_in_log_time_order(tmp_path: Path) -> None:
+    bag = tmp_path / "b"
+    meas = [_measurement(k) for k in range(30)]
+    cmds = [((100 + k) * 1_000_000_000 + 500_000_000, _command(k)) for k in range(30)]
+    write_bag(bag, {"/hrsg/measurement": meas, "/hrsg/valve_command": cmds},
+              chunk_size_bytes=1024)
+    everything = list(messages(bag))
+    assert len(everything) == 60
+    assert [m.log_time_ns for _, m in everything] == sorted(m.log_time_ns for _, m in everything)
+    assert [t for t, _ in everything[:4]] == ["/hrsg/measurement", "/hrsg/valve_command"] * 2
+    start, stop = 110 * 1_000_000_000, 119 * 1_000_000_000 + 250_000_000   # 10..18: stop excluded
+    window = list(messages(bag, topics=["/hrsg/measurement"], start=start, stop=stop))
+    assert [m.fields["sample_index"] for _, m in window] == list(range(10, 19))
+    assert all(t == "/hrsg/measurement" and start <= m.log_time_ns < stop for t, m in window)
+    assert _same(window[0][1].fields, ros_message_to_dict(meas[10]))
+    whole = read_bag_mcap(bag)
+    assert [m for t, m in everything if t == "/hrsg/valve_command"] == \
+        whole["/hrsg/valve_command"]
+    for bad in ({"start": -1}, {"stop": 1.5}, {"start": True}):
+        with pytest.raises(ValueError, match="log time must be an int"):
+            next(messages(bag, **bad))
+
 
 
 def test_metadata_is_rosbag2_version_9_jazzy(tmp_path: Path) -> None:
