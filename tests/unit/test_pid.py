@@ -7,11 +7,10 @@ import numpy as np
 import pytest
 from _algo_sim import MiniPlant
 
-from hrsg_controller.factory import make_controller
+from hrsg_controller.factory import controller_config, make_controller
 from hrsg_controller.pid import (
     PidConfig,
     identify_process,
-    pid_configs_from_params,
     pid_interpretation,
     simc_pi,
 )
@@ -21,7 +20,8 @@ from hrsg_plant_sim.model import load_model_config
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")
-PID_CFG, PI_CFG = pid_configs_from_params(RAW, "nodes.yaml", "hrsg_controller")
+CFG = controller_config(RAW, "nodes.yaml")
+PID_CFG, PI_CFG = CFG.pid, CFG.pi
 UMAX = MC.valve.u_max_kg_s
 REF = 540.0
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from _algo_sim import MiniPlant
 
-from hrsg_controller.factory import CONTROLLER_NAMES, make_controller
-from hrsg_controller.smc import OneSidedSmc, smc_configs_from_params
+from hrsg_controller.factory import CONTROLLER_NAMES, controller_config, make_controller
+from hrsg_controller.smc import OneSidedSmc
 from hrsg_core.config import ConfigError
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
@@ -18,7 +18,8 @@ from hrsg_plant_sim.model import load_model_config
 
 MC = load_model_config()
 RAW = load_ros_parameters("hrsg_controller")
-PAPER, DEFAULT = smc_configs_from_params(RAW, "nodes.yaml", "hrsg_controller")
+SMC = controller_config(RAW, "nodes.yaml").smc
+PAPER, DEFAULT = SMC.paper, SMC.default
 UMAX = MC.valve.u_max_kg_s
 REF = 540.0
 

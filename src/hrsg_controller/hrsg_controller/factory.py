@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_controller.base import Controller, ValveOutput
-from hrsg_controller.pi_ff import PI_FF_SPECS, make_pi_ff, pi_ff_config_from_params
-from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_params
-from hrsg_controller.smc import SMC_SPECS, VARIANTS, OneSidedSmc, smc_configs_from_params
+from hrsg_controller.pi_ff import PiFfConfig, make_pi_ff
+from hrsg_controller.pid import PiConfig, PidConfig, make_pi, make_pid
+from hrsg_controller.smc import VARIANTS, OneSidedSmc, SmcParams
 from hrsg_core.config import ConfigError
 from hrsg_core.names import (
     CONTROLLER_PI_FF,
@@ -31,7 +31,7 @@ from hrsg_core.names import (
 )
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, build, param, specs, validate
+from hrsg_core.schema import ParamSpec, from_params, param, section, specs, validate
 from hrsg_plant_sim.model import ModelConfig, ModelParams
 
 NODE_NAME = "hrsg_controller"
@@ -39,42 +39,52 @@ CONTROLLER_NAMES = CONTROLLERS
 
 
 @dataclass(frozen=True)
-class ControllerSettings:
-    """The validated top-level keys of the section."""
+class ControllerConfig:
+    """The ``hrsg_controller`` section of config/nodes.yaml, checked once
+    (:func:`controller_config`): the top-level choices and every controller's sub-mapping."""
 
     formulation: str = param("SMC law: paper = eq. 7 as printed, default = with integral "
                              "(equivalent-control) term, SMO-filtered x1 and lead",
                              choices=FORMULATIONS)
     apply_rate_limit: bool = param("limit the command to the valve's stroke rate "
                                    "(config/plant.yaml valve.rate_limit_kg_s2)")
+    smc: SmcParams = section()
+    pid: PidConfig = section()
+    pi: PiConfig = section()
+    pi_ff: PiFfConfig = section()
 
-
-TOP_SPECS: tuple[ParamSpec, ...] = specs(ControllerSettings)
 
 #: Every parameter of the ``hrsg_controller`` section (for the node's declarations).
-PARAMETER_SPECS: tuple[ParamSpec, ...] = TOP_SPECS + SMC_SPECS + PID_SPECS + PI_FF_SPECS
+PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(ControllerConfig)
 
 
-def validate_controller_params(params: Mapping[str, Any],
-                               file: str | Path = "config/nodes.yaml") -> dict[str, Any]:
-    """Check the whole section (unknown / missing / out-of-range keys raise ConfigError)."""
-    return validate(PARAMETER_SPECS, params, file, NODE_NAME)
+def controller_config(params: Mapping[str, Any] | None,
+                      file: str | Path = "config/nodes.yaml") -> ControllerConfig:
+    """The section (nested as in the YAML, or flat dotted; None: read config/nodes.yaml)
+    checked against :data:`PARAMETER_SPECS` and built; unknown / missing / out-of-range keys
+    raise ConfigError naming ``file`` and ``hrsg_controller.<key>``."""
+    if params is None:
+        file = config_path("nodes.yaml")
+        params = load_ros_parameters(NODE_NAME, file)
+    return from_params(ControllerConfig, params, file, NODE_NAME)
 
 
 def load_controller_params(path: str | Path | None = None) -> dict[str, Any]:
-    """The validated, flat ``hrsg_controller`` parameters of config/nodes.yaml (or ``path``)."""
+    """The checked, flat ``hrsg_controller`` parameters of config/nodes.yaml (or ``path``): a
+    mapping to vary before :func:`controller_config`."""
     file = Path(path) if path is not None else config_path("nodes.yaml")
-    return validate_controller_params(load_ros_parameters(NODE_NAME, file), file)
+    return validate(PARAMETER_SPECS, load_ros_parameters(NODE_NAME, file), file, NODE_NAME)
 
 
-def make_controller(name: str, formulation: str, params: Mapping[str, Any] | None,
+def make_controller(name: str, formulation: str,
+                    params: ControllerConfig | Mapping[str, Any] | None,
                     model_cfg: ModelConfig, model: ModelParams | None = None,
                     file: str | Path = "config/nodes.yaml") -> Controller:
     """A controller by ``name`` and ``formulation``.
 
-    ``params``: the hrsg_controller ros__parameters (nested as in the YAML, or flat dotted;
-    ``None`` reads config/nodes.yaml); the whole section is validated. ``model``: the model
-    coefficients the SMC's lead term uses (default ``model_cfg.params``).
+    ``params``: the checked :class:`ControllerConfig`, or the hrsg_controller ros__parameters
+    that :func:`controller_config` checks (``None`` reads config/nodes.yaml). ``model``: the
+    model coefficients the SMC's lead term uses (default ``model_cfg.params``).
     """
     if name not in CONTROLLER_NAMES:
         raise ConfigError(file, "controller", f"unknown controller {name!r} "
@@ -82,31 +92,18 @@ def make_controller(name: str, formulation: str, params: Mapping[str, Any] | Non
     if formulation not in FORMULATIONS:
         raise ConfigError(file, f"{NODE_NAME}.formulation", f"unknown formulation "
                           f"{formulation!r} (allowed: {list(FORMULATIONS)})")
-    if params is None:
-        flat = load_controller_params()
-    else:
-        flat = validate_controller_params(params, file)
-    rate = bool(flat["apply_rate_limit"])
+    cfg = params if isinstance(params, ControllerConfig) else controller_config(params, file)
+    rate = cfg.apply_rate_limit
     if name in VARIANTS:
-        paper, default = smc_configs_from_params(flat, file, NODE_NAME)
-        return OneSidedSmc(name, formulation, paper, default,
+        return OneSidedSmc(name, formulation, cfg.smc.paper, cfg.smc.default,
                            model if model is not None else model_cfg.params,
                            ValveOutput(model_cfg.valve, rate))
-    pid_cfg, pi_cfg = pid_configs_from_params(flat, file, NODE_NAME)
     if name == CONTROLLER_PID:
-        return make_pid(pid_cfg, model_cfg, rate)
+        return make_pid(cfg.pid, model_cfg, rate)
     if name in (CONTROLLER_PI_FF, CONTROLLER_PI_FF_FTC):
-        return make_pi_ff(name, pi_cfg, pi_ff_config_from_params(flat, file, NODE_NAME),
-                          model_cfg, rate, model)
-    return make_pi(pi_cfg, model_cfg, rate)
+        return make_pi_ff(name, cfg.pi, cfg.pi_ff, model_cfg, rate, model)
+    return make_pi(cfg.pi, model_cfg, rate)
 
 
-def settings(params: Mapping[str, Any],
-             file: str | Path = "config/nodes.yaml") -> ControllerSettings:
-    """The top-level choices of the section (validated). The controller's NAME is not a key of
-    this section: it is chosen per run (``make_controller(name, ...)``, graph.yaml)."""
-    return build(ControllerSettings, validate_controller_params(params, file))
-
-
-__all__ = ["make_controller", "load_controller_params", "validate_controller_params",
-           "settings", "PARAMETER_SPECS", "CONTROLLER_NAMES", "ControllerSettings"]
+__all__ = ["make_controller", "controller_config", "load_controller_params", "PARAMETER_SPECS",
+           "CONTROLLER_NAMES", "ControllerConfig"]

@@ -58,10 +58,11 @@ from hrsg_controller.authority import (
     AuthorityMonitor,
     x1_diagnosed_faulty,
 )
-from hrsg_controller.factory import PARAMETER_SPECS, make_controller
+from hrsg_controller.factory import PARAMETER_SPECS, ControllerConfig, make_controller
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, HealthReport, counters_snapshot, health_inputs
+from hrsg_core.schema import build
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
@@ -109,16 +110,17 @@ class ControllerNode(ShellNode):
         where = f"node {self.get_name()} parameters"
         safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + safety_mod.PARAMETER_SPECS))
-        form, ctrl_params = shell["formulation"], params.nested_parameters(algo)
+        # algo was checked against PARAMETER_SPECS by declare_specs: built, not checked again
+        form, ctrl_cfg = shell["formulation"], build(ControllerConfig, algo)
         # safety layer: validation, fallback PI, clamp and rate limit around the controller
         self._ctrl = safety_mod.SafeController(
-            make_controller(self.controller_name, form, ctrl_params, model_cfg),
+            make_controller(self.controller_name, form, ctrl_cfg, model_cfg),
             safety_mod.ControllerSafetyConfig(
                 validation=val.ValidationConfig.from_params(
                     safety, model_cfg.valve.u_max_kg_s, where, names.NODE_CONTROLLER),
                 safety=safety_mod.SafetyConfig.from_params(safety, where)),
             model_cfg.valve.u_max_kg_s, model_cfg.valve.rate_limit_kg_s2,
-            lambda: make_controller("pi", form, ctrl_params, model_cfg))
+            lambda: make_controller("pi", form, ctrl_cfg, model_cfg))
         scenario = load_scenario(shell["scenario"], overrides)
         self._ref = SampledProfile(scenario.setpoint, scenario.dt_s)   # one block in memory
         self._dt_s = scenario.dt_s

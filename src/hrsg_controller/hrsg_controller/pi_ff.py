@@ -31,20 +31,15 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from hrsg_controller import base
 from hrsg_controller.pid import PiConfig, PidGains, identify_process, simc_pi
 from hrsg_core.names import CONTROLLER_PI_FF_FTC
-from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.schema import param
 from hrsg_core.shaping import gap, lowpass
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelConfig, ModelParams, spray_for_setpoint_kg_s
-
-#: Prefix of the pi-ff parameters in the ``hrsg_controller`` section.
-PI_FF_PREFIX = "pi_ff."
-
 
 @dataclass(frozen=True)
 class PiFfConfig:
@@ -58,15 +53,6 @@ class PiFfConfig:
                                          "move the valve (0: none), kg/s", 0.0, 1.0)
     gap_c: float = param("gap action: the PI acts on the error outside +-gap only, degC",
                          0.0, 10.0)
-
-
-PI_FF_SPECS: tuple[ParamSpec, ...] = specs(PiFfConfig, PI_FF_PREFIX)
-
-
-def pi_ff_config_from_params(params: Mapping[str, Any], file: str | Path,
-                             node: str) -> PiFfConfig:
-    """Validate the ``pi_ff.*`` keys of the controller section."""
-    return from_params(PiFfConfig, params, file, node, PI_FF_PREFIX)
 
 
 def steady_feedforward_kg_s(model: ModelParams, x1_ref_c: float, d: Disturbances) -> float:

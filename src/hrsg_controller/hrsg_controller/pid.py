@@ -42,7 +42,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,8 +54,7 @@ from hrsg_controller.base import (
     x1_for_control,
 )
 from hrsg_core.names import CONTROLLER_PI, CONTROLLER_PID
-from hrsg_core.params import flatten
-from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.schema import param
 from hrsg_core.shaping import lowpass
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import (
@@ -98,31 +96,12 @@ class PiConfig:
 
 
 @dataclass(frozen=True)
-class BaselineParams:
-    """The ``pid`` and ``pi`` sub-mappings of the controller section."""
-
-    pid: PidConfig
-    pi: PiConfig
-
-
-PID_SPECS: tuple[ParamSpec, ...] = specs(BaselineParams)
-
-
-@dataclass(frozen=True)
 class PidGains:
     """Gains of the discrete law in kg/s units."""
 
     kc_kg_s_per_c: float
     ti_s: float
     td_s: float
-
-
-def pid_configs_from_params(params: Mapping[str, Any], file: str | Path,
-                            node: str) -> tuple[PidConfig, PiConfig]:
-    """Validate the ``pid.*`` and ``pi.*`` keys of the controller section."""
-    flat = {k: v for k, v in flatten(params).items() if k.startswith(("pid.", "pi."))}
-    p = from_params(BaselineParams, flat, file, node)
-    return p.pid, p.pi
 
 
 # -- process identification and tuning ----------------------------------------------------------

@@ -61,7 +61,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from hrsg_controller.base import (
@@ -74,14 +73,12 @@ from hrsg_controller.base import (
     x1_for_control,
 )
 from hrsg_core.names import CONTROLLER_NOFAULT, CONTROLLER_ORACLE, FORMULATIONS, SMC_VARIANTS
-from hrsg_core.schema import ParamSpec, from_params, param, specs
+from hrsg_core.schema import param
 from hrsg_core.shaping import gap, lowpass, play
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
 
 VARIANTS = SMC_VARIANTS
-#: Prefix of the SMC parameters in the ``hrsg_controller`` section.
-SMC_PREFIX = "smc."
 
 
 @dataclass(frozen=True)
@@ -133,16 +130,6 @@ class SmcParams:
 
     paper: SmcPaperConfig
     default: SmcDefaultConfig
-
-
-SMC_SPECS: tuple[ParamSpec, ...] = specs(SmcParams, SMC_PREFIX)
-
-
-def smc_configs_from_params(params: Mapping[str, Any], file: str | Path,
-                            node: str) -> tuple[SmcPaperConfig, SmcDefaultConfig]:
-    """Validate the ``smc.*`` keys of the controller section."""
-    p = from_params(SmcParams, params, file, node, SMC_PREFIX)
-    return p.paper, p.default
 
 
 def _clip_phi(phi: float, fallback: float) -> float:

@@ -158,7 +158,7 @@ class ClosedLoop:
                  safety_params_file: str | Path | None = None,
                  torch_threads: int | None = 1, estimator: str = "pinn") -> None:
         limit_torch_threads(torch_threads)
-        from hrsg_controller.factory import make_controller
+        from hrsg_controller.factory import controller_config, make_controller
         from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
         from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
         from hrsg_observer.guarded import GuardedObserver
@@ -215,14 +215,14 @@ class ClosedLoop:
             guarded(make_fault_estimator(estimator, self.model_cfg, params["hrsg_pinn"],
                                          formulation=formulation, file=params_file), guard_cfg),
             validation("hrsg_pinn"))
-        ctrl_params = params["hrsg_controller"]
+        ctrl_cfg = controller_config(params["hrsg_controller"], params_file)
         mc = self.model_cfg
         self.ctrl = SafeController(
-            make_controller(controller, formulation, ctrl_params, mc, file=params_file),
+            make_controller(controller, formulation, ctrl_cfg, mc, file=params_file),
             ControllerSafetyConfig(validation=validation("hrsg_controller"),
                                    safety=SafetyConfig.from_params(sp["hrsg_controller"], s_file)),
             u_max, mc.valve.rate_limit_kg_s2,
-            lambda: make_controller("pi", formulation, ctrl_params, mc, file=params_file))
+            lambda: make_controller("pi", formulation, ctrl_cfg, mc, file=params_file))
         self._used = False
 
     def run(self, *, timed: bool = False,

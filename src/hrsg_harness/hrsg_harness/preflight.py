@@ -268,20 +268,13 @@ def _merge(documents: Sequence[Mapping[str, Mapping[str, Any]]], node: str) -> d
 
 def _core_loaders() -> dict[str, Callable[[Mapping[str, Any], Path], Any]]:
     """The cores' own config builders (they add cross-field checks to the spec tables)."""
-    from hrsg_controller.factory import NODE_NAME as CTRL
-    from hrsg_controller.factory import validate_controller_params
-    from hrsg_controller.pid import pid_configs_from_params
-    from hrsg_controller.smc import smc_configs_from_params
+    from hrsg_controller.factory import controller_config
     from hrsg_observer.smo import SmoConfig
     from hrsg_pinn.estimator import PinnConfig
 
-    def controller(p: Mapping[str, Any], f: Path) -> Any:
-        flat = validate_controller_params(p, f)
-        return smc_configs_from_params(flat, f, CTRL), pid_configs_from_params(flat, f, CTRL)
-
     return {NODE_OBSERVER: lambda p, f: SmoConfig.from_params(p, f),
             NODE_PINN: lambda p, f: PinnConfig.from_params(p, f),
-            NODE_CONTROLLER: controller}
+            NODE_CONTROLLER: controller_config}
 
 
 def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
