@@ -9,7 +9,7 @@ import pytest
 from hrsg_controller.factory import load_controller_params, make_controller
 from hrsg_core import shaping
 from hrsg_core.config import ConfigError
-from hrsg_core.params import flatten
+from hrsg_core.schema import flatten
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
 from hrsg_dev.valve_study import SJStiction
 from hrsg_plant_sim.model import load_model_config

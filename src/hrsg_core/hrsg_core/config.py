@@ -1,10 +1,10 @@
-"""Configuration errors, YAML reading and the value checks shared by every package (no ROS).
+"""Configuration errors and the value checks shared by every package (no ROS).
 
 :class:`ConfigError` is what every bad configuration value raises: it names the file, the key
-and what is allowed. :func:`read_yaml_file` turns every way a YAML file can fail (duplicated keys
-included) into one. :func:`check_number` and :func:`check_mapping` are the one style in which
+and what is allowed. :func:`check_number` and :func:`check_mapping` are the one style in which
 every YAML file's numbers and sections are checked; :func:`check_sample_period` holds the sample
-periods the estimators are built for (:data:`SAMPLE_PERIOD_RANGE_S`).
+periods the estimators are built for (:data:`SAMPLE_PERIOD_RANGE_S`). Reading files:
+:mod:`hrsg_core.params`; checking a declared parameter table: :mod:`hrsg_core.schema`.
 """
 from __future__ import annotations
 
@@ -12,8 +12,6 @@ import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 #: Sample periods dt_s every core is built and tested for, s (inclusive): scenarios, DCS logs
 #: and bags with another period are refused before anything starts.
@@ -35,48 +33,6 @@ class ConfigError(ValueError):
     def __reduce__(self) -> tuple[type, tuple[str, str, str]]:
         """Picklable across process pools (the report's workers raise it)."""
         return (ConfigError, (self.file, self.key, self.problem))
-
-
-class _DuplicateKey(yaml.YAMLError):
-    def __init__(self, key: str, line: int) -> None:
-        super().__init__(key)
-        self.key = key
-        self.line = line
-
-
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a key given twice in one mapping."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=deep)
-            try:
-                duplicate = key in seen
-            except TypeError:       # unhashable key: construct_mapping reports it
-                break
-            if duplicate:
-                raise _DuplicateKey(str(key), key_node.start_mark.line + 1)
-            seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-def read_yaml_file(file: Path) -> Any:
-    """Parse a YAML file; every way it can fail (missing, a directory, unreadable, not UTF-8, bad
-    YAML, a key given twice in one mapping) is a ConfigError naming the file (and key, line)."""
-    if file.is_dir():
-        raise ConfigError(file, "(file)", "is a directory, expected a YAML file")
-    try:
-        return yaml.load(file.read_text(encoding="utf-8"), Loader=_StrictLoader)  # noqa: S506
-    except FileNotFoundError:
-        raise ConfigError(file, "(file)", "not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(file, "(file)", f"cannot be read as UTF-8 text: {exc}") from None
-    except _DuplicateKey as exc:
-        raise ConfigError(file, exc.key, f"given twice (second time on line {exc.line}); "
-                          "each key may appear once per mapping") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
 
 
 def finite_float(value: Any, file: str | Path, key: str, allowed: str) -> float:

@@ -1,4 +1,5 @@
-"""Read ``ros__parameters`` YAML files (config/nodes.yaml, config/graph.yaml) for the cores.
+"""Read configuration: YAML files (:func:`read_yaml_file`), a node's ``ros__parameters``
+(config/nodes.yaml, config/graph.yaml: :func:`load_ros_parameters`).
 
 The same files are handed to the ROS nodes with ``--ros-args --params-file``, so the harness and
 the graph take their defaults from one place. Layout::
@@ -6,6 +7,8 @@ the graph take their defaults from one place. Layout::
     hrsg_observer:
       ros__parameters:
         lam1: 0.5
+
+Reading only: values are checked against their declaration in :mod:`hrsg_core.schema`.
 """
 from __future__ import annotations
 
@@ -13,8 +16,52 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from hrsg_core.config import ConfigError, read_yaml_file
+import yaml
+
+from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
+
+
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key: str, line: int) -> None:
+        super().__init__(key)
+        self.key = key
+        self.line = line
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """SafeLoader that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:       # unhashable key: construct_mapping reports it
+                break
+            if duplicate:
+                raise _DuplicateKey(str(key), key_node.start_mark.line + 1)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def read_yaml_file(file: Path) -> Any:
+    """Parse a YAML file; every way it can fail (missing, a directory, unreadable, not UTF-8, bad
+    YAML, a key given twice in one mapping) is a ConfigError naming the file (and key, line)."""
+    if file.is_dir():
+        raise ConfigError(file, "(file)", "is a directory, expected a YAML file")
+    try:
+        return yaml.load(file.read_text(encoding="utf-8"), Loader=_StrictLoader)  # noqa: S506
+    except FileNotFoundError:
+        raise ConfigError(file, "(file)", "not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(file, "(file)", f"cannot be read as UTF-8 text: {exc}") from None
+    except _DuplicateKey as exc:
+        raise ConfigError(file, exc.key, f"given twice (second time on line {exc.line}); "
+                          "each key may appear once per mapping") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(file, "(file)", f"invalid YAML: {exc}") from None
 
 
 def load_ros_parameters(node_name: str, path: str | Path | None = None) -> dict[str, Any]:
@@ -27,27 +74,3 @@ def load_ros_parameters(node_name: str, path: str | Path | None = None) -> dict[
     if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
         raise ConfigError(file, f"{node_name}.ros__parameters", "missing or not a mapping")
     return dict(section["ros__parameters"])
-
-
-def flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested mapping -> ROS dotted parameter names (``smc: {k: 1}`` -> ``{"smc.k": 1}``)."""
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            out.update(flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
-def unflatten(params: Mapping[str, Any]) -> dict[str, Any]:
-    """Inverse of :func:`flatten`."""
-    out: dict[str, Any] = {}
-    for name, value in params.items():
-        node = out
-        *parents, leaf = name.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out

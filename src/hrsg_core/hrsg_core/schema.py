@@ -8,8 +8,10 @@ A field whose type is another such dataclass is a nested section (``paper: Paper
 
 * :func:`specs` gives the :class:`ParamSpec` table (dotted ROS names) the ROS shells declare,
   hrsg_harness.preflight checks, and :func:`validate` applies;
-* :func:`from_params` validates a ``ros__parameters`` mapping (nested or flat) and builds the
-  dataclass; :func:`check_fields` re-checks an instance (for ``__post_init__``).
+* :func:`from_params` validates a ``ros__parameters`` mapping (nested or flat: :func:`flatten`)
+  and builds the dataclass, the one check of a mapping; :func:`build` builds it from values
+  already checked against the same table (a ROS node's declared parameters);
+  :func:`check_fields` re-checks an instance (for ``__post_init__``).
 
 There are no default numbers here or in the cores: the YAML files under config/ hold them.
 Errors are :class:`hrsg_core.config.ConfigError` naming the file, the full key
@@ -26,7 +28,6 @@ from pathlib import Path
 from typing import Any, ClassVar, Self, TypeVar
 
 from hrsg_core.config import ConfigError, check_number, range_text
-from hrsg_core.params import flatten
 
 T = TypeVar("T")
 _META = "hrsg_param"
@@ -214,6 +215,30 @@ def check_fields(obj: Any, file: str, prefix: str = "") -> None:
         for part in spec.name[len(prefix):].split("."):
             value = getattr(value, part)
         spec.check(value, file, spec.name)
+
+
+def flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mapping -> ROS dotted parameter names (``smc: {k: 1}`` -> ``{"smc.k": 1}``)."""
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def unflatten(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Inverse of :func:`flatten`."""
+    out: dict[str, Any] = {}
+    for name, value in params.items():
+        node = out
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
 
 
 def strip(values: Mapping[str, Any], prefix: str) -> dict[str, Any]:

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_core import units
-from hrsg_core.config import ConfigError, finite_float, read_yaml_file
+from hrsg_core.config import ConfigError, finite_float
+from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 
 #: Signals of a PlantMeasurement the ``measurements`` section must map, each exactly once.

@@ -57,7 +57,7 @@ from hrsg_core.names import (
     NODE_PINN,
     NODE_PLANT,
 )
-from hrsg_core.params import flatten, unflatten
+from hrsg_core.schema import flatten, unflatten
 from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec
 from hrsg_core.validation import (

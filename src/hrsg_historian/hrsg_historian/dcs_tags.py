@@ -18,8 +18,8 @@ from hrsg_core.config import (
     check_mapping,
     check_number,
     check_sample_period,
-    read_yaml_file,
 )
+from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.units import normalize_unit as normalize_unit
 from hrsg_plant_sim.model import load_model_config

@@ -23,7 +23,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from hrsg_core.config import ConfigError, read_yaml_file
+from hrsg_core.config import ConfigError
+from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec, build, param, specs, validate
 from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances

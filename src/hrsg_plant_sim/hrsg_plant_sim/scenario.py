@@ -67,8 +67,8 @@ from hrsg_core.config import (
     check_mapping,
     check_number,
     check_sample_period,
-    read_yaml_file,
 )
+from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.signals import DISTURBANCE_NAMES, Disturbances
 from hrsg_plant_sim.fidelity import PlantSpec, read_fidelity

@@ -26,7 +26,7 @@ from hrsg_core.names import (
     NODE_PLANT,
     TIMING_MODES,
 )
-from hrsg_core.params import unflatten
+from hrsg_core.schema import unflatten
 from hrsg_core.schema import ParamSpec
 
 #: Parameters every node shell declares (the ``/**`` section of config/graph.yaml).

@@ -16,7 +16,7 @@ from typing import Any
 import yaml
 
 from hrsg_core.config import ConfigError
-from hrsg_core.params import flatten, unflatten
+from hrsg_core.schema import flatten, unflatten
 from hrsg_harness.closed_loop import NODE_SECTIONS, load_node_params
 from hrsg_plant_sim.scenario import Scenario, load_scenario
 

@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from hrsg_core.config import ConfigError, read_yaml_file
+from hrsg_core.config import ConfigError
+from hrsg_core.params import read_yaml_file
 from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
 from hrsg_plant_sim.scenario import resolve_scenario
 
