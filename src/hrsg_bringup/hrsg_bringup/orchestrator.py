@@ -44,6 +44,7 @@ from typing import Any
 
 from hrsg_core import names
 from hrsg_core.config import ConfigError, check_choice
+from hrsg_core.params import split_set_items
 from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import Trace, TraceBuilder
 from hrsg_live.address import LiveAddress
@@ -167,8 +168,6 @@ class GraphRunResult:
 
 def split_overrides(items: Sequence[str]) -> tuple[list[str], dict[str, dict[str, Any]]]:
     """``--set`` items -> (scenario overrides, {node: {param: value}})."""
-    from hrsg_sweep.overrides import split_set_items
-
     return split_set_items(items, (*NODE_MODULES, DIAGNOSIS_NODE[0]))
 
 

@@ -1,5 +1,6 @@
 """Read configuration: YAML files (:func:`read_yaml_file`), a node's ``ros__parameters``
-(config/nodes.yaml, config/graph.yaml: :func:`load_ros_parameters`).
+(config/nodes.yaml, config/graph.yaml: :func:`load_ros_parameters`), ``--set key=value`` items
+(:func:`split_set_items`).
 
 The same files are handed to the ROS nodes with ``--ros-args --params-file``, so the harness and
 the graph take their defaults from one place. Layout::
@@ -12,7 +13,7 @@ Reading only: values are checked against their declaration in :mod:`hrsg_core.sc
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -74,3 +75,33 @@ def load_ros_parameters(node_name: str, path: str | Path | None = None) -> dict[
     if not isinstance(section, Mapping) or not isinstance(section.get("ros__parameters"), Mapping):
         raise ConfigError(file, f"{node_name}.ros__parameters", "missing or not a mapping")
     return dict(section["ros__parameters"])
+
+
+#: The "file" a ``--set`` item's errors name.
+SET_FILE = "--set"
+
+
+def split_set_items(items: Sequence[str], node_names: Sequence[str]
+                    ) -> tuple[list[str], dict[str, dict[str, Any]]]:
+    """``--set key=value`` items -> (scenario items, ``{node: {flat parameter name: value}}``).
+
+    A key whose first part is one of ``node_names`` sets that node's ROS parameter
+    (``hrsg_controller.smc.default.k_kg_s=2``); every other item is a scenario override
+    (``plant_mismatch.K1=1.02``, kept as text for :func:`hrsg_plant_sim.scenario.load_scenario`).
+    Node values are parsed as YAML, not checked; ConfigError (file ``--set``) for a value that
+    is not YAML.
+    """
+    scenario: list[str] = []
+    nodes: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        head, dot, rest = key.strip().partition(".")
+        if sep and dot and head in node_names:
+            try:
+                nodes.setdefault(head, {})[rest] = yaml.safe_load(text)
+            except yaml.YAMLError as exc:
+                raise ConfigError(SET_FILE, key, f"value {text!r} is not valid YAML: "
+                                  f"{str(exc).splitlines()[0]}") from None
+        else:
+            scenario.append(item)
+    return scenario, nodes

@@ -47,7 +47,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -55,7 +55,7 @@ from hrsg_controller.authority import x1_diagnosed_faulty
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics
-from hrsg_core.params import load_ros_parameters
+from hrsg_core.params import SET_FILE, load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.signals import (
     FaultEstimate,
@@ -75,6 +75,11 @@ from hrsg_core.trace import (
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
+
+if TYPE_CHECKING:
+    from hrsg_controller.factory import ControllerConfig
+    from hrsg_observer.smo import SmoConfig
+    from hrsg_pinn.config import PinnConfig
 
 #: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
 CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
@@ -119,6 +124,43 @@ def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]
     return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
 
 
+@dataclass(frozen=True)
+class NodeConfigs:
+    """The checked algorithm configs of the harness's three nodes (:func:`node_configs`)."""
+
+    observer: SmoConfig
+    pinn: PinnConfig
+    controller: ControllerConfig
+
+
+def node_configs(params: Mapping[str, Mapping[str, Any]], file: str | Path,
+                 set_items: Mapping[str, Mapping[str, Any]] | None = None) -> NodeConfigs:
+    """``{node: ros__parameters}`` (nested or flat) of :data:`NODE_SECTIONS`, each checked once
+    against its node's declaration and built. ConfigError names ``file`` and ``<node>.<key>``,
+    or file ``--set`` for a key that ``set_items`` (``{node: {flat name: value}}``) gave."""
+    from hrsg_controller.factory import controller_config
+    from hrsg_observer.smo import SmoConfig
+    from hrsg_pinn.config import PinnConfig
+
+    for node in NODE_SECTIONS:
+        if node not in params:
+            raise ConfigError(file, node, "node section missing")
+    given = set_items or {}
+    builders: dict[str, Callable[[Mapping[str, Any], str | Path], Any]] = {
+        "hrsg_observer": SmoConfig.from_params, "hrsg_pinn": PinnConfig.from_params,
+        "hrsg_controller": controller_config}
+    built: dict[str, Any] = {}
+    for node, build in builders.items():
+        try:
+            built[node] = build(params[node], file)
+        except ConfigError as exc:
+            name = exc.key.removeprefix(f"{node}.")
+            if name != exc.key and name in given.get(node, {}):
+                raise ConfigError(SET_FILE, exc.key, exc.problem) from None
+            raise
+    return NodeConfigs(built["hrsg_observer"], built["hrsg_pinn"], built["hrsg_controller"])
+
+
 @dataclass
 class RunResult:
     """One closed-loop run: the trace, its metrics (:func:`compute_metrics`) and wall time.
@@ -146,23 +188,24 @@ class ClosedLoop:
     Building validates the scenario against the model (:class:`Plant`), the node parameters
     (observer, PINN, controller) and the controller name/formulation, raising
     :class:`ConfigError` (file, key, allowed range) before anything runs. :meth:`run` runs once.
-    ``node_params_file`` only names the source of ``node_params`` in error messages (and is read
-    when ``node_params`` is None). ``torch_threads``: see :func:`limit_torch_threads`.
+    ``node_params``: ``{node: ros__parameters}`` (checked here by :func:`node_configs`) or the
+    :class:`NodeConfigs` already checked; ``node_params_file`` only names the source of
+    ``node_params`` in error messages (and is read when ``node_params`` is None).
+    ``torch_threads``: see :func:`limit_torch_threads`.
     """
 
     def __init__(self, scenario: Scenario, controller: str, formulation: str = "default", *,
                  model_cfg: ModelConfig | None = None,
-                 node_params: Mapping[str, Mapping[str, Any]] | None = None,
+                 node_params: Mapping[str, Mapping[str, Any]] | NodeConfigs | None = None,
                  node_params_file: str | Path | None = None,
                  safety_params: Mapping[str, Mapping[str, Any]] | None = None,
                  safety_params_file: str | Path | None = None,
                  torch_threads: int | None = 1, estimator: str = "pinn") -> None:
         limit_torch_threads(torch_threads)
-        from hrsg_controller.factory import controller_config, make_controller
+        from hrsg_controller.factory import make_controller
         from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
         from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
         from hrsg_observer.guarded import GuardedObserver
-        from hrsg_observer.smo import SmoConfig
         from hrsg_pinn.estimators import guarded, make_fault_estimator
         from hrsg_pinn.guard import GuardConfig
         from hrsg_pinn.validated import ValidatedEstimator
@@ -183,14 +226,13 @@ class ClosedLoop:
         self.controller_name = controller
         self.formulation = formulation
         self.model_cfg = model_cfg if model_cfg is not None else load_model_config()
-        params = dict(node_params) if node_params is not None else load_node_params(params_file)
-        for node in NODE_SECTIONS:
-            if node not in params:
-                raise ConfigError(params_file, node, "node section missing")
-        self.node_params = params
-        self._params_file = params_file
-        # Validate everything up front; the observer itself needs the first measurement.
-        self._smo_cfg = SmoConfig.from_params(params["hrsg_observer"], params_file)
+        # Checked once, up front (or already, by hrsg_harness.overrides.resolve_run_inputs).
+        if isinstance(node_params, NodeConfigs):
+            cfgs = node_params
+        else:
+            cfgs = node_configs(node_params if node_params is not None
+                                else load_node_params(params_file), params_file)
+        self.configs = cfgs
         self.plant = Plant(scenario, self.model_cfg)
         s_file: Path | str = (Path(safety_params_file) if safety_params_file is not None else
                               "(safety_params argument)" if safety_params is not None
@@ -206,16 +248,16 @@ class ClosedLoop:
             return ValidationConfig.from_params(sp[node], u_max, s_file, node)
 
         self.observer = GuardedObserver(
-            self.model_cfg, params["hrsg_observer"], validation("hrsg_observer"),
+            self.model_cfg, cfgs.observer, validation("hrsg_observer"),
             ObserverSafetyConfig.from_params(sp["hrsg_observer"], s_file), file=params_file)
         guard_cfg = GuardConfig.from_params(sp["hrsg_pinn"], s_file)
         if guard_cfg.checkpoint_path:   # the harness never writes checkpoint files
             guard_cfg = replace(guard_cfg, checkpoint_path="")
         self.pinn = ValidatedEstimator(
-            guarded(make_fault_estimator(estimator, self.model_cfg, params["hrsg_pinn"],
+            guarded(make_fault_estimator(estimator, self.model_cfg, cfgs.pinn,
                                          formulation=formulation, file=params_file), guard_cfg),
             validation("hrsg_pinn"))
-        ctrl_cfg = controller_config(params["hrsg_controller"], params_file)
+        ctrl_cfg = cfgs.controller
         mc = self.model_cfg
         self.ctrl = SafeController(
             make_controller(controller, formulation, ctrl_cfg, mc, file=params_file),

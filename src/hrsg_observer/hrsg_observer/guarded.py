@@ -31,7 +31,7 @@ from hrsg_core.validation import (
     ValidationConfig,
     Verdict,
 )
-from hrsg_observer.smo import SlidingModeObserver, make_observer
+from hrsg_observer.smo import SlidingModeObserver, SmoConfig, make_observer
 from hrsg_plant_sim.model import ModelConfig
 
 #: Rejections after which nothing is published (the sample was already processed or is older).
@@ -41,7 +41,7 @@ DROP_REASONS: frozenset[Reason] = frozenset({Reason.DUPLICATE, Reason.OUT_OF_ORD
 class GuardedObserver:
     """Validator + SMO + divergence monitor (module docstring)."""
 
-    def __init__(self, model_cfg: ModelConfig, smo_params: Mapping[str, Any],
+    def __init__(self, model_cfg: ModelConfig, smo_params: SmoConfig | Mapping[str, Any],
                  validation: ValidationConfig, safety: ObserverSafetyConfig,
                  file: str | Path = "(parameters)") -> None:
         self.model_cfg = model_cfg

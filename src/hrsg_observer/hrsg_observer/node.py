@@ -40,6 +40,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
+from hrsg_core.schema import build
 from hrsg_core.signals import Measurement
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
@@ -77,14 +78,14 @@ class ObserverNode(ShellNode):
         shell = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.OBSERVER_SHELL_SPECS)
         algo = params.declare_specs(self, PARAMETER_SPECS)
         self._where = f"node {self.get_name()} parameters"
-        self._params = params.nested_parameters(algo)
-        SmoConfig.from_params(self._params, self._where)  # fail at start-up, not at sample 0
+        # algo was checked against PARAMETER_SPECS by declare_specs: built, not checked again
+        smo_cfg = build(SmoConfig, algo)
         self._model_cfg = load_model_config(shell["model_config"] or None)
         safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + val.OBSERVER_SAFETY_SPECS))
         # safety layer (docs/method-notes.md): validator before the SMO, divergence monitor
         self._guarded = GuardedObserver(
-            self._model_cfg, self._params,
+            self._model_cfg, smo_cfg,
             val.ValidationConfig.from_params(safety, self._model_cfg.valve.u_max_kg_s,
                                              self._where, names.NODE_OBSERVER),
             val.ObserverSafetyConfig.from_params(safety, self._where), file=self._where)

@@ -324,14 +324,19 @@ def steady_x2_from_x1_c(model: ModelParams, x1_c: float, d: Disturbances) -> flo
 
 
 def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
-                  params: Mapping[str, Any] | None = None, model: ModelParams | None = None,
+                  params: SmoConfig | Mapping[str, Any] | None = None,
+                  model: ModelParams | None = None,
                   file: str | Path = "config/nodes.yaml") -> SlidingModeObserver:
     """Observer initialised at the first sample: x1h = y_0, x2h = steady x2 for y_0 + offset.
 
-    ``params``: the hrsg_observer ros__parameters (default: read config/nodes.yaml).
-    ``model``: the observer's model coefficients (default ``model_cfg.params``).
+    ``params``: the checked :class:`SmoConfig`, or the hrsg_observer ros__parameters it is
+    built from (default: read config/nodes.yaml). ``model``: the observer's model coefficients
+    (default ``model_cfg.params``).
     """
-    cfg = SmoConfig.from_params(params, file) if params is not None else load_smo_config()
+    if isinstance(params, SmoConfig):
+        cfg = params
+    else:
+        cfg = SmoConfig.from_params(params, file) if params is not None else load_smo_config()
     p = model if model is not None else model_cfg.params
     d = first_meas.d if _finite_disturbances(first_meas.d) else model_cfg.nominal
     x1_0 = first_meas.x1_c if math.isfinite(first_meas.x1_c) else model_cfg.setpoint_c

@@ -165,3 +165,12 @@ def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
     """The PINN config from config/nodes.yaml (or ``path``)."""
     file = Path(path) if path is not None else config_path("nodes.yaml")
     return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
+
+
+def pinn_config(params: PinnConfig | Mapping[str, Any] | None,
+                file: str | Path = "config/nodes.yaml") -> PinnConfig:
+    """``params`` if already a checked :class:`PinnConfig`; else the hrsg_pinn ros__parameters
+    (None: config/nodes.yaml) checked once by :meth:`PinnConfig.from_params`."""
+    if isinstance(params, PinnConfig):
+        return params
+    return PinnConfig.from_params(params, file) if params is not None else load_pinn_config()

@@ -82,6 +82,7 @@ from hrsg_pinn.config import (
     PinnConfig,
     SamplePlan,
     load_pinn_config,
+    pinn_config,
     sample_plan,
 )
 from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
@@ -551,15 +552,16 @@ class PinnFaultEstimator:
         return self._out(meas, status == STATUS_OK, loss, u_min, status)
 
 
-def make_estimator(model_cfg: ModelConfig, params: Mapping[str, Any] | None = None,
+def make_estimator(model_cfg: ModelConfig, params: PinnConfig | Mapping[str, Any] | None = None,
                    formulation: str | None = None, model: ModelParams | None = None,
                    file: str | Path = "config/nodes.yaml") -> PinnFaultEstimator:
-    """Estimator from the hrsg_pinn ros__parameters (default: config/nodes.yaml).
+    """Estimator from the checked :class:`PinnConfig` or the hrsg_pinn ros__parameters it is
+    built from (default: config/nodes.yaml).
 
     ``formulation`` overrides the config's; ``model`` the estimator's model coefficients
     (default ``model_cfg.params``, i.e. no mismatch).
     """
-    cfg = PinnConfig.from_params(params, file) if params is not None else load_pinn_config()
+    cfg = pinn_config(params, file)
     if formulation is not None:
         cfg = cfg.with_formulation(formulation)
     return PinnFaultEstimator(cfg, model if model is not None else model_cfg.params,

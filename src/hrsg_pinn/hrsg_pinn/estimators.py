@@ -30,7 +30,7 @@ from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec, ParamTable, section
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
-from hrsg_pinn.config import NODE_NAME, PinnConfig, load_pinn_config
+from hrsg_pinn.config import NODE_NAME, PinnConfig, pinn_config
 from hrsg_pinn.ekf import EkfFaultEstimator, EkfParams
 from hrsg_pinn.estimator import make_estimator
 from hrsg_pinn.guard import GuardConfig, GuardedEstimator
@@ -97,18 +97,18 @@ def load_peer_config(path: str | Path | None = None) -> PeerConfig:
 
 
 def make_fault_estimator(name: str, model_cfg: ModelConfig,
-                         params: Mapping[str, Any] | None = None,
+                         params: PinnConfig | Mapping[str, Any] | None = None,
                          peers: PeerConfig | None = None, formulation: str | None = None,
                          model: ModelParams | None = None,
                          file: str | Path = "config/nodes.yaml") -> FaultEstimator:
-    """Estimator ``name`` (ConfigError if unknown). ``params``: the hrsg_pinn ros__parameters
-    (default config/nodes.yaml); ``peers``: default :func:`load_peer_config`; ``formulation``
+    """Estimator ``name`` (ConfigError if unknown). ``params``: the checked :class:`PinnConfig`
+    or the hrsg_pinn ros__parameters (default config/nodes.yaml); ``peers``: default :func:`load_peer_config`; ``formulation``
     (PINN only) and ``model`` (the estimator's model coefficients, default the nominal) as for
     :func:`hrsg_pinn.estimator.make_estimator`."""
     check_estimator(name)
+    cfg = pinn_config(params, file)
     if name == "pinn":
-        return make_estimator(model_cfg, params, formulation, model, file)
-    cfg = PinnConfig.from_params(params, file) if params is not None else load_pinn_config()
+        return make_estimator(model_cfg, cfg, formulation, model, file)
     pc = peers if peers is not None else load_peer_config()
     m = model if model is not None else model_cfg.params
     if name == "rls":

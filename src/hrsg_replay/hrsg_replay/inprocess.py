@@ -102,7 +102,7 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
     n = len(samples)
     ref = setpoint.reference(n)
     chosen = set(cfg.nodes)
-    SmoConfig.from_params(params["hrsg_observer"], pfile)
+    smo_cfg = SmoConfig.from_params(params["hrsg_observer"], pfile)   # checked once, up front
     pinn = (make_fault_estimator(cfg.estimator, mc, params["hrsg_pinn"],
                                  formulation=cfg.formulation, file=pfile)
             if PINN in chosen else None)
@@ -122,7 +122,7 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
         c0 = clock()
         if OBSERVER in chosen:
             if smo is None:
-                smo = make_observer(mc, meas, params["hrsg_observer"], file=pfile)
+                smo = make_observer(mc, meas, smo_cfg, file=pfile)
             prev = faults[i - 1] if i > 0 else None
             phi_prev = _needed(prior if prev is None else prev.phi_hat, "phi_hat_{k-1}", i)
             est: StateEstimate | None = smo.step(meas, float(phi_prev))
