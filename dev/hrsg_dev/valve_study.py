@@ -134,7 +134,7 @@ CONTROLLERS: tuple[str, ...] = ("smc", "pi-ff")
 
 def _controller_params(sets: Sequence[str]) -> dict[str, dict[str, Any]]:
     from hrsg_core.schema import flatten
-    from hrsg_harness.closed_loop import load_node_params
+    from hrsg_harness.run_inputs import load_node_params
 
     params: dict[str, dict[str, Any]] = {k: dict(v) for k, v in load_node_params().items()}
     ctrl = dict(flatten(params["hrsg_controller"]))

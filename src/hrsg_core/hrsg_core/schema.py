@@ -127,29 +127,38 @@ def _full_key(node: str, name: str) -> str:
 
 
 def validate(table: Iterable[ParamSpec], params: Mapping[str, Any], file: str | Path,
-             node: str, prefix: str = "") -> dict[str, Any]:
+             node: str, prefix: str = "", overrides: Mapping[str, Any] | None = None,
+             overrides_file: str | Path = "") -> dict[str, Any]:
     """Check ``params`` against ``table``; return ``{spec.name: value}`` for every spec.
 
     ``params`` may be nested (as in the YAML) or flat with dotted names. Only names starting with
     ``prefix`` are considered part of this table (pass ``prefix`` when several tables share one
     node section); an unknown name under the prefix, a missing one, a section given as a plain
     value, or a bad value raises :class:`ConfigError` whose key is ``<node>.<name>``.
+    ``overrides`` (flat names, e.g. ``--set`` items) replace values of ``params``; their errors
+    name ``overrides_file`` instead of ``file``.
     """
     by_name = {s.name: s for s in table}
     if not isinstance(params, Mapping):
         raise ConfigError(file, node or prefix.rstrip(".") or "(file)", "must be a mapping")
-    mine = {k: v for k, v in flatten(params).items() if k.startswith(prefix)}
+    given = {k: v for k, v in (overrides or {}).items() if k.startswith(prefix)}
+    mine = {k: v for k, v in flatten(params).items() if k.startswith(prefix)} | given
+
+    def source(name: str) -> str | Path:
+        return overrides_file if name in given else file
+
     unknown = sorted(set(mine) - set(by_name))
     if unknown:
         name = unknown[0]
         if any(s.startswith(name + ".") for s in by_name):
-            raise ConfigError(file, _full_key(node, name), "must be a mapping")
-        raise ConfigError(file, _full_key(node, name), f"unknown key (allowed: {sorted(by_name)})")
+            raise ConfigError(source(name), _full_key(node, name), "must be a mapping")
+        raise ConfigError(source(name), _full_key(node, name),
+                          f"unknown key (allowed: {sorted(by_name)})")
     out: dict[str, Any] = {}
     for name, spec in by_name.items():
         if name not in mine:
             raise ConfigError(file, _full_key(node, name), f"missing (must be {spec.allowed()})")
-        out[name] = spec.check(mine[name], file, _full_key(node, name))
+        out[name] = spec.check(mine[name], source(name), _full_key(node, name))
     return out
 
 
@@ -168,10 +177,13 @@ def build(cls: type[T], values: Mapping[str, Any], prefix: str = "", **extra: An
 
 
 def from_params(cls: type[T], params: Mapping[str, Any], file: str | Path, node: str = "",
-                prefix: str = "", **extra: Any) -> T:
-    """Validate ``params`` (a node's ros__parameters, nested or flat) against ``specs(cls,
-    prefix)`` and build ``cls``; only names under ``prefix`` are read. Raises ConfigError."""
-    return build(cls, validate(specs(cls, prefix), params, file, node, prefix), prefix, **extra)
+                prefix: str = "", overrides: Mapping[str, Any] | None = None,
+                overrides_file: str | Path = "", **extra: Any) -> T:
+    """Validate ``params`` (a node's ros__parameters, nested or flat; ``overrides`` on top, as
+    for :func:`validate`) against ``specs(cls, prefix)`` and build ``cls``, the one check of a
+    mapping; only names under ``prefix`` are read. Raises ConfigError."""
+    values = validate(specs(cls, prefix), params, file, node, prefix, overrides, overrides_file)
+    return build(cls, values, prefix, **extra)
 
 
 class ParamTable:

@@ -47,7 +47,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -55,7 +55,7 @@ from hrsg_controller.authority import x1_diagnosed_faulty
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics
-from hrsg_core.params import SET_FILE, load_ros_parameters
+from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
 from hrsg_core.signals import (
     FaultEstimate,
@@ -72,21 +72,15 @@ from hrsg_core.trace import (
     TraceStream,
     append_trace_rows,
 )
+from hrsg_harness.run_inputs import NODE_SECTIONS, NodeConfigs, load_node_params, node_configs
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
-
-if TYPE_CHECKING:
-    from hrsg_controller.factory import ControllerConfig
-    from hrsg_observer.smo import SmoConfig
-    from hrsg_pinn.config import PinnConfig
 
 #: Controller names accepted by :func:`run_closed_loop` (hrsg_controller.factory).
 CONTROLLERS: tuple[str, ...] = names.CONTROLLERS
 #: Formulations: ``paper`` = equations as printed, ``default`` = what we run.
 FORMULATIONS: tuple[str, ...] = names.FORMULATIONS
-#: Node sections of config/nodes.yaml the harness reads.
-NODE_SECTIONS: tuple[str, ...] = ("hrsg_observer", "hrsg_pinn", "hrsg_controller")
 
 ORACLE = names.CONTROLLER_ORACLE
 
@@ -116,49 +110,6 @@ def load_safety_params(path: str | Path | None = None) -> dict[str, dict[str, An
     """``{node: ros__parameters}`` of config/safety.yaml (or ``path``) for the three cores."""
     file = Path(path) if path is not None else config_path("safety.yaml")
     return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
-
-
-def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
-    """``{node: ros__parameters}`` for the observer, PINN and controller (config/nodes.yaml)."""
-    file = Path(path) if path is not None else config_path("nodes.yaml")
-    return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
-
-
-@dataclass(frozen=True)
-class NodeConfigs:
-    """The checked algorithm configs of the harness's three nodes (:func:`node_configs`)."""
-
-    observer: SmoConfig
-    pinn: PinnConfig
-    controller: ControllerConfig
-
-
-def node_configs(params: Mapping[str, Mapping[str, Any]], file: str | Path,
-                 set_items: Mapping[str, Mapping[str, Any]] | None = None) -> NodeConfigs:
-    """``{node: ros__parameters}`` (nested or flat) of :data:`NODE_SECTIONS`, each checked once
-    against its node's declaration and built. ConfigError names ``file`` and ``<node>.<key>``,
-    or file ``--set`` for a key that ``set_items`` (``{node: {flat name: value}}``) gave."""
-    from hrsg_controller.factory import controller_config
-    from hrsg_observer.smo import SmoConfig
-    from hrsg_pinn.config import PinnConfig
-
-    for node in NODE_SECTIONS:
-        if node not in params:
-            raise ConfigError(file, node, "node section missing")
-    given = set_items or {}
-    builders: dict[str, Callable[[Mapping[str, Any], str | Path], Any]] = {
-        "hrsg_observer": SmoConfig.from_params, "hrsg_pinn": PinnConfig.from_params,
-        "hrsg_controller": controller_config}
-    built: dict[str, Any] = {}
-    for node, build in builders.items():
-        try:
-            built[node] = build(params[node], file)
-        except ConfigError as exc:
-            name = exc.key.removeprefix(f"{node}.")
-            if name != exc.key and name in given.get(node, {}):
-                raise ConfigError(SET_FILE, exc.key, exc.problem) from None
-            raise
-    return NodeConfigs(built["hrsg_observer"], built["hrsg_pinn"], built["hrsg_controller"])
 
 
 @dataclass
@@ -226,7 +177,7 @@ class ClosedLoop:
         self.controller_name = controller
         self.formulation = formulation
         self.model_cfg = model_cfg if model_cfg is not None else load_model_config()
-        # Checked once, up front (or already, by hrsg_harness.overrides.resolve_run_inputs).
+        # Checked once, up front (or already, by hrsg_harness.run_inputs.resolve_run_inputs).
         if isinstance(node_params, NodeConfigs):
             cfgs = node_params
         else:
@@ -254,8 +205,9 @@ class ClosedLoop:
         if guard_cfg.checkpoint_path:   # the harness never writes checkpoint files
             guard_cfg = replace(guard_cfg, checkpoint_path="")
         self.pinn = ValidatedEstimator(
-            guarded(make_fault_estimator(estimator, self.model_cfg, cfgs.pinn,
-                                         formulation=formulation, file=params_file), guard_cfg),
+            guarded(make_fault_estimator(estimator, self.model_cfg,
+                                         replace(cfgs.pinn, formulation=formulation),
+                                         file=params_file), guard_cfg),
             validation("hrsg_pinn"))
         ctrl_cfg = cfgs.controller
         mc = self.model_cfg

@@ -128,14 +128,16 @@ class PinnConfig:
     default: DefaultPinnParams = section()
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any],
-                    file: str | Path = "config/nodes.yaml") -> PinnConfig:
-        """Validated config from a ``hrsg_pinn`` ros__parameters mapping (nested or flat).
+    def from_params(cls, params: Mapping[str, Any], file: str | Path = "config/nodes.yaml",
+                    overrides: Mapping[str, Any] | None = None,
+                    overrides_file: str | Path = "") -> PinnConfig:
+        """Validated config from a ``hrsg_pinn`` ros__parameters mapping (nested or flat;
+        ``overrides``: flat names on top, as for :func:`hrsg_core.schema.validate`).
 
         Besides each key's range: at the longest period of SAMPLE_PERIOD_RANGE_S the SG window
         must hold more than ``sg_order + 1`` samples, and ``sg_delay_s`` must not pass the
         window's centre."""
-        cfg = from_params(cls, params, file, NODE_NAME)
+        cfg = from_params(cls, params, file, NODE_NAME, "", overrides, overrides_file)
         dp = cfg.default
         dt_max = SAMPLE_PERIOD_RANGE_S[1]
         n_min = sample_plan(cfg, dt_max).sg_window
@@ -167,10 +169,8 @@ def load_pinn_config(path: str | Path | None = None) -> PinnConfig:
     return PinnConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
 
 
-def pinn_config(params: PinnConfig | Mapping[str, Any] | None,
+def pinn_config(params: Mapping[str, Any] | None,
                 file: str | Path = "config/nodes.yaml") -> PinnConfig:
-    """``params`` if already a checked :class:`PinnConfig`; else the hrsg_pinn ros__parameters
-    (None: config/nodes.yaml) checked once by :meth:`PinnConfig.from_params`."""
-    if isinstance(params, PinnConfig):
-        return params
+    """The hrsg_pinn ros__parameters (None: config/nodes.yaml) checked once and built
+    (:meth:`PinnConfig.from_params`)."""
     return PinnConfig.from_params(params, file) if params is not None else load_pinn_config()

@@ -561,7 +561,7 @@ def make_estimator(model_cfg: ModelConfig, params: PinnConfig | Mapping[str, Any
     ``formulation`` overrides the config's; ``model`` the estimator's model coefficients
     (default ``model_cfg.params``, i.e. no mismatch).
     """
-    cfg = pinn_config(params, file)
+    cfg = params if isinstance(params, PinnConfig) else pinn_config(params, file)
     if formulation is not None:
         cfg = cfg.with_formulation(formulation)
     return PinnFaultEstimator(cfg, model if model is not None else model_cfg.params,

@@ -106,9 +106,9 @@ def make_fault_estimator(name: str, model_cfg: ModelConfig,
     (PINN only) and ``model`` (the estimator's model coefficients, default the nominal) as for
     :func:`hrsg_pinn.estimator.make_estimator`."""
     check_estimator(name)
-    cfg = pinn_config(params, file)
     if name == "pinn":
-        return make_estimator(model_cfg, cfg, formulation, model, file)
+        return make_estimator(model_cfg, params, formulation, model, file)
+    cfg = params if isinstance(params, PinnConfig) else pinn_config(params, file)
     pc = peers if peers is not None else load_peer_config()
     m = model if model is not None else model_cfg.params
     if name == "rls":

@@ -27,7 +27,7 @@ from hrsg_core.names import (
     TOPIC_FAULT,
     TOPIC_STATE,
 )
-from hrsg_harness.closed_loop import load_node_params
+from hrsg_harness.run_inputs import load_node_params
 from hrsg_plant_sim.model import ModelConfig
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
 from hrsg_replay.sources import RecordedSource

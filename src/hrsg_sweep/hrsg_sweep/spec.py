@@ -471,7 +471,7 @@ def validate_runs(spec: SweepSpec) -> int:
     """
     from hrsg_harness.closed_loop import ClosedLoop
     from hrsg_plant_sim.model import load_model_config
-    from hrsg_harness.overrides import resolve_run_inputs
+    from hrsg_harness.run_inputs import resolve_run_inputs
 
     base = {v.name: v.extremes()[0] for v in spec.variables}
     probes: list[tuple[str, dict[str, float]]] = [("", base)]

@@ -1,7 +1,7 @@
 """The work unit of a campaign: one run = a pure function of its :class:`RunSpec` (and seed).
 
 :func:`run_one` resolves the run's ``--set`` items exactly as ``hrsg sim`` does
-(:func:`hrsg_harness.overrides.resolve_run_inputs`), runs the in-process harness
+(:func:`hrsg_harness.run_inputs.resolve_run_inputs`), runs the in-process harness
 (:class:`hrsg_harness.closed_loop.ClosedLoop`, equal to the lockstep graph by contract) and
 returns one result row. A run that raises gives a row with ``status = "failed"`` and the error;
 it is never retried. :func:`run_batch` runs a list of runs in order (one Dask task).
@@ -59,7 +59,7 @@ def failed_row(run: RunSpec, error: str, worker: str = "") -> dict[str, Any]:
 def run_one(run: RunSpec) -> dict[str, Any]:
     """Run one campaign run in this process; never raises for a failing run (module docstring)."""
     from hrsg_harness.closed_loop import ClosedLoop
-    from hrsg_harness.overrides import resolve_run_inputs
+    from hrsg_harness.run_inputs import resolve_run_inputs
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()

@@ -55,7 +55,7 @@ from hrsg_harness.closed_loop import (
 )
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import list_scenarios
-from hrsg_harness.overrides import resolve_run_inputs
+from hrsg_harness.run_inputs import resolve_run_inputs
 
 COMMAND = "sim"
 HELP = "run one scenario in-process (synthetic data): metrics.json, trace.csv, plots"

@@ -71,7 +71,8 @@ from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, ValveCommand
 from hrsg_core.trace import Trace
-from hrsg_harness.closed_loop import ClosedLoop, load_node_params
+from hrsg_harness.closed_loop import ClosedLoop
+from hrsg_harness.run_inputs import load_node_params
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
 
