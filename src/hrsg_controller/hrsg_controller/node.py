@@ -62,7 +62,7 @@ from hrsg_controller.factory import PARAMETER_SPECS, ControllerConfig, make_cont
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, HealthReport, counters_snapshot, health_inputs
-from hrsg_core.schema import build
+from hrsg_core.schema import from_params
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
@@ -101,7 +101,9 @@ class ControllerNode(ShellNode):
 
     def configure(self) -> None:
         """Parameters, safe controller, setpoint schedule, command publisher and inputs."""
-        algo = params.declare_specs(self, PARAMETER_SPECS)  # controller, formulation included
+        # checked once, by schema.from_params (formulation included)
+        ctrl_cfg = params.declare_config(self, PARAMETER_SPECS,
+                                         lambda v, where: from_params(ControllerConfig, v, where))
         shell = params.declare_specs(self,
                                      params.COMMON_SHELL_SPECS + params.CONTROLLER_SHELL_SPECS)
         overrides = params.declare_scenario_overrides(self)
@@ -110,8 +112,7 @@ class ControllerNode(ShellNode):
         where = f"node {self.get_name()} parameters"
         safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + safety_mod.PARAMETER_SPECS))
-        # algo was checked against PARAMETER_SPECS by declare_specs: built, not checked again
-        form, ctrl_cfg = shell["formulation"], build(ControllerConfig, algo)
+        form = shell["formulation"]
         # safety layer: validation, fallback PI, clamp and rate limit around the controller
         self._ctrl = safety_mod.SafeController(
             make_controller(self.controller_name, form, ctrl_cfg, model_cfg),

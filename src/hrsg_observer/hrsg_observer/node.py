@@ -40,7 +40,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, counters_snapshot, health_inputs
-from hrsg_core.schema import build
+from hrsg_core.schema import from_params
 from hrsg_core.signals import Measurement
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement
@@ -76,10 +76,9 @@ class ObserverNode(ShellNode):
     def configure(self) -> None:
         """Parameters, guarded SMO, prior request, publisher and inputs."""
         shell = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.OBSERVER_SHELL_SPECS)
-        algo = params.declare_specs(self, PARAMETER_SPECS)
+        smo_cfg = params.declare_config(self, PARAMETER_SPECS,   # checked once, by from_params
+                                        lambda v, where: from_params(SmoConfig, v, where))
         self._where = f"node {self.get_name()} parameters"
-        # algo was checked against PARAMETER_SPECS by declare_specs: built, not checked again
-        smo_cfg = build(SmoConfig, algo)
         self._model_cfg = load_model_config(shell["model_config"] or None)
         safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + val.OBSERVER_SAFETY_SPECS))
@@ -125,8 +124,8 @@ class ObserverNode(ShellNode):
         if self._leaks:
             self._sub_health = self.create_subscription(ValveHealthMsg, names.TOPIC_VALVE_HEALTH,
                                                         self._on_health, inputs)
-        self.get_logger().info(f"{self._mode} mode; lam1={algo['lam1_c_s']} "
-                               f"lam2={algo['lam2_c_s']}")
+        self.get_logger().info(f"{self._mode} mode; lam1={smo_cfg.lam1_c_s} "
+                               f"lam2={smo_cfg.lam2_c_s}")
 
     def activate(self) -> None:
         """Ask the PINN node for its prior (every node is configured by now)."""

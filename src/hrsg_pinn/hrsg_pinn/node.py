@@ -45,7 +45,7 @@ from hrsg_msgs.msg import PlantMeasurement
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
 from hrsg_pinn import estimators
 from hrsg_pinn import guard as guard_mod
-from hrsg_pinn.estimator import PARAMETER_SPECS
+from hrsg_pinn.estimator import PARAMETER_SPECS, PinnConfig
 from hrsg_pinn.validated import ValidatedEstimator
 from hrsg_plant_sim.model import load_model_config
 from hrsg_ros import diagnostics as diag
@@ -68,14 +68,15 @@ class PinnNode(ShellNode):
     def configure(self) -> None:
         """Parameters, guarded estimator (checkpoint resumed), prior, publisher and inputs."""
         shell = params.declare_specs(self, params.COMMON_SHELL_SPECS + params.PINN_SHELL_SPECS)
-        algo = params.declare_specs(self, PARAMETER_SPECS)
+        pinn_cfg = params.declare_config(self, PARAMETER_SPECS,   # checked once, by from_params
+                                         PinnConfig.from_params)
         model_cfg = load_model_config(shell["model_config"] or None)
         where = f"node {self.get_name()} parameters"
         safety = params.nested_parameters(params.declare_specs(
             self, val.PARAMETER_SPECS + guard_mod.PARAMETER_SPECS))
         self._guard_cfg = guard_mod.GuardConfig.from_params(safety, where)
         guarded = estimators.guarded(estimators.make_fault_estimator(
-            shell["estimator"], model_cfg, params.nested_parameters(algo), file=where),
+            shell["estimator"], model_cfg, pinn_cfg, file=where),
             self._guard_cfg)
         # phi_hat_prior is the fresh estimator's, also after a respawn: the observer's
         # phi_hat_{-1} must be the same whether or not this process resumed a checkpoint
@@ -116,7 +117,7 @@ class PinnNode(ShellNode):
         self._sub_est = self.create_subscription(StateEstimateMsg, names.TOPIC_STATE,
                                                  self._on_state, inputs)
         self.get_logger().info(f"{self._mode} mode; estimator {shell['estimator']}, "
-                               f"formulation {algo['formulation']}, "
+                               f"formulation {pinn_cfg.formulation}, "
                                f"phi_hat prior {self._pinn.phi_hat:.6g}")
 
     def _declare_prior(self, prior_phi: float) -> None:

@@ -7,8 +7,8 @@ the node and parameter otherwise. :data:`SHELL_SPECS_BY_NODE` is what preflight 
 """
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -26,8 +26,7 @@ from hrsg_core.names import (
     NODE_PLANT,
     TIMING_MODES,
 )
-from hrsg_core.schema import unflatten
-from hrsg_core.schema import ParamSpec
+from hrsg_core.schema import ParamSpec, unflatten
 
 #: Parameters every node shell declares (the ``/**`` section of config/graph.yaml).
 COMMON_SHELL_SPECS: tuple[ParamSpec, ...] = (
@@ -175,11 +174,32 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True
     :class:`ConfigError` naming the node and parameter when a value is missing, of the wrong
     type or out of range.
     """
+    table = tuple(specs)
+    where = f"node {node.get_name()}"
+    raw = _declare(node, table, read_only)
+    return {spec.name: spec.check(raw[spec.name], where, spec.name) for spec in table}
+
+
+T = TypeVar("T")
+
+
+def declare_config(node: Node, specs: Iterable[ParamSpec],
+                   build: Callable[[Mapping[str, Any], str], T], read_only: bool = True) -> T:
+    """Declare every spec on ``node`` as :func:`declare_specs` does and return the core's config
+    ``build(values, where)`` makes of the declared values (``where``: ``node <name>``), e.g.
+    ``lambda v, w: hrsg_core.schema.from_params(SmoConfig, v, w)``: the values are checked once,
+    by that build. Raises ConfigError naming the node and parameter."""
+    return build(_declare(node, tuple(specs), read_only), f"node {node.get_name()}")
+
+
+def _declare(node: Node, specs: Iterable[ParamSpec], read_only: bool) -> dict[str, Any]:
+    """``{name: value}`` of every spec, declared (or read, if declared before); not checked
+    beyond rclpy's type and range (ConfigError if rclpy refuses it or it is not set)."""
     values: dict[str, Any] = {}
     where = f"node {node.get_name()}"
     for spec in specs:
         if node.has_parameter(spec.name):  # shared by a core table and a shell table
-            values[spec.name] = spec.check(node.get_parameter(spec.name).value, where, spec.name)
+            values[spec.name] = node.get_parameter(spec.name).value
             continue
         given = _given_value(node, spec.name)
         if given is None:
@@ -192,7 +212,7 @@ def declare_specs(node: Node, specs: Iterable[ParamSpec], read_only: bool = True
                                            ignore_override=True)
         except Exception as exc:  # rclpy raises several exception types for bad values
             raise ConfigError(where, spec.name, f"must be {spec.allowed()}: {exc}") from None
-        values[spec.name] = spec.check(param.value, where, spec.name)
+        values[spec.name] = param.value
     return values
 
 
