@@ -72,7 +72,7 @@ from hrsg_core.trace import (
     TraceStream,
     append_trace_rows,
 )
-from hrsg_harness.run_inputs import NODE_SECTIONS, NodeConfigs, load_node_params, node_configs
+from hrsg_harness.run_inputs import NODE_SECTIONS, NodeConfigs, node_configs
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
@@ -178,11 +178,8 @@ class ClosedLoop:
         self.formulation = formulation
         self.model_cfg = model_cfg if model_cfg is not None else load_model_config()
         # Checked once, up front (or already, by hrsg_harness.run_inputs.resolve_run_inputs).
-        if isinstance(node_params, NodeConfigs):
-            cfgs = node_params
-        else:
-            cfgs = node_configs(node_params if node_params is not None
-                                else load_node_params(params_file), params_file)
+        cfgs = (node_params if isinstance(node_params, NodeConfigs)
+                else node_configs(node_params, params_file))
         self.configs = cfgs
         self.plant = Plant(scenario, self.model_cfg)
         s_file: Path | str = (Path(safety_params_file) if safety_params_file is not None else

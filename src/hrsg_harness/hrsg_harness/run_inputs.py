@@ -44,12 +44,14 @@ def load_node_params(path: str | Path | None = None) -> dict[str, dict[str, Any]
     return {node: load_ros_parameters(node, file) for node in NODE_SECTIONS}
 
 
-def node_configs(params: Mapping[str, Mapping[str, Any]], file: str | Path,
+def node_configs(params: Mapping[str, Mapping[str, Any]] | None, file: str | Path,
                  set_items: Mapping[str, Mapping[str, Any]] | None = None) -> NodeConfigs:
-    """``{node: ros__parameters}`` of :data:`NODE_SECTIONS` with ``set_items`` (``{node: {flat
-    name: value}}``, the ``--set`` items) on top, each node checked once against its
-    declaration and built. ConfigError names ``file`` (``--set`` for an item's key) and
-    ``<node>.<key>``."""
+    """``{node: ros__parameters}`` of :data:`NODE_SECTIONS` (None: read them from ``file``) with
+    ``set_items`` (``{node: {flat name: value}}``, the ``--set`` items) on top, each node
+    checked once against its declaration and built. ConfigError names ``file`` (``--set`` for
+    an item's key) and ``<node>.<key>``."""
+    if params is None:
+        params = load_node_params(file)
     for node in NODE_SECTIONS:
         if node not in params:
             raise ConfigError(file, node, "node section missing")
@@ -71,4 +73,4 @@ def resolve_run_inputs(scenario: str | Path, items: Sequence[str],
     scen_items, node_items = split_set_items(items, NODE_SECTIONS)
     sc = load_scenario(scenario, scen_items)
     file = Path(params_file) if params_file is not None else config_path("nodes.yaml")
-    return sc, node_configs(load_node_params(file), file, node_items)
+    return sc, node_configs(None, file, node_items)
