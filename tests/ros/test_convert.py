@@ -163,8 +163,8 @@ def test_descriptors_carry_description_range_and_read_only() -> None:
 
 def test_every_shell_spec_has_a_value_in_graph_yaml() -> None:
     from hrsg_core.params import load_ros_parameters
-    from hrsg_core.schema import flatten
     from hrsg_core.paths import config_path
+    from hrsg_core.schema import flatten
 
     graph_yaml = config_path("graph.yaml")
     sections = set(yaml.safe_load(graph_yaml.read_text()))

@@ -221,8 +221,8 @@ def test_config_errors_name_file_and_key(tmp_path):
 
 def _flat() -> dict[str, object]:
     from hrsg_core.params import load_ros_parameters
-    from hrsg_core.schema import flatten
     from hrsg_core.paths import config_path
+    from hrsg_core.schema import flatten
 
     return flatten(load_ros_parameters("hrsg_diagnosis", config_path("diagnosis.yaml")))
 

@@ -41,6 +41,7 @@ from hrsg_core.shaping import gap, lowpass
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
 from hrsg_plant_sim.model import ModelConfig, ModelParams, spray_for_setpoint_kg_s
 
+
 @dataclass(frozen=True)
 class PiFfConfig:
     """The ``pi_ff`` sub-mapping."""

@@ -57,9 +57,8 @@ from hrsg_core.names import (
     NODE_PINN,
     NODE_PLANT,
 )
-from hrsg_core.schema import flatten, unflatten
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec
+from hrsg_core.schema import ParamSpec, flatten, unflatten
 from hrsg_core.validation import (
     OBSERVER_SAFETY_SPECS,
     VALVE_SAFETY_SPECS,

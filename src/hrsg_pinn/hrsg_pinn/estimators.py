@@ -102,9 +102,9 @@ def make_fault_estimator(name: str, model_cfg: ModelConfig,
                          model: ModelParams | None = None,
                          file: str | Path = "config/nodes.yaml") -> FaultEstimator:
     """Estimator ``name`` (ConfigError if unknown). ``params``: the checked :class:`PinnConfig`
-    or the hrsg_pinn ros__parameters (default config/nodes.yaml); ``peers``: default :func:`load_peer_config`; ``formulation``
-    (PINN only) and ``model`` (the estimator's model coefficients, default the nominal) as for
-    :func:`hrsg_pinn.estimator.make_estimator`."""
+    or the hrsg_pinn ros__parameters (default config/nodes.yaml); ``peers``: default
+    :func:`load_peer_config`; ``formulation`` (PINN only) and ``model`` (the estimator's model
+    coefficients, default the nominal) as for :func:`hrsg_pinn.estimator.make_estimator`."""
     check_estimator(name)
     if name == "pinn":
         return make_estimator(model_cfg, params, formulation, model, file)

@@ -470,8 +470,8 @@ def validate_runs(spec: SweepSpec) -> int:
     the spec file, the variable and value, then the scenario/node key and its allowed range.
     """
     from hrsg_harness.closed_loop import ClosedLoop
-    from hrsg_plant_sim.model import load_model_config
     from hrsg_harness.run_inputs import resolve_run_inputs
+    from hrsg_plant_sim.model import load_model_config
 
     base = {v.name: v.extremes()[0] for v in spec.variables}
     probes: list[tuple[str, dict[str, float]]] = [("", base)]

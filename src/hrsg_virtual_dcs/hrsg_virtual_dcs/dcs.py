@@ -27,8 +27,7 @@ import numpy as np
 from hrsg_controller.factory import make_controller
 from hrsg_controller.pid import PidController
 from hrsg_core.config import ConfigError, finite_float
-from hrsg_core.params import read_yaml_file
-from hrsg_core.params import load_ros_parameters
+from hrsg_core.params import load_ros_parameters, read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.signals import Measurement, StateEstimate, Truth
 from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS

@@ -53,9 +53,9 @@ from hrsg_harness.closed_loop import (
     ClosedLoop,
     RunResult,
 )
+from hrsg_harness.run_inputs import resolve_run_inputs
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import list_scenarios
-from hrsg_harness.run_inputs import resolve_run_inputs
 
 COMMAND = "sim"
 HELP = "run one scenario in-process (synthetic data): metrics.json, trace.csv, plots"
