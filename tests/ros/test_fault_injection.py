@@ -57,8 +57,12 @@ def _modes_after(run, t0: float) -> str:
 
 
 def test_kill_pinn_observer_controller_respawn() -> None:
-    n = 320
-    kills = [(KILL_ORDER[0], 60), (KILL_ORDER[1], 140), (KILL_ORDER[2], 220)]
+    # Each kill waits for the previous outage to end (victim back, loop restored: run_faults),
+    # so no outage is counted into another's restored_s; 45 s of run hold the three outages at
+    # about 2.5 times their unloaded length (restored 4 to 6 s after the kill,
+    # docs/reliability.md).
+    n = 450
+    kills = [(KILL_ORDER[0], 40), (KILL_ORDER[1], 100), (KILL_ORDER[2], 160)]
     with lease() as dom:
         run = run_faults("kill", rate=RATE, duration_s=n, domain_id=dom.domain_id, kills=kills,
                          respawn=KILL_ORDER)

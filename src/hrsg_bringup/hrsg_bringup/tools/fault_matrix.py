@@ -61,6 +61,53 @@ class FaultRun:
     #: wall s, k, u, mode
     command_log: list[tuple[float, int, float, str]] = field(default_factory=list)
     respawn_diags: int = 0                                       # respawn records in the bag
+    #: (wall s, line) of the orchestrator's "NODE back:" lines, as they came
+    stamped: list[tuple[float, str]] = field(default_factory=list)
+
+
+class _CommandWatch:
+    """The command modes as they arrive on /hrsg/valve_command of ``domain_id`` (an rclpy node
+    of the tool's own, named outside ``hrsg_*``): (wall s, mode) in :attr:`log`."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.signals import SignalHandlerOptions
+
+        from hrsg_msgs.msg import ValveCommand
+        from hrsg_ros import qos
+        from hrsg_ros.entry import make_executor
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("fault_matrix_watch", context=self.context)
+        self.log: list[tuple[float, str]] = []
+
+        def on_command(msg: Any) -> None:
+            self.log.append((time.time(), str(msg.mode)))
+
+        self.node.create_subscription(ValveCommand, names.TOPIC_COMMAND, on_command,
+                                      qos.evaluation_qos(1000))
+        self.executor = make_executor(self.context)
+        self.executor.add_node(self.node)
+
+    def spin(self, timeout_s: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def restored(self, kill_wall: float, back_wall: float) -> bool:
+        """A command in the last normal mode before ``kill_wall`` arrived at or after
+        ``back_wall`` (True when no normal mode was seen before the kill)."""
+        before = [m for t, m in self.log if t < kill_wall and not is_safe_action_mode(m)]
+        if not before:
+            return True
+        return any(t >= back_wall and m == before[-1] for t, m in self.log)
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
 
 
 def u_max_kg_s() -> float:
@@ -103,7 +150,10 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
     """A realtime run of ``short_test`` with plant TEST HOOKS ``hooks`` ({name: value} under
     ``test_hooks.``) and SIGKILLs ``kills`` ((node, sample) in order; the sample is estimated
     from the wall time since the plant started: t * rate / dt_s), with the valve diagnosis
-    node when ``diagnosis`` (``hrsg run --diagnosis``). Records a bag."""
+    node when ``diagnosis`` (``hrsg run --diagnosis``). Records a bag. A kill waits for its
+    sample, for the previous victim to be back (its first output after the respawn) and for
+    the loop to be restored (a command in the last normal mode before the previous kill,
+    :class:`_CommandWatch`): each kill's outage is its own."""
     run = FaultRun(name)
     pids: dict[str, int] = {}
     connected: list[float] = []
@@ -112,6 +162,8 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
     def on_line(line: str) -> None:
         with lock:
             run.lines.append(line)
+            if line.startswith("hrsg run: ") and " back: " in line:
+                run.stamped.append((time.time(), line))
         m = STARTED.search(line)
         if m:
             pids[m.group(1)] = int(m.group(2))
@@ -142,30 +194,45 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
         th.start()
         dt_s = 1.0
         previous: str | None = None
-        for node, sample in kills:
-            # the next kill waits for the sample AND for the previous victim to be back
-            # (its first output after the respawn); the loop may still be recovering
-            while th.is_alive():
-                with lock:
-                    back = previous is None or any(
-                        line.startswith(f"hrsg run: {previous} back:") for line in run.lines)
-                if back and connected and (time.monotonic() - connected[0]) * rate / dt_s >= sample:
+        watch: _CommandWatch | None = None
+        try:
+            for node, sample in kills:
+                # the next kill waits for the sample, for the previous victim to be back (its
+                # first output after the respawn) and for the loop to be restored
+                while th.is_alive():
+                    if watch is None and connected:
+                        watch = _CommandWatch(domain_id)
+                    with lock:
+                        back_at = next((t for t, line in run.stamped if previous is not None
+                                        and line.startswith(f"hrsg run: {previous} back:")),
+                                       None)
+                    ready = previous is None or not run.kills or (
+                        back_at is not None and watch is not None
+                        and watch.restored(run.kills[-1]["wall"], back_at))
+                    if ready and connected and \
+                            (time.monotonic() - connected[0]) * rate / dt_s >= sample:
+                        break
+                    if watch is not None:
+                        watch.spin(0.02)
+                    else:
+                        time.sleep(0.02)
+                previous = node
+                if not th.is_alive():
                     break
-                time.sleep(0.02)
-            previous = node
-            if not th.is_alive():
-                break
-            pid = pids.get(node)
-            if pid is None:
-                continue
-            t_kill = time.monotonic()
-            wall_kill = time.time()
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                continue
-            run.kills.append({"node": node, "sample": sample, "pid": pid, "t": t_kill,
-                              "wall": wall_kill})
+                pid = pids.get(node)
+                if pid is None:
+                    continue
+                t_kill = time.monotonic()
+                wall_kill = time.time()
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    continue
+                run.kills.append({"node": node, "sample": sample, "pid": pid, "t": t_kill,
+                                  "wall": wall_kill})
+        finally:
+            if watch is not None:
+                watch.close()
         th.join()
         run.result = box.get("res")
         run.error = box.get("err", "")
@@ -187,8 +254,7 @@ def _outage(run: FaultRun, kill: dict[str, Any]) -> None:
     """From the bag: longest gap between commands from the kill until the respawned node's
     first output (+ 1 s), the commands sent meanwhile and their modes, and the first command
     in the pre-kill mode after the node came back ("loop restored"). The pre-kill mode is the
-    last normal one (the inner controller's, not a safe action): a kill can come while the loop
-    still recovers from the previous one."""
+    last normal one (the inner controller's, not a safe action)."""
     log = sorted(run.command_log)
     t0 = kill["wall"]
     back = kill.get("node_output_s")
@@ -477,13 +543,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"{os.cpu_count()} CPUs; matrix produced in {time.monotonic() - t0:.0f} s. "
             "Times are wall-clock seconds from the SIGKILL (sent by the "
             "matrix; each kill waits until the previous victim is back, i.e. has published "
-            "again): *next output* = the "
+            "again, and the loop is restored, so no two outages overlap): *next output* = the "
             "respawned node's first message on its output topic (its Python + torch + rclpy "
             "start on 2 shared CPUs, DDS discovery, checkpoint resume); *first command in the "
             "pre-kill mode* = the loop back in normal operation (the pre-kill mode is the last "
-            "inner-controller mode before the kill, not a safe action: \"back\" is the "
-            "victim's first output, and the loop may still be recovering from it when the "
-            "next kill comes); *longest command gap* = the "
+            "inner-controller mode before the kill, not a safe action); *longest command "
+            "gap* = the "
             "longest time without any valve command meanwhile (the controller's stale-input "
             "safe action keeps commanding while the observer or PINN is away; the plant holds "
             "the last command). Invalid = NaN, < 0 or > u_max among the commands in the "
