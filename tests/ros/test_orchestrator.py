@@ -133,23 +133,51 @@ def test_graph_that_does_not_connect_fails_with_a_clear_message() -> None:
     assert not any(pid_alive(p) for p in run.child_pids().values())
 
 
+def _started(pid: int) -> int | None:
+    """The process's start time (clock ticks since boot; None: gone): with the pid, its
+    identity (pids are reused, /proc/sys/kernel/pid_max may be as low as 32768)."""
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _wait_gone(pids: dict[str, int], timeout_s: float) -> dict[str, int]:
+    """The processes of ``pids`` still alive (not a zombie, same start time) after up to
+    ``timeout_s``."""
+    starts = {name: _started(pid) for name, pid in pids.items()}
     deadline = time.monotonic() + timeout_s
     alive = dict(pids)
     while alive and time.monotonic() < deadline:
-        alive = {name: pid for name, pid in alive.items() if pid_alive(pid)}
+        alive = {name: pid for name, pid in alive.items()
+                 if pid_alive(pid) and _started(pid) == starts[name]}
         time.sleep(0.1)
     return alive
 
 
 def _proc_state(pid: int) -> str:
-    """State, wait channel and last output of a live process, for a failure message."""
+    """A live process for a failure message: its command line, parent, state, signal masks
+    (pending, blocked, ignored, caught), and per thread its name, wait channel and kernel
+    stack (readable as root)."""
+    base = Path(f"/proc/{pid}")
     try:
-        state = Path(f"/proc/{pid}/status").read_text().splitlines()[2]
-        wchan = Path(f"/proc/{pid}/wchan").read_text()
+        status = dict(line.split(":\t", 1) for line in (base / "status").read_text().splitlines()
+                      if ":\t" in line)
+        cmd = (base / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError as exc:
         return f"pid {pid}: {exc}"
-    return f"pid {pid}: {state}, wchan {wchan}"
+    out = [f"pid {pid} ({cmd[:120]}): ppid {status.get('PPid')}, {status.get('State')}, "
+           + ", ".join(f"{k} {status.get(k)}" for k in ("ShdPnd", "SigPnd", "SigBlk", "SigIgn",
+                                                        "SigCgt"))]
+    for task in sorted((base / "task").glob("*")):
+        try:
+            name = (task / "comm").read_text().strip()
+            wchan = (task / "wchan").read_text()
+            stack = (task / "stack").read_text().strip().replace("\n", " | ")
+        except OSError as exc:
+            name, wchan, stack = "?", "?", str(exc)
+        out.append(f"  thread {task.name} {name}: wchan {wchan}; {stack[:240]}")
+    return "\n".join(out)
 
 
 def test_killed_orchestrator_leaves_no_orphans() -> None:
@@ -167,4 +195,4 @@ def test_killed_orchestrator_leaves_no_orphans() -> None:
             where = {name: _proc_state(pid) for name, pid in alive.items()}
         finally:
             run.stop()
-    assert alive == {}, f"{where}\n" + "\n".join(run.lines[-30:])
+    assert alive == {}, "\n".join(where.values()) + "\n" + "\n".join(run.lines[-30:])
