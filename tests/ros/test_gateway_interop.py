@@ -20,8 +20,10 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -160,14 +162,33 @@ def start_server(tmp: Path, pki: Path, nodes: list[dict], **options: object) -> 
 
 
 def gateway(url: str, pki: Path, mode: str, duration_s: float, *extra: str,
-            timeout_s: float = 240.0) -> tuple[int, str, str]:
-    """Run ``hrsg gateway``; (exit code, stdout, stderr)."""
-    res = subprocess.run([sys.executable, "-c", RUNNER, "gateway", "--endpoint", url, "--pki",
-                          str(pki), "--mode", mode, "--scenario", SCENARIO, "--rate", str(RATE),
-                          "--duration", str(duration_s), "--connect-timeout", "60", *extra],
-                         capture_output=True, text=True, timeout=timeout_s,
-                         env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    return res.returncode, res.stdout, res.stderr
+            timeout_s: float = 240.0,
+            until: Callable[[], bool] | None = None) -> tuple[int, str, str]:
+    """Run ``hrsg gateway``; (exit code, stdout, stderr). ``until``: Ctrl-C as soon as it holds
+    (the server saw what the test needs; ``duration_s`` is then only the upper bound)."""
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([sys.executable, "-c", RUNNER, "gateway", "--endpoint", url,
+                                 "--pki", str(pki), "--mode", mode, "--scenario", SCENARIO,
+                                 "--rate", str(RATE), "--duration", str(duration_s),
+                                 "--connect-timeout", "60", *extra],
+                                stdout=out, stderr=err, text=True,
+                                env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        try:
+            end = time.monotonic() + timeout_s
+            while proc.poll() is None:
+                if until is not None and until():
+                    proc.send_signal(signal.SIGINT)
+                    until = None
+                if time.monotonic() > end:
+                    raise subprocess.TimeoutExpired(proc.args, timeout_s)
+                time.sleep(0.1)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        out.seek(0)
+        err.seek(0)
+        return proc.returncode, out.read(), err.read()
 
 
 @pytest.fixture(scope="module")
@@ -178,7 +199,9 @@ def pki(tmp_path_factory) -> Path:
 def test_shadow_against_node_opcua_reads_and_writes_only_advisory(tmp_path, pki):
     tags = load_opcua_tag_map()
     srv = start_server(tmp_path, pki, node_spec(tags))
-    rc, out, err = gateway(srv.url, pki, "shadow", 25.0)
+    rc, out, err = gateway(srv.url, pki, "shadow", 25.0, until=lambda: min(
+        len(srv.writes(tags.advisory["x2_hat"].node)),
+        len(srv.writes(tags.advisory["health"].node))) >= 60)
     assert rc == 0, out[-3000:] + err[-2000:]
     adv = {s.node for s in tags.advisory.values()}
     written = {e["node"] for e in srv.events if e.get("event") == "write"}
@@ -197,7 +220,17 @@ def test_shadow_against_node_opcua_reads_and_writes_only_advisory(tmp_path, pki)
 def test_active_with_an_int32_heartbeat_is_confirmed_and_follows(tmp_path, pki):
     tags = load_opcua_tag_map()
     srv = start_server(tmp_path, pki, node_spec(tags, heartbeat_type="Int32"))
-    rc, out, err = gateway(srv.url, pki, "active", 25.0)
+    hb_node = tags.block["heartbeat"].node
+
+    def followed() -> bool:   # 20 heartbeats, 10 of them after the DCS reported REMOTE
+        events = list(srv.events)
+        remote = next((i for i, e in enumerate(events)
+                       if e == {"event": "mode", "mode": "REMOTE"}), None)
+        beats = [i for i, e in enumerate(events)
+                 if e.get("event") == "write" and e.get("node") == hb_node]
+        return remote is not None and len(beats) >= 20 and sum(i > remote for i in beats) >= 10
+
+    rc, out, err = gateway(srv.url, pki, "active", 25.0, until=followed)
     assert rc == 0, out[-3000:] + err[-2000:]
     beats = srv.writes(tags.block["heartbeat"].node)
     assert len(beats) >= 20 and all(isinstance(b, int) for b in beats)
