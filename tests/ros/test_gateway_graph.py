@@ -64,7 +64,12 @@ class Pair:
                              + "\n".join(self.lines[-40:]))
 
     def finish(self, timeout: float = 120.0) -> tuple[dict, dict[str, np.ndarray]]:
+        """Wait for the DCS's scenario to end, then stop the gateway with Ctrl-C (its
+        ``--duration`` is only the upper bound: with the DCS gone there is nothing left to
+        gateway); the DCS's summary and trace."""
         assert self.dcs.wait(timeout) == 0, self.dcs_log.read_text()[-3000:]
+        if self.gw.poll() is None:
+            self.gw.send_signal(signal.SIGINT)
         rc = self.gw.wait(timeout)
         assert rc == 0, "\n".join(self.lines[-40:])
         summary = json.loads((self.out / "dcs_summary.json").read_text())
