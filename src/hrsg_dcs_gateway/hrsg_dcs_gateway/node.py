@@ -8,7 +8,8 @@ connection fails it with what to fix, nothing written); ``activate`` starts the 
 ``deactivate`` stops it (so the heartbeat stops and the DCS sheds); ``cleanup`` disconnects.
 
 A sample is taken when a new DCS scan arrived (every measurement tag has a newer source
-timestamp; polled every tenth of ``dt_s / rate``) or 1.5 periods passed without one. Sample k
+timestamp; polled every tenth of ``dt_s / rate``) or 1.5 periods passed without one; the first
+sample waits for every measurement tag's first value, at most ``staleness_s``. Sample k
 counts on from the previous one (re-aligned to round((wall - epoch_s) rate / dt_s) after a
 gap of more than 2, so a respawned gateway continues the numbering). Per sample:
 
@@ -177,6 +178,7 @@ class GatewayNode(ShellNode):
         self._cmd_timeout = float(p["command_timeout_s"])
         self._last_scan_ts = -math.inf
         self._last_sample_mono = -math.inf
+        self._active_mono = math.inf              # monotonic s of the activation
         self._handed_k = -1
         self._permissive, self._readback, self._bad = False, math.nan, {"(start)": "missing"}
         self._timer: Any = None
@@ -187,6 +189,7 @@ class GatewayNode(ShellNode):
 
     def activate(self) -> None:
         """Start the polling timer (a tenth of the sample period)."""
+        self._active_mono = time.monotonic()
         self._timer = self.create_timer(max(0.002, self._period / 10.0), self._on_poll,
                                         clock=self._steady)
 
@@ -231,14 +234,18 @@ class GatewayNode(ShellNode):
 
     # --- the cycle ---------------------------------------------------------------------------
     def _sample_due(self, latest: dict[str, Any], mono: float) -> bool:
-        """A new DCS scan arrived (every measurement tag has a newer source timestamp than
-        the last sample's), or 1.5 periods passed without one."""
+        """A new DCS scan arrived (every measurement tag has a value, each with a newer source
+        timestamp than the last sample's), or 1.5 periods passed without one. The first sample
+        waits for the first complete scan (the subscription's initial values), at most
+        ``staleness_s`` from activation: a tag silent that long is invalid anyway."""
         stamps = [latest[s.node].source_ts_s if s.node in latest else math.nan
                   for s in self.tags.measurements.values()]
-        newest_all = min(stamps)
+        newest_all = min(stamps) if all(math.isfinite(t) for t in stamps) else math.nan
         if newest_all > self._last_scan_ts:
             self._last_scan_ts = newest_all
             return True
+        if self._last_sample_mono == -math.inf:
+            return mono - self._active_mono >= self.tags.staleness_s
         return mono - self._last_sample_mono >= 1.5 * self._period
 
     def _on_poll(self) -> None:
