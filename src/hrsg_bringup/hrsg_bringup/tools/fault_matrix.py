@@ -55,7 +55,8 @@ class FaultRun:
     name: str
     result: GraphRunResult | None = None
     error: str = ""
-    kills: list[dict[str, Any]] = field(default_factory=list)   # node, sample, t (monotonic)
+    #: node, sample (scheduled), at_sample (estimated at the kill), t (monotonic), wall
+    kills: list[dict[str, Any]] = field(default_factory=list)
     lines: list[str] = field(default_factory=list)
     commands: list[float] = field(default_factory=list)          # every u_kg_s in the bag
     #: wall s, k, u, mode
@@ -229,7 +230,8 @@ def run_faults(name: str, *, rate: float = 10.0, duration_s: int = 400, domain_i
                 except ProcessLookupError:
                     continue
                 run.kills.append({"node": node, "sample": sample, "pid": pid, "t": t_kill,
-                                  "wall": wall_kill})
+                                  "wall": wall_kill, "at_sample": round(
+                                      (t_kill - connected[0]) * rate / dt_s)})
         finally:
             if watch is not None:
                 watch.close()
