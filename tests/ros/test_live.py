@@ -59,12 +59,12 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _client(port: int, out: Path, mode: str) -> subprocess.Popen[bytes]:
+def _client(port: int, out: Path, mode: str, *extra: str) -> subprocess.Popen[bytes]:
     if not (CLIENT_DIR / "node_modules" / "@foxglove" / "ws-protocol").is_dir():
         pytest.fail(f"{CLIENT_DIR}/node_modules is missing: run make setup (npm ci there)")
     return subprocess.Popen(
         [shutil.which("node") or "node", "client.mjs", "--url", f"ws://127.0.0.1:{port}",
-         "--out", str(out), "--mode", mode, "--connect-timeout", "240"],
+         "--out", str(out), "--mode", mode, "--connect-timeout", "240", *extra],
         cwd=CLIENT_DIR, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
 
@@ -235,6 +235,67 @@ def test_view_serves_a_recorded_bag_at_100x(tmp_path: Path) -> None:
         assert m["logTime"] == pytest.approx(rec.log_time_ns, abs=1000)   # JS number: 2^53
         for field in ("x1_c", "d1_kg_s", "u_cmd_kg_s", "valve_pos_kg_s"):
             assert _same(m["msg"][field], float(rec.fields[field])), field
+
+
+def test_view_pauses_resumes_and_seeks_for_the_client(tmp_path: Path) -> None:
+    """The client pauses after 150 measurements, waits 1 s, then resumes with a seek back to
+    halfway and the speed 100 (client.mjs --playback): the paused position holds, nothing later
+    arrives until the resume, and from the seek target on every sample arrives once more."""
+    from hrsg_bags.reader import bag_time_range, read_bag_mcap
+
+    bag = ROOT / "bags" / "abrupt_571"
+    start_ns, end_ns = bag_time_range(bag)
+    port = _free_port()
+    reader = _client(port, tmp_path / "read.json", "read", "--playback", "150")
+    try:
+        run = subprocess.run([sys.executable, "-m", "hrsg_bringup.cli", "view", str(bag),
+                              "--live", str(port), "--speed", "50", "--exit-at-end"],
+                             capture_output=True, text=True, timeout=300)
+        output = run.stdout + run.stderr
+        assert run.returncode == 0, output[-3000:]
+        reader.wait(timeout=60)
+    finally:
+        if reader.poll() is None:
+            reader.send_signal(signal.SIGTERM)
+        reader.wait(timeout=30)
+    read = json.loads((tmp_path / "read.json").read_text())
+    assert read["decodeErrors"] == []
+    info = read["serverInfo"]
+    assert {"playbackControl", "time"} <= set(info["capabilities"]), info
+    assert not {"clientPublish", "services", "parameters"} & set(info["capabilities"]), info
+    assert (info["dataStartTime"]["sec"] * 10**9 + info["dataStartTime"]["nsec"],
+            info["dataEndTime"]["sec"] * 10**9 + info["dataEndTime"]["nsec"]) == \
+        (start_ns, end_ns)
+    requests = {r["id"]: r for r in read["playbackRequests"]}
+    states = {s["requestId"]: s for s in read["playbackStates"] if s["requestId"]}
+    assert set(requests) == set(states) == {"pause-1", "resume-1"}, read["playbackStates"]
+    paused, resumed = states["pause-1"], states["resume-1"]
+    assert (paused["status"], paused["didSeek"]) == (1, False), paused
+    pause_ns = int(paused["currentTime"])
+    seek_ns = int(requests["resume-1"]["seekTime"])
+    assert seek_ns == start_ns + (pause_ns - start_ns) // 2
+    assert (resumed["status"], resumed["didSeek"], resumed["speed"]) == (0, True, 100.0)
+    assert int(resumed["currentTime"]) == seek_ns
+    # paused: nothing later than the paused position reached the client before the resume
+    msgs = read["messages"]
+    lo, hi = requests["pause-1"]["afterMessages"], requests["resume-1"]["afterMessages"]
+    assert lo < hi
+    assert all(int(m["logTimeText"]) <= pause_ns for m in msgs[lo:hi]), "played while paused"
+    # after the seek: every measurement from the target to the end, once, in order, as recorded
+    recorded = read_bag_mcap(bag, [names.TOPIC_MEASUREMENT])[names.TOPIC_MEASUREMENT]
+    expected = [int(r.fields["sample_index"]) for r in recorded if r.log_time_ns >= seek_ns]
+    after = [m for m in msgs[hi:] if m["topic"] == names.TOPIC_MEASUREMENT
+             and int(m["logTimeText"]) >= seek_ns]
+    assert [int(m["msg"]["sample_index"]) for m in after] == expected
+    by_index = {int(r.fields["sample_index"]): r for r in recorded}
+    for m in after:
+        rec = by_index[int(m["msg"]["sample_index"])]
+        assert int(m["logTimeText"]) == rec.log_time_ns
+        assert _same(m["msg"]["x1_c"], float(rec.fields["x1_c"]))
+    assert read["playbackStates"][-1]["status"] == 3, read["playbackStates"][-1]   # ended
+    closing = [ln for ln in output.splitlines() if "played " in ln][-1]
+    stats = dict(item.split("=", 1) for item in closing.split() if "=" in item)
+    assert (stats["playback_requests"], stats["seeks"], stats["complete"]) == ("2", "1", "1")
 
 
 def test_view_refuses_bad_input_with_one_line(tmp_path: Path) -> None:

@@ -235,6 +235,18 @@ def bag_topic_types(bag_dir: str | Path) -> dict[str, str]:
     return out
 
 
+def bag_time_range(bag_dir: str | Path) -> tuple[int, int]:
+    """``(first, last)`` message log time of a bag's MCAP, ns (its summary's statistics); raises
+    :class:`BagError` for a bag without statistics or without messages."""
+    path = _checked(bag_dir)
+    with _reading(bag_dir, path), open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    stats = None if summary is None else summary.statistics
+    if stats is None or stats.message_count == 0:
+        raise BagError(f"{path}: no messages (or no statistics record) to play")
+    return int(stats.message_start_time), int(stats.message_end_time)
+
+
 def iter_raw_messages(bag_dir: str | Path) -> Iterator[tuple[str, int, bytes]]:
     """``(topic, log_time_ns, CDR bytes)`` of every message of a bag, in log-time order (CRCs
     checked); a damaged file raises :class:`BagError`."""

@@ -5,8 +5,11 @@ bounded hand-over queue between the caller (the node's subscriptions) and the se
   the type name ``pkg/msg/Type`` and :func:`hrsg_bags.schemas.message_definition`, the same
   text our MCAP bags carry. The derived channels (:data:`hrsg_live.derive.SCHEMAS`) are JSON
   with a JSON Schema.
-* Read-only: the server advertises no capability (no client publishing, no services, no
-  parameters); a client's advertise, service call or parameter request is refused by the SDK.
+* Read-only: no client publishing, no services, no parameters; a client's advertise, service
+  call or parameter request is refused by the SDK. With ``playback`` (``hrsg view``) the
+  server advertises ``playbackControl`` and ``time``: a client may pause, resume, seek and set
+  the speed of the playback (:mod:`hrsg_live.playback`), and the server broadcasts the
+  playback time.
 * :meth:`LiveBridge.offer` never blocks: it appends to a queue of ``queue_size`` messages and
   a forwarder thread hands them to the SDK; when the queue is full the oldest message is
   dropped and counted (``dropped_queue``). The SDK keeps ``backlog`` outgoing messages per
@@ -26,6 +29,7 @@ from typing import Any, cast
 
 from hrsg_bags.schemas import message_definition, normalize_type_name
 from hrsg_live.address import LiveAddress
+from hrsg_live.playback import ENDED, PAUSED, Playback, PlaybackState
 
 #: Messages the hand-over queue holds before it drops the oldest.
 DEFAULT_QUEUE_SIZE = 8192
@@ -46,13 +50,36 @@ class _OutboxReports(logging.Handler):
             self.outbox_full += 1
 
 
-class _Listener:
-    """foxglove-sdk ServerListener: which client subscribed to which channel."""
+def _sdk_state(state: PlaybackState) -> Any:
+    from foxglove.websocket import PlaybackState as SdkState
+    from foxglove.websocket import PlaybackStatus
 
-    def __init__(self) -> None:
+    status = {PAUSED: PlaybackStatus.Paused, ENDED: PlaybackStatus.Ended}.get(
+        state.status, PlaybackStatus.Playing)
+    return SdkState(status=status, current_time=state.current_ns, playback_speed=state.speed,
+                    did_seek=state.did_seek, request_id=None)
+
+
+class _Listener:
+    """foxglove-sdk ServerListener: which client subscribed to which channel; a client's
+    playback control request goes to ``playback`` (None: the capability is not offered)."""
+
+    def __init__(self, playback: Playback | None = None) -> None:
         self.lock = threading.Lock()
         self.subscriptions: dict[int, set[int]] = {}
         self.subscribes = 0
+        self.playback = playback
+
+    def on_playback_control_request(self, request: Any) -> Any:
+        from foxglove.websocket import PlaybackCommand
+
+        if self.playback is None:
+            return None
+        seek = request.seek_time
+        state = self.playback.request(request.playback_command == PlaybackCommand.Play,
+                                      float(request.playback_speed),
+                                      None if seek is None else int(seek))
+        return _sdk_state(state)
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         with self.lock:
@@ -71,13 +98,14 @@ class LiveBridge:
     """A Foxglove WebSocket server for ``ros_topics`` (topic -> ``pkg/msg/Type``) and
     ``json_channels`` (topic -> JSON Schema), listening on ``address`` (module docstring).
 
-    Raises OSError (from :meth:`start`) if the address cannot be bound.
+    With ``playback``, the server offers playback control over ``playback``'s time range
+    (module docstring). Raises OSError (from :meth:`start`) if the address cannot be bound.
     """
 
     def __init__(self, address: LiveAddress, ros_topics: Mapping[str, str],
                  json_channels: Mapping[str, Mapping[str, Any]], *,
                  queue_size: int = DEFAULT_QUEUE_SIZE, backlog: int = DEFAULT_BACKLOG,
-                 name: str = "hrsg-ftc live view") -> None:
+                 name: str = "hrsg-ftc live view", playback: Playback | None = None) -> None:
         if queue_size < 1 or backlog < 1:
             raise ValueError(f"queue_size={queue_size} and backlog={backlog} must be >= 1")
         self.address = address
@@ -92,11 +120,13 @@ class LiveBridge:
         self._thread: threading.Thread | None = None
         self._server: Any = None
         self._channels: dict[str, Any] = {}
-        self._listener = _Listener()
+        self._playback = playback
+        self._listener = _Listener(playback)
         self._reports = _OutboxReports()
         self.offered = 0
         self.forwarded = 0
         self.dropped_queue = 0
+        self.discarded = 0
         self.max_queued = 0
 
     # -- lifecycle --------------------------------------------------------------------------
@@ -122,10 +152,16 @@ class LiveBridge:
                                               encoding="jsonschema",
                                               data=json.dumps(json_schema).encode("utf-8")),
                 message_encoding="json", context=self._context)
+        from foxglove.websocket import Capability
+
+        pb = self._playback
         try:
             self._server = foxglove.start_server(
                 name=self._name, host=self.address.host, port=self.address.port,
-                capabilities=[], server_listener=cast(Any, self._listener),
+                capabilities=[] if pb is None else [Capability.PlaybackControl,
+                                                    Capability.Time],
+                playback_time_range=None if pb is None else (pb.start_ns, pb.end_ns),
+                server_listener=cast(Any, self._listener),
                 context=self._context, message_backlog_size=self._backlog)
         except RuntimeError as exc:           # FoxgloveError: e.g. the port is taken
             self.close()
@@ -160,6 +196,24 @@ class LiveBridge:
             self.offered += 1
             self.max_queued = max(self.max_queued, len(self._queue))
             self._cond.notify()
+
+    def discard_queued(self) -> int:
+        """Drop the messages not yet handed to the SDK (after a seek); returns how many."""
+        with self._cond:
+            n = len(self._queue)
+            self._queue.clear()
+            self.discarded += n
+            return n
+
+    def broadcast_time(self, time_ns: int) -> None:
+        """Send the playback time to every client (playback only)."""
+        if self._server is not None and self._playback is not None:
+            self._server.broadcast_time(int(time_ns))
+
+    def broadcast_state(self, state: PlaybackState) -> None:
+        """Send a playback state not asked for (e.g. the end of the bag) to every client."""
+        if self._server is not None and self._playback is not None:
+            self._server.broadcast_playback_state(_sdk_state(state))
 
     def offer_json(self, topic: str, record: Mapping[str, Any], log_time_ns: int) -> None:
         """Queue one JSON record of a derived channel."""

@@ -1,26 +1,30 @@
-"""``hrsg view BAG``: a recorded bag served over the live view's WebSocket, paced at 1x..100x.
+"""``hrsg view BAG``: a recorded bag served over the live view's WebSocket, paced at 1x..100x,
+with playback control.
 
 Every channel of the bag whose type is installed is served as the live node serves it (CDR
 bytes as recorded, the ``ros2msg`` schema of :func:`hrsg_bags.schemas.message_definition`),
 plus the derived channels (:mod:`hrsg_live.derive`; the setpoint comes from /hrsg/truth where
 the bag has it). Messages keep their recorded log time, so Foxglove's timeline shows the
-recording's time; they are sent when ``(log_time - first log_time) / speed`` has passed on the
-steady clock. No playback control (pause/seek) is offered to the client.
+recording's time. Playback starts at once at the given speed; the server offers foxglove-sdk's
+playback control over the bag's time range (:mod:`hrsg_live.playback`): a client pauses,
+resumes, seeks and changes the speed. After a seek the derived channels restart from the
+bag's messages before the target (decoded, not sent), so they show the state at the target.
 """
 from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from hrsg_bags.errors import BagError
-from hrsg_bags.reader import bag_topic_types, iter_raw_messages
+from hrsg_bags.reader import bag_time_range, bag_topic_types, iter_raw_messages
 from hrsg_bags.schemas import message_definition, normalize_type_name
 from hrsg_live.address import LiveAddress
 from hrsg_live.bridge import LiveBridge
-from hrsg_live.decode import make_decoders
+from hrsg_live.decode import Decoder, make_decoders
 from hrsg_live.derive import SCHEMAS, LiveDeriver
+from hrsg_live.playback import ENDED, Playback
 
 #: Allowed ``--speed`` range (times the recording's pace).
 SPEED_RANGE = (1.0, 100.0)
@@ -41,55 +45,97 @@ def servable_topics(bag_dir: str | Path, say: Callable[[str], None]) -> dict[str
     return out
 
 
+#: Least wall time between two broadcasts of the playback time, s.
+TIME_BROADCAST_S = 0.05
+
+
+def _messages_from(bag_dir: str | Path, topics: Mapping[str, str], start_ns: int,
+                   decoders: Mapping[str, Decoder]) -> Iterator[tuple[str, int, bytes]]:
+    """The bag's messages of ``topics`` from log time ``start_ns`` on; the earlier ones only
+    feed ``decoders`` (the derived channels' state)."""
+    for topic, log_ns, data in iter_raw_messages(bag_dir):
+        if topic not in topics:
+            continue
+        if log_ns < start_ns:
+            decoder = decoders.get(topic)
+            if decoder is not None:
+                decoder(data)
+            continue
+        yield topic, log_ns, data
+
+
 def play_bag(bag_dir: str | Path, topics: Mapping[str, str], address: LiveAddress,
              speed: float, *, say: Callable[[str], None], stop: threading.Event,
              hold: bool = False, status_period_s: float = 1.0) -> dict[str, int]:
-    """Serve the ``topics`` (:func:`servable_topics`) of ``bag_dir`` once at ``speed`` (module
-    docstring) until its end or ``stop``, then (``hold``) keep the server up for the connected
-    clients until ``stop``. Returns the bridge's counters plus ``messages`` (played) and
-    ``complete`` (1: the bag's end was reached). Raises BagError, ValueError (speed out of
-    :data:`SPEED_RANGE`), OSError."""
+    """Serve the ``topics`` (:func:`servable_topics`) of ``bag_dir`` from its start at
+    ``speed``, under the clients' playback control (module docstring), until its end (then,
+    with ``hold``, until ``stop``: a client may still seek back) or ``stop``. Returns the
+    bridge's counters plus ``messages`` (handed over), ``playback_requests``, ``seeks``,
+    ``discarded`` (queued messages dropped by a seek) and ``complete`` (1: the bag's end was
+    reached). Raises BagError, ValueError (speed out of :data:`SPEED_RANGE`), OSError."""
     if not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]:
         raise ValueError(f"speed {speed} must be in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}]")
-    deriver = LiveDeriver()
-    decoders = make_decoders(deriver)
-    bridge = LiveBridge(address, topics, SCHEMAS)
+    start_ns, end_ns = bag_time_range(bag_dir)
+    playback = Playback(start_ns, end_ns, speed)
+    bridge = LiveBridge(address, topics, SCHEMAS, playback=playback)
     bridge.start()
     played = 0
+    complete = False
     try:
         say(f"serving {bag_dir} on {address.url} at {speed:g}x ({len(topics)} topics, "
-            f"{len(SCHEMAS)} derived channels, read-only)")
-        t_wall0 = time.monotonic()
-        t_bag0: int | None = None
-        next_status = t_wall0
-        for topic, log_ns, data in iter_raw_messages(bag_dir):
-            if topic not in topics:
+            f"{len(SCHEMAS)} derived channels, playback control, read-only)")
+        deriver = LiveDeriver()
+        decoders = make_decoders(deriver)
+        messages = _messages_from(bag_dir, topics, start_ns, decoders)
+        next_status = next_time = time.monotonic()
+        pending: tuple[str, int, bytes] | None = None
+        while not stop.is_set():
+            seek = playback.take_seek()
+            if seek is not None:
+                bridge.discard_queued()
+                deriver = LiveDeriver()
+                decoders = make_decoders(deriver)
+                messages = _messages_from(bag_dir, topics, seek, decoders)
+                pending = None
+                next_status = 0.0              # the derived state at the target, once read
+                bridge.broadcast_time(seek)
+            if pending is None:
+                pending = next(messages, None)
+                if pending is None:
+                    if playback.end().status == ENDED:
+                        if not complete:
+                            bridge.broadcast_state(playback.state())
+                            if hold:
+                                say("end of the bag; still serving (a client may seek back), "
+                                    "Ctrl-C to exit")
+                        complete = True
+                        if not hold:
+                            break
+                    stop.wait(0.05)            # ended: wait for a seek or the stop
+                    continue
+                complete = False
+            topic, log_ns, data = pending
+            now = time.monotonic()
+            if now >= next_status:
+                for channel, record in deriver.current():
+                    bridge.offer_json(channel, record, playback.state().current_ns)
+                next_status = now + status_period_s
+            wait = playback.admit(log_ns)
+            if wait is None or wait > 0:       # paused, a seek pending, or not yet due
+                stop.wait(0.05 if wait is None else min(wait, 0.05))
                 continue
-            t_bag0 = log_ns if t_bag0 is None else t_bag0
-            due = t_wall0 + (log_ns - t_bag0) / 1e9 / speed
-            while not stop.is_set():
-                now = time.monotonic()
-                if now >= next_status:
-                    for channel, record in deriver.current():
-                        bridge.offer_json(channel, record, log_ns)
-                    next_status = now + status_period_s
-                if now >= due:
-                    break
-                stop.wait(min(due - now, 0.05))
-            if stop.is_set():
-                break
             bridge.offer(topic, data, log_ns)
             decoder = decoders.get(topic)
             if decoder is not None:
                 for channel, record in decoder(data):
                     bridge.offer_json(channel, record, log_ns)
             played += 1
-        complete = not stop.is_set()
+            pending = None
+            if now >= next_time:
+                bridge.broadcast_time(log_ns)
+                next_time = now + TIME_BROADCAST_S
         time.sleep(0.5)                      # let the forwarder hand the last messages over
-        stats = dict(bridge.stats(), messages=played, complete=int(complete))
-        if complete and hold:
-            say("end of the bag; still serving its last state, Ctrl-C to exit")
-            stop.wait()
-        return stats
+        return dict(bridge.stats(), messages=played, playback_requests=playback.requests,
+                    seeks=playback.seeks, discarded=bridge.discarded, complete=int(complete))
     finally:
         bridge.close()

@@ -3,10 +3,11 @@
 Serves the bag over the live view's WebSocket (:mod:`hrsg_live.view`): every channel with its
 ``ros2msg`` schema and the derived channels, at X times the recorded pace (1..100, default 1),
 on 127.0.0.1:8765 unless ``--live`` says otherwise (another host prints a one-line warning
-that it exposes plant data). After the bag's end the server stays up for the connected clients
-until Ctrl-C (``--exit-at-end``: it stops). Before anything is served: the bag (readable
-metadata and MCAP), ``--speed`` and ``--live`` are checked (one line, exit 2). Exit status: 0,
-2 bad input, 130 / 143 interrupted during playback.
+that it exposes plant data). A client pauses, resumes, seeks and sets the speed (Foxglove's
+playback bar; :mod:`hrsg_live.playback`). After the bag's end the server stays up for the
+connected clients until Ctrl-C (``--exit-at-end``: it stops). Before anything is served: the
+bag (readable metadata and MCAP), ``--speed`` and ``--live`` are checked (one line, exit 2).
+Exit status: 0, 2 bad input, 130 / 143 interrupted during playback.
 """
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ from pathlib import Path
 from hrsg_live.address import DEFAULT_PORT
 
 COMMAND = "view"
-HELP = "serve a recorded bag to Foxglove over the live view's WebSocket at 1x..100x"
+HELP = ("serve a recorded bag to Foxglove over the live view's WebSocket at 1x..100x, with "
+        "pause / resume / seek from the client")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
