@@ -10,11 +10,16 @@
   the same scenario: loop latency p50 / p99 / max in ms, measured in the plant on its steady
   clock from publishing measurement k to receiving command k, and the ticks that had to reuse
   an older command (0 = the loop kept up).
-* ``graph_live`` — the realtime loop at 10x for :data:`LIVE_SAMPLES` samples three times:
-  without the live view, with ``--live`` and no client, and with ``--live`` and two Foxglove
-  clients attached (tests/js/foxglove/client.mjs: one reads and decodes everything, one
-  subscribes and never reads); latency p50 / p99 / max, late ticks, the p99 difference to the
-  run without the live view, and the live node's counters (``live: closed`` line).
+* ``graph_live`` — the realtime loop at 10x for :data:`LIVE_SAMPLES` samples in three
+  configurations, run in turn :data:`LIVE_REPEATS` times: without the live view, with
+  ``--live`` and no client, and with ``--live`` and two Foxglove clients attached
+  (tests/js/foxglove/client.mjs: one reads and decodes everything, one subscribes and never
+  reads); per configuration the median over the repeats of latency p50 / p99 / max, each
+  repeat's figures, late ticks, the p99 difference to the run without the live view, the live
+  node's counters (``live: closed`` line) and whether both clients were attached from the
+  first sample on (``clients_attached``: the reading client decoded sample 0 and the other one
+  had subscribed before sample 0 was sent; a two-client run where they were not is no
+  measurement of two clients).
 
 Each section returns a JSON-ready dict. :data:`SECTIONS` is what ``cmd_bench`` registers.
 """
@@ -112,6 +117,37 @@ def section_graph_realtime(opt: Any) -> dict[str, Any]:
 #: Samples of each run of ``graph_live`` (10x: 30 s of wall time each).
 LIVE_SAMPLES = 300
 LIVE_RATE = 10.0
+#: Runs of each ``graph_live`` configuration (in turn, so the machine's load hits them alike).
+LIVE_REPEATS = 2
+
+
+def _clients_attached(workdir: Path, clients: int) -> dict[str, Any]:
+    """From the clients' records: did the reading client decode sample 0, and had the other
+    one subscribed before sample 0 was sent (its connection time vs that message's log time,
+    both the machine's wall clock)."""
+    import json
+
+    try:
+        read = json.loads((workdir / "c0.json").read_text())
+        stalled = json.loads((workdir / "c1.json").read_text()) if clients > 1 else None
+    except (OSError, ValueError) as exc:
+        return {"clients_attached": False, "clients_problem": f"no client record: {exc}"}
+    meas = [m for m in read["messages"] if m["topic"] == "/hrsg/measurement"]
+    first = meas[0] if meas else None
+    first_k = int(first["msg"]["sample_index"]) if first else None
+    out: dict[str, Any] = {"reader_first_sample": first_k,
+                           "reader_measurements": len(meas)}
+    ok = first_k == 0
+    if stalled is not None:
+        connected_ms = stalled.get("connectedAt")
+        subscribed = bool(stalled.get("channels"))
+        out["stalled_subscribed"] = subscribed
+        before = (connected_ms is not None and first is not None
+                  and connected_ms <= int(first["logTime"]) / 1e6)
+        out["stalled_connected_before_sample_0"] = before
+        ok = ok and subscribed and before
+    out["clients_attached"] = ok
+    return out
 
 
 def _live_run(opt: Any, live: Any, clients: int, workdir: Path) -> dict[str, Any]:
@@ -126,6 +162,8 @@ def _live_run(opt: Any, live: Any, clients: int, workdir: Path) -> dict[str, Any
     if clients and (node is None or not (client_dir / "node_modules").is_dir()):
         return {"clients": clients, "skipped": f"no Foxglove client: node and {client_dir}/"
                                                "node_modules (make setup) are needed"}
+    for f in workdir.glob("c*.json"):
+        f.unlink()
     for i in range(clients):
         procs.append(subprocess.Popen(
             [str(node), "client.mjs", "--url", live.url, "--out", str(workdir / f"c{i}.json"),
@@ -146,12 +184,21 @@ def _live_run(opt: Any, live: Any, clients: int, workdir: Path) -> dict[str, Any
     closed = [ln for ln in lines if "live: closed" in ln]
     counters = {k: int(v) for k, v in (item.split("=", 1) for item in
                                        (closed[-1].split() if closed else []) if "=" in item)}
-    return {"live": live is not None, "clients": clients,
-            "latency_p50_ms": 1e3 * float(st["latency_p50_s"]),
-            "latency_p99_ms": 1e3 * float(st["latency_p99_s"]),
-            "latency_max_ms": 1e3 * float(st["latency_max_s"]),
-            "late_ticks": int(st["late_ticks"]), "n_samples": int(st["n_samples"]),
-            "live_counters": counters, "load_avg_1min": os.getloadavg()[0]}
+    out = {"live": live is not None, "clients": clients,
+           "latency_p50_ms": 1e3 * float(st["latency_p50_s"]),
+           "latency_p99_ms": 1e3 * float(st["latency_p99_s"]),
+           "latency_max_ms": 1e3 * float(st["latency_max_s"]),
+           "late_ticks": int(st["late_ticks"]), "n_samples": int(st["n_samples"]),
+           "live_counters": counters, "load_avg_1min": os.getloadavg()[0]}
+    if clients:
+        out.update(_clients_attached(workdir, clients))
+    return out
+
+
+def _median(values: list[float]) -> float:
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
 
 
 def section_graph_live(opt: Any) -> dict[str, Any]:
@@ -165,18 +212,39 @@ def section_graph_live(opt: Any) -> dict[str, Any]:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])
     live = LiveAddress("127.0.0.1", port)
+    configs = {"no_live": (None, 0), "live_no_client": (live, 0),
+               "live_two_clients": (live, 2)}
+    each: dict[str, list[dict[str, Any]]] = {name: [] for name in configs}
     with tempfile.TemporaryDirectory(prefix="hrsg-bench-live-") as tmp:
-        runs = {"no_live": _live_run(opt, None, 0, Path(tmp)),
-                "live_no_client": _live_run(opt, live, 0, Path(tmp)),
-                "live_two_clients": _live_run(opt, live, 2, Path(tmp))}
-    base = runs["no_live"]["latency_p99_ms"]
+        for _ in range(LIVE_REPEATS):
+            for name, (address, clients) in configs.items():
+                each[name].append(_live_run(opt, address, clients, Path(tmp)))
+    runs: dict[str, dict[str, Any]] = {}
+    for name, records in each.items():
+        measured = [r for r in records if "latency_p99_ms" in r]
+        if not measured:
+            runs[name] = records[0]
+            continue
+        runs[name] = {
+            "live": measured[0]["live"], "clients": measured[0]["clients"],
+            **{key: _median([r[key] for r in measured])
+               for key in ("latency_p50_ms", "latency_p99_ms", "latency_max_ms")},
+            "p99_each_ms": [r["latency_p99_ms"] for r in measured],
+            "late_ticks": sum(r["late_ticks"] for r in measured),
+            "load_avg_1min_each": [r["load_avg_1min"] for r in measured],
+            "repeats": measured}
+        if measured[0]["clients"]:
+            runs[name]["clients_attached"] = all(r.get("clients_attached") for r in measured)
+    base = runs["no_live"].get("latency_p99_ms")
     for run in runs.values():
-        if "latency_p99_ms" in run:
+        if "latency_p99_ms" in run and base is not None:
             run["p99_minus_no_live_ms"] = run["latency_p99_ms"] - base
     return {"scenario": opt.scenario, "controller": opt.controller, "rate": LIVE_RATE,
-            "samples": LIVE_SAMPLES, "goal": "p99 with two clients within 1 ms of no live view",
+            "samples": LIVE_SAMPLES, "repeats": LIVE_REPEATS,
+            "goal": "p99 with two clients within 1 ms of no live view",
             "latency_definition": "plant steady clock: measurement k published -> command k "
-                                  "received", **runs}
+                                  "received; per configuration the median over the repeats",
+            **runs}
 
 
 #: Registered by hrsg_bringup.commands.bench (SECTION_MODULES).
