@@ -242,3 +242,40 @@ def test_permissive_controller_deactivation_and_gateway_kill_shed_bumplessly(tmp
     assert later, summary                                     # the respawned gateway re-entered
     print(f"sheds {[(s['reason'], s['t_s']) for s in sheds]}; entries "
           f"{summary['entries_t_s']}")
+
+
+def test_operator_setpoint_step_on_the_dcs_is_followed_by_the_smc_in_active_mode(tmp_path, pki):
+    """TIC-501.SP moved 540 -> 537 degC by the operator at 100 s and back to 540 at 400 s
+    (``--script``): the gateway carries it in PlantMeasurement.setpoint_c and the SMC (the block
+    REMOTE throughout, so not the DCS PID) brings the TRUE x1 within 1 degC of it within 5 min
+    of each step (inside for the last 50 s of the 5 min); the valve output moves at most one
+    rate limit per cycle (bumpless). The controller's --scenario schedule stays 540 degC
+    throughout: only the measured setpoint can move it."""
+    script = tmp_path / "ops.yaml"
+    script.write_text("- {t_s: 0, permissive: true}\n- {t_s: 100, setpoint_c: 537.0}\n"
+                      "- {t_s: 400, setpoint_c: 540.0}\n")
+    pair = start_pair(tmp_path, pki, "active", "healthy",
+                      ["duration_s=720", "warmup_s=50"], 80.0, "--script", str(script),
+                      "--shed-timeout", "50")
+    summary, tr = pair.finish(timeout=300.0)
+    t, x1, ref, remote, out = (tr["t_s"], tr["x1_c"], tr["x1_ref_c"], tr["remote"] > 0.5,
+                               tr["out_kg_s"])
+    for was, now in ((540, 537), (537, 540)):
+        assert any(f"setpoint TIC-501.SP in force: {now} degC (was {was})" in ln
+                   for ln in pair.lines), "\n".join(pair.lines[-40:])
+    assert (ref[(t >= 100.0) & (t < 400.0)] == 537.0).all()
+    assert (ref[t < 100.0] == 540.0).all() and (ref[t >= 400.0] == 540.0).all()
+    entry = summary["entries_t_s"][0]
+    window = (t >= entry + 1.0) & (t <= 700.0)
+    assert entry <= 60.0 and all(s["t_s"] > 700.0 for s in summary["sheds"]), summary
+    assert remote[window].all()
+    assert np.abs(x1[(t >= 80.0) & (t < 100.0)] - 540.0).max() < 1.0
+    for step, sp in ((100.0, 537.0), (400.0, 540.0)):
+        err = np.abs(x1 - sp)
+        outside = t[(t >= step) & (t < step + 300.0) & (err >= 1.0)]
+        settle = outside.max() - step + 1.0 if outside.size else 0.0
+        tail = (t >= step + 250.0) & (t < step + 300.0)
+        print(f"setpoint step to {sp:g} degC at {step:g} s: |x1 - SP| < 1 degC from "
+              f"{settle:.0f} s after it; max {err[tail].max():.2f} degC over 250..300 s after")
+        assert tail.sum() >= 45 and err[tail].max() < 1.0 and settle <= 250.0
+    assert np.abs(np.diff(out[window])).max() <= 0.4 * 1.0 + 1e-9   # rate limit x dt

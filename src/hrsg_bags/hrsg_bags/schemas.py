@@ -45,6 +45,30 @@ HRSG_TOPIC_TYPES: dict[str, str] = {
 }
 
 
+#: Schema versions of the hrsg messages whose fields changed: per type, the fields each version
+#: added (version 1 = the first). A bag stores the definition it was written with, so an older
+#: bag decodes without the newer fields; hrsg_ros.convert reads those as their stated default.
+SCHEMA_VERSIONS: dict[str, tuple[tuple[str, ...], ...]] = {
+    # 2: setpoint_c, the outlet setpoint in force (degC; NaN when the source has none)
+    "hrsg_msgs/msg/PlantMeasurement": ((), ("setpoint_c",)),
+}
+
+
+def schema_version(type_name: str, definition: str) -> int:
+    """The schema version (:data:`SCHEMA_VERSIONS`) of a stored ``ros2msg`` definition of
+    ``type_name``: the newest version whose added fields the definition's top-level message
+    declares; 1 for a type without versions."""
+    versions = SCHEMA_VERSIONS.get(normalize_type_name(type_name), ((),))
+    top = definition.split(_DEFINITION_SEPARATOR, 1)[0]
+    declared = {parts[1] for line in top.splitlines()
+                if len(parts := line.split("#", 1)[0].split()) >= 2}
+    version = 1
+    for i, added in enumerate(versions[1:], start=2):
+        if all(f in declared for f in added):
+            version = i
+    return version
+
+
 def check_topic_type(where: str | Path, topic: str, type_name: str,
                      expected: Mapping[str, str] = HRSG_TOPIC_TYPES) -> None:
     """Raise :class:`BagError` if ``topic`` is an hrsg topic recorded with another type."""

@@ -28,9 +28,11 @@ harness does. /hrsg/truth is evaluation-only data; smc-oracle is an evaluation d
 upper bound on what fault estimation can buy), never a deployable controller. No other
 controller subscribes to /hrsg/truth.
 
-The setpoint schedule x1_ref(t) is the operator's, which the DCS measurement does not carry: it
-is read from the scenario file (parameter ``scenario``, plus ``scenario_overrides``) and sampled
-on the sample grid, as the harness does. Nothing else of the scenario is used.
+The setpoint x1_ref_k is the measured one, ``meas_k.setpoint_c`` (the operator's, as the source
+gives it: the simulator's schedule, the DCS tag, a historian column), where that is NaN the
+scenario's schedule (parameter ``scenario``, plus ``scenario_overrides``) sampled on the sample
+grid (:func:`hrsg_core.signals.setpoint_in_force`, as the harness does). Nothing else of the
+scenario is used.
 
 * ``lockstep``: every input is buffered by ``sample_index``; sample k is processed once meas_k,
   est_k and fault_k (and truth_k for smc-oracle) are present, strictly in order.
@@ -62,7 +64,7 @@ from hrsg_controller.factory import PARAMETER_SPECS, make_controller
 from hrsg_core import names
 from hrsg_core import validation as val
 from hrsg_core.health import HealthInputs, HealthReport, counters_snapshot, health_inputs
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth
+from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, Truth, setpoint_in_force
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
 from hrsg_msgs.msg import PlantMeasurement, PlantTruth
 from hrsg_msgs.msg import StateEstimate as StateEstimateMsg
@@ -271,13 +273,14 @@ class ControllerNode(ShellNode):
         if self._oracle and truth is not None:
             fault = replace(fault, phi_hat=truth.phi, confidence=1.0)
         now_s = self.handling_time_s(self._mode, meas.t_s)
-        cmd = self._ctrl.step(meas, est, fault, self.x1_ref_c(k), now_s, x1_faulty)
+        sp = setpoint_in_force(meas, self.x1_ref_c(k))
+        cmd = self._ctrl.step(meas, est, fault, sp, now_s, x1_faulty)
         if self._shadow:
             cmd = replace(cmd, shadow=True)
         self._publish(cmd, meas.t_s)
         self._next = k + 1
         if self._authority is not None:
-            report = self._authority.on_sample(k, meas.x1_c, self.x1_ref_c(k), cmd.u_kg_s)
+            report = self._authority.on_sample(k, meas.x1_c, sp, cmd.u_kg_s)
             if report is not None:
                 self._publish_authority(report, stamp_from_seconds(meas.t_s))
 

@@ -62,6 +62,14 @@ class Measurement:
     valve_pos_kg_s: float = math.nan   # measured valve position, spray-flow equivalent, kg/s
     valve_pos_valid: bool = False
     source: int = SOURCE_SIMULATOR
+    #: outlet setpoint in force, degC, as the source gives it (NaN: the source has none)
+    setpoint_c: float = math.nan
+
+
+def setpoint_in_force(meas: Measurement, scheduled_c: float) -> float:
+    """The setpoint a controller follows at ``meas`` (degC): the measured one
+    (``meas.setpoint_c``) when finite, else ``scheduled_c`` (the scenario's or a constant)."""
+    return meas.setpoint_c if math.isfinite(meas.setpoint_c) else scheduled_c
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,11 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
 
 1. ``/clock`` = k dt_s (the gateway is the clock source, like the plant), then
    ``/hrsg/measurement`` built from the newest tag values (:func:`quality.build_measurement`:
-   Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics);
+   Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics), its
+   ``setpoint_c`` the operator setpoint (block tag ``setpoint``, TIC-501.SP) read Good and
+   fresh, else the last valid one (:class:`quality.SetpointHold`): logged as a WARNING once
+   when it is held and again when a valid value returns, the status WARN while held (key
+   ``setpoint_held``); each change of the setpoint in force is logged;
 2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
    (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
    level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived) and,
@@ -72,7 +76,7 @@ from hrsg_dcs_gateway.bridge import (
     counter_modulus,
 )
 from hrsg_dcs_gateway.handover import REFUSED, Handover, HandoverInputs
-from hrsg_dcs_gateway.quality import build_measurement, fresh_value
+from hrsg_dcs_gateway.quality import SetpointHold, build_measurement, fresh_value
 from hrsg_dcs_gateway.security import Pki, read_credentials
 from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
@@ -169,6 +173,9 @@ class GatewayNode(ShellNode):
         self._errors: dict[str, tuple[float, str]] = {}
         self._health_logged: tuple[Any, ...] | None = None   # level and causes last logged
         self._invalid: Counter[str] = Counter()
+        self._setpoint = SetpointHold()
+        self._setpoint_held: Counter[str] = Counter()     # "<tag>:<reason>" -> samples held
+        self._setpoint_logged: tuple[float, str] = (math.nan, "")
         self._last_k = -1
         self._heartbeat = 0
         self._samples = 0
@@ -256,7 +263,10 @@ class GatewayNode(ShellNode):
         if k <= self._last_k:
             return
         self._last_k, self._last_sample_mono = k, mono
-        meas, bad = build_measurement(self.tags, latest, k, self._dt, now)
+        sp_spec = self.tags.block["setpoint"]
+        sp = self._setpoint.update(sp_spec, latest.get(sp_spec.node), now, self.tags.staleness_s)
+        self._log_setpoint(sp_spec.tag)
+        meas, bad = build_measurement(self.tags, latest, k, self._dt, now, sp)
         for tag, why in bad.items():
             self._invalid[f"{tag}:{why}"] += 1
         self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
@@ -269,6 +279,24 @@ class GatewayNode(ShellNode):
         self._write_advisory()
         if self._mode == "active" and (mono - self._cmd_t) * self._rate > self._cmd_timeout:
             self._hand_over(math.nan)   # no fresh command: blocked, no write
+
+    def _log_setpoint(self, tag: str) -> None:
+        """Log a change of the setpoint in force (INFO) and of its hold (WARNING once)."""
+        value, why = self._setpoint.value_c, self._setpoint.reason
+        if why:
+            self._setpoint_held[f"{tag}:{why}"] += 1
+        last_value, last_why = self._setpoint_logged
+        if why and not last_why:
+            kept = (f"the last valid one, {value:g} degC" if math.isfinite(value)
+                    else "none valid yet: the controller follows its --scenario schedule")
+            self.get_logger().warning(f"setpoint {tag} {why}: the setpoint in force is {kept}")
+        elif last_why and not why:
+            self.get_logger().warning(f"setpoint {tag} valid again: {value:g} degC")
+        elif math.isfinite(value) and not value == last_value:
+            self.get_logger().info(f"setpoint {tag} in force: {value:g} degC"
+                                   + (f" (was {last_value:g})" if math.isfinite(last_value)
+                                      else ""))
+        self._setpoint_logged = (value, why)
 
     def _hand_over(self, command_kg_s: float) -> None:
         """One handover decision for sample ``_last_k``; writes RemoteOut, then Heartbeat."""
@@ -385,11 +413,15 @@ class GatewayNode(ShellNode):
     def _publish_status(self) -> None:
         b = self.bridge
         connected = b is not None and b.connected.is_set()
+        held = self._setpoint.reason
         level = (DiagnosticStatus.ERROR if not connected or self._fatal else
-                 DiagnosticStatus.WARN if self._invalid else DiagnosticStatus.OK)
+                 DiagnosticStatus.WARN if self._invalid or held else DiagnosticStatus.OK)
         values = {"mode": self._mode, "connected": str(connected), "samples": str(self._samples),
                   "invalid_samples_total": str(sum(self._invalid.values())),
                   "handover_state": self._handover.state, "heartbeat": str(self._heartbeat),
+                  "setpoint_c": f"{self._setpoint.value_c:g}",
+                  "setpoint_held": held or "no",
+                  **{f"setpoint_held.{k}": str(v) for k, v in sorted(self._setpoint_held.items())},
                   "valve_class": "none" if self._valve is None else self._valve.fault_class,
                   "valve_level": "none" if self._valve is None else str(self._valve.level),
                   **{f"invalid.{k}": str(v) for k, v in sorted(self._invalid.items())},

@@ -6,6 +6,10 @@ A value is invalid when its tag has no value yet (``missing``), its StatusCode i
 not a finite number (``nan``) or it is outside the tag's range (``out_of_range``). An invalid
 signal is published as NaN (valve position: ``valve_pos_valid = false``), so the validators
 and safe actions of the observer, PINN and controller apply (config/safety.yaml).
+
+The operator setpoint (block tag ``setpoint``) is not a measurement the sample needs: an
+invalid value is replaced by the last valid one (:class:`SetpointHold`; NaN before the first,
+and the controller follows its schedule).
 """
 from __future__ import annotations
 
@@ -49,9 +53,29 @@ def check(spec: TagSpec, tv: TagValue | None, now_s: float,
     return x, ""
 
 
+class SetpointHold:
+    """The setpoint in force: the tag's value when valid (:func:`check`), else the last valid
+    one (NaN before any); ``reason`` is '' or why the newest value was not taken."""
+
+    def __init__(self) -> None:
+        self.value_c = math.nan
+        self.reason = ""
+
+    def update(self, spec: TagSpec, tv: TagValue | None, now_s: float,
+               staleness_s: float) -> float:
+        """Take the newest value of the setpoint tag; returns the setpoint in force, degC."""
+        x, why = check(spec, tv, now_s, staleness_s)
+        if not why:
+            self.value_c = x
+        self.reason = why
+        return self.value_c
+
+
 def build_measurement(tags: OpcUaTagMap, latest: Mapping[str, TagValue], k: int, dt_s: float,
-                      now_s: float) -> tuple[Measurement, dict[str, str]]:
-    """Sample k (t = k dt_s) from the newest values by node id; {tag: reason} of invalid ones."""
+                      now_s: float, setpoint_c: float = math.nan
+                      ) -> tuple[Measurement, dict[str, str]]:
+    """Sample k (t = k dt_s) from the newest values by node id, with the setpoint in force
+    ``setpoint_c`` (degC, :class:`SetpointHold`); {tag: reason} of invalid measurements."""
     vals: dict[str, float] = {}
     bad: dict[str, str] = {}
     for signal, spec in tags.measurements.items():
@@ -63,7 +87,8 @@ def build_measurement(tags: OpcUaTagMap, latest: Mapping[str, TagValue], k: int,
     pos = vals["valve_pos_kg_s"]
     meas = Measurement(sample_index=k, t_s=k * dt_s, dt_s=dt_s, x1_c=vals["x1_c"], d=d,
                        u_cmd_kg_s=vals["u_cmd_kg_s"], valve_pos_kg_s=pos,
-                       valve_pos_valid=math.isfinite(pos), source=SOURCE_LIVE)
+                       valve_pos_valid=math.isfinite(pos), source=SOURCE_LIVE,
+                       setpoint_c=float(setpoint_c))
     return meas, bad
 
 

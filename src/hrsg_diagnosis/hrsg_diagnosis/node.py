@@ -9,13 +9,13 @@ diagnoser, ``activate`` enables the publishers.
 
 Subscribes ``/hrsg/measurement`` only (never the truth). Each measurement newer than the last
 processed one is diagnosed at once (:meth:`hrsg_diagnosis.diagnoser.Diagnoser.step`) against
-the setpoint of sample k (the ``scenario`` shell parameter's schedule, as the controller and
-the in-process harness use it; ``""``: ``setpoint_c``). A ``hrsg_msgs/ValveHealth`` goes out
-on ``/hrsg/valve_health`` for every sample with ``publish_every_sample`` (the observer takes
-its leak from it: ``hrsg run --diagnosis``), else every ``publish_period_s`` of sample time and
-whenever the class, the level or ``judged`` changes; the summary ``hrsg_diagnosis: valve
-health`` (OK/WARN/ERROR, message, key values) goes on ``/diagnostics`` every
-``summary_period_s`` of sample time and on every level change.
+the setpoint of sample k (the measured ``setpoint_c``, else the ``scenario`` shell parameter's
+schedule, as the controller and the in-process harness use it; neither: ``setpoint_c``). A
+``hrsg_msgs/ValveHealth`` goes out on ``/hrsg/valve_health`` for every sample with
+``publish_every_sample`` (the observer takes its leak from it: ``hrsg run --diagnosis``),
+else every ``publish_period_s`` of sample time and whenever the class, the level or ``judged``
+changes; the summary ``hrsg_diagnosis: valve health`` (OK/WARN/ERROR, message, key values)
+goes on ``/diagnostics`` every ``summary_period_s`` of sample time and on every level change.
 
 With ``checkpoint_path`` set, the diagnosis state (:mod:`hrsg_diagnosis.checkpoint`) is saved
 every ``checkpoint_interval_samples`` samples and at cleanup, and ``configure`` resumes it (a
@@ -25,6 +25,7 @@ unusable and the node starts fresh.
 """
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,7 +34,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from hrsg_core import names
 from hrsg_core.health import Level
-from hrsg_core.signals import ValveHealth
+from hrsg_core.signals import ValveHealth, setpoint_in_force
 from hrsg_diagnosis import checkpoint, wording
 from hrsg_diagnosis.config import PARAMETER_SPECS, DiagnosisConfig
 from hrsg_diagnosis.diagnoser import Diagnoser, make_diagnoser
@@ -129,7 +130,8 @@ class DiagnosisNode(ShellNode):
         if meas.sample_index < self._next:
             return
         self._next = meas.sample_index + 1
-        ref = self._ref.at_sample(meas.sample_index) if self._ref is not None else None
+        ref = setpoint_in_force(meas, self._ref.at_sample(meas.sample_index)
+                                if self._ref is not None else math.nan)
         h = self._diag.step(meas, ref)
         self.last_health = h
         if self._checkpoint and meas.sample_index - self._saved_k >= self._checkpoint_every:

@@ -16,8 +16,9 @@ At sample k (t_k = k dt_s)::
 * The controller sees the PINN's FaultEstimate, except ``smc-oracle``, which gets a copy with
   ``phi_hat = truth_k.phi`` (and confidence 1): the upper bound on what estimation can buy.
   ``smc-nofault`` gets the PINN's estimate too; the factory's controller ignores it (phi_hat = 0).
-* ``x1_ref(t_k)`` is the scenario's setpoint profile sampled on the sample grid (the same array
-  the plant uses), not read from the truth.
+* ``x1_ref(t_k)`` is the measured setpoint ``meas_k.setpoint_c`` (the scenario's setpoint
+  profile sampled on the sample grid, which the plant measures), else that profile
+  (:func:`hrsg_core.signals.setpoint_in_force`, as the controller node); never the truth.
 * The safety layer runs as in the node shells (docs/method-notes.md, Safety layer; parameters:
   config/safety.yaml): the observer is :class:`hrsg_observer.guarded.GuardedObserver`
   (measurement validator before the SMO, divergence monitor and re-initialisation), the PINN
@@ -65,6 +66,7 @@ from hrsg_core.signals import (
     Truth,
     ValveCommand,
     ValveHealth,
+    setpoint_in_force,
 )
 from hrsg_core.trace import (
     DecimatedTrace,
@@ -288,7 +290,8 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
+                cmd = ctrl_step(meas, est, f_ctrl, setpoint_in_force(meas, ref(k)), meas.t_s,
+                                x1_bad)
                 c4 = clock()
                 apply(cmd.u_kg_s)
                 c5 = clock()
@@ -308,7 +311,8 @@ class ClosedLoop:
                 if fault is None:
                     raise _dropped(k, "PINN")
                 f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-                cmd = ctrl_step(meas, est, f_ctrl, ref(k), meas.t_s, x1_bad)
+                cmd = ctrl_step(meas, est, f_ctrl, setpoint_in_force(meas, ref(k)), meas.t_s,
+                                x1_bad)
                 apply(cmd.u_kg_s)
                 add(meas, truth, est, fault, cmd)
             if progress is not None and (k + 1) % PROGRESS_BLOCK == 0:
@@ -317,7 +321,7 @@ class ClosedLoop:
                 on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
             if diagnosis is not None:
-                health = diagnosis(meas, ref(k))
+                health = diagnosis(meas, setpoint_in_force(meas, ref(k)))
                 leak_prev = health.observer_leak_kg_s
                 x1_bad = sensor_fault_action and x1_diagnosed_faulty(health)
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.

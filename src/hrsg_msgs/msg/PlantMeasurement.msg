@@ -15,6 +15,9 @@ float64 d7_kg_s               # d7: desuperheater outlet steam flow, kg/s
 float64 u_cmd_kg_s            # spray command the valve received for the interval ending at this sample, kg/s
 float64 valve_pos_kg_s        # measured valve position as spray-flow equivalent, kg/s (NaN if unknown)
 bool valve_pos_valid          # true when valve_pos_kg_s carries a real position reading
+float64 setpoint_c            # outlet setpoint in force at this sample, degC, from the source (simulator schedule,
+                              # DCS tag TIC-501.SP, historian column); NaN if the source has none. Schema 2
+                              # (bags of schema 1 lack it: read as NaN, hrsg_bags.schemas)
 uint8 SOURCE_SIMULATOR=0      # synthetic, from hrsg_plant_sim
 uint8 SOURCE_DCS_LOG=1        # replayed historian export
 uint8 SOURCE_BAG=2            # replayed bag

@@ -493,7 +493,8 @@ class Plant:
                            d=Disturbances(w.d1[i], w.d2[i], w.d3[i], w.d4[i], w.d5[i], w.d6[i],
                                           w.d7[i]),
                            u_cmd_kg_s=self._u_cmd, valve_pos_kg_s=self._u_eff + w.pos_noise[i],
-                           valve_pos_valid=True, source=SOURCE_SIMULATOR)
+                           valve_pos_valid=True, source=SOURCE_SIMULATOR,
+                           setpoint_c=w.setpoint[i])
         truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=w.phi[i],
                       leak_frac=w.leak[i], u_eff_kg_s=self._u_eff, x1_ref_c=w.setpoint[i])
         return meas, truth

@@ -354,7 +354,7 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
         return ReplayResult(
             source=source, cfg=cfg, feeds=feeds, setpoint=setpoint, samples=samples,
             states=states, faults=faults, recommendations=recs,
-            reference_c=setpoint.reference(n), wall_s=wall, runner="graph", model_cfg=mc,
+            reference_c=setpoint.in_force(samples), wall_s=wall, runner="graph", model_cfg=mc,
             graph={"ros_domain_id": lease.domain_id, "startup_s": t_start - t0,
                    "received": dict(ev.received), "player": dict(ev.player_status),
                    "window": window, "record": str(record_dir) if record_dir else None})

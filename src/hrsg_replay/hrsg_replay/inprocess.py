@@ -100,7 +100,7 @@ def replay_inprocess(source: RecordedSource, cfg: ReplayConfig, *,
     setpoint = plan_setpoint(source, cfg, mc)
     samples = source.all_samples()
     n = len(samples)
-    ref = setpoint.reference(n)
+    ref = setpoint.in_force(samples)
     chosen = set(cfg.nodes)
     SmoConfig.from_params(params["hrsg_observer"], pfile)
     pinn = (make_fault_estimator(cfg.estimator, mc, params["hrsg_pinn"],

@@ -1,15 +1,18 @@
 """What a replay runs and with what: the chosen nodes, the recorded feeds, the setpoint plan.
 
 A node not in ``nodes`` is replaced by its recorded topic (:func:`plan_feeds` checks it is
-there); the controller's setpoint is ``--scenario``, else the bag's scenario
-(``custom_data.hrsg_scenario``), else a constant (``--setpoint-c``, else ``setpoint_c`` of
-config/plant.yaml), sampled at the recording's ``dt_s`` (:func:`plan_setpoint`).
+there); the controller's setpoint is the recording's measured one (``setpoint_c`` of
+PlantMeasurement, a historian setpoint column) where it has one, elsewhere ``--scenario``, else
+the bag's scenario (``custom_data.hrsg_scenario``), else a constant (``--setpoint-c``, else
+``setpoint_c`` of config/plant.yaml), sampled at the recording's ``dt_s``
+(:func:`plan_setpoint`).
 """
 from __future__ import annotations
 
+import math
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +30,10 @@ from hrsg_core.names import (
     TOPIC_FAULT,
     TOPIC_STATE,
 )
+from hrsg_core.signals import setpoint_in_force
 from hrsg_plant_sim.model import ModelConfig
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
-from hrsg_replay.sources import RecordedSource
+from hrsg_replay.sources import RecordedSource, ReplaySample
 
 OBSERVER = "observer"
 PINN = "pinn"
@@ -127,12 +131,14 @@ def plan_feeds(source: RecordedSource, nodes: Sequence[str]) -> Feeds:
 
 @dataclass(frozen=True)
 class SetpointPlan:
-    """The controller's setpoint schedule: a scenario file (the node's ``scenario`` parameter)."""
+    """The controller's setpoint schedule: a scenario file (the node's ``scenario`` parameter),
+    where the recording has no measured setpoint (``measured`` of its samples have one)."""
 
     scenario: Scenario
     yaml_text: str | None        # a generated constant-setpoint scenario (None: ``file``)
     file: Path | None
     origin: str
+    measured: int = 0
 
     def materialize(self, directory: Path) -> Path:
         """The file the controller node reads (the generated one is written into ``directory``)."""
@@ -150,11 +156,31 @@ class SetpointPlan:
         sampled = sc.setpoint.sample(np.arange(m) * sc.dt_s).tolist()
         return [sampled[k] if k < m else sc.setpoint.at(k * sc.dt_s) for k in range(n)]
 
+    def in_force(self, samples: Sequence[ReplaySample]) -> list[float]:
+        """The setpoint the controller follows at each replay sample (degC): the measured one
+        where finite, else :meth:`reference` (:func:`hrsg_core.signals.setpoint_in_force`)."""
+        return [setpoint_in_force(s.meas, r)
+                for s, r in zip(samples, self.reference(len(samples)), strict=True)]
+
 
 def plan_setpoint(source: RecordedSource, cfg: ReplayConfig,
                   model_cfg: ModelConfig) -> SetpointPlan:
-    """``--scenario``, else the bag's scenario, else a constant setpoint (module docstring).
-    Raises :class:`ReplayError` when the scenario's ``dt_s`` is not the recording's."""
+    """The measured setpoint where the recording has one, elsewhere ``--scenario``, else the
+    bag's scenario, else a constant setpoint (module docstring); ``origin`` says which. Raises
+    :class:`ReplayError` when the scenario's ``dt_s`` is not the recording's."""
+    plan = _schedule_plan(source, cfg, model_cfg)
+    samples = source.all_samples()
+    measured = sum(math.isfinite(s.meas.setpoint_c) for s in samples)
+    if measured == 0:
+        return replace(plan, origin=f"{plan.origin} (the recording has no measured setpoint)")
+    where = "every sample" if measured == len(samples) else (
+        f"{measured} of {len(samples)} samples; elsewhere {plan.origin}")
+    return replace(plan, origin=f"the recording's measured setpoint ({where})",
+                   measured=measured)
+
+
+def _schedule_plan(source: RecordedSource, cfg: ReplayConfig,
+                   model_cfg: ModelConfig) -> SetpointPlan:
     if cfg.scenario is not None:
         file = resolve_scenario(cfg.scenario).resolve()
         return _scenario_plan(source, load_scenario(file), file, f"--scenario {cfg.scenario}")

@@ -9,6 +9,7 @@ without a ``t_s`` field take it as an argument of ``*_to_msg``, and :func:`truth
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar, cast
 
@@ -80,7 +81,11 @@ def message_view(fields: Mapping[str, Any]) -> Any:
 # (``header`` and ``sample_index`` are written by :func:`_new`); the ONE field mapping.
 _Fields = tuple[tuple[str, Callable[[Any], Any]], ...]
 _MEASUREMENT: _Fields = (("t_s", float), ("dt_s", float), ("x1_c", float), ("u_cmd_kg_s", float),
-                         ("valve_pos_kg_s", float), ("valve_pos_valid", bool), ("source", int))
+                         ("valve_pos_kg_s", float), ("valve_pos_valid", bool), ("source", int),
+                         ("setpoint_c", float))
+#: Fields a message gained after its first schema, with the value a message of an older schema
+#: (a recorded bag, hrsg_bags.schemas.SCHEMA_VERSIONS) is read as.
+_ADDED: dict[str, float] = {"setpoint_c": math.nan}
 #: PlantMeasurement's disturbance fields, in the order of ``Disturbances.as_tuple()`` (d1..d7).
 _DISTURBANCES: tuple[str, ...] = ("d1_kg_s", "d2_kg_s", "d3_k_kg_s", "d4_c", "d5_c", "d6_c_s",
                                   "d7_kg_s")
@@ -115,7 +120,8 @@ def _new(cls: Callable[[], M], t_s: float, obj: Any, fields: _Fields) -> M:
 
 def _read(msg: Any, fields: _Fields) -> dict[str, Any]:
     out = {"sample_index": int(msg.sample_index)}
-    out.update({name: kind(getattr(msg, name)) for name, kind in fields})
+    out.update({name: kind(getattr(msg, name) if name not in _ADDED
+                           else getattr(msg, name, _ADDED[name])) for name, kind in fields})
     return out
 
 
@@ -128,7 +134,8 @@ def measurement_to_msg(m: Measurement) -> PlantMeasurement:
 
 
 def measurement_from_msg(msg: PlantMeasurement) -> Measurement:
-    """``PlantMeasurement`` -> ``Measurement`` (``t_s`` from the field, not the stamp)."""
+    """``PlantMeasurement`` -> ``Measurement`` (``t_s`` from the field, not the stamp); a
+    message of schema 1 (no ``setpoint_c``) reads as ``setpoint_c = NaN``."""
     d = Disturbances(*(float(getattr(msg, name)) for name in _DISTURBANCES))
     return Measurement(d=d, **_read(msg, _MEASUREMENT))
 

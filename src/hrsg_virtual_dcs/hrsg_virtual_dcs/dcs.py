@@ -12,13 +12,15 @@ One :meth:`VirtualDcs.step` is one DCS cycle of ``dt_s`` (sim seconds):
    is back-calculated so its output equals the block output (bumpless shed).
 
 Operator actions (:class:`OperatorAction`: permissive on/off, setpoint) are applied at their
-DCS time; tests and ``hrsg dcs-sim --script`` schedule them. Every value is synthetic data.
+DCS time; tests and ``hrsg dcs-sim --script`` schedule them. The operator setpoint in force is
+the measurement's ``setpoint_c`` (served as ``TIC-501.SP``) and the truth's ``x1_ref_c`` (what
+the summary's errors are taken against). Every value is synthetic data.
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -143,8 +145,7 @@ class VirtualDcs:
         self.valve_leak_advisory_kg_s = math.nan   # ... Advisory.ValveLeak, kg/s (if mapped)
         self._script = list(script)
         self.record = DcsRecord()
-        self.meas, self.truth = self.plant.measure()
-        self._apply_script()
+        self._measure()
         self.pid_out_kg_s = self._pid_step()
         self._record()
 
@@ -161,6 +162,15 @@ class VirtualDcs:
         if self.setpoint_override_c is not None:
             return self.setpoint_override_c
         return self.plant.setpoint_c
+
+    def _measure(self) -> None:
+        """The plant's sample, then the operator's actions due; the measurement and the truth
+        carry the operator setpoint in force (:meth:`setpoint_c`)."""
+        self.meas, self.truth = self.plant.measure()
+        self._apply_script()          # at the new sample's time
+        sp = self.setpoint_c()
+        self.meas = replace(self.meas, setpoint_c=sp)
+        self.truth = replace(self.truth, x1_ref_c=sp)
 
     def _apply_script(self) -> None:
         while self._script and self._script[0].t_s <= self.t_s + 1e-9:
@@ -205,8 +215,7 @@ class VirtualDcs:
         u = self.block.update(self.t_s + self.plant.dt_s, self.permissive, self.heartbeat,
                               self.remote_out_kg_s, self.pid_out_kg_s)
         self.plant.apply(u)
-        self.meas, self.truth = self.plant.measure()
-        self._apply_script()
+        self._measure()
         self.pid_out_kg_s = self._pid_step()
         self._record()
         return self.meas, self.truth

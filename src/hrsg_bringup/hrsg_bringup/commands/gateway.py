@@ -11,11 +11,13 @@ recorder with ``--record``; the bag is labelled synthetic when the pinned server
 is the virtual DCS's) through the one graph session (:class:`hrsg_ros.session.GraphSession`:
 processes, lifecycle bring-up in data-flow order with the gateway last, supervision), realtime
 only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn`` turns it off).
-``--scenario`` only gives the controller its setpoint schedule and the sample period (the DCS
-gives everything else). ``shadow``: the controller publishes only its recommendation and the
-gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until ``--duration``
-wall seconds have passed (0: until SIGINT). Credentials: :mod:`hrsg_dcs_gateway.security`
-(file or environment, never argv). ``--diagnosis`` adds the valve diagnosis node (as ``hrsg
+``--scenario`` only gives the controller the sample period and the setpoint schedule it
+follows until the DCS's setpoint tag has been read valid (the DCS gives everything else, the
+operator setpoint included: docs/dcs.md "Setpoint"). ``shadow``: the controller publishes only
+its recommendation and the gateway writes only advisory tags. ``active`` refuses
+``--insecure``. Runs until ``--duration`` wall seconds have passed (0: until SIGINT).
+Credentials: :mod:`hrsg_dcs_gateway.security` (file or environment, never argv).
+``--diagnosis`` adds the valve diagnosis node (as ``hrsg
 run --diagnosis``): the observer takes its leak estimate, the controller says when a passing
 valve leaves it unable to heat, and the advisory health tag carries the valve's level.
 ``--plant``: the plant model of every node
