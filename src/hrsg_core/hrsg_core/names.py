@@ -57,6 +57,10 @@ LIVE_DCS_BLOCK = "/hrsg/live/dcs_block"
 #: Suffix of every node's link status on /diagnostics (``hrsg_pinn: links``), see LinkReporter.
 DIAG_LINKS_SUFFIX = ": links"
 
+#: The measured outlet setpoint in force, degC: the PlantMeasurement field and the historian
+#: tag map's signal of a setpoint column (config/dcs_tags.yaml).
+SIGNAL_SETPOINT = "setpoint_c"
+
 TimingMode = Literal["lockstep", "realtime"]
 TIMING_MODES: tuple[str, ...] = ("lockstep", "realtime")
 LOCKSTEP: TimingMode = "lockstep"

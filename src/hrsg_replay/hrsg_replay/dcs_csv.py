@@ -5,7 +5,9 @@ tab; a decimal comma with ``;`` or tab), map columns through the tag map
 (:mod:`hrsg_replay.dcs_tags`), convert to our units, drop rows whose timestamp is unreadable or
 not after the previous row's, mask bad-quality and bad cells, resample to ``dt_s`` (``linear`` or
 ``hold``, never across more than ``max_gap_s``), derive ``d6`` from ``d4`` when it is not a tag,
-and give sample k the command of ``t_{k-1}``. Bad DATA never raises: it is counted in the
+and give sample k the command of ``t_{k-1}``. A column mapped to ``setpoint_c`` (optional)
+gives each sample's ``setpoint_c`` (NaN where invalid; without one, every sample's is NaN and
+the report says so). Bad DATA never raises: it is counted in the
 :class:`~hrsg_replay.dcs_report.DcsLogReport` (errors make ``ok`` False and leave no valid
 sample). ``python -m hrsg_replay.dcs_csv FILE`` prints that report.
 """
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from hrsg_core.config import SAMPLE_PERIOD_RANGE_S, ConfigError, check_sample_period
+from hrsg_core.names import SIGNAL_SETPOINT
 from hrsg_core.signals import SOURCE_DCS_LOG, Disturbances, Measurement
 from hrsg_replay.dcs_report import DcsLogReport, DcsLogResult, Gap, LineIssue, empty_result
 from hrsg_replay.dcs_tags import (
@@ -389,8 +392,10 @@ def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, lis
         resampled[spec.signal] = out
     signals = _complete_signals(resampled, tag_map, n, dt, report)
     valve = signals.get("valve_pos_kg_s", np.full(n, math.nan))
+    setpoint = signals.get(SIGNAL_SETPOINT, np.full(n, math.nan))
     sig_valid = {s: np.isfinite(signals[s]) for s in REQUIRED_SIGNALS}
     sig_valid["valve_pos_kg_s"] = np.isfinite(valve)
+    sig_valid[SIGNAL_SETPOINT] = np.isfinite(setpoint)
     valid = np.logical_and.reduce([sig_valid[s] for s in REQUIRED_SIGNALS])
     report.samples_total = n
     report.samples_valid = int(valid.sum())
@@ -402,7 +407,8 @@ def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, lis
         measurements.append(Measurement(
             sample_index=k, t_s=k * dt, dt_s=dt, x1_c=float(signals["x1_c"][k]), d=d,
             u_cmd_kg_s=float(signals["u_cmd_kg_s"][k]), valve_pos_kg_s=vp,
-            valve_pos_valid=bool(math.isfinite(vp)), source=SOURCE_DCS_LOG))
+            valve_pos_valid=bool(math.isfinite(vp)), source=SOURCE_DCS_LOG,
+            setpoint_c=float(setpoint[k])))
     aux = {sig[4:]: vals.tolist() for sig, vals in resampled.items() if sig.startswith("aux:")}
     return DcsLogResult(measurements=measurements, valid=[bool(x) for x in valid],
                         signal_valid={s: [bool(x) for x in m] for s, m in sig_valid.items()},
@@ -426,6 +432,9 @@ def _complete_signals(resampled: dict[str, np.ndarray], tag_map: DcsTagMap, n: i
         if sig not in resampled:
             report.warnings.append(f"{sig} not a tag: constant {tag_map.constants[sig]:g} from "
                                    "the tag map")
+    if not any(s.signal == SIGNAL_SETPOINT for s in tag_map.tags.values()):
+        report.warnings.append(f"no setpoint column (signal {SIGNAL_SETPOINT} in the tag map): "
+                               "the controller follows --setpoint-c or the scenario")
     for sig in REQUIRED_SIGNALS:
         if sig not in signals:
             if not any(s.signal == sig for s in tag_map.tags.values()):

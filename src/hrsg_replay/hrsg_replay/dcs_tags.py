@@ -20,13 +20,15 @@ from hrsg_core.config import (
     check_sample_period,
     read_yaml_file,
 )
+from hrsg_core.names import SIGNAL_SETPOINT
 from hrsg_core.paths import config_path
 from hrsg_core.units import normalize_unit as normalize_unit
 from hrsg_plant_sim.model import load_model_config
 
 REQUIRED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
                                      "u_cmd_kg_s")
-OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s",)
+#: Signals a record may lack: the valve position and the operator setpoint in force.
+OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s", SIGNAL_SETPOINT)
 SIGNALS: tuple[str, ...] = REQUIRED_SIGNALS + OPTIONAL_SIGNALS
 RESAMPLE_METHODS: tuple[str, ...] = ("linear", "hold")
 DEFAULT_QUALITY_MARKERS: tuple[str, ...] = (
@@ -38,7 +40,7 @@ _SIGNAL_QUANTITY: dict[str, str] = {
     "x1_c": "temperature", "d4": "temperature", "d5": "temperature",
     "d1": "mass_flow", "d2": "mass_flow", "d7": "mass_flow",
     "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
-    "d3": "heat_storage", "d6": "temperature_rate",
+    "d3": "heat_storage", "d6": "temperature_rate", SIGNAL_SETPOINT: "temperature",
 }
 _VALVE_SIGNALS = ("u_cmd_kg_s", "valve_pos_kg_s")
 _TOP_KEYS = ("timestamp", "resample", "tags", "constants", "quality_markers", "limits")
