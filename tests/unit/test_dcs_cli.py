@@ -195,10 +195,11 @@ def test_sim_sigint_exits_non_zero_with_the_summary_marked_interrupted(tmp_path)
 
 
 def test_summary_without_samples_after_warm_up_has_null_not_nan():
+    from hrsg_core.metrics import json_safe
     from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
     from hrsg_virtual_dcs.dcs import VirtualDcs
 
     dcs = VirtualDcs(load_scenario(resolve_scenario("short_test"), ["duration_s=5", "warmup_s=1"]))
-    doc = dcs_sim.strict_json({**dcs.summary(warmup_s=1e9), "x": [float("nan")]})
+    doc = json_safe({**dcs.summary(warmup_s=1e9), "x": [float("nan")]})
     assert doc["within_1c_pct"] is None and doc["x"] == [None]
     json.dumps(doc, allow_nan=False)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from hrsg_core.config import ConfigError
 
@@ -26,6 +27,27 @@ SERVER_URI = "urn:hrsg-ftc:virtual-dcs:server"
 CLIENT_URI = "urn:hrsg-ftc:gateway:client"
 ENV_USER = "HRSG_OPCUA_USER"
 ENV_PASSWORD = "HRSG_OPCUA_PASSWORD"
+#: Host names an endpoint bound or reached on loopback only may name.
+LOOPBACK_HOSTS: tuple[str, ...] = ("127.0.0.1", "localhost")
+
+
+def check_endpoint(url: str, *, loopback: bool = False, option: str = "--endpoint") -> None:
+    """ConfigError (naming ``option``) unless ``url`` is ``opc.tcp://HOST:PORT[/path]`` with a
+    port in 1..65535 and, with ``loopback``, HOST one of :data:`LOOPBACK_HOSTS`."""
+    example = "127.0.0.1:4840/hrsg/"
+    allowed = (f"must be opc.tcp://127.0.0.1:PORT/PATH (loopback, e.g. opc.tcp://{example})"
+               if loopback else f"must be opc.tcp://HOST:PORT/PATH (e.g. opc.tcp://{example})")
+    if not url.startswith("opc.tcp://"):
+        raise ConfigError(option, url, allowed)
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError:
+        raise ConfigError(option, url, f"{allowed}; the port must be 1..65535") from None
+    if not parts.hostname or port is None or not 1 <= port <= 65535:
+        raise ConfigError(option, url, f"{allowed}; host and port 1..65535 are required")
+    if loopback and parts.hostname not in LOOPBACK_HOSTS:
+        raise ConfigError(option, url, allowed)
 
 
 class Pki:

@@ -32,7 +32,6 @@ import signal
 import sys
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlparse
 
 from hrsg_core.config import ConfigError
 
@@ -71,19 +70,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_live_argument(p)
 
 
-def check_endpoint(url: str) -> None:
-    """ConfigError unless ``url`` is opc.tcp on a loopback host with a port in 1..65535."""
-    u = urlparse(url)
-    try:
-        port = u.port
-    except ValueError:
-        port = -1
-    if port is not None and not 1 <= port <= 65535:
-        raise ConfigError("--endpoint", url, "the port must be in 1..65535")
-    if u.scheme != "opc.tcp" or u.hostname not in ("127.0.0.1", "localhost") or not port:
-        raise ConfigError("--endpoint", url, "must be opc.tcp://127.0.0.1:PORT/... (loopback)")
-
-
 def parse_data_types(items: list[str]) -> dict[str, str]:
     """``["heartbeat=Int32", ...]`` -> ``{"heartbeat": "Int32"}``; ConfigError for a bad item."""
     out: dict[str, str] = {}
@@ -95,17 +81,6 @@ def parse_data_types(items: list[str]) -> dict[str, str]:
             raise ConfigError("--data-type", item, f"{key.strip()} is given twice")
         out[key.strip()] = name.strip()
     return out
-
-
-def strict_json(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    return value
 
 
 #: JSON Schema of the ``--live`` channel of the valve block (one record per DCS cycle).
@@ -124,7 +99,6 @@ def attach_live(server: Any, address: Any) -> Any:
     ros2msg schemas), the derived control error and the valve block's record
     (:data:`hrsg_core.names.LIVE_DCS_BLOCK`) go to a live-view server at ``address``; returns
     the started :class:`hrsg_live.bridge.LiveBridge` (close it after the run)."""
-    import math
 
     from rclpy.serialization import serialize_message
 
@@ -190,8 +164,9 @@ async def serve(server: Any) -> int | None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_core.metrics import json_safe
     from hrsg_core.rundir import check_out_dir, save_run
-    from hrsg_dcs_gateway.security import Pki
+    from hrsg_dcs_gateway.security import Pki, check_endpoint
     from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
     from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
     from hrsg_virtual_dcs.dcs import VirtualDcs, load_operator_script
@@ -200,7 +175,7 @@ def main(args: argparse.Namespace) -> int:
 
     prog = "hrsg dcs-sim"
     try:
-        check_endpoint(args.endpoint)
+        check_endpoint(args.endpoint, loopback=True)
         if not 0.01 <= args.rate <= 1000.0:
             raise ConfigError("--rate", str(args.rate), "must be in [0.01, 1000]")
         if not 0 <= args.extra_tags <= 100000:
@@ -247,7 +222,7 @@ def main(args: argparse.Namespace) -> int:
     summary["client_writes"] = dict(server.writes)
     summary["client_writes_outside_advisory"] = server.writes_outside_advisory()
     summary["client_writes_refused"] = server.refused_writes()
-    text = json.dumps(strict_json(summary), indent=1, allow_nan=False)
+    text = json.dumps(json_safe(summary), indent=1, allow_nan=False)
     print(text)
     if args.out is not None:
         def write(d: Path) -> None:

@@ -167,26 +167,12 @@ def _check(args: argparse.Namespace) -> None:
             raise ConfigError(flag, str(value), f"must be a number in [{lo:g}, {hi:g}]")
     if args.max_respawns < 0:
         raise ConfigError("--max-respawns", str(args.max_respawns), "must be >= 0")
+    from hrsg_core.rundir import check_new_dir
+    from hrsg_dcs_gateway.security import check_endpoint
+
     check_endpoint(args.endpoint)
-    if args.record is not None and (args.record.exists() or args.record.is_symlink()):
-        raise ConfigError("--record", str(args.record), "exists; name a new directory (a bag "
-                          "is never written over)")
-
-
-def check_endpoint(url: str) -> None:
-    """ConfigError unless ``url`` is ``opc.tcp://HOST:PORT[/path]`` with a port in 1..65535."""
-    from urllib.parse import urlsplit
-
-    allowed = "must be opc.tcp://HOST:PORT/PATH (e.g. opc.tcp://127.0.0.1:4840/hrsg/)"
-    if not url.startswith("opc.tcp://"):
-        raise ConfigError("--endpoint", url, allowed)
-    try:
-        parts = urlsplit(url)
-        port = parts.port
-    except ValueError:
-        raise ConfigError("--endpoint", url, f"{allowed}; the port must be 1..65535") from None
-    if not parts.hostname or port is None or not 1 <= port <= 65535:
-        raise ConfigError("--endpoint", url, f"{allowed}; host and port 1..65535 are required")
+    if args.record is not None:
+        check_new_dir(args.record)
 
 
 def preflight(args: argparse.Namespace, say: Any) -> Any:
