@@ -17,7 +17,7 @@ from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
 from hrsg_core.config import ConfigError
 from hrsg_core.unece import UNECE_NAMESPACE, eu_information, unit_id
 from hrsg_dcs_gateway.security import CLIENT_URI, Pki, read_credentials
-from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
+from hrsg_dcs_gateway.tagmap import allowed_types, load_opcua_tag_map
 from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 from hrsg_virtual_dcs.dcs import SETPOINT_RANGE_C, VirtualDcs
 from hrsg_virtual_dcs.pki import init_pki
@@ -36,9 +36,20 @@ def test_data_type_options_are_checked():
     assert check_data_types(tags, {"heartbeat": "Int16", "x1_c": "Float"}) == {
         "heartbeat": ua.VariantType.Int16, "x1_c": ua.VariantType.Float}
     for bad in ({"heartbeat": "Float"}, {"x1_c": "Int32"}, {"mode": "Int32"},
-                {"nope": "Double"}, {"heartbeat": "Int64"}):
+                {"nope": "Double"}, {"heartbeat": "Int64"}, {"valve_class": "UInt32"},
+                {"valve_class": "UInt16"}):
         with pytest.raises(ConfigError, match="--data-type"):
             check_data_types(tags, bad)
+    # what the server may serve is what the tag map allows (one table: hrsg_dcs_gateway.tagmap)
+    for key in (*tags.block, *tags.advisory, "x1_c"):
+        if key in ("mode", "permissive"):
+            continue
+        for name in ("Int16", "Int32", "UInt16", "UInt32", "Float", "Double"):
+            try:
+                check_data_types(tags, {key: name})
+            except ConfigError:
+                continue
+            assert name in allowed_types(key), (key, name)
 
 
 @pytest.fixture(scope="module")

@@ -42,6 +42,7 @@ from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
 
 from hrsg_core import units
 from hrsg_core.config import ConfigError
+from hrsg_dcs_gateway import tagmap
 from hrsg_dcs_gateway.quality import TagValue
 from hrsg_dcs_gateway.security import CLIENT_URI, Pki
 from hrsg_dcs_gateway.tagmap import FLOAT_TYPES, INT_LIMITS, OpcUaTagMap, TagSpec
@@ -567,12 +568,11 @@ class OpcUaBridge:
 
 
 #: Advisory keys whose value is an integer code (always written, never NaN).
-INT_ADVISORY_KEYS: tuple[str, ...] = ("health", "valve_class")
+INT_ADVISORY_KEYS: tuple[str, ...] = tuple(
+    k for k in tagmap.INTEGER_KEYS if k in tagmap.ADVISORY_KEYS + tagmap.OPTIONAL_ADVISORY_KEYS)
 
 
 def variant_of(key: str) -> ua.VariantType:
-    """The OPC UA type the virtual DCS serves a block/advisory key in (the first DataType
-    :data:`hrsg_dcs_gateway.tagmap.DEFAULT_TYPES` allows; Double for the others)."""
-    if key in INT_ADVISORY_KEYS:
-        return ua.VariantType.Int32
-    return {"heartbeat": ua.VariantType.UInt32}.get(key, ua.VariantType.Double)
+    """The OPC UA type the virtual DCS serves a signal or block/advisory key in
+    (:func:`hrsg_dcs_gateway.tagmap.served_type`)."""
+    return cast(ua.VariantType, getattr(ua.VariantType, tagmap.served_type(key)))

@@ -43,14 +43,31 @@ INT_LIMITS: dict[str, tuple[int, int]] = {
     "SByte": (-2**7, 2**7 - 1), "Byte": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1),
     "UInt16": (0, 2**16 - 1), "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
     "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
-#: DataTypes allowed when a tag has no ``type`` key (the first is what the virtual DCS serves).
+#: DataTypes allowed when a tag has no ``type`` key (the first is what the virtual DCS serves);
+#: the keys not listed are analog (:data:`FLOAT_TYPES`, served as ``Double``).
 DEFAULT_TYPES: dict[str, tuple[str, ...]] = {
     "mode": ("String",), "permissive": ("Boolean",),
     "heartbeat": ("UInt32", "UInt16", "Int32", "Int16"),
     "health": ("Int32", "Int16", "UInt16", "UInt32"), "valve_class": ("Int32", "Int16"),
 }
 #: Keys whose DataType may be integer only (written as integer codes or counters).
-_INTEGER_KEYS = ("heartbeat", "health", "valve_class")
+INTEGER_KEYS: tuple[str, ...] = ("heartbeat", "health", "valve_class")
+#: Integer keys that need a signed DataType (valve_class: -1 = no verdict).
+SIGNED_KEYS: tuple[str, ...] = ("valve_class",)
+#: The DataType the virtual DCS serves an analog signal or key in by default.
+ANALOG_SERVED_TYPE = "Double"
+
+
+def allowed_types(key: str) -> tuple[str, ...]:
+    """DataTypes a tag map's ``type`` may name for a signal or block/advisory ``key``."""
+    if key in INTEGER_KEYS:
+        return tuple(n for n in INT_TYPES if key not in SIGNED_KEYS or INT_LIMITS[n][0] < 0)
+    return DEFAULT_TYPES.get(key, INT_TYPES + FLOAT_TYPES)
+
+
+def served_type(key: str) -> str:
+    """The DataType the virtual DCS serves ``key`` in unless told otherwise."""
+    return DEFAULT_TYPES[key][0] if key in DEFAULT_TYPES else ANALOG_SERVED_TYPE
 #: ``eu_range`` policy values: ``required`` (a tag with a ``range`` or ``eu_range`` must have
 #: the EURange property on the server) or ``optional`` (a server without it is accepted).
 EU_RANGE_POLICIES: tuple[str, ...] = ("required", "optional")
@@ -190,18 +207,12 @@ def _types(raw: Any, signal: str, file: str, key: str) -> tuple[str, ...]:
             or any(n not in DATA_TYPES for n in names_)):
         raise ConfigError(file, key, f"must be one of {list(DATA_TYPES)} or a list of them, "
                                      f"got {raw!r}")
-    fixed = DEFAULT_TYPES.get(signal)
-    if signal in _INTEGER_KEYS:
-        allowed: tuple[str, ...] = INT_TYPES
-    elif fixed is not None:
-        allowed = fixed
-    else:
-        allowed = INT_TYPES + FLOAT_TYPES
+    allowed = allowed_types(signal)
     wrong = [n for n in names_ if n not in allowed]
+    if signal in SIGNED_KEYS and any(INT_LIMITS.get(n, (-1, 0))[0] == 0 for n in wrong):
+        raise ConfigError(file, key, f"{signal} needs a signed type (-1 = no verdict)")
     if wrong:
         raise ConfigError(file, key, f"{wrong} cannot carry {signal} (allowed: {list(allowed)})")
-    if signal == "valve_class" and any(INT_LIMITS[n][0] == 0 for n in names_):
-        raise ConfigError(file, key, "valve_class needs a signed type (-1 = no verdict)")
     return tuple(dict.fromkeys(names_))
 
 def _section(doc: Mapping[str, Any], name: str, file: str) -> Mapping[str, Any]:

@@ -8,9 +8,10 @@ cycle.
 Address space (OPC UA Part 8): analog values are ``AnalogItemType`` variables with the
 properties ``0:EngineeringUnits`` (EUInformation, UNECE code, :mod:`hrsg_core.unece`) and
 ``0:EURange`` (the tag map's ``range`` in the tag's unit, else :func:`eu_range`); the mode,
-permissive, heartbeat, health and valve class are ``BaseDataVariableType``. DataTypes: Double
-(String for the mode, Boolean for the permissive, UInt32 heartbeat, Int32 health and valve
-class) unless ``data_types`` says otherwise (:func:`check_data_types`). Clients may write only
+permissive, heartbeat, health and valve class are ``BaseDataVariableType``. DataTypes: those of
+:func:`hrsg_dcs_gateway.tagmap.served_type` (Double; String for the mode, Boolean for the
+permissive, UInt32 heartbeat, Int32 health and valve class) unless ``data_types`` says
+otherwise (:func:`check_data_types`). Clients may write only
 ``RemoteOut``, ``Heartbeat`` and the advisory tags, and only as a ``gateway`` user
 (:mod:`hrsg_virtual_dcs.security`); :attr:`DcsServer.writes` counts the accepted client writes
 per tag, :attr:`DcsServer.refused` the refused ones per tag and StatusCode.
@@ -43,8 +44,12 @@ from hrsg_dcs_gateway.bridge import node_id, variant_of
 from hrsg_dcs_gateway.security import SERVER_URI, Pki
 from hrsg_dcs_gateway.tagmap import (
     ACTIVE_WRITE_KEYS,
+    DEFAULT_TYPES,
+    FLOAT_TYPES,
+    INTEGER_KEYS,
     OpcUaTagMap,
     TagSpec,
+    allowed_types,
 )
 from hrsg_virtual_dcs.dcs import SETPOINT_RANGE_C, VirtualDcs
 from hrsg_virtual_dcs.security import (
@@ -58,8 +63,6 @@ from hrsg_virtual_dcs.security import (
 
 INSECURE_WARNING = ("WARNING: virtual DCS with an UNSECURED endpoint (--insecure): no "
                     "encryption, no authentication. For tests only; never beside a plant.")
-_VARIANT: dict[str, ua.VariantType] = {"mode": ua.VariantType.String,
-                                       "permissive": ua.VariantType.Boolean}
 _INT_VARIANTS = {ua.VariantType.Int16, ua.VariantType.Int32, ua.VariantType.UInt16,
                  ua.VariantType.UInt32}
 _FLOAT_VARIANTS = {ua.VariantType.Float, ua.VariantType.Double}
@@ -67,26 +70,27 @@ _INITIAL: dict[str, Any] = {"mode": "LOCAL", "permissive": False, "heartbeat": 0
                             "valve_class": NO_VALVE_CLASS}
 
 
-#: Keys that are not AnalogItemType variables (no unit, no EURange).
-NON_ANALOG_KEYS: tuple[str, ...] = ("mode", "permissive", "heartbeat", "health", "valve_class")
-#: Keys whose value is an integer count or code; the DataTypes they may be served as.
-INTEGER_KEYS: tuple[str, ...] = ("heartbeat", "health", "valve_class")
-INTEGER_TYPES: tuple[str, ...] = ("Int16", "Int32", "UInt16", "UInt32")
-FLOAT_TYPES: tuple[str, ...] = ("Float", "Double")
+#: Keys that are not AnalogItemType variables (no unit, no EURange): those with fixed DataTypes.
+NON_ANALOG_KEYS: tuple[str, ...] = tuple(DEFAULT_TYPES)
+#: Integer DataTypes the virtual DCS can serve an integer key in.
+SERVED_INT_TYPES: tuple[str, ...] = ("Int16", "Int32", "UInt16", "UInt32")
 
 
 def check_data_types(tags: OpcUaTagMap, types: Mapping[str, str],
                      option: str = "--data-type") -> dict[str, ua.VariantType]:
     """``{key: type name}`` -> VariantTypes; a key is a measured signal (x1_c, d1, ...) or a
-    block/advisory key of ``tags``; integer keys take :data:`INTEGER_TYPES`, the other analog
-    keys :data:`FLOAT_TYPES`; the mode and permissive keep String/Boolean. ConfigError else."""
+    block/advisory key of ``tags``, the type one the tag map allows for it
+    (:func:`~hrsg_dcs_gateway.tagmap.allowed_types`) that the server can serve: integer keys
+    :data:`SERVED_INT_TYPES`, analog keys Float/Double; the mode and permissive keep
+    String/Boolean. ConfigError else."""
     keys = {*tags.measurements, *tags.block, *tags.advisory} - {"mode", "permissive"}
     out: dict[str, ua.VariantType] = {}
     for key, name in types.items():
         if key not in keys:
             raise ConfigError(option, f"{key}={name}", f"unknown key {key!r} (allowed: "
                                                        f"{sorted(keys)})")
-        allowed = INTEGER_TYPES if key in INTEGER_KEYS else FLOAT_TYPES
+        servable = SERVED_INT_TYPES if key in INTEGER_KEYS else FLOAT_TYPES
+        allowed = tuple(t for t in allowed_types(key) if t in servable)
         if name not in allowed:
             raise ConfigError(option, f"{key}={name}", f"{key} may be served as one of "
                                                        f"{list(allowed)}")
@@ -155,10 +159,6 @@ class DcsServer:
         """The DataType a block/advisory key or measured signal is served as."""
         if key in self.types:
             return self.types[key]
-        if key in _VARIANT:
-            return _VARIANT[key]
-        if key in self.tags.measurements:
-            return ua.VariantType.Double
         return variant_of(key)
 
     async def _add_variable(self, parent: ua.NodeId, key: str, spec: TagSpec,
