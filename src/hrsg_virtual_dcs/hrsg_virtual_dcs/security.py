@@ -133,14 +133,14 @@ class WritePolicy:
 
     def __init__(self) -> None:
         self.by_role: dict[str, set[ua.NodeId]] = {r: set() for r in ROLES}
+        #: every node some role may write (kept with :meth:`allow`)
+        self.writable: set[ua.NodeId] = set()
 
     def allow(self, role: str, nodes: Iterable[ua.NodeId]) -> None:
-        self.by_role[role].update(nodes)
-
-    @property
-    def writable(self) -> set[ua.NodeId]:
-        """Every node some role may write."""
-        return set().union(*self.by_role.values())
+        """Let ``role`` write ``nodes``."""
+        added = set(nodes)
+        self.by_role[role].update(added)
+        self.writable.update(added)
 
     def refusal(self, nodeid: ua.NodeId, attribute: int, user: User) -> int | None:
         """The StatusCode refusing this write for ``user``, None if it may go ahead."""
