@@ -213,6 +213,7 @@ class GatewayNode(ShellNode):
     def _on_command(self, msg: ValveCommandMsg) -> None:
         self._cmd_u, self._cmd_t = float(msg.u_kg_s), time.monotonic()
         if self._mode == "active" and int(msg.sample_index) == self._last_k:
+            self._check_refused()       # a refusal since the sample's poll stops this write
             self._hand_over(self._cmd_u)
 
     def _on_state(self, msg: StateEstimateMsg) -> None:
@@ -299,12 +300,12 @@ class GatewayNode(ShellNode):
         self._setpoint_logged = (value, why)
 
     def _hand_over(self, command_kg_s: float) -> None:
-        """One handover decision for sample ``_last_k``; writes RemoteOut, then Heartbeat."""
+        """One handover decision for sample ``_last_k``; writes RemoteOut, then Heartbeat (the
+        caller checked the bridge's refusals: :meth:`_check_refused`)."""
         if self._handed_k == self._last_k or self.bridge is None:
             return
         self._handed_k = self._last_k
         mono = time.monotonic()
-        self._check_refused()
         recent_error = bool(self._recent_errors())
         blk = self.tags.block
         latest = self.bridge.snapshot()
