@@ -71,7 +71,7 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_20fe2c146433f21a63e243ab08c6a0560e442fa58e1f8d5fde0b4979df70d793
+      type_description_hash: RIHS01_d5fc297f93037bb6e3c12317f09f9ac09b5086c9beefb466f3d5d35d0d2f9e18
     message_count: 2400
   - topic_metadata:
       name: /hrsg/state_estimate
