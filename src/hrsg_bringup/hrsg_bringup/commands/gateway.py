@@ -11,11 +11,13 @@ recorder with ``--record``; the bag is labelled synthetic when the pinned server
 is the virtual DCS's) through the one graph session (:class:`hrsg_ros.session.GraphSession`:
 processes, lifecycle bring-up in data-flow order with the gateway last, supervision), realtime
 only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn`` turns it off).
-``--scenario`` only gives the controller its setpoint schedule and the sample period (the DCS
-gives everything else). ``shadow``: the controller publishes only its recommendation and the
-gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until ``--duration``
-wall seconds have passed (0: until SIGINT). Credentials: :mod:`hrsg_dcs_gateway.security`
-(file or environment, never argv). ``--diagnosis`` adds the valve diagnosis node (as ``hrsg
+``--scenario`` only gives the controller the sample period and the setpoint schedule it
+follows until the DCS's setpoint tag has been read valid (the DCS gives everything else, the
+operator setpoint included: docs/dcs.md "Setpoint"). ``shadow``: the controller publishes only
+its recommendation and the gateway writes only advisory tags. ``active`` refuses
+``--insecure``. Runs until ``--duration`` wall seconds have passed (0: until SIGINT).
+Credentials: :mod:`hrsg_dcs_gateway.security` (file or environment, never argv).
+``--diagnosis`` adds the valve diagnosis node (as ``hrsg
 run --diagnosis``): the observer takes its leak estimate, the controller says when a passing
 valve leaves it unable to heat, and the advisory health tag carries the valve's level.
 ``--plant``: the plant model of every node
@@ -165,26 +167,12 @@ def _check(args: argparse.Namespace) -> None:
             raise ConfigError(flag, str(value), f"must be a number in [{lo:g}, {hi:g}]")
     if args.max_respawns < 0:
         raise ConfigError("--max-respawns", str(args.max_respawns), "must be >= 0")
+    from hrsg_core.rundir import check_new_dir
+    from hrsg_dcs_gateway.security import check_endpoint
+
     check_endpoint(args.endpoint)
-    if args.record is not None and (args.record.exists() or args.record.is_symlink()):
-        raise ConfigError("--record", str(args.record), "exists; name a new directory (a bag "
-                          "is never written over)")
-
-
-def check_endpoint(url: str) -> None:
-    """ConfigError unless ``url`` is ``opc.tcp://HOST:PORT[/path]`` with a port in 1..65535."""
-    from urllib.parse import urlsplit
-
-    allowed = "must be opc.tcp://HOST:PORT/PATH (e.g. opc.tcp://127.0.0.1:4840/hrsg/)"
-    if not url.startswith("opc.tcp://"):
-        raise ConfigError("--endpoint", url, allowed)
-    try:
-        parts = urlsplit(url)
-        port = parts.port
-    except ValueError:
-        raise ConfigError("--endpoint", url, f"{allowed}; the port must be 1..65535") from None
-    if not parts.hostname or port is None or not 1 <= port <= 65535:
-        raise ConfigError("--endpoint", url, f"{allowed}; host and port 1..65535 are required")
+    if args.record is not None:
+        check_new_dir(args.record)
 
 
 def preflight(args: argparse.Namespace, say: Any) -> Any:
