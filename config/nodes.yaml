@@ -58,8 +58,8 @@ hrsg_pinn:
       init_weight_std: 0.01   # std of the initial hidden/output weights
       max_phi_rate_per_s: 0.05  # divergence guard: largest phi_hat change per s of data (x dt_s per sample)
       confidence_tau_s: 600.0 # confidence decays with this time constant after the last excited sample, s
-      change_threshold: 0.0   # change detection on the residual, CUSUM threshold in std (0 = off; 40 measured: docs/method-notes.md)
-      change_drift: 1.0       # change detection: CUSUM drift per row, std
+      change_threshold: 40.0  # change detection on the residual, CUSUM threshold in std x s (0 = off; docs/method-notes.md "Change detection")
+      change_drift: 1.0       # change detection: CUSUM drift, std (evidence weighted by dt_s / 1 s)
       change_var_tau_s: 100.0 # change detection: running mean square of the residual, time constant, s
       change_keep_s: 5.0      # on a detected change, drop training rows older than this, s (the window re-opens)
 

@@ -169,6 +169,26 @@ def test_change_detector_quiet_on_noise_fires_on_a_step_and_is_off_at_zero() -> 
     assert not any(off.update(10.0, 1.0) for _ in range(100)) and off.var is None
 
 
+def test_change_detector_evidence_accumulates_per_second_at_every_period() -> None:
+    from hrsg_pinn.residual import ChangeDetector
+
+    fired_s = {}
+    for dt in (0.5, 1.0, 2.0, 5.0, 10.0):
+        rng = np.random.default_rng(11)
+        det = ChangeDetector(40.0, 1.0, 100.0)
+        n_quiet = round(20000 / dt)
+        assert not any(det.update(float(r), dt) for r in rng.normal(size=n_quiet)), dt
+        hits = [k for k in range(round(200 / dt)) if det.update(6.0 + float(rng.normal()), dt)]
+        assert hits, dt
+        fired_s[dt] = (hits[0] + 1) * dt
+    # the same time to detection at every period up to 2 s (the running variance takes in the
+    # step while it accumulates), and within two samples of it at 5 and 10 s (one row every
+    # 5-10 s); counted per row, 0.5 s would fire in half the time of 1 s
+    fine = [fired_s[dt] for dt in (0.5, 1.0, 2.0)]
+    assert max(fine) - min(fine) <= 1.0, fired_s
+    assert all(abs(fired_s[dt] - fine[1]) <= 2 * dt for dt in (5.0, 10.0)), fired_s
+
+
 def _pinn_run(change_threshold: float, phi_fn, n: int, seed: int):
     import dataclasses as dc
 

@@ -79,8 +79,9 @@ class DefaultPinnParams:
                                     1.0, 1e6)
     change_threshold: float = param("change detection (hrsg_pinn.residual.ChangeDetector): "
                                     "CUSUM threshold on the newest row's normalised residual, "
-                                    "standard deviations (0 = off)", 0.0, 1e4)
-    change_drift: float = param("change detection: CUSUM drift per row, standard deviations",
+                                    "each row weighted by dt_s / 1 s, standard deviations x "
+                                    "seconds (0 = off)", 0.0, 1e4)
+    change_drift: float = param("change detection: CUSUM drift, standard deviations",
                                 0.0, 100.0)
     change_var_tau_s: float = param("change detection: time constant of the residual's running "
                                     "mean square, s", 1.0, 1e5)

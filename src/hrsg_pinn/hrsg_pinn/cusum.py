@@ -1,8 +1,9 @@
 """Two-sided CUSUM change test on standardised values (shared by the PINN and the diagnosis).
 
-``step(z)``: ``g+ = max(0, g+ + z - drift)``, ``g- = max(0, g- - z - drift)``; when either passes
-``threshold`` both restart at 0, :attr:`n_changes` counts it and True is returned. ``z``, drift
-and threshold in standard deviations of what the caller standardised.
+``step(z, weight)``: ``g+ = max(0, g+ + weight (z - drift))``, ``g- = max(0, g- + weight (-z -
+drift))``; when either passes ``threshold`` both restart at 0, :attr:`n_changes` counts it and
+True is returned. ``z`` and drift in standard deviations of what the caller standardised,
+threshold in standard deviations times the unit of ``weight`` (1 by default: per value).
 """
 from __future__ import annotations
 
@@ -15,10 +16,10 @@ class Cusum:
         self.g_pos = self.g_neg = 0.0
         self.n_changes = 0
 
-    def step(self, z: float) -> bool:
-        """Feed one standardised value; True when a change is declared."""
-        self.g_pos = max(0.0, self.g_pos + z - self.drift)
-        self.g_neg = max(0.0, self.g_neg - z - self.drift)
+    def step(self, z: float, weight: float = 1.0) -> bool:
+        """Feed one standardised value with ``weight`` (>= 0); True when a change is declared."""
+        self.g_pos = max(0.0, self.g_pos + weight * (z - self.drift))
+        self.g_neg = max(0.0, self.g_neg + weight * (-z - self.drift))
         if self.g_pos > self.threshold or self.g_neg > self.threshold:
             self.g_pos = self.g_neg = 0.0
             self.n_changes += 1

@@ -161,15 +161,21 @@ class MeasuredResidual:
         self._last = None if last is None else (float(last[0]), float(last[1]))  # type: ignore[index]
 
 
+#: Time unit of the change detector's CUSUM weight (its threshold is in std x this), s.
+CUSUM_UNIT_S = 1.0
+
+
 class ChangeDetector:
     """Two-sided CUSUM on a residual normalised by its running mean square (change detection).
 
     ``update(r, dt_s)``: for the first ``var_tau_s`` of residuals var is their mean square and
     nothing is judged; after that ``z = r / sqrt(var)`` goes to a :class:`hrsg_pinn.cusum.Cusum`
-    (drift, threshold); on a change True is returned (the caller re-opens its window);
-    otherwise ``var += alpha (r^2 - var)``,
+    (drift, threshold) with weight ``dt_s / 1 s``; on a change True is returned (the caller
+    re-opens its window); otherwise ``var += alpha (r^2 - var)``,
     ``alpha = 1 - exp(-dt_s / var_tau_s)``. ``threshold`` 0: off (always False, no state).
-    Units: r and var in the residual's units; threshold and drift in standard deviations.
+    Units: r and var in the residual's units; drift in standard deviations, threshold in
+    standard deviations x seconds (the rows are correlated over the filter window, so evidence
+    accumulates per second, not per row: the same threshold holds at every sample period).
     """
 
     def __init__(self, threshold: float, drift: float, var_tau_s: float) -> None:
@@ -189,7 +195,7 @@ class ChangeDetector:
             return False
         assert self.var is not None
         z = r / math.sqrt(self.var) if self.var > 0.0 else 0.0
-        if self.cusum.step(z):
+        if self.cusum.step(z, dt_s / CUSUM_UNIT_S):
             return True
         self.var += (1.0 - math.exp(-dt_s / self.var_tau_s)) * (r * r - self.var)
         return False
