@@ -4,7 +4,9 @@ Writes into the output directory (default docs/results):
 
 * ``results.md`` — "synthetic data" header, the full metrics table, a paper-vs-default
   side-by-side of the SMC, and the check of the issue's targets (met / not met, with numbers);
-  then the controllers and the fault estimators side by side (:mod:`hrsg_bringup.report_peers`);
+  then the controllers and the fault estimators side by side (:mod:`hrsg_bringup.report_peers`)
+  and, per faulty scenario, the default against pi-ff, pi-ff-ftc and the oracle at every sample
+  period (:mod:`hrsg_bringup.report_dt`);
 * ``results.json`` — every run's metrics document (as in ``hrsg sim``'s metrics.json);
 * ``figures/*.png`` — the six paper figures for the default scenario (SMC default vs PID),
   only when the default scenario is among the scenarios run, and the valve-duty trade-off
@@ -45,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from hrsg_bringup.compare import format_metric
-from hrsg_bringup.report_dt import sample_period_section
+from hrsg_bringup.report_dt import compute_periods, period_scenarios, sample_period_section
 from hrsg_bringup.report_peers import compute_peers, fault_kind, render_peers
 from hrsg_bringup.report_valve import FIGURE as VALVE_FIGURE
 from hrsg_bringup.report_valve import plot_tradeoff, valve_section
@@ -292,7 +294,9 @@ def compute_report(*, scenarios: Sequence[str] | None = None,
                    progress: Any = None) -> dict[str, Any]:
     """Run the grid (nothing written). Returns ``{"docs": {(scenario, controller, formulation):
     doc}, "wall_s", "facts", "failed": [runs that raised, with type/message/traceback],
-    "plots_for": the scenario of the figures or None, "traces": {controller: trace}}``.
+    "plots_for": the scenario of the figures or None, "traces": {controller: trace},
+    "peers": the estimator grid, "periods": the per-period grid (:mod:`hrsg_bringup.report_dt`)
+    or None}``.
     ConfigError for an unknown or invalid scenario before anything runs."""
     t0 = time.perf_counter()
     names = list(scenarios) if scenarios is not None else report_scenarios()
@@ -325,9 +329,14 @@ def compute_report(*, scenarios: Sequence[str] | None = None,
             for r in ok}
     traces = {(r["doc"]["controller"]): r["trace"] for r in ok if r["trace"] is not None}
     peers = compute_peers(names, workers, progress) if "smc" in controllers else None
+    periods = None
+    if "smc" in controllers:
+        kinds = {n: fault_kind(n) for n in names}
+        periods = compute_periods(period_scenarios(kinds, {n: facts[n]["duration_s"]
+                                                           for n in names}), workers, progress)
     return {"docs": docs, "wall_s": time.perf_counter() - t0, "facts": facts, "failed": failed,
             "plots_for": plots_for if "smc" in traces else None, "traces": traces,
-            "peers": peers}
+            "peers": peers, "periods": periods}
 
 
 def write_report(res: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
@@ -361,7 +370,7 @@ def write_report(res: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
         default_scenario=plots_for or "", failed=res["failed"])
         + render_peers(docs, res.get("peers"), scen, kinds)
         + valve_section(docs, scen, kinds, VALVE_FIGURE if valve_fig is not None else None)
-        + sample_period_section(res["facts"]))
+        + sample_period_section(res.get("periods"), kinds))
     return paths + ([valve_fig] if valve_fig is not None else [])
 
 

@@ -1,53 +1,189 @@
-"""``hrsg report`` section: phi_hat RMSE of SMC + PINN against the sample period (synthetic).
+"""``hrsg report`` section: the controllers after faults at every sample period (synthetic).
 
-:func:`phi_rmse_by_period` runs the in-process closed loop (``smc``, formulation ``default``) on
-one scenario at each sample period of :data:`PERIODS_S` (all within
-:data:`hrsg_core.config.SAMPLE_PERIOD_RANGE_S`); :func:`sample_period_section` renders the
-markdown table, or ``""`` when the report's grid does not include that scenario.
+:func:`compute_periods` runs the in-process closed loop (formulation ``default``) of each of
+:data:`DT_CONTROLLERS` on every faulty scenario of the report (:func:`period_scenarios`) at
+each sample period of :data:`PERIODS_S` (all within
+:data:`hrsg_core.config.SAMPLE_PERIOD_RANGE_S`; the scenario's ``dt_s`` overridden), spread over
+the Dask engine of ``hrsg sweep``. :func:`period_targets` judges, at every period: ``smc`` IAE
+<= 0.8 x ``pi-ff`` on every faulty scenario and <= 2.5 x ``smc-oracle`` after an abrupt fault.
+:func:`sample_period_section` renders one table per scenario and the target lines, or ``""``
+when no scenario qualifies.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from hrsg_bringup.compare import format_metric
 from hrsg_core.config import SAMPLE_PERIOD_RANGE_S
 from hrsg_core.metrics import DATA_LABEL
-from hrsg_harness.closed_loop import run_closed_loop
+from hrsg_core.names import (
+    CONTROLLER_ORACLE,
+    CONTROLLER_PI_FF,
+    CONTROLLER_PI_FF_FTC,
+    CONTROLLER_SMC,
+)
 from hrsg_plant_sim.scenario import load_scenario
 
-#: The scenario of the table (an abrupt fault: the estimator must converge, then hold).
-SCENARIO = "abrupt_571"
-#: Sample periods of the table, s.
+#: Sample periods of the tables, s.
 PERIODS_S: tuple[float, ...] = (0.5, 1.0, 2.0, 5.0, 10.0)
-_KEYS = ("phi_rmse", "phi_converge_s", "iae_c_s", "max_abs_err_c")
+#: Controllers of the tables: the default, its fair peers and the oracle-phi SMC.
+DT_CONTROLLERS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_PI_FF, CONTROLLER_PI_FF_FTC,
+                                   CONTROLLER_ORACLE)
+#: Scenarios longer than this are left out (at 0.5 s a 4-day run is 691 200 samples), s.
+MAX_DURATION_S = 4.0 * 3600.0
+#: Target ratios: smc IAE against pi-ff (every faulty scenario), against smc-oracle (abrupt).
+PI_FF_LIMIT = 0.8
+ORACLE_LIMIT_ABRUPT = 2.5
+_KEYS = ("iae_c_s", "max_abs_err_c", "valve_travel_kg_s", "valve_reversals_per_h", "phi_rmse",
+         "phi_converge_s")
 
 
-def phi_rmse_by_period(scenario: str = SCENARIO,
-                       periods_s: Sequence[float] = PERIODS_S) -> list[dict[str, Any]]:
-    """One row per period: ``{"dt_s", "phi_rmse", "phi_converge_s", "iae_c_s",
-    "max_abs_err_c"}`` of ``smc`` / ``default`` on ``scenario`` with ``dt_s`` overridden.
-    Raises ConfigError for a period outside SAMPLE_PERIOD_RANGE_S."""
-    rows = []
+@dataclass(frozen=True)
+class PeriodJob:
+    scenario: str
+    controller: str
+    dt_s: float
+
+
+def run_period_job(job: PeriodJob) -> dict[str, Any]:
+    """One run (in a worker): ``{"job", "row": {key: value of _KEYS}, "error"}``; on any
+    exception ``row`` None and ``error`` ``{"type", "message"}``."""
+    from hrsg_harness.closed_loop import run_closed_loop
+
+    try:
+        sc = load_scenario(job.scenario, [f"dt_s={job.dt_s}"])
+        m = run_closed_loop(sc, job.controller, "default").metrics
+        row = {k: m.get(k) for k in _KEYS}
+    except Exception as exc:  # one failed run is reported, never stops the table
+        return {"job": job, "row": None, "error": {"type": type(exc).__name__,
+                                                   "message": str(exc)}}
+    return {"job": job, "row": row, "error": None}
+
+
+def period_scenarios(kinds: Mapping[str, str],
+                     durations_s: Mapping[str, float]) -> list[str]:
+    """The scenarios of the tables: a fault (``kinds[sc] != "none"``, see
+    :func:`hrsg_bringup.report_peers.fault_kind`) and at most :data:`MAX_DURATION_S` long."""
+    return [sc for sc, k in kinds.items()
+            if k != "none" and float(durations_s[sc]) <= MAX_DURATION_S]
+
+
+def compute_periods(scenarios: Sequence[str], workers: int,
+                    progress: Callable[[str], None] | None = None,
+                    periods_s: Sequence[float] = PERIODS_S,
+                    controllers: Sequence[str] = DT_CONTROLLERS) -> dict[str, Any]:
+    """Run the grid: ``{"rows": {(scenario, controller, dt_s): row}, "failed": [...]}``.
+    Raises ConfigError for a period outside SAMPLE_PERIOD_RANGE_S before anything runs."""
+    from hrsg_core.config import ConfigError
+    from hrsg_sweep.engine import Engine
+
+    lo, hi = SAMPLE_PERIOD_RANGE_S
     for dt in periods_s:
-        metrics = run_closed_loop(load_scenario(scenario, [f"dt_s={dt}"]), "smc").metrics
-        rows.append({"dt_s": float(dt), **{k: metrics.get(k) for k in _KEYS}})
-    return rows
+        if not lo <= float(dt) <= hi:
+            raise ConfigError("(report)", "dt_s", f"{dt} is outside [{lo}, {hi}] s")
+    jobs = [PeriodJob(s, c, float(dt)) for s in scenarios for dt in periods_s
+            for c in controllers]
+    # longest runs (most samples) first so the workers finish together
+    n = {s: load_scenario(s).duration_s for s in scenarios}
+    jobs.sort(key=lambda j: -n[j.scenario] / j.dt_s)
+    rows: dict[tuple[str, str, float], dict[str, Any]] = {}
+    failed: list[dict[str, Any]] = []
+    if not jobs:
+        return {"rows": rows, "failed": failed}
+    with Engine(workers=max(1, min(workers, len(jobs)))) as engine:
+        for i, (job, r, lost) in enumerate(engine.map_unordered(run_period_job, jobs,
+                                                                prefix="periods"), 1):
+            if lost is not None or r["error"] is not None:
+                err = r["error"] if lost is None else {"type": "TaskLost", "message": lost}
+                failed.append({"scenario": job.scenario, "controller": job.controller,
+                               "dt_s": job.dt_s, **err})
+            else:
+                rows[(job.scenario, job.controller, job.dt_s)] = r["row"]
+            if progress is not None:
+                progress(f"[periods {i}/{len(jobs)}] {job.scenario} {job.controller} "
+                         f"dt {job.dt_s:g} s")
+    return {"rows": rows, "failed": failed}
 
 
-def sample_period_section(scenarios: Mapping[str, Any] | Sequence[str]) -> str:
-    """The markdown section (leading blank line), or "" if :data:`SCENARIO` is not among
-    ``scenarios`` (the report grid's scenario names)."""
-    if SCENARIO not in scenarios:
+def _ratio(a: Any, b: Any) -> float:
+    if a is None or b is None:
+        return math.nan
+    return float(a) / float(b) if float(b) > 0.0 else math.inf
+
+
+def period_targets(rows: Mapping[tuple[str, str, float], Mapping[str, Any]],
+                   kinds: Mapping[str, str]) -> list[tuple[str, str, str, str]]:
+    """Rows ``(target, scenario, measured at each period, met / **not met**)``: met only when
+    the ratio holds at every period that ran."""
+    out: list[tuple[str, str, str, str]] = []
+    periods = sorted({k[2] for k in rows})
+    for sc, kind in kinds.items():
+        checks = [(CONTROLLER_PI_FF, PI_FF_LIMIT)] if kind != "none" else []
+        if kind == "abrupt":
+            checks.append((CONTROLLER_ORACLE, ORACLE_LIMIT_ABRUPT))
+        for peer, limit in checks:
+            got = [(dt, _ratio(rows[(sc, CONTROLLER_SMC, dt)]["iae_c_s"],
+                               rows[(sc, peer, dt)]["iae_c_s"]))
+                   for dt in periods
+                   if (sc, CONTROLLER_SMC, dt) in rows and (sc, peer, dt) in rows]
+            if not got:
+                continue
+            ok = all(r <= limit for _, r in got)
+            out.append((f"smc IAE <= {limit:g} x {peer} at every dt", sc,
+                        ", ".join(f"{dt:g} s: x{r:.2f}" for dt, r in got),
+                        "met" if ok else "**not met**"))
+    return out
+
+
+def _f(v: Any, key: str, digits: int = 4) -> str:
+    return format_metric(key, v, none="—", digits=digits)
+
+
+def sample_period_section(periods: Mapping[str, Any] | None,
+                          kinds: Mapping[str, str]) -> str:
+    """The markdown section (leading blank line), or "" without rows."""
+    rows = (periods or {}).get("rows") or {}
+    if not rows:
         return ""
     lo, hi = SAMPLE_PERIOD_RANGE_S
-    out = ["", f"## Sample period: SMC + PINN on `{SCENARIO}` ({DATA_LABEL})", "",
-           f"Formulation `default`, every period in the supported range [{lo}, {hi}] s "
-           "(windows and filters are set in seconds; other periods are refused).", "",
-           "| dt_s, s | phi_hat RMSE | phi converged after, s | IAE, degC*s | max error, degC |",
-           "|---|---|---|---|---|"]
-    for r in phi_rmse_by_period():
-        out.append(f"| {r['dt_s']:g} | " + " | ".join(
-            format_metric(k, r[k], none="—", digits=4) for k in _KEYS) + " |")
-    out.append("")
+    scen = [sc for sc in kinds if any(k[0] == sc for k in rows)]
+    out = ["", f"## After faults, at every sample period ({DATA_LABEL})", "",
+           f"Formulation `default`; every faulty scenario of at most {MAX_DURATION_S / 3600:g} h "
+           f"at each period of the supported range [{lo}, {hi}] s (the scenario's dt_s "
+           "overridden; windows and filters are set in seconds). `smc` is the default (SMC + "
+           "the default estimator); ratios are smc's IAE over the peer's at the same period.", ""]
+    for sc in scen:
+        out += [f"### `{sc}` ({kinds[sc]} fault)", "",
+                "| dt_s, s | controller | IAE, degC*s | max error, degC | travel, kg/s | "
+                "reversals/h | phi_hat RMSE | phi converged after, s | smc IAE / this |",
+                "|---|---|---|---|---|---|---|---|---|"]
+        for dt in sorted({k[2] for k in rows if k[0] == sc}):
+            smc = rows.get((sc, CONTROLLER_SMC, dt))
+            for c in DT_CONTROLLERS:
+                r = rows.get((sc, c, dt))
+                if r is None:
+                    continue
+                rel = ("—" if c == CONTROLLER_SMC or smc is None
+                       else f"x{_ratio(smc['iae_c_s'], r['iae_c_s']):.2f}")
+                est = c in (CONTROLLER_SMC, CONTROLLER_PI_FF_FTC)
+                out.append(
+                    f"| {dt:g} | {c} | {_f(r['iae_c_s'], 'iae_c_s')} | "
+                    f"{_f(r['max_abs_err_c'], 'max_abs_err_c')} | "
+                    f"{_f(r['valve_travel_kg_s'], 'valve_travel_kg_s')} | "
+                    f"{_f(r['valve_reversals_per_h'], 'valve_reversals_per_h', 3)} | "
+                    f"{_f(r['phi_rmse'] if est else None, 'phi_rmse')} | "
+                    f"{_f(r['phi_converge_s'] if est else None, 'phi_converge_s')} | {rel} |")
+        out.append("")
+    checks = period_targets(rows, {sc: kinds[sc] for sc in scen})
+    if checks:
+        out += ["### Targets at every sample period", "",
+                "| target | scenario | measured | status |", "|---|---|---|---|"]
+        out += ["| " + " | ".join(c) + " |" for c in checks]
+        out.append("")
+    for f in (periods or {}).get("failed", []):
+        out.append(f"Run failed: {f['scenario']} {f['controller']} dt {f['dt_s']:g} s: "
+                   f"{f['type']}: {f['message']}\n")
     return "\n".join(out)
