@@ -22,6 +22,7 @@ from hrsg_bags.compare import compare_bags
 from hrsg_bringup.tools.make_bags import (
     BAG_TOPICS,
     EVENT_BAGS,
+    REGENERATION_REASON,
     SUMS_FILE,
     DeterministicCdr,
     SampleSignals,
@@ -145,6 +146,7 @@ def test_bag_contents_and_provenance(name: str) -> None:
     custom = meta["custom_data"]
     assert custom["hrsg_synthetic"] == "true" and "NOT plant data" in custom["hrsg_data"]
     assert custom["hrsg_scenario"] == name and custom["hrsg_controller"] == "smc"
+    assert custom["hrsg_reason"] == REGENERATION_REASON   # why they were last regenerated
     # no wall clock: every time is a sample time; no path of this machine anywhere
     assert meta["starting_time"]["nanoseconds_since_epoch"] == 0
     assert meta["duration"]["nanoseconds"] == int(round(n * sc.dt_s * 1e9))

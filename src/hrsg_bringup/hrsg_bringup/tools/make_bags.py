@@ -34,7 +34,8 @@ Bit-identical on regeneration
   through :func:`hrsg_bags.writer.write_bag` are not reproducible byte for byte. The messages
   themselves are built by :mod:`hrsg_ros.convert`, as the nodes build them.
 * ``custom_data`` holds only strings derived from the inputs: ``hrsg_synthetic: "true"``, the
-  scenario, controller, formulation, sample count and period, the generating command, and
+  scenario, controller, formulation, sample count and period, the generating command, why the
+  bags were last regenerated (``hrsg_reason``, :data:`REGENERATION_REASON`), and
   ``hrsg_inputs_sha256``, a hash of the PARSED inputs (scenario, plant model, node parameters;
   comments do not count) — no path, host, user or date. The MCAP header names the writer
   library with the ``mcap`` version (pinned in requirements.lock).
@@ -88,6 +89,11 @@ SUMS_FILE = "SHA256SUMS"
 CHUNK_SIZE_BYTES = 256 * 1024
 COMPRESSION = "lz4"
 GENERATOR = "python -m hrsg_bringup.tools.make_bags"
+#: Why the shipped bags were last regenerated (``custom_data`` ``hrsg_reason``): the behaviour
+#: change of the code or config/ that moved their numbers (docs/method-notes.md has the figures).
+REGENERATION_REASON = ("PINN change detector on by default (hrsg_pinn change_threshold 40 "
+                       "std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s "
+                       "with no detection on the healthy runs")
 DATA_LABEL = ("SYNTHETIC reconstruction of a Pareh-sar event by the hrsg-ftc simulator "
               "(config/scenarios); NOT plant data")
 
@@ -211,6 +217,7 @@ def bag_custom_data(run: RecordedRun) -> dict[str, str]:
         "hrsg_n_samples": str(sc.n_samples),
         "hrsg_dt_s": repr(float(sc.dt_s)),
         "hrsg_generator": f"{GENERATOR} --only {sc.name}",
+        "hrsg_reason": REGENERATION_REASON,
         "hrsg_inputs_sha256": run.inputs_sha256,
     }
 
