@@ -161,5 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only abrupt_571
-    hrsg_inputs_sha256: 4889386b8bd649293b730a0d1a9f7c43004b8493c1f86fea7a358f9c45cb9fca
+    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
+      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
+      detection on the healthy runs'
+    hrsg_inputs_sha256: 41ca7a897c2512ec6423b135371e610f9616855bceb374986e5371d257932ff8
   ros_distro: jazzy

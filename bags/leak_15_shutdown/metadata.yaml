@@ -161,5 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
-    hrsg_inputs_sha256: 2865f27171a1b8968ec8136e2f7451b55d2838e3c6bdac6eb26a4cc737eb7e63
+    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
+      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
+      detection on the healthy runs'
+    hrsg_inputs_sha256: 670792abfae081c99d0c8705cf69c371d53de9d4beb3288fd5bede924d883219
   ros_distro: jazzy

@@ -161,5 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_inputs_sha256: 095fe033f275fc54868b22bb99e47f92a159467632de0c71362f60145c3f9e59
+    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
+      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
+      detection on the healthy runs'
+    hrsg_inputs_sha256: e1d2b8e833dbb38cd09d59b980f7c4ccf7a2b38a804ca6f0a4fe6a0f20b560f0
   ros_distro: jazzy
