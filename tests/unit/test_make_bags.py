@@ -24,6 +24,7 @@ from hrsg_bags.reader import read_bag_mcap, readers_agree, ros_message_to_dict
 from hrsg_bringup.tools.make_bags import (
     BAG_TOPICS,
     EVENT_BAGS,
+    REGENERATION_REASON,
     SUMS_FILE,
     DeterministicCdr,
     SampleSignals,
@@ -147,6 +148,7 @@ def test_bag_contents_and_provenance(name: str) -> None:
     custom = meta["custom_data"]
     assert custom["hrsg_synthetic"] == "true" and "NOT plant data" in custom["hrsg_data"]
     assert custom["hrsg_scenario"] == name and custom["hrsg_controller"] == "smc"
+    assert custom["hrsg_reason"] == REGENERATION_REASON   # why they were last regenerated
     # no wall clock: every time is a sample time; no path of this machine anywhere
     assert meta["starting_time"]["nanoseconds_since_epoch"] == 0
     assert meta["duration"]["nanoseconds"] == int(round(n * sc.dt_s * 1e9))
