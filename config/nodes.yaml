@@ -65,7 +65,7 @@ hrsg_pinn:
 
 hrsg_controller:
   ros__parameters:
-    formulation: default      # SMC law: paper (eq. 7 as printed) | default (integral term, SMO x1, lead)
+    formulation: default      # SMC law: paper (eq. 7 as printed) | default (integral term, SMO x1, valve-friendly shaping)
     apply_rate_limit: true    # limit commands to the valve stroke rate of config/plant.yaml
     smc:
       paper:                  # eq. 7 as printed, on the measured x1
@@ -73,21 +73,22 @@ hrsg_controller:
         delta_c: 2.0          # boundary layer delta, degC (steady offset delta*v/k = 1 degC at 2 kg/s)
         eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
       default:
-        k_kg_s: 4.0           # gain k of the one-sided switching term, kg/s
-        delta_c: 8.0          # boundary layer, degC: k/delta = 0.5 kg/s per degC on the SMO-filtered x1
+        k_kg_s: 4.0           # gain k of the boundary-layer (switching) term, kg/s
+        delta_c: 16.0         # boundary layer, degC: k/delta = 0.25 kg/s per degC on the filtered x1_hat
         eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
-        ki_kg_s2_per_c: 0.006 # integral correction of the equivalent control, kg/s per degC per s
+        ki_kg_s2_per_c: 0.0015  # integral correction of the equivalent control, kg/s per degC per s
         tau_s_s: 0.0          # lead of the sliding surface s = e + tau_s dx1_hat/dt, s (0: none; 20-40 s measured worse)
         model_feedforward: true   # add the model equivalent control (steady spray eq. 2 needs at the setpoint)
         x1_source: estimate   # estimate (SMO x1_hat) | measurement
-        x1_filter_tau_s: 0.0  # first-order filter on x1_hat, s (0: none; docs/method-notes.md "Valve duty")
-        gap_c: 0.0            # least gap of the switching term: it acts on s - gap only, degC
+        x1_filter_tau_s: 10.0 # first-order filter on x1_hat, s (0: none; docs/method-notes.md "Valve duty")
+        gap_c: 0.02           # least gap of the boundary-layer term: it acts on s -+ gap only, degC
         feedforward_tau_s: 0.0    # first-order filter on the model feedforward, s (0: none)
-        feedforward_band_kg_s: 0.0    # play operator on the feedforward, kg/s (0: none)
-        gap_noise_ratio: 0.0  # gap = max(gap_c, ratio x running RMS of the SMO error e1)
+        feedforward_band_kg_s: 0.01   # play operator on the feedforward, kg/s (0: none)
+        gap_noise_ratio: 0.3  # gap = max(gap_c, ratio x running RMS of the SMO error e1)
         noise_tau_s: 600.0    # time constant of that running RMS, s
-        phi_band: 0.0         # play operator on the phi_hat the law divides by (0: none)
+        phi_band: 0.005       # play operator on the phi_hat the law divides by (0: none)
         integral_gap_c: 0.0   # gap action on the integral: z integrates e outside +-gap only, degC
+        cold_ratio: 1.0       # boundary-layer gain below / above the setpoint (0: one-sided; below, it only takes spray away)
     pid:                      # the plant's PID, paper section 5: Kp = 1.5, Ki = 96, Kd = 0
       kp_pct_per_c: 1.5       # Kp, % of valve range per degC
       ti_s: 96.0              # the printed 96 read as integral (reset) time Ti, s
@@ -97,10 +98,10 @@ hrsg_controller:
     pi:                       # tuned PI: SIMC rules on the identified nominal model
       tau_c_s: 20.0           # SIMC closed-loop time constant tau_c, s
       identification_step_kg_s: 0.4   # spray step of the step-response identification (5 % of range), kg/s
-      filter_tau_s: 0.0       # filter on the measured x1, s
+      filter_tau_s: 10.0      # filter on the measured x1, s
       x1_source: measurement  # measurement | estimate
     pi_ff:                    # pi-ff / pi-ff-ftc: the tuned PI (pi section) + model feedforward
       eps: 0.01               # pi-ff-ftc: epsilon in u = v / (1 - phi_hat + eps)
       feedforward_tau_s: 0.0  # first-order filter on the model feedforward, s (0: none)
-      feedforward_band_kg_s: 0.0  # play operator on the feedforward, kg/s (0: none)
-      gap_c: 0.0              # gap action: the PI acts on the error outside +-gap only, degC
+      feedforward_band_kg_s: 0.01 # play operator on the feedforward, kg/s (0: none)
+      gap_c: 0.02             # gap action: the PI acts on the error outside +-gap only, degC

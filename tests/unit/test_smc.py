@@ -89,13 +89,25 @@ def test_variants_oracle_nofault_and_fault_estimate_input() -> None:
     assert b.u_kg_s == pytest.approx(a.u_kg_s * (1 + PAPER.eps) / (0.5 + PAPER.eps))
 
 
-def test_default_rule_r1_switching_term_zero_for_nonpositive_s() -> None:
-    ctrl = OneSidedSmc("smc", "default", PAPER, DEFAULT, MC.params,
-                       make_controller("smc", "default", no_rate_limit(), MC).output)
-    ctrl.reset(0.0)
+@pytest.mark.parametrize("cold_ratio", [0.0, DEFAULT.cold_ratio])
+def test_default_rule_r1_switching_term_never_adds_spray_for_nonpositive_s(
+        cold_ratio: float) -> None:
+    """R1: for s <= 0 the boundary-layer term is <= 0 (it only takes spray away); with
+    ``cold_ratio`` = 0 it is exactly 0 (the one-sided switching term of eq. 7), with the shipped
+    ratio it is the mirror image of the term above the setpoint, outside the gap."""
+    cfg = dataclasses.replace(DEFAULT, cold_ratio=cold_ratio, x1_filter_tau_s=0.0)
     for x1 in (REF - 3.0, REF - 0.01, REF):
+        ctrl = OneSidedSmc("smc", "default", PAPER, cfg, MC.params,
+                           make_controller("smc", "default", no_rate_limit(), MC).output)
+        ctrl.reset(0.0)
         ctrl.step(meas(x1), est(x1), 0.2, REF)
-        assert ctrl.last_s_c <= 0.0 and ctrl.last_v_sw_kg_s == 0.0
+        s = x1 - REF
+        assert ctrl.last_s_c == pytest.approx(s) and ctrl.last_v_sw_kg_s <= 0.0
+        want = (cfg.k_kg_s * cold_ratio * max(-1.0, (s + cfg.gap_c) / cfg.delta_c)
+                if s < -cfg.gap_c else 0.0)
+        assert ctrl.last_v_sw_kg_s == pytest.approx(want, abs=1e-12)
+    if cold_ratio > 0.0:
+        assert want == 0.0 and DEFAULT.gap_c > 0.0     # inside the gap: no action either way
 
 
 def test_default_rule_r2_held_spray_closes_when_below_reference() -> None:
@@ -109,7 +121,9 @@ def test_default_rule_r2_held_spray_closes_when_below_reference() -> None:
         cmd = ctrl.step(meas(REF - e0, u_prev=u[-1] if u else 3.0, k=k), est(REF - e0), 0.0, REF)
         u.append(cmd.u_kg_s)
     u = np.array(u)
-    assert u[0] == pytest.approx(3.0)
+    # the first sample: the held spray less the boundary-layer term below the setpoint
+    v_sw0 = -DEFAULT.k_kg_s * DEFAULT.cold_ratio * min(1.0, (e0 - DEFAULT.gap_c) / DEFAULT.delta_c)
+    assert u[0] == pytest.approx((z0 + v_sw0) / (1.0 + DEFAULT.eps))
     assert np.all(np.diff(u) <= 1e-12)                      # never opens while below ref
     assert u[int(math.ceil(t_close)) + 1] == 0.0
     assert u[int(0.5 * t_close)] > 0.0                       # it is the integral that closes it
@@ -153,8 +167,9 @@ def test_paper_has_steady_offset_default_does_not() -> None:
     assert err_p[-1] > 0.5
     err_d, _ = closed_loop("smc-oracle", "default", phi, noise=0.0)
     assert abs(err_d[-1]) < 0.05
-    err_n, _ = closed_loop("smc-oracle", "default", phi, n=700, noise=0.1, seed=3)
-    assert abs(float(np.mean(err_n[400:]))) < 0.1
+    # the integral (ki 0.0015 kg/s per degC per s) settles the noisy start within ~800 s
+    err_n, _ = closed_loop("smc-oracle", "default", phi, n=1500, noise=0.1, seed=3)
+    assert abs(float(np.mean(err_n[1000:]))) < 0.1
 
 
 def test_default_moves_the_valve_less_than_paper_under_noise() -> None:

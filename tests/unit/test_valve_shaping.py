@@ -1,18 +1,19 @@
 """Valve-friendly shaping of the default SMC and pi-ff (gap, feedforward play, PV filter) and
-the study's stiction model (hrsg_controller.base, smc, pi_ff; hrsg_bringup.tools.valve_study)."""
+the study's stiction cases (hrsg_controller.base, smc, pi_ff; hrsg_bringup.tools.valve_study)."""
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from hrsg_bringup.tools.valve_study import SJStiction
+from hrsg_bringup.tools import valve_study
 from hrsg_controller.factory import load_controller_params, make_controller
 from hrsg_core import shaping
 from hrsg_core.config import ConfigError
 from hrsg_core.params import flatten
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
 from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import load_scenario
 
 CFG = load_model_config()
 NOM = CFG.nominal
@@ -33,17 +34,18 @@ def test_gap_play_and_lowpass_by_hand() -> None:
     assert shaping.lowpass(0.0, 1.0, 1.0, 0.0) == 1.0
 
 
-def test_sj_stiction_sticks_slips_and_jumps_by_hand() -> None:
-    v = SJStiction(1.0, 0.5, 100.0)           # S = 1, J = 0.5 kg/s on a 100 kg/s range
-    xs = [10.0, 10.25, 10.5, 10.75, 11.0, 11.25, 11.5,          # up: slips after S
-          11.25, 11.0, 10.75, 10.5, 10.25,                       # reversal: sticks for S
-          10.25, 10.0, 9.75, 9.5]                                # stop, on down: sticks for J
-    ys = [v.step(x) for x in xs]
-    assert ys == [10.0, 10.0, 10.0, 10.0, 10.0, 11.0, 11.25,
-                  11.25, 11.25, 11.25, 11.25, 10.5,
-                  10.5, 10.5, 10.5, 9.75]
-    with pytest.raises(ValueError, match="0 <= J <= S"):
-        SJStiction(1.0, 2.0, 8.0)
+def test_study_stiction_cases_use_the_plant_actuator_keys() -> None:
+    """The study's sticky valve is the simulator's own (scenario keys), nothing patched in."""
+    cases = [c for c in valve_study.CASES if "stiction" in c.name]
+    assert cases
+    for case in cases:
+        sc = load_scenario(case.scenario, list(case.sets))
+        assert (sc.actuator.stiction_s_pct, sc.actuator.stiction_j_pct) == (1.0, 0.5), case.name
+    ideal = next(c for c in valve_study.CASES if c.name == "healthy")
+    assert load_scenario(ideal.scenario, list(ideal.sets)).actuator.ideal
+    assert valve_study.stiction_sets(2.0, 1.0) == ("actuator.stiction_s_pct=2.0",
+                                                   "actuator.stiction_j_pct=1.0")
+    assert not hasattr(valve_study, "install_stiction")
 
 
 def _params(**over: float) -> dict:
@@ -107,6 +109,22 @@ def test_smc_switching_and_pi_ff_stay_quiet_inside_the_gap() -> None:
 def test_new_keys_are_range_checked() -> None:
     for key, bad in (("smc.default.gap_c", -0.1), ("smc.default.x1_filter_tau_s", -1.0),
                      ("smc.default.feedforward_band_kg_s", 2.0), ("pi_ff.gap_c", 11.0),
-                     ("pi_ff.feedforward_tau_s", -1.0)):
+                     ("pi_ff.feedforward_tau_s", -1.0), ("smc.default.cold_ratio", 1.5),
+                     ("smc.default.cold_ratio", -0.1)):
         with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
             make_controller("smc", "default", _params(**{key: bad}), CFG)
+
+
+def test_the_factory_builds_the_oracle_without_the_phi_play_operator() -> None:
+    """``smc-oracle`` divides by the true phi: no play operator holds it back."""
+    params = _params(**{"smc.default.phi_band": 0.05})
+    smc = make_controller("smc", "default", params, CFG)
+    oracle = make_controller("smc-oracle", "default", params, CFG)
+    assert smc.default.phi_band == 0.05 and oracle.default.phi_band == 0.0
+    ref = CFG.setpoint_c
+    for ctrl in (smc, oracle):
+        ctrl.reset()
+        ctrl.step(_meas(0, ref, 2.0), _est(0, ref), 0.0, ref)
+        ctrl.step(_meas(1, ref, 2.0), _est(1, ref), 0.04, ref)
+    assert smc.step(_meas(2, ref, 2.0), _est(2, ref), 0.04, ref).phi_hat_used == 0.0
+    assert oracle.step(_meas(2, ref, 2.0), _est(2, ref), 0.04, ref).phi_hat_used == 0.04

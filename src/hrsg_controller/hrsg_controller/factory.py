@@ -5,13 +5,15 @@ phi), ``smc-nofault`` (phi_hat forced to 0), ``pid`` (the paper's PID, section 5
 SIMC-tuned PI), ``pi-ff`` / ``pi-ff-ftc`` (that PI plus the model feedforward, without / with
 fault compensation: hrsg_controller.pi_ff). ``formulation`` (``paper`` | ``default``) selects
 eq. 7 as printed or our default SMC law (hrsg_controller.smc); the baselines have one law each
-and ignore it.
+and ignore it. ``smc-oracle`` is built with ``phi_band`` = 0: its phi is the truth, with no
+estimate jitter to hold back.
 
 Every controller has ``step(meas, est, phi_hat, x1_ref_c) -> ValveCommand`` and
 ``reset(u_init_kg_s=0.0)`` (hrsg_controller.base.Controller).
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +25,7 @@ from hrsg_controller.pid import PID_SPECS, make_pi, make_pid, pid_configs_from_p
 from hrsg_controller.smc import SMC_SPECS, VARIANTS, OneSidedSmc, smc_configs_from_params
 from hrsg_core.config import ConfigError
 from hrsg_core.names import (
+    CONTROLLER_ORACLE,
     CONTROLLER_PI_FF,
     CONTROLLER_PI_FF_FTC,
     CONTROLLER_PID,
@@ -89,6 +92,8 @@ def make_controller(name: str, formulation: str, params: Mapping[str, Any] | Non
     rate = bool(flat["apply_rate_limit"])
     if name in VARIANTS:
         paper, default = smc_configs_from_params(flat, file, NODE_NAME)
+        if name == CONTROLLER_ORACLE:         # the true phi: nothing to hold back
+            default = dataclasses.replace(default, phi_band=0.0)
         return OneSidedSmc(name, formulation, paper, default,
                            model if model is not None else model_cfg.params,
                            ValveOutput(model_cfg.valve, rate))

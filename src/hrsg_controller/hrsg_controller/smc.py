@@ -29,8 +29,8 @@ mode control is normally built (u = u_eq + u_sw) plus what a control engineer ad
            setpoint under the measured d1..d5, d7; ``model_feedforward``; 0 if disabled)
     v_eq = max(0, v_ff + z)                                (equivalent control, effective kg/s)
     u    = (v_eq + v_sw) / (1 - phih + eps),  clamp to [0, u_max], valve rate limit
-           (phih: phi_hat through a play operator of half-width ``phi_band``; not for
-           ``smc-oracle``, whose phi is the truth)
+           (phih: phi_hat through a play operator of half-width ``phi_band``; the factory
+           builds ``smc-oracle``, whose phi is the truth, with phi_band = 0)
     z   <- z + ki dt gap(e, integral_gap_c)    (integral correction of the equivalent control
            for model mismatch and unmeasured disturbances), with conditional anti-windup:
            frozen while the output is at its upper limit (or rate-limited upward) and e > 0, or
@@ -73,7 +73,7 @@ from hrsg_controller.base import (
     phi_of,
     x1_for_control,
 )
-from hrsg_core.names import CONTROLLER_NOFAULT, CONTROLLER_ORACLE, FORMULATIONS, SMC_VARIANTS
+from hrsg_core.names import CONTROLLER_NOFAULT, FORMULATIONS, SMC_VARIANTS
 from hrsg_core.schema import ParamSpec, from_params, param, specs
 from hrsg_core.shaping import gap, lowpass, play
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
@@ -125,6 +125,9 @@ class SmcDefaultConfig:
                             "(0: none)", 0.0, 0.1)
     integral_gap_c: float = param("gap action on the integral correction: z integrates e "
                                   "outside +-gap only, degC", 0.0, 10.0)
+    cold_ratio: float = param("gain of the boundary-layer term below the setpoint relative to "
+                              "above it: for s < -gap it is k cold_ratio max(-1, (s + gap) / "
+                              "delta) <= 0, it only takes spray away (0: one-sided)", 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -185,7 +188,7 @@ class OneSidedSmc:
         if self.name == CONTROLLER_NOFAULT:
             return 0.0
         phi = _clip_phi(phi_hat, self._phi_used)
-        if self.formulation == "default" and self._started and self.name != CONTROLLER_ORACLE:
+        if self.formulation == "default" and self._started:
             phi = play(phi, self._phi_used, self.default.phi_band)
         self._phi_used = phi
         return self._phi_used
@@ -237,7 +240,12 @@ class OneSidedSmc:
             r = x1_rate_c_s(self.model, est.x1_hat_c, est.x2_hat_c, meas.d)
             rate = r if math.isfinite(r) else 0.0
         s = e + c.tau_s_s * rate
-        v_sw = c.k_kg_s * min(1.0, (s - gap_c) / c.delta_c) if s > gap_c else 0.0
+        if s > gap_c:
+            v_sw = c.k_kg_s * min(1.0, (s - gap_c) / c.delta_c)
+        elif s < -gap_c and c.cold_ratio > 0.0:
+            v_sw = c.k_kg_s * c.cold_ratio * max(-1.0, (s + gap_c) / c.delta_c)
+        else:
+            v_sw = 0.0
         v_ff = self._ff.step(self._feedforward(x1_ref_c, meas), dt)
         denom = 1.0 - phi + c.eps
         v_eq = max(0.0, v_ff + self.z_kg_s)

@@ -7,13 +7,10 @@ markdown table: IAE, max error, reversals per hour, full strokes per hour, time 
 limit and Hägglund's oscillation index of x1 (hrsg_core.metrics) per case and controller.
 Every number is measured here on SYNTHETIC data.
 
-Stiction (until the simulator has its own actuator model): :class:`SJStiction` is the
-two-parameter data-driven model of Choudhury, Thornhill and Shah ("Modelling valve stiction",
-Control Engineering Practice 13 (2005) 641-658), S = deadband + stickband and J = slip jump, in
-% of the valve range, between the command the plant's valve stage lets through (clamp, stroke
-rate) and the valve's own position; :func:`install_stiction` puts it into a
-:class:`hrsg_plant_sim.plant.Plant` for a study run (the measurement keeps reporting the
-command, as a DCS output does; the position transmitter reports the stuck position).
+Stiction: the simulator's own valve mechanics, through the scenario keys
+``actuator.stiction_s_pct`` / ``actuator.stiction_j_pct`` (the two-parameter S/J model of
+Choudhury, Thornhill and Shah, hrsg_plant_sim.instruments.StictionSJ); a case names them in its
+scenario overrides (:func:`stiction_sets`).
 """
 from __future__ import annotations
 
@@ -35,99 +32,47 @@ COLUMNS: tuple[tuple[str, str], ...] = (
 )
 
 
-class SJStiction:
-    """Choudhury-Thornhill-Shah stiction model on a command in kg/s (module docstring).
-
-    ``step(x)`` returns the valve position for the command x. The valve sticks whenever the
-    command stops or reverses; it slips when the command has moved more than S (after a
-    reversal) or J (on in the same direction) from where it stuck, to ``x - d (S - J) / 2``
-    (d the direction of motion), so every slip is a jump of J; while moving it follows x at
-    that offset.
-    """
-
-    def __init__(self, s_pct: float, j_pct: float, u_max_kg_s: float) -> None:
-        if not (0.0 <= j_pct <= s_pct <= 100.0) and not (s_pct == 0.0 and j_pct >= 0.0):
-            raise ValueError(f"stiction needs 0 <= J <= S <= 100 %, got S = {s_pct}, J = {j_pct}")
-        self.s = s_pct / 100.0 * u_max_kg_s
-        self.j = j_pct / 100.0 * u_max_kg_s
-        self.y: float | None = None
-        self._x_prev = 0.0
-        self._x_stuck = 0.0
-        self._stuck = True
-        self._dir = 0
-
-    def step(self, x: float) -> float:
-        if self.y is None:
-            self.y, self._x_prev, self._x_stuck = x, x, x
-            return x
-        off = (self.s - self.j) / 2.0
-        dx = x - self._x_prev
-        d = 1 if dx > 0.0 else (-1 if dx < 0.0 else 0)
-        if not self._stuck and d != self._dir:
-            self._stuck, self._x_stuck = True, self._x_prev    # stopped or reversed: sticks
-        if self._stuck:
-            moved = x - self._x_stuck
-            md = 1 if moved > 0.0 else (-1 if moved < 0.0 else 0)
-            band = self.j if (md == self._dir and self._dir != 0) else self.s
-            if md != 0 and abs(moved) > band:
-                self._stuck, self._dir = False, md
-                self.y = x - md * off
-        else:
-            self.y = x - self._dir * off
-        self._x_prev = x
-        return self.y
-
-
-def install_stiction(plant: Any, s_pct: float, j_pct: float) -> SJStiction:
-    """Put an :class:`SJStiction` between ``plant``'s valve stage and its valve (study runs
-    only: it wraps ``plant.apply`` and uses the plant's command state)."""
-    model = SJStiction(s_pct, j_pct, plant.valve.u_max_kg_s)
-    inner = plant.apply
-    valve, dt = plant.valve, plant.dt_s
-
-    def apply(u_cmd_kg_s: float) -> None:
-        u = float(u_cmd_kg_s)
-        step = valve.rate_limit_kg_s2 * dt
-        u_c = min(max(u, 0.0), valve.u_max_kg_s)
-        u_c = min(max(u_c, plant._u_cmd - step), plant._u_cmd + step)
-        pos = min(max(model.step(u_c), 0.0), valve.u_max_kg_s)
-        plant._u_cmd = pos            # the plant's own stage passes the position unchanged
-        inner(pos)
-        plant._u_cmd, plant._u_requested = u_c, u
-
-    plant.apply = apply
-    return model
-
-
 @dataclass(frozen=True)
 class Case:
-    """A scenario with scenario overrides and an optional stiction (S, J) in % of range."""
+    """A scenario with scenario overrides (``key=value``, as ``hrsg sim --set``)."""
 
     name: str
     scenario: str
     sets: tuple[str, ...] = ()
-    stiction: tuple[float, float] | None = None
+
+
+def stiction_sets(s_pct: float, j_pct: float) -> tuple[str, ...]:
+    """The scenario overrides of an S/J stiction, % of the valve range."""
+    return (f"actuator.stiction_s_pct={s_pct}", f"actuator.stiction_j_pct={j_pct}")
+
+
+#: The 90-min healthy run of issue 27: `healthy` with the 1 h degradation's drift.
+LONG_DRIFT: tuple[str, ...] = ("duration_s=5400", "disturbances.drift.d1_rel=0.005",
+                               "disturbances.drift.d4_c=1.0")
 
 
 CASES: tuple[Case, ...] = (
     Case("healthy", "healthy"),
     Case("healthy, noise 0.2 degC", "healthy", ("noise.x1_c=0.2",)),
-    Case("healthy 90 min, drift as the 1 h degradation", "healthy",
-         ("duration_s=5400", "disturbances.drift.d1_rel=0.005", "disturbances.drift.d4_c=1.0")),
+    Case("healthy 90 min, drift as the 1 h degradation", "healthy", LONG_DRIFT),
     Case("drifting_x1 (as shipped: load step, drift)", "drifting_x1"),
     Case("healthy_24h", "healthy_24h"),
-    Case("healthy, stiction S 1 % J 0.5 %", "healthy", (), (1.0, 0.5)),
+    Case("healthy, stiction S 1 % J 0.5 %", "healthy", stiction_sets(1.0, 0.5)),
     Case("healthy 90 min, stiction S 1 % J 0.5 %", "healthy",
-         ("duration_s=5400", "disturbances.drift.d1_rel=0.005", "disturbances.drift.d4_c=1.0"),
-         (1.0, 0.5)),
+         LONG_DRIFT + stiction_sets(1.0, 0.5)),
     Case("1 h degradation", "pareh_sar_valve_degradation_1h"),
-    Case("1 h degradation, stiction S 1 % J 0.5 %", "pareh_sar_valve_degradation_1h", (),
-         (1.0, 0.5)),
+    Case("1 h degradation, stiction S 1 % J 0.5 %", "pareh_sar_valve_degradation_1h",
+         stiction_sets(1.0, 0.5)),
     Case("abrupt 0 -> 0.571", "abrupt_571"),
     Case("load_inlet_steps_phi04", "load_inlet_steps_phi04"),
     Case("mismatch_2pct", "mismatch_2pct"),
     Case("leak_15_shutdown", "leak_15_shutdown"),
     Case("stuck_valve", "stuck_valve"),
+    Case("realistic_healthy_s1_tw10_n4", "realistic_healthy_s1_tw10_n4"),
+    Case("realistic_healthy_s4_tw30_n8", "realistic_healthy_s4_tw30_n8"),
+    Case("realistic_abrupt_s2_tw20_n6", "realistic_abrupt_s2_tw20_n6"),
+    Case("realistic_degradation_s2_tw20_n6", "realistic_degradation_s2_tw20_n6"),
+    Case("realistic_degradation_s4_tw30_n8", "realistic_degradation_s4_tw30_n8"),
 )
 CONTROLLERS: tuple[str, ...] = ("smc", "pi-ff")
 
@@ -159,8 +104,6 @@ def run_case(case: Case, controller: str,
 
     loop = ClosedLoop(load_scenario(case.scenario, list(case.sets)), controller,
                       node_params=params)
-    if case.stiction is not None:
-        install_stiction(loop.plant, *case.stiction)
     return loop.run().metrics
 
 
