@@ -76,7 +76,7 @@ hrsg_controller:
         k_kg_s: 4.0           # gain k of the boundary-layer (switching) term, kg/s
         delta_c: 16.0         # boundary layer, degC: k/delta = 0.25 kg/s per degC on the filtered x1_hat
         eps: 0.01             # epsilon in u = v / (1 - phi_hat + eps)
-        ki_kg_s2_per_c: 0.0015  # integral correction of the equivalent control, kg/s per degC per s
+        ki_kg_s2_per_c: 0.003 # integral correction of the equivalent control, kg/s per degC per s
         tau_s_s: 0.0          # lead of the sliding surface s = e + tau_s dx1_hat/dt, s (0: none; 20-40 s measured worse)
         model_feedforward: true   # add the model equivalent control (steady spray eq. 2 needs at the setpoint)
         x1_source: estimate   # estimate (SMO x1_hat) | measurement

@@ -167,7 +167,7 @@ def test_paper_has_steady_offset_default_does_not() -> None:
     assert err_p[-1] > 0.5
     err_d, _ = closed_loop("smc-oracle", "default", phi, noise=0.0)
     assert abs(err_d[-1]) < 0.05
-    # the integral (ki 0.0015 kg/s per degC per s) settles the noisy start within ~800 s
+    # the integral (ki 0.003 kg/s per degC per s) settles the noisy start within ~800 s
     err_n, _ = closed_loop("smc-oracle", "default", phi, n=1500, noise=0.1, seed=3)
     assert abs(float(np.mean(err_n[1000:]))) < 0.1
 

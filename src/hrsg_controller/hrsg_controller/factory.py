@@ -46,7 +46,8 @@ class ControllerSettings:
     """The validated top-level keys of the section."""
 
     formulation: str = param("SMC law: paper = eq. 7 as printed, default = with integral "
-                             "(equivalent-control) term, SMO-filtered x1 and lead",
+                             "(equivalent-control) term, SMO-filtered x1 and valve-friendly "
+                             "shaping",
                              choices=FORMULATIONS)
     apply_rate_limit: bool = param("limit the command to the valve's stroke rate "
                                    "(config/plant.yaml valve.rate_limit_kg_s2)")

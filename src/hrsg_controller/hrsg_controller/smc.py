@@ -20,9 +20,12 @@ mode control is normally built (u = u_eq + u_sw) plus what a control engineer ad
     s    = e + tau_s * x1dot_hat,  x1dot_hat = K2 (K1 d1 + d7 (x2_hat - x1_hat) - d3)  (eq. 2 with
            the SMO's states, no numerical differentiation; tau_s = 0 in config, see
            docs/method-notes.md)
-    v_sw = k min(1, (s - gap) / delta)  if s > gap,  else 0   (one-sided boundary-layer term
-           with a gap: it stays 0 within the filtered noise; gap = max(gap_c,
-           gap_noise_ratio sqrt(lowpass(e1^2, noise_tau_s))), e1 the SMO's output error)
+    v_sw = k min(1, (s - gap) / delta)                 if s > gap
+           k cold_ratio max(-1, (s + gap) / delta)     if s < -gap   (<= 0: takes spray away)
+           0                                           otherwise
+           (boundary-layer term with a gap: it stays 0 within the filtered noise; gap =
+           max(gap_c, gap_noise_ratio sqrt(lowpass(e1^2, noise_tau_s))), e1 the SMO's output
+           error; cold_ratio = 0 is the one-sided switching term of eq. 7)
     v_ff = lowpass(play(max(0, spray_for_setpoint(x1_ref, d, d6 = 0)), feedforward_band_kg_s),
                    feedforward_tau_s)
            (model equivalent control: the effective spray eq. 2 needs in steady state at the
@@ -39,16 +42,18 @@ mode control is normally built (u = u_eq + u_sw) plus what a control engineer ad
 
 The equivalent control holds x1 at the setpoint without the steady offset of eq. 7, and because
 it lives in effective-spray units the division by ``1 - phih`` re-scales it as soon as the fault
-estimate changes (fault compensation without re-integrating). ``delta`` is sized from the noise:
-k/delta = 0.5 kg/s per degC acting on the SMO-filtered x1 (noise ~0.1 degC) moves the valve far
-less than eq. 7 on the raw measurement (k/delta = 2 kg/s per degC) or the tuned PI.
+estimate changes (fault compensation without re-integrating). ``delta`` leaves gain margin
+for a plant slower than the model: k/delta = 0.25 kg/s per degC on the filtered x1_hat
+(config/nodes.yaml; why: docs/method-notes.md "Healthy operation and the realistic family").
 
 What one-sidedness means in the default formulation (tested in tests/unit/test_smc.py):
 
-* R1 the switching term is zero whenever s <= 0 (with tau_s = 0: whenever x1f <= x1_ref);
+* R1 the boundary-layer term is <= 0 whenever s <= 0 (with tau_s = 0: whenever x1f <= x1_ref),
+  exactly 0 with cold_ratio = 0: below the setpoint it never adds spray;
 * R2 while x1f < x1_ref, the feedback can only reduce the spray: z decreases at ki |e| (unless
   the valve is already closing at its stroke rate), so with constant measured disturbances and
-  x1f at or below ``x1_ref - e0`` the held spray closes completely within ``v_eq / (ki e0)`` s;
+  x1f at or below ``x1_ref - e0`` the held spray closes completely within ``v_eq / (ki e0)`` s
+  (sooner by the boundary-layer term below the setpoint);
 * R3 from closed (v_eq = 0) and cold, the command stays 0: below the setpoint the spray can only
   rise through the model feedforward answering a measured rise of the heat input (d1..d7) or of
   the setpoint — never through the feedback terms.
