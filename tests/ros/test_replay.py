@@ -82,7 +82,10 @@ def test_a_perturbed_copy_fails_loudly(tmp_path: Path, capsys: pytest.CaptureFix
     assert fault.expected - fault.got == pytest.approx(1e-3, rel=1e-3)
     # the moved measurement moves every estimate from sample 250 on
     assert first["/hrsg/state_estimate"].index == 250
-    assert min(d.index for d in cmp_.differences if d.topic == "/hrsg/valve_recommendation") >= 250
+    # and nothing of the recommendation before it; the default law's PV filter, gap and play
+    # operators may keep a one-sample 0.05 degC blip within the recommendation's tolerance
+    assert all(d.index >= 250 for d in cmp_.differences
+               if d.topic == "/hrsg/valve_recommendation")
     msg = cmp_.message
     assert "/hrsg/fault_estimate" in msg and "/hrsg/state_estimate" in msg
     assert "sample 120 (t = 120 s)" in msg and "sample 250 (t = 250 s)" in msg
