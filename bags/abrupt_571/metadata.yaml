@@ -161,5 +161,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only abrupt_571
-    hrsg_inputs_sha256: 4889386b8bd649293b730a0d1a9f7c43004b8493c1f86fea7a358f9c45cb9fca
+    hrsg_inputs_sha256: 67d9b98af3b1ae28244e7649c647cc890cec78631e852f8ec65e8ea3a1a84a66
   ros_distro: jazzy

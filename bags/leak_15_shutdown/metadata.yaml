@@ -161,5 +161,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
-    hrsg_inputs_sha256: 2865f27171a1b8968ec8136e2f7451b55d2838e3c6bdac6eb26a4cc737eb7e63
+    hrsg_inputs_sha256: 310b7039a40e96fb9f04ffd6cd972389158c1ed15bcc9aca8c599b6c6d457fc7
   ros_distro: jazzy

@@ -161,5 +161,5 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_inputs_sha256: 095fe033f275fc54868b22bb99e47f92a159467632de0c71362f60145c3f9e59
+    hrsg_inputs_sha256: 3d38614317bc1a881d2da1afc74d18f392c262798856f7a23df397f3229e217b
   ros_distro: jazzy
