@@ -6,10 +6,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from hrsg_plant_sim.model import load_model_config
-from hrsg_replay.csv_source import CsvSource
 from hrsg_historian.dcs_csv import read_dcs_csv_text
 from hrsg_historian.dcs_tags import DcsTagMap, TagSpec, load_tag_map
+from hrsg_plant_sim.model import load_model_config
+from hrsg_replay.csv_source import CsvSource
 from hrsg_replay.plan import ReplayConfig, plan_setpoint
 
 HEADER = "Timestamp,TI [degC],F1 [kg/s],F2 [kg/s],T4 [degC],T5 [degC],F7 [kg/s],U [%]"
