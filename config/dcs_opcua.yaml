@@ -88,5 +88,7 @@ advisory:                 # written in both modes (never acted on by the DCS)
   # optional (hrsg gateway --diagnosis): the valve diagnosis's verdict
   valve_class:          {node: "Advisory.ValveClass"}      # Int32: -1 no verdict, 0 healthy,
                         # 1 loss of effectiveness, 2 passing valve, 3 stuck, 4 x1 sensor fault,
-                        # 5 unknown (hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES)
+                        # 5 unknown, 6 model mismatch, 7 stiction
+                        # (hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES)
   valve_leak:           {node: "Advisory.ValveLeak", unit: "%"}   # estimated passing flow
+  valve_stiction:       {node: "Advisory.ValveStiction", unit: "%"}   # estimated stiction S, % of range

@@ -49,6 +49,15 @@ hrsg_diagnosis:
       min_fraction: 0.8         # needs a valid position on 80 % of the window's samples
       phi_tol: 0.05             # position follows the command: |mean(pos - u)| <= 5 % of mean(u) ...
       leak_tol_kg_s: 0.12       # ... or <= 0.12 kg/s (half the passing-valve WARN threshold)
+    stiction:                   # S/J stiction by curve fitting of position (or u_eff) vs command
+      window_s: 900.0           # fit window, s
+      period_s: 60.0            # re-fit every minute
+      s_max_pct: 8.0            # grid S 0..8 % of range ...
+      step_pct: 0.25            # ... and J 0..S in 0.25 % steps
+      s_min_pct: 0.5            # no verdict below S = 0.5 % of range
+      min_gain: 0.2             # the S/J model must remove >= 20 % of the linear model's error
+      min_slips: 4              # and show >= 4 slips after a reversal in the window
+      min_fraction: 0.9         # fit once 90 % of the window is covered
     trend:
       bucket_s: 600.0           # one trend point per 10 min of confident estimates
       min_bucket_fraction: 0.2

@@ -153,3 +153,9 @@ class ValveHealth:
     time_to_threshold_low_h: float
     time_to_threshold_high_h: float
     message: str
+    #: Valve stiction (hrsg_diagnosis.stiction), % of the valve range; NaN / 0: none found
+    #: (the defaults are what a recording made before these fields reads as).
+    stiction_s_pct: float = math.nan
+    stiction_s_std_pct: float = math.nan
+    stiction_j_pct: float = math.nan
+    stiction_confidence: float = 0.0

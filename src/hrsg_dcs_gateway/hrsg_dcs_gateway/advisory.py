@@ -16,7 +16,7 @@ from hrsg_diagnosis import isolation
 VALVE_CLASS_CODES: dict[str, int] = {
     isolation.HEALTHY: 0, isolation.LOSS_OF_EFFECTIVENESS: 1, isolation.PASSING_VALVE: 2,
     isolation.STUCK: 3, isolation.SENSOR_FAULT_X1: 4, isolation.UNKNOWN: 5,
-    isolation.MODEL_MISMATCH: 6,
+    isolation.MODEL_MISMATCH: 6, isolation.STICTION: 7,
 }
 #: ``advisory.valve_class`` while there is no verdict: no ValveHealth yet, or not judged
 #: (start-up, a gap, bad input).

@@ -128,6 +128,7 @@ class GatewayNode(ShellNode):
                               "endpoint: drop --insecure and pass --pki DIR (hrsg dcs-pki init)")
         model = load_model_config(p["model_config"] or None)
         self.tags = load_opcua_tag_map(p["tag_map"] or None, model.valve.u_max_kg_s)
+        self._u_max_kg_s = float(model.valve.u_max_kg_s)
         self._dt, self._rate = float(p["dt_s"]), float(p["rate"])
         self._epoch = float(p["epoch_s"]) or time.time()
         pki = Pki(Path(p["pki"]), "client") if p["pki"] else None
@@ -377,6 +378,9 @@ class GatewayNode(ShellNode):
         if "valve_leak" in adv:
             values["valve_leak"] = adv["valve_leak"].from_ours(
                 math.nan if valve is None else valve.leak_hat_kg_s)
+        if "valve_stiction" in adv:
+            values["valve_stiction"] = adv["valve_stiction"].from_ours(
+                math.nan if valve is None else valve.stiction_s_pct * self._u_max_kg_s / 100.0)
         items = [(adv[key], value) for key, value in values.items()
                  if key in INT_ADVISORY_KEYS or math.isfinite(float(value))]
         for item in items:

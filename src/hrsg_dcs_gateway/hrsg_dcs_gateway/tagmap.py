@@ -27,9 +27,10 @@ BLOCK_KEYS: tuple[str, ...] = ("pid_output", "mode", "permissive", "setpoint", "
 #: Keys of the ``advisory`` section.
 ADVISORY_KEYS: tuple[str, ...] = ("valve_recommendation", "phi_hat", "x2_hat", "health")
 #: Keys the ``advisory`` section may add (written with ``hrsg gateway --diagnosis``): the valve
-#: diagnosis's class (Int32 code, :data:`hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES`) and its
-#: estimated leak (passing valve flow).
-OPTIONAL_ADVISORY_KEYS: tuple[str, ...] = ("valve_class", "valve_leak")
+#: diagnosis's class (Int32 code, :data:`hrsg_dcs_gateway.advisory.VALVE_CLASS_CODES`), its
+#: estimated leak (passing valve flow) and its estimated stiction S (deadband + stickband, a
+#: stretch of the valve range: written as a flow, so "%" reads as % of range).
+OPTIONAL_ADVISORY_KEYS: tuple[str, ...] = ("valve_class", "valve_leak", "valve_stiction")
 #: Block tags the gateway may write in active mode (never in shadow mode).
 ACTIVE_WRITE_KEYS: tuple[str, ...] = ("remote_out", "heartbeat")
 
@@ -64,7 +65,7 @@ _SIGNAL_QUANTITY: dict[str, str] = {
     "setpoint": "temperature", "x2_hat": "temperature",
     "mode": "dimensionless", "permissive": "dimensionless", "heartbeat": "dimensionless",
     "phi_hat": "dimensionless", "health": "dimensionless",
-    "valve_class": "dimensionless", "valve_leak": "mass_flow",
+    "valve_class": "dimensionless", "valve_leak": "mass_flow", "valve_stiction": "mass_flow",
 }
 
 

@@ -124,6 +124,26 @@ class MismatchParams:
 
 
 @dataclass(frozen=True)
+class StictionParams:
+    """Valve stiction (S, J) by curve fitting of the valve response against the command
+    (:mod:`hrsg_diagnosis.stiction`), all in % of the valve range."""
+
+    window_s: float = param("window of the fit (needs several command reversals), s",
+                            60.0, 1e5)
+    period_s: float = param("the fit is re-evaluated every this many s", 1.0, 1e5)
+    s_max_pct: float = param("largest S of the grid, % of range", 0.5, 50.0)
+    step_pct: float = param("grid step of S and J, % of range", 0.01, 5.0)
+    s_min_pct: float = param("stiction is seen only with S at least this, % of range", 0.0,
+                             50.0)
+    min_gain: float = param("... and when the model explains at least this share of the "
+                            "squared error the linear (S = 0) model leaves", 0.0, 1.0)
+    min_slips: int = param("... and the command reversed by more than S at least this many "
+                           "times in the window", 1, 100000)
+    min_fraction: float = param("share of the window that must be covered (valid samples) "
+                                "before the fit runs", 0.1, 1.0)
+
+
+@dataclass(frozen=True)
 class TrendParams:
     """Valve-health trend and maintenance forecast."""
 
@@ -155,6 +175,7 @@ class DiagnosisConfig:
     sensor: SensorParams = section()
     isolation: IsolationParams = section()
     mismatch: MismatchParams = section()
+    stiction: StictionParams = section()
     trend: TrendParams = section()
 
     @classmethod

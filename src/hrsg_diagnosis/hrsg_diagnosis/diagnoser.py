@@ -21,6 +21,7 @@ from hrsg_diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from hrsg_diagnosis.estimate import ParamEstimate, TwoParamEstimator, shrunk
 from hrsg_diagnosis.isolation import MODEL_MISMATCH, Isolator, PositionTest, Verdict
 from hrsg_diagnosis.residual import FitResidual, SprayInversion, measurement_ok
+from hrsg_diagnosis.stiction import StictionEstimator, StictionFinding
 from hrsg_diagnosis.trend import Forecast, TrendTracker
 from hrsg_plant_sim.model import ModelConfig, ModelParams, load_model_config
 
@@ -40,6 +41,10 @@ class Diagnoser:
         self.isolator = Isolator(cfg, u_max_kg_s)
         m = cfg.mismatch
         self.position = PositionTest(m.window_s, m.min_fraction, m.phi_tol, m.leak_tol_kg_s)
+        st = cfg.stiction
+        self.stiction = StictionEstimator(u_max_kg_s, st.window_s, st.period_s, st.s_max_pct,
+                                          st.step_pct, st.s_min_pct, st.min_gain,
+                                          st.min_slips, st.min_fraction)
         c_min = cfg.isolation.min_confidence
         self.phi_trend = TrendTracker(t.bucket_s, t.min_bucket_fraction, t.window_h,
                                       t.min_points, t.band_sigmas, t.phi_threshold, c_min)
@@ -85,19 +90,23 @@ class Diagnoser:
             self.isolator.sensor.reset_track()
         if not ok:
             self.inversion.reset()
+            self.stiction.reset()
             self.fit.reset()
             self.isolator.sensor.reset_track()
             verdict = self.isolator.step(meas.t_s, 0.0, None, False, math.nan, ref, math.nan)
             return self._health(meas, verdict, self._est, math.nan)
         self._last_t = meas.t_s
         pos_ok = meas.valve_pos_valid is True and math.isfinite(meas.valve_pos_kg_s)
-        self.position.push(meas.t_s, meas.dt_s, meas.u_cmd_kg_s,
-                           float(meas.valve_pos_kg_s) if pos_ok else None)
+        pos = float(meas.valve_pos_kg_s) if pos_ok else None
+        self.position.push(meas.t_s, meas.dt_s, meas.u_cmd_kg_s, pos)
         fit = self.fit.push(meas)
         rms, r_last = (fit if fit is not None else (None, math.nan))
         frozen = self.isolator.sensor.push(meas.t_s, meas.dt_s, rms, meas.x1_c - ref,
                                            meas.u_cmd_kg_s)
         point = self.inversion.push(meas)
+        if point is not None and not frozen:
+            self.stiction.push_effective(point.t_s, point.u_kg_s, point.u_eff_kg_s)
+        stiction = self.stiction.push(meas.t_s, meas.dt_s, meas.u_cmd_kg_s, pos)
         if point is not None and not frozen:
             self.isolator.sensor.push_response(point.t_s, point.u_kg_s, point.u_eff_kg_s)
             self._est = self.estimator.update(point, meas.dt_s)
@@ -106,22 +115,25 @@ class Diagnoser:
             self._est = self.estimator.current(False)
         est = self._est if point is not None or frozen else None
         verdict = self.isolator.step(meas.t_s, meas.dt_s, est, frozen, meas.x1_c, ref,
-                                     meas.u_cmd_kg_s, self.position.ok())
+                                     meas.u_cmd_kg_s, self.position.ok(), stiction.confidence)
         if (est is not None and verdict.judged and not frozen
                 and verdict.fault_class != MODEL_MISMATCH):
             self.phi_trend.push(meas.t_s, meas.dt_s, est.phi, est.phi_confidence)
             self.leak_trend.push(meas.t_s, meas.dt_s, est.leak_kg_s, est.leak_confidence)
-        return self._health(meas, verdict, est, r_last, ref)
+        return self._health(meas, verdict, est, r_last, ref, stiction)
 
     def _health(self, meas: Measurement, verdict: Verdict, est: ParamEstimate | None,
-                residual_c: float, ref: float = math.nan) -> ValveHealth:
+                residual_c: float, ref: float = math.nan,
+                stiction: StictionFinding | None = None) -> ValveHealth:
         nan = math.nan
         fc = self.forecast()
+        st = stiction if stiction is not None and stiction.seen else None
         msg = wording.verdict_message(
             verdict.fault_class, verdict.judged, phi=est.phi if est else nan,
             leak_kg_s=est.leak_kg_s if est else nan, x1_c=meas.x1_c, x1_ref_c=ref,
             cold_closed=verdict.cold_closed, hours_to_threshold=fc.hours_to_threshold,
-            phi_threshold=self.cfg.trend.phi_threshold)
+            phi_threshold=self.cfg.trend.phi_threshold,
+            stiction_s_pct=st.s_pct if st else nan, stiction_j_pct=st.j_pct if st else nan)
         return ValveHealth(
             sample_index=int(meas.sample_index), t_s=float(meas.t_s),
             fault_class=verdict.fault_class, class_confidence=verdict.confidence,
@@ -135,7 +147,11 @@ class Diagnoser:
             x1_residual_c=residual_c, degradation_rate_per_h=fc.rate_per_h,
             degradation_rate_std_per_h=fc.rate_std_per_h,
             time_to_threshold_h=fc.hours_to_threshold, time_to_threshold_low_h=fc.hours_low,
-            time_to_threshold_high_h=fc.hours_high, message=msg)
+            time_to_threshold_high_h=fc.hours_high, message=msg,
+            stiction_s_pct=st.s_pct if st else nan,
+            stiction_s_std_pct=st.s_std_pct if st else nan,
+            stiction_j_pct=st.j_pct if st else nan,
+            stiction_confidence=st.confidence if st else 0.0)
 
 
 def make_diagnoser(cfg: DiagnosisConfig | None = None,

@@ -30,13 +30,18 @@ Candidate class, first rule that holds (``conf`` = the parameter confidences of
                            (``position_ok`` True: :class:`PositionTest`; None, no position
                            verdict, keeps a published model_mismatch): the plant model, not
                            the valve, is off (the hysteresis of the class it replaces holds)
+    stiction               instead of healthy, stuck or model_mismatch while the stiction fit
+                           (:mod:`hrsg_diagnosis.stiction`) sees S and J (its confidence >=
+                           c_min); loss_of_effectiveness, passing_valve and unknown stand (the
+                           S/J estimate is reported with them). A published stiction the fit no
+                           longer sees becomes healthy
 
 A published fault stays while its evidence cannot be re-judged (stuck or sensor_fault_x1:
 no command travel; passing_valve: neither parameter seen; loss_of_effectiveness: phi not
 seen). A candidate is published once it has held for ``confirm_s`` (stuck:
 ``stuck_confirm_s``; else the previous class stays, with confidence 0.5). Before
 ``warmup_s`` of valid data, or with no estimate, the sample is not judged (class held,
-``judged`` false). Levels: healthy OK; loss_of_effectiveness WARN, ERROR at
+``judged`` false). Levels: healthy OK; stiction WARN; loss_of_effectiveness WARN, ERROR at
 phi >= trend.phi_threshold; passing_valve WARN, ERROR at leak >= trend.leak_threshold_frac
 u_max or when the outlet is cold (``cold_margin_c`` below the setpoint) with the spray closed
 (command <= ``closed_frac`` u_max); stuck and sensor_fault_x1 ERROR; unknown and
@@ -61,11 +66,16 @@ STUCK = "stuck"
 SENSOR_FAULT_X1 = "sensor_fault_x1"
 UNKNOWN = "unknown"
 MODEL_MISMATCH = "model_mismatch"
+STICTION = "stiction"
 #: Every class, in the order of the confusion table.
 CLASSES: tuple[str, ...] = (HEALTHY, LOSS_OF_EFFECTIVENESS, PASSING_VALVE, STUCK,
-                            SENSOR_FAULT_X1, UNKNOWN, MODEL_MISMATCH)
+                            SENSOR_FAULT_X1, UNKNOWN, MODEL_MISMATCH, STICTION)
 #: The classes the model-based [phi, leak] estimate raises (the ones model_mismatch replaces).
 ESTIMATE_CLASSES: frozenset[str] = frozenset({LOSS_OF_EFFECTIVENESS, PASSING_VALVE, UNKNOWN})
+#: The candidates a seen stiction replaces: what stick-slip looks like to the other tests (the
+#: response test's "spray does not follow", a position that follows the command on average)
+#: and healthy. A valve fault of the estimate stands, the S/J estimate goes with it.
+STICTION_REPLACES: frozenset[str] = frozenset({HEALTHY, STUCK, MODEL_MISMATCH, STICTION})
 
 
 class PositionTest:
@@ -210,13 +220,20 @@ class Isolator:
         self._valid_s = 0.0
 
     def candidate(self, est: ParamEstimate, frozen: bool,
-                  position_ok: bool | None = None) -> tuple[str, float]:
+                  position_ok: bool | None = None,
+                  stiction_confidence: float = 0.0) -> tuple[str, float]:
         """The rule-based candidate class and its confidence for this sample (``position_ok``:
-        :meth:`PositionTest.ok`, None where there is no position feedback)."""
+        :meth:`PositionTest.ok`, None where there is no position feedback;
+        ``stiction_confidence``: :class:`hrsg_diagnosis.stiction.StictionFinding`'s)."""
         cand, conf = self._valve_candidate(est, frozen)
         if cand in ESTIMATE_CLASSES and (position_ok is True or (
                 position_ok is None and self.published == MODEL_MISMATCH)):
-            return MODEL_MISMATCH, conf     # (None: no position verdict now, the last stands)
+            cand = MODEL_MISMATCH           # (None: no position verdict now, the last stands)
+        if cand in STICTION_REPLACES:
+            if stiction_confidence >= self.cfg.isolation.min_confidence:
+                return STICTION, stiction_confidence
+            if cand == STICTION:            # held, but the fit no longer sees it
+                return HEALTHY, 0.5
         return cand, conf
 
     def _held(self, cls: str) -> bool:
@@ -273,7 +290,7 @@ class Isolator:
 
     def step(self, t_s: float, dt_s: float, est: ParamEstimate | None, frozen: bool,
              x1_c: float, x1_ref_c: float, u_kg_s: float,
-             position_ok: bool | None = None) -> Verdict:
+             position_ok: bool | None = None, stiction_confidence: float = 0.0) -> Verdict:
         """The published verdict of one sample (``est`` None: not judged)."""
         iso = self.cfg.isolation
         if est is None:
@@ -281,7 +298,7 @@ class Isolator:
         self._valid_s += dt_s
         if self._valid_s < iso.warmup_s and not frozen:
             return self._verdict(0.0, False, est, x1_c, x1_ref_c, u_kg_s)
-        cand, conf = self.candidate(est, frozen, position_ok)
+        cand, conf = self.candidate(est, frozen, position_ok, stiction_confidence)
         if cand != self._candidate:
             self._candidate, self._since_s = cand, t_s
         hold_s = iso.stuck_confirm_s if cand == STUCK else iso.confirm_s
@@ -305,7 +322,7 @@ class Isolator:
         elif cls == PASSING_VALVE:
             big = est is not None and est.leak_kg_s >= tr.leak_threshold_frac * um
             level = Level.ERROR if big or cold_closed else Level.WARN
-        elif cls in (UNKNOWN, MODEL_MISMATCH):
+        elif cls in (UNKNOWN, MODEL_MISMATCH, STICTION):
             level = Level.WARN
         return Verdict(cls, float(min(1.0, max(0.0, conf))), level, judged,
                        cold_closed and cls == PASSING_VALVE)

@@ -19,13 +19,14 @@ import numpy as np
 
 from hrsg_core.duty import OscillationDetector, ValveLike, command_duty
 from hrsg_core.health import Level
+from hrsg_diagnosis import wording
 from hrsg_diagnosis.isolation import CLASSES
 from hrsg_diagnosis.timeline import Timeline, json_value
 from hrsg_diagnosis.trend import Forecast
 
 _COLOURS = {"healthy": "#4caf50", "loss_of_effectiveness": "#ff9800",
             "passing_valve": "#2196f3", "stuck": "#9c27b0", "sensor_fault_x1": "#f44336",
-            "unknown": "#9e9e9e", "model_mismatch": "#795548"}
+            "unknown": "#9e9e9e", "model_mismatch": "#795548", "stiction": "#009688"}
 
 
 def forecast_dict(f: Forecast) -> dict[str, Any]:
@@ -55,6 +56,19 @@ def _duty_lines(d: dict[str, Any]) -> list[str]:
             f"{f('frac_at_rate_limit', '.1f', 100.0)} % of the steps at the stroke rate",
             f"- oscillation index of the outlet (Hägglund, > 10: oscillating): "
             f"{f('x1_osc_index', '.2f')}", ""]
+
+
+def stiction_lines(st: dict[str, Any]) -> list[str]:
+    """The stiction section of the maintenance summary (:meth:`Timeline.stiction_summary`)."""
+    lines = ["## Valve stiction (S/J, curve fit of the valve response on the command)", ""]
+    if not st.get("samples_seen"):
+        return lines + ["No stiction seen (or no window the fit could judge: it needs the valve "
+                        "position tag and command reversals larger than S)."]
+    return lines + [
+        f"- seen on {st['samples_seen']} samples from {st['t_first_s']:.0f} s: S = "
+        f"{st['s_pct']:.2f} +- {2 * st['s_std_pct']:.2f} % of range (deadband + stickband), "
+        f"J = {st['j_pct']:.2f} % (slip jump), median confidence {st['confidence']:.2f}",
+        "- " + wording.stiction_text(st["s_pct"], st["j_pct"])]
 
 
 def _hours(h: float) -> str:
@@ -136,6 +150,7 @@ def markdown(tl: Timeline, source: str, forecast: Forecast, dt_s: float,
     for e in tl.episodes():
         lines.append(f"| {e.fault_class} | {Level(e.level).name} | {e.t_start_s:.0f} | "
                      f"{e.t_end_s:.0f} | {e.message} |")
+    lines += [""] + stiction_lines(tl.stiction_summary())
     spans = tl.unjudged_spans(dt_s)
     lines += ["", "## Where the diagnosis could not judge", ""]
     if not spans and not skipped:

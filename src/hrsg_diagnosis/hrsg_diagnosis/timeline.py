@@ -141,7 +141,23 @@ class Timeline:
             "unjudged": [{"t_start_s": a, "t_end_s": b, "kind": kind}
                          for a, b, kind in self.unjudged_spans(dt_s)],
             "judged_samples_per_class": counts,
+            "stiction": self.stiction_summary(),
         }
+
+    def stiction_summary(self) -> dict[str, Any]:
+        """Over the samples where stiction was seen (confidence > 0): how many, from when, and
+        the median S, its standard deviation and J, % of range (None where never seen)."""
+        seen = [r for r in self.records if r.stiction_confidence > 0.0]
+        if not seen:
+            return {"samples_seen": 0, "t_first_s": None, "s_pct": None, "s_std_pct": None,
+                    "j_pct": None, "confidence": None}
+
+        def med(name: str) -> float:
+            return float(np.median([getattr(r, name) for r in seen]))
+
+        return {"samples_seen": len(seen), "t_first_s": seen[0].t_s, "s_pct": med("stiction_s_pct"),
+                "s_std_pct": med("stiction_s_std_pct"), "j_pct": med("stiction_j_pct"),
+                "confidence": med("stiction_confidence")}
 
 
 def json_value(v: Any) -> Any:

@@ -26,10 +26,31 @@ def _hours(h: float) -> str:
 
 def verdict_message(fault_class: str, judged: bool, *, phi: float, leak_kg_s: float,
                     x1_c: float, x1_ref_c: float, cold_closed: bool,
-                    hours_to_threshold: float = math.nan, phi_threshold: float = math.inf) -> str:
-    """One line for a verdict (class, key estimate, forecast where there is one)."""
+                    hours_to_threshold: float = math.nan, phi_threshold: float = math.inf,
+                    stiction_s_pct: float = math.nan, stiction_j_pct: float = math.nan) -> str:
+    """One line for a verdict (class, key estimate, forecast where there is one); a stiction
+    estimate beside another valve class is appended to its line."""
     if not judged:
         return "not judged: not enough valid data (start-up, gap or bad input)"
+    if fault_class == "stiction":
+        return "valve " + stiction_text(stiction_s_pct, stiction_j_pct)
+    line = _class_line(fault_class, phi=phi, leak_kg_s=leak_kg_s, x1_c=x1_c, x1_ref_c=x1_ref_c,
+                       cold_closed=cold_closed, hours_to_threshold=hours_to_threshold,
+                       phi_threshold=phi_threshold)
+    if math.isfinite(stiction_s_pct) and fault_class != "healthy":
+        line += "; " + stiction_text(stiction_s_pct, stiction_j_pct)
+    return line
+
+
+def stiction_text(s_pct: float, j_pct: float) -> str:
+    """``stiction S = 2.0 %, J = 1.0 % of range: ...`` (the maintenance advice)."""
+    return (f"stiction S = {s_pct:.2f} %, J = {j_pct:.2f} % of range (stick-slip): check "
+            "packing and positioner at the next opportunity")
+
+
+def _class_line(fault_class: str, *, phi: float, leak_kg_s: float, x1_c: float,
+                x1_ref_c: float, cold_closed: bool, hours_to_threshold: float,
+                phi_threshold: float) -> str:
     if fault_class == "passing_valve":
         if cold_closed:
             return "passing valve: " + passing_valve_advice(x1_c, x1_ref_c, leak_kg_s)

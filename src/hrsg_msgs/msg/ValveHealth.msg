@@ -1,7 +1,7 @@
 # Valve and outlet-sensor diagnosis of one sample (hrsg_diagnosis, beyond the paper).
 std_msgs/Header header
 uint64 sample_index
-string fault_class                  # healthy | loss_of_effectiveness | passing_valve | stuck | sensor_fault_x1 | unknown
+string fault_class                  # healthy | loss_of_effectiveness | passing_valve | stuck | sensor_fault_x1 | unknown | model_mismatch | stiction
 float64 class_confidence            # 0..1, how sure the isolation is of fault_class
 uint8 LEVEL_OK=0
 uint8 LEVEL_WARN=1
@@ -22,3 +22,7 @@ float64 time_to_threshold_h         # projected time until the maintenance thres
 float64 time_to_threshold_low_h     # lower end of its band, h
 float64 time_to_threshold_high_h    # upper end of its band, h
 string message                      # what the operator reads
+float64 stiction_s_pct              # valve stiction S (deadband + stickband), % of range (NaN: none found)
+float64 stiction_s_std_pct          # its standard deviation, % of range
+float64 stiction_j_pct              # slip jump J, % of range (NaN: none found)
+float64 stiction_confidence         # 0..1; 0: no stiction seen

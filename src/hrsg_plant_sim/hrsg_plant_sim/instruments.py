@@ -27,6 +27,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from hrsg_core.shaping import play
 
 
@@ -63,42 +65,68 @@ class Backlash:
         return self.y
 
 
-class StictionSJ:
-    """Choudhury-Thornhill-Shah two-parameter stiction model (module docstring), in % of range.
+class StictionSJBatch:
+    """Choudhury-Thornhill-Shah two-parameter stiction model (module docstring), in % of range,
+    for an array of (S, J) pairs driven by the same input: the one implementation of the model
+    (:class:`StictionSJ` is a batch of one; the diagnosis fits S and J with a grid of them).
 
     Starts at rest at ``u0`` (stuck there, last motion opening: a first move up needs J, down S).
     """
 
-    def __init__(self, s_pct: float, j_pct: float, u0: float) -> None:
-        self.s = float(s_pct)
-        self.j = float(j_pct)
-        self.x = float(u0)
+    def __init__(self, s_pct: np.ndarray | float, j_pct: np.ndarray | float, u0: float) -> None:
+        self.s, self.j = np.broadcast_arrays(np.asarray(s_pct, dtype=float),
+                                             np.asarray(j_pct, dtype=float))
+        self.s = self.s.copy()
+        self.j = self.j.copy()
+        shape = self.s.shape
+        self.x = np.full(shape, float(u0))
         self._u_prev = float(u0)
         self._du_prev = 0.0
-        self._u_stuck = float(u0)
-        self.stuck = True
-        self.direction = 1.0
+        self._u_stuck = np.full(shape, float(u0))
+        self.stuck = np.ones(shape, dtype=bool)
+        self.direction = np.ones(shape)
+        self._offset = 0.5 * (self.s - self.j)
+        #: True where the last :meth:`step` slipped after a reversal (the input moved more
+        #: than S back from where the valve stuck).
+        self.reversal_slip = np.zeros(shape, dtype=bool)
 
-    def step(self, u: float) -> float:
-        """Valve position for input ``u`` at this sample, % of range, in [0, 100]."""
+    def step(self, u: float) -> np.ndarray:
+        """Valve positions for input ``u`` at this sample, % of range, in [0, 100]."""
         du = u - self._u_prev
-        if not self.stuck and du * self._du_prev <= 0.0:     # input stopped or reversed
-            self.stuck = True
-            self._u_stuck = self._u_prev
-        offset = 0.5 * (self.s - self.j)
-        if not self.stuck:
-            self.x = u - self.direction * offset
-        elif -self.direction * (u - self._u_stuck) > self.s:    # reversal beyond S: slip
-            self.direction = -self.direction
-            self.x = u - self.direction * offset
-            self.stuck = False
-        elif self.direction * (u - self._u_stuck) > self.j:     # same direction beyond J: slip
-            self.x = u - self.direction * offset
-            self.stuck = False
-        self.x = min(max(self.x, 0.0), 100.0)
+        if du * self._du_prev <= 0.0:           # input stopped or reversed: moving ones stick
+            self._u_stuck = np.where(self.stuck, self._u_stuck, self._u_prev)
+            self.stuck = np.ones_like(self.stuck)
+        rev = self.stuck & (-self.direction * (u - self._u_stuck) > self.s)
+        self.direction = np.where(rev, -self.direction, self.direction)
+        fwd = self.stuck & ~rev & (self.direction * (u - self._u_stuck) > self.j)
+        move = ~self.stuck | rev | fwd
+        self.x = np.clip(np.where(move, u - self.direction * self._offset, self.x), 0.0, 100.0)
+        self.stuck = self.stuck & ~(rev | fwd)
+        self.reversal_slip = rev
         self._u_prev = u
         self._du_prev = du
         return self.x
+
+
+class StictionSJ:
+    """:class:`StictionSJBatch` of one (S, J) pair, in % of range."""
+
+    def __init__(self, s_pct: float, j_pct: float, u0: float) -> None:
+        self.s = float(s_pct)
+        self.j = float(j_pct)
+        self._batch = StictionSJBatch(self.s, self.j, u0)
+
+    @property
+    def x(self) -> float:
+        return float(self._batch.x)
+
+    @property
+    def stuck(self) -> bool:
+        return bool(self._batch.stuck)
+
+    def step(self, u: float) -> float:
+        """Valve position for input ``u`` at this sample, % of range, in [0, 100]."""
+        return float(self._batch.step(u))
 
 
 @dataclass(frozen=True)

@@ -100,6 +100,10 @@ _HEALTH: _Fields = (("fault_class", str), ("class_confidence", float), ("level",
                     ("degradation_rate_std_per_h", float), ("time_to_threshold_h", float),
                     ("time_to_threshold_low_h", float), ("time_to_threshold_high_h", float),
                     ("message", str))
+#: ValveHealth fields a recording made before them lacks: read where present, else the
+#: dataclass default (NaN / 0: no stiction found).
+_HEALTH_ADDED: _Fields = (("stiction_s_pct", float), ("stiction_s_std_pct", float),
+                          ("stiction_j_pct", float), ("stiction_confidence", float))
 
 M = TypeVar("M")
 
@@ -111,6 +115,14 @@ def _new(cls: Callable[[], M], t_s: float, obj: Any, fields: _Fields) -> M:
     for name, kind in fields:
         setattr(msg, name, kind(getattr(obj, name)))
     return cast(M, msg)
+
+
+def _has_field(msg: Any, name: str) -> bool:
+    try:
+        getattr(msg, name)
+    except AttributeError:
+        return False
+    return True
 
 
 def _read(msg: Any, fields: _Fields) -> dict[str, Any]:
@@ -176,11 +188,13 @@ def command_from_msg(msg: ValveCommandMsg) -> ValveCommand:
 
 def valve_health_to_msg(h: ValveHealth) -> ValveHealthMsg:
     """``ValveHealth`` -> ``hrsg_msgs/ValveHealth``; stamp = ``h.t_s``."""
-    return _new(ValveHealthMsg, h.t_s, h, _HEALTH)
+    return _new(ValveHealthMsg, h.t_s, h, _HEALTH + _HEALTH_ADDED)
 
 
 def valve_health_from_msg(msg: ValveHealthMsg, t_s: float | None = None) -> ValveHealth:
     """``hrsg_msgs/ValveHealth`` -> ``ValveHealth``; ``t_s`` from the stamp unless given (the
     message has none)."""
     t = seconds_from_stamp(msg.header.stamp) if t_s is None else float(t_s)
-    return ValveHealth(t_s=t, **_read(msg, _HEALTH))
+    added = {name: kind(getattr(msg, name)) for name, kind in _HEALTH_ADDED
+             if _has_field(msg, name)}
+    return ValveHealth(t_s=t, **_read(msg, _HEALTH), **added)
