@@ -55,7 +55,7 @@ hrsg_diagnosis:
       s_max_pct: 8.0            # grid S 0..8 % of range ...
       step_pct: 0.25            # ... and J 0..S in 0.25 % steps
       s_min_pct: 0.5            # no verdict below S = 0.5 % of range
-      min_gain: 0.2             # the S/J model must remove >= 20 % of the linear model's error
+      min_gain: 0.1             # the S/J model must remove >= 10 % of the linear model's error
       min_slips: 4              # and show >= 4 slips after a reversal in the window
       min_fraction: 0.9         # fit once 90 % of the window is covered
     trend:

@@ -29,7 +29,7 @@ import numpy as np
 
 from hrsg_core.signals import Measurement, Truth, ValveHealth
 from hrsg_diagnosis.diagnoser import make_diagnoser
-from hrsg_diagnosis.isolation import CLASSES, HEALTHY
+from hrsg_diagnosis.isolation import CLASSES, HEALTHY, STICTION
 from hrsg_diagnosis.timeline import Timeline
 
 
@@ -44,6 +44,11 @@ class Case:
     onset_s: float
     sensor: tuple[Any, ...] | None = None
     long: bool = False
+    #: True (S, J) of the scenario's valve, % of range (None: no stiction).
+    stiction: tuple[float, float] | None = None
+    #: Scenario overrides (``key=value``) and whether the valve position tag is withheld.
+    overrides: tuple[str, ...] = ()
+    no_position: bool = False
 
 
 CASES: tuple[Case, ...] = (
@@ -63,6 +68,20 @@ CASES: tuple[Case, ...] = (
          ("drift", 900.0, -1.0 / 600.0)),
     Case("slow degradation, 4 days at 10 s", "slow_degradation_days", "loss_of_effectiveness",
          43200.0, long=True),
+    Case("noisy: healthy, x1 noise 0.5 degC", "healthy", HEALTHY, math.nan,
+         overrides=("noise.x1_c=0.5",)),
+    Case("stiction S 1 % J 0.5 % (realistic_healthy_s1_tw10_n4)", "realistic_healthy_s1_tw10_n4",
+         STICTION, 0.0, stiction=(1.0, 0.5)),
+    Case("stiction S 4 % J 2 % (realistic_healthy_s4_tw30_n8)", "realistic_healthy_s4_tw30_n8",
+         STICTION, 0.0, stiction=(4.0, 2.0)),
+    Case("stiction S 4 % J 2 %, no position tag", "realistic_healthy_s4_tw30_n8", STICTION, 0.0,
+         stiction=(4.0, 2.0), no_position=True),
+    Case("stiction S 2 % + degradation (realistic_degradation_s2_tw20_n6)",
+         "realistic_degradation_s2_tw20_n6", "loss_of_effectiveness", 600.0, stiction=(2.0, 1.0)),
+    Case("stiction S 4 % + degradation (realistic_degradation_s4_tw30_n8)",
+         "realistic_degradation_s4_tw30_n8", "loss_of_effectiveness", 600.0, stiction=(4.0, 2.0)),
+    Case("stiction S 2 % + abrupt 0.571 (realistic_abrupt_s2_tw20_n6)",
+         "realistic_abrupt_s2_tw20_n6", "loss_of_effectiveness", 900.0, stiction=(2.0, 1.0)),
 )
 #: The fault matrix's frozen-x1 case (docs/reliability.md): short_test, frozen from sample 150.
 FAULT_MATRIX_FROZEN = Case("fault matrix: x1 frozen from sample 150", "short_test",
@@ -174,7 +193,7 @@ def run_case(case: Case, *, feed_leak: bool = True, act: bool = True) -> CaseRes
     from hrsg_harness.closed_loop import ClosedLoop
     from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 
-    scenario = load_scenario(resolve_scenario(case.scenario))
+    scenario = load_scenario(resolve_scenario(case.scenario), list(case.overrides))
     diag = make_diagnoser()
     timeline = Timeline()
     loop = ClosedLoop(scenario, "smc")
@@ -187,6 +206,8 @@ def run_case(case: Case, *, feed_leak: bool = True, act: bool = True) -> CaseRes
 
     def faulty_measure() -> tuple[Measurement, Truth]:
         meas, truth = measure()
+        if case.no_position:
+            meas = replace(meas, valve_pos_valid=False)
         return fault(meas), truth
 
     def on_sample(meas: Measurement, x1_ref: float) -> ValveHealth:
@@ -269,6 +290,7 @@ def report(results: list[CaseResult], frozen: tuple[CaseResult, CaseResult] | No
                for c in CLASSES]
         if any(row) or any(r.case.true_class == true for r in results):
             out.append(f"| {true} | " + " | ".join(str(v) for v in row) + " |")
+    out += stiction_section(results)
     healthy = [r for r in results if r.case.true_class == HEALTHY]
     out += ["", "## False alarms (healthy runs)", ""]
     for r in healthy:
@@ -298,6 +320,33 @@ def report(results: list[CaseResult], frozen: tuple[CaseResult, CaseResult] | No
                 f"hold_timeout_s), {alone.excursion_c:.2f} degC when only the validator's rule "
                 "acts (the SMC runs on the frozen reading for 120 samples)."]
     return "\n".join(out) + "\n"
+
+
+def stiction_section(results: list[CaseResult]) -> list[str]:
+    """Per case: where stiction was seen and its S / J estimate against the scenario's."""
+    out = ["", "## Stiction (S/J by curve fitting of the valve position on the command)", "",
+           "Every case: judged samples with stiction seen (ValveHealth.stiction_confidence > 0) "
+           "over all judged samples, the first, the median estimate over the samples seen "
+           "(S +- 2 sd; J), S's error against the scenario's, and the class published longest "
+           "after the onset (stiction present from the start: after warm-up). *no position "
+           "tag*: the valve position withheld, the fit on the effective spray inverted from x1.",
+           "", "| case | true S / J, % | seen / judged samples | first seen, s | S, % | "
+           "S error | J, % | published longest |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        st = r.timeline.stiction_summary()
+        judged = sum(1 for h in r.timeline.records if h.judged)
+        true = (f"{r.case.stiction[0]:g} / {r.case.stiction[1]:g}" if r.case.stiction
+                else "0 / 0")
+        if st["samples_seen"]:
+            s_txt = f"{st['s_pct']:.2f} +- {2 * st['s_std_pct']:.2f}"
+            err = (f"{100 * (st['s_pct'] - r.case.stiction[0]) / r.case.stiction[0]:+.0f} %"
+                   if r.case.stiction else "—")
+            first, j_txt = f"{st['t_first_s']:.0f}", f"{st['j_pct']:.2f}"
+        else:
+            s_txt, err, first, j_txt = "—", "—", "—", "—"
+        out.append(f"| {r.case.name} | {true} | {st['samples_seen']} / {judged} | {first} | "
+                   f"{s_txt} | {err} | {j_txt} | {r.predicted()} |")
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
