@@ -11,7 +11,10 @@ writes ``diagnosis.png``, ``diagnosis.md`` and ``diagnosis.json`` into ``--out``
 ``out/diagnose/<source name>``). The diagnosis needs only x1, the spray command and d1..d7;
 ``--setpoint`` gives the outlet setpoint (default: config/diagnosis.yaml, i.e. plant.yaml's);
 ``--plant`` the unit's model (e.g. the plant.yaml of ``hrsg identify``) instead of
-config/plant.yaml. Where the valve position is recorded, a valve class the model-based estimate
+config/plant.yaml. Valve stiction (S, J, % of range) is fitted on the valve position where it
+is recorded, else on the spray inverted from x1 (:mod:`hrsg_diagnosis.stiction`), and named in
+the outputs and on the console. Where
+the valve position is recorded, a valve class the model-based estimate
 raises while the position follows the command is reported as ``model_mismatch`` (WARN). A bag
 marked interrupted (cut short, recovered) is named so in the outputs and on the console.
 Exit 0; 2 for a missing source, a directory or unreadable/binary file given as a CSV, a
@@ -113,5 +116,10 @@ def main(args: argparse.Namespace) -> int:
     files = write_outputs(tl, out, description, diag.forecast(), source.dt_s, skipped)
     last = tl.records[-1]
     print(f"{last.fault_class} ({last.class_confidence:.2f}): {last.message}")
+    st = tl.stiction_summary()
+    if st["samples_seen"]:
+        print(f"stiction seen on {st['samples_seen']} samples from {st['t_first_s']:.0f} s: "
+              f"S = {st['s_pct']:.2f} % (+- {2 * st['s_std_pct']:.2f}), J = {st['j_pct']:.2f} % "
+              "of range")
     print("wrote " + ", ".join(str(f) for f in files))
     return 0
