@@ -272,7 +272,8 @@ def test_valve_advisory_tags_are_optional_and_their_class_codes_fixed():
     assert tags.advisory["valve_class"].node == "Advisory.ValveClass"
     assert tags.advisory["valve_leak"].to_ours(10.0) == pytest.approx(0.8)   # % of 8 kg/s
     doc = _doc()
-    for key in ("valve_class", "valve_leak"):
+    assert tags.advisory["valve_stiction"].to_ours(2.0) == pytest.approx(0.16)  # S 2 % of range
+    for key in ("valve_class", "valve_leak", "valve_stiction"):
         del doc["advisory"][key]
     assert set(parse_opcua_tag_map(doc, "x.yaml", U_MAX).advisory) == {
         "valve_recommendation", "phi_hat", "x2_hat", "health"}
