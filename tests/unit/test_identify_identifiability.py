@@ -91,8 +91,8 @@ def test_jackknife_intervals_cover_at_the_nominal_rate_under_correlated_residual
     n, draws = 6000, 300
     t = np.arange(n)
     J = np.stack([np.sin(2 * np.pi * t / 1500.0), np.cos(2 * np.pi * t / 2300.0),
-                  0.5 + 0.1 * np.sin(2 * np.pi * t / 900.0), np.sign(np.sin(2 * np.pi * t / 700.0))],
-                 axis=1)
+                  0.5 + 0.1 * np.sin(2 * np.pi * t / 900.0),
+                  np.sign(np.sin(2 * np.pi * t / 700.0))], axis=1)
     block = t // 150
     x1 = np.ones(n, dtype=bool)
     Binv = np.linalg.inv(J.T @ J)

@@ -224,6 +224,8 @@ class StictionEstimator:
 
     def evaluate(self, t_s: float) -> StictionFinding:
         """Fit the window now: the position window if full, else the u_eff window."""
+        in_lags: tuple[float, ...]
+        out_lags: tuple[float, ...]
         if self._full(self._pos):
             arr, source = np.asarray(self._pos), "position"
             in_lags, out_lags = POSITIONER_LAGS_S, (0.0,)

@@ -120,7 +120,7 @@ def main(args: argparse.Namespace) -> int:
             return 2
     tags = args.tags if args.tags is not None else config_path("dcs_tags.yaml")
     out = Path(args.out)
-    held: set[signal.Signals] | None = None
+    held: set[int | signal.Signals] | None = None
     complete = False
     try:
         try:
