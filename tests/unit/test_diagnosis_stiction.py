@@ -116,7 +116,7 @@ def test_old_recordings_read_with_no_stiction_and_the_advisory_has_a_code() -> N
 
 @pytest.mark.slow
 def test_closed_loop_names_stiction_with_s_within_30_percent_and_not_on_healthy() -> None:
-    from hrsg_bringup.tools.diagnosis_study import CASES, run_case
+    from hrsg_dev.diagnosis_study import CASES, run_case
 
     by_name = {c.scenario: c for c in CASES if not c.no_position}
     r = run_case(by_name["realistic_healthy_s4_tw30_n8"])
