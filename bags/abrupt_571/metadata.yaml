@@ -161,8 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '1800'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only abrupt_571
-    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
-      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
-      detection on the healthy runs'
-    hrsg_inputs_sha256: 41ca7a897c2512ec6423b135371e610f9616855bceb374986e5371d257932ff8
+    hrsg_reason: PlantMeasurement gained setpoint_c (schema 2); PINN change detector
+      on by default (change_threshold 40 std x s, evidence weighted by dt_s); valve-friendly
+      SMC defaults (symmetric boundary layer, ki 0.003, PV filter, gap and play operators)
+    hrsg_inputs_sha256: 2a948031f18217665e5b4a2577a61267d0d03e4459a3ff0d9c6f3d144db6cc1a
   ros_distro: jazzy

@@ -161,8 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '2400'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
-    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
-      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
-      detection on the healthy runs'
-    hrsg_inputs_sha256: 670792abfae081c99d0c8705cf69c371d53de9d4beb3288fd5bede924d883219
+    hrsg_reason: PlantMeasurement gained setpoint_c (schema 2); PINN change detector
+      on by default (change_threshold 40 std x s, evidence weighted by dt_s); valve-friendly
+      SMC defaults (symmetric boundary layer, ki 0.003, PV filter, gap and play operators)
+    hrsg_inputs_sha256: f1cef8b148ef67eb62579919b912a0b4ea1a1d8cabd0e59ae250ff31ef5a86ea
   ros_distro: jazzy

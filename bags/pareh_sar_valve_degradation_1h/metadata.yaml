@@ -161,8 +161,8 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_reason: 'PINN change detector on by default (hrsg_pinn change_threshold 40
-      std x s, evidence weighted by dt_s): abrupt_571 IAE 169 -> 130 degC*s with no
-      detection on the healthy runs'
-    hrsg_inputs_sha256: e1d2b8e833dbb38cd09d59b980f7c4ccf7a2b38a804ca6f0a4fe6a0f20b560f0
+    hrsg_reason: PlantMeasurement gained setpoint_c (schema 2); PINN change detector
+      on by default (change_threshold 40 std x s, evidence weighted by dt_s); valve-friendly
+      SMC defaults (symmetric boundary layer, ki 0.003, PV filter, gap and play operators)
+    hrsg_inputs_sha256: 11184a5c08eebc6adfad83b527d850fb95a1bd660983e76f83d60a49b5e59855
   ros_distro: jazzy
