@@ -74,7 +74,7 @@ from hrsg_core.signals import (
     Measurement,
     StateEstimate,
 )
-from hrsg_pinn.buffers import RowFifo, RowRing, clone_tree, rows_of, rows_tensor
+from hrsg_pinn.buffers import RowFifo, RowRing
 from hrsg_pinn.config import (
     FORMULATIONS,
     NODE_NAME,
@@ -88,6 +88,7 @@ from hrsg_pinn.config import (
 from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
 from hrsg_pinn.residual import ChangeDetector, measured_row
 from hrsg_pinn.savgol import savgol_coefficients
+from hrsg_pinn.tensor_rows import clone_tree, rows_of, rows_tensor
 from hrsg_plant_sim.model import (
     ModelConfig,
     ModelParams,

@@ -53,7 +53,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.signal import lfilter
 
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_SIMULATOR, Disturbances, Measurement, Truth
@@ -198,6 +197,8 @@ class _OuPath:
 
     def extend(self, m: int) -> np.ndarray:
         """The path at the last point returned (w_0 first) and the ``m`` points after it."""
+        from scipy.signal import lfilter  # scipy: 1-2 s of start-up, only for a drifting run
+
         y, self._zi = lfilter(self._b, self._a, self._rng.standard_normal(m), zi=self._zi)
         w = np.concatenate(([self._last], y))
         self._last = float(w[-1])
