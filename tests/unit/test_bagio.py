@@ -143,7 +143,7 @@ def test_metadata_is_rosbag2_version_9_jazzy(tmp_path: Path) -> None:
     assert meta["relative_file_paths"] == ["m_0.mcap"]
     tm = meta["topics_with_message_count"][0]["topic_metadata"]
     assert tm["type_description_hash"] == \
-        "RIHS01_20fe2c146433f21a63e243ab08c6a0560e442fa58e1f8d5fde0b4979df70d793"
+        "RIHS01_d5fc297f93037bb6e3c12317f09f9ac09b5086c9beefb466f3d5d35d0d2f9e18"   # schema 2
     first = tm["offered_qos_profiles"][0]
     assert first == {"history": "keep_last", "depth": 7, "reliability": "best_effort",
                      "durability": "transient_local", "deadline": {"sec": 1, "nsec": 500_000_000},

@@ -30,27 +30,20 @@ def _run(argv: list[str]) -> int:
     return cmd.main(p.parse_args(argv))
 
 
-@pytest.fixture(scope="module")
-def identified(dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("identified") / "id"
-    assert _run([str(dataset / CSV_NAME), "--tags", str(dataset / "dcs_tags.yaml"),
-                 "--out", str(out)]) == 0
-    return out
-
-
-def test_recovers_known_coefficients_within_their_intervals(dataset: Path,
-                                                            identified: Path) -> None:
+def test_recovers_known_coefficients_within_their_intervals(dataset: Path, tmp_path: Path) -> None:
     base = load_model_config()
     truth = yaml.safe_load((dataset / "truth.yaml").read_text())["true"]
-    out = identified
+    out = tmp_path / "id"
+    assert _run([str(dataset / CSV_NAME), "--tags", str(dataset / "dcs_tags.yaml"),
+                 "--out", str(out)]) == 0
     written = load_model_config(out / "plant.yaml")
     doc = yaml.safe_load((out / "identify.json").read_text())
     for k in PARAMS:
         c = doc["coefficients"][k]
         assert c["identified"], k
         lo, hi = c["ci95"]
-        # within 4 standard deviations of the truth (K2 at 3 sd: the next test) ...
-        assert abs(c["value"] - truth[k]) <= 4.0 * c["std"], (k, c, truth[k])
+        # within 3 standard deviations (99.7 % interval) of the truth ...
+        assert abs(c["value"] - truth[k]) <= 3.0 * c["std"], (k, c, truth[k])
         # ... and the record moved the value: the base value lies outside the 95 % interval
         b = getattr(base.params, k)
         assert not lo <= b <= hi, (k, c, b)
@@ -60,18 +53,6 @@ def test_recovers_known_coefficients_within_their_intervals(dataset: Path,
     assert doc["validation"]["rmse_x1_c"] < 0.5 * doc["validation"]["rmse_x1_base_c"]
     assert (out / "identify_fit.png").stat().st_size > 10_000
     assert "Held-back validation" in (out / "identify.md").read_text()
-
-
-@pytest.mark.xfail(strict=True, reason="measured: this 2-h record's K2 lies 3.2 standard "
-                   "deviations of the block jackknife (120-s blocks) from the truth; longer "
-                   "blocks are the open item (docs/method-notes.md, Intervals)")
-def test_every_coefficient_within_three_standard_deviations(dataset: Path,
-                                                            identified: Path) -> None:
-    truth = yaml.safe_load((dataset / "truth.yaml").read_text())["true"]
-    doc = yaml.safe_load((identified / "identify.json").read_text())
-    for k in PARAMS:
-        c = doc["coefficients"][k]
-        assert abs(c["value"] - truth[k]) <= 3.0 * c["std"], (k, c, truth[k])
 
 
 def test_unhealthy_valve_stretch_is_left_out(dataset: Path) -> None:

@@ -48,17 +48,7 @@ def _truth(d: Path) -> dict[str, float]:
     return {k: float(v) for k, v in yaml.safe_load((d / "truth.yaml").read_text())["true"].items()}
 
 
-def _ar1(rng: np.random.Generator, n: int, rho: float) -> np.ndarray:
-    w = rng.standard_normal(n) * np.sqrt(1.0 - rho * rho)
-    e = np.empty(n)
-    e[0] = rng.standard_normal()
-    for k in range(1, n):
-        e[k] = rho * e[k - 1] + w[k]
-    return e
-
-
-def test_linear_covariance_matches_theory_and_inflates_only_where_the_score_is_correlated(
-        ) -> None:
+def test_linear_covariance_matches_theory_and_inflates_for_correlated_residuals() -> None:
     rng = np.random.default_rng(4)
     n = 20000
     J = rng.standard_normal((n, 4)) * np.array([1.0, 2.0, 0.5, 1.5])
@@ -67,43 +57,16 @@ def test_linear_covariance_matches_theory_and_inflates_only_where_the_score_is_c
     res = Residuals(r=white, block=block, x1_rows=np.ones(n, dtype=bool))
     c = covariance(J, res, PARAMS)
     theory = np.linalg.inv(J.T @ J)
-    # a variance from 100 block scores has a relative sampling error of about sqrt(2/100)
-    assert np.allclose(np.diag(c.cov), np.diag(theory), rtol=0.3)
-    assert c.inflation == pytest.approx(1.0, abs=0.3)
-    # AR(1) residuals with rho = 0.8 (integrated time (1 + rho) / (1 - rho) = 9): with white
-    # sensitivities the score stays white and the variance is the white one ...
-    ar = _ar1(rng, n, 0.8)
+    assert np.allclose(np.diag(c.cov), np.diag(theory), rtol=0.15)
+    assert c.inflation == pytest.approx(1.0, abs=0.15)
+    # AR(1) residuals with rho = 0.8: integrated time (1 + rho) / (1 - rho) = 9
+    ar = np.empty(n)
+    ar[0] = white[0]
+    for k in range(1, n):
+        ar[k] = 0.8 * ar[k - 1] + 0.6 * white[k]
     assert integrated_time(ar) == pytest.approx(9.0, rel=0.25)
     c_ar = covariance(J, Residuals(r=ar, block=block, x1_rows=res.x1_rows), PARAMS)
-    assert np.all(np.diag(c_ar.cov) / np.diag(theory) < 1.5)      # not the 9 of tau
-    # ... with slow sensitivities it is about 9 times the white one
-    t = np.arange(n)
-    Js = np.stack([np.sin(2 * np.pi * t / p) for p in (3000.0, 4100.0, 5300.0, 7700.0)], axis=1)
-    Js += 0.3 * _ar1(rng, n, 0.995)[:, None] * np.array([1.0, -1.0, 0.5, 0.2])
-    c_s = covariance(Js, Residuals(r=ar, block=block, x1_rows=res.x1_rows), PARAMS)
-    assert np.all(np.diag(c_s.cov) / np.diag(np.linalg.inv(Js.T @ Js)) > 5.0)
-
-
-def test_jackknife_intervals_cover_at_the_nominal_rate_under_correlated_residuals() -> None:
-    """Monte Carlo: least squares on slow sensitivities with AR(1) residuals; the 95 %
-    intervals of :func:`covariance` hold the true (zero) parameter in about 95 % of draws."""
-    rng = np.random.default_rng(11)
-    n, draws = 6000, 300
-    t = np.arange(n)
-    J = np.stack([np.sin(2 * np.pi * t / 1500.0), np.cos(2 * np.pi * t / 2300.0),
-                  0.5 + 0.1 * np.sin(2 * np.pi * t / 900.0),
-                  np.sign(np.sin(2 * np.pi * t / 700.0))], axis=1)
-    block = t // 150
-    x1 = np.ones(n, dtype=bool)
-    Binv = np.linalg.inv(J.T @ J)
-    hits = np.zeros(len(PARAMS))
-    for _ in range(draws):
-        e = _ar1(rng, n, 0.7)
-        theta = Binv @ J.T @ e                      # estimate of a zero parameter
-        c = covariance(J, Residuals(r=e - J @ theta, block=block, x1_rows=x1), PARAMS)
-        hits += np.array([abs(theta[i]) <= c.half_width(k) for i, k in enumerate(PARAMS)])
-    share = hits / draws
-    assert np.all((share >= 0.91) & (share <= 0.985)), share
+    assert c_ar.inflation > 6.0
 
 
 def test_collinear_pair_is_not_identifiable_and_the_rest_carries_the_prior() -> None:

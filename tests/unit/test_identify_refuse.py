@@ -151,7 +151,7 @@ def test_sigint_while_writing_leaves_nothing_and_exits_130(tmp_path: Path) -> No
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300.0
     while time.monotonic() < deadline and proc.poll() is None:
-        if any(p.name.startswith(".o.tmp-") for p in tmp_path.iterdir()):
+        if out.is_dir() and any(p.name.startswith(".identify-staging-") for p in out.iterdir()):
             proc.send_signal(signal.SIGINT)
             break
         time.sleep(0.005)
@@ -159,7 +159,6 @@ def test_sigint_while_writing_leaves_nothing_and_exits_130(tmp_path: Path) -> No
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted; nothing written" in err, err
     assert not out.exists() or not any(out.iterdir()), list(out.iterdir())
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".o.tmp-")]
 
 
 def test_sigint_after_the_outputs_are_complete_exits_130_without_traceback() -> None:

@@ -196,10 +196,10 @@ class StictionEstimator:
 
     def push(self, t_s: float, dt_s: float, u_kg_s: float,
              pos_kg_s: float | None) -> StictionFinding:
-        """One valid sample: command and valve position (None where not valid); returns the
-        newest finding (re-evaluated every ``period_s``)."""
+        """One valid sample: command and valve position (None or non-finite where not valid);
+        returns the newest finding (re-evaluated every ``period_s``)."""
         self._dt_s = dt_s
-        if pos_kg_s is not None:
+        if pos_kg_s is not None and math.isfinite(pos_kg_s) and math.isfinite(u_kg_s):
             self._pos.append((t_s, u_kg_s * self.to_pct, pos_kg_s * self.to_pct))
         else:
             self._pos.clear()            # the position path needs contiguous samples
@@ -210,7 +210,10 @@ class StictionEstimator:
         return self.finding
 
     def push_effective(self, t_s: float, u_kg_s: float, u_eff_kg_s: float) -> None:
-        """One inverted point: the command and the effective spray at its time ``t_s``."""
+        """One inverted point: the command and the effective spray at its time ``t_s``
+        (a non-finite one is left out)."""
+        if not (math.isfinite(u_kg_s) and math.isfinite(u_eff_kg_s)):
+            return
         self._eff.append((t_s, u_kg_s * self.to_pct, u_eff_kg_s * self.to_pct))
 
     def _drop(self, t_s: float) -> None:
@@ -235,6 +238,8 @@ class StictionEstimator:
         else:
             return StictionFinding.none(t_s)
         op, y = arr[:, 1], arr[:, 2]
+        if float(np.ptp(op)) < self.step_pct:     # a command that did not move shows no band
+            return StictionFinding.none(t_s)
         if self._linear_at_noise(op, y):
             return StictionFinding.none(t_s)
         f = fit(op, y, self._dt_s, self.s_grid, self.j_grid, in_lags, out_lags)

@@ -36,8 +36,6 @@ PARAMS: tuple[str, ...] = ("K1", "K2", "K3", "m_in_kg")
 BURN_IN_S = 300.0
 D6_SMOOTH_S = 9.0
 Z95 = 1.959963984540054
-#: Relative step of the forward-difference Jacobians (the fit's and the interval's).
-JAC_STEP = 1e-4
 #: Bounds of the fitted factors (coefficient / base value).
 FACTOR_BOUNDS = (0.2, 5.0)
 
@@ -177,7 +175,7 @@ def fit_params(base: ModelParams, free: Sequence[str], stretches: Sequence[Stret
         return np.where(np.isfinite(r), r, 0.0)
 
     x0 = np.ones(len(free))
-    sol = least_squares(fun, x0, bounds=FACTOR_BOUNDS, diff_step=JAC_STEP, x_scale=1.0,
+    sol = least_squares(fun, x0, bounds=FACTOR_BOUNDS, diff_step=1e-4, x_scale=1.0,
                         method="trf", max_nfev=60)
     p = params_with(base, free, sol.x)
     e1, e2 = residual_parts(p, stretches, dt_s, substeps, burn)

@@ -4,18 +4,15 @@ All quantities are in factor units (coefficient / base value), so a half-width o
 +-5 % of the base value. For the fitted residual vector r (measured minus simulated, scaled by
 each signal's noise level) and its Jacobian J over all four coefficients at the fitted point:
 
-* **Interval of the free set F** (the others, X, held at the base value): the delete-one-block
-  jackknife over time blocks b (Kuensch 1989; for least squares the cluster-robust CR3
-  estimator): ``d_b = -(B - B_b)^-1 g_b`` is the linearised change of the estimate when
-  block b is left out (``B = J_F^T J_F``, ``B_b`` its part from block b, ``g_b = J_F,b^T r_b``
-  the block's score; x1 and x2 rows of the same samples in one block) and the covariance is
-  ``(nb - 1)/nb sum_b (d_b - mean d)(d_b - mean d)^T``. Each coefficient gets its own
-  variance: the block scores carry the residuals' autocorrelation as far as the
-  sensitivities share it, a different noise level of the x1 and x2 rows, and blocks of high
-  leverage (a step test) count with their own weight. The block length is
-  :data:`BLOCK_FACTOR` times the x1 residuals' integrated autocorrelation time tau, at least
-  :data:`MIN_BLOCK_S`, at most a :data:`MIN_BLOCKS`-th of the samples. 95 % intervals use
-  Student's t with nb - q degrees of freedom.
+* **Interval of the free set F** (the others, X, held at the base value): the white-noise
+  covariance ``s^2 B^-1`` (``B = J_F^T J_F``, s^2 the reduced residual variance) times an
+  inflation, the largest of 1, the residuals' integrated autocorrelation time tau (x1 or x2,
+  whichever is larger: the effective sample size is n / tau) and, per coefficient, the ratio
+  of the block (HAC) sandwich ``B^-1 M B^-1`` to it (``M = nb/(nb - q) sum_b g_b g_b^T``,
+  ``g_b = J_F,b^T r_b`` the score of time block b, x1 and x2 rows of the same samples in one
+  block). The block length is :data:`BLOCK_FACTOR` tau, at least :data:`MIN_BLOCK_S`, at
+  most a :data:`MIN_BLOCKS`-th of the samples. 95 % intervals use Student's t with
+  n / inflation - q degrees of freedom (nb - q when the sandwich ratio sets the inflation).
 * **Held coefficients** carry the stated prior: base value, uniform within
   +-:data:`PRIOR_HALF_WIDTH` (sd ``PRIOR_HALF_WIDTH / sqrt(3)``). Their uncertainty moves the
   free estimates by ``S = -(J_F^T J_F)^-1 J_F^T J_X``; the total covariance is
@@ -33,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import t as student_t
 
-from hrsg_identify.fit import JAC_STEP, PARAMS, Stretch, params_with, residual_parts
+from hrsg_identify.fit import PARAMS, Stretch, params_with, simulate
 from hrsg_plant_sim.model import ModelParams
 
 #: A direction (and a coefficient) counts as determined when its 95 % half-width is at most
@@ -45,6 +42,8 @@ PRIOR_SD = PRIOR_HALF_WIDTH / math.sqrt(3.0)
 MIN_BLOCK_S = 120.0
 BLOCK_FACTOR = 10.0
 MIN_BLOCKS = 20
+#: Relative step of the forward-difference Jacobian.
+JAC_STEP = 1e-4
 
 
 @dataclass
@@ -69,23 +68,21 @@ class Layout:
 
 def residuals(p: ModelParams, stretches: Sequence[Stretch], dt_s: float, substeps: int,
               lay: Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(scaled residuals, sample position per row as (stretch, index), x1-row mask).
-
-    The residuals of :func:`hrsg_identify.fit.residual_parts`, x1 rows then x2 rows (when
-    ``lay.has_x2``), each divided by its noise level; non-finite rows are 0.
-    """
-    e1, e2 = residual_parts(p, stretches, dt_s, substeps, lay.burn)
-    pos1 = np.concatenate([np.stack([np.full(max(0, st.n - lay.burn), j),
-                                     np.arange(lay.burn, st.n)], axis=1)
-                           for j, st in enumerate(stretches)]) if stretches else np.zeros((0, 2))
-    parts, pos = [e1 / lay.s1], [pos1]
-    if lay.has_x2 and e2 is not None:
-        parts.append(e2 / lay.s2)
-        pos.append(pos1)
-    r = np.concatenate(parts)
+    """(scaled residuals, sample position per row as (stretch, index), x1-row mask)."""
+    r1, r2, pos1, pos2 = [], [], [], []
+    for j, st in enumerate(stretches):
+        s1, s2 = simulate(p, st, dt_s, substeps)
+        r1.append((st.x1[lay.burn:] - s1[lay.burn:]) / lay.s1)
+        idx = np.arange(lay.burn, st.n)
+        pos1.append(np.stack([np.full(idx.size, j), idx], axis=1))
+        if lay.has_x2 and st.x2 is not None:
+            r2.append((st.x2[lay.burn:] - s2[lay.burn:]) / lay.s2)
+            pos2.append(pos1[-1])
+    r = np.concatenate(r1 + r2)
+    pos = np.concatenate(pos1 + pos2)
     x1 = np.zeros(r.size, dtype=bool)
-    x1[:e1.size] = True
-    return np.where(np.isfinite(r), r, 0.0), np.concatenate(pos).astype(int), x1
+    x1[:sum(a.size for a in r1)] = True
+    return np.where(np.isfinite(r), r, 0.0), pos, x1
 
 
 def integrated_time(e: np.ndarray, max_lag: int = 1200) -> float:
@@ -126,35 +123,6 @@ def jacobian(base: ModelParams, factors: np.ndarray, stretches: Sequence[Stretch
     return J, Residuals(r=r0, block=block, x1_rows=x1)
 
 
-def block_jackknife(Jf: np.ndarray, r: np.ndarray, block: np.ndarray, nb: int,
-                    B: np.ndarray) -> np.ndarray:
-    """Delete-one-block jackknife covariance of the linearised least-squares estimate
-    (module docstring); ``block`` the block index 0..nb-1 of every row, ``B = Jf^T Jf``."""
-    q = Jf.shape[1]
-    if nb < 2 or q == 0:
-        return np.eye(q) * 1e12         # not determined
-    g = np.zeros((nb, q))
-    np.add.at(g, block, Jf * r[:, None])
-    Bb = np.zeros((nb, q, q))
-    np.add.at(Bb, block, Jf[:, :, None] * Jf[:, None, :])
-    A = B[None, :, :] - Bb
-    try:
-        d = -np.linalg.solve(A, g[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:     # a block that alone determines a direction
-        d = -(np.linalg.pinv(A) @ g[:, :, None])[:, :, 0]
-    dm = d - d.mean(axis=0)
-    cov = (dm.T @ dm) * (nb - 1) / nb
-    return np.asarray(0.5 * (cov + cov.T))
-
-
-def prior_covariance(Binv: np.ndarray, Bfx: np.ndarray) -> np.ndarray:
-    """``S P S^T``, ``S = -B^-1 B_fx``: what the held coefficients' prior (:data:`PRIOR_SD`
-    each, independent) adds to the covariance of the free factors; ``B^-1`` the free block's
-    inverse information, ``B_fx`` the free-held block of the information."""
-    S = -Binv @ Bfx
-    return np.asarray(S @ S.T) * PRIOR_SD ** 2
-
-
 @dataclass
 class Covariance:
     """Total covariance of the free factors and what it rests on."""
@@ -163,7 +131,7 @@ class Covariance:
     cov: np.ndarray            # total (data + held coefficients' prior), factor units
     cov_data: np.ndarray       # data part only
     n_blocks: int
-    inflation: float           # largest ratio of a data variance to its white-noise value
+    inflation: float           # factor on the white-noise covariance
     t95: float
 
     def half_width(self, k: str) -> float:
@@ -173,8 +141,7 @@ class Covariance:
 
 def covariance(J: np.ndarray, res: Residuals, free: Sequence[str],
                rows: np.ndarray | None = None) -> Covariance:
-    """Block-jackknife covariance of the free factors plus the propagated prior of the held
-    ones (module docstring)."""
+    """HAC sandwich of the free factors plus the propagated prior of the held ones."""
     free = tuple(free)
     fi = [PARAMS.index(k) for k in free]
     xi = [i for i in range(len(PARAMS)) if i not in fi]
@@ -188,14 +155,23 @@ def covariance(J: np.ndarray, res: Residuals, free: Sequence[str],
         Binv = np.linalg.pinv(B)
     _, inv = np.unique(blk, return_inverse=True)
     nb = int(inv.max()) + 1 if inv.size else 0
-    cov_data = block_jackknife(Jf, r, inv, nb, B)
+    g = np.zeros((nb, q))
+    np.add.at(g, inv, Jf * r[:, None])
+    M = (g.T @ g) * nb / max(1, nb - q)
+    hac = Binv @ M @ Binv
     white = Binv * float(np.sum(r ** 2)) / max(1, r.size - q)
+    tau = max(integrated_time(r[res.x1_rows[sel]]),
+              integrated_time(r[~res.x1_rows[sel]]) if (~res.x1_rows[sel]).any() else 1.0)
     dw = np.diag(white)
-    infl = float(np.max(np.diag(cov_data) / dw)) if q and np.all(dw > 0) else 1.0
-    dof = max(1, nb - q)
+    ratio = float(np.max(np.diag(hac) / dw)) if q and np.all(dw > 0) else 1.0
+    infl = max(1.0, tau, ratio)
+    cov_data = white * infl
+    n_eff = r.size / infl
+    dof = max(1, (nb if ratio >= max(1.0, tau) and nb else int(n_eff)) - q)
     cov = cov_data.copy()
     if xi:
-        cov = cov + prior_covariance(Binv, Jf.T @ Jx)
+        S = -Binv @ (Jf.T @ Jx)
+        cov = cov + S @ (np.eye(len(xi)) * PRIOR_SD ** 2) @ S.T
     return Covariance(free=free, cov=cov, cov_data=cov_data, n_blocks=nb, inflation=infl,
                       t95=float(student_t.ppf(0.975, dof)))
 

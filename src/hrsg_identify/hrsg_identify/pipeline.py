@@ -159,7 +159,7 @@ def _factors(p: ModelParams, base: ModelParams) -> np.ndarray:
 
 
 def _apply_covariance(result: FitResult, base: ModelParams, cov: Covariance) -> None:
-    """Replace the fit's std / ci95 by the jackknife + prior intervals of ``cov`` (value units)."""
+    """Replace the fit's std / ci95 by the HAC + prior intervals of ``cov`` (value units)."""
     for i, k in enumerate(cov.free):
         b = abs(getattr(base, k))
         sd = math.sqrt(max(0.0, float(cov.cov[i, i]))) * b

@@ -5,7 +5,7 @@ A bump: the spray valve in manual at its present output u0, ``u0 + amp`` for ``d
 is computed from eq. 2 at the record's operating point (median disturbances of the fit
 stretches, d6 = 0) with the identified coefficients: the sensitivity of the bump response
 (x1, and x2 when the record has the tag) to each coefficient, scaled by the record's noise
-levels and divided by the record's residual inflation (jackknife over white). The amplitude is the
+levels and divided by the record's residual inflation (HAC over white). The amplitude is the
 largest that keeps the model's x1 excursion within the accepted band (``band_c``) and the
 valve within 5..95 % of its range. The plan is the (dur_s, count) of :data:`DURATIONS_S` x
 1..:data:`MAX_BUMPS` with the least test time for which the predicted total covariance
@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hrsg_core.signals import Disturbances
-from hrsg_identify.fit import JAC_STEP, PARAMS, Z95, params_with
-from hrsg_identify.identifiability import IDENT_HALF_WIDTH, prior_covariance
+from hrsg_identify.fit import PARAMS, params_with
+from hrsg_identify.identifiability import IDENT_HALF_WIDTH, PRIOR_SD
 from hrsg_plant_sim.model import ModelConfig, ModelParams, steady_x1_c, steady_x2_c
 from hrsg_plant_sim.plant import integrate_interval
 
@@ -37,6 +37,7 @@ DURATIONS_S: tuple[float, ...] = (15.0, 30.0, 60.0, 120.0, 240.0)
 MAX_BUMPS = 40
 PLAN_MARGIN = 0.7
 SPRAY_TARGETS = ("K2", "K3", "m_in_kg")
+Z95 = 1.959963984540054
 
 
 @dataclass
@@ -86,7 +87,7 @@ def _bump_information(p: ModelParams, d: Disturbances, u0: float, amp: float, du
     ones = np.ones(len(PARAMS))
     r1, r2 = bump_response(p, d, u0, amp, dur, substeps)
     cols = []
-    h = JAC_STEP
+    h = 1e-4
     for i in range(len(PARAMS)):
         f = ones.copy()
         f[i] += h
@@ -109,7 +110,8 @@ def predicted_half_widths(F: np.ndarray, free: Sequence[str]) -> dict[str, float
     except np.linalg.LinAlgError:
         return {k: math.inf for k in free}
     if xi:
-        C = C + prior_covariance(C, F[np.ix_(fi, xi)])
+        S = -C @ F[np.ix_(fi, xi)]
+        C = C + S @ S.T * PRIOR_SD ** 2
     return {k: Z95 * math.sqrt(max(0.0, float(C[j, j]))) for j, k in enumerate(free)}
 
 

@@ -50,7 +50,7 @@ def plant_yaml_text(ident: Identification, base_file: str) -> str:
         f"# Base configuration (sections and unidentified values): {base_file}",
         "# Method: simulation-error least squares of eq. 2 (plant RK4 integrator) on x1"
         + (" and x2 (aux:x2_c)" if rec.x2_c is not None else "")
-        + f", {fit_s:.0f} s in {len(ident.fit_ranges)} stretches; 95 % CIs: block jackknife over"
+        + f", {fit_s:.0f} s in {len(ident.fit_ranges)} stretches; 95 % CIs: HAC sandwich over"
           f" {ident.block_s:.0f}-s blocks plus the prior (+-{100 * PRIOR_HALF_WIDTH:.0f} %) of"
           f" held coefficients; identified = every eigen-direction within"
           f" +-{100 * IDENT_HALF_WIDTH:.0f} % (docs/identify.md).",

@@ -143,9 +143,10 @@ def report_text(ident: Identification, plant_yaml: str,
     cov = ident.covariance
     lines += [
         "Identifiability: eigen-directions of the total covariance of the free coefficients "
-        "(delete-one-block jackknife"
-        + (f" over {cov.n_blocks} blocks of {ident.block_s:.0f} s, at most {cov.inflation:.2f} "
-           f"x the white-noise variance; t quantile {cov.t95:.3f}" if cov is not None else "")
+        "(white-noise covariance"
+        + (f" x {cov.inflation:.2f}, the larger of the residuals' integrated autocorrelation "
+           f"time and the block HAC sandwich's ratio over {cov.n_blocks} blocks of "
+           f"{ident.block_s:.0f} s; t quantile {cov.t95:.3f}" if cov is not None else "")
         + f"; plus the prior of held coefficients); a direction is determined when its 95 % "
           f"half-width is at most +-{100 * IDENT_HALF_WIDTH:.0f} % of the base value. "
           f"Coefficients not determined are held at the base value (prior: within "

@@ -12,9 +12,8 @@ identifiable keep the base value, marked so), ``DIR/identify.md`` with ``identif
 and ``identify.json``, including a spray-bump test plan (x1 within +-``--band`` degC) for what
 is not identifiable. ``--check-plan`` names an earlier run's identify.json: the run then says
 whether this record determines that plan's targets. ``--plant`` names the base configuration
-(default config/plant.yaml). The outputs are written into a staging directory beside DIR and
-moved into place together (:func:`hrsg_core.rundir.atomic_run_dir`, SIGINT held off while
-they move). Exit 0; 1 when a ``--check-plan`` target is still not identifiable;
+(default config/plant.yaml). The outputs are written into a staging directory inside DIR and
+moved into place together. Exit 0; 1 when a ``--check-plan`` target is still not identifiable;
 2 on bad options, a bad tag map or a record the identification refuses (one-line reason naming
 the tag and the stretch; nothing written); 130 when interrupted (nothing written unless the
 outputs were already complete, and then said so).
@@ -25,15 +24,17 @@ import argparse
 import json
 import math
 import os
+import shutil
 import signal
 import sys
+import tempfile
 from pathlib import Path
 from types import FrameType
 
 from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
-from hrsg_core.rundir import atomic_run_dir, check_out_dir
+from hrsg_core.rundir import check_out_dir
 
 COMMAND = "identify"
 HELP = ("identify the plant model (eq. 2: K1, K2, K3, m_in with confidence intervals) from "
@@ -60,6 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 BAND_RANGE_C = (0.5, 20.0)
+OUTPUT_NAMES = ("identify_fit.png", "identify.json", "identify.md", "plant.yaml")
 
 
 def _plan_targets(path: Path) -> list[str]:
@@ -87,6 +89,17 @@ def _late_interrupt(signum: int, frame: FrameType | None) -> None:
               flush=True)
     finally:
         os._exit(130)
+
+
+def _commit(staging: Path, out: Path) -> None:
+    """Move the staged outputs into ``out`` with SIGINT held off, plant.yaml last."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        for name in OUTPUT_NAMES:
+            os.replace(staging / name, out / name)
+        staging.rmdir()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -120,8 +133,8 @@ def main(args: argparse.Namespace) -> int:
             return 2
     tags = args.tags if args.tags is not None else config_path("dcs_tags.yaml")
     out = Path(args.out)
-    held: set[int | signal.Signals] | None = None
-    complete = False
+    created = not out.exists()
+    staging: Path | None = None
     try:
         try:
             check_out_dir(args.out, force=args.force)
@@ -131,23 +144,23 @@ def main(args: argparse.Namespace) -> int:
         except (ConfigError, IdentifyError) as exc:
             print(f"{prog}: error: {exc}", file=err)
             return 2
+        out.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".identify-staging-", dir=out))
         plant = out / "plant.yaml"
-        try:
-            with atomic_run_dir(out) as staging:
-                write_plant_yaml(ident, staging / "plant.yaml", str(base_file))
-                check = check_lines(ident, targets, str(args.check_plan)) if targets else []
-                write_report(ident, staging, str(plant), check)
-                held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-            complete = True
-            if getattr(args, "_command_main", None) is not None:   # the hrsg process itself
-                signal.signal(signal.SIGINT, _late_interrupt)
-        finally:
-            if held is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        write_plant_yaml(ident, staging / "plant.yaml", str(base_file))
+        check = check_lines(ident, targets, str(args.check_plan)) if targets else []
+        write_report(ident, staging, str(plant), check)
+        _commit(staging, out)
+        staging = None
+        if getattr(args, "_command_main", None) is not None:   # the hrsg process itself
+            signal.signal(signal.SIGINT, _late_interrupt)
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted after the outputs were complete" if complete else
-              f"{prog}: interrupted; nothing written (no plant.yaml, no report)", file=err)
+        _discard(staging, out if created else None)
+        print(f"{prog}: interrupted; nothing written (no plant.yaml, no report)", file=err)
         return 130
+    except BaseException:
+        _discard(staging, out if created else None)
+        raise
     for k in ident.not_identified:
         print(f"{prog}: {k}: {ident.not_identified[k]}", file=err)
     fit = ident.fit
@@ -160,3 +173,15 @@ def main(args: argparse.Namespace) -> int:
         print(line)
     print(f"wrote {plant} and {out / 'identify.md'}")
     return 1 if any(k not in fit.free for k in targets) else 0
+
+
+def _discard(staging: Path | None, created_out: Path | None) -> None:
+    """Remove a staging directory and an --out this run created (if left empty)."""
+    if staging is not None:
+        shutil.rmtree(staging, ignore_errors=True)
+    if created_out is not None:
+        try:
+            created_out.rmdir()
+        except OSError:
+            pass
+
