@@ -233,9 +233,10 @@ class ControllerNode(ShellNode):
             self._align.put(name, item.sample_index, item)
         return callback
 
-    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
+    def _on_sample(self, k: int, items: dict[str, Any]) -> bool:
         self._process(items["meas"], items["est"], items["fault"], items.get("truth"),
                       bool(items.get("x1_faulty", False)))
+        return True
 
     def _process(self, meas: Measurement | None, est: StateEstimate | None,
                  fault: FaultEstimate | None, truth: Truth | None,
@@ -251,7 +252,6 @@ class ControllerNode(ShellNode):
         if self._shadow:
             cmd = replace(cmd, shadow=True)
         self._publish(cmd, meas.t_s)
-        self._align.advance(k)
         if self._authority is not None:
             report = self._authority.on_sample(k, meas.x1_c, sp, cmd.u_kg_s)
             if report is not None:

@@ -185,17 +185,19 @@ class ObserverNode(ShellNode):
         h = valve_health_from_msg(msg)
         self._align.put("leak", h.sample_index, h.observer_leak_kg_s)
 
-    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
-        self._process(items["meas"], items["phi"], items.get("leak", 0.0))
+    def _on_sample(self, k: int, items: dict[str, Any]) -> bool:
+        return self._process(items["meas"], items["phi"], items.get("leak", 0.0))
 
-    def _process(self, meas: Measurement, phi_hat_prev: float, leak_kg_s: float = 0.0) -> None:
+    def _process(self, meas: Measurement, phi_hat_prev: float, leak_kg_s: float = 0.0) -> bool:
+        """Step the observer on one sample; True if it was handled (an estimate published)."""
         k = meas.sample_index
         self._fail.check(k)
         now_s = self.handling_time_s(self._mode, meas.t_s)
         est = self._guarded.step(meas, phi_hat_prev, now_s, leak_kg_s)
-        if est is not None:  # None: duplicate / out-of-order sample, dropped
-            self._pub.publish(state_to_msg(est, meas.t_s))
-            self._align.advance(k)
+        if est is None:  # duplicate / out-of-order sample, dropped
+            return False
+        self._pub.publish(state_to_msg(est, meas.t_s))
+        return True
 
 
 def main(args: Sequence[str] | None = None) -> int:

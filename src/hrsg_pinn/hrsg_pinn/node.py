@@ -148,22 +148,24 @@ class PinnNode(ShellNode):
         est = state_from_msg(msg)
         self._align.put("est", est.sample_index, est)
 
-    def _on_sample(self, k: int, items: dict[str, Any]) -> None:
-        self._process(items["meas"], items["est"])
+    def _on_sample(self, k: int, items: dict[str, Any]) -> bool:
+        return self._process(items["meas"], items["est"])
 
-    def _process(self, meas: Measurement | None, est: StateEstimate | None) -> None:
+    def _process(self, meas: Measurement | None, est: StateEstimate | None) -> bool:
+        """Step the estimator on one sample; True if it was handled (an estimate published)."""
         assert meas is not None and est is not None
         k = meas.sample_index
         self._fail.check(k)
         now_s = self.handling_time_s(self._mode, meas.t_s)
         fault = self._pinn.step(meas, est, now_s)  # validator + guard (+ periodic checkpoint)
-        if fault is not None:  # None: duplicate / out-of-order sample, dropped
-            self._pub.publish(fault_to_msg(fault, meas.t_s))
-            self._align.advance(k)
-            learning = bool(fault.learning_active)
-            if not learning and self._learning is not False:
-                self._learning_since_s = now_s
-            self._learning = learning
+        if fault is None:  # duplicate / out-of-order sample, dropped
+            return False
+        self._pub.publish(fault_to_msg(fault, meas.t_s))
+        learning = bool(fault.learning_active)
+        if not learning and self._learning is not False:
+            self._learning_since_s = now_s
+        self._learning = learning
+        return True
 
     def release(self) -> None:
         """Checkpoint the last good state (if a checkpoint path is set)."""

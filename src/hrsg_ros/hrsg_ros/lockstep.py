@@ -91,11 +91,11 @@ class SampleAligner:
       over once the ``SAME`` inputs have sample k; ``NEWEST`` inputs give their newest item
       (``default()`` if none); older items are forgotten. Only a lag-0 input's item triggers.
 
-    ``next``: the first sample not yet handled; ``on_sample`` sets it (:meth:`advance`) when it
-    has handled a sample. Raises ValueError for an unknown mode, input or lag.
+    ``next``: the first sample not yet handled; ``on_sample`` returns True when it has handled
+    sample k (then ``next`` is k+1). Raises ValueError for an unknown mode, input or lag.
     """
 
-    def __init__(self, mode: str, capacity: int, on_sample: Callable[[int, dict[str, Any]], None],
+    def __init__(self, mode: str, capacity: int, on_sample: Callable[[int, dict[str, Any]], bool],
                  trigger: str) -> None:
         if mode not in (names.LOCKSTEP, names.REALTIME):
             raise ValueError(f"timing mode {mode!r}: expected {names.LOCKSTEP} or {names.REALTIME}")
@@ -117,14 +117,6 @@ class SampleAligner:
             raise ValueError(f"input {name}: realtime {mode!r} is not one of "
                              f"{SAME}, {NEWEST}, {SAME_OR_NEWEST}")
         self._inputs[name] = _Input(SampleBuffer(self.capacity), lag, first, mode, default)
-
-    def buffer(self, name: str) -> SampleBuffer[Any]:
-        """The buffer of input ``name``."""
-        return self._inputs[name].buffer
-
-    def advance(self, k: int) -> None:
-        """Sample ``k`` is handled: the next one is k+1."""
-        self.next = k + 1
 
     def put(self, name: str, k: int, item: Any) -> None:
         """Store input ``name``'s ``item`` of sample ``k`` and hand over what is complete."""
@@ -153,13 +145,11 @@ class SampleAligner:
                     return
                 items[name] = item
             for inp in self._inputs.values():
-                j = k - inp.lag
-                if j >= 0:
-                    inp.buffer.pop(j)
-                    inp.buffer.discard_below(j)
-            self._on_sample(k, items)
-            if self.next <= k:               # not handled: wait for new items
+                if k - inp.lag >= 0:
+                    inp.buffer.pop(k - inp.lag)   # older ones: never stored (put drops them)
+            if not self._on_sample(k, items):     # not handled: wait for new items
                 return
+            self.next = k + 1
 
     def _drain_realtime(self) -> None:
         latest = self._inputs[self._trigger].buffer.latest()
@@ -176,7 +166,8 @@ class SampleAligner:
                 item = newest[1] if newest is not None else (
                     inp.default() if inp.default is not None else None)
             items[name] = item
-        self._on_sample(k, items)
+        if self._on_sample(k, items):
+            self.next = k + 1
         for inp in self._inputs.values():
             inp.buffer.discard_below(k + 1 - inp.lag)
 
