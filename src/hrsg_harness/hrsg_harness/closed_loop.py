@@ -276,7 +276,8 @@ class ClosedLoop:
             if fault is None:
                 raise _dropped(k, "PINN")
             f_ctrl = replace(fault, phi_hat=truth.phi, confidence=1.0) if oracle else fault
-            cmd = ctrl_step(meas, est, f_ctrl, setpoint_in_force(meas, ref(k)), meas.t_s, x1_bad)
+            sp = setpoint_in_force(meas, ref(k))
+            cmd = ctrl_step(meas, est, f_ctrl, sp, meas.t_s, x1_bad)
             c4 = clock()
             apply(cmd.u_kg_s)
             c5 = clock()
@@ -294,7 +295,7 @@ class ClosedLoop:
                 on_sample(meas, truth, est, fault, cmd)
             phi_prev = fault.phi_hat
             if diagnosis is not None:
-                health = diagnosis(meas, setpoint_in_force(meas, ref(k)))
+                health = diagnosis(meas, sp)
                 leak_prev = health.observer_leak_kg_s
                 x1_bad = sensor_fault_action and x1_diagnosed_faulty(health)
         # The last row's interval [t_{n-1}, t_n): the plant's effective spray after the last apply.
