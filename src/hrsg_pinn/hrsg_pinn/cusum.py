@@ -18,8 +18,9 @@ class Cusum:
 
     def step(self, z: float, weight: float = 1.0) -> bool:
         """Feed one standardised value with ``weight`` (>= 0); True when a change is declared."""
-        self.g_pos = max(0.0, self.g_pos + weight * (z - self.drift))
-        self.g_neg = max(0.0, self.g_neg + weight * (-z - self.drift))
+        # g + w z - w drift: with weight 1 the arithmetic of the unweighted test, bit for bit
+        self.g_pos = max(0.0, self.g_pos + weight * z - weight * self.drift)
+        self.g_neg = max(0.0, self.g_neg - weight * z - weight * self.drift)
         if self.g_pos > self.threshold or self.g_neg > self.threshold:
             self.g_pos = self.g_neg = 0.0
             self.n_changes += 1
