@@ -17,6 +17,7 @@ from hrsg_plant_sim.instruments import (
     PositionerLag,
     SensorSpec,
     StictionSJ,
+    StictionSJBatch,
     Thermowell,
     ValveMechanics,
     quantise,
@@ -443,3 +444,12 @@ def test_shipped_realistic_family_spans_the_issue_ranges():
     s = [load_scenario(n).actuator.stiction_s_pct for n in family]
     lag = [load_scenario(n).sensor.x1_lag_s for n in family]
     assert min(s) == 1.0 and max(s) == 4.0 and min(lag) == 10.0 and max(lag) == 30.0
+
+
+@pytest.mark.parametrize("s_pct,j_pct", [(1.0, 0.5), (4.0, 2.0), (2.0, 2.0), (0.5, 1.0)])
+def test_scalar_stiction_model_is_the_batch_one_bit_for_bit(s_pct: float, j_pct: float) -> None:
+    rng = np.random.default_rng(3)
+    u = np.clip(50.0 + np.cumsum(rng.normal(0.0, 0.4, 5000)), -5.0, 105.0)   # reaches the stops
+    one, batch = StictionSJ(s_pct, j_pct, 50.0), StictionSJBatch([s_pct, 1.0], [j_pct, 0.5], 50.0)
+    got = [(one.step(float(v)), float(batch.step(float(v))[0])) for v in u]
+    assert all(a == b for a, b in got)

@@ -109,24 +109,40 @@ class StictionSJBatch:
 
 
 class StictionSJ:
-    """:class:`StictionSJBatch` of one (S, J) pair, in % of range."""
+    """:class:`StictionSJBatch` of one (S, J) pair, in % of range, with scalar arithmetic (the
+    plant steps it every sample; the same operations in the same order as the batch, so both
+    give the same positions bit for bit)."""
 
     def __init__(self, s_pct: float, j_pct: float, u0: float) -> None:
         self.s = float(s_pct)
         self.j = float(j_pct)
-        self._batch = StictionSJBatch(self.s, self.j, u0)
-
-    @property
-    def x(self) -> float:
-        return float(self._batch.x)
-
-    @property
-    def stuck(self) -> bool:
-        return bool(self._batch.stuck)
+        self.x = float(u0)
+        self._u_prev = float(u0)
+        self._du_prev = 0.0
+        self._u_stuck = float(u0)
+        self.stuck = True
+        self.direction = 1.0
+        self._offset = 0.5 * (self.s - self.j)
 
     def step(self, u: float) -> float:
         """Valve position for input ``u`` at this sample, % of range, in [0, 100]."""
-        return float(self._batch.step(u))
+        du = u - self._u_prev
+        if du * self._du_prev <= 0.0:           # input stopped or reversed: a moving valve sticks
+            if not self.stuck:
+                self._u_stuck = self._u_prev
+            self.stuck = True
+        if self.stuck:
+            if -self.direction * (u - self._u_stuck) > self.s:     # reversal beyond S: slip
+                self.direction = -self.direction
+                self.stuck = False
+            elif self.direction * (u - self._u_stuck) > self.j:    # same way beyond J: slip
+                self.stuck = False
+            else:
+                self._u_prev, self._du_prev = u, du
+                return self.x
+        self.x = min(max(u - self.direction * self._offset, 0.0), 100.0)
+        self._u_prev, self._du_prev = u, du
+        return self.x
 
 
 @dataclass(frozen=True)
