@@ -37,6 +37,7 @@ from typing import Any
 
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import check_entry_name
+from hrsg_core.signals import setpoint_in_force
 from hrsg_plant_sim.model import ModelConfig
 from hrsg_replay.inprocess import ReplayResult
 from hrsg_replay.plan import ALL_NODES, ReplayConfig
@@ -198,10 +199,11 @@ def stitch(source: UnitSource, cfg: ReplayConfig, parts: Sequence[Mapping[str, A
                      for j, r in enumerate(p["recommendations"])]
     mc = model_cfg if model_cfg is not None else load_model_config()
     setpoint = plan_setpoint(source, cfg, mc)
-    n = source.n_samples
+    samples = source.all_samples()
     result = ReplayResult(source=source, cfg=cfg, feeds=Feeds(False, False, None),
-                          setpoint=setpoint, samples=source.all_samples(), states=states,
-                          faults=faults, recommendations=recs, reference_c=setpoint.reference(n),
+                          setpoint=setpoint, samples=samples, states=states,
+                          faults=faults, recommendations=recs,
+                          reference_c=setpoint.in_force(samples),
                           wall_s=wall_s, runner=f"backfill ({len(parts)} chunks)", model_cfg=mc)
     return result, seams
 
@@ -220,7 +222,8 @@ def diagnose_unit(task: tuple[str, RecordedSource, float | None, ModelConfig | N
     ref = diag.setpoint_c if setpoint_c is None else setpoint_c
     tl = Timeline()
     for s in source.samples():
-        tl.add(diag.step(s.meas, ref), s.meas.x1_c, ref, s.meas.u_cmd_kg_s)
+        sp = setpoint_in_force(s.meas, ref)
+        tl.add(diag.step(s.meas, sp), s.meas.x1_c, sp, s.meas.u_cmd_kg_s)
     return {"unit": unit, "timeline": tl, "forecast": diag.forecast()}
 
 

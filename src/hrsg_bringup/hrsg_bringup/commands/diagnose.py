@@ -31,6 +31,7 @@ from pathlib import Path
 
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import check_out_dir
+from hrsg_core.signals import setpoint_in_force
 
 COMMAND = "diagnose"
 HELP = ("diagnose the spray valve (loss of effectiveness, passing, stuck) and the outlet "
@@ -101,8 +102,9 @@ def main(args: argparse.Namespace) -> int:
     tl = Timeline()
     ref = diag.setpoint_c
     for s in source.samples():
-        h = diag.step(s.meas, ref)
-        tl.add(h, s.meas.x1_c, ref, s.meas.u_cmd_kg_s)
+        sp = setpoint_in_force(s.meas, ref)     # the record's measured setpoint where it has one
+        h = diag.step(s.meas, sp)
+        tl.add(h, s.meas.x1_c, sp, s.meas.u_cmd_kg_s)
     skipped = [{"source_index": k.source_index, "t_s": k.t_s, "reason": k.reason,
                 "detail": k.detail} for k in source.skipped]
     description = getattr(source, "description", str(path))
