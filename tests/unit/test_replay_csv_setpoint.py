@@ -44,6 +44,13 @@ def test_a_setpoint_column_gives_each_sample_its_setpoint() -> None:
     assert not any("no setpoint column" in w for w in res.report.warnings)
 
 
+def test_a_setpoint_step_stays_a_step_when_the_export_is_resampled_linearly() -> None:
+    rows = [f"{t},{NOMINAL},{sp}" for t, sp in ((0, 1004), (2, 1004), (4, 998.6), (6, 998.6))]
+    text = HEADER + ",SP [degF]\n" + "\n".join(rows) + "\n"
+    res = read_dcs_csv_text(text, _map(True), method="linear")
+    sp = [round(m.setpoint_c, 9) for m in res.measurements]
+    assert sp[:5] == [540.0, 540.0, 540.0, 540.0, 537.0]     # held until the new value's time
+
 def test_a_record_without_a_setpoint_column_says_so() -> None:
     text = HEADER + "\n" + "\n".join(f"{t},{NOMINAL}" for t in range(5)) + "\n"
     res = read_dcs_csv_text(text, _map(False))

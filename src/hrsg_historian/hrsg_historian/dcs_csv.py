@@ -380,7 +380,9 @@ def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, lis
         v = np.asarray(cells[tag], dtype=float)
         ok = np.isfinite(v)
         ts, vs, ls = t_arr[ok], v[ok], line_arr[ok]
-        out = _resample(ts, vs, grid_rel, meth, tag_map.max_gap_s)
+        # a setpoint is a set value, not a sampled process value: a step stays a step
+        how = "hold" if spec.signal == SIGNAL_SETPOINT else meth
+        out = _resample(ts, vs, grid_rel, how, tag_map.max_gap_s)
         if ts.size == 0:
             bad = report.bad_values.get(tag) or report.bad_quality.get(tag) or []
             first = (f"; first at line {bad[0].line}: {bad[0].text!r}: {bad[0].reason}"
