@@ -83,9 +83,11 @@ _Fields = tuple[tuple[str, Callable[[Any], Any]], ...]
 _MEASUREMENT: _Fields = (("t_s", float), ("dt_s", float), ("x1_c", float), ("u_cmd_kg_s", float),
                          ("valve_pos_kg_s", float), ("valve_pos_valid", bool), ("source", int),
                          ("setpoint_c", float))
-#: Fields a message gained after its first schema, with the value a message of an older schema
-#: (a recorded bag, hrsg_bags.schemas.SCHEMA_VERSIONS) is read as.
-_ADDED: dict[str, float] = {"setpoint_c": math.nan}
+#: Fields a message gained after its first schema (hrsg_bags.schemas.SCHEMA_VERSIONS), with the
+#: value a message of an older schema (a recorded bag) is read as: the dataclass default.
+_ADDED: dict[str, float] = {"setpoint_c": math.nan, "stiction_s_pct": math.nan,
+                            "stiction_s_std_pct": math.nan, "stiction_j_pct": math.nan,
+                            "stiction_confidence": 0.0}
 #: PlantMeasurement's disturbance fields, in the order of ``Disturbances.as_tuple()`` (d1..d7).
 _DISTURBANCES: tuple[str, ...] = ("d1_kg_s", "d2_kg_s", "d3_k_kg_s", "d4_c", "d5_c", "d6_c_s",
                                   "d7_kg_s")
@@ -104,11 +106,8 @@ _HEALTH: _Fields = (("fault_class", str), ("class_confidence", float), ("level",
                     ("x1_residual_c", float), ("degradation_rate_per_h", float),
                     ("degradation_rate_std_per_h", float), ("time_to_threshold_h", float),
                     ("time_to_threshold_low_h", float), ("time_to_threshold_high_h", float),
-                    ("message", str))
-#: ValveHealth fields a recording made before them lacks: read where present, else the
-#: dataclass default (NaN / 0: no stiction found).
-_HEALTH_ADDED: _Fields = (("stiction_s_pct", float), ("stiction_s_std_pct", float),
-                          ("stiction_j_pct", float), ("stiction_confidence", float))
+                    ("message", str), ("stiction_s_pct", float), ("stiction_s_std_pct", float),
+                    ("stiction_j_pct", float), ("stiction_confidence", float))
 
 M = TypeVar("M")
 
@@ -120,14 +119,6 @@ def _new(cls: Callable[[], M], t_s: float, obj: Any, fields: _Fields) -> M:
     for name, kind in fields:
         setattr(msg, name, kind(getattr(obj, name)))
     return cast(M, msg)
-
-
-def _has_field(msg: Any, name: str) -> bool:
-    try:
-        getattr(msg, name)
-    except AttributeError:
-        return False
-    return True
 
 
 def _read(msg: Any, fields: _Fields) -> dict[str, Any]:
@@ -195,13 +186,11 @@ def command_from_msg(msg: ValveCommandMsg) -> ValveCommand:
 
 def valve_health_to_msg(h: ValveHealth) -> ValveHealthMsg:
     """``ValveHealth`` -> ``hrsg_msgs/ValveHealth``; stamp = ``h.t_s``."""
-    return _new(ValveHealthMsg, h.t_s, h, _HEALTH + _HEALTH_ADDED)
+    return _new(ValveHealthMsg, h.t_s, h, _HEALTH)
 
 
 def valve_health_from_msg(msg: ValveHealthMsg, t_s: float | None = None) -> ValveHealth:
     """``hrsg_msgs/ValveHealth`` -> ``ValveHealth``; ``t_s`` from the stamp unless given (the
     message has none)."""
     t = seconds_from_stamp(msg.header.stamp) if t_s is None else float(t_s)
-    added = {name: kind(getattr(msg, name)) for name, kind in _HEALTH_ADDED
-             if _has_field(msg, name)}
-    return ValveHealth(t_s=t, **_read(msg, _HEALTH), **added)
+    return ValveHealth(t_s=t, **_read(msg, _HEALTH))
