@@ -11,13 +11,13 @@ when no scenario qualifies.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from hrsg_bringup.compare import format_metric
-from hrsg_core.config import SAMPLE_PERIOD_RANGE_S
+from hrsg_bringup.report_peers import ratio, run_grid
+from hrsg_core.config import SAMPLE_PERIOD_RANGE_S, check_sample_period
 from hrsg_core.metrics import DATA_LABEL
 from hrsg_core.names import (
     CONTROLLER_ORACLE,
@@ -77,41 +77,14 @@ def compute_periods(scenarios: Sequence[str], workers: int,
                     controllers: Sequence[str] = DT_CONTROLLERS) -> dict[str, Any]:
     """Run the grid: ``{"rows": {(scenario, controller, dt_s): row}, "failed": [...]}``.
     Raises ConfigError for a period outside SAMPLE_PERIOD_RANGE_S before anything runs."""
-    from hrsg_core.config import ConfigError
-    from hrsg_sweep.engine import Engine
-
-    lo, hi = SAMPLE_PERIOD_RANGE_S
     for dt in periods_s:
-        if not lo <= float(dt) <= hi:
-            raise ConfigError("(report)", "dt_s", f"{dt} is outside [{lo}, {hi}] s")
+        check_sample_period(float(dt), "(report)")
     jobs = [PeriodJob(s, c, float(dt)) for s in scenarios for dt in periods_s
             for c in controllers]
     # longest runs (most samples) first so the workers finish together
     n = {s: load_scenario(s).duration_s for s in scenarios}
     jobs.sort(key=lambda j: -n[j.scenario] / j.dt_s)
-    rows: dict[tuple[str, str, float], dict[str, Any]] = {}
-    failed: list[dict[str, Any]] = []
-    if not jobs:
-        return {"rows": rows, "failed": failed}
-    with Engine(workers=max(1, min(workers, len(jobs)))) as engine:
-        for i, (job, r, lost) in enumerate(engine.map_unordered(run_period_job, jobs,
-                                                                prefix="periods"), 1):
-            if lost is not None or r["error"] is not None:
-                err = r["error"] if lost is None else {"type": "TaskLost", "message": lost}
-                failed.append({"scenario": job.scenario, "controller": job.controller,
-                               "dt_s": job.dt_s, **err})
-            else:
-                rows[(job.scenario, job.controller, job.dt_s)] = r["row"]
-            if progress is not None:
-                progress(f"[periods {i}/{len(jobs)}] {job.scenario} {job.controller} "
-                         f"dt {job.dt_s:g} s")
-    return {"rows": rows, "failed": failed}
-
-
-def _ratio(a: Any, b: Any) -> float:
-    if a is None or b is None:
-        return math.nan
-    return float(a) / float(b) if float(b) > 0.0 else math.inf
+    return run_grid(run_period_job, jobs, workers, "periods", progress)
 
 
 def period_targets(rows: Mapping[tuple[str, str, float], Mapping[str, Any]],
@@ -125,7 +98,7 @@ def period_targets(rows: Mapping[tuple[str, str, float], Mapping[str, Any]],
         if kind == "abrupt":
             checks.append((CONTROLLER_ORACLE, ORACLE_LIMIT_ABRUPT))
         for peer, limit in checks:
-            got = [(dt, _ratio(rows[(sc, CONTROLLER_SMC, dt)]["iae_c_s"],
+            got = [(dt, ratio(rows[(sc, CONTROLLER_SMC, dt)]["iae_c_s"],
                                rows[(sc, peer, dt)]["iae_c_s"]))
                    for dt in periods
                    if (sc, CONTROLLER_SMC, dt) in rows and (sc, peer, dt) in rows]
@@ -167,7 +140,7 @@ def sample_period_section(periods: Mapping[str, Any] | None,
                 if r is None:
                     continue
                 rel = ("—" if c == CONTROLLER_SMC or smc is None
-                       else f"x{_ratio(smc['iae_c_s'], r['iae_c_s']):.2f}")
+                       else f"x{ratio(smc['iae_c_s'], r['iae_c_s']):.2f}")
                 est = c in (CONTROLLER_SMC, CONTROLLER_PI_FF_FTC)
                 out.append(
                     f"| {dt:g} | {c} | {_f(r['iae_c_s'], 'iae_c_s')} | "

@@ -19,6 +19,7 @@ than the best of rls/ekf, every scenario; (2) ``smc`` IAE <= 0.8 x ``pi-ff`` wit
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -94,27 +95,38 @@ def run_estimator_job(job: EstimatorJob) -> dict[str, Any]:
     return {"job": job, "row": row, "error": None}
 
 
-def compute_peers(scenarios: Sequence[str], workers: int,
-                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the estimator grid: ``{"rows": {(scenario, estimator): row}, "failed": [...]}``."""
+def run_grid(fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], workers: int,
+             prefix: str, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run ``fn`` (``job -> {"row", "error"}``) over dataclass ``jobs`` on the Dask engine of
+    ``hrsg sweep``: ``{"rows": {job's field values: row}, "failed": [job's fields + error]}``;
+    a task lost with its worker is a failure (TaskLost). Progress lines say ``[prefix i/n]``."""
     from hrsg_sweep.engine import Engine
 
-    jobs = [EstimatorJob(s, e) for s in scenarios for e in ESTIMATORS]
-    rows: dict[tuple[str, str], dict[str, Any]] = {}
+    rows: dict[tuple[Any, ...], dict[str, Any]] = {}
     failed: list[dict[str, Any]] = []
     if not jobs:
         return {"rows": rows, "failed": failed}
     with Engine(workers=max(1, min(workers, len(jobs)))) as engine:
-        for i, (job, r, lost) in enumerate(engine.map_unordered(run_estimator_job, jobs,
-                                                                prefix="peers"), 1):
+        for i, (job, r, lost) in enumerate(engine.map_unordered(fn, list(jobs), prefix=prefix),
+                                           1):
+            fields = dataclasses.asdict(job)
             if lost is not None or r["error"] is not None:
                 err = r["error"] if lost is None else {"type": "TaskLost", "message": lost}
-                failed.append({"scenario": job.scenario, "estimator": job.estimator, **err})
+                failed.append({**fields, **err})
             else:
-                rows[(job.scenario, job.estimator)] = r["row"]
+                rows[tuple(fields.values())] = r["row"]
             if progress is not None:
-                progress(f"[estimators {i}/{len(jobs)}] {job.scenario} {job.estimator}")
+                progress(f"[{prefix} {i}/{len(jobs)}] "
+                         + " ".join(f"{v:g} s" if isinstance(v, float) else str(v)
+                                    for v in fields.values()))
     return {"rows": rows, "failed": failed}
+
+
+def compute_peers(scenarios: Sequence[str], workers: int,
+                  progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the estimator grid: ``{"rows": {(scenario, estimator): row}, "failed": [...]}``."""
+    jobs = [EstimatorJob(s, e) for s in scenarios for e in ESTIMATORS]
+    return run_grid(run_estimator_job, jobs, workers, "estimators", progress)
 
 
 def _f(v: Any, key: str = "", digits: int = 4) -> str:
@@ -176,8 +188,11 @@ def fault_kind(scenario: str) -> str:
     return "slow" if float(phi.max() - phi.min()) > 0.0 else "constant"
 
 
-def _ratio(a: float, b: float) -> float:
-    return a / b if b > 0 else math.inf
+def ratio(a: Any, b: Any) -> float:
+    """a / b; inf for b <= 0, NaN when either is missing (None)."""
+    if a is None or b is None:
+        return math.nan
+    return float(a) / float(b) if float(b) > 0.0 else math.inf
 
 
 def _estimator_checks(sc: str, rows: Mapping[tuple[str, str], Mapping[str, Any]],
@@ -210,14 +225,14 @@ def _controller_checks(sc: str, kind: str, docs: Mapping[tuple[str, str, str], M
     if smc is None:
         return
     if ff is not None and kind != "none":
-        ri = _ratio(smc["iae_c_s"], ff["iae_c_s"])
-        rt = _ratio(smc["valve_travel_kg_s"], ff["valve_travel_kg_s"])
+        ri = ratio(smc["iae_c_s"], ff["iae_c_s"])
+        rt = ratio(smc["valve_travel_kg_s"], ff["valve_travel_kg_s"])
         out.append(("under faults: smc IAE <= 0.8 x pi-ff, travel <= 1.5 x pi-ff", sc,
                     f"IAE x{ri:.3f}, travel x{rt:.3f}",
                     "met" if ri <= 0.8 and rt <= 1.5 else "**not met**"))
     limit = {"abrupt": 2.5, "slow": 1.1}.get(kind)
     if orc is not None and limit is not None:
-        r = _ratio(smc["iae_c_s"], orc["iae_c_s"])
+        r = ratio(smc["iae_c_s"], orc["iae_c_s"])
         out.append((f"{kind} fault: smc IAE <= {limit} x smc-oracle", sc, f"x{r:.3f}",
                     "met" if r <= limit else "**not met**"))
 
