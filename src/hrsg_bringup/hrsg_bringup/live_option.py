@@ -10,13 +10,15 @@ import argparse
 import sys
 from typing import Any
 
+LIVE_HELP = ("serve every topic and the derived channels read-only over the Foxglove WebSocket "
+             "protocol (connect Foxglove to ws://HOST:PORT, docs/live.md; host default "
+             "127.0.0.1; another host exposes plant data)")
 
-def add_live_argument(p: argparse.ArgumentParser) -> None:
-    """``--live [HOST:]PORT`` (``hrsg run``, ``hrsg replay``, ``hrsg gateway``): docs/live.md."""
-    p.add_argument("--live", default=None, metavar="[HOST:]PORT",
-                   help="serve every topic and the derived channels read-only over the Foxglove "
-                        "WebSocket protocol (connect Foxglove to ws://HOST:PORT, docs/live.md; "
-                        "host default 127.0.0.1; another host exposes plant data)")
+
+def add_live_argument(p: argparse.ArgumentParser, default: str | None = None,
+                      help: str = LIVE_HELP) -> None:
+    """``--live [HOST:]PORT`` (off unless given, or ``default``): docs/live.md."""
+    p.add_argument("--live", default=default, metavar="[HOST:]PORT", help=help)
 
 
 def live_address(args: argparse.Namespace, prog: str) -> Any:

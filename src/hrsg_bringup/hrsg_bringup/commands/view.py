@@ -17,6 +17,7 @@ import sys
 import threading
 from pathlib import Path
 
+from hrsg_bringup.live_option import add_live_argument
 from hrsg_live.address import DEFAULT_PORT
 
 COMMAND = "view"
@@ -26,9 +27,9 @@ HELP = ("serve a recorded bag to Foxglove over the live view's WebSocket at 1x..
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", type=Path, help="bag directory (metadata.yaml + MCAP)")
-    p.add_argument("--live", default=str(DEFAULT_PORT), metavar="[HOST:]PORT",
-                   help=f"where to serve (default {DEFAULT_PORT} on 127.0.0.1; another host "
-                        "exposes plant data)")
+    add_live_argument(p, default=str(DEFAULT_PORT),
+                      help=f"where to serve (default {DEFAULT_PORT} on 127.0.0.1; another host "
+                           "exposes plant data)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="times the recorded pace, 1..100 (default 1)")
     p.add_argument("--exit-at-end", action="store_true",
