@@ -34,8 +34,14 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from hrsg_core.shaping import lowpass, play
-from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate, ValveCommand
-from hrsg_plant_sim.model import ValveParams
+from hrsg_core.signals import (
+    Disturbances,
+    FaultEstimate,
+    Measurement,
+    StateEstimate,
+    ValveCommand,
+)
+from hrsg_plant_sim.model import ModelParams, ValveParams, spray_for_setpoint_kg_s
 
 #: What ``step`` accepts as its fault argument: the phi_hat number or the PINN's FaultEstimate.
 FaultInput = float | FaultEstimate
@@ -142,3 +148,15 @@ def make_command(meas: Measurement, lim: Limited, v_unclamped_kg_s: float, phi_u
     return ValveCommand(sample_index=meas.sample_index, u_kg_s=lim.u_kg_s,
                         v_unclamped_kg_s=v_unclamped_kg_s, phi_hat_used=phi_used, mode=mode,
                         saturated=lim.saturated)
+
+
+def steady_feedforward_kg_s(model: ModelParams, x1_ref_c: float, d: Disturbances) -> float:
+    """Effective spray (kg/s, >= 0) eq. 2 needs in steady state at ``x1_ref_c`` under ``d``
+    with d6 = 0 (the inlet temperature's rate: a differentiated, noisy signal); 0 where that is
+    undefined or not finite."""
+    try:
+        v = spray_for_setpoint_kg_s(model, x1_ref_c,
+                                    Disturbances(d.d1, d.d2, d.d3, d.d4, d.d5, 0.0, d.d7))
+    except ZeroDivisionError:
+        return 0.0
+    return max(0.0, float(v)) if math.isfinite(v) else 0.0

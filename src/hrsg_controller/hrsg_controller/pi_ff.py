@@ -27,19 +27,19 @@ feedforward filter, gap): the same valve-friendly shaping as the default SMC.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from hrsg_controller import base
+from hrsg_controller.base import steady_feedforward_kg_s
 from hrsg_controller.pid import PiConfig, PidGains, identify_process, simc_pi
 from hrsg_core.names import CONTROLLER_PI_FF_FTC
 from hrsg_core.schema import param
 from hrsg_core.shaping import gap, lowpass
-from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
-from hrsg_plant_sim.model import ModelConfig, ModelParams, spray_for_setpoint_kg_s
+from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
+from hrsg_plant_sim.model import ModelConfig, ModelParams
 
 
 @dataclass(frozen=True)
@@ -54,16 +54,6 @@ class PiFfConfig:
                                          "move the valve (0: none), kg/s", 0.0, 1.0)
     gap_c: float = param("gap action: the PI acts on the error outside +-gap only, degC",
                          0.0, 10.0)
-
-
-def steady_feedforward_kg_s(model: ModelParams, x1_ref_c: float, d: Disturbances) -> float:
-    """Effective spray (kg/s, >= 0) eq. 2 needs in steady state at ``x1_ref_c`` under ``d``
-    with d6 = 0; 0 where that is undefined or not finite."""
-    try:
-        v = spray_for_setpoint_kg_s(model, x1_ref_c, dataclasses.replace(d, d6=0.0))
-    except ZeroDivisionError:
-        return 0.0
-    return max(0.0, float(v)) if math.isfinite(v) else 0.0
 
 
 class PiFeedforward:

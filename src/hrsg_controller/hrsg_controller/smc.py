@@ -75,13 +75,14 @@ from hrsg_controller.base import (
     initial_command,
     make_command,
     phi_of,
+    steady_feedforward_kg_s,
     x1_for_control,
 )
 from hrsg_core.names import CONTROLLER_NOFAULT, FORMULATIONS, SMC_VARIANTS
 from hrsg_core.schema import param
 from hrsg_core.shaping import gap, lowpass, play
-from hrsg_core.signals import Disturbances, Measurement, StateEstimate, ValveCommand
-from hrsg_plant_sim.model import ModelParams, spray_for_setpoint_kg_s, x1_rate_c_s
+from hrsg_core.signals import Measurement, StateEstimate, ValveCommand
+from hrsg_plant_sim.model import ModelParams, x1_rate_c_s
 
 VARIANTS = SMC_VARIANTS
 
@@ -258,13 +259,7 @@ class OneSidedSmc:
         its noise (docs/method-notes.md)."""
         if not self.default.model_feedforward:
             return 0.0
-        d = meas.d
-        try:
-            v = spray_for_setpoint_kg_s(self.model, x1_ref_c,
-                                        Disturbances(d.d1, d.d2, d.d3, d.d4, d.d5, 0.0, d.d7))
-        except ZeroDivisionError:
-            return 0.0
-        return max(0.0, v) if math.isfinite(v) else 0.0
+        return steady_feedforward_kg_s(self.model, x1_ref_c, meas.d)
 
     def state_dict(self) -> dict[str, Any]:
         return {"z_kg_s": self.z_kg_s, "phi_used": self._phi_used,
