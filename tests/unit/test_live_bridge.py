@@ -33,6 +33,17 @@ def test_a_full_queue_drops_the_oldest_and_counts_it() -> None:
     assert (st["offered"], st["dropped_queue"], st["max_queued"]) == (10, 6, 4)
 
 
+def test_close_forwards_what_was_queued_and_refuses_later_offers() -> None:
+    bridge = LiveBridge(_address(), {}, SCHEMA)
+    bridge.start()
+    for i in range(5000):
+        bridge.offer("/big", b"{}", i)
+    final = bridge.close()
+    assert (final["offered"], final["forwarded"], final["dropped_queue"]) == (5000, 5000, 0)
+    bridge.offer("/big", b"{}", 5000)                 # after close: refused, not counted
+    assert bridge.close() == final == {k: v for k, v in bridge.stats().items()}
+
+
 def test_a_stalled_client_loses_messages_counted_and_offering_never_waits(
         tmp_path: Path) -> None:
     if not (CLIENT_DIR / "node_modules" / "@foxglove" / "ws-protocol").is_dir():

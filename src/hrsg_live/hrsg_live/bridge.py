@@ -128,6 +128,7 @@ class LiveBridge:
         self.dropped_queue = 0
         self.discarded = 0
         self.max_queued = 0
+        self._final: dict[str, int] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
@@ -170,13 +171,18 @@ class LiveBridge:
                                         daemon=True)
         self._thread.start()
 
-    def close(self) -> None:
-        """Stop the forwarder (messages still queued are dropped, not counted) and the server."""
+    def close(self) -> dict[str, int]:
+        """Hand the messages still queued to the SDK, stop the forwarder and the server;
+        returns the final :meth:`stats` (clients as they were before the server stopped).
+        A message offered after this is refused (not counted as offered). Idempotent."""
         with self._cond:
             self._stop = True
             self._cond.notify()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._final is None:
+            self._final = self.stats()
         if self._server is not None:
             self._server.stop()
             self._server = None
@@ -184,11 +190,14 @@ class LiveBridge:
             channel.close()
         self._channels.clear()
         logging.getLogger("foxglove").removeHandler(self._reports)
+        return dict(self._final)
 
     # -- data -------------------------------------------------------------------------------
     def offer(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """Queue one message of a channel (CDR bytes or JSON text); never blocks."""
         with self._cond:
+            if self._stop:
+                return
             if len(self._queue) >= self._queue_size:
                 self._queue.popleft()
                 self.dropped_queue += 1
@@ -224,8 +233,7 @@ class LiveBridge:
             with self._cond:
                 while not self._queue and not self._stop:
                     self._cond.wait(timeout=0.5)
-                if self._stop:
-                    return
+                stop = self._stop
                 batch = list(self._queue)
                 self._queue.clear()
             for topic, data, log_time_ns in batch:
@@ -233,6 +241,8 @@ class LiveBridge:
                 if channel is not None:
                     channel.log(data, log_time=log_time_ns)
                     self.forwarded += 1
+            if stop:
+                return
 
     def stats(self) -> dict[str, int]:
         """Counters: clients (with a subscription), subscriptions, messages offered /

@@ -140,8 +140,7 @@ class LiveNode(ShellNode):
         if self.bridge is not None:
             bridge, self.bridge = self.bridge, None
             print(f"live: closed {bridge.address.url} " + " ".join(
-                f"{k}={v}" for k, v in bridge.stats().items()), flush=True)
-            bridge.close()
+                f"{k}={v}" for k, v in bridge.close().items()), flush=True)
 
     def matched(self) -> dict[str, int]:
         """Per topic, how many publishers the live view's subscription has matched."""

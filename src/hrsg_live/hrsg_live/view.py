@@ -134,8 +134,8 @@ def play_bag(bag_dir: str | Path, topics: Mapping[str, str], address: LiveAddres
             if now >= next_time:
                 bridge.broadcast_time(log_ns)
                 next_time = now + TIME_BROADCAST_S
-        time.sleep(0.5)                      # let the forwarder hand the last messages over
-        return dict(bridge.stats(), messages=played, playback_requests=playback.requests,
+        time.sleep(0.5)                      # the SDK's client outboxes go out before it stops
+        return dict(bridge.close(), messages=played, playback_requests=playback.requests,
                     seeks=playback.seeks, discarded=bridge.discarded, complete=int(complete))
     finally:
         bridge.close()
