@@ -45,7 +45,7 @@ CASES = [
     (Measurement(7, T, 0.1, 540.123456789012,
                  Disturbances(10.1, 60.2, -3.3, 505.4, 170.5, 1e-5, 62.7),
                  u_cmd_kg_s=2.000000000000001, valve_pos_kg_s=math.nan, valve_pos_valid=False,
-                 source=2, setpoint_c=537.25),
+                 source=2, setpoint_c=537.25, x2_c=494.375),
      convert.measurement_to_msg, convert.measurement_from_msg, None),
     (Truth(7, T, 540.1, 494.2, 0.571, 0.15, 2.25, 541.0),
      convert.truth_to_msg, lambda m: convert.truth_from_msg(m, T), None),
@@ -96,10 +96,14 @@ def test_from_msg_reads_decoded_bag_fields_exactly(value, to_msg, from_msg, t_s)
     assert _same(value, back), (value, back)
 
 
-def test_a_measurement_of_schema_1_reads_with_no_setpoint() -> None:
-    """A bag written before PlantMeasurement had ``setpoint_c`` (schema 1: its stored definition
-    lacks the field) decodes with that definition, reads as setpoint_c = NaN and otherwise
-    exactly; hrsg_bags.schemas names both versions."""
+@pytest.mark.parametrize("version, missing", [(1, ("setpoint_c", "x2_c")), (2, ("x2_c",))])
+def test_a_measurement_of_an_older_schema_reads_its_missing_fields_as_nan(
+        version: int, missing: tuple[str, ...]) -> None:
+    """A bag written before PlantMeasurement had ``setpoint_c`` (schema 1) or ``x2_c`` (schema
+    2: its stored definition lacks the field) decodes with that definition, reads the missing
+    fields as NaN and the rest exactly; hrsg_bags.schemas names every version."""
+    from dataclasses import replace
+
     from mcap_ros2._dynamic import serialize_dynamic
     from mcap_ros2.decoder import DecoderFactory
 
@@ -110,27 +114,28 @@ def test_a_measurement_of_schema_1_reads_with_no_setpoint() -> None:
     msg = convert.measurement_to_msg(value)
     type_name = message_type_name(msg)
     new_def = message_definition(type_name)
-    old_def = "\n".join(ln for ln in new_def.splitlines() if "setpoint_c " not in ln)
-    assert schema_version(type_name, new_def) == 2
-    assert schema_version(type_name, old_def) == 1
+    old_def = "\n".join(ln for ln in new_def.splitlines()
+                        if not any(ln.startswith(f"float64 {f} ") for f in missing))
+    assert schema_version(type_name, new_def) == 3
+    assert schema_version(type_name, old_def) == version
     assert schema_version("hrsg_msgs/msg/PlantTruth", message_definition(
         "hrsg_msgs/msg/PlantTruth")) == 1
     plain = to_plain(DecoderFactory().decoder_for("cdr", type(
         "Schema", (), {"id": 2, "name": type_name, "encoding": "ros2msg",
                        "data": new_def.encode()})())(serialize_message(msg)))
-    del plain["setpoint_c"]
+    for f in missing:
+        del plain[f]
     old_bytes = serialize_dynamic(type_name, old_def)[type_name](plain)
     schema = type("Schema", (), {"id": 1, "name": type_name, "encoding": "ros2msg",
                                  "data": old_def.encode()})()
     decode = DecoderFactory().decoder_for("cdr", schema)
     assert decode is not None
     fields = to_plain(decode(old_bytes))
-    assert "setpoint_c" not in fields
+    assert not any(f in fields for f in missing)
     back = convert.measurement_from_msg(convert.message_view(fields))
-    assert math.isnan(back.setpoint_c)
-    from dataclasses import replace
-    assert _same(replace(value, setpoint_c=math.nan), back)
-    assert not any(math.isnan(getattr(value, f)) for f in ("x1_c", "setpoint_c"))
+    assert all(math.isnan(getattr(back, f)) for f in missing)
+    assert _same(replace(value, **{f: math.nan for f in missing}), back)
+    assert not any(math.isnan(getattr(value, f)) for f in ("x1_c", "setpoint_c", "x2_c"))
 
 
 def test_message_view_names_a_missing_field() -> None:

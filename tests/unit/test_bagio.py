@@ -143,7 +143,7 @@ def test_metadata_is_rosbag2_version_9_jazzy(tmp_path: Path) -> None:
     assert meta["relative_file_paths"] == ["m_0.mcap"]
     tm = meta["topics_with_message_count"][0]["topic_metadata"]
     assert tm["type_description_hash"] == \
-        "RIHS01_d5fc297f93037bb6e3c12317f09f9ac09b5086c9beefb466f3d5d35d0d2f9e18"   # schema 2
+        "RIHS01_c46ae1ac7f4ee4c5be62e6eeca7ce2df9dd1af50dbf91e110c4320f6e6102bd6"   # schema 3
     first = tm["offered_qos_profiles"][0]
     assert first == {"history": "keep_last", "depth": 7, "reliability": "best_effort",
                      "durability": "transient_local", "deadline": {"sec": 1, "nsec": 500_000_000},

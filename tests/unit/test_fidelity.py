@@ -15,7 +15,6 @@ from hrsg_plant_sim.instruments import (
     ActuatorSpec,
     Backlash,
     PositionerLag,
-    SensorSpec,
     StictionSJ,
     StictionSJBatch,
     Thermowell,
@@ -150,12 +149,12 @@ def test_valve_mechanics_chain_in_kg_s():
 
 def test_thermowell_lag_is_exact_on_a_ramp_and_quantises():
     tau = 20.0
-    tw = Thermowell(SensorSpec(x1_lag_s=tau), 1.0, 0.0)
+    tw = Thermowell(tau, 0.0, 1.0, 0.0)
     for k in range(200):
         tw.step(float(k), float(k + 1))
     t = 200.0
     assert tw.y == pytest.approx(t - tau * (1.0 - math.exp(-t / tau)), abs=1e-9)
-    tw = Thermowell(SensorSpec(x1_resolution_c=0.25), 1.0, 540.13)
+    tw = Thermowell(0.0, 0.25, 1.0, 540.13)
     assert tw.reading_c == 540.25
     tw.step(540.13, 540.3)
     assert tw.reading_c == 540.25
@@ -338,7 +337,9 @@ def test_lumped_plant_starts_steady_and_is_slower_to_respond():
     ("actuator.friction=1", "actuator.friction", "unknown key"),
     ("sensor.x1_lag_s=-5", "sensor.x1_lag_s", "[0.0, 600.0]"),
     ("sensor.x1_resolution_c=20", "sensor.x1_resolution_c", "[0.0, 10.0]"),
-    ("sensor.x2_lag_s=1", "sensor.x2_lag_s", "unknown key"),
+    ("sensor.x3_lag_s=1", "sensor.x3_lag_s", "unknown key"),
+    ("sensor.x2_lag_s=1", "sensor.x2_lag_s", "only with sensor.x2_measured: true"),
+    ("sensor.x2_measured=2", "sensor.x2_measured", "must be true or false"),
     ("plant.model=three_state", "plant.model", "one of ['two_state', 'lumped']"),
     ("plant.lumps=4", "plant.lumps", "only with plant.model: lumped"),
     ("plant.model=lumped", "plant.lumps", "missing"),

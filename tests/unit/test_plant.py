@@ -18,6 +18,7 @@ from scipy.signal import lfilter
 import hrsg_plant_sim.plant as plant_mod
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import Disturbances
+from hrsg_plant_sim.instruments import Thermowell
 from hrsg_plant_sim.model import load_model_config, x1_rate_c_s, x2_rate_c_s
 from hrsg_plant_sim.plant import (
     Plant,
@@ -312,7 +313,8 @@ def test_plant_integrator_equals_rk4_on_the_model_rate_functions(x1, x2, u, a, b
 
 # --- signals by blocks ------------------------------------------------------------------------
 
-DRIFTING = dict(duration_s=2000, noise={"x1_c": 0.2}, fault={"phi": [[0, 0.0], [700, 0.0],
+DRIFTING = dict(duration_s=2000, noise={"x1_c": 0.2, "x2_c": 0.3},
+                sensor={"x2_measured": True, "x2_lag_s": 4.0}, fault={"phi": [[0, 0.0], [700, 0.0],
                                                                [700, 0.3], [1500, 0.5]]},
                 setpoint_c=[[0, 540.0], [900, 540.0], [1300, 545.0]],
                 disturbances={"d1": {"scale": [[0, 1.0], [300, 1.0], [300, 1.04]]},
@@ -324,7 +326,7 @@ def _signals_up_front(s, cfg):
     """Every signal of points 0..n computed at once: one draw per stream, one lfilter each."""
     n, dt = s.n_samples, s.dt_s
     t = np.arange(n + 1) * dt
-    s_noise, s_pos, s_drift = np.random.SeedSequence(s.seed).spawn(3)
+    s_noise, s_pos, s_drift, s_x2 = np.random.SeedSequence(s.seed).spawn(4)
     sig = {}
     for name in ("d1", "d2", "d3", "d4", "d5", "d6", "d7"):
         spec, nom = s.disturbances.get(name), getattr(cfg.nominal, name)
@@ -343,6 +345,7 @@ def _signals_up_front(s, cfg):
     sig["noise"] = np.random.default_rng(s_noise).standard_normal(n + 1) * s.noise_x1_c
     sig["pos_noise"] = (np.random.default_rng(s_pos).standard_normal(n + 1)
                         * cfg.valve.position_noise_kg_s)
+    sig["x2_noise"] = np.random.default_rng(s_x2).standard_normal(n + 1) * s.noise_x2_c
     return sig
 
 
@@ -362,6 +365,7 @@ def test_signals_by_blocks_are_bit_identical_to_all_at_once(tmp_path, duration_s
     s = scenario(tmp_path, **dict(DRIFTING, duration_s=duration_s))
     ref = _signals_up_front(s, CFG)
     assert ref["d4"].std() > 1.0 and ref["noise"].std() > 0.1     # drift and noise present
+    assert ref["x2_noise"].std() > 0.2
     for size in (1, 2, 7, 1000, 4096, s.n_samples + 1):
         got = _joined(signal_blocks(s, CFG, size))
         assert sorted(got) == sorted(ref)
@@ -418,3 +422,60 @@ def test_drift_out_of_range_late_in_the_run_is_config_error_before_sample_0(tmp_
     assert exc.value.key == "disturbances.d4" and "signal with drift" in str(exc.value)
     t_bad = float(re.search(r"at t = (\S+) s", str(exc.value)).group(1))
     assert 9000 < t_bad <= 10000
+
+
+# --- the attemperator-outlet (x2) transmitter -------------------------------------------------
+
+def _x2_readings(s, u_steps):
+    plant = Plant(s, CFG)
+    meas, truth = [], []
+    for k in range(s.n_samples):
+        m, tr = plant.measure()
+        meas.append(m.x2_c)
+        truth.append(tr.x2_c)
+        plant.apply(plant.initial_state().u_cmd_kg_s + (u_steps if k >= 60 else 0.0))
+    return np.array(meas), np.array(truth)
+
+
+def test_a_plant_without_an_x2_transmitter_measures_x2_as_nan(tmp_path):
+    m, _ = _x2_readings(scenario(tmp_path, duration_s=120), 1.0)
+    assert np.isnan(m).all()
+
+
+def test_an_ideal_x2_transmitter_reads_the_true_x2(tmp_path):
+    s = scenario(tmp_path, duration_s=200, noise={"x1_c": 0.1, "x2_c": 0.0},
+                 sensor={"x2_measured": True})
+    m, tr = _x2_readings(s, 1.0)
+    assert m.tobytes() == tr.tobytes()
+    assert tr[-1] < tr[0] - 5.0                  # the spray step moved x2
+
+
+def test_the_x2_transmitter_lags_and_its_noise_has_the_stated_std(tmp_path):
+    lag = scenario(tmp_path, duration_s=400, noise={"x2_c": 0.0},
+                   sensor={"x2_measured": True, "x2_lag_s": 10.0})
+    m, tr = _x2_readings(lag, 1.0)
+    tw = Thermowell(10.0, 0.0, lag.dt_s, tr[0])            # the element, run beside the plant
+    expect = [tw.reading_c]
+    for a, b in zip(tr[:-1], tr[1:]):
+        tw.step(a, b)
+        expect.append(tw.reading_c)
+    assert m.tolist() == expect
+    assert (m[61:80] > tr[61:80]).all()                    # cooling: the reading trails above
+    noisy = scenario(tmp_path, duration_s=2000, noise={"x2_c": 0.3},
+                     sensor={"x2_measured": True})
+    m, tr = _x2_readings(noisy, 0.0)
+    assert np.std(m - tr) == pytest.approx(0.3, rel=0.1)
+
+
+def test_an_x2_transmitter_leaves_every_other_signal_as_it_was(tmp_path):
+    runs = []
+    for sensor in (None, {"x2_measured": True, "x2_lag_s": 3.0}):
+        s = scenario(tmp_path, **dict(DRIFTING, duration_s=300, sensor=sensor))
+        plant = Plant(s, CFG)
+        rows = []
+        for _ in range(s.n_samples):
+            m, tr = plant.measure()
+            rows.append((m.x1_c, *m.d.as_tuple(), m.valve_pos_kg_s, tr.x1_c, tr.x2_c))
+            plant.apply(plant.initial_state().u_cmd_kg_s)
+        runs.append(np.array(rows))
+    assert runs[0].tobytes() == runs[1].tobytes()

@@ -146,7 +146,10 @@ def test_overrides(tmp_path):
 
 @pytest.mark.parametrize("data, key, words", [
     (with_(bogus=1), "bogus", "unknown key"),
-    (with_(noise={"x1_c": 0.1, "x2_c": 0.1}), "noise.x2_c", "unknown key"),
+    (with_(noise={"x1_c": 0.1, "x3_c": 0.1}), "noise.x3_c", "unknown key"),
+    (with_(noise={"x2_c": 11.0}), "noise.x2_c", "[0.0, 10.0]"),
+    (with_(sensor={"x2_measured": "yes"}), "sensor.x2_measured", "true or false"),
+    (with_(sensor={"x2_lag_s": 5.0}), "sensor.x2_lag_s", "only with sensor.x2_measured"),
     (with_(disturbances={"d8": {"value": 1.0}}), "disturbances.d8", "unknown key"),
     (with_(disturbances={"d1": {"factor": 1.0}}), "disturbances.d1.factor", "unknown key"),
     (with_(fault={"phi": [[0, 0.0], [10, 1.2]]}), "fault.phi[1].value", "[0.0, 1.0]"),

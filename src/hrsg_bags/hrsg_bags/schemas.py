@@ -50,7 +50,8 @@ HRSG_TOPIC_TYPES: dict[str, str] = {
 #: bag decodes without the newer fields; hrsg_ros.convert reads those as their stated default.
 SCHEMA_VERSIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     # 2: setpoint_c, the outlet setpoint in force (degC; NaN when the source has none)
-    "hrsg_msgs/msg/PlantMeasurement": ((), ("setpoint_c",)),
+    # 3: x2_c, the measured attemperator-outlet temperature (degC; NaN without a transmitter)
+    "hrsg_msgs/msg/PlantMeasurement": ((), ("setpoint_c",), ("x2_c",)),
     # 2: the stiction estimate (S, its std, J, confidence; NaN / 0 when none was found)
     "hrsg_msgs/msg/ValveHealth": ((), ("stiction_s_pct", "stiction_s_std_pct", "stiction_j_pct",
                                        "stiction_confidence")),

@@ -64,6 +64,9 @@ class Measurement:
     source: int = SOURCE_SIMULATOR
     #: outlet setpoint in force, degC, as the source gives it (NaN: the source has none)
     setpoint_c: float = math.nan
+    #: attemperator (desuperheater) outlet temperature, measured, degC (NaN: no transmitter,
+    #: or its reading is not valid)
+    x2_c: float = math.nan
 
 
 def setpoint_in_force(meas: Measurement, scheduled_c: float) -> float:

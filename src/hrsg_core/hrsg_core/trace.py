@@ -28,8 +28,9 @@ Extras after the 20 fixed columns: ``sample_index``, ``e1_c`` (SMO output error)
 ``est_valid``, ``learning_active``, ``fault_status``, ``pinn_loss``, ``excitation_kg_s``,
 ``v_unclamped_kg_s``, ``phi_hat_used`` (what the controller compensated with), ``mode``,
 ``saturated``, ``valve_pos_kg_s``, ``valve_pos_valid``, ``u_meas_cmd_kg_s`` (meas_k.u_cmd_kg_s,
-the command the valve received over [t_{k-1}, t_k)). A sample whose signal was never recorded
-holds NaN (float columns), -1 (int), False (bool) or "" (str).
+the command the valve received over [t_{k-1}, t_k)), ``x2_meas_c`` (meas_k.x2_c, the measured
+attemperator-outlet temperature; NaN without a transmitter). A sample whose signal was never
+recorded holds NaN (float columns), -1 (int), False (bool) or "" (str).
 """
 from __future__ import annotations
 
@@ -55,7 +56,7 @@ CORE_COLUMNS: tuple[str, ...] = (
 EXTRA_COLUMNS: tuple[str, ...] = (
     "sample_index", "e1_c", "est_valid", "learning_active", "fault_status", "pinn_loss",
     "excitation_kg_s", "v_unclamped_kg_s", "phi_hat_used", "mode", "saturated",
-    "valve_pos_kg_s", "valve_pos_valid", "u_meas_cmd_kg_s",
+    "valve_pos_kg_s", "valve_pos_valid", "u_meas_cmd_kg_s", "x2_meas_c",
 )
 
 COLUMNS: tuple[str, ...] = CORE_COLUMNS + EXTRA_COLUMNS
@@ -153,6 +154,7 @@ class TraceBuilder:
         self._t, self._x1m, self._d = f["t_s"], f["x1_meas_c"], [f[f"d{i}"] for i in range(1, 8)]
         self._ucmd_meas, self._vpos, self._vpos_ok = f["u_meas_cmd_kg_s"], f["valve_pos_kg_s"], f[
             "valve_pos_valid"]
+        self._x2m = f["x2_meas_c"]
         self._x1, self._x2, self._phi, self._leak, self._ref = (
             f["x1_c"], f["x2_c"], f["phi"], f["leak"], f["x1_ref_c"])
         self._x1h, self._x2h, self._e1, self._evalid = (
@@ -183,6 +185,7 @@ class TraceBuilder:
         self._ucmd_meas[k] = m.u_cmd_kg_s
         self._vpos[k] = m.valve_pos_kg_s
         self._vpos_ok[k] = m.valve_pos_valid
+        self._x2m[k] = m.x2_c
 
     def record_truth(self, tr: Truth) -> None:
         k = self._check(int(tr.sample_index), self.n_samples + 1)

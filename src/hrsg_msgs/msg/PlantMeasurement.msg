@@ -18,6 +18,9 @@ bool valve_pos_valid          # true when valve_pos_kg_s carries a real position
 float64 setpoint_c            # outlet setpoint in force at this sample, degC, from the source (simulator schedule,
                               # DCS tag TIC-501.SP, historian column); NaN if the source has none. Schema 2
                               # (bags of schema 1 lack it: read as NaN, hrsg_bags.schemas)
+float64 x2_c                  # attemperator (desuperheater) outlet temperature, measured, degC; NaN where the
+                              # plant has no such transmitter or its reading is not valid. Schema 3 (older
+                              # bags lack it: read as NaN)
 uint8 SOURCE_SIMULATOR=0      # synthetic, from hrsg_plant_sim
 uint8 SOURCE_DCS_LOG=1        # replayed historian export
 uint8 SOURCE_BAG=2            # replayed bag

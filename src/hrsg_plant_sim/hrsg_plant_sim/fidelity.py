@@ -22,7 +22,11 @@ ACTUATOR_RANGES: dict[str, tuple[float, float]] = {
     "stiction_s_pct": (0.0, 25.0), "stiction_j_pct": (0.0, 25.0), "deadband_pct": (0.0, 25.0),
     "lag_s": (0.0, 120.0), "resolution_pct": (0.0, 10.0)}
 SENSOR_RANGES: dict[str, tuple[float, float]] = {"x1_lag_s": (0.0, 600.0),
-                                                 "x1_resolution_c": (0.0, 10.0)}
+                                                 "x1_resolution_c": (0.0, 10.0),
+                                                 "x2_lag_s": (0.0, 600.0),
+                                                 "x2_resolution_c": (0.0, 10.0)}
+#: The ``sensor`` key that gives the plant an attemperator-outlet (x2) transmitter (a boolean).
+SENSOR_X2_MEASURED = "x2_measured"
 LUMPS_RANGE = (1, 50)
 TRANSPORT_DELAY_RANGE_S = (0.0, 600.0)
 
@@ -53,9 +57,19 @@ def read_fidelity(raw: Mapping[str, Any], file: Path) -> tuple[ActuatorSpec, Sen
                               "jump J of the S/J model belongs to a stickband S)")
     sensor = SensorSpec()
     if raw.get("sensor") is not None:
-        sec = check_mapping(raw["sensor"], file, "sensor", SENSOR_RANGES)
-        sensor = SensorSpec(**{k: check_number(v, file, f"sensor.{k}", *SENSOR_RANGES[k])
-                               for k, v in sec.items()})
+        sec = dict(check_mapping(raw["sensor"], file, "sensor",
+                                 (*SENSOR_RANGES, SENSOR_X2_MEASURED)))
+        measured = sec.pop(SENSOR_X2_MEASURED, False)
+        if not isinstance(measured, bool):
+            raise ConfigError(file, f"sensor.{SENSOR_X2_MEASURED}",
+                              f"must be true or false, got {measured!r}")
+        values = {k: check_number(v, file, f"sensor.{k}", *SENSOR_RANGES[k])
+                  for k, v in sec.items()}
+        for k in ("x2_lag_s", "x2_resolution_c"):
+            if k in values and not measured:
+                raise ConfigError(file, f"sensor.{k}", f"only with sensor.{SENSOR_X2_MEASURED}: "
+                                  "true (a plant without an x2 transmitter has no x2 element)")
+        sensor = SensorSpec(x2_measured=measured, **values)
     plant = PlantSpec()
     if raw.get("plant") is not None:
         sec = check_mapping(raw["plant"], file, "plant", ("model", "lumps", "transport_delay_s"))

@@ -163,13 +163,19 @@ class ActuatorSpec:
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """Scenario ``sensor`` section: thermowell lag, s, and quantisation, degC (0: ideal)."""
+    """Scenario ``sensor`` section: the x1 thermowell's lag, s, and quantisation, degC (0:
+    ideal); whether the plant has an attemperator-outlet (x2) transmitter, and its lag and
+    quantisation (a plant without one gives x2 = NaN)."""
 
     x1_lag_s: float = 0.0
     x1_resolution_c: float = 0.0
+    x2_measured: bool = False
+    x2_lag_s: float = 0.0
+    x2_resolution_c: float = 0.0
 
     @property
     def ideal(self) -> bool:
+        """The x1 thermowell is ideal (no lag, no quantisation)."""
         return self.x1_lag_s == 0.0 and self.x1_resolution_c == 0.0
 
 
@@ -206,19 +212,21 @@ class ValveMechanics:
 
 
 class Thermowell:
-    """First-order lag ``tau_s`` of x1 plus quantisation ``resolution_c`` (:class:`SensorSpec`)."""
+    """First-order lag ``lag_s`` of a temperature plus quantisation ``resolution_c`` (the x1
+    and x2 elements of :class:`SensorSpec`); ``y0_c``: the element's temperature at the start."""
 
-    def __init__(self, spec: SensorSpec, dt_s: float, x1_0_c: float) -> None:
-        self.resolution_c = spec.x1_resolution_c
-        tau = spec.x1_lag_s
+    def __init__(self, lag_s: float, resolution_c: float, dt_s: float, y0_c: float) -> None:
+        self.resolution_c = resolution_c
+        tau = lag_s
         self._a = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
         self._b = (1.0 - (tau / dt_s) * (1.0 - self._a)) if tau > 0.0 else 1.0
-        self.y = float(x1_0_c)
+        self.y = float(y0_c)
 
-    def step(self, x1_start_c: float, x1_end_c: float) -> None:
-        """Advance one interval with the true x1 linear from start to end (exact solution)."""
-        self.y = (self._a * self.y + (1.0 - self._a) * x1_start_c
-                  + self._b * (x1_end_c - x1_start_c))
+    def step(self, start_c: float, end_c: float) -> None:
+        """Advance one interval with the true temperature linear from start to end (exact
+        solution)."""
+        self.y = (self._a * self.y + (1.0 - self._a) * start_c
+                  + self._b * (end_c - start_c))
 
     @property
     def reading_c(self) -> float:

@@ -177,7 +177,7 @@ BLOCK_SAMPLES = 4096
 
 #: The per-sample signals, in the order of :class:`_Window`'s lists.
 _CHANNELS = ("d1", "d2", "d3", "d4", "d5", "d6", "d7", "phi", "leak", "setpoint", "noise",
-             "pos_noise")
+             "pos_noise", "x2_noise")
 
 
 class _OuPath:
@@ -219,17 +219,22 @@ def signal_blocks(scenario: Scenario, model_cfg: ModelConfig,
 
     Yields ``(k0, {channel: array})`` for consecutive points k0 .. k0 + len - 1, channels
     :data:`_CHANNELS`: d1..d7 with drift (d6 the slope of d4 unless the scenario gives d6; the
-    last point repeats the slope before it), phi, leak, setpoint, sensor noise (degC) and valve
-    position noise (kg/s). The random streams are drawn in one order whatever ``size`` is, and
-    every value is elementwise, so the values do not depend on ``size`` (default
-    :data:`BLOCK_SAMPLES`). Raises :class:`ConfigError` at the first point where d1, d2, d4, d5
-    or d7 with drift leaves :data:`SIGNAL_RANGE`.
+    last point repeats the slope before it), phi, leak, setpoint, x1 sensor noise (degC), valve
+    position noise (kg/s) and x2 sensor noise (degC, zero without an x2 transmitter). The
+    random streams are drawn in one order whatever ``size`` is, and every value is elementwise,
+    so the values do not depend on ``size`` (default :data:`BLOCK_SAMPLES`). Raises
+    :class:`ConfigError` at the first point where d1, d2, d4, d5 or d7 with drift leaves
+    :data:`SIGNAL_RANGE`.
     """
     size = BLOCK_SAMPLES if size is None else int(size)
     if size < 1:
         raise ValueError(f"block size must be >= 1, got {size}")
     n, dt = scenario.n_samples, scenario.dt_s
-    s_noise, s_pos, s_drift = np.random.SeedSequence(scenario.seed).spawn(3)
+    # one stream each: x1 noise, position noise, drift, x2 noise (spawn keys 0..3: a stream
+    # added later leaves the earlier ones as they were)
+    s_noise, s_pos, s_drift, s_x2 = np.random.SeedSequence(scenario.seed).spawn(4)
+    g_x2 = np.random.default_rng(s_x2)
+    x2_std = scenario.noise_x2_c if scenario.sensor.x2_measured else 0.0
     g_noise, g_pos = np.random.default_rng(s_noise), np.random.default_rng(s_pos)
     g_d4 = np.random.default_rng(s_drift)
     _skip_normals(g_d4, n)           # the d4 drift takes the drift stream's normals n .. 2n-1
@@ -273,6 +278,8 @@ def signal_blocks(scenario: Scenario, model_cfg: ModelConfig,
         sig["setpoint"] = scenario.setpoint.sample(t)
         sig["noise"] = g_noise.standard_normal(k1 - k0) * scenario.noise_x1_c
         sig["pos_noise"] = g_pos.standard_normal(k1 - k0) * pos_std
+        sig["x2_noise"] = (g_x2.standard_normal(k1 - k0) * x2_std if x2_std > 0.0
+                           else np.zeros(k1 - k0))
         yield k0, sig
 
 
@@ -293,6 +300,7 @@ class _Window:
     setpoint: list[float]
     noise: list[float]
     pos_noise: list[float]
+    x2_noise: list[float]
 
     @classmethod
     def of(cls, k0: int, sig: dict[str, np.ndarray], keep: _Window | None = None) -> _Window:
@@ -369,8 +377,11 @@ class Plant:
         self._spray_history: deque[float] | None = (
             deque([ss.u_eff_kg_s] * (self._delay_n + 2), maxlen=self._delay_n + 2)
             if sc.plant.transport_delay_s > 0.0 else None)
-        self._thermowell = (None if sc.sensor.ideal else
-                            Thermowell(sc.sensor, self.dt_s, self._x1))
+        sn = sc.sensor
+        self._thermowell = (None if sn.ideal else
+                            Thermowell(sn.x1_lag_s, sn.x1_resolution_c, self.dt_s, self._x1))
+        self._x2_element = (Thermowell(sn.x2_lag_s, sn.x2_resolution_c, self.dt_s, self._x2)
+                            if sn.x2_measured else None)
 
     def _next_window(self) -> None:
         """Replace the window by its last point and the next block (one window in memory)."""
@@ -490,12 +501,14 @@ class Plant:
         w = self._w
         i = k - w.k0
         x1_sensed = self._x1 if self._thermowell is None else self._thermowell.reading_c
+        x2_meas = (math.nan if self._x2_element is None
+                   else self._x2_element.reading_c + w.x2_noise[i])
         meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=x1_sensed + w.noise[i],
                            d=Disturbances(w.d1[i], w.d2[i], w.d3[i], w.d4[i], w.d5[i], w.d6[i],
                                           w.d7[i]),
                            u_cmd_kg_s=self._u_cmd, valve_pos_kg_s=self._u_eff + w.pos_noise[i],
                            valve_pos_valid=True, source=SOURCE_SIMULATOR,
-                           setpoint_c=w.setpoint[i])
+                           setpoint_c=w.setpoint[i], x2_c=x2_meas)
         truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=w.phi[i],
                       leak_frac=w.leak[i], u_eff_kg_s=self._u_eff, x1_ref_c=w.setpoint[i])
         return meas, truth
@@ -529,7 +542,7 @@ class Plant:
         p = self.params
         j = k + 1
         d1, d2, d3, d4, d5, d7 = w.d1, w.d2, w.d3, w.d4, w.d5, w.d7
-        x1_start = self._x1
+        x1_start, x2_start = self._x1, self._x2
         if self._lumped is not None:
             assert self._lumped_y is not None
             self._lumped_y = self._lumped.step(
@@ -545,6 +558,8 @@ class Plant:
                 w.d6[i], self.dt_s, self.substeps)
         if self._thermowell is not None:
             self._thermowell.step(x1_start, self._x1)
+        if self._x2_element is not None:
+            self._x2_element.step(x2_start, self._x2)
         self._u_requested = u
         self._u_cmd = u_c
         self._u_eff = u_eff

@@ -19,11 +19,12 @@ model mismatch and the seed. Layout::
       d2: {value: [[0, 60.0]]}
       drift: {d1_rel: 0.005, d4_c: 1.0, tau_s: 600}
     fault: {phi: [[0, 0.0], [600, 0.0], [3600, 0.6]], leak: [[0, 0.0]]}
-    noise: {x1_c: 0.1}        # default 0.1 degC
+    noise: {x1_c: 0.1, x2_c: 0.1}   # transmitter noise std, degC (default 0.1 each)
     plant_mismatch: {K1: 1.0, K2: 1.0, K3: 1.0}
     actuator: {stiction_s_pct: 2.0, stiction_j_pct: 1.0, deadband_pct: 0.0, lag_s: 2.0,
                resolution_pct: 0.1}          # valve mechanics, % of range (default: ideal)
-    sensor: {x1_lag_s: 20.0, x1_resolution_c: 0.1}   # thermowell (default: ideal)
+    sensor: {x1_lag_s: 20.0, x1_resolution_c: 0.1,   # thermowell (default: ideal)
+             x2_measured: true, x2_lag_s: 5.0}     # attemperator-outlet TT (default: none)
     plant: {model: lumped, lumps: 6, transport_delay_s: 5.0}   # default: two_state, no delay
 
 The fidelity sections ``actuator``, ``sensor`` and ``plant`` default to today's ideal plant
@@ -269,6 +270,7 @@ class Scenario:
     actuator: ActuatorSpec = ActuatorSpec()
     sensor: SensorSpec = SensorSpec()
     plant: PlantSpec = PlantSpec()
+    noise_x2_c: float = 0.1          # the x2 transmitter's noise std, degC (sensor.x2_measured)
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -497,10 +499,11 @@ def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
         if "leak" in fault:
             leak = _profile(fault["leak"], file, "fault.leak", 0.0, 1.0)
 
-    noise_x1_c = 0.1
+    noise_x1_c = noise_x2_c = 0.1
     if raw.get("noise") is not None:
-        noise = check_mapping(raw["noise"], file, "noise", ("x1_c",))
+        noise = check_mapping(raw["noise"], file, "noise", ("x1_c", "x2_c"))
         noise_x1_c = check_number(noise.get("x1_c", 0.1), file, "noise.x1_c", 0.0, 10.0)
+        noise_x2_c = check_number(noise.get("x2_c", 0.1), file, "noise.x2_c", 0.0, 10.0)
 
     mismatch = {"K1": 1.0, "K2": 1.0, "K3": 1.0}
     if raw.get("plant_mismatch") is not None:
@@ -513,7 +516,8 @@ def _validate(raw: Any, file: Path, overrides: tuple[str, ...]) -> Scenario:
         name=name, source=str(file), duration_s=duration_s, dt_s=dt_s, warmup_s=warmup_s,
         converge_window_s=converge_s, seed=int(seed), setpoint=setpoint, initial=initial,
         disturbances=MappingProxyType(specs), drift=drift, phi=phi, leak=leak,
-        noise_x1_c=noise_x1_c, plant_mismatch=MappingProxyType(mismatch), overrides=overrides,
+        noise_x1_c=noise_x1_c, noise_x2_c=noise_x2_c,
+        plant_mismatch=MappingProxyType(mismatch), overrides=overrides,
         actuator=actuator, sensor=sensor, plant=plant, raw=MappingProxyType(dict(raw)),
     )
 

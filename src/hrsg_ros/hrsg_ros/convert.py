@@ -82,10 +82,10 @@ def message_view(fields: Mapping[str, Any]) -> Any:
 _Fields = tuple[tuple[str, Callable[[Any], Any]], ...]
 _MEASUREMENT: _Fields = (("t_s", float), ("dt_s", float), ("x1_c", float), ("u_cmd_kg_s", float),
                          ("valve_pos_kg_s", float), ("valve_pos_valid", bool), ("source", int),
-                         ("setpoint_c", float))
+                         ("setpoint_c", float), ("x2_c", float))
 #: Fields a message gained after its first schema (hrsg_bags.schemas.SCHEMA_VERSIONS), with the
 #: value a message of an older schema (a recorded bag) is read as: the dataclass default.
-_ADDED: dict[str, float] = {"setpoint_c": math.nan, "stiction_s_pct": math.nan,
+_ADDED: dict[str, float] = {"setpoint_c": math.nan, "x2_c": math.nan, "stiction_s_pct": math.nan,
                             "stiction_s_std_pct": math.nan, "stiction_j_pct": math.nan,
                             "stiction_confidence": 0.0}
 #: PlantMeasurement's disturbance fields, in the order of ``Disturbances.as_tuple()`` (d1..d7).
@@ -138,7 +138,8 @@ def measurement_to_msg(m: Measurement) -> PlantMeasurement:
 
 def measurement_from_msg(msg: PlantMeasurement) -> Measurement:
     """``PlantMeasurement`` -> ``Measurement`` (``t_s`` from the field, not the stamp); a
-    message of schema 1 (no ``setpoint_c``) reads as ``setpoint_c = NaN``."""
+    message of an older schema reads its missing ``setpoint_c`` (schema 1) and ``x2_c``
+    (schemas 1-2) as NaN."""
     d = Disturbances(*(float(getattr(msg, name)) for name in _DISTURBANCES))
     return Measurement(d=d, **_read(msg, _MEASUREMENT))
 
