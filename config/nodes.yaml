@@ -25,6 +25,11 @@ hrsg_observer:
     max_h_rho: 1.0            # substep x spectral radius of the error dynamics; more substeps above it
     disturbance_interp: foh   # d1..d7 over [t_k-1, t_k]: foh (linear) | previous (hold k-1) | current (hold k)
     x2_init_offset_c: 0.0     # initial x2_hat minus the steady x2 implied by the first x1 sample, degC
+    # Where the plant measures x2 (attemperator-outlet transmitter): the x2 line injects
+    # e2 = x2_meas - x2_hat instead (eq. 3 as printed), lam > K3 (d4 - d5) u_max = 4.47 as lam2.
+    x2_lam_c_s: 5.0           # x2-line injection gain on e2, degC/s
+    x2_delta_c: 2.0           # its boundary layer, degC (linear gain 2.5 1/s)
+    x2_check_c: 10.0          # a measured x2 farther than this from x2_hat is rejected (e1 injection), degC
 
 hrsg_pinn:
   ros__parameters:

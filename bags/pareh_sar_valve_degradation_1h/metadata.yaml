@@ -71,7 +71,7 @@ rosbag2_bagfile_information:
           sec: 9223372036
           nsec: 854775807
         avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_d5fc297f93037bb6e3c12317f09f9ac09b5086c9beefb466f3d5d35d0d2f9e18
+      type_description_hash: RIHS01_c46ae1ac7f4ee4c5be62e6eeca7ce2df9dd1af50dbf91e110c4320f6e6102bd6
     message_count: 3600
   - topic_metadata:
       name: /hrsg/state_estimate
@@ -161,8 +161,7 @@ rosbag2_bagfile_information:
     hrsg_n_samples: '3600'
     hrsg_dt_s: '1.0'
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
-    hrsg_reason: PlantMeasurement gained setpoint_c (schema 2); PINN change detector
-      on by default (change_threshold 40 std x s, evidence weighted by dt_s); valve-friendly
-      SMC defaults (symmetric boundary layer, ki 0.003, PV filter, gap and play operators)
-    hrsg_inputs_sha256: 11184a5c08eebc6adfad83b527d850fb95a1bd660983e76f83d60a49b5e59855
+    hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
+      (schema 3; NaN here: these plants have no x2 transmitter)'
+    hrsg_inputs_sha256: 4f2285a119d3d9281932976c2568eed1a5d35b73cd9019592322705d134b09b2
   ros_distro: jazzy

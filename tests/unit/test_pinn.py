@@ -32,14 +32,18 @@ UMAX = MC.valve.u_max_kg_s
 
 
 def run(est: PinnFaultEstimator, plant: MiniPlant, n: int, u_fn, *, x2_bias_c: float = 0.0,
-        phi_to_smo: bool = True):
-    """Open-loop run with the SMO in front; returns (phi_hat, phi, FaultEstimates)."""
+        phi_to_smo: bool = True, x2_noise_c: float | None = None):
+    """Open-loop run with the SMO in front; returns (phi_hat, phi, FaultEstimates).
+    ``x2_noise_c``: the plant measures x2 (the truth plus this noise std, seeded)."""
     m, truth = plant.measure()
     obs = SlidingModeObserver(SMO, MC.params, m.x1_c, truth.x2_c)
     out, phis, faults = [], [], []
     phi_prev = est.phi_hat
-    for _ in range(n):
+    x2_noise = np.random.default_rng(11).standard_normal(n) * (x2_noise_c or 0.0)
+    for k in range(n):
         m, truth = plant.measure()
+        if x2_noise_c is not None:
+            m = dataclasses.replace(m, x2_c=truth.x2_c + x2_noise[k])
         se = obs.step(m, phi_prev if phi_to_smo else 0.0)
         if x2_bias_c:
             se = dataclasses.replace(se, x2_hat_c=se.x2_hat_c + x2_bias_c)
@@ -94,6 +98,20 @@ def test_default_residual_does_not_use_the_observer_x2() -> None:
     plant = MiniPlant(MC, noise_c=0.1, seed=4, phi_fn=lambda t: 0.3, u0_kg_s=4.0)
     pp, _, _ = run(paper, plant, 250, excitation, x2_bias_c=8.0)
     assert abs(float(np.mean(pp[150:])) - 0.3) > abs(float(np.mean(ph[150:])) - 0.3)
+
+
+def test_a_measured_x2_gives_the_residual_without_differentiating_x1_twice() -> None:
+    """With an x2 transmitter the default residual is the SG fit of the measured x2: a noisy x1
+    (0.5 degC) no longer spoils the estimate through x1'', and the estimate after an abrupt
+    fault is closer to the truth than from x1 alone."""
+    rmse = {}
+    for x2_noise in (None, 0.1):
+        plant = MiniPlant(MC, noise_c=0.5, seed=2, u0_kg_s=4.0,
+                          phi_fn=lambda t: 0.571 if t >= 120.0 else 0.0)
+        ph, phi, _ = run(make_estimator(MC, load_ros_parameters("hrsg_pinn")), plant, 400,
+                         excitation, x2_noise_c=x2_noise)
+        rmse[x2_noise] = float(np.sqrt(np.mean((ph[250:] - phi[250:]) ** 2)))
+    assert rmse[0.1] < 0.03 and rmse[0.1] < 0.5 * rmse[None], rmse
 
 
 def test_default_holds_while_valve_closed() -> None:

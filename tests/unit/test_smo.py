@@ -76,6 +76,59 @@ def test_second_injection_is_driven_by_e1() -> None:
         assert f2 - open_loop[1] == pytest.approx(CFG.lam2_c_s * sat(e1 / CFG.delta2_c))
 
 
+def _x2_measured(plant: MiniPlant, obs: SlidingModeObserver, n: int, u_kg_s: float,
+                 reading=lambda k, x2: x2, phi_hat: float = 0.0) -> np.ndarray:
+    """x2_hat - x2 after each sample, the observer given ``reading(k, true x2)`` as x2_c."""
+    err = []
+    for k in range(n):
+        m, truth = plant.measure()
+        est = obs.step(dataclasses.replace(m, x2_c=reading(k, truth.x2_c)), phi_hat)
+        err.append(est.x2_hat_c - truth.x2_c)
+        plant.apply(u_kg_s)
+    return np.array(err)
+
+
+def test_a_measured_x2_is_injected_and_tracked_faster_than_e1_alone() -> None:
+    """With the x2 transmitter's reading, x2_hat follows it (e2 injection, eq. 3 as printed):
+    a 5 degC error is gone in a few seconds instead of the e1 injection's 18 s for 20 degC;
+    under an unknown fault (phi 0.4 true, 0 assumed) the e1-driven estimate is biased by 5 degC,
+    the measured one by the model's rate error over the injection's linear gain (0.88 degC/s /
+    2.5 1/s = 0.35 degC)."""
+    plant = MiniPlant(MC)
+    m, truth = plant.measure()
+    obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c + 5.0)
+    err = _x2_measured(plant, obs, 60, plant.u_prev)
+    assert int(np.argmax(np.abs(err) < 0.1)) <= 5 and np.all(np.abs(err[5:]) < 0.1), err[:8]
+    runs = []
+    noise = np.random.default_rng(5).standard_normal(400) * 0.1
+    for reading in (lambda k, x2: math.nan, lambda k, x2: x2 + noise[k]):
+        plant = MiniPlant(MC, noise_c=0.1, seed=3, phi_fn=lambda t: 0.4)
+        m, truth = plant.measure()
+        obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c)
+        runs.append(_x2_measured(plant, obs, 400, 4.0, reading))
+    biased, measured = (float(np.sqrt(np.mean(e[150:] ** 2))) for e in runs)
+    assert measured < 0.4 and biased > 4.0, (measured, biased)
+
+
+def test_a_reading_the_check_rejects_leaves_the_e1_observer_bit_for_bit() -> None:
+    """A measured x2 farther than x2_check_c from x2_hat is not used: the estimate is exactly
+    the one without a transmitter; NaN readings likewise."""
+    out = []
+    for reading in (lambda k, x2: math.nan, lambda k, x2: x2 + 3.0 + CFG.x2_check_c + 0.5,
+                    lambda k, x2: x2 - 40.0):
+        plant = MiniPlant(MC, noise_c=0.1, seed=4)
+        m, truth = plant.measure()
+        obs = SlidingModeObserver(CFG, MC.params, m.x1_c, truth.x2_c + 3.0)
+        out.append(_x2_measured(plant, obs, 120, plant.u_prev, reading).tobytes())
+    assert out[0] == out[1] == out[2]
+
+
+def test_make_observer_starts_x2_hat_at_a_measured_x2() -> None:
+    plant = MiniPlant(MC)
+    m, _ = plant.measure()
+    assert make_observer(MC, dataclasses.replace(m, x2_c=488.25), CFG).x2_hat_c == 488.25
+
+
 def test_stiff_gains_take_more_substeps_and_stay_stable() -> None:
     stiff = dataclasses.replace(CFG, lam1_c_s=50.0, delta1_c=0.1, lam2_c_s=200.0, delta2_c=0.5)
     plant = MiniPlant(MC)
@@ -155,18 +208,21 @@ _DIST = st.tuples(st.floats(5, 15), st.floats(30, 90), st.floats(-2e3, 2e3), st.
 @settings(max_examples=200, deadline=None)
 @given(x1=st.floats(450, 600), x2=st.floats(400, 560), y0=st.floats(450, 600),
        y1=st.floats(450, 600), u=st.floats(0.0, 8.0), phi=st.floats(0.0, 1.0), a=_DIST, b=_DIST,
-       h=st.sampled_from([0.5, 1.0, 2.0, 5.0, 10.0]))
-def test_propagation_is_rk4_on_rhs_bit_for_bit(x1, x2, y0, y1, u, phi, a, b, h) -> None:
+       h=st.sampled_from([0.5, 1.0, 2.0, 5.0, 10.0]),
+       y2=st.one_of(st.none(), st.tuples(st.floats(400, 560), st.floats(400, 560))))
+def test_propagation_is_rk4_on_rhs_bit_for_bit(x1, x2, y0, y1, u, phi, a, b, h, y2) -> None:
     """_propagate's inlined right-hand side is :meth:`rhs` (model.py's rate functions plus the
-    injections), evaluated at FOH-interpolated disturbances and output: same floats exactly."""
+    injections, with and without a measured x2), evaluated at FOH-interpolated disturbances and
+    outputs: same floats exactly."""
     obs = SlidingModeObserver(CFG, MC.params, x1, x2)
     da, db = Disturbances(*a), Disturbances(*b)
-    obs._propagate(h, u, phi, da, db, y0, y1)
+    obs._propagate(h, u, phi, da, db, y0, y1, y2)
     n = obs.last_substeps
 
     def f(z1: float, z2: float, al: float) -> tuple[float, float]:
         d = Disturbances(*(va + al * (vb - va) for va, vb in zip(a, b)))
-        return obs.rhs(z1, z2, y0 + al * (y1 - y0), u, phi, d)
+        return obs.rhs(z1, z2, y0 + al * (y1 - y0), u, phi, d,
+                       y2_c=None if y2 is None else y2[0] + al * (y2[1] - y2[0]))
     r1, r2, hs = x1, x2, h / n
     for j in range(n):
         a0, am, al1 = j / n, (j + 0.5) / n, (j + 1) / n

@@ -11,6 +11,16 @@ line, but ``e2 = x2 - x2h`` is not measurable; the paper's text says the second 
 ``e1`` and so do we (docs/method-notes.md, "SMO e2 -> e1"). The plant terms are evaluated by
 :mod:`hrsg_plant_sim.model` (the one home of the physics).
 
+Where the plant measures x2 (an attemperator-outlet transmitter: ``Measurement.x2_c`` finite),
+e2 is measurable and the x2 line injects it, as eq. 3 is printed, with its own gain and layer::
+
+    dx2h/dt   = K3 [ ... ] + x2_lam sat(e2 / x2_delta),     e2 = y2 - x2h
+
+over an interval whose both ends carry a measured x2 that passes the observer's check
+(``|y2 - x2h| <= x2_check_c`` at the sample, x2h before the interval's propagation: a reading
+that far from the model is a transmitter fault, not steam); otherwise the interval runs the
+e1-driven line above. Without a measured x2 every number is as without this extension.
+
 Discretisation (what :meth:`SlidingModeObserver.step` does at sample k, docs/CONTRACTS.md step 2):
 
 * The interval is [t_{k-1}, t_k] with length ``h_k = t_k - t_{k-1}`` (``meas.dt_s`` if the time
@@ -29,6 +39,7 @@ Discretisation (what :meth:`SlidingModeObserver.step` does at sample k, docs/CON
   continuous. ``previous`` (hold sample k-1's values) and ``current`` (hold sample k's) are the
   alternatives; ``y`` is interpolated in every case. On the first call there is no interval: the
   observer only reports its initial state.
+* ``y2`` (the measured x2) is linearly interpolated between the samples like ``y``.
 * The reported ``e1_c`` is the output error at t_k after the propagation, ``y_k - x1h(t_k)``: the
   error that drives the injection at the start of the next interval (in this continuous-injection
   observer the "update" is the propagation itself).
@@ -71,7 +82,16 @@ class SmoConfig:
                                     "samples, previous = hold sample k-1, current = hold sample k",
                                     choices=("foh", "previous", "current"))
     x2_init_offset_c: float = param("initial x2_hat minus the steady x2 implied by the first x1 "
-                                    "sample (used by make_observer), degC", -200.0, 200.0)
+                                    "sample (used by make_observer without a measured x2), degC",
+                                    -200.0, 200.0)
+    x2_lam_c_s: float = param("injection gain of the measured x2 (e2 = x2_meas - x2_hat) on the "
+                              "x2 line, where the plant has an x2 transmitter, degC/s",
+                              0.0, 500.0)
+    x2_delta_c: float = param("boundary layer of the x2 injection sat(e2/x2_delta), degC",
+                              1e-3, 50.0)
+    x2_check_c: float = param("largest |x2_meas - x2_hat| at which a measured x2 is used (a "
+                              "larger one is rejected: e1 injection for the interval), degC",
+                              0.1, 200.0)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any],
@@ -119,6 +139,7 @@ class SlidingModeObserver:
         self.x2_hat_c = x2
         self._prev_t_s: float | None = None
         self._prev_y_c: float | None = None
+        self._prev_y2_c: float | None = None
         self._prev_d: Disturbances | None = None
         self._phi_used = 0.0
         self._leak = 0.0
@@ -127,7 +148,7 @@ class SlidingModeObserver:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly (for checkpointing)."""
         return {"x1_hat_c": self.x1_hat_c, "x2_hat_c": self.x2_hat_c, "prev_t_s": self._prev_t_s,
-                "prev_y_c": self._prev_y_c,
+                "prev_y_c": self._prev_y_c, "prev_y2_c": self._prev_y2_c,
                 "prev_d": None if self._prev_d is None else list(self._prev_d.as_tuple()),
                 "phi_used": self._phi_used}
 
@@ -136,14 +157,18 @@ class SlidingModeObserver:
         self.x2_hat_c = float(d["x2_hat_c"])
         self._prev_t_s = None if d["prev_t_s"] is None else float(d["prev_t_s"])
         self._prev_y_c = None if d["prev_y_c"] is None else float(d["prev_y_c"])
+        y2 = d.get("prev_y2_c")
+        self._prev_y2_c = None if y2 is None else float(y2)
         self._prev_d = None if d["prev_d"] is None else Disturbances(*map(float, d["prev_d"]))
         self._phi_used = float(d["phi_used"])
 
     # -- dynamics ----------------------------------------------------------------------------
     def rhs(self, x1h: float, x2h: float, y_c: float | None, u_kg_s: float, phi_hat: float,
-            d: Disturbances, leak_hat_kg_s: float = 0.0) -> tuple[float, float]:
+            d: Disturbances, leak_hat_kg_s: float = 0.0,
+            y2_c: float | None = None) -> tuple[float, float]:
         """Right-hand side of eq. 3 (``y_c=None``: no injection, open-loop model); effective
-        spray ``(1 - phi_hat) u + leak_hat_kg_s``."""
+        spray ``(1 - phi_hat) u + leak_hat_kg_s``; ``y2_c``: a measured x2 the x2 line injects
+        (e2) instead of e1."""
         p = self.model
         f1 = x1_rate_c_s(p, x1h, x2h, d)
         ue = (1.0 - phi_hat) * u_kg_s
@@ -153,16 +178,23 @@ class SlidingModeObserver:
         if y_c is not None:
             e1 = y_c - x1h
             f1 += self.cfg.lam1_c_s * sat(e1 / self.cfg.delta1_c)
-            f2 += self.cfg.lam2_c_s * sat(e1 / self.cfg.delta2_c)
+            if y2_c is None:
+                f2 += self.cfg.lam2_c_s * sat(e1 / self.cfg.delta2_c)
+        if y2_c is not None:
+            f2 += self.cfg.x2_lam_c_s * sat((y2_c - x2h) / self.cfg.x2_delta_c)
         return f1, f2
 
-    def spectral_radius_1_s(self, u_kg_s: float, d: Disturbances) -> float:
-        """Spectral radius of the linearised error dynamics inside the boundary layer, 1/s."""
+    def spectral_radius_1_s(self, u_kg_s: float, d: Disturbances,
+                            x2_measured: bool = False) -> float:
+        """Spectral radius of the linearised error dynamics inside the boundary layer, 1/s
+        (``x2_measured``: the x2 line injects e2, not e1)."""
         p, c = self.model, self.cfg
         a11 = -(p.K2 * d.d7 + c.lam1_c_s / c.delta1_c)
         a12 = p.K2 * d.d7
-        a21 = -c.lam2_c_s / c.delta2_c
+        a21 = 0.0 if x2_measured else -c.lam2_c_s / c.delta2_c
         a22 = -p.K3 * (d.d2 + max(u_kg_s, 0.0))
+        if x2_measured:
+            a22 -= c.x2_lam_c_s / c.x2_delta_c
         tr, det = a11 + a22, a11 * a22 - a12 * a21
         disc = tr * tr / 4.0 - det
         if disc >= 0.0:
@@ -185,13 +217,17 @@ class SlidingModeObserver:
         u = max(0.0, u)
         d_now = meas.d if d_ok else self._prev_d
         valid = y_ok and d_ok
+        y2 = float(meas.x2_c)
+        y2_ok = math.isfinite(y2) and abs(y2 - self.x2_hat_c) <= self.cfg.x2_check_c
+        y2_pair = ((self._prev_y2_c, y2) if y2_ok and self._prev_y2_c is not None else None)
         if self._prev_t_s is not None and d_now is not None:
             h_total = meas.t_s - self._prev_t_s
             if not (math.isfinite(h_total) and h_total > 0.0):
                 h_total = meas.dt_s
             d_prev = self._prev_d if self._prev_d is not None else d_now
             y_prev = self._prev_y_c if self._prev_y_c is not None else (meas.x1_c if y_ok else None)
-            self._propagate(h_total, u, phi, d_prev, d_now, y_prev, meas.x1_c if y_ok else None)
+            self._propagate(h_total, u, phi, d_prev, d_now, y_prev, meas.x1_c if y_ok else None,
+                            y2_pair)
         else:
             self.last_substeps = 0
         self._prev_t_s = meas.t_s
@@ -199,6 +235,7 @@ class SlidingModeObserver:
             self._prev_y_c = meas.x1_c
         else:
             self._prev_y_c = None
+        self._prev_y2_c = y2 if y2_ok else None
         if d_now is not None:
             self._prev_d = d_now
         self._phi_used = phi
@@ -207,13 +244,17 @@ class SlidingModeObserver:
                              x2_hat_c=self.x2_hat_c, e1_c=e1, phi_hat_used=phi, valid=valid)
 
     def _propagate(self, h_total: float, u: float, phi: float, d_prev: Disturbances,
-                   d_now: Disturbances, y_prev: float | None, y_now: float | None) -> None:
-        """RK4 over the interval (module docstring). The right-hand side is :meth:`rhs` (model.py's
-        rate functions) written out inline with plain floats, bit-identical to it on random
-        states and inputs (tests/unit/test_smo.py); a Disturbances object per stage doubles
-        the step time."""
+                   d_now: Disturbances, y_prev: float | None, y_now: float | None,
+                   y2: tuple[float, float] | None = None) -> None:
+        """RK4 over the interval (module docstring); ``y2``: the measured x2 at both ends (the
+        x2 line injects e2) or None. The right-hand side is :meth:`rhs` (model.py's rate
+        functions) written out inline with plain floats, bit-identical to it on random states
+        and inputs (tests/unit/test_smo.py); a Disturbances object per stage doubles the step
+        time."""
         c = self.cfg
-        rho = max(self.spectral_radius_1_s(u, d_prev), self.spectral_radius_1_s(u, d_now))
+        m2 = y2 is not None
+        rho = max(self.spectral_radius_1_s(u, d_prev, m2),
+                  self.spectral_radius_1_s(u, d_now, m2))
         n = max(c.substeps, int(math.ceil(h_total * rho / c.max_h_rho)))
         h = h_total / n
         inject = y_prev is not None and y_now is not None
@@ -225,6 +266,8 @@ class SlidingModeObserver:
         K1, K2, K3, m_in = p.K1, p.K2, p.K3, p.m_in_kg
         lam1, lam2 = c.lam1_c_s, c.lam2_c_s
         dl1, dl2 = c.delta1_c, c.delta2_c
+        lx2, dlx2 = c.x2_lam_c_s, c.x2_delta_c
+        y2a, y2s = (y2[0], y2[1] - y2[0]) if y2 is not None else (0.0, 0.0)
         ue = (1.0 - phi) * u
         if self._leak:
             ue += self._leak
@@ -244,8 +287,12 @@ class SlidingModeObserver:
                 e1 = (ya + al * ys) - x1
                 z = e1 / dl1
                 g1 += lam1 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
-                z = e1 / dl2
-                g2 += lam2 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
+                if not m2:
+                    z = e1 / dl2
+                    g2 += lam2 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
+            if m2:
+                z = ((y2a + al * y2s) - x2) / dlx2
+                g2 += lx2 * (-1.0 if z < -1.0 else (1.0 if z > 1.0 else z))
             return g1, g2
 
         x1, x2 = self.x1_hat_c, self.x2_hat_c
@@ -327,7 +374,8 @@ def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
                   params: SmoConfig | Mapping[str, Any] | None = None,
                   model: ModelParams | None = None,
                   file: str | Path = "config/nodes.yaml") -> SlidingModeObserver:
-    """Observer initialised at the first sample: x1h = y_0, x2h = steady x2 for y_0 + offset.
+    """Observer initialised at the first sample: x1h = y_0, x2h = the measured x2 of that
+    sample where it has one, else the steady x2 for y_0 + ``x2_init_offset_c``.
 
     ``params``: the checked :class:`SmoConfig`, or the hrsg_observer ros__parameters it is
     built from (default: read config/nodes.yaml). ``model``: the observer's model coefficients
@@ -340,7 +388,8 @@ def make_observer(model_cfg: ModelConfig, first_meas: Measurement,
     p = model if model is not None else model_cfg.params
     d = first_meas.d if _finite_disturbances(first_meas.d) else model_cfg.nominal
     x1_0 = first_meas.x1_c if math.isfinite(first_meas.x1_c) else model_cfg.setpoint_c
-    x2_0 = steady_x2_from_x1_c(p, x1_0, d) + cfg.x2_init_offset_c
+    x2_0 = (first_meas.x2_c if math.isfinite(first_meas.x2_c)
+            else steady_x2_from_x1_c(p, x1_0, d) + cfg.x2_init_offset_c)
     return SlidingModeObserver(cfg, p, x1_0, x2_0)
 
 

@@ -24,7 +24,10 @@ counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formu
           x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
 
       x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (``sg_order``) over ``sg_window_s``,
-      evaluated ``sg_delay_s`` before the newest sample, at sample c; the row pairs it with the
+      evaluated ``sg_delay_s`` before the newest sample, at sample c. Where every sample of that
+      window has a measured x2 (``Measurement.x2_c``: an attemperator-outlet transmitter),
+      x2_m and x2dot_m are the same SG fit of the measured x2 and its first derivative
+      (:func:`hrsg_pinn.residual.measured_row`). The row pairs it with the
       disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``. The residual
       ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 - d5)``. The
       SMO's x2_hat is a network input only.
@@ -86,7 +89,7 @@ from hrsg_pinn.config import (
     sample_plan,
 )
 from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
-from hrsg_pinn.residual import ChangeDetector, measured_row
+from hrsg_pinn.residual import RAW_WIDTH, ChangeDetector, measured_row, raw_row
 from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_pinn.tensor_rows import clone_tree, rows_of, rows_tensor
 from hrsg_plant_sim.model import (
@@ -100,8 +103,6 @@ from hrsg_plant_sim.model import (
 
 #: Adam's denominator guard (Kingma & Ba 2015); a property of the algorithm, not a tuning knob.
 ADAM_EPS = 1e-8
-#: Columns of a default-formulation raw row: t, dt, x1, u, d1..d7, x2_hat.
-_RAW_WIDTH = 12
 
 
 class PinnFaultEstimator:
@@ -179,8 +180,8 @@ class PinnFaultEstimator:
         # per training row (same order as _train): (f1, f2, f3, a, b, t), the normalised network
         # inputs, the residual's coefficients res = a + phi b (see _physics_loss) and the time
         self._pre = RowFifo(6)
-        # the default formulation's _raw rows (t, dt, x1, u, d1..d7, x2h) as a numpy window
-        self._raw_np = RowRing(1, _RAW_WIDTH)
+        # the default formulation's _raw rows (hrsg_pinn.residual.raw_row) as a numpy window
+        self._raw_np = RowRing(1, RAW_WIDTH)
         self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._t_last_excited: float | None = None
         self._fill = 0.0
@@ -200,7 +201,7 @@ class PinnFaultEstimator:
         plan = sample_plan(self.cfg, dt_s)
         if self.cfg.formulation == "default":
             self._raw = deque(self._raw, maxlen=plan.sg_window)
-            self._raw_np = RowRing(plan.sg_window, _RAW_WIDTH)
+            self._raw_np = RowRing(plan.sg_window, RAW_WIDTH)
             for r in self._raw:
                 self._raw_np.append(r)
         else:
@@ -319,8 +320,8 @@ class PinnFaultEstimator:
     # -- the per-sample step -----------------------------------------------------------------
     def step(self, meas: Measurement, est: StateEstimate) -> FaultEstimate:
         """Buffer sample k, take the gradient step(s) if allowed, return phi_hat_k."""
-        vals = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(), est.x2_hat_c)
-        if not all(math.isfinite(float(v)) for v in vals) or meas.dt_s <= 0.0:
+        raw = raw_row(meas, est)
+        if raw is None:
             self.n_rejected += 1
             self._raw.clear()  # a derivative / SG window must not span the hole
             self._raw_np.clear()
@@ -328,7 +329,7 @@ class PinnFaultEstimator:
         plan = self._use_period(float(meas.dt_s))
         if self.cfg.formulation == "paper":
             return self._step_paper(meas, est)
-        return self._step_default(meas, est, plan)
+        return self._step_default(meas, raw, plan)
 
     def _out(self, meas: Measurement, active: bool, loss: float, excitation: float,
              status: int) -> FaultEstimate:
@@ -508,15 +509,13 @@ class PinnFaultEstimator:
         (:func:`hrsg_pinn.residual.measured_row` on the rows of ``_raw``)."""
         return measured_row(self._raw_np.view(), self._coeffs(plan), self.model, plan.sg_delay)
 
-    def _step_default(self, meas: Measurement, est: StateEstimate,
+    def _step_default(self, meas: Measurement, raw_row: tuple[float, ...],
                       plan: SamplePlan) -> FaultEstimate:
         dp = self.cfg.default
         if self._raw and (self._raw[-1][1] != meas.dt_s or not math.isclose(
                 meas.t_s - self._raw[-1][0], meas.dt_s, rel_tol=1e-6, abs_tol=1e-9)):
             self._raw.clear()              # a gap, a jump in time or a new period: restart
             self._raw_np.clear()
-        raw_row = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
-                   est.x2_hat_c)
         self._raw.append(raw_row)
         self._raw_np.append(raw_row)
         h_s = plan.sg_delay * meas.dt_s                        # the SG filter's delay

@@ -55,7 +55,8 @@ from hrsg_core.validation import SAFETY_FILE, SAFETY_PREFIX
 
 NODE_NAME = "hrsg_pinn"
 CHECKPOINT_KIND = "hrsg_pinn_guard_checkpoint"
-CHECKPOINT_VERSION = 1
+#: 2: the estimator's raw rows carry the measured x2 (hrsg_pinn.residual.RAW_WIDTH columns)
+CHECKPOINT_VERSION = 2
 
 @dataclass(frozen=True)
 class GuardConfig(ParamTable, node=NODE_NAME, prefix=SAFETY_PREFIX, checked=True):

@@ -2,8 +2,11 @@
 
 Per sample (``push``): the Savitzky-Golay window of the last ``sg_window_s`` of samples gives,
 ``sg_delay_s`` before the newest sample (hrsg_pinn.estimator's module docstring, ``default``),
-``x2_m`` and ``dx2_m/dt`` from the measured x1 through the x1 line of eq. 2 inverted, and the
-scaled residual of the x2 line of eq. 2 for an effective spray ``(1 - phi) u_c``::
+``x2_m`` and ``dx2_m/dt`` from the measured x1 through the x1 line of eq. 2 inverted — or, where
+every sample of the window has a measured x2 (an attemperator-outlet transmitter,
+``Measurement.x2_c``), from the SG fit of that measurement itself (value and first derivative:
+no second derivative of a noisy x1) — and the scaled residual of the x2 line of eq. 2 for an
+effective spray ``(1 - phi) u_c``::
 
     r(phi) = a + phi b          (dimensionless; scale K3 u_max max(|d4 - d5|, 1) at nominal d)
 
@@ -30,8 +33,17 @@ from hrsg_pinn.cusum import Cusum
 from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_plant_sim.model import ModelConfig, ModelParams, x2_from_x1_rate, x2_rate_c_s
 
-#: Columns of a raw row: t, dt, x1, u, d1..d7, x2_hat.
-RAW_WIDTH = 12
+#: Columns of a raw row (:func:`raw_row`): t, dt, x1, u, d1..d7, x2_hat, x2 measured (NaN: none).
+RAW_WIDTH = 13
+
+
+def raw_row(meas: Measurement, est: StateEstimate) -> tuple[float, ...] | None:
+    """The raw row of sample k (:data:`RAW_WIDTH` columns); None if an input other than the
+    measured x2 is not finite or dt_s <= 0 (the caller restarts its window)."""
+    row = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(), est.x2_hat_c)
+    if not all(math.isfinite(float(v)) for v in row) or meas.dt_s <= 0.0:
+        return None
+    return (*row, float(meas.x2_c))
 
 
 def residual_scale(model: ModelParams, model_cfg: ModelConfig) -> float:
@@ -42,21 +54,28 @@ def residual_scale(model: ModelParams, model_cfg: ModelConfig) -> float:
 
 def measured_row(raw: np.ndarray, coeffs: tuple[np.ndarray, np.ndarray, np.ndarray],
                  model: ModelParams, sg_delay: int) -> tuple[tuple[float, ...], float, float]:
-    """Training row of the SG window ``raw`` (rows t, dt, x1, u, d1..d7, x2_hat, oldest first),
-    and the window's min command and command span (kg/s).
+    """Training row of the SG window ``raw`` (:func:`raw_row` rows, oldest first), and the
+    window's min command and command span (kg/s).
 
     Row: (t_c, x1_s, x2_hat_c, x2_m, dx2_m/dt, u_c, d2, d4, d5, d6) at the evaluation sample c;
-    ``coeffs``: SG weights of x1, x1', x1'' at c."""
+    ``coeffs``: SG weights of the value, first and second derivative at c. x2_m and dx2_m/dt
+    are the SG fit of the measured x2 where the whole window has one, else from x1 (module
+    docstring)."""
     c0, c1, c2 = coeffs
     x1 = raw[:, 2]
-    x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
-    q = raw[:, 7] - model.K1 * raw[:, 4]                 # d3 - K1 d1
-    d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
-    qs, qd = float(c0 @ q), float(c1 @ q)
+    x1s, x1d = float(c0 @ x1), float(c1 @ x1)
     h = len(raw) - 1 - sg_delay                          # the evaluation sample
     dc = Disturbances(*raw[h, 4:11].tolist())
-    x2m = float(x2_from_x1_rate(model, x1s, x1d, dc))
-    x2dot = x1d + (x1dd / model.K2 + qd) / d7s - (x1d / model.K2 + qs) * d7d / d7s ** 2
+    x2_meas = raw[:, 12]
+    if np.isfinite(x2_meas).all():
+        x2m, x2dot = float(c0 @ x2_meas), float(c1 @ x2_meas)
+    else:
+        x1dd = float(c2 @ x1)
+        q = raw[:, 7] - model.K1 * raw[:, 4]             # d3 - K1 d1
+        d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
+        qs, qd = float(c0 @ q), float(c1 @ q)
+        x2m = float(x2_from_x1_rate(model, x1s, x1d, dc))
+        x2dot = x1d + (x1dd / model.K2 + qd) / d7s - (x1d / model.K2 + qs) * d7d / d7s ** 2
     u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
     u_win = raw[1:, 3]                                   # the commands held on the intervals
     u_min = float(u_win.min())
@@ -121,9 +140,8 @@ class MeasuredResidual:
     def push(self, meas: Measurement, est: StateEstimate) -> ResidualRow | None:
         """Add sample k; its row once the SG window is full (None before, or when the row is
         not finite). Raises ValueError on a non-finite input or dt_s <= 0 (window restarted)."""
-        raw = (meas.t_s, meas.dt_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple(),
-               est.x2_hat_c)
-        if not all(math.isfinite(float(v)) for v in raw) or meas.dt_s <= 0.0:
+        raw = raw_row(meas, est)
+        if raw is None:
             self.clear()
             raise ValueError(f"non-finite input or dt_s <= 0 at sample {meas.sample_index}")
         plan = self._use_period(float(meas.dt_s))

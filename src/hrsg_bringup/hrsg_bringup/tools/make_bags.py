@@ -88,10 +88,8 @@ COMPRESSION = "lz4"
 GENERATOR = "python -m hrsg_bringup.tools.make_bags"
 #: Why the shipped bags were last regenerated (``custom_data`` ``hrsg_reason``): the behaviour
 #: change of the code or config/ that moved their numbers (docs/method-notes.md has the figures).
-REGENERATION_REASON = ("PlantMeasurement gained setpoint_c (schema 2); PINN change detector on "
-                       "by default (change_threshold 40 std x s, evidence weighted by dt_s); "
-                       "valve-friendly SMC defaults (symmetric boundary layer, ki 0.003, PV "
-                       "filter, gap and play operators)")
+REGENERATION_REASON = ("PlantMeasurement gained x2_c, the measured attemperator-outlet "
+                       "temperature (schema 3; NaN here: these plants have no x2 transmitter)")
 DATA_LABEL = ("SYNTHETIC reconstruction of a Pareh-sar event by the hrsg-ftc simulator "
               "(config/scenarios); NOT plant data")
 
