@@ -163,5 +163,5 @@ rosbag2_bagfile_information:
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
     hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
       (schema 3; NaN here: these plants have no x2 transmitter)'
-    hrsg_inputs_sha256: 4d9b25c67670a9c995cd50456b13a02d7f6b257b8002d7c993cd5ef678329aa7
+    hrsg_inputs_sha256: d68195b5c32d8dc9682c60402861a2c0f553169ecfadd7490945e105aee0ddde
   ros_distro: jazzy

@@ -163,5 +163,5 @@ rosbag2_bagfile_information:
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
     hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
       (schema 3; NaN here: these plants have no x2 transmitter)'
-    hrsg_inputs_sha256: 4f2285a119d3d9281932976c2568eed1a5d35b73cd9019592322705d134b09b2
+    hrsg_inputs_sha256: 55b9c92e5af40786aa6dd1772ba6b99372f8a9faacfc250769e8048c3746b197
   ros_distro: jazzy

@@ -24,7 +24,8 @@ WALL_CLOCK_METRICS = {"wall_s", "rtf"}
 CASES = [
     # (scenario, controller, formulation, overrides)
     ("short_test", "smc", "default", ("duration_s=160",)),
-    ("abrupt_571", "pid", "default", ("duration_s=160", "warmup_s=20")),
+    ("abrupt_571", "pid", "default", ("duration_s=160", "warmup_s=20",
+                                      "sensor.x2_measured=true", "sensor.x2_lag_s=3")),
     ("short_test", "smc-oracle", "paper", ("duration_s=130", "seed=5")),
 ]
 
@@ -54,8 +55,11 @@ def test_lockstep_graph_equals_harness(scenario: str, controller: str, formulati
     differing = {c: _differences(harness.trace[c], graph_run.trace[c])
                  for c in harness.trace.columns}
     assert {c: d for c, d in differing.items() if d} == {}
-    # Something happened: the run is not trivially equal (the controller acted, phi_hat moved).
+    # Something happened: the run is not trivially equal (the controller acted, phi_hat moved;
+    # the measured x2 went through the messages).
     assert np.nanmax(harness.trace["u_cmd_kg_s"]) > 0.0
+    assert (np.isfinite(graph_run.trace["x2_meas_c"]).all()
+            == ("sensor.x2_measured=true" in overrides))
     for key, value in harness.metrics.items():
         if key in WALL_CLOCK_METRICS:
             continue

@@ -22,6 +22,7 @@ from hrsg_pinn.estimator import (
     savgol_coefficients,
 )
 from hrsg_pinn.network import loss_and_grad
+from hrsg_plant_sim.instruments import Thermowell
 from hrsg_plant_sim.model import load_model_config
 
 torch.set_num_threads(1)
@@ -32,18 +33,23 @@ UMAX = MC.valve.u_max_kg_s
 
 
 def run(est: PinnFaultEstimator, plant: MiniPlant, n: int, u_fn, *, x2_bias_c: float = 0.0,
-        phi_to_smo: bool = True, x2_noise_c: float | None = None):
+        phi_to_smo: bool = True, x2_noise_c: float | None = None, x2_lag_s: float = 0.0):
     """Open-loop run with the SMO in front; returns (phi_hat, phi, FaultEstimates).
-    ``x2_noise_c``: the plant measures x2 (the truth plus this noise std, seeded)."""
+    ``x2_noise_c``: the plant measures x2 (the truth through a first-order lag ``x2_lag_s``
+    plus this noise std, seeded)."""
     m, truth = plant.measure()
     obs = SlidingModeObserver(SMO, MC.params, m.x1_c, truth.x2_c)
     out, phis, faults = [], [], []
     phi_prev = est.phi_hat
     x2_noise = np.random.default_rng(11).standard_normal(n) * (x2_noise_c or 0.0)
+    element = Thermowell(x2_lag_s, 0.0, m.dt_s, truth.x2_c)
+    x2_prev = truth.x2_c
     for k in range(n):
         m, truth = plant.measure()
+        element.step(x2_prev, truth.x2_c)
+        x2_prev = truth.x2_c
         if x2_noise_c is not None:
-            m = dataclasses.replace(m, x2_c=truth.x2_c + x2_noise[k])
+            m = dataclasses.replace(m, x2_c=element.reading_c + x2_noise[k])
         se = obs.step(m, phi_prev if phi_to_smo else 0.0)
         if x2_bias_c:
             se = dataclasses.replace(se, x2_hat_c=se.x2_hat_c + x2_bias_c)
@@ -112,6 +118,21 @@ def test_a_measured_x2_gives_the_residual_without_differentiating_x1_twice() -> 
                          excitation, x2_noise_c=x2_noise)
         rmse[x2_noise] = float(np.sqrt(np.mean((ph[250:] - phi[250:]) ** 2)))
     assert rmse[0.1] < 0.03 and rmse[0.1] < 0.5 * rmse[None], rmse
+
+
+def test_a_stated_transmitter_lag_is_undone_in_the_residual() -> None:
+    """A 10 s thermowell on x2 delays what the residual sees; with ``default.x2_lag_s`` stated
+    the estimate after an abrupt fault converges as with an ideal transmitter."""
+    worst = {}
+    for stated in (0.0, 10.0):
+        params = load_ros_parameters("hrsg_pinn")
+        params["default"]["x2_lag_s"] = stated
+        plant = MiniPlant(MC, noise_c=0.1, seed=2, u0_kg_s=4.0,
+                          phi_fn=lambda t: 0.571 if t >= 120.0 else 0.0)
+        ph, phi, _ = run(make_estimator(MC, params), plant, 400, excitation, x2_noise_c=0.1,
+                         x2_lag_s=10.0)
+        worst[stated] = float(np.abs(ph[200:] - phi[200:]).max())
+    assert worst[10.0] < 0.02 and worst[10.0] < 0.5 * worst[0.0], worst
 
 
 def test_default_holds_while_valve_closed() -> None:

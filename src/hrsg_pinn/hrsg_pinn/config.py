@@ -62,6 +62,9 @@ class DefaultPinnParams:
                               "Savitzky-Golay fit is evaluated (the training sample's delay; "
                               "sg_window_s / 2 = window centre), s (rounded to whole samples)",
                               0.5, 5e3)
+    x2_lag_s: float = param("time constant of the plant's x2 transmitter (its thermowell), s: "
+                            "the residual undoes it, x2 = y2 + tau y2' (0 = none; used only "
+                            "where x2 is measured)", 0.0, 120.0)
     u_gate_kg_s: float = param("excitation gate: minimum spray command over the SG window, kg/s",
                                0.0, 1e3)
     u_span_max_kg_s: float = param("excitation gate: largest max-min spray command over the SG "

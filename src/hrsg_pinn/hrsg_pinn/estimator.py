@@ -26,11 +26,11 @@ counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formu
       x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (``sg_order``) over ``sg_window_s``,
       evaluated ``sg_delay_s`` before the newest sample, at sample c. Where every sample of that
       window has a measured x2 (``Measurement.x2_c``: an attemperator-outlet transmitter),
-      x2_m and x2dot_m are the same SG fit of the measured x2 and its first derivative
-      (:func:`hrsg_pinn.residual.measured_row`). The row pairs it with the
-      disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``. The residual
-      ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 - d5)``. The
-      SMO's x2_hat is a network input only.
+      x2_m and x2dot_m are the same SG fit of the measured x2 and its first derivative, the
+      transmitter's lag ``x2_lag_s`` undone (:func:`hrsg_pinn.residual.measured_row`). The
+      row pairs it with the disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``.
+      The residual ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 -
+      d5)``. The SMO's x2_hat is a network input only.
     * **Excitation gate**: a sample trains only if every command in its SG window is at least
       ``u_gate_kg_s`` and their span at most ``u_span_max_kg_s``; otherwise phih is held
       (status HOLD).
@@ -507,7 +507,8 @@ class PinnFaultEstimator:
     def _derived_sample(self, plan: SamplePlan) -> tuple[tuple[float, ...], float, float]:
         """Training row for the SG window centre, and the window's min command and span
         (:func:`hrsg_pinn.residual.measured_row` on the rows of ``_raw``)."""
-        return measured_row(self._raw_np.view(), self._coeffs(plan), self.model, plan.sg_delay)
+        return measured_row(self._raw_np.view(), self._coeffs(plan), self.model, plan.sg_delay,
+                            self.cfg.default.x2_lag_s)
 
     def _step_default(self, meas: Measurement, raw_row: tuple[float, ...],
                       plan: SamplePlan) -> FaultEstimate:

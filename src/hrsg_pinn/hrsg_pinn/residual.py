@@ -53,13 +53,15 @@ def residual_scale(model: ModelParams, model_cfg: ModelConfig) -> float:
 
 
 def measured_row(raw: np.ndarray, coeffs: tuple[np.ndarray, np.ndarray, np.ndarray],
-                 model: ModelParams, sg_delay: int) -> tuple[tuple[float, ...], float, float]:
+                 model: ModelParams, sg_delay: int,
+                 x2_lag_s: float = 0.0) -> tuple[tuple[float, ...], float, float]:
     """Training row of the SG window ``raw`` (:func:`raw_row` rows, oldest first), and the
     window's min command and command span (kg/s).
 
     Row: (t_c, x1_s, x2_hat_c, x2_m, dx2_m/dt, u_c, d2, d4, d5, d6) at the evaluation sample c;
     ``coeffs``: SG weights of the value, first and second derivative at c. x2_m and dx2_m/dt
-    are the SG fit of the measured x2 where the whole window has one, else from x1 (module
+    are the SG fit of the measured x2 where the whole window has one (a first-order transmitter
+    lag ``x2_lag_s`` undone: x2 = y2 + tau y2', x2' = y2' + tau y2''), else from x1 (module
     docstring)."""
     c0, c1, c2 = coeffs
     x1 = raw[:, 2]
@@ -69,6 +71,8 @@ def measured_row(raw: np.ndarray, coeffs: tuple[np.ndarray, np.ndarray, np.ndarr
     x2_meas = raw[:, 12]
     if np.isfinite(x2_meas).all():
         x2m, x2dot = float(c0 @ x2_meas), float(c1 @ x2_meas)
+        if x2_lag_s > 0.0:
+            x2m, x2dot = x2m + x2_lag_s * x2dot, x2dot + x2_lag_s * float(c2 @ x2_meas)
     else:
         x1dd = float(c2 @ x1)
         q = raw[:, 7] - model.K1 * raw[:, 4]             # d3 - K1 d1
@@ -154,7 +158,7 @@ class MeasuredResidual:
             return None
         assert self._coeffs is not None
         row, u_min, u_span = measured_row(self._raw.view(), self._coeffs, self.model,
-                                          plan.sg_delay)
+                                          plan.sg_delay, self.cfg.default.x2_lag_s)
         if not all(math.isfinite(v) for v in row):
             return None
         a, b = row_coefficients(self.model, self.scale, row)
