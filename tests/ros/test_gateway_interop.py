@@ -197,17 +197,24 @@ def pki(tmp_path_factory) -> Path:
 
 
 def test_shadow_against_node_opcua_reads_and_writes_only_advisory(tmp_path, pki):
+    """Shadow against node-opcua: only advisory tags written, plausible estimates; an operator
+    setpoint step on that server (TIC-501.SP 540 -> 537 degC after 30 X2Hat writes) reaches the
+    controller: the gateway logs the setpoint in force and the recommendation opens (x1 is now
+    3 degC above the setpoint)."""
     tags = load_opcua_tag_map()
-    srv = start_server(tmp_path, pki, node_spec(tags))
-    rc, out, err = gateway(srv.url, pki, "shadow", 25.0, until=lambda: min(
-        len(srv.writes(tags.advisory["x2_hat"].node)),
-        len(srv.writes(tags.advisory["health"].node))) >= 60)
+    sp = tags.block["setpoint"].node
+    x2_node = tags.advisory["x2_hat"].node
+    srv = start_server(tmp_path, pki, node_spec(tags), steps=[
+        {"node": sp, "value": 537.0, "after_writes": {"node": x2_node, "count": 30}}])
+    rec_node = tags.advisory["valve_recommendation"].node
+    rc, out, err = gateway(srv.url, pki, "shadow", 40.0, until=lambda: min(
+        len(srv.writes(x2_node)), len(srv.writes(tags.advisory["health"].node))) >= 110)
     assert rc == 0, out[-3000:] + err[-2000:]
     adv = {s.node for s in tags.advisory.values()}
     written = {e["node"] for e in srv.events if e.get("event") == "write"}
     assert written and written <= adv, written
-    x2 = [float(v) for v in srv.writes(tags.advisory["x2_hat"].node)]
-    rec = [float(v) for v in srv.writes(tags.advisory["valve_recommendation"].node)]
+    x2 = [float(v) for v in srv.writes(x2_node)]
+    rec = [float(v) for v in srv.writes(rec_node)]
     health = srv.writes(tags.advisory["health"].node)
     print(f"node-opcua shadow: {len(x2)} X2Hat writes, last {x2[-1]:.1f} degC; "
           f"{len(rec)} recommendations, last {rec[-1]:.1f} %; health {sorted(set(health))}")
@@ -215,6 +222,19 @@ def test_shadow_against_node_opcua_reads_and_writes_only_advisory(tmp_path, pki)
     assert 300.0 <= x2[-1] <= 650.0                    # the observer ran on the values read
     assert 0.0 <= rec[-1] <= 100.0
     assert set(health) <= {0, 1, 2} and health[-1] == 0   # valid inputs, no node in ERROR
+    # the operator's step: logged as the setpoint in force, and the recommendation follows it
+    events = list(srv.events)
+    step_at = next(i for i, e in enumerate(events) if e.get("event") == "step")
+    before = [float(e["value"]) for e in events[:step_at]
+              if e.get("event") == "write" and e["node"] == rec_node]
+    after = [float(e["value"]) for e in events[step_at:]
+             if e.get("event") == "write" and e["node"] == rec_node]
+    assert re.search(rf"setpoint {re.escape(tags.block['setpoint'].tag)} in force: 537 degC",
+                     out + err), (out + err)[-3000:]
+    assert len(before) >= 10 and len(after) >= 40, (len(before), len(after))
+    print(f"recommendation before the step {before[-1]:.2f} %, 4 s after {after[39]:.2f} %, "
+          f"last {after[-1]:.2f} %")
+    assert after[-1] > before[-1] + 1.0
 
 
 def test_active_with_an_int32_heartbeat_is_confirmed_and_follows(tmp_path, pki):

@@ -12,6 +12,10 @@
 //               "writable": false, "noise": 0.05}, ...]}
 //   "never_remote": true keeps the block LOCAL whatever the gateway writes (a block not
 //   configured for remote output).
+//   "steps": [{"node": "TIC-501.SP", "value": 537.0, "after_writes": {"node": ..., "count": N}}]
+//   sets a node's value once the server has taken N writes of another node (an operator's
+//   action at a point of the client's run, whatever the machine's speed); prints
+//   {"event": "step", "node": ..., "value": ...}.
 //   (noise: amplitude of a uniform jitter added at every tick around "value", in the tag's
 //   unit, as a live transmitter's reading moves; 0 or absent: held)
 //
@@ -139,6 +143,14 @@ async function main() {
         } else if (mode === "REMOTE" && (now - lastBeatMs > spec.shed_timeout_ms || !permissive)) {
             mode = "LOCAL";
             say({ event: "mode", mode });
+        }
+        for (const st of spec.steps || []) {
+            if (!st.done && (writes[st.after_writes.node] || 0) >= st.after_writes.count) {
+                st.done = true;
+                byKey[spec.nodes.find((n) => n.node === st.node).key].value = st.value;
+                store[st.node] = st.value;
+                say({ event: "step", node: st.node, value: st.value });
+            }
         }
         store[node("mode")] = mode;
         store[node("u_cmd_kg_s")] = mode === "REMOTE" ? store[node("remote_out")]
