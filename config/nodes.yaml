@@ -56,7 +56,11 @@ hrsg_pinn:
       sg_window_s: 30.0       # Savitzky-Golay window for x1, x1', x1'', s (31 samples at dt = 1 s, 7 at 5 s)
       sg_order: 3             # Savitzky-Golay polynomial order
       sg_delay_s: 12.0        # fit evaluated this long before the newest sample, s (15 = window centre)
-      x2_lag_s: 0.0           # the site's x2 transmitter time constant, s, undone in the residual (where x2 is measured)
+      # where the plant measures x2: its own fit, shorter (x2 needs no second derivative of a noisy x1)
+      x2_sg_window_s: 11.0    # Savitzky-Golay window of the measured x2, s (11 samples at dt = 1 s)
+      x2_sg_order: 2          # its polynomial order
+      x2_sg_delay_s: 3.0      # its fit evaluated this long before the newest sample, s
+      x2_lag_s: 0.0           # the site's x2 transmitter time constant, s, undone in the residual
       u_gate_kg_s: 0.4        # excitation gate: every command in the SG window >= this, kg/s (5 % of range)
       u_span_max_kg_s: 8.0    # excitation gate: max - min command within the SG window <= this, kg/s (8 = off)
       phi_init: 0.02          # initial phi_hat (output bias logit(phi_init))

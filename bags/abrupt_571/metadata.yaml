@@ -163,5 +163,5 @@ rosbag2_bagfile_information:
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only abrupt_571
     hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
       (schema 3; NaN here: these plants have no x2 transmitter)'
-    hrsg_inputs_sha256: 6a44c8a36a6f1b95371e38bbe4262d8569e948e3dca3fb3435f2bd154286ead2
+    hrsg_inputs_sha256: 6b849dbd8c189acf0c188c919a8304f0e3eb3e657bf14e540eb1ebad9efa3698
   ros_distro: jazzy

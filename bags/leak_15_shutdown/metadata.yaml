@@ -163,5 +163,5 @@ rosbag2_bagfile_information:
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only leak_15_shutdown
     hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
       (schema 3; NaN here: these plants have no x2 transmitter)'
-    hrsg_inputs_sha256: d68195b5c32d8dc9682c60402861a2c0f553169ecfadd7490945e105aee0ddde
+    hrsg_inputs_sha256: a668cbca8e70bcdda0e8247e5ec59386254f93e2bbcf229129a7c67bd1ef7637
   ros_distro: jazzy

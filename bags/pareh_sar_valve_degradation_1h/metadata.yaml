@@ -163,5 +163,5 @@ rosbag2_bagfile_information:
     hrsg_generator: python -m hrsg_bringup.tools.make_bags --only pareh_sar_valve_degradation_1h
     hrsg_reason: 'PlantMeasurement gained x2_c, the measured attemperator-outlet temperature
       (schema 3; NaN here: these plants have no x2 transmitter)'
-    hrsg_inputs_sha256: 55b9c92e5af40786aa6dd1772ba6b99372f8a9faacfc250769e8048c3746b197
+    hrsg_inputs_sha256: f799dcb9697efcd768367d7389741b0f707810c92c60bf06d9e11532f7e82b97
   ros_distro: jazzy

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -118,6 +119,33 @@ def test_a_measured_x2_gives_the_residual_without_differentiating_x1_twice() -> 
                          excitation, x2_noise_c=x2_noise)
         rmse[x2_noise] = float(np.sqrt(np.mean((ph[250:] - phi[250:]) ** 2)))
     assert rmse[0.1] < 0.03 and rmse[0.1] < 0.5 * rmse[None], rmse
+
+
+def test_a_measured_x2_sees_an_abrupt_fault_sooner() -> None:
+    """The measured x2's own short fit (x2_sg_window_s 11 s, evaluated 3 s back, against x1's
+    30 s / 12 s) moves phi_hat sooner after an abrupt fault and brings it within 0.1 of the
+    truth sooner (measured: 11 s against 18 s, 24 s against 36 s)."""
+    def after_fault(x2_noise):
+        plant = MiniPlant(MC, noise_c=0.1, seed=2, u0_kg_s=4.0,
+                          phi_fn=lambda t: 0.571 if t >= 120.0 else 0.0)
+        ph, phi, _ = run(make_estimator(MC, load_ros_parameters("hrsg_pinn")), plant, 350,
+                         excitation, x2_noise_c=x2_noise)
+        err = np.abs(ph - phi)
+        moved = next(k for k in range(120, 350) if ph[k] > 0.05) - 120
+        within = next(k for k in range(120, 350) if (err[k:] < 0.1).all()) - 120
+        return moved, within
+    x1_only, measured = after_fault(None), after_fault(0.1)
+    assert measured[0] <= x1_only[0] - 5 and measured[1] <= x1_only[1] - 8, (x1_only, measured)
+
+
+def test_the_measured_x2_window_is_checked() -> None:
+    params = load_ros_parameters("hrsg_pinn")
+    for key, value, words in (("x2_sg_window_s", 40.0, "at most default.sg_window_s"),
+                              ("x2_sg_delay_s", 6.0, "x2_sg_window_s / 2"),
+                              ("x2_sg_order", 7, "[1, 6]")):
+        bad = {**params, "default": {**params["default"], key: value}}
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            PinnConfig.from_params(bad)
 
 
 def test_a_stated_transmitter_lag_is_undone_in_the_residual() -> None:

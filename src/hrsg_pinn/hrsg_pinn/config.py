@@ -62,6 +62,13 @@ class DefaultPinnParams:
                               "Savitzky-Golay fit is evaluated (the training sample's delay; "
                               "sg_window_s / 2 = window centre), s (rounded to whole samples)",
                               0.5, 5e3)
+    x2_sg_window_s: float = param("Savitzky-Golay window of the measured x2, where the plant has "
+                                  "one, s (odd samples, at least x2_sg_order + 2, at most the "
+                                  "sg_window_s ones)", 2.0, 1e4)
+    x2_sg_order: int = param("Savitzky-Golay polynomial order of the measured x2's fit", 1, 6)
+    x2_sg_delay_s: float = param("time between the newest sample and the point where the "
+                                 "measured x2's fit is evaluated, s (rounded to whole samples, "
+                                 "at most the x2 window's centre)", 0.5, 5e3)
     x2_lag_s: float = param("time constant of the plant's x2 transmitter (its thermowell), s: "
                             "the residual undoes it, x2 = y2 + tau y2' (0 = none; used only "
                             "where x2 is measured)", 0.0, 120.0)
@@ -101,6 +108,8 @@ class SamplePlan:
     paper_window: int        # paper: training rows kept
     sg_window: int           # default: Savitzky-Golay window (odd)
     sg_delay: int            # default: samples from the newest to the evaluation point
+    x2_sg_window: int        # default: the measured x2's SG window (odd, <= sg_window)
+    x2_sg_delay: int         # default: its samples from the newest to the evaluation point
     min_samples: int         # default: excited rows needed before the first update
     steps: int               # default: Adam steps per excited sample
     max_phi_step: float      # default: largest phi_hat change per sample
@@ -111,8 +120,11 @@ def sample_plan(cfg: PinnConfig, dt_s: float) -> SamplePlan:
     dp = cfg.default
     n_sg = 2 * round(dp.sg_window_s / (2.0 * dt_s)) + 1
     delay = min(max(1, round(dp.sg_delay_s / dt_s)), (n_sg - 1) // 2)
+    n_x2 = max(2 * round(dp.x2_sg_window_s / (2.0 * dt_s)) + 1, (dp.x2_sg_order + 2) | 1)
+    n_x2 = min(n_x2, n_sg)
+    delay_x2 = min(max(1, round(dp.x2_sg_delay_s / dt_s)), (n_x2 - 1) // 2)
     return SamplePlan(dt_s=dt_s, paper_window=max(1, round(cfg.paper.window_s / dt_s)),
-                      sg_window=n_sg, sg_delay=delay,
+                      sg_window=n_sg, sg_delay=delay, x2_sg_window=n_x2, x2_sg_delay=delay_x2,
                       min_samples=max(1, math.ceil(dp.min_excited_s / dt_s - 1e-9)),
                       steps=max(1, round(dp.steps_per_s * dt_s)),
                       max_phi_step=dp.max_phi_rate_per_s * dt_s)
@@ -140,7 +152,8 @@ class PinnConfig:
 
         Besides each key's range: at the longest period of SAMPLE_PERIOD_RANGE_S the SG window
         must hold more than ``sg_order + 1`` samples, and ``sg_delay_s`` must not pass the
-        window's centre."""
+        window's centre; the measured x2's window must fit in the x1 window and its fit hold
+        more than ``x2_sg_order + 1`` samples, its delay not pass its centre."""
         cfg = from_params(cls, params, file, NODE_NAME, "", overrides, overrides_file)
         dp = cfg.default
         dt_max = SAMPLE_PERIOD_RANGE_S[1]
@@ -153,6 +166,18 @@ class PinnConfig:
             raise ConfigError(file, f"{NODE_NAME}.default.sg_delay_s",
                               f"{dp.sg_delay_s} s must be at most default.sg_window_s / 2 = "
                               f"{dp.sg_window_s / 2.0} s (the centre)")
+        if dp.x2_sg_window_s > dp.sg_window_s:
+            raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_window_s",
+                              f"{dp.x2_sg_window_s} s must be at most default.sg_window_s = "
+                              f"{dp.sg_window_s} s (one window of samples holds both)")
+        if dp.x2_sg_order + 1 >= n_min:
+            raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_order",
+                              f"{dp.x2_sg_order} needs more than {dp.x2_sg_order + 1} samples, "
+                              f"the SG window has {n_min} at dt_s = {dt_max} s")
+        if dp.x2_sg_delay_s > dp.x2_sg_window_s / 2.0:
+            raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_delay_s",
+                              f"{dp.x2_sg_delay_s} s must be at most default.x2_sg_window_s / 2 "
+                              f"= {dp.x2_sg_window_s / 2.0} s (the centre)")
         return cfg
 
     def with_formulation(self, formulation: str) -> PinnConfig:

@@ -24,10 +24,11 @@ counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formu
           x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
 
       x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (``sg_order``) over ``sg_window_s``,
-      evaluated ``sg_delay_s`` before the newest sample, at sample c. Where every sample of that
-      window has a measured x2 (``Measurement.x2_c``: an attemperator-outlet transmitter),
-      x2_m and x2dot_m are the same SG fit of the measured x2 and its first derivative, the
-      transmitter's lag ``x2_lag_s`` undone (:func:`hrsg_pinn.residual.measured_row`). The
+      evaluated ``sg_delay_s`` before the newest sample, at sample c. Where the newest
+      ``x2_sg_window_s`` of samples all have a measured x2 (``Measurement.x2_c``: an
+      attemperator-outlet transmitter), x2_m and x2dot_m are its own SG fit (``x2_sg_order``,
+      evaluated ``x2_sg_delay_s`` before the newest: no x1'' to smooth, so a shorter window),
+      the transmitter's lag ``x2_lag_s`` undone (:func:`hrsg_pinn.residual.measured_row`). The
       row pairs it with the disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``.
       The residual ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 -
       d5)``. The SMO's x2_hat is a network input only.
@@ -89,7 +90,7 @@ from hrsg_pinn.config import (
     sample_plan,
 )
 from hrsg_pinn.network import logit_np, loss_and_grad, sigmoid
-from hrsg_pinn.residual import RAW_WIDTH, ChangeDetector, measured_row, raw_row
+from hrsg_pinn.residual import RAW_WIDTH, ChangeDetector, SgFits, measured_row, raw_row, sg_fits
 from hrsg_pinn.savgol import savgol_coefficients
 from hrsg_pinn.tensor_rows import clone_tree, rows_of, rows_tensor
 from hrsg_plant_sim.model import (
@@ -182,7 +183,7 @@ class PinnFaultEstimator:
         self._pre = RowFifo(6)
         # the default formulation's _raw rows (hrsg_pinn.residual.raw_row) as a numpy window
         self._raw_np = RowRing(1, RAW_WIDTH)
-        self._sg: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._sg: dict[float, SgFits] = {}
         self._t_last_excited: float | None = None
         self._fill = 0.0
         self.n_updates = 0
@@ -494,21 +495,16 @@ class PinnFaultEstimator:
         return self._out(meas, status == STATUS_OK, loss, meas.u_cmd_kg_s, status)
 
     # default --------------------------------------------------------------------------------
-    def _coeffs(self, plan: SamplePlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        c = self._sg.get(plan.dt_s)
-        if c is None:
-            off = (plan.sg_window - 1) // 2 - plan.sg_delay
-            c0, c1, c2 = (savgol_coefficients(plan.sg_window, self.cfg.default.sg_order, m,
-                                              plan.dt_s, off) for m in (0, 1, 2))
-            c = (c0, c1, c2)
-            self._sg[plan.dt_s] = c
-        return c
+    def _fits(self, plan: SamplePlan) -> SgFits:
+        fits = self._sg.get(plan.dt_s)
+        if fits is None:
+            fits = self._sg[plan.dt_s] = sg_fits(self.cfg, plan)
+        return fits
 
     def _derived_sample(self, plan: SamplePlan) -> tuple[tuple[float, ...], float, float]:
         """Training row for the SG window centre, and the window's min command and span
         (:func:`hrsg_pinn.residual.measured_row` on the rows of ``_raw``)."""
-        return measured_row(self._raw_np.view(), self._coeffs(plan), self.model, plan.sg_delay,
-                            self.cfg.default.x2_lag_s)
+        return measured_row(self._raw_np.view(), self._fits(plan), self.model)
 
     def _step_default(self, meas: Measurement, raw_row: tuple[float, ...],
                       plan: SamplePlan) -> FaultEstimate:
@@ -519,7 +515,8 @@ class PinnFaultEstimator:
             self._raw_np.clear()
         self._raw.append(raw_row)
         self._raw_np.append(raw_row)
-        h_s = plan.sg_delay * meas.dt_s                        # the SG filter's delay
+        # the SG filter's delay (of the newest window: the x1 or the measured x2 fit)
+        h_s = self._fits(plan).delay_of(self._raw_np.view()) * meas.dt_s
         while self._train and self._train[0][0] < meas.t_s - h_s - dp.window_s:
             self._train.popleft()
             self._pre.popleft()

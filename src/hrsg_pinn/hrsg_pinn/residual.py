@@ -3,9 +3,10 @@
 Per sample (``push``): the Savitzky-Golay window of the last ``sg_window_s`` of samples gives,
 ``sg_delay_s`` before the newest sample (hrsg_pinn.estimator's module docstring, ``default``),
 ``x2_m`` and ``dx2_m/dt`` from the measured x1 through the x1 line of eq. 2 inverted — or, where
-every sample of the window has a measured x2 (an attemperator-outlet transmitter,
-``Measurement.x2_c``), from the SG fit of that measurement itself (value and first derivative:
-no second derivative of a noisy x1) — and the scaled residual of the x2 line of eq. 2 for an
+the newest ``x2_sg_window_s`` of samples all have a measured x2 (an attemperator-outlet
+transmitter, ``Measurement.x2_c``), from the SG fit of that measurement itself over them,
+``x2_sg_delay_s`` before the newest (value and first derivative: no second derivative of a
+noisy x1, so a shorter window) — and the scaled residual of the x2 line of eq. 2 for an
 effective spray ``(1 - phi) u_c``::
 
     r(phi) = a + phi b          (dimensionless; scale K3 u_max max(|d4 - d5|, 1) at nominal d)
@@ -52,36 +53,75 @@ def residual_scale(model: ModelParams, model_cfg: ModelConfig) -> float:
     return model.K3 * model_cfg.valve.u_max_kg_s * max(abs(n.d4 - n.d5), 1.0)
 
 
-def measured_row(raw: np.ndarray, coeffs: tuple[np.ndarray, np.ndarray, np.ndarray],
-                 model: ModelParams, sg_delay: int,
-                 x2_lag_s: float = 0.0) -> tuple[tuple[float, ...], float, float]:
-    """Training row of the SG window ``raw`` (:func:`raw_row` rows, oldest first), and the
-    window's min command and command span (kg/s).
+@dataclass(frozen=True)
+class SgFits:
+    """The Savitzky-Golay weights of one sample period: value, first and second derivative at
+    the evaluation sample ``delay`` samples before the newest, over the whole window (x1) and
+    over its newest ``x2_n`` samples (the measured x2, evaluated ``x2_delay`` before the
+    newest); ``x2_lag_s``: the transmitter lag undone on the x2 fit."""
 
-    Row: (t_c, x1_s, x2_hat_c, x2_m, dx2_m/dt, u_c, d2, d4, d5, d6) at the evaluation sample c;
-    ``coeffs``: SG weights of the value, first and second derivative at c. x2_m and dx2_m/dt
-    are the SG fit of the measured x2 where the whole window has one (a first-order transmitter
-    lag ``x2_lag_s`` undone: x2 = y2 + tau y2', x2' = y2' + tau y2''), else from x1 (module
-    docstring)."""
-    c0, c1, c2 = coeffs
+    c: tuple[np.ndarray, np.ndarray, np.ndarray]
+    delay: int
+    x2_c: tuple[np.ndarray, np.ndarray, np.ndarray]
+    x2_n: int
+    x2_delay: int
+    x2_lag_s: float
+
+    def uses_x2(self, raw: np.ndarray) -> bool:
+        """The row of window ``raw`` is fitted on the measured x2 (its newest ``x2_n``
+        samples all have one)."""
+        return bool(np.isfinite(raw[-self.x2_n:, 12]).all())
+
+    def delay_of(self, raw: np.ndarray) -> int:
+        """Samples from the newest of ``raw`` to its row's evaluation sample."""
+        return self.x2_delay if self.uses_x2(raw) else self.delay
+
+
+def sg_fits(cfg: PinnConfig, plan: SamplePlan) -> SgFits:
+    """The :class:`SgFits` of ``plan`` (``cfg.default``'s orders and transmitter lag)."""
+    dp, dt = cfg.default, plan.dt_s
+    off = (plan.sg_window - 1) // 2 - plan.sg_delay
+    off2 = (plan.x2_sg_window - 1) // 2 - plan.x2_sg_delay
+    c0, c1, c2 = (savgol_coefficients(plan.sg_window, dp.sg_order, m, dt, off) for m in (0, 1, 2))
+    k0, k1, k2 = (savgol_coefficients(plan.x2_sg_window, dp.x2_sg_order, m, dt, off2)
+                  for m in (0, 1, 2))
+    return SgFits((c0, c1, c2), plan.sg_delay, (k0, k1, k2), plan.x2_sg_window,
+                  plan.x2_sg_delay, dp.x2_lag_s)
+
+
+def measured_row(raw: np.ndarray, fits: SgFits,
+                 model: ModelParams) -> tuple[tuple[float, ...], float, float]:
+    """Training row of the SG window ``raw`` (:func:`raw_row` rows, oldest first), and the
+    min command and command span (kg/s) of the window the row was fitted on.
+
+    Row: (t_c, x1_s, x2_hat_c, x2_m, dx2_m/dt, u_c, d2, d4, d5, d6) at the evaluation sample c.
+    Where the newest ``fits.x2_n`` samples all have a measured x2, x2_m and dx2_m/dt are its
+    SG fit over them (a first-order transmitter lag undone: x2 = y2 + tau y2', x2' = y2' +
+    tau y2''), c ``fits.x2_delay`` before the newest; else from x1 over the whole window, c
+    ``fits.delay`` before the newest (module docstring)."""
     x1 = raw[:, 2]
-    x1s, x1d = float(c0 @ x1), float(c1 @ x1)
-    h = len(raw) - 1 - sg_delay                          # the evaluation sample
-    dc = Disturbances(*raw[h, 4:11].tolist())
-    x2_meas = raw[:, 12]
-    if np.isfinite(x2_meas).all():
-        x2m, x2dot = float(c0 @ x2_meas), float(c1 @ x2_meas)
-        if x2_lag_s > 0.0:
-            x2m, x2dot = x2m + x2_lag_s * x2dot, x2dot + x2_lag_s * float(c2 @ x2_meas)
+    if fits.uses_x2(raw):
+        x2_meas = raw[-fits.x2_n:, 12]
+        k0, k1, k2 = fits.x2_c
+        h = len(raw) - 1 - fits.x2_delay                 # the evaluation sample
+        x1s = float(k0 @ x1[-fits.x2_n:])
+        x2m, x2dot = float(k0 @ x2_meas), float(k1 @ x2_meas)
+        if fits.x2_lag_s > 0.0:
+            x2m, x2dot = x2m + fits.x2_lag_s * x2dot, x2dot + fits.x2_lag_s * float(k2 @ x2_meas)
+        u_win = raw[len(raw) - fits.x2_n + 1:, 3]        # the commands held on the intervals
+        dc = Disturbances(*raw[h, 4:11].tolist())
     else:
-        x1dd = float(c2 @ x1)
+        c0, c1, c2 = fits.c
+        h = len(raw) - 1 - fits.delay
+        x1s, x1d, x1dd = float(c0 @ x1), float(c1 @ x1), float(c2 @ x1)
         q = raw[:, 7] - model.K1 * raw[:, 4]             # d3 - K1 d1
         d7s, d7d = float(c0 @ raw[:, 10]), float(c1 @ raw[:, 10])
         qs, qd = float(c0 @ q), float(c1 @ q)
+        dc = Disturbances(*raw[h, 4:11].tolist())
         x2m = float(x2_from_x1_rate(model, x1s, x1d, dc))
         x2dot = x1d + (x1dd / model.K2 + qd) / d7s - (x1d / model.K2 + qs) * d7d / d7s ** 2
+        u_win = raw[1:, 3]
     u_c = 0.5 * (float(raw[h, 3]) + float(raw[h + 1, 3]))
-    u_win = raw[1:, 3]                                   # the commands held on the intervals
     u_min = float(u_win.min())
     row = (float(raw[h, 0]), x1s, float(raw[h, 11]), x2m, x2dot, u_c,
            dc.d2, dc.d4, dc.d5, dc.d6)
@@ -120,7 +160,7 @@ class MeasuredResidual:
         self.scale = residual_scale(model, model_cfg)
         self.plan: SamplePlan | None = None
         self._raw = RowRing(1, RAW_WIDTH)
-        self._coeffs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._fits: SgFits | None = None
         self._last: tuple[float, float] | None = None     # (t, dt) of the newest raw row
 
     def clear(self) -> None:
@@ -132,10 +172,7 @@ class MeasuredResidual:
         plan = self.plan
         if plan is None or plan.dt_s != dt_s:
             plan = sample_plan(self.cfg, dt_s)
-            off = (plan.sg_window - 1) // 2 - plan.sg_delay
-            c0, c1, c2 = (savgol_coefficients(plan.sg_window, self.cfg.default.sg_order, m,
-                                              dt_s, off) for m in (0, 1, 2))
-            self._coeffs = (c0, c1, c2)
+            self._fits = sg_fits(self.cfg, plan)
             self._raw = RowRing(plan.sg_window, RAW_WIDTH)
             self._last = None
             self.plan = plan
@@ -156,9 +193,8 @@ class MeasuredResidual:
         self._last = (meas.t_s, meas.dt_s)
         if self._raw.n < plan.sg_window:
             return None
-        assert self._coeffs is not None
-        row, u_min, u_span = measured_row(self._raw.view(), self._coeffs, self.model,
-                                          plan.sg_delay, self.cfg.default.x2_lag_s)
+        assert self._fits is not None
+        row, u_min, u_span = measured_row(self._raw.view(), self._fits, self.model)
         if not all(math.isfinite(v) for v in row):
             return None
         a, b = row_coefficients(self.model, self.scale, row)
