@@ -12,7 +12,7 @@
 # range:  [lo, hi] in OUR unit of the signal (degC, kg/s, ...); outside -> invalid sample
 namespace_uri: "urn:hrsg-ftc:virtual-dcs"
 staleness_s: 3.0          # a value whose SOURCE timestamp is older than this is invalid
-measurements:             # -> /hrsg/measurement; every signal below is required
+measurements:             # -> /hrsg/measurement; every signal below is required but x2_c
   TI-501:
     node: "TI-501.PV"
     signal: x1_c
@@ -37,6 +37,13 @@ measurements:             # -> /hrsg/measurement; every signal below is required
     unit: K*kg/s
     description: metal heat-storage term (DCS calculation block)
     range: [-5000.0, 5000.0]
+  TT-502:                 # optional: the attemperator-outlet (x2) transmitter, where the plant
+    node: "TT-502.PV"     # has one. A bad or stale value -> x2_c NaN for that sample (WARN);
+    signal: x2_c          # it never blocks the handover. if_present: the server may lack the
+    unit: degC            # node (a plant without it; the virtual DCS serves it only with
+    if_present: true      # sensor.x2_measured: true): then x2_c is NaN. A site whose plant has
+    description: attemperator (desuperheater) outlet steam temperature   # it drops if_present;
+    range: [100.0, 650.0] # one without it drops the whole entry (docs/dcs.md "x2 transmitter")
   TI-401:
     node: "TI-401.PV"
     signal: d4

@@ -5,7 +5,7 @@
 # Pareh-sar plant's real tag list. For a real export, copy this file and map its columns.
 #
 # tags: <column name as in the CSV header, without the "[unit]" part>:
-#   signal: x1_c | d1..d7 | u_cmd_kg_s | valve_pos_kg_s | setpoint_c | aux:<name> (reference only)
+#   signal: x1_c | d1..d7 | u_cmd_kg_s | valve_pos_kg_s | setpoint_c | x2_c | aux:<name> (reference only)
 #   unit:   optional if the header carries it ("TI-501 [degF]"); if both are given they must agree
 #           temperatures degC, degF, K; flows kg/s, t/h, kg/h, lb/h, klb/h; pressure bar, kPa,
 #           MPa, psi, Pa; "%" of valve range (u_cmd_kg_s, valve_pos_kg_s: -> kg/s via
@@ -14,7 +14,15 @@
 #   range:  [lo, hi] in OUR unit of the signal (degC, kg/s, ...); outside -> bad value
 # Required signals: x1_c, d1..d7, u_cmd_kg_s (d6 is derived from d4 when it is not a tag;
 # d3 may come from `constants`). valve_pos_kg_s is optional; so is setpoint_c, the outlet setpoint
-# in force (degC; the controller follows it, without it --setpoint-c or the scenario).
+# in force (degC; the controller follows it, without it --setpoint-c or the scenario); so is x2_c,
+# the attemperator-outlet (desuperheater outlet) temperature transmitter where the plant has one
+# (degC; resampled like the process values; without it x2_c is NaN and the observer estimates x2).
+# Our sample export has no x2 column; a site with that transmitter adds e.g.
+#   TT-502:
+#     signal: x2_c
+#     unit: degC
+#     description: attemperator outlet steam temperature
+#     range: [100.0, 650.0]
 timestamp:
   column: Timestamp
   format: auto            # auto: ISO 8601 / "YYYY-mm-dd HH:MM:SS[.fff]" / epoch seconds; or a strptime format

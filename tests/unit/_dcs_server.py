@@ -27,14 +27,17 @@ def free_port() -> int:
 class ServerThread:
     """A DcsServer in its own event loop thread; ticks only when the test says so.
 
-    ``pki_root`` None only with ``insecure=True``; ``port`` None: a free one; ``kw`` goes to
-    DcsServer (e.g. ``data_types``)."""
+    ``pki_root`` None only with ``insecure=True``; ``port`` None: a free one; ``overrides``
+    (scenario ``key=value``) and ``tag_map`` (a file; None: config/dcs_opcua.yaml) change the
+    plant and the map; ``kw`` goes to DcsServer (e.g. ``data_types``)."""
 
     def __init__(self, pki_root: Path | None, port: int | None = None, insecure: bool = False,
+                 overrides: tuple[str, ...] = (), tag_map: Path | None = None,
                  **kw: Any) -> None:
         self.url = f"opc.tcp://127.0.0.1:{port if port is not None else free_port()}/hrsg/"
-        self.tags = load_opcua_tag_map()
-        sc = load_scenario(resolve_scenario("short_test"), ["duration_s=100", "warmup_s=10"])
+        self.tags = load_opcua_tag_map(tag_map)
+        sc = load_scenario(resolve_scenario("short_test"),
+                           ["duration_s=100", "warmup_s=10", *overrides])
         self.dcs = VirtualDcs(sc, permissive=True)
         self.server = DcsServer(self.dcs, self.tags, self.url, insecure=insecure,
                                 pki=Pki(pki_root, "server") if pki_root else None, **kw)

@@ -58,7 +58,8 @@ def served(tmp_path_factory) -> Iterator[tuple[DcsServer, Path, str, Any]]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         url = f"opc.tcp://127.0.0.1:{s.getsockname()[1]}/hrsg/"
-    sc = load_scenario(resolve_scenario("short_test"), ["duration_s=100", "warmup_s=10"])
+    sc = load_scenario(resolve_scenario("short_test"), ["duration_s=100", "warmup_s=10",
+                                                        "sensor.x2_measured=true"])
     srv = DcsServer(VirtualDcs(sc), load_opcua_tag_map(), url, pki=Pki(pki, "server"),
                     data_types={"setpoint": "Float"})
     loop = asyncio.new_event_loop()
@@ -108,7 +109,8 @@ def test_analog_items_carry_standard_units_and_ranges(served):
     srv, pki, url, _ = served
     tags = srv.tags
     rows = browse_all(url, pki, tags)
-    keyed = {**{s.signal: s for s in tags.measurements.values()}, **tags.block, **tags.advisory}
+    keyed = {**{s.signal: s for s in tags.measurements.values()}, **tags.optional, **tags.block,
+             **tags.advisory}
     analog = ua.NodeId(ua.ObjectIds.AnalogItemType)
     for key, spec in keyed.items():
         row = rows[spec.node]
@@ -129,6 +131,10 @@ def test_analog_items_carry_standard_units_and_ranges(served):
     assert rows[m["d3"].node]["EngineeringUnits"].UnitId == -1                  # K*kg/s
     r = rows[m["x1_c"].node]["EURange"]
     assert (r.Low, r.High) == m["x1_c"].range
+    x2 = tags.optional["x2_c"]                  # the x2 transmitter (sensor.x2_measured)
+    r = rows[x2.node]["EURange"]
+    assert (r.Low, r.High) == x2.range and rows[x2.node]["typedef"] == analog
+    assert rows[x2.node]["EngineeringUnits"].UnitId == 4408652                   # degC
     r = rows[m["u_cmd_kg_s"].node]["EURange"]
     assert (r.Low, r.High) == (0.0, 100.0)                                      # % of range
     r = rows[b["setpoint"].node]["EURange"]

@@ -60,6 +60,9 @@ DIAG_LINKS_SUFFIX = ": links"
 #: The measured outlet setpoint in force, degC: the PlantMeasurement field and the historian
 #: tag map's signal of a setpoint column (config/dcs_tags.yaml).
 SIGNAL_SETPOINT = "setpoint_c"
+#: The measured attemperator-outlet (x2) temperature, degC: the PlantMeasurement field and the
+#: signal of an x2 transmitter's tag in both tag maps (config/dcs_opcua.yaml, dcs_tags.yaml).
+SIGNAL_X2 = "x2_c"
 
 TimingMode = Literal["lockstep", "realtime"]
 TIMING_MODES: tuple[str, ...] = ("lockstep", "realtime")

@@ -10,7 +10,8 @@ schedules a write with :func:`asyncio.run_coroutine_threadsafe` and returns at o
   the secured connection fails), user name + password
   (:func:`hrsg_dcs_gateway.security.read_credentials`).
   ``insecure=True`` connects without security (refused by active mode, tests only).
-* At every connect every tag of the map must exist on the server with a DataType the map
+* At every connect every tag of the map must exist on the server (an ``if_present`` tag
+  may be absent: :attr:`OpcUaBridge.absent`, not subscribed) with a DataType the map
   allows, the EngineeringUnits (UNECE UnitId, else display name) of the map's unit and an
   EURange the map's ranges fit (:func:`check_nodes`, :func:`compare_node`); else
   :class:`BridgeError` names the tag, what the map expects and what the server has, and
@@ -498,14 +499,19 @@ class OpcUaBridge:
             nodes[spec.node] = client.get_node(node_id(spec.node, ns))
         names_ = await client.uaclient.read_attributes([n.nodeid for n in nodes.values()],
                                                        ua.AttributeIds.BrowseName)
+        absent: list[str] = []
         for spec, dv in zip(tags.all_tags(), names_):
             if dv.StatusCode is not None and not dv.StatusCode.is_good():
+                if spec.if_present:     # a plant without that transmitter
+                    absent.append(spec.node)
+                    del nodes[spec.node]
+                    continue
                 raise BridgeError(f"{tags.source}: tag {spec.tag} (node ns={ns};s={spec.node}) "
                                   f"does not exist on {self.cfg.endpoint}; fix the tag "
                                   "map") from None
         types, mismatches = await check_nodes(
-            client, [(spec, nodes[spec.node]) for spec in tags.all_tags()],
-            tags.eu_range_policy)
+            client, [(spec, nodes[spec.node]) for spec in tags.all_tags()
+                     if spec.node in nodes], tags.eu_range_policy)
         if mismatches:
             more = f" (and {len(mismatches) - 3} more)" if len(mismatches) > 3 else ""
             raise BridgeError(f"{tags.source} does not match {self.cfg.endpoint}: "
@@ -515,10 +521,12 @@ class OpcUaBridge:
             nodes[ident] = client.get_node(node_id(ident, ns))
         self._nodes = nodes
         self.data_types = types
+        self.absent = tuple(absent)
         sub = await client.create_subscription(self.cfg.period_s * 1000.0, _Handler(self))
         # trigger on the source timestamp too: a constant value still shows it is alive
         trigger = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
-        idents = [s.node for s in tags.read_tags()] + list(self.cfg.extra_nodes)
+        idents = ([s.node for s in tags.read_tags() if s.node in nodes]
+                  + list(self.cfg.extra_nodes))
         requests = []
         for i, ident in enumerate(idents):
             params = ua.MonitoringParameters(ClientHandle=10_000 + i, SamplingInterval=0.0,

@@ -19,7 +19,12 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
    ``setpoint_c`` the operator setpoint (block tag ``setpoint``, TIC-501.SP) read Good and
    fresh, else the last valid one (:class:`quality.SetpointHold`): logged as a WARNING once
    when it is held and again when a valid value returns, the status WARN while held (key
-   ``setpoint_held``); each change of the setpoint in force is logged;
+   ``setpoint_held``); each change of the setpoint in force is logged; its ``x2_c`` the x2
+   transmitter's value where the tag map has one (:class:`quality.OptionalReading`): an
+   invalid value is NaN for that sample, the status WARN (key ``x2``, counts ``x2_invalid.*``)
+   and one WARNING per episode naming the tag (the status is published at once at its start
+   and end), and it never blocks the handover (an
+   ``if_present`` tag the server lacks: NaN, logged once, status OK);
 2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
    (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
    level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived) and,
@@ -77,7 +82,12 @@ from hrsg_dcs_gateway.bridge import (
     counter_modulus,
 )
 from hrsg_dcs_gateway.handover import REFUSED, Handover, HandoverInputs
-from hrsg_dcs_gateway.quality import SetpointHold, build_measurement, fresh_value
+from hrsg_dcs_gateway.quality import (
+    OptionalReading,
+    SetpointHold,
+    build_measurement,
+    fresh_value,
+)
 from hrsg_dcs_gateway.security import Pki, read_credentials
 from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
 from hrsg_msgs.msg import FaultEstimate as FaultEstimateMsg
@@ -178,6 +188,8 @@ class GatewayNode(ShellNode):
         self._setpoint = SetpointHold()
         self._setpoint_held: Counter[str] = Counter()     # "<tag>:<reason>" -> samples held
         self._setpoint_logged: tuple[float, str] = (math.nan, "")
+        self._x2 = OptionalReading(self.tags.optional.get(names.SIGNAL_X2))
+        self._track_x2_absent()
         self._last_k = -1
         self._heartbeat = 0
         self._samples = 0
@@ -275,7 +287,11 @@ class GatewayNode(ShellNode):
         sp_spec = self.tags.block["setpoint"]
         sp = self._setpoint.update(sp_spec, latest.get(sp_spec.node), now, self.tags.staleness_s)
         self._log_setpoint(sp_spec.tag)
-        meas, bad = build_measurement(self.tags, latest, k, self._dt, now, sp)
+        self._track_x2_absent()
+        x2_spec = self._x2.spec
+        x2 = self._x2.update(latest.get(x2_spec.node) if x2_spec is not None else None, now,
+                             self.tags.staleness_s)
+        meas, bad = build_measurement(self.tags, latest, k, self._dt, now, sp, x2)
         for tag, why in bad.items():
             self._invalid[f"{tag}:{why}"] += 1
         self._pub_clock.publish(ClockMsg(clock=stamp_from_seconds(meas.t_s)))
@@ -284,10 +300,27 @@ class GatewayNode(ShellNode):
         self._permissive = fresh_value(latest.get(self.tags.block["permissive"].node), now,
                                        self.tags.staleness_s) is True
         self._readback, self._bad = meas.u_cmd_kg_s, bad
+        if self._x2.episode:        # an x2 episode starts or ends: say so at once
+            self.get_logger().warning(self._x2.episode)
+            self._publish_status()
         self._check_refused()
         self._write_advisory()
         if self._mode == "active" and (mono - self._cmd_t) * self._rate > self._cmd_timeout:
             self._hand_over(math.nan)   # no fresh command: blocked, no write
+
+    def _track_x2_absent(self) -> None:
+        """Follow whether the server has the x2 tag (an ``if_present`` tag, as found at the last
+        connect); logged on each change."""
+        spec = self._x2.spec
+        if spec is None or self.bridge is None:
+            return
+        absent = spec.node in self.bridge.absent
+        if absent != self._x2.absent:
+            self._x2.set_absent(absent)
+            self.get_logger().info(
+                f"{spec.signal} {spec.tag} (node {spec.node}) is not on the server (if_present: "
+                f"a plant without that transmitter): {spec.signal} = NaN" if absent else
+                f"{spec.signal} {spec.tag} (node {spec.node}) is on the server again")
 
     def _log_setpoint(self, tag: str) -> None:
         """Log a change of the setpoint in force (INFO) and of its hold (WARNING once)."""
@@ -426,14 +459,18 @@ class GatewayNode(ShellNode):
         b = self.bridge
         connected = b is not None and b.connected.is_set()
         held = self._setpoint.reason
+        x2 = self._x2
         level = (DiagnosticStatus.ERROR if not connected or self._fatal else
-                 DiagnosticStatus.WARN if self._invalid or held else DiagnosticStatus.OK)
+                 DiagnosticStatus.WARN if self._invalid or held or x2.invalid_now
+                 else DiagnosticStatus.OK)
         values = {"mode": self._mode, "connected": str(connected), "samples": str(self._samples),
                   "invalid_samples_total": str(sum(self._invalid.values())),
                   "handover_state": self._handover.state, "heartbeat": str(self._heartbeat),
                   "setpoint_c": f"{self._setpoint.value_c:g}",
                   "setpoint_held": held or "no",
                   **{f"setpoint_held.{k}": str(v) for k, v in sorted(self._setpoint_held.items())},
+                  "x2": x2.reason or "valid",
+                  **{f"x2_invalid.{k}": str(v) for k, v in sorted(x2.invalid.items())},
                   "valve_class": "none" if self._valve is None else self._valve.fault_class,
                   "valve_level": "none" if self._valve is None else str(self._valve.level),
                   **{f"invalid.{k}": str(v) for k, v in sorted(self._invalid.items())},

@@ -10,6 +10,10 @@ and safe actions of the observer, PINN and controller apply (config/safety.yaml)
 The operator setpoint (block tag ``setpoint``) is not a measurement the sample needs: an
 invalid value is replaced by the last valid one (:class:`SetpointHold`; NaN before the first,
 and the controller follows its schedule).
+
+An optional measurement (the x2 transmitter, tag map ``optional``) is not needed either: an
+invalid value is NaN for that sample only (:class:`OptionalReading`, which also says when an
+invalid episode starts and ends), never one of the sample's invalid tags.
 """
 from __future__ import annotations
 
@@ -71,11 +75,61 @@ class SetpointHold:
         return self.value_c
 
 
+#: :attr:`OptionalReading.reason` of a tag the server does not have (a plant without it).
+ABSENT = "absent"
+
+
+class OptionalReading:
+    """An optional measurement tag (x2) per sample: the value when valid (:func:`check`), else
+    NaN; ``spec`` None (not mapped) or ``absent`` (not on the server): always NaN, never
+    invalid. ``reason``: '' or why the newest value was not taken (:data:`REASONS`,
+    :data:`ABSENT`, 'not mapped'); ``episode``: the one log line of the latest update that
+    started or ended an invalid episode ('' otherwise)."""
+
+    def __init__(self, spec: TagSpec | None) -> None:
+        self.spec = spec
+        self.absent = False
+        self.reason = "not mapped" if spec is None else ""
+        self.episode = ""
+        self.invalid: dict[str, int] = {}     # "<tag>:<reason>" -> invalid samples
+
+    @property
+    def invalid_now(self) -> bool:
+        """The newest value of a mapped tag the server has was invalid."""
+        return self.reason in REASONS
+
+    def set_absent(self, absent: bool) -> None:
+        """The server has the tag's node (False) or not (True), as found at connect."""
+        self.absent = absent
+
+    def update(self, tv: TagValue | None, now_s: float, staleness_s: float) -> float:
+        """The sample's value in our unit (degC), NaN when invalid, unmapped or absent."""
+        spec, was_invalid = self.spec, self.invalid_now
+        self.episode = ""
+        if spec is None:
+            return math.nan
+        if self.absent:
+            self.reason = ABSENT
+            return math.nan
+        x, self.reason = check(spec, tv, now_s, staleness_s)
+        if self.reason:
+            key = f"{spec.tag}:{self.reason}"
+            self.invalid[key] = self.invalid.get(key, 0) + 1
+            if not was_invalid:
+                self.episode = (f"{spec.signal} {spec.tag} ({spec.node}) {self.reason}: "
+                                f"{spec.signal} = NaN until a valid value (the observer "
+                                f"estimates it; the handover goes on)")
+        elif was_invalid:
+            self.episode = f"{spec.signal} {spec.tag} ({spec.node}) valid again: {x:g}"
+        return x
+
+
 def build_measurement(tags: OpcUaTagMap, latest: Mapping[str, TagValue], k: int, dt_s: float,
-                      now_s: float, setpoint_c: float = math.nan
+                      now_s: float, setpoint_c: float = math.nan, x2_c: float = math.nan
                       ) -> tuple[Measurement, dict[str, str]]:
     """Sample k (t = k dt_s) from the newest values by node id, with the setpoint in force
-    ``setpoint_c`` (degC, :class:`SetpointHold`); {tag: reason} of invalid measurements."""
+    ``setpoint_c`` (degC, :class:`SetpointHold`) and the x2 reading ``x2_c`` (degC,
+    :class:`OptionalReading`); {tag: reason} of invalid (required) measurements."""
     vals: dict[str, float] = {}
     bad: dict[str, str] = {}
     for signal, spec in tags.measurements.items():
@@ -88,7 +142,7 @@ def build_measurement(tags: OpcUaTagMap, latest: Mapping[str, TagValue], k: int,
     meas = Measurement(sample_index=k, t_s=k * dt_s, dt_s=dt_s, x1_c=vals["x1_c"], d=d,
                        u_cmd_kg_s=vals["u_cmd_kg_s"], valve_pos_kg_s=pos,
                        valve_pos_valid=math.isfinite(pos), source=SOURCE_LIVE,
-                       setpoint_c=float(setpoint_c))
+                       setpoint_c=float(setpoint_c), x2_c=float(x2_c))
     return meas, bad
 
 

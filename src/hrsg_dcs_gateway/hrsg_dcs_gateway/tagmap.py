@@ -10,18 +10,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from hrsg_core import units
 from hrsg_core.config import ConfigError, finite_float
+from hrsg_core.names import SIGNAL_X2
 from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 
 #: Signals of a PlantMeasurement the ``measurements`` section must map, each exactly once.
 MEASURED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
                                      "u_cmd_kg_s", "valve_pos_kg_s")
+#: Signals the ``measurements`` section MAY map (at most once each): the attemperator-outlet
+#: temperature of a plant with that transmitter (TT-502; without it PlantMeasurement.x2_c is
+#: NaN). An invalid value gives NaN for that sample and never blocks the handover.
+OPTIONAL_SIGNALS: tuple[str, ...] = (SIGNAL_X2,)
 #: Keys of the ``block`` section (the valve block's handover tags).
 BLOCK_KEYS: tuple[str, ...] = ("pid_output", "mode", "permissive", "setpoint", "remote_out",
                                "heartbeat")
@@ -76,7 +81,7 @@ EU_RANGE_POLICIES: tuple[str, ...] = ("required", "optional")
 
 # signal/key -> the quantity its unit must measure (hrsg_core.units; "%" fits a mass flow)
 _SIGNAL_QUANTITY: dict[str, str] = {
-    "x1_c": "temperature", "d4": "temperature", "d5": "temperature", "d1": "mass_flow",
+    "x1_c": "temperature", SIGNAL_X2: "temperature", "d4": "temperature", "d5": "temperature", "d1": "mass_flow",
     "d2": "mass_flow", "d7": "mass_flow", "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
     "d3": "heat_storage", "d6": "temperature_rate",
     "pid_output": "mass_flow", "remote_out": "mass_flow", "valve_recommendation": "mass_flow",
@@ -100,6 +105,9 @@ class TagSpec:
     types: tuple[str, ...] = FLOAT_TYPES        # OPC UA DataTypes the server may have
     eu_range: tuple[float, float] | None = None  # the server's EURange, in ``unit``
     remote_value: str = "REMOTE"                # mode only: the value that means REMOTE
+    #: an optional signal's tag that the server may lack (``if_present: true``): a server
+    #: without the node is a plant without the transmitter (signal NaN), not a map error
+    if_present: bool = False
 
     def _linear(self) -> tuple[float, float]:
         return units.unit_conversion(self.unit, self.signal, _SIGNAL_QUANTITY.get(self.signal),
@@ -140,14 +148,18 @@ class OpcUaTagMap:
     advisory: dict[str, TagSpec]          # ADVISORY_KEYS (+ OPTIONAL_ADVISORY_KEYS) -> spec
     source: str = "<in code>"
     eu_range_policy: str = "required"     # EU_RANGE_POLICIES
+    #: OPTIONAL_SIGNALS the map has a tag for: signal -> spec
+    optional: dict[str, TagSpec] = field(default_factory=dict)
 
     def all_tags(self) -> list[TagSpec]:
-        """Every variable the map names (measurements, block, advisory)."""
-        return [*self.measurements.values(), *self.block.values(), *self.advisory.values()]
+        """Every variable the map names (measurements, optional ones, block, advisory)."""
+        return [*self.measurements.values(), *self.optional.values(), *self.block.values(),
+                *self.advisory.values()]
 
     def read_tags(self) -> list[TagSpec]:
-        """What the gateway subscribes to: the measurements and the block's read-back tags."""
-        return [*self.measurements.values(),
+        """What the gateway subscribes to: the measurements (optional ones too) and the block's
+        read-back tags."""
+        return [*self.measurements.values(), *self.optional.values(),
                 *(s for k, s in self.block.items() if k not in ACTIVE_WRITE_KEYS)]
 
 
@@ -157,6 +169,8 @@ def _spec(tag: str, raw: Any, signal: str, file: str, key: str, u_max: float) ->
     allowed_keys = {"node", "signal", "unit", "description", "range", "type", "eu_range"}
     if signal == "mode":
         allowed_keys.add("remote_value")
+    if signal in OPTIONAL_SIGNALS:
+        allowed_keys.add("if_present")
     unknown = set(raw) - allowed_keys
     if unknown:
         raise ConfigError(file, key, f"unknown keys {sorted(unknown)} (allowed: "
@@ -197,7 +211,12 @@ def _spec(tag: str, raw: Any, signal: str, file: str, key: str, u_max: float) ->
     if not isinstance(remote, str) or not remote:
         raise ConfigError(file, f"{key}.remote_value", "must be the non-empty String the DCS "
                                                        f"reports in REMOTE, got {remote!r}")
-    return TagSpec(tag, node.strip(), signal, unit, rng, u_max, types, eu, remote)
+    if_present = raw.get("if_present", False)
+    if not isinstance(if_present, bool):
+        raise ConfigError(file, f"{key}.if_present", "must be true (the server may lack the "
+                                                     "node: no transmitter) or false, got "
+                                                     f"{if_present!r}")
+    return TagSpec(tag, node.strip(), signal, unit, rng, u_max, types, eu, remote, if_present)
 
 
 def _types(raw: Any, signal: str, file: str, key: str) -> tuple[str, ...]:
@@ -243,16 +262,19 @@ def parse_opcua_tag_map(doc: Any, file: str, u_max_kg_s: float) -> OpcUaTagMap:
         raise ConfigError(file, "eu_range", f"must be one of {list(EU_RANGE_POLICIES)} (a server "
                                             f"without the EURange property), got {policy!r}")
     meas: dict[str, TagSpec] = {}
+    opt_meas: dict[str, TagSpec] = {}
     for tag, raw in _section(doc, "measurements", file).items():
         key = f"measurements.{tag}"
         signal = raw.get("signal") if isinstance(raw, Mapping) else None
-        if signal not in MEASURED_SIGNALS:
-            raise ConfigError(file, f"{key}.signal", f"must be one of {list(MEASURED_SIGNALS)}, "
+        if signal not in MEASURED_SIGNALS and signal not in OPTIONAL_SIGNALS:
+            raise ConfigError(file, f"{key}.signal", f"must be one of {list(MEASURED_SIGNALS)} "
+                                                    f"(optional: {list(OPTIONAL_SIGNALS)}), "
                                                     f"got {signal!r}")
-        if signal in meas:
+        into = opt_meas if signal in OPTIONAL_SIGNALS else meas
+        if signal in into:
             raise ConfigError(file, f"{key}.signal", f"{signal} is already mapped by tag "
-                                                    f"{meas[signal].tag}")
-        meas[signal] = _spec(str(tag), raw, signal, file, key, u_max_kg_s)
+                                                    f"{into[signal].tag}")
+        into[str(signal)] = _spec(str(tag), raw, str(signal), file, key, u_max_kg_s)
     missing = [s for s in MEASURED_SIGNALS if s not in meas]
     if missing:
         raise ConfigError(file, "measurements", f"no tag for signal(s) {missing}")
@@ -269,11 +291,12 @@ def parse_opcua_tag_map(doc: Any, file: str, u_max_kg_s: float) -> OpcUaTagMap:
         groups.append({k: _spec(str(sec[k].get("node", k)) if isinstance(sec[k], Mapping) else k,
                                 sec[k], k, file, f"{name}.{k}", u_max_kg_s)
                        for k in (*keys, *optional) if k in sec})
-    nodes = [s.node for g in (meas, *groups) for s in g.values()]
+    nodes = [s.node for g in (meas, opt_meas, *groups) for s in g.values()]
     dup = sorted({n for n in nodes if nodes.count(n) > 1})
     if dup:
         raise ConfigError(file, "node", f"node ids used twice: {dup}")
-    return OpcUaTagMap(ns, stale, meas, groups[0], groups[1], file, str(policy))
+    return OpcUaTagMap(ns, stale, meas, groups[0], groups[1], file, str(policy),
+                       optional=opt_meas)
 
 
 def load_opcua_tag_map(path: str | Path | None = None,

@@ -7,7 +7,10 @@ not after the previous row's, mask bad-quality and bad cells, resample to ``dt_s
 ``hold``, never across more than ``max_gap_s``), derive ``d6`` from ``d4`` when it is not a tag,
 and give sample k the command of ``t_{k-1}``. A column mapped to ``setpoint_c`` (optional)
 gives each sample's ``setpoint_c`` (NaN where invalid; without one, every sample's is NaN and
-the report says so). Bad DATA never raises: it is counted in the
+the report says so); a column mapped to ``x2_c`` (optional, resampled like the process
+values) each sample's measured attemperator-outlet temperature ``x2_c`` (NaN where invalid;
+without one, NaN throughout and the report says the record has no x2 transmitter). Bad DATA
+never raises: it is counted in the
 :class:`~hrsg_historian.dcs_report.DcsLogReport` (errors make ``ok`` False and leave no valid
 sample). ``python -m hrsg_historian.dcs_csv FILE`` prints that report.
 """
@@ -26,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from hrsg_core.config import SAMPLE_PERIOD_RANGE_S, ConfigError, check_sample_period
-from hrsg_core.names import SIGNAL_SETPOINT
+from hrsg_core.names import SIGNAL_SETPOINT, SIGNAL_X2
 from hrsg_core.signals import SOURCE_DCS_LOG, Disturbances, Measurement
 from hrsg_historian.dcs_report import DcsLogReport, DcsLogResult, Gap, LineIssue, empty_result
 from hrsg_historian.dcs_tags import (
@@ -395,9 +398,11 @@ def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, lis
     signals = _complete_signals(resampled, tag_map, n, dt, report)
     valve = signals.get("valve_pos_kg_s", np.full(n, math.nan))
     setpoint = signals.get(SIGNAL_SETPOINT, np.full(n, math.nan))
+    x2 = signals.get(SIGNAL_X2, np.full(n, math.nan))
     sig_valid = {s: np.isfinite(signals[s]) for s in REQUIRED_SIGNALS}
     sig_valid["valve_pos_kg_s"] = np.isfinite(valve)
     sig_valid[SIGNAL_SETPOINT] = np.isfinite(setpoint)
+    sig_valid[SIGNAL_X2] = np.isfinite(x2)
     valid = np.logical_and.reduce([sig_valid[s] for s in REQUIRED_SIGNALS])
     report.samples_total = n
     report.samples_valid = int(valid.sum())
@@ -410,7 +415,7 @@ def _resample_all(times: list[float], row_lines: list[int], cells: dict[str, lis
             sample_index=k, t_s=k * dt, dt_s=dt, x1_c=float(signals["x1_c"][k]), d=d,
             u_cmd_kg_s=float(signals["u_cmd_kg_s"][k]), valve_pos_kg_s=vp,
             valve_pos_valid=bool(math.isfinite(vp)), source=SOURCE_DCS_LOG,
-            setpoint_c=float(setpoint[k])))
+            setpoint_c=float(setpoint[k]), x2_c=float(x2[k])))
     aux = {sig[4:]: vals.tolist() for sig, vals in resampled.items() if sig.startswith("aux:")}
     return DcsLogResult(measurements=measurements, valid=[bool(x) for x in valid],
                         signal_valid={s: [bool(x) for x in m] for s, m in sig_valid.items()},
@@ -437,6 +442,9 @@ def _complete_signals(resampled: dict[str, np.ndarray], tag_map: DcsTagMap, n: i
     if not any(s.signal == SIGNAL_SETPOINT for s in tag_map.tags.values()):
         report.warnings.append(f"no setpoint column (signal {SIGNAL_SETPOINT} in the tag map): "
                                "the controller follows --setpoint-c or the scenario")
+    if not any(s.signal == SIGNAL_X2 for s in tag_map.tags.values()):
+        report.warnings.append(f"no x2 transmitter (no column with signal {SIGNAL_X2} in the tag "
+                               "map): x2_c is NaN, the observer estimates x2")
     for sig in REQUIRED_SIGNALS:
         if sig not in signals:
             if not any(s.signal == sig for s in tag_map.tags.values()):

@@ -19,7 +19,7 @@ from hrsg_core.config import (
     check_number,
     check_sample_period,
 )
-from hrsg_core.names import SIGNAL_SETPOINT
+from hrsg_core.names import SIGNAL_SETPOINT, SIGNAL_X2
 from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
 from hrsg_core.units import normalize_unit as normalize_unit
@@ -27,8 +27,9 @@ from hrsg_plant_sim.model import load_model_config
 
 REQUIRED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
                                      "u_cmd_kg_s")
-#: Signals a record may lack: the valve position and the operator setpoint in force.
-OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s", SIGNAL_SETPOINT)
+#: Signals a record may lack: the valve position, the operator setpoint in force and the
+#: attemperator-outlet (x2) transmitter.
+OPTIONAL_SIGNALS: tuple[str, ...] = ("valve_pos_kg_s", SIGNAL_SETPOINT, SIGNAL_X2)
 SIGNALS: tuple[str, ...] = REQUIRED_SIGNALS + OPTIONAL_SIGNALS
 RESAMPLE_METHODS: tuple[str, ...] = ("linear", "hold")
 DEFAULT_QUALITY_MARKERS: tuple[str, ...] = (
@@ -41,6 +42,7 @@ _SIGNAL_QUANTITY: dict[str, str] = {
     "d1": "mass_flow", "d2": "mass_flow", "d7": "mass_flow",
     "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
     "d3": "heat_storage", "d6": "temperature_rate", SIGNAL_SETPOINT: "temperature",
+    SIGNAL_X2: "temperature",
 }
 _VALVE_SIGNALS = ("u_cmd_kg_s", "valve_pos_kg_s")
 _TOP_KEYS = ("timestamp", "resample", "tags", "constants", "quality_markers", "limits")
@@ -61,7 +63,7 @@ def unit_conversion(unit: str, signal: str, u_max_kg_s: float) -> tuple[float, f
 class TagSpec:
     """One column of the export: which signal it carries and how to convert it.
 
-    ``signal``: x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s or aux:<name>; ``unit`` None: from the
+    ``signal``: x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s, setpoint_c, x2_c or aux:<name>; ``unit`` None: from the
     CSV header; engineering value = raw * scale + offset; ``range``: valid range in OUR unit.
     """
 

@@ -90,7 +90,8 @@ def load_operator_script(path: str | Path,
 
 @dataclass
 class DcsRecord:
-    """Per DCS cycle, for the summary: sim time, truth, setpoints, block output, mode."""
+    """Per DCS cycle, for the summary: sim time, truth, the x2 transmitter's reading, setpoints,
+    block output, mode."""
 
     t_s: list[float] = field(default_factory=list)
     x1_c: list[float] = field(default_factory=list)
@@ -105,6 +106,7 @@ class DcsRecord:
     health_advisory: list[int] = field(default_factory=list)
     valve_class_advisory: list[int] = field(default_factory=list)
     valve_leak_advisory_kg_s: list[float] = field(default_factory=list)
+    x2_meas_c: list[float] = field(default_factory=list)   # x2 transmitter (NaN: none)
 
     def write_csv(self, path: Path) -> None:
         """One row per DCS cycle (SYNTHETIC data), columns as the fields."""
@@ -198,6 +200,7 @@ class VirtualDcs:
         r, tr = self.record, self.truth
         r.t_s.append(tr.t_s)
         r.x1_c.append(tr.x1_c)
+        r.x2_meas_c.append(self.meas.x2_c)
         r.x1_ref_c.append(tr.x1_ref_c)
         r.out_kg_s.append(self.block.out_kg_s)
         r.remote.append(self.block.mode == REMOTE)

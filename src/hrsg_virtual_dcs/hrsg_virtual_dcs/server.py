@@ -5,6 +5,11 @@ Every cycle (``dt_s / rate`` wall seconds) :meth:`DcsServer.tick` reads what the
 publishes every tag in its engineering unit with StatusCode Good and the source timestamp of the
 cycle.
 
+The x2 transmitter (the tag map's optional ``x2_c`` tag, TT-502.PV) is served only when the
+scenario's plant has one (``sensor.x2_measured: true``), from its measurement (lag, resolution,
+noise of the scenario): a DCS without that transmitter has no such node
+(:attr:`DcsServer.serves_x2`).
+
 Address space (OPC UA Part 8): analog values are ``AnalogItemType`` variables with the
 properties ``0:EngineeringUnits`` (EUInformation, UNECE code, :mod:`hrsg_core.unece`) and
 ``0:EURange`` (the tag map's ``range`` in the tag's unit, else :func:`eu_range`); the mode,
@@ -38,6 +43,7 @@ from asyncua.common.callback import CallbackType
 from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
 
 from hrsg_core.config import ConfigError
+from hrsg_core.names import SIGNAL_X2
 from hrsg_core.unece import UNECE_NAMESPACE, eu_information
 from hrsg_dcs_gateway.advisory import NO_VALVE_CLASS
 from hrsg_dcs_gateway.bridge import node_id, variant_of
@@ -83,7 +89,8 @@ def check_data_types(tags: OpcUaTagMap, types: Mapping[str, str],
     (:func:`~hrsg_dcs_gateway.tagmap.allowed_types`) that the server can serve: integer keys
     :data:`SERVED_INT_TYPES`, analog keys Float/Double; the mode and permissive keep
     String/Boolean. ConfigError else."""
-    keys = {*tags.measurements, *tags.block, *tags.advisory} - {"mode", "permissive"}
+    keys = ({*tags.measurements, *tags.optional, *tags.block, *tags.advisory}
+            - {"mode", "permissive"})
     out: dict[str, ua.VariantType] = {}
     for key, name in types.items():
         if key not in keys:
@@ -101,7 +108,8 @@ def check_data_types(tags: OpcUaTagMap, types: Mapping[str, str],
 def eu_range(key: str, spec: TagSpec, tags: OpcUaTagMap) -> tuple[float, float]:
     """EURange of an analog tag in its own unit: the map's ``range`` (our unit, converted),
     else 0..100 for "%", 0..1 for phi_hat, the script's setpoint range for the setpoint and
-    [TI-402 low, TI-401 high] (spray water .. inlet steam) for the attemperator outlet x2_hat."""
+    [TI-402 low, TI-401 high] (spray water .. inlet steam) for the attemperator outlet (x2_hat,
+    the x2 transmitter x2_c)."""
     m = tags.measurements
     ours: tuple[float, float] | None = spec.range
     if ours is None:
@@ -111,7 +119,7 @@ def eu_range(key: str, spec: TagSpec, tags: OpcUaTagMap) -> tuple[float, float]:
             return 0.0, 1.0
         if key == "setpoint":
             ours = SETPOINT_RANGE_C
-        elif key == "x2_hat" and m["d5"].range is not None and m["d4"].range is not None:
+        elif key in ("x2_hat", SIGNAL_X2) and m["d5"].range is not None and m["d4"].range is not None:
             ours = (m["d5"].range[0], m["d4"].range[1])
         elif m["x1_c"].range is not None:
             ours = m["x1_c"].range
@@ -142,6 +150,8 @@ class DcsServer:
         self.pki, self.insecure, self.rate = pki, insecure, rate
         self.extra_tags = extra_tags
         self.types = check_data_types(tags, data_types or {})
+        #: the map has an x2 tag and the scenario's plant that transmitter: the node is served
+        self.serves_x2 = SIGNAL_X2 in tags.optional and dcs.scenario.sensor.x2_measured
         self.writes: Counter[str] = Counter()
         self.refused: Counter[tuple[str, str]] = Counter()   # (node, StatusCode name)
         self.policy = WritePolicy()
@@ -236,6 +246,7 @@ class DcsServer:
         self.ns = await srv.register_namespace(self.tags.namespace_uri)
         folder = await srv.nodes.objects.add_folder(node_id("HRSG", self.ns), "HRSG")
         keyed = ([(s.signal, s) for s in self.tags.measurements.values()]
+                 + ([(SIGNAL_X2, self.tags.optional[SIGNAL_X2])] if self.serves_x2 else [])
                  + list(self.tags.block.items()) + list(self.tags.advisory.items()))
         gateway_keys = set(ACTIVE_WRITE_KEYS) | set(self.tags.advisory)   # every mapped one
         for key, spec in keyed:
@@ -312,6 +323,9 @@ class DcsServer:
                                     "u_cmd_kg_s": m.u_cmd_kg_s, "valve_pos_kg_s": m.valve_pos_kg_s}
         for signal, spec in self.tags.measurements.items():
             await self._write(spec, spec.from_ours(values[signal]), self.variant(signal))
+        if self.serves_x2:
+            x2 = self.tags.optional[SIGNAL_X2]
+            await self._write(x2, x2.from_ours(m.x2_c), self.variant(SIGNAL_X2))
         b = self.tags.block
         await self._write(b["pid_output"], b["pid_output"].from_ours(d.pid_out_kg_s),
                           self.variant("pid_output"))

@@ -16,7 +16,9 @@ true``, and exits 128 + the signal number.
 ``--permissive`` switches the operator permissive on at t = 0; ``--script`` schedules operator
 actions (YAML list of ``{t_s, permissive}`` / ``{t_s, setpoint_c}``, 0 <= t_s < the scenario's
 end). ``--data-type`` serves a tag as another OPC UA DataType (e.g. ``heartbeat=Int32``, as
-many DCSs type a heartbeat). ``--insecure``: test only, warns at every start. Exit 2 with one
+many DCSs type a heartbeat). ``--insecure``: test only, warns at every start. The x2 transmitter's tag (TT-502.PV) is
+served only with ``--set sensor.x2_measured=true`` (a note says when the map and the scenario
+disagree). Exit 2 with one
 line for a bad argument or file, an unusable ``--out`` or an endpoint that cannot be served,
 before the scenario runs. ``--live``: the virtual DCS's own signals (its measurement and
 truth with their ros2msg schemas, the control error, the valve block per cycle) over the live
@@ -139,6 +141,23 @@ def attach_live(server: Any, address: Any) -> Any:
     return bridge
 
 
+def x2_served_note(server: Any) -> str:
+    """One line when the x2 transmitter's tag and the scenario disagree (the map has a tag,
+    not ``if_present``, the plant has no transmitter for, or the other way round: that tag is
+    not served), else ''."""
+    from hrsg_core.names import SIGNAL_X2
+
+    spec = server.tags.optional.get(SIGNAL_X2)
+    measured = server.dcs.scenario.sensor.x2_measured
+    if spec is not None and not measured and not spec.if_present:
+        return (f"note: tag {spec.tag} ({spec.node}) is not served: the scenario's plant has no "
+                f"x2 transmitter (--set sensor.x2_measured=true adds one)")
+    if spec is None and measured:
+        return (f"note: the scenario measures x2 but the tag map has no {SIGNAL_X2} tag: "
+                "not served")
+    return ""
+
+
 async def serve(server: Any) -> int | None:
     """Start ``server``, run it to the scenario end or SIGINT/SIGTERM, stop it; returns the
     number of the signal that stopped it (None: the scenario ended)."""
@@ -203,6 +222,9 @@ def main(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    x2_note = x2_served_note(server)
+    if x2_note:
+        print(f"{prog}: {x2_note}", file=sys.stderr)
     bridge = attach_live(server, live) if live is not None else None
     try:
         sig = asyncio.run(serve(server))
