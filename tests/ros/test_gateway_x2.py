@@ -16,7 +16,6 @@ import threading
 import time
 
 import pytest
-from test_gateway_graph import RUNNER
 
 from hrsg_bags.reader import read_bag_mcap
 from hrsg_core import names
@@ -26,6 +25,7 @@ from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 from hrsg_virtual_dcs.dcs import VirtualDcs
 from hrsg_virtual_dcs.pki import init_pki
 from hrsg_virtual_dcs.server import DcsServer
+from test_gateway_graph import RUNNER
 
 pytestmark = pytest.mark.slow
 RATE = 10.0

@@ -247,3 +247,53 @@ def test_a_record_without_an_x2_column_says_it_has_no_x2_transmitter() -> None:
     assert all(math.isnan(m.x2_c) for m in res.measurements) and res.report.ok
     assert any(w.startswith("no x2 transmitter (no column with signal x2_c")
                for w in res.report.warnings), res.report.warnings
+
+
+def test_replay_csv_carries_the_x2_column_to_the_trace_and_the_observer(tmp_path) -> None:  # noqa: ANN001
+    """``hrsg replay-csv`` end to end (in-process) on the shipped synthetic export's first 150
+    rows with a TT-502 column added: trace.csv's x2_meas_c is the column, resampled; the
+    observer's x2_hat follows it (it injects e2 where x2 is measured)."""
+    import csv
+
+    import numpy as np
+
+    from hrsg_bringup.commands import replay_csv
+    from hrsg_historian.dcs_csv import read_dcs_csv
+    from hrsg_historian.dcs_tags import load_tag_map
+
+    root = Path(__file__).resolve().parents[2]
+    lines = (root / "bags" / "dcs_sample" / "pareh_sar_export_synthetic.csv").read_text(
+        encoding="utf-8").splitlines()
+    out_lines, data = [], 0
+    for ln in lines:
+        if ln.startswith("#"):
+            out_lines.append(ln)
+        elif ln.startswith("Timestamp"):
+            out_lines.append(ln + ",TT-502 [degC]")
+        elif data < 150:
+            data += 1
+            try:         # a plausible attemperator outlet: the inlet (TI-401, K) less 6.5 degC
+                x2 = f"{float(ln.split(',')[4]) - 273.15 - 6.5:.2f}"
+            except ValueError:
+                x2 = "Bad"
+            out_lines.append(f"{ln},{x2}")
+    export = tmp_path / "export_x2.csv"
+    export.write_text("\n".join(out_lines) + "\n", encoding="utf-8")
+    tag_text = config_path("dcs_tags.yaml").read_text(encoding="utf-8").replace(
+        "tags:\n  TI-501:", "tags:\n  TT-502:\n    signal: x2_c\n    unit: degC\n"
+        "    range: [100.0, 650.0]\n  TI-501:", 1)
+    tag_file = tmp_path / "tags_x2.yaml"
+    tag_file.write_text(tag_text, encoding="utf-8")
+    out = tmp_path / "out"
+    code = replay_csv.run([str(export), "--tags", str(tag_file), "--in-process", "--nodes",
+                           "observer,pinn", "--out", str(out), "--no-plots"])
+    assert code == 0
+    assert "no x2 transmitter" not in (out / "dcs_report.txt").read_text()
+    rows = list(csv.DictReader((out / "trace.csv").open()))
+    x2 = np.array([float(r["x2_meas_c"]) for r in rows])
+    x2_hat = np.array([float(r["x2_hat_c"]) for r in rows])
+    src = read_dcs_csv(export, load_tag_map(tag_file))
+    dt = src.measurements[1].t_s - src.measurements[0].t_s
+    want = np.array([src.measurements[round(float(r["t_s"]) / dt)].x2_c for r in rows])
+    assert len(rows) >= 100 and np.isfinite(x2).all() and np.array_equal(x2, want)
+    assert np.abs(x2_hat - x2).max() < 1.0, np.abs(x2_hat - x2).max()

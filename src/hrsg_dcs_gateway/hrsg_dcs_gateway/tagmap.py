@@ -81,7 +81,8 @@ EU_RANGE_POLICIES: tuple[str, ...] = ("required", "optional")
 
 # signal/key -> the quantity its unit must measure (hrsg_core.units; "%" fits a mass flow)
 _SIGNAL_QUANTITY: dict[str, str] = {
-    "x1_c": "temperature", SIGNAL_X2: "temperature", "d4": "temperature", "d5": "temperature", "d1": "mass_flow",
+    "x1_c": "temperature", SIGNAL_X2: "temperature", "d4": "temperature",
+    "d5": "temperature", "d1": "mass_flow",
     "d2": "mass_flow", "d7": "mass_flow", "u_cmd_kg_s": "mass_flow", "valve_pos_kg_s": "mass_flow",
     "d3": "heat_storage", "d6": "temperature_rate",
     "pid_output": "mass_flow", "remote_out": "mass_flow", "valve_recommendation": "mass_flow",

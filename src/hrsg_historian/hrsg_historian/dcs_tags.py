@@ -63,8 +63,9 @@ def unit_conversion(unit: str, signal: str, u_max_kg_s: float) -> tuple[float, f
 class TagSpec:
     """One column of the export: which signal it carries and how to convert it.
 
-    ``signal``: x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s, setpoint_c, x2_c or aux:<name>; ``unit`` None: from the
-    CSV header; engineering value = raw * scale + offset; ``range``: valid range in OUR unit.
+    ``signal``: x1_c, d1..d7, u_cmd_kg_s, valve_pos_kg_s, setpoint_c, x2_c or aux:<name>;
+    ``unit`` None: from the CSV header; engineering value = raw * scale + offset; ``range``:
+    valid range in OUR unit.
     """
 
     column: str

@@ -119,7 +119,8 @@ def eu_range(key: str, spec: TagSpec, tags: OpcUaTagMap) -> tuple[float, float]:
             return 0.0, 1.0
         if key == "setpoint":
             ours = SETPOINT_RANGE_C
-        elif key in ("x2_hat", SIGNAL_X2) and m["d5"].range is not None and m["d4"].range is not None:
+        elif (key in ("x2_hat", SIGNAL_X2) and m["d5"].range is not None
+              and m["d4"].range is not None):
             ours = (m["d5"].range[0], m["d4"].range[1])
         elif m["x1_c"].range is not None:
             ours = m["x1_c"].range
