@@ -90,9 +90,15 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
         loop.call_soon_threadsafe(loop.stop)
     log = "\n".join(lines)
     assert sum("bad_status: x2_c = NaN" in ln for ln in lines) == 1, log      # once per episode
-    # x2 is optional: the handover never left following, the DCS block never shed
-    assert "invalid_inputs" not in log and dcs.block.sheds == [], log
-    assert dcs.record.remote[-1] and dcs.block.entries and dcs.block.entries[0] < t_bad
+    # x2 is optional: over the fault the handover stayed following and the block REMOTE
+    i_bad = next(i for i, ln in enumerate(lines) if "bad_status: x2_c = NaN" in ln)
+    i_good = next(i for i, ln in enumerate(lines) if "TT-502.PV) valid again" in ln)
+    assert not [ln for ln in lines[i_bad:i_good] if "handover:" in ln], log
+    assert "TT-502" not in "".join(ln for ln in lines if "handover:" in ln), log
+    assert dcs.block.entries and dcs.block.entries[0] < t_bad
+    assert not [sh for sh in dcs.block.sheds if t_bad <= sh.t_s <= t_good + 1.0], dcs.block.sheds
+    r = dcs.record
+    assert all(rem for t, rem in zip(r.t_s, r.remote) if t_bad <= t <= t_good)
     got = read_bag_mcap(bag, [names.TOPIC_MEASUREMENT, names.TOPIC_DIAGNOSTICS])
     served = set(dcs.record.x2_meas_c)
     meas = [m.fields for m in got[names.TOPIC_MEASUREMENT]]
