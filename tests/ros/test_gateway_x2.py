@@ -70,7 +70,7 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
     threading.Thread(target=read, daemon=True).start()
     try:
         wait_line(r"handover: following")
-        time.sleep(1.0)
+        time.sleep(2.0)
         t_bad = dcs.t_s
         server.inject(x2.node, status="BadSensorFailure")
         wait_line(r"x2_c TT-502 \(TT-502.PV\) bad_status")
@@ -99,7 +99,8 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
     assert not [sh for sh in dcs.block.sheds if t_bad <= sh.t_s <= t_good + 1.0], dcs.block.sheds
     r = dcs.record
     assert all(rem for t, rem in zip(r.t_s, r.remote) if t_bad <= t <= t_good)
-    got = read_bag_mcap(bag, [names.TOPIC_MEASUREMENT, names.TOPIC_DIAGNOSTICS])
+    got = read_bag_mcap(bag, [names.TOPIC_MEASUREMENT, names.TOPIC_DIAGNOSTICS,
+                              names.TOPIC_STATE])
     served = set(dcs.record.x2_meas_c)
     meas = [m.fields for m in got[names.TOPIC_MEASUREMENT]]
     finite = [m["x2_c"] for m in meas if math.isfinite(m["x2_c"])]
@@ -109,6 +110,15 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
     assert nan == list(range(nan[0], nan[0] + len(nan))), nan
     assert abs(len(nan) - (t_good - t_bad)) <= 5.0, (len(nan), t_bad, t_good)
     assert all(math.isfinite(m["x1_c"]) for m in meas)
+    # the observer takes it (e2 injected on the x2 line where x2 is measured)
+    x2_hat = {int(e.fields["sample_index"]): e.fields["x2_hat_c"]
+              for e in got[names.TOPIC_STATE]}
+    gap = [abs(x2_hat[int(m["sample_index"])] - m["x2_c"]) for m in meas
+           if math.isfinite(m["x2_c"]) and int(m["sample_index"]) in x2_hat
+           and int(m["sample_index"]) < nan[0]][5:]     # before the fault, after 5 samples
+    print(f"x2: {len(finite)} samples measured, {len(nan)} NaN; max |x2_hat - x2| "
+          f"{max(gap):.3f} degC before the fault")
+    assert gap and max(gap) < 1.0
     levels = {}
     for d in got[names.TOPIC_DIAGNOSTICS]:
         for st in d.fields["status"]:
