@@ -78,7 +78,7 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
         server.inject(x2.node, status="Good")
         t_good = dcs.t_s
         wait_line(r"x2_c TT-502 \(TT-502.PV\) valid again")
-        time.sleep(1.0)
+        time.sleep(0.5)
         gw.send_signal(signal.SIGINT)
         assert gw.wait(60) == 0, "\n".join(lines[-40:])
     finally:
