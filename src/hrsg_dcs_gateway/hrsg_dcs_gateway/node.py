@@ -23,8 +23,8 @@ gap of more than 2, so a respawned gateway continues the numbering). Per sample:
    transmitter's value where the tag map has one (:class:`quality.OptionalReading`): an
    invalid value is NaN for that sample, the status WARN (key ``x2``, counts ``x2_invalid.*``)
    and one WARNING per episode naming the tag (the status is published at once at its start
-   and end), and it never blocks the handover (an
-   ``if_present`` tag the server lacks: NaN, logged once, status OK);
+   and end), and it never blocks the handover (an ``if_present`` tag the server lacks: NaN,
+   logged once, status OK);
 2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
    (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
    level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived) and,
