@@ -297,3 +297,17 @@ def test_replay_csv_carries_the_x2_column_to_the_trace_and_the_observer(tmp_path
     want = np.array([src.measurements[round(float(r["t_s"]) / dt)].x2_c for r in rows])
     assert len(rows) >= 100 and np.isfinite(x2).all() and np.array_equal(x2, want)
     assert np.abs(x2_hat - x2).max() < 1.0, np.abs(x2_hat - x2).max()
+
+
+def test_the_historian_map_names_x2_once(tmp_path: Path) -> None:
+    """``aux:x2_c`` (or aux: of any signal) is refused with the one name to use."""
+    from hrsg_core.config import ConfigError
+    from hrsg_core.paths import config_path
+    from hrsg_historian.dcs_tags import load_tag_map
+
+    doc = yaml.safe_load(config_path("dcs_tags.yaml").read_text())
+    doc["tags"]["TI-403"] = {"signal": "aux:x2_c", "range": [200, 650]}
+    path = tmp_path / "tags.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match=r"tags\.TI-403\.signal.*map it as signal: x2_c"):
+        load_tag_map(path)

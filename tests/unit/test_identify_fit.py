@@ -75,7 +75,7 @@ def test_without_step_test_or_x2_the_attemperator_lag_is_not_identified(tmp_path
     ident = identify([tmp_path / CSV_NAME], tmp_path / "no_x2.yaml", load_model_config())
     assert "K3" not in ident.fit.free
     assert "no spray step" in ident.not_identified["K3"]
-    assert "aux:x2_c" in ident.not_identified["K3"]
+    assert "x2_c" in ident.not_identified["K3"]
     assert ident.params.K3 == load_model_config().params.K3
     assert "K2" in ident.fit.free
 

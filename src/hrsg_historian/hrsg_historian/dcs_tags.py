@@ -114,6 +114,9 @@ def _tag(file: Path, column: str, spec: Any, seen: dict[str, str], u_max: float)
     if signal not in SIGNALS and not (signal.startswith("aux:") and len(signal) > 4):
         raise ConfigError(file, f"{key}.signal",
                           f"{signal!r}: allowed {list(SIGNALS)} or aux:<name>")
+    if signal[4:] in SIGNALS and signal.startswith("aux:"):
+        raise ConfigError(file, f"{key}.signal", f"{signal!r}: {signal[4:]} is a signal of its "
+                          f"own, map it as signal: {signal[4:]}")
     if signal in seen:
         raise ConfigError(file, f"{key}.signal", f"{signal} already mapped from {seen[signal]}")
     seen[signal] = column

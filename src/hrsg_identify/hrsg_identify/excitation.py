@@ -96,7 +96,7 @@ def excitation(rec: Record, stretches: list[tuple[int, int]], u_max_kg_s: float)
               f"{t4} {d4_move:.2f} degC",
         "K3": f"no spray step: {tu} moves at most {step:.2f} kg/s in {STEP_WINDOW_S:.0f} s "
               f"(need {need_step:.2f})" + ("" if has_x2 else
-              " and no attemperator outlet temperature tag (aux:x2_c): through x1 alone the "
+              " and no attemperator outlet temperature tag (x2_c): through x1 alone the "
               "~10 s attemperator lag hides behind the ~80 s superheater lag"),
         "m_in_kg": f"{t4} never moves faster than {d4_rate:.3f} degC/s (30-s slope; need "
                    f">= {MIN_D4_RATE_C_S}); m_in multiplies dd4/dt",

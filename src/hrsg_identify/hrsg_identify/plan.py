@@ -167,7 +167,7 @@ def make_plan(p: ModelParams, rec: Record, fit_ranges: Sequence[tuple[int, int]]
         plan.note = (f"no bump test of up to {MAX_BUMPS} bumps within +-{band_c:g} degC "
                      "determines " + ", ".join(targets)
                      + ("" if s2 is not None else "; an attemperator outlet temperature tag "
-                        "(aux:x2_c) would help most")
+                        "(x2_c) would help most")
                      + ("; m_in needs faster inlet-temperature (d4) moves"
                         if "m_in_kg" in targets else ""))
         return plan

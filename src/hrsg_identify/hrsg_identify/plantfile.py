@@ -49,7 +49,7 @@ def plant_yaml_text(ident: Identification, base_file: str) -> str:
         f"# Tag map: {ident.tags_file}; {rec.window}: {rec.stretch(0, rec.n - 1)}",
         f"# Base configuration (sections and unidentified values): {base_file}",
         "# Method: simulation-error least squares of eq. 2 (plant RK4 integrator) on x1"
-        + (" and x2 (aux:x2_c)" if rec.x2_c is not None else "")
+        + (" and x2 (x2_c)" if rec.x2_c is not None else "")
         + f", {fit_s:.0f} s in {len(ident.fit_ranges)} stretches; 95 % CIs: HAC sandwich over"
           f" {ident.block_s:.0f}-s blocks plus the prior (+-{100 * PRIOR_HALF_WIDTH:.0f} %) of"
           f" held coefficients; identified = every eigen-direction within"

@@ -4,7 +4,7 @@
 same units, quality markers, gaps and resampling as ``hrsg replay-csv``), joins the files in
 time order (a file boundary is a break: every stretch is simulated from its own start), cuts
 the optional window and checks that the values make physical sense (:func:`check_physics`).
-The attemperator outlet temperature is optional: a tag mapped to ``aux:x2_c`` (degC).
+The attemperator outlet temperature is optional: a tag mapped to signal ``x2_c`` (degC).
 
 Every refusal raises :class:`IdentifyError` with a one-line message naming the file or tag and
 the stretch (seconds from the record start and local time of the tag map's UTC offset).
@@ -19,12 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hrsg_core.names import SIGNAL_X2
 from hrsg_historian.dcs_csv import read_dcs_csv
 from hrsg_historian.dcs_report import DcsLogReport
 from hrsg_historian.dcs_tags import DcsTagMap
 
-#: Name of the aux signal (``signal: aux:x2_c`` in the tag map) holding the measured x2, degC.
-X2_AUX = "x2_c"
 #: Flow signals that cannot be negative.
 FLOW_SIGNALS: tuple[str, ...] = ("d1", "d2", "d7", "u_cmd_kg_s", "valve_pos_kg_s")
 #: A flow below -(this share of its largest magnitude) is negative (transmitter noise is not).
@@ -45,7 +44,7 @@ class Record:
     """Resampled signals on one grid, ``t_s`` seconds from the first sample, units of eq. 2.
 
     ``valid``: every required signal finite; ``brk[k]``: sample k starts a new stretch (first
-    sample, a new file). ``x2_c`` is None without an ``aux:x2_c`` tag. ``tags`` maps a signal
+    sample, a new file). ``x2_c`` is None without an ``x2_c`` tag. ``tags`` maps a signal
     to its column name (for messages).
     """
 
@@ -142,8 +141,8 @@ def _read_one(path: Path, tag_map: DcsTagMap
     }
     for i in range(1, 8):
         sig[f"d{i}"] = np.array([getattr(s.d, f"d{i}") for s in m])
-    if X2_AUX in res.aux:
-        sig[X2_AUX] = np.asarray(res.aux[X2_AUX], dtype=float)
+    if any(s.signal == SIGNAL_X2 for s in tag_map.tags.values()):
+        sig[SIGNAL_X2] = np.array([s.x2_c for s in m])
     return float(rep.t0_epoch_s), sig, rep.text(max_lines=5), rep
 
 
@@ -180,9 +179,9 @@ def load_record(paths: Sequence[str | Path], tag_map: DcsTagMap,
         if tb <= end_a:
             raise IdentifyError(f"{pb} starts before {pa} ends (overlapping exports); give "
                                 "each stretch once")
-    has_x2 = all(X2_AUX in s for _, _, s, _ in parts)
+    has_x2 = all(SIGNAL_X2 in s for _, _, s, _ in parts)
     t0_all = parts[0][0]
-    keys = [*_REQUIRED, "valve_pos_kg_s", "valid"] + ([X2_AUX] if has_x2 else [])
+    keys = [*_REQUIRED, "valve_pos_kg_s", "valid"] + ([SIGNAL_X2] if has_x2 else [])
     cat: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     t_list, brk_list = [], []
     for t0, _, sig, _ in parts:
@@ -214,7 +213,7 @@ def load_record(paths: Sequence[str | Path], tag_map: DcsTagMap,
     rec = Record(files=[str(p) for _, p, _, _ in parts], dt_s=dt, t0_epoch_s=t0_all,
                  utc_offset_h=tag_map.utc_offset_h, t_s=t_s, x1_c=arr["x1_c"],
                  d={f"d{i}": arr[f"d{i}"] for i in range(1, 8)}, u_cmd_kg_s=arr["u_cmd_kg_s"],
-                 valve_pos_kg_s=arr["valve_pos_kg_s"], x2_c=arr.get(X2_AUX),
+                 valve_pos_kg_s=arr["valve_pos_kg_s"], x2_c=arr.get(SIGNAL_X2),
                  valid=arr["valid"], brk=brk, tags=tags,
                  reader_reports=[t for _, _, _, t in parts], window=label)
     check_physics(rec)
@@ -256,11 +255,11 @@ def check_physics(rec: Record) -> None:
         d5 = rec.d["d5"]
         temps = [("d4", rec.d["d4"]), ("x1_c", rec.x1_c)]
         if rec.x2_c is not None:
-            temps.append((X2_AUX, rec.x2_c))
+            temps.append((SIGNAL_X2, rec.x2_c))
         for sig, x in temps:
             cold = np.isfinite(x) & np.isfinite(d5) & (x < d5 + MIN_STEAM_OVER_SPRAY_C)
             if cold.any():
                 k = int(np.flatnonzero(cold)[0])
-                name = rec.tag(sig) if sig != X2_AUX else rec.tag(f"aux:{X2_AUX}")
+                name = rec.tag(sig)
                 _physics_violation(rec, cold, f"steam cooler than spray water: tag {name} "
                                    f"{x[k]:.1f} degC vs {rec.tag('d5')} {d5[k]:.1f} degC")

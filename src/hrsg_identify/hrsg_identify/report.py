@@ -160,7 +160,7 @@ def report_text(ident: Identification, plant_yaml: str,
         lines += [f"- `{k}`: {v}." for k, v in ident.not_identified.items()]
         lines.append("")
     if ident.x2_value:
-        lines += [f"What the attemperator outlet tag {rec.tag('aux:x2_c')} bought (95 % "
+        lines += [f"What the attemperator outlet tag {rec.tag('x2_c')} bought (95 % "
                   "half-width of the identified coefficients):", ""]
         lines += [f"- `{k}`: {v}" for k, v in ident.x2_value.items()]
         lines.append("")

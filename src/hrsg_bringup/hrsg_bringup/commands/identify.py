@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("csv", nargs="+", type=Path, help="historian CSV export(s)")
     p.add_argument("--tags", type=Path, default=None,
                    help="tag map (default config/dcs_tags.yaml); map the attemperator outlet "
-                        "temperature to aux:x2_c to use it")
+                        "temperature to signal x2_c to use it")
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--window", default=None, metavar="START..END",
                    help="part of the record: ISO times (tag map's UTC offset) or seconds from "
