@@ -66,3 +66,7 @@ hrsg_diagnosis:
       band_sigmas: 2.0
       phi_threshold: 0.5        # maintenance threshold phi >= 0.5
       leak_threshold_frac: 0.05 # maintenance threshold leak >= 5 % of range
+    x2:                         # attemperator-outlet transmitter, where the plant has one (x2_c finite)
+      x1_window_s: 30.0         # mean of x1_meas - x1 predicted from the measured x2 over 30 s
+      bias_tau_s: 3600.0        # its steady model-error bias learned over ~1 h (2 % K1 error: ~0.9 degC)
+      x1_tol_c: 0.5             # x1 disagrees with x2 beyond 0.5 degC (= sensor.track_tol_c; ~25 sd of the windowed noise)

@@ -20,7 +20,7 @@ from typing import Any
 from hrsg_diagnosis.diagnoser import Diagnoser
 
 FORMAT = "hrsg_diagnosis checkpoint"
-VERSION = 2      # 2: the Diagnoser holds a stiction estimator (its config a stiction section)
+VERSION = 3      # 2: a stiction estimator (config: stiction section); 3: the x2 tests (x2 section)
 _ALLOWED_PREFIXES = ("hrsg_diagnosis.", "hrsg_core.", "hrsg_pinn.", "hrsg_plant_sim.", "numpy")
 _ALLOWED_BUILTINS = {("builtins", n) for n in ("dict", "list", "tuple", "set", "frozenset",
                                                  "float", "int", "bool", "str", "complex",

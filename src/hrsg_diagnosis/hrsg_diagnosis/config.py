@@ -162,6 +162,21 @@ class TrendParams:
 
 
 @dataclass(frozen=True)
+class X2Params:
+    """Tests on the attemperator-outlet (x2) transmitter, where the plant has one
+    (``Measurement.x2_c`` finite): the effective spray from the x2 line of eq. 2 and the x1
+    transmitter against the x1 predicted from the measured x2 (the x1 line of eq. 2)."""
+
+    x1_window_s: float = param("window of the mean of x1 minus the x1 predicted from the "
+                               "measured x2, s", 1.0, 1e4)
+    bias_tau_s: float = param("time constant of the learned bias of that residual (steady "
+                              "model error: the first full window's mean, then followed while "
+                              "the check agrees), s", 10.0, 1e7)
+    x1_tol_c: float = param("the x1 transmitter disagrees with x2 when that windowed residual "
+                            "minus its bias is farther than this from zero, degC", 0.01, 50.0)
+
+
+@dataclass(frozen=True)
 class DiagnosisConfig:
     """Everything of the ``hrsg_diagnosis`` section."""
 
@@ -177,6 +192,7 @@ class DiagnosisConfig:
     mismatch: MismatchParams = section()
     stiction: StictionParams = section()
     trend: TrendParams = section()
+    x2: X2Params = section()
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any],

@@ -7,8 +7,14 @@ transmitter looks frozen); the position test (valve position feedback against th
 where it is valid: :class:`hrsg_diagnosis.isolation.PositionTest`); isolation and level; the
 trend of phi and of the leak (trend points only from confident estimates, none while the class
 is model_mismatch) and the forecast, the earlier of the two times to threshold. Inputs: the
-measurement (x1, command, d1..d7, the valve position where valid) and the outlet setpoint; no
-observer, no truth.
+measurement (x1, command, d1..d7, the valve position where valid, x2 where measured) and the
+outlet setpoint; no observer, no truth.
+
+Where x2 is measured (``Measurement.x2_c`` finite) the effective spray comes from the x2 line
+(:class:`hrsg_diagnosis.residual.X2SprayInversion`, the x1 inversion's point while its window
+fills) and the x1 transmitter is checked against the x1 that x2 predicts
+(:class:`hrsg_diagnosis.residual.X1FromX2`): an x1 transmitter fault then enters neither the
+[phi, leak] estimate nor the response test. Without x2 neither runs.
 """
 from __future__ import annotations
 
@@ -20,7 +26,13 @@ from hrsg_diagnosis import wording
 from hrsg_diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from hrsg_diagnosis.estimate import ParamEstimate, TwoParamEstimator, shrunk
 from hrsg_diagnosis.isolation import MODEL_MISMATCH, Isolator, PositionTest, Verdict
-from hrsg_diagnosis.residual import FitResidual, SprayInversion, measurement_ok
+from hrsg_diagnosis.residual import (
+    FitResidual,
+    SprayInversion,
+    X1FromX2,
+    X2SprayInversion,
+    measurement_ok,
+)
 from hrsg_diagnosis.stiction import StictionEstimator, StictionFinding
 from hrsg_diagnosis.trend import Forecast, TrendTracker
 from hrsg_plant_sim.model import ModelConfig, ModelParams, load_model_config
@@ -37,6 +49,10 @@ class Diagnoser:
         e, t = cfg.estimate, cfg.trend
         self.inversion = SprayInversion(model, e.sg_window_s, e.sg_order)
         self.fit = FitResidual(cfg.sensor.window_s)
+        self.x2_inversion = X2SprayInversion(model, e.sg_window_s, e.sg_order)
+        x2 = cfg.x2
+        self.x1_from_x2 = X1FromX2(model, x2.x1_window_s, x2.bias_tau_s, x2.x1_tol_c,
+                                   cfg.isolation.clear_fraction)
         self.estimator = TwoParamEstimator(e, u_max_kg_s)
         self.isolator = Isolator(cfg, u_max_kg_s)
         m = cfg.mismatch
@@ -92,6 +108,8 @@ class Diagnoser:
             self.inversion.reset()
             self.stiction.reset()
             self.fit.reset()
+            self.x2_inversion.reset()
+            self.x1_from_x2.reset()
             self.isolator.sensor.reset_track()
             verdict = self.isolator.step(meas.t_s, 0.0, None, False, math.nan, ref, math.nan)
             return self._health(meas, verdict, self._est, math.nan)
@@ -104,6 +122,10 @@ class Diagnoser:
         frozen = self.isolator.sensor.push(meas.t_s, meas.dt_s, rms, meas.x1_c - ref,
                                            meas.u_cmd_kg_s)
         point = self.inversion.push(meas)
+        x2_point = self.x2_inversion.push(meas)
+        if x2_point is not None:
+            point = x2_point
+        x1_check = self.x1_from_x2.push(meas)
         if point is not None and not frozen:
             self.stiction.push_effective(point.t_s, point.u_kg_s, point.u_eff_kg_s)
         stiction = self.stiction.push(meas.t_s, meas.dt_s, meas.u_cmd_kg_s, pos)
@@ -115,7 +137,8 @@ class Diagnoser:
             self._est = self.estimator.current(False)
         est = self._est if point is not None or frozen else None
         verdict = self.isolator.step(meas.t_s, meas.dt_s, est, frozen, meas.x1_c, ref,
-                                     meas.u_cmd_kg_s, self.position.ok(), stiction.confidence)
+                                     meas.u_cmd_kg_s, self.position.ok(), stiction.confidence,
+                                     x1_check)
         if (est is not None and verdict.judged and not frozen
                 and verdict.fault_class != MODEL_MISMATCH):
             self.phi_trend.push(meas.t_s, meas.dt_s, est.phi, est.phi_confidence)

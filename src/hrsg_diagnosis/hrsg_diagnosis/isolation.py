@@ -5,6 +5,9 @@ Candidate class, first rule that holds (``conf`` = the parameter confidences of
 
     sensor_fault_x1        frozen transmitter: the x1 fit-residual RMS below frozen_ratio x the
                            learned healthy RMS (armed once that is >= min_noise_c)
+    sensor_fault_x1        where x2 is measured: the x1 transmitter disagrees with the x1 the
+                           measured x2 predicts (:class:`hrsg_diagnosis.residual.X1FromX2`;
+                           confidence min(1, |deviation| / (2 x1_tol_c)))
     stuck / sensor_fault_x1  the spray does not follow the command: over stuck_window_s the
                            command travelled >= stuck_travel_kg_s and the least-squares slope of
                            the effective spray on the command is <= stuck_slope_max. If the
@@ -38,7 +41,8 @@ Candidate class, first rule that holds (``conf`` = the parameter confidences of
 
 A published fault stays while its evidence cannot be re-judged (stuck or sensor_fault_x1:
 no command travel; passing_valve: neither parameter seen; loss_of_effectiveness: phi not
-seen). A candidate is published once it has held for ``confirm_s`` (stuck:
+seen; with x2 measured a published sensor_fault_x1 is re-judged on every sample the x2 check
+judges). A candidate is published once it has held for ``confirm_s`` (stuck:
 ``stuck_confirm_s``; else the previous class stays, with confidence 0.5). Before
 ``warmup_s`` of valid data, or with no estimate, the sample is not judged (class held,
 ``judged`` false). Levels: healthy OK; stiction WARN; loss_of_effectiveness WARN, ERROR at
@@ -58,6 +62,7 @@ import numpy as np
 from hrsg_core.health import Level
 from hrsg_diagnosis.config import DiagnosisConfig
 from hrsg_diagnosis.estimate import ParamEstimate
+from hrsg_diagnosis.residual import X1Check
 
 HEALTHY = "healthy"
 LOSS_OF_EFFECTIVENESS = "loss_of_effectiveness"
@@ -221,11 +226,13 @@ class Isolator:
 
     def candidate(self, est: ParamEstimate, frozen: bool,
                   position_ok: bool | None = None,
-                  stiction_confidence: float = 0.0) -> tuple[str, float]:
+                  stiction_confidence: float = 0.0,
+                  x1_check: X1Check | None = None) -> tuple[str, float]:
         """The rule-based candidate class and its confidence for this sample (``position_ok``:
         :meth:`PositionTest.ok`, None where there is no position feedback;
-        ``stiction_confidence``: :class:`hrsg_diagnosis.stiction.StictionFinding`'s)."""
-        cand, conf = self._valve_candidate(est, frozen)
+        ``stiction_confidence``: :class:`hrsg_diagnosis.stiction.StictionFinding`'s;
+        ``x1_check``: the x1 transmitter against the measured x2, None without x2)."""
+        cand, conf = self._valve_candidate(est, frozen, x1_check)
         if cand in ESTIMATE_CLASSES and (position_ok is True or (
                 position_ok is None and self.published == MODEL_MISMATCH)):
             cand = MODEL_MISMATCH           # (None: no position verdict now, the last stands)
@@ -240,11 +247,14 @@ class Isolator:
         """The published class is ``cls``, or model_mismatch standing for it (hysteresis)."""
         return self.published == cls or self.published == MODEL_MISMATCH
 
-    def _valve_candidate(self, est: ParamEstimate, frozen: bool) -> tuple[str, float]:
+    def _valve_candidate(self, est: ParamEstimate, frozen: bool,
+                         x1_check: X1Check | None = None) -> tuple[str, float]:
         iso, um = self.cfg.isolation, self.u_max_kg_s
         c_min = iso.min_confidence
         if frozen:
             return SENSOR_FAULT_X1, max(0.5, self.sensor.frozen_score)
+        if x1_check is not None and x1_check.disagrees:
+            return SENSOR_FAULT_X1, min(1.0, abs(x1_check.deviation_c) / (2.0 * x1_check.tol_c))
         phi_seen = est.phi_confidence >= c_min
         leak_seen = est.leak_confidence >= c_min
         travel, slope = self.sensor.response()
@@ -255,7 +265,7 @@ class Isolator:
                 return SENSOR_FAULT_X1, conf
             if self.sensor.outlet_off_now():
                 return STUCK, conf
-        if self._stale(est, judged_response):
+        if self._stale(est, judged_response, x1_check is not None):
             return self.published, 0.5
         keep = iso.clear_fraction
         if leak_seen and est.leak_kg_s >= iso.leak_warn_frac * um * (
@@ -273,11 +283,15 @@ class Isolator:
             return self.published, 0.5     # nothing seen well enough: no new evidence
         return HEALTHY, max(est.phi_confidence, est.leak_confidence)
 
-    def _stale(self, est: ParamEstimate, judged_response: bool) -> bool:
+    def _stale(self, est: ParamEstimate, judged_response: bool,
+               x1_judged: bool = False) -> bool:
         """True if the evidence for the published fault cannot be re-judged now (the response
-        test without command travel; the leak unseen; phi unseen): the class stays."""
+        test without command travel, for sensor_fault_x1 unless the x2 check judged
+        (``x1_judged``); the leak unseen; phi unseen): the class stays."""
         c_min = self.cfg.isolation.min_confidence
         pub = self.published
+        if pub == SENSOR_FAULT_X1 and x1_judged:
+            return False
         if pub in (STUCK, SENSOR_FAULT_X1):
             return not judged_response
         if pub == PASSING_VALVE:
@@ -290,7 +304,8 @@ class Isolator:
 
     def step(self, t_s: float, dt_s: float, est: ParamEstimate | None, frozen: bool,
              x1_c: float, x1_ref_c: float, u_kg_s: float,
-             position_ok: bool | None = None, stiction_confidence: float = 0.0) -> Verdict:
+             position_ok: bool | None = None, stiction_confidence: float = 0.0,
+             x1_check: X1Check | None = None) -> Verdict:
         """The published verdict of one sample (``est`` None: not judged)."""
         iso = self.cfg.isolation
         if est is None:
@@ -298,7 +313,7 @@ class Isolator:
         self._valid_s += dt_s
         if self._valid_s < iso.warmup_s and not frozen:
             return self._verdict(0.0, False, est, x1_c, x1_ref_c, u_kg_s)
-        cand, conf = self.candidate(est, frozen, position_ok, stiction_confidence)
+        cand, conf = self.candidate(est, frozen, position_ok, stiction_confidence, x1_check)
         if cand != self._candidate:
             self._candidate, self._since_s = cand, t_s
         hold_s = iso.stuck_confirm_s if cand == STUCK else iso.confirm_s

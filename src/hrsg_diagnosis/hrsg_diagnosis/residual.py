@@ -21,6 +21,20 @@ residual, :mod:`hrsg_pinn.estimator` ``default``):
 :class:`FitResidual` is the RMS residual of a degree-2 polynomial fit of x1 over a short
 window, scaled to an estimate of the transmitter noise std (zero for a frozen transmitter).
 A gap in time, a new sample period or a non-finite sample restarts both windows.
+
+Where the plant has an attemperator-outlet transmitter (``Measurement.x2_c`` finite):
+
+* :class:`X2SprayInversion`: the effective spray from the x2 line alone, x2 and dx2/dt from
+  the SG fit of the measured x2 (no x1, so an x1 transmitter fault does not enter it)::
+
+      u_eff_m = (x2dot_s - x2_rate(x2_s, 0, d)) / (x2_rate(x2_s, 1, d) - x2_rate(x2_s, 0, d))
+
+* :class:`X1FromX2`: x1 predicted from the measured x2 and d1, d3, d7 by the x1 line of eq. 2
+  (:func:`hrsg_plant_sim.model.x1_rate_c_s`, exact over each sample period with x2 the mean of
+  its two ends and d held, started at the steady x1 of the measured x2), and the x1
+  transmitter's windowed residual against it, less a learned bias (the steady error of the
+  model), checked against a tolerance.
+  Without x2 both return None and keep no state.
 """
 from __future__ import annotations
 
@@ -32,7 +46,13 @@ import numpy as np
 
 from hrsg_core.signals import Disturbances, Measurement
 from hrsg_pinn.savgol import savgol_coefficients
-from hrsg_plant_sim.model import ModelParams, x2_from_x1_rate, x2_rate_c_s
+from hrsg_plant_sim.model import (
+    ModelParams,
+    steady_x1_c,
+    x1_rate_c_s,
+    x2_from_x1_rate,
+    x2_rate_c_s,
+)
 
 
 @dataclass(frozen=True)
@@ -169,3 +189,152 @@ class FitResidual:
         r = self._residual_matrix(n) @ np.asarray(self._x1)
         rms = float(np.sqrt(np.mean(r * r) / (1.0 - 3.0 / n)))
         return rms, float(r[-1])
+
+
+def x2_ok(meas: Measurement) -> bool:
+    """True if the sample carries a measured attemperator-outlet temperature (finite x2_c)."""
+    return math.isfinite(float(meas.x2_c))
+
+
+class X2SprayInversion:
+    """Streaming effective spray from the measured x2 (module docstring); the same window,
+    order and evaluation sample as :class:`SprayInversion`."""
+
+    def __init__(self, model: ModelParams, window_s: float, order: int) -> None:
+        self.model = model
+        self.window_s = float(window_s)
+        self.order = int(order)
+        self._rows: deque[tuple[float, ...]] = deque()
+        self._last: Measurement | None = None
+        self._coef: dict[float, tuple[int, int, np.ndarray]] = {}
+
+    def reset(self) -> None:
+        """Forget the window."""
+        self._rows.clear()
+        self._last = None
+
+    def _plan(self, dt_s: float) -> tuple[int, int, np.ndarray]:
+        plan = self._coef.get(dt_s)
+        if plan is None:
+            n = window_samples(self.window_s, dt_s)
+            w = np.stack([savgol_coefficients(n, self.order, m, dt_s) for m in (0, 1)])
+            plan = (n, (n - 1) // 2, w)
+            self._coef[dt_s] = plan
+        return plan
+
+    def push(self, meas: Measurement) -> SprayPoint | None:
+        """Add valid sample ``meas``; the inverted point once the window of samples with a
+        finite x2 is full, else None (a sample without x2 restarts the window)."""
+        if not x2_ok(meas):
+            self.reset()
+            return None
+        if not _contiguous(self._last, meas):
+            self._rows.clear()
+        self._last = meas
+        n, delay, w = self._plan(meas.dt_s)
+        self._rows.append((meas.t_s, meas.x2_c, meas.u_cmd_kg_s, *meas.d.as_tuple()))
+        while len(self._rows) > n:
+            self._rows.popleft()
+        if len(self._rows) < n:
+            return None
+        raw = np.asarray(self._rows)
+        p = self.model
+        x2s, x2d = w @ raw[:, 1]
+        h = n - 1 - delay
+        dc = Disturbances(*raw[h, 3:10].tolist())
+        base = x2_rate_c_s(p, float(x2s), 0.0, dc)
+        gain = x2_rate_c_s(p, float(x2s), 1.0, dc) - base
+        u_eff = (float(x2d) - base) / gain if gain != 0.0 else math.nan
+        u_win = raw[1:, 2]
+        point = SprayPoint(float(raw[h, 0]), float(u_eff), 0.5 * float(raw[h, 2] + raw[h + 1, 2]),
+                           float(u_win.max() - u_win.min()))
+        return point if math.isfinite(point.u_eff_kg_s) else None
+
+
+#: Time constants of the x1 line the prediction from x2 runs before it is judged (its start
+#: error falls to exp(-3) = 5 %).
+SETTLE_TIME_CONSTANTS = 3.0
+
+
+@dataclass(frozen=True)
+class X1Check:
+    """The x1 transmitter against x2 at one sample: ``deviation_c`` = windowed mean of
+    x1_meas - x1 predicted from x2, less the learned bias (degC); ``disagrees`` its verdict
+    (:class:`X1FromX2`); ``tol_c`` the tolerance it was judged against."""
+
+    deviation_c: float
+    disagrees: bool
+    tol_c: float
+
+
+class X1FromX2:
+    """x1 predicted from the measured x2 and the x1 transmitter checked against it (module
+    docstring). The prediction starts at the steady x1 of the measured x2
+    (:func:`hrsg_plant_sim.model.steady_x1_c`; it never reads the x1 transmitter) and is judged
+    only after :data:`SETTLE_TIME_CONSTANTS` time constants of the x1 line (``1 / (K2 d7)``) and
+    a full window. ``disagrees`` once ``|deviation| > tol_c``; it agrees again below
+    ``clear_fraction tol_c``. The bias starts at the first full window's mean and follows it
+    with weight ``dt / bias_tau_s`` only while it agrees, so a transmitter that drifts faster
+    than ``tol_c / bias_tau_s`` is seen and one that is wrong from the first sample on is
+    learned as bias."""
+
+    def __init__(self, model: ModelParams, window_s: float, bias_tau_s: float, tol_c: float,
+                 clear_fraction: float) -> None:
+        self.model = model
+        self.window_s = float(window_s)
+        self.bias_tau_s = float(bias_tau_s)
+        self.tol_c = float(tol_c)
+        self.clear_fraction = float(clear_fraction)
+        self.bias_c: float | None = None
+        self._pred: float | None = None
+        self._last: Measurement | None = None
+        self._settle = 0
+        self._r: deque[float] = deque()
+        self._disagrees = False
+
+    def reset(self) -> None:
+        """Forget the prediction and the window (the bias and verdict stay: the next full
+        window re-judges)."""
+        self._pred = None
+        self._last = None
+        self._r.clear()
+
+    def push(self, meas: Measurement) -> X1Check | None:
+        """Add valid sample ``meas``; the check once the prediction has settled and the window
+        is full (None without x2, after a gap and while settling: the prediction restarts)."""
+        if not x2_ok(meas):
+            self.reset()
+            return None
+        last, self._last = self._last, meas
+        p = self.model
+        if self._pred is None or last is None or not _contiguous(last, meas):
+            self._pred = float(steady_x1_c(p, float(meas.x2_c), meas.d))
+            a = float(x1_rate_c_s(p, 0.0, meas.x2_c, meas.d)
+                      - x1_rate_c_s(p, 1.0, meas.x2_c, meas.d))
+            self._settle = (math.ceil(SETTLE_TIME_CONSTANTS / (a * meas.dt_s)) if a > 0.0
+                            else 0)
+            self._r.clear()
+            return None
+        d = last.d
+        x2m = 0.5 * (float(last.x2_c) + float(meas.x2_c))
+        x1_ss = float(steady_x1_c(p, x2m, d))
+        a = float(x1_rate_c_s(p, 0.0, x2m, d) - x1_rate_c_s(p, 1.0, x2m, d))   # K2 d7, 1/s
+        self._pred = x1_ss + (self._pred - x1_ss) * math.exp(-a * meas.dt_s)
+        if self._settle > 0:
+            self._settle -= 1
+            return None
+        self._r.append(float(meas.x1_c) - self._pred)
+        n = max(1, round(self.window_s / meas.dt_s))
+        while len(self._r) > n:
+            self._r.popleft()
+        if len(self._r) < n:
+            return None
+        mean = sum(self._r) / n
+        if self.bias_c is None:
+            self.bias_c = mean
+        dev = mean - self.bias_c
+        lim = self.tol_c * (self.clear_fraction if self._disagrees else 1.0)
+        self._disagrees = abs(dev) > lim
+        if not self._disagrees:
+            self.bias_c += min(1.0, meas.dt_s / self.bias_tau_s) * (mean - self.bias_c)
+        return X1Check(dev, self._disagrees, self.tol_c)
