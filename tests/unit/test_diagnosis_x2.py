@@ -134,7 +134,9 @@ def _published_after(r, t0_s: float) -> set[str]:
 def test_drifting_x1_with_x2_is_the_transmitter_without_x2_as_before():
     case = _case("drifting x1 (-1 degC / 10 min)")
     r = run_case(_with_x2(case))
-    assert r.timeline.records[-1].fault_class == SENSOR_FAULT_X1
+    last = r.timeline.records[-1]
+    assert last.fault_class == SENSOR_FAULT_X1 and last.level == 2
+    assert "attemperator-outlet transmitter (x2)" in last.message
     assert r.predicted() == SENSOR_FAULT_X1
     assert _published_after(r, 0.0) == {HEALTHY, SENSOR_FAULT_X1}   # never a valve class
     assert 300.0 <= r.detection_s <= 420.0                           # 0.5 degC at 1 degC/10 min

@@ -143,11 +143,14 @@ class Diagnoser:
                 and verdict.fault_class != MODEL_MISMATCH):
             self.phi_trend.push(meas.t_s, meas.dt_s, est.phi, est.phi_confidence)
             self.leak_trend.push(meas.t_s, meas.dt_s, est.leak_kg_s, est.leak_confidence)
-        return self._health(meas, verdict, est, r_last, ref, stiction)
+        return self._health(meas, verdict, est, r_last, ref, stiction,
+                            x1_check.deviation_c if x1_check is not None and x1_check.disagrees
+                            else math.nan)
 
     def _health(self, meas: Measurement, verdict: Verdict, est: ParamEstimate | None,
                 residual_c: float, ref: float = math.nan,
-                stiction: StictionFinding | None = None) -> ValveHealth:
+                stiction: StictionFinding | None = None,
+                x1_vs_x2_c: float = math.nan) -> ValveHealth:
         nan = math.nan
         fc = self.forecast()
         st = stiction if stiction is not None and stiction.seen else None
@@ -156,7 +159,8 @@ class Diagnoser:
             leak_kg_s=est.leak_kg_s if est else nan, x1_c=meas.x1_c, x1_ref_c=ref,
             cold_closed=verdict.cold_closed, hours_to_threshold=fc.hours_to_threshold,
             phi_threshold=self.cfg.trend.phi_threshold,
-            stiction_s_pct=st.s_pct if st else nan, stiction_j_pct=st.j_pct if st else nan)
+            stiction_s_pct=st.s_pct if st else nan, stiction_j_pct=st.j_pct if st else nan,
+            x1_vs_x2_c=x1_vs_x2_c)
         return ValveHealth(
             sample_index=int(meas.sample_index), t_s=float(meas.t_s),
             fault_class=verdict.fault_class, class_confidence=verdict.confidence,

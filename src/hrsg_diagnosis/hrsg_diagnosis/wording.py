@@ -27,13 +27,19 @@ def _hours(h: float) -> str:
 def verdict_message(fault_class: str, judged: bool, *, phi: float, leak_kg_s: float,
                     x1_c: float, x1_ref_c: float, cold_closed: bool,
                     hours_to_threshold: float = math.nan, phi_threshold: float = math.inf,
-                    stiction_s_pct: float = math.nan, stiction_j_pct: float = math.nan) -> str:
+                    stiction_s_pct: float = math.nan, stiction_j_pct: float = math.nan,
+                    x1_vs_x2_c: float = math.nan) -> str:
     """One line for a verdict (class, key estimate, forecast where there is one); a stiction
-    estimate beside another valve class is appended to its line."""
+    estimate beside another valve class is appended to its line. ``x1_vs_x2_c``: where x2 is
+    measured, the x1 transmitter's deviation from the x1 that x2 predicts, degC."""
     if not judged:
         return "not judged: not enough valid data (start-up, gap or bad input)"
     if fault_class == "stiction":
         return "valve " + stiction_text(stiction_s_pct, stiction_j_pct)
+    if fault_class == "sensor_fault_x1" and math.isfinite(x1_vs_x2_c):
+        return (f"outlet temperature transmitter (x1) reads {x1_vs_x2_c:+.1f} degC off the outlet "
+                "temperature the attemperator-outlet transmitter (x2) gives: check the x1 "
+                "transmitter")
     line = _class_line(fault_class, phi=phi, leak_kg_s=leak_kg_s, x1_c=x1_c, x1_ref_c=x1_ref_c,
                        cold_closed=cold_closed, hours_to_threshold=hours_to_threshold,
                        phi_threshold=phi_threshold)
