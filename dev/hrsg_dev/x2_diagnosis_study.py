@@ -1,8 +1,8 @@
-"""What the attemperator-outlet (x2) transmitter buys the valve / sensor diagnosis:
-docs/results/x2_diagnosis.md.
+"""What the attemperator-outlet (x2) transmitter buys the valve / sensor diagnosis: the table
+of docs/results/x2_diagnosis.md.
 
-``python -m hrsg_dev.x2_diagnosis_study [--out docs/results/x2_diagnosis.md] [--cases TEXT]
-[--long]`` runs each case of :data:`CASES` twice through
+``python -m hrsg_dev.x2_diagnosis_study [--out FILE] [--cases TEXT] [--long]`` (the markdown
+table to FILE, else to stdout) runs each case of :data:`CASES` twice through
 :func:`hrsg_dev.diagnosis_study.run_case` (in-process closed loop, SMC + PINN default, the
 diagnosis fed every sample, its leak to the observer, a diagnosed transmitter fault to the
 controller's safety layer, as ``hrsg sim --diagnosis``): once as shipped (no x2 transmitter,
@@ -69,7 +69,7 @@ def row(label: str, r: CaseResult) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; exit 0, or 2 for a bad argument."""
     ap = argparse.ArgumentParser(prog="x2_diagnosis_study", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="docs/results/x2_diagnosis.md")
+    ap.add_argument("--out", default=None, help="write the table here (default: stdout)")
     ap.add_argument("--cases", default="", help="only the cases whose name contains this")
     ap.add_argument("--long", action="store_true", help="add the 24 h healthy run")
     args = ap.parse_args(argv)
@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
         "onset | true class first published, s after onset | first wrong class, s after "
         "onset | max abs(x1 - x1_ref) true x1 after warm-up, degC | wall, s |",
         "|---|---|---|---|---|---|---|---|---|", *rows]) + "\n"
+    if args.out is None:
+        print(text, end="")
+        return 0
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
