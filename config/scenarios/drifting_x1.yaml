@@ -1,8 +1,7 @@
 # SYNTHETIC scenario (not plant data), for the valve diagnosis (issue #13): healthy valve with
 # load moves; from 900 s the outlet-temperature transmitter DRIFTS, reading low by 1 degC per
-# 10 minutes (noise unchanged). The scenario schema has no sensor faults: the drift is applied
-# to the published measurement by hrsg_dev.diagnosis_study (its CASES table,
-# "drifting_x1": -1/600 degC/s from t = 900 s). Fuel +5 % at 1500 s.
+# 10 minutes (noise unchanged; sensor.x1_drift_c_per_s from sensor.x1_drift_from_s). Fuel +5 %
+# at 1500 s.
 name: drifting_x1
 duration_s: 3000
 dt_s: 1.0
@@ -19,4 +18,5 @@ fault:
   phi: [[0, 0.0]]
   leak: [[0, 0.0]]
 noise: {x1_c: 0.1}
+sensor: {x1_drift_c_per_s: -0.0016666666666666668, x1_drift_from_s: 900.0}   # -1 degC / 600 s
 plant_mismatch: {K1: 1.0, K2: 1.0, K3: 1.0}

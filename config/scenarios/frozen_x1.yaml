@@ -1,8 +1,6 @@
 # SYNTHETIC scenario (not plant data), for the valve diagnosis (issue #13): healthy valve with
-# load moves; the outlet-temperature transmitter FREEZES at 900 s (holds its last reading). The
-# scenario schema has no sensor faults: the freeze is applied to the published measurement by
-# hrsg_dev.diagnosis_study (its CASES table, "frozen_x1": freeze from t = 900 s),
-# as the plant node's test hook freeze_x1_from does in the graph. Fuel +5 % at 1000 s.
+# load moves; the outlet-temperature transmitter FREEZES at 900 s (sensor.x1_frozen_from_s: it
+# holds the reading of that sample). Fuel +5 % at 1000 s.
 name: frozen_x1
 duration_s: 1800
 dt_s: 1.0
@@ -19,4 +17,5 @@ fault:
   phi: [[0, 0.0]]
   leak: [[0, 0.0]]
 noise: {x1_c: 0.1}
+sensor: {x1_frozen_from_s: 900.0}
 plant_mismatch: {K1: 1.0, K2: 1.0, K3: 1.0}

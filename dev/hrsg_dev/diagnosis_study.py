@@ -20,7 +20,6 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -35,14 +34,13 @@ from hrsg_diagnosis.timeline import Timeline
 
 @dataclass(frozen=True)
 class Case:
-    """A scenario, the class it should be diagnosed as, the fault onset (s), and an optional
-    transmitter fault: ``("freeze", t0_s)`` or ``("drift", t0_s, rate_c_s)``."""
+    """A scenario, the class it should be diagnosed as and the fault onset (s); a transmitter
+    fault is the scenario's own (``sensor.x1_drift_c_per_s``, ``sensor.x1_frozen_from_s``)."""
 
     name: str
     scenario: str
     true_class: str
     onset_s: float
-    sensor: tuple[Any, ...] | None = None
     long: bool = False
     #: True (S, J) of the scenario's valve, % of range (None: no stiction).
     stiction: tuple[float, float] | None = None
@@ -63,9 +61,8 @@ CASES: tuple[Case, ...] = (
     Case("passing valve 15 %, low load", "passing_valve_15pct_lowload", "passing_valve", 1200.0),
     Case("leak 15 % at shutdown", "leak_15_shutdown", "passing_valve", 600.0),
     Case("stuck at 15 %", "stuck_valve", "stuck", 900.0),
-    Case("frozen x1", "frozen_x1", "sensor_fault_x1", 900.0, ("freeze", 900.0)),
-    Case("drifting x1 (-1 degC / 10 min)", "drifting_x1", "sensor_fault_x1", 900.0,
-         ("drift", 900.0, -1.0 / 600.0)),
+    Case("frozen x1", "frozen_x1", "sensor_fault_x1", 900.0),
+    Case("drifting x1 (-1 degC / 10 min)", "drifting_x1", "sensor_fault_x1", 900.0),
     Case("slow degradation, 4 days at 10 s", "slow_degradation_days", "loss_of_effectiveness",
          43200.0, long=True),
     Case("noisy: healthy, x1 noise 0.5 degC", "healthy", HEALTHY, math.nan,
@@ -85,28 +82,9 @@ CASES: tuple[Case, ...] = (
 )
 #: The fault matrix's frozen-x1 case (docs/reliability.md): short_test, frozen from sample 150.
 FAULT_MATRIX_FROZEN = Case("fault matrix: x1 frozen from sample 150", "short_test",
-                           "sensor_fault_x1", 150.0, ("freeze", 150.0))
+                           "sensor_fault_x1", 150.0, overrides=("sensor.x1_frozen_from_s=150",))
 #: Slow-degradation truth: phi 0 at 12 h -> 0.6 at 96 h; threshold 0.5 at 82 h.
 SLOW_ONSET_H, SLOW_THRESHOLD_H = 12.0, 82.0
-
-
-def sensor_fault(spec: tuple[Any, ...] | None) -> Callable[[Measurement], Measurement]:
-    """The transmitter fault applied to each measurement (identity for None)."""
-    if spec is None:
-        return lambda m: m
-    held: list[float] = []
-    if spec[0] == "freeze":
-        t0 = float(spec[1])
-
-        def freeze(m: Measurement) -> Measurement:
-            if m.t_s < t0:
-                return m
-            if not held:
-                held.append(m.x1_c)
-            return replace(m, x1_c=held[0])
-        return freeze
-    t0, rate = float(spec[1]), float(spec[2])
-    return lambda m: m if m.t_s < t0 else replace(m, x1_c=m.x1_c + rate * (m.t_s - t0))
 
 
 @dataclass
@@ -197,7 +175,6 @@ def run_case(case: Case, *, feed_leak: bool = True, act: bool = True) -> CaseRes
     diag = make_diagnoser()
     timeline = Timeline()
     loop = ClosedLoop(scenario, "smc")
-    fault = sensor_fault(case.sensor)
     measure = loop.plant.measure
     leaks: list[float] = []
     phis: list[float] = []
@@ -208,7 +185,7 @@ def run_case(case: Case, *, feed_leak: bool = True, act: bool = True) -> CaseRes
         meas, truth = measure()
         if case.no_position:
             meas = replace(meas, valve_pos_valid=False)
-        return fault(meas), truth
+        return meas, truth
 
     def on_sample(meas: Measurement, x1_ref: float) -> ValveHealth:
         h = diag.step(meas, x1_ref)

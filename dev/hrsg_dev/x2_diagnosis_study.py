@@ -7,7 +7,8 @@ table to FILE, else to stdout) runs each case of :data:`CASES` twice through
 diagnosis fed every sample, its leak to the observer, a diagnosed transmitter fault to the
 controller's safety layer, as ``hrsg sim --diagnosis``): once as shipped (no x2 transmitter,
 ``Measurement.x2_c`` NaN) and once with ``sensor.x2_measured=true``. Transmitter faults
-(frozen, drifting x1) are applied to the measured x1 only, as in the diagnosis study.
+(frozen, drifting x1) are the scenarios' own (``sensor.x1_frozen_from_s``,
+``sensor.x1_drift_c_per_s``).
 Per run: the class published at the end, the class published longest after the onset, the
 first publication of the true class after the onset and the first wrong class (neither the
 true class nor healthy) after the onset, and the largest |x1 - x1_ref| of the true x1 after

@@ -58,14 +58,16 @@ def test_stuck_valve_is_stuck():
 
 
 def test_frozen_x1_within_30_s_long_before_the_120_sample_rule():
-    r = run_case(Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0, ("freeze", 150.0)))
+    r = run_case(Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0,
+                      overrides=("sensor.x1_frozen_from_s=150",)))
     assert r.detection_s <= 30.0
 
 
 def test_a_diagnosed_frozen_x1_puts_the_controller_in_its_safe_action_at_once():
     """sensor_fault_action: the safety layer distrusts x1 from the sample after the verdict
     (mode ``hold:measurement-x1-diagnosed``), long before the validator's 120-sample rule."""
-    case = Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0, ("freeze", 150.0))
+    case = Case("frozen", "short_test", SENSOR_FAULT_X1, 150.0,
+                overrides=("sensor.x1_frozen_from_s=150",))
     acted, alone = run_case(case), run_case(case, act=False)
     first = acted.first_mode_time("hold:measurement-x1-diagnosed")
     assert first is not None and 150.0 < first <= 150.0 + acted.detection_s + 1.0

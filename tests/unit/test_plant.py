@@ -479,3 +479,34 @@ def test_an_x2_transmitter_leaves_every_other_signal_as_it_was(tmp_path):
             plant.apply(plant.initial_state().u_cmd_kg_s)
         runs.append(np.array(rows))
     assert runs[0].tobytes() == runs[1].tobytes()
+
+
+# --- a failing x1 transmitter -------------------------------------------------------------------
+
+def _x1_readings(s):
+    plant = Plant(s, CFG)
+    out = []
+    for _ in range(s.n_samples):
+        m, tr = plant.measure()
+        out.append((m.t_s, m.x1_c))
+        plant.apply(plant.initial_state().u_cmd_kg_s + (0.5 if m.t_s > 100 else 0.0))
+    return np.array(out)
+
+
+def test_a_drifting_x1_transmitter_adds_its_rate_from_its_start(tmp_path):
+    ok = _x1_readings(scenario(tmp_path, duration_s=300))
+    bad = _x1_readings(scenario(tmp_path, duration_s=300,
+                                sensor={"x1_drift_c_per_s": -0.01, "x1_drift_from_s": 120.0}))
+    t = ok[:, 0]
+    assert bad[t < 120, 1].tobytes() == ok[t < 120, 1].tobytes()
+    late = t >= 120
+    assert bad[late, 1].tolist() == (ok[late, 1] - 0.01 * (t[late] - 120.0)).tolist()
+
+
+def test_a_frozen_x1_transmitter_holds_the_reading_of_its_first_frozen_sample(tmp_path):
+    ok = _x1_readings(scenario(tmp_path, duration_s=300))
+    bad = _x1_readings(scenario(tmp_path, duration_s=300, sensor={"x1_frozen_from_s": 150.0}))
+    t = ok[:, 0]
+    assert bad[t < 150, 1].tobytes() == ok[t < 150, 1].tobytes()
+    assert (bad[t >= 150, 1] == ok[t == 150, 1][0]).all()
+    assert np.ptp(ok[t >= 150, 1]) > 1.0                 # the true reading moved meanwhile

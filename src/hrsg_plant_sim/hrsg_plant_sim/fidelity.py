@@ -23,6 +23,9 @@ ACTUATOR_RANGES: dict[str, tuple[float, float]] = {
     "lag_s": (0.0, 120.0), "resolution_pct": (0.0, 10.0)}
 SENSOR_RANGES: dict[str, tuple[float, float]] = {"x1_lag_s": (0.0, 600.0),
                                                  "x1_resolution_c": (0.0, 10.0),
+                                                 "x1_drift_c_per_s": (-1.0, 1.0),
+                                                 "x1_drift_from_s": (0.0, 1e7),
+                                                 "x1_frozen_from_s": (0.0, 1e7),
                                                  "x2_lag_s": (0.0, 600.0),
                                                  "x2_resolution_c": (0.0, 10.0)}
 #: The ``sensor`` key that gives the plant an attemperator-outlet (x2) transmitter (a boolean).
@@ -65,6 +68,9 @@ def read_fidelity(raw: Mapping[str, Any], file: Path) -> tuple[ActuatorSpec, Sen
                               f"must be true or false, got {measured!r}")
         values = {k: check_number(v, file, f"sensor.{k}", *SENSOR_RANGES[k])
                   for k, v in sec.items()}
+        if "x1_drift_from_s" in values and "x1_drift_c_per_s" not in values:
+            raise ConfigError(file, "sensor.x1_drift_from_s",
+                              "only with sensor.x1_drift_c_per_s (the drift's rate, degC/s)")
         for k in ("x2_lag_s", "x2_resolution_c"):
             if k in values and not measured:
                 raise ConfigError(file, f"sensor.{k}", f"only with sensor.{SENSOR_X2_MEASURED}: "

@@ -164,11 +164,17 @@ class ActuatorSpec:
 @dataclass(frozen=True)
 class SensorSpec:
     """Scenario ``sensor`` section: the x1 thermowell's lag, s, and quantisation, degC (0:
-    ideal); whether the plant has an attemperator-outlet (x2) transmitter, and its lag and
+    ideal); a fault of the x1 transmitter (a drift or a frozen reading, applied after its
+    noise); whether the plant has an attemperator-outlet (x2) transmitter, and its lag and
     quantisation (a plant without one gives x2 = NaN)."""
 
     x1_lag_s: float = 0.0
     x1_resolution_c: float = 0.0
+    #: a failing x1 transmitter: its reading drifts by this rate from ``x1_drift_from_s``
+    #: (degC/s), or holds from ``x1_frozen_from_s`` (None: never)
+    x1_drift_c_per_s: float = 0.0
+    x1_drift_from_s: float = 0.0
+    x1_frozen_from_s: float | None = None
     x2_measured: bool = False
     x2_lag_s: float = 0.0
     x2_resolution_c: float = 0.0
