@@ -88,15 +88,25 @@ def _inside_episode(e: dict) -> bool:
 @pytest.mark.slow
 def test_commissioning_export_mismatch_without_plant_healthy_with_identified_plant(
         tmp_path: Path) -> None:
-    """Without --plant: WARN model_mismatch, never a valve class outside the real episode;
-    with the plant ``hrsg identify`` finds in the same export: healthy outside it; both find
-    the episode as loss_of_effectiveness."""
+    """With x1 the only temperature (the export's map without its x2 tag TI-403) and no
+    --plant: WARN model_mismatch, never a valve class outside the real episode; with the plant
+    ``hrsg identify`` finds in the same export: healthy outside it. With the x2 tag mapped and
+    no --plant the valve evidence comes from the x2 line, which the heat-model error does not
+    reach: healthy outside the episode as well. Every run finds the episode as
+    loss_of_effectiveness."""
+    import yaml
+
     r = _cli("identify", str(EXPORT), "--tags", str(TAGS), "--out", str(tmp_path / "id"))
     assert r.returncode == 0, r.stderr
     plant = tmp_path / "id" / "plant.yaml"
+    doc = yaml.safe_load(TAGS.read_text())
+    assert doc["tags"].pop("TI-403")["signal"] == "x2_c"
+    x1_only = tmp_path / "tags_x1_only.yaml"
+    x1_only.write_text(yaml.safe_dump(doc))
     runs = {}
-    for name, extra in (("base", []), ("identified", ["--plant", str(plant)])):
-        r = _cli("diagnose", f"csv:{EXPORT}", "--tags", str(TAGS), "--out",
+    for name, tags, extra in (("base", x1_only, []), ("identified", TAGS, ["--plant", str(plant)]),
+                              ("x2", TAGS, [])):
+        r = _cli("diagnose", f"csv:{EXPORT}", "--tags", str(tags), "--out",
                  str(tmp_path / name), *extra)
         assert r.returncode == 0, r.stderr
         runs[name] = (_episodes(tmp_path / name), r.stdout)
@@ -106,11 +116,12 @@ def test_commissioning_export_mismatch_without_plant_healthy_with_identified_pla
     assert mism and all(e["level"] == "WARN" for e in mism)
     assert sum(e["t_end_s"] - e["t_start_s"] for e in mism) > 0.8 * 10800 * 0.8
     assert base_out.startswith("model_mismatch") and "model mismatch, not a valve fault" in base_out
-    ident, ident_out = runs["identified"]
-    assert all(e["class"] == "loss_of_effectiveness" and _inside_episode(e)
-               for e in ident if e["class"] != "healthy"), ident
-    assert ident_out.startswith("healthy")
-    for eps in (base, ident):
+    for name in ("identified", "x2"):
+        eps, out = runs[name]
+        assert all(e["class"] == "loss_of_effectiveness" and _inside_episode(e)
+                   for e in eps if e["class"] != "healthy"), (name, eps)
+        assert out.startswith("healthy"), (name, out[:300])
+    for eps, _ in runs.values():
         found = [e for e in eps if e["class"] == "loss_of_effectiveness"]
         assert found and found[0]["t_start_s"] < EPISODE_S[0] + 150.0
         assert found[0]["t_start_s"] > EPISODE_S[0]
