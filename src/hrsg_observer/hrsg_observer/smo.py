@@ -122,7 +122,8 @@ def _finite_disturbances(d: Disturbances) -> bool:
 
 
 class SlidingModeObserver:
-    """Paper eq. 3 with e1 in both injections; see the module docstring for the discretisation."""
+    """Paper eq. 3 with e1 in both injections (e2 on the x2 line where x2 is measured); see the
+    module docstring for the discretisation."""
 
     def __init__(self, cfg: SmoConfig, model: ModelParams, x1_0_c: float, x2_0_c: float) -> None:
         self.cfg = cfg
