@@ -84,8 +84,12 @@ def measurement_ok(meas: Measurement) -> bool:
     return all(math.isfinite(float(v)) for v in vals) and meas.dt_s > 0.0
 
 
-class SprayInversion:
-    """Streaming effective-spray inversion (module docstring)."""
+class _SprayWindow:
+    """The Savitzky-Golay window of contiguous samples ``(t, y, u, d1..d7)`` and its weights
+    (value and the first ``derivatives`` derivatives at the window's centre) per sample period;
+    :meth:`_point` turns a fitted x2 and dx2/dt into the effective spray of the x2 line."""
+
+    derivatives = 2
 
     def __init__(self, model: ModelParams, window_s: float, order: int) -> None:
         self.model = model
@@ -101,38 +105,34 @@ class SprayInversion:
         self._last = None
 
     def _plan(self, dt_s: float) -> tuple[int, int, np.ndarray]:
-        """(window samples, delay, SG weights for x1, x1', x1'' stacked) at ``dt_s``."""
+        """(window samples, delay, SG weights stacked) at ``dt_s``."""
         plan = self._coef.get(dt_s)
         if plan is None:
             n = window_samples(self.window_s, dt_s)
-            delay = (n - 1) // 2
-            w = np.stack([savgol_coefficients(n, self.order, m, dt_s) for m in (0, 1, 2)])
-            plan = (n, delay, w)
+            w = np.stack([savgol_coefficients(n, self.order, m, dt_s)
+                          for m in range(self.derivatives + 1)])
+            plan = (n, (n - 1) // 2, w)
             self._coef[dt_s] = plan
         return plan
 
-    def push(self, meas: Measurement) -> SprayPoint | None:
-        """Add sample ``meas`` (valid: :func:`measurement_ok`); the inverted point once the
-        window is full and the result is finite, else None."""
+    def _window(self, meas: Measurement, y: float) -> tuple[np.ndarray, int, np.ndarray] | None:
+        """Add ``meas`` with the fitted signal ``y``; (rows, delay, weights) once full."""
         if not _contiguous(self._last, meas):
             self._rows.clear()
         self._last = meas
         n, delay, w = self._plan(meas.dt_s)
-        self._rows.append((meas.t_s, meas.x1_c, meas.u_cmd_kg_s, *meas.d.as_tuple()))
+        self._rows.append((meas.t_s, y, meas.u_cmd_kg_s, *meas.d.as_tuple()))
         while len(self._rows) > n:
             self._rows.popleft()
         if len(self._rows) < n:
             return None
-        raw = np.asarray(self._rows)
+        return np.asarray(self._rows), delay, w
+
+    def _point(self, raw: np.ndarray, h: int, dc: Disturbances, x2m: float,
+               x2dot: float) -> SprayPoint | None:
+        """The effective spray that gives dx2/dt = ``x2dot`` at ``x2m`` (x2 line of eq. 2) at
+        row ``h``, with the window's command span; None if not finite."""
         p = self.model
-        x1s, x1d, x1dd = w @ raw[:, 1]
-        q = raw[:, 5] - p.K1 * raw[:, 3]                   # d3 - K1 d1
-        qs, qd = w[:2] @ q
-        d7s, d7d = w[:2] @ raw[:, 9]
-        h = n - 1 - delay
-        dc = Disturbances(*raw[h, 3:10].tolist())
-        x2m = float(x2_from_x1_rate(p, float(x1s), float(x1d), dc))
-        x2dot = float(x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2)
         base = x2_rate_c_s(p, x2m, 0.0, dc)
         gain = x2_rate_c_s(p, x2m, 1.0, dc) - base
         u_eff = (x2dot - base) / gain if gain != 0.0 else math.nan
@@ -140,6 +140,28 @@ class SprayInversion:
         point = SprayPoint(float(raw[h, 0]), float(u_eff), 0.5 * float(raw[h, 2] + raw[h + 1, 2]),
                            float(u_win.max() - u_win.min()))
         return point if math.isfinite(point.u_eff_kg_s) else None
+
+
+class SprayInversion(_SprayWindow):
+    """Streaming effective-spray inversion (module docstring)."""
+
+    def push(self, meas: Measurement) -> SprayPoint | None:
+        """Add sample ``meas`` (valid: :func:`measurement_ok`); the inverted point once the
+        window is full and the result is finite, else None."""
+        window = self._window(meas, meas.x1_c)
+        if window is None:
+            return None
+        raw, delay, w = window
+        p = self.model
+        x1s, x1d, x1dd = w @ raw[:, 1]
+        q = raw[:, 5] - p.K1 * raw[:, 3]                   # d3 - K1 d1
+        qs, qd = w[:2] @ q
+        d7s, d7d = w[:2] @ raw[:, 9]
+        h = len(raw) - 1 - delay
+        dc = Disturbances(*raw[h, 3:10].tolist())
+        x2m = float(x2_from_x1_rate(p, float(x1s), float(x1d), dc))
+        x2dot = float(x1d + (x1dd / p.K2 + qd) / d7s - (x1d / p.K2 + qs) * d7d / d7s ** 2)
+        return self._point(raw, h, dc, x2m, x2dot)
 
 
 #: Fewest samples of the fit-residual window (12 degrees of freedom): white noise then falls
@@ -196,31 +218,11 @@ def x2_ok(meas: Measurement) -> bool:
     return math.isfinite(float(meas.x2_c))
 
 
-class X2SprayInversion:
+class X2SprayInversion(_SprayWindow):
     """Streaming effective spray from the measured x2 (module docstring); the same window,
     order and evaluation sample as :class:`SprayInversion`."""
 
-    def __init__(self, model: ModelParams, window_s: float, order: int) -> None:
-        self.model = model
-        self.window_s = float(window_s)
-        self.order = int(order)
-        self._rows: deque[tuple[float, ...]] = deque()
-        self._last: Measurement | None = None
-        self._coef: dict[float, tuple[int, int, np.ndarray]] = {}
-
-    def reset(self) -> None:
-        """Forget the window."""
-        self._rows.clear()
-        self._last = None
-
-    def _plan(self, dt_s: float) -> tuple[int, int, np.ndarray]:
-        plan = self._coef.get(dt_s)
-        if plan is None:
-            n = window_samples(self.window_s, dt_s)
-            w = np.stack([savgol_coefficients(n, self.order, m, dt_s) for m in (0, 1)])
-            plan = (n, (n - 1) // 2, w)
-            self._coef[dt_s] = plan
-        return plan
+    derivatives = 1
 
     def push(self, meas: Measurement) -> SprayPoint | None:
         """Add valid sample ``meas``; the inverted point once the window of samples with a
@@ -228,27 +230,14 @@ class X2SprayInversion:
         if not x2_ok(meas):
             self.reset()
             return None
-        if not _contiguous(self._last, meas):
-            self._rows.clear()
-        self._last = meas
-        n, delay, w = self._plan(meas.dt_s)
-        self._rows.append((meas.t_s, meas.x2_c, meas.u_cmd_kg_s, *meas.d.as_tuple()))
-        while len(self._rows) > n:
-            self._rows.popleft()
-        if len(self._rows) < n:
+        window = self._window(meas, meas.x2_c)
+        if window is None:
             return None
-        raw = np.asarray(self._rows)
-        p = self.model
+        raw, delay, w = window
         x2s, x2d = w @ raw[:, 1]
-        h = n - 1 - delay
+        h = len(raw) - 1 - delay
         dc = Disturbances(*raw[h, 3:10].tolist())
-        base = x2_rate_c_s(p, float(x2s), 0.0, dc)
-        gain = x2_rate_c_s(p, float(x2s), 1.0, dc) - base
-        u_eff = (float(x2d) - base) / gain if gain != 0.0 else math.nan
-        u_win = raw[1:, 2]
-        point = SprayPoint(float(raw[h, 0]), float(u_eff), 0.5 * float(raw[h, 2] + raw[h + 1, 2]),
-                           float(u_win.max() - u_win.min()))
-        return point if math.isfinite(point.u_eff_kg_s) else None
+        return self._point(raw, h, dc, float(x2s), float(x2d))
 
 
 #: Time constants of the x1 line the prediction from x2 runs before it is judged (its start
