@@ -185,6 +185,27 @@ class SensorSpec:
         return self.x1_lag_s == 0.0 and self.x1_resolution_c == 0.0
 
 
+class TransmitterFault:
+    """A failing x1 transmitter (:class:`SensorSpec`): its output drifts by
+    ``x1_drift_c_per_s`` from ``x1_drift_from_s``, or holds the reading of the first sample at
+    or after ``x1_frozen_from_s``; a healthy one passes the reading on."""
+
+    def __init__(self, spec: SensorSpec) -> None:
+        self.spec = spec
+        self.held_c: float | None = None
+
+    def output_c(self, t_s: float, reading_c: float) -> float:
+        """The output at ``t_s`` for ``reading_c`` (element plus noise), degC."""
+        sn = self.spec
+        if sn.x1_frozen_from_s is not None and t_s >= sn.x1_frozen_from_s:
+            if self.held_c is None:
+                self.held_c = reading_c
+            return self.held_c
+        if sn.x1_drift_c_per_s and t_s >= sn.x1_drift_from_s:
+            return reading_c + sn.x1_drift_c_per_s * (t_s - sn.x1_drift_from_s)
+        return reading_c
+
+
 class ValveMechanics:
     """The valve elements of ``spec`` in series (module docstring), in kg/s at both ends.
 

@@ -56,7 +56,7 @@ import numpy as np
 
 from hrsg_core.config import ConfigError
 from hrsg_core.signals import SOURCE_SIMULATOR, Disturbances, Measurement, Truth
-from hrsg_plant_sim.instruments import Thermowell, ValveMechanics
+from hrsg_plant_sim.instruments import Thermowell, TransmitterFault, ValveMechanics
 from hrsg_plant_sim.lumped import LumpedSuperheater
 from hrsg_plant_sim.model import (
     ModelConfig,
@@ -380,7 +380,7 @@ class Plant:
         sn = sc.sensor
         self._thermowell = (None if sn.ideal else
                             Thermowell(sn.x1_lag_s, sn.x1_resolution_c, self.dt_s, self._x1))
-        self._x1_frozen: float | None = None     # the held reading of a frozen transmitter
+        self._x1_transmitter = TransmitterFault(sn)
         self._x2_element = (Thermowell(sn.x2_lag_s, sn.x2_resolution_c, self.dt_s, self._x2)
                             if sn.x2_measured else None)
 
@@ -504,7 +504,7 @@ class Plant:
         x1_sensed = self._x1 if self._thermowell is None else self._thermowell.reading_c
         x2_meas = (math.nan if self._x2_element is None
                    else self._x2_element.reading_c + w.x2_noise[i])
-        x1_read = self._x1_transmitter(t, x1_sensed + w.noise[i])
+        x1_read = self._x1_transmitter.output_c(t, x1_sensed + w.noise[i])
         meas = Measurement(sample_index=k, t_s=t, dt_s=self.dt_s, x1_c=x1_read,
                            d=Disturbances(w.d1[i], w.d2[i], w.d3[i], w.d4[i], w.d5[i], w.d6[i],
                                           w.d7[i]),
@@ -514,18 +514,6 @@ class Plant:
         truth = Truth(sample_index=k, t_s=t, x1_c=self._x1, x2_c=self._x2, phi=w.phi[i],
                       leak_frac=w.leak[i], u_eff_kg_s=self._u_eff, x1_ref_c=w.setpoint[i])
         return meas, truth
-
-    def _x1_transmitter(self, t_s: float, reading_c: float) -> float:
-        """The x1 transmitter's output for ``reading_c`` (element + noise) at ``t_s``: the
-        scenario's drift added, or the reading of the first frozen sample held."""
-        sn = self.scenario.sensor
-        if sn.x1_frozen_from_s is not None and t_s >= sn.x1_frozen_from_s:
-            if self._x1_frozen is None:
-                self._x1_frozen = reading_c
-            return self._x1_frozen
-        if sn.x1_drift_c_per_s and t_s >= sn.x1_drift_from_s:
-            return reading_c + sn.x1_drift_c_per_s * (t_s - sn.x1_drift_from_s)
-        return reading_c
 
     def apply(self, u_cmd_kg_s: float) -> None:
         """Valve (clamp, rate limit, fault, leak), then eq. 2 by RK4 from t_k to t_k+1; k += 1."""
