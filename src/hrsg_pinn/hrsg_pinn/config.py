@@ -162,10 +162,12 @@ class PinnConfig:
             raise ConfigError(file, f"{NODE_NAME}.default.sg_window_s",
                               f"{dp.sg_window_s} s gives {n_min} samples at dt_s = {dt_max} s: "
                               f"must give more than default.sg_order + 1 = {dp.sg_order + 1}")
-        if dp.sg_delay_s > dp.sg_window_s / 2.0:
-            raise ConfigError(file, f"{NODE_NAME}.default.sg_delay_s",
-                              f"{dp.sg_delay_s} s must be at most default.sg_window_s / 2 = "
-                              f"{dp.sg_window_s / 2.0} s (the centre)")
+        for delay, window in (("sg_delay_s", "sg_window_s"), ("x2_sg_delay_s", "x2_sg_window_s")):
+            d_s, w_s = getattr(dp, delay), getattr(dp, window)
+            if d_s > w_s / 2.0:
+                raise ConfigError(file, f"{NODE_NAME}.default.{delay}",
+                                  f"{d_s} s must be at most default.{window} / 2 = "
+                                  f"{w_s / 2.0} s (the centre)")
         if dp.x2_sg_window_s > dp.sg_window_s:
             raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_window_s",
                               f"{dp.x2_sg_window_s} s must be at most default.sg_window_s = "
@@ -174,10 +176,6 @@ class PinnConfig:
             raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_order",
                               f"{dp.x2_sg_order} needs more than {dp.x2_sg_order + 1} samples, "
                               f"the SG window has {n_min} at dt_s = {dt_max} s")
-        if dp.x2_sg_delay_s > dp.x2_sg_window_s / 2.0:
-            raise ConfigError(file, f"{NODE_NAME}.default.x2_sg_delay_s",
-                              f"{dp.x2_sg_delay_s} s must be at most default.x2_sg_window_s / 2 "
-                              f"= {dp.x2_sg_window_s / 2.0} s (the centre)")
         return cfg
 
     def with_formulation(self, formulation: str) -> PinnConfig:
