@@ -15,13 +15,13 @@ import copy
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hrsg_core.metrics import DATA_LABEL
+from hrsg_dev.valve_study import Case
 
 #: The transmitter variants: name, scenario overrides, the PINN's ``default.x2_lag_s`` (the
 #: transmitter time constant the site states; the residual undoes it).
@@ -42,15 +42,6 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("iae_after_fault_c_s", f"IAE {AFTER_FAULT_S:.0f} s after the fault"),
     ("valve_reversals_per_h", "reversals/h"),
 )
-
-
-@dataclass(frozen=True)
-class Case:
-    """A shipped scenario (with overrides, as ``hrsg sim --set``)."""
-
-    name: str
-    scenario: str
-    sets: tuple[str, ...] = ()
 
 
 CASES: tuple[Case, ...] = (
