@@ -18,14 +18,22 @@
 //   {"event": "step", "node": ..., "value": ...}.
 //   (noise: amplitude of a uniform jitter added at every tick around "value", in the tag's
 //   unit, as a live transmitter's reading moves; 0 or absent: held)
+//   A node with "field": true is a field input (a transmitter's PV wired to the DCS's I/O):
+//   the server never sets it after its initial value; the field I/O (a client of role "field",
+//   tests/ros/_field_io.py) writes it with its own SourceTimestamp, kept as written.
+//
+// Roles (users.json "role", default "gateway"): "gateway" may write the nodes with
+// "writable": true (RemoteOut, Heartbeat, advisory), "field" only the field inputs,
+// "read-only" nothing; a writable node another role writes answers BadUserAccessDenied.
 //
 // Security: only Basic256Sha256 SignAndEncrypt; client certificates trusted from
 // PKI/server/trusted/*.der; user name + password checked against PKI/server/users.json
-// (PBKDF2-SHA256). The valve block: LOCAL -> REMOTE at a heartbeat change while the permissive
+// (PBKDF2-SHA256) with its role. The valve block: LOCAL -> REMOTE at a heartbeat change while the permissive
 // is on, back to LOCAL when the heartbeat stops for shed_timeout_ms; FC-601.OUT is RemoteOut in
 // REMOTE, the PID output otherwise. Prints one JSON line per event on stdout:
 //   {"event": "listening", "url": ...}, {"event": "write", "node": ..., "value": ...},
-//   {"event": "mode", "mode": "REMOTE"}, and at SIGTERM {"event": "summary", "writes": {...}}.
+//   {"event": "mode", "mode": "REMOTE"} (also "field": true on a field input's write), and at
+//   SIGTERM {"event": "summary", "writes": {...}}.
 "use strict";
 const fs = require("fs");
 const path = require("path");
@@ -41,6 +49,12 @@ const users = JSON.parse(fs.readFileSync(path.join(pki, "server", "users.json"),
 
 function say(obj) {
     process.stdout.write(JSON.stringify(obj) + "\n");
+}
+
+function roleOf(context) {
+    const token = context && context.session && context.session.userIdentityToken;
+    const rec = token && token.userName ? users[token.userName] : undefined;
+    return rec ? (rec.role || "gateway") : null;
 }
 
 function validUser(user, password) {
@@ -92,7 +106,8 @@ async function main() {
         byKey[n.key] = n;
         store[n.node] = n.value;
         const dataType = DataType[n.type];
-        const access = n.writable ? "CurrentRead | CurrentWrite" : "CurrentRead";
+        const writer = n.writable ? "gateway" : n.field ? "field" : null;
+        const access = writer ? "CurrentRead | CurrentWrite" : "CurrentRead";
         const value = {
             get: () => new Variant({ dataType, value: store[n.node] }),
             set: (variant) => {
@@ -125,6 +140,16 @@ async function main() {
         } else {
             v.setValueFromSource(new Variant({ dataType, value: n.value }), StatusCodes.Good,
                 new Date());
+        }
+        if (writer) {
+            v.isUserWritable = (context) => v.isWritable(context) && roleOf(context) === writer;
+        }
+        if (n.field) {   // a client write keeps its DataValue (SourceTimestamp as written)
+            v.on("value_changed", (dv) => {
+                store[n.node] = dv.value.value;
+                writes[n.node] = (writes[n.node] || 0) + 1;
+                say({ event: "write", node: n.node, value: dv.value.value, field: true });
+            });
         }
         vars[n.node] = v;
     }
@@ -160,7 +185,7 @@ async function main() {
             if (n.noise) {
                 store[n.node] = n.value + n.noise * (2 * Math.random() - 1);
             }
-            if (!n.writable) {
+            if (!n.writable && !n.field) {
                 vars[n.node].setValueFromSource(
                     new Variant({ dataType: DataType[n.type], value: store[n.node] }),
                     StatusCodes.Good, stamp);
