@@ -505,9 +505,9 @@ def test_operator_setpoint_step_on_node_opcua_with_field_io_is_followed_by_the_s
 
 def test_x2_transmitter_on_node_opcua_reaches_the_measurement(tmp_path, pki):
     """Where the scenario measures x2 (``sensor.x2_measured``) the node-opcua DCS serves TT-502
-    (an AnalogItemType with EngineeringUnits and EURange, checked by the gateway at connect) fed
-    by the field I/O; the gateway's PlantMeasurement.x2_c carries the values the field wrote
-    (SYNTHETIC data)."""
+    (an AnalogItemType with EngineeringUnits and EURange) fed by the field I/O; the gateway's
+    PlantMeasurement.x2_c carries the values the field wrote (SYNTHETIC data). Served in degF
+    where the map says degC, the gateway refuses to start naming TT-502."""
     from hrsg_bags.reader import read_bag_mcap
     from hrsg_core import names
 
@@ -534,3 +534,10 @@ def test_x2_transmitter_on_node_opcua_reaches_the_measurement(tmp_path, pki):
           f"{len(meas)} measurements carry one; x2 true {tr['x2_true_c'][-1]:.1f}, measured "
           f"{tr['x2_meas_c'][-1]:.1f} degC at the end")
     assert len(finite) >= 50 and set(finite) <= served         # the field's values, unchanged
+    srv.stop()
+    # its EngineeringUnits are read and checked at connect as those of the other AnalogItems
+    srv = start_server(tmp_path, root, node_spec(tags, overrides=tuple(overrides), field_io=True,
+                                                 units_of={x2.node: ("FAH", "degF")}))
+    err = _one_error(*gateway(srv.url, root, "shadow", 5.0, timeout_s=60.0))
+    assert "tag TT-502 (TT-502.PV): EngineeringUnits expected degC (UNECE CEL), found 'degF'" \
+        in err, err
