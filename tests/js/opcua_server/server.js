@@ -28,11 +28,11 @@
 //
 // Security: only Basic256Sha256 SignAndEncrypt; client certificates trusted from
 // PKI/server/trusted/*.der; user name + password checked against PKI/server/users.json
-// (PBKDF2-SHA256) with its role. The valve block: LOCAL -> REMOTE at a heartbeat change while the permissive
-// is on, back to LOCAL when the heartbeat stops for shed_timeout_ms; FC-601.OUT is RemoteOut in
-// REMOTE, the PID output otherwise. Prints one JSON line per event on stdout:
-//   {"event": "listening", "url": ...}, {"event": "write", "node": ..., "value": ...},
-//   {"event": "mode", "mode": "REMOTE"} (also "field": true on a field input's write), and at
+// (PBKDF2-SHA256) with its role. The valve block: LOCAL -> REMOTE at a heartbeat change while
+// the permissive is on, back to LOCAL when the heartbeat stops for shed_timeout_ms; FC-601.OUT
+// is RemoteOut in REMOTE, the PID output otherwise. Prints one JSON line per event on stdout:
+//   {"event": "listening", "url": ...}, {"event": "write", "node": ..., "value": ...} (with
+//   "field": true for a field input's write), {"event": "mode", "mode": "REMOTE"}, and at
 //   SIGTERM {"event": "summary", "writes": {...}}.
 "use strict";
 const fs = require("fs");
