@@ -83,3 +83,18 @@ def test_the_check_catches_a_wrong_path(path: str) -> None:
     with pytest.raises(AssertionError):
         channel, field = _split(path)
         assert field in _fields(channel)
+
+
+# The panel title is read from one config key per client: Foxglove's `foxglovePanelTitle`,
+# Lichtblick's `lichtblickPanelTitle` (renamed in Lichtblick's pull request #518); a plain
+# `title` is read by neither.
+TITLE_KEYS = ("foxglovePanelTitle", "lichtblickPanelTitle")
+
+
+def test_every_panel_has_its_title_for_both_clients() -> None:
+    doc = json.loads(LAYOUT.read_text())
+    for panel, config in doc["configById"].items():
+        titles = [config.get(key) for key in TITLE_KEYS]
+        assert isinstance(titles[0], str) and titles[0], f"{panel}: no {TITLE_KEYS[0]}"
+        assert titles[1] == titles[0], f"{panel}: {TITLE_KEYS[1]} differs from {TITLE_KEYS[0]}"
+        assert "title" not in config, f"{panel}: `title` is read by no client"
