@@ -121,3 +121,23 @@ def test_hrsg_run_refuses_a_bad_live_option_before_anything_starts() -> None:
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("hrsg run: error: --live: "), lines
         assert "started" not in out.stdout + out.stderr
+
+
+# What Foxglove's and Lichtblick's JSON Schema reader (parseJsonSchema of their mcap-support
+# package) accepts for a field: exactly one of these types, not a list of types.
+CLIENT_FIELD_TYPES = {"boolean", "string", "number", "integer", "object", "array"}
+
+
+def _json_channel_schemas() -> dict[str, dict[str, object]]:
+    from hrsg_bringup.commands.dcs_sim import DCS_BLOCK_SCHEMA
+    return {**SCHEMAS, names.LIVE_DCS_BLOCK: DCS_BLOCK_SCHEMA}
+
+
+@pytest.mark.parametrize("channel", sorted(_json_channel_schemas()))
+def test_every_json_field_has_one_type_a_client_reads(channel: str) -> None:
+    schema = _json_channel_schemas()[channel]
+    assert schema["type"] == "object"
+    properties = schema["properties"]
+    assert isinstance(properties, dict) and properties
+    for field, spec in properties.items():
+        assert spec["type"] in CLIENT_FIELD_TYPES, f"{channel}.{field}: type {spec['type']!r}"

@@ -20,7 +20,9 @@ channel update (``(channel, record)`` pairs, channel names in :mod:`hrsg_core.na
 * ``LIVE_VALVE_VERDICT`` per ValveHealth (``--diagnosis``): ``fault_class``, confidence,
   level, ``judged``, ``message``.
 
-Non-finite floats become ``None`` (JSON null).
+Non-finite floats become ``None`` (JSON null). Each field's schema names one JSON type (a
+number field says so in its ``description``): Foxglove's and Lichtblick's JSON Schema readers
+refuse a list of types such as ``["number", "null"]`` and then show nothing of the channel.
 """
 from __future__ import annotations
 
@@ -52,9 +54,14 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+#: Description of every number field of a derived channel.
+NULL_WHEN_NOT_FINITE = "null when the value is not finite"
+
+
 def _obj(props: Mapping[str, str], title: str) -> dict[str, Any]:
     types: dict[str, dict[str, Any]] = {
-        "number": {"type": ["number", "null"]}, "integer": {"type": "integer"},
+        "number": {"type": "number", "description": NULL_WHEN_NOT_FINITE},
+        "integer": {"type": "integer"},
         "string": {"type": "string"}, "boolean": {"type": "boolean"}}
     return {"title": title, "type": "object",
             "properties": {k: dict(types[t]) for k, t in props.items()}}

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_core.config import ConfigError
+from hrsg_live.derive import NULL_WHEN_NOT_FINITE
 
 COMMAND = "dcs-sim"
 HELP = "virtual DCS: OPC UA server over the plant simulator and the plant PID (synthetic data)"
@@ -91,8 +92,10 @@ DCS_BLOCK_SCHEMA: dict[str, Any] = {
     "type": "object", "properties": {
         "t_s": {"type": "number"}, "remote": {"type": "boolean"},
         "out_kg_s": {"type": "number"}, "pid_out_kg_s": {"type": "number"},
-        "remote_out_kg_s": {"type": ["number", "null"]}, "heartbeat": {"type": "integer"},
-        "phi_hat_advisory": {"type": ["number", "null"]}, "health_advisory": {"type": "integer"},
+        "remote_out_kg_s": {"type": "number", "description": NULL_WHEN_NOT_FINITE},
+        "heartbeat": {"type": "integer"},
+        "phi_hat_advisory": {"type": "number", "description": NULL_WHEN_NOT_FINITE},
+        "health_advisory": {"type": "integer"},
         "synthetic": {"type": "boolean"}}}
 
 
