@@ -6,21 +6,27 @@ Order: ``$HRSG_CONFIG_DIR`` (set by env.sh), the colcon install share of hrsg_br
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
+
+try:
+    from ament_index_python.packages import get_package_share_directory
+    _share_directory: Callable[[str], str] | None = get_package_share_directory
+except ImportError:  # a source tree without the ROS wheels
+    _share_directory = None
 
 
 def config_dir() -> Path:
     env = os.environ.get("HRSG_CONFIG_DIR")
     if env:
         return Path(env)
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("hrsg_bringup")) / "config"
-        if share.is_dir():
-            return share
-    except Exception:  # not installed with colcon, or ament_index not importable
-        pass
+    if _share_directory is not None:
+        try:
+            share = Path(_share_directory("hrsg_bringup")) / "config"
+            if share.is_dir():
+                return share
+        except Exception:  # hrsg_bringup not installed with colcon
+            pass
     return Path(__file__).resolve().parents[3] / "config"
 
 

@@ -19,6 +19,7 @@ from hrsg_core.config import ConfigError, finite_float
 from hrsg_core.names import SIGNAL_X2
 from hrsg_core.params import read_yaml_file
 from hrsg_core.paths import config_path
+from hrsg_plant_sim.model import load_model_config
 
 #: Signals of a PlantMeasurement the ``measurements`` section must map, each exactly once.
 MEASURED_SIGNALS: tuple[str, ...] = ("x1_c", "d1", "d2", "d3", "d4", "d5", "d6", "d7",
@@ -309,7 +310,5 @@ def load_opcua_tag_map(path: str | Path | None = None,
     """
     file = Path(path) if path is not None else config_path("dcs_opcua.yaml")
     if u_max_kg_s is None:
-        from hrsg_plant_sim.model import load_model_config
-
         u_max_kg_s = load_model_config().valve.u_max_kg_s
     return parse_opcua_tag_map(read_yaml_file(file), str(file), float(u_max_kg_s))

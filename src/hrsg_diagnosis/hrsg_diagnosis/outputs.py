@@ -23,6 +23,7 @@ from hrsg_diagnosis import wording
 from hrsg_diagnosis.isolation import CLASSES
 from hrsg_diagnosis.timeline import Timeline, json_value
 from hrsg_diagnosis.trend import Forecast
+from hrsg_plant_sim.model import load_model_config
 
 _COLOURS = {"healthy": "#4caf50", "loss_of_effectiveness": "#ff9800",
             "passing_valve": "#2196f3", "stuck": "#9c27b0", "sensor_fault_x1": "#f44336",
@@ -84,10 +85,10 @@ def _pm(std: float) -> str:
 
 def plot(tl: Timeline, path: Path, title: str) -> None:
     """The one figure a maintenance engineer reads (module docstring)."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib
 
     t_h = tl.column("t_s") / 3600.0
     fig, ax = plt.subplots(3, 1, figsize=(11, 8), sharex=True,
@@ -173,8 +174,6 @@ def write_outputs(tl: Timeline, out: Path, source: str, forecast: Forecast, dt_s
     """Write the three files into ``out`` (an existing directory); their paths. ``valve``:
     range and stroke rate for the duty (default config/plant.yaml's valve)."""
     if valve is None:
-        from hrsg_plant_sim.model import load_model_config
-
         valve = load_model_config().valve
     png, md, js = out / "diagnosis.png", out / "diagnosis.md", out / "diagnosis.json"
     duty = valve_duty(tl, dt_s, valve)

@@ -51,8 +51,8 @@ class _OutboxReports(logging.Handler):
 
 
 def _sdk_state(state: PlaybackState) -> Any:
-    from foxglove.websocket import PlaybackState as SdkState
-    from foxglove.websocket import PlaybackStatus
+    from foxglove.websocket import PlaybackState as SdkState  # lazy: foxglove
+    from foxglove.websocket import PlaybackStatus  # lazy: foxglove
 
     status = {PAUSED: PlaybackStatus.Paused, ENDED: PlaybackStatus.Ended}.get(
         state.status, PlaybackStatus.Playing)
@@ -71,7 +71,7 @@ class _Listener:
         self.playback = playback
 
     def on_playback_control_request(self, request: Any) -> Any:
-        from foxglove.websocket import PlaybackCommand
+        from foxglove.websocket import PlaybackCommand  # lazy: foxglove
 
         if self.playback is None:
             return None
@@ -133,7 +133,7 @@ class LiveBridge:
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> None:
         """Create the channels, start the server and the forwarder thread."""
-        import foxglove
+        import foxglove  # lazy: foxglove
 
         sdk_logger = logging.getLogger("foxglove")
         sdk_logger.addHandler(self._reports)
@@ -153,7 +153,7 @@ class LiveBridge:
                                               encoding="jsonschema",
                                               data=json.dumps(json_schema).encode("utf-8")),
                 message_encoding="json", context=self._context)
-        from foxglove.websocket import Capability
+        from foxglove.websocket import Capability  # lazy: foxglove
 
         pb = self._playback
         try:

@@ -24,11 +24,11 @@ def _statuses(msg: Any) -> list[Status]:
 def make_decoders(deriver: LiveDeriver) -> dict[str, Decoder]:
     """topic -> bytes-to-updates for measurement, truth, command, shadow recommendation, valve
     health and /diagnostics (the topics the derived channels read)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
+    from diagnostic_msgs.msg import DiagnosticArray  # lazy: rclpy
+    from rclpy.serialization import deserialize_message  # lazy: rclpy
 
-    from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand, ValveHealth
-    from hrsg_ros import convert
+    from hrsg_msgs.msg import PlantMeasurement, PlantTruth, ValveCommand, ValveHealth  # lazy: rclpy
+    from hrsg_ros import convert  # lazy: rclpy
 
     d = deriver
 

@@ -27,14 +27,21 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from hrsg_bags.schemas import HRSG_TOPIC_TYPES
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from hrsg_bags.schemas import HRSG_TOPIC_TYPES, import_message_class
 from hrsg_core import names
 from hrsg_core.schema import ParamSpec
 from hrsg_live.address import LiveAddress
 from hrsg_live.bridge import DEFAULT_BACKLOG, DEFAULT_QUEUE_SIZE, LiveBridge, now_ns
 from hrsg_live.decode import make_decoders
 from hrsg_live.derive import SCHEMAS, LiveDeriver
+from hrsg_plant_sim.scenario import SampledProfile, load_scenario
+from hrsg_ros import parameters as params
+from hrsg_ros.entry import run_node
 from hrsg_ros.lifecycle import ShellNode
+from hrsg_ros.qos import diagnostics_qos
 
 #: The live node's parameters (declared read-only with these ranges).
 PARAMETER_SPECS: tuple[ParamSpec, ...] = (
@@ -73,7 +80,6 @@ def setpoint_schedule(scenario: str, overrides: Sequence[str]) -> Callable[[int]
     """x1_ref at sample k (degC) of ``scenario`` as the controller samples it; None for ""."""
     if not scenario:
         return None
-    from hrsg_plant_sim.scenario import SampledProfile, load_scenario
 
     sc = load_scenario(scenario, list(overrides))
     profile = SampledProfile(sc.setpoint, sc.dt_s)
@@ -97,14 +103,9 @@ class LiveNode(ShellNode):
 
     def configure(self) -> None:
         """Parameters, setpoint schedule, server, subscriptions, link report, status timer."""
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.clock import Clock, ClockType
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from diagnostic_msgs.msg import DiagnosticArray  # lazy: rclpy
 
-        from hrsg_bags.schemas import import_message_class
-        from hrsg_ros import parameters as params
-        from hrsg_ros.gate import LinkReporter
-        from hrsg_ros.qos import diagnostics_qos
+        from hrsg_ros.gate import LinkReporter  # lazy: rclpy
 
         p = params.declare_specs(self, PARAMETER_SPECS)
         overrides = params.declare_scenario_overrides(self)
@@ -159,7 +160,7 @@ class LiveNode(ShellNode):
                 bridge.offer_json(channel, record, t)
 
     def _on_status(self) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # lazy: rclpy
 
         bridge = self.bridge
         if bridge is None:
@@ -182,8 +183,6 @@ class LiveNode(ShellNode):
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point (``python -m hrsg_live.node``); the graph session configures and activates
     the node (``--autostart``: it configures and activates itself)."""
-    from hrsg_ros.entry import run_node
-
     argv = list(sys.argv if args is None else args)
     autostart = "--autostart" in argv
     return run_node(LiveNode, [a for a in argv if a != "--autostart"], autostart=autostart)

@@ -58,6 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_core.params import load_ros_parameters
+from hrsg_core.paths import config_path
 from hrsg_core.schema import ParamSpec, from_params, param, specs
 from hrsg_core.signals import Disturbances, Measurement, StateEstimate
 from hrsg_plant_sim.model import ModelConfig, ModelParams, x1_rate_c_s, x2_from_x1_rate, x2_rate_c_s
@@ -106,8 +107,6 @@ PARAMETER_SPECS: tuple[ParamSpec, ...] = specs(SmoConfig)
 
 def load_smo_config(path: str | Path | None = None) -> SmoConfig:
     """The observer config from config/nodes.yaml (or ``path``)."""
-    from hrsg_core.paths import config_path
-
     file = Path(path) if path is not None else config_path("nodes.yaml")
     return SmoConfig.from_params(load_ros_parameters(NODE_NAME, file), file)
 

@@ -197,7 +197,7 @@ class _OuPath:
 
     def extend(self, m: int) -> np.ndarray:
         """The path at the last point returned (w_0 first) and the ``m`` points after it."""
-        from scipy.signal import lfilter  # scipy: 1-2 s of start-up, only for a drifting run
+        from scipy.signal import lfilter  # lazy: scipy
 
         y, self._zi = lfilter(self._b, self._a, self._rng.standard_normal(m), zi=self._zi)
         w = np.concatenate(([self._last], y))

@@ -5,13 +5,14 @@ stamp)`` on ``/diagnostics`` at their declared diagnostics rate.
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from hrsg_core import names
-from hrsg_core.health import HealthReport, Level
+from hrsg_core.health import HealthReport, HealthThresholds, Level, build_health_report
 
 _LEVEL_BYTES = {Level.OK: DiagnosticStatus.OK, Level.WARN: DiagnosticStatus.WARN,
                 Level.ERROR: DiagnosticStatus.ERROR}
@@ -49,8 +50,6 @@ DIAG_HEALTH_SUFFIX = ": health"
 
 def respawn_count_from_env(environ: Any = None) -> int:
     """``$HRSG_RESPAWN_COUNT`` as a non-negative int (0 when unset or malformed)."""
-    import os
-
     env = os.environ if environ is None else environ
     try:
         return max(0, int(str(env.get(RESPAWN_ENV, "0")).strip() or "0"))
@@ -74,10 +73,9 @@ class HealthReporter:
     def __init__(self, node: Any, period_s: float, collect: Callable[[float, float, Any], Any],
                  snapshot: Callable[[], Any], publisher: Any = None, clock: Any = None,
                  hardware_id: str = "", thresholds: Any = None) -> None:
-        from rclpy.clock import Clock, ClockType
+        from rclpy.clock import Clock, ClockType  # lazy: rclpy
 
-        from hrsg_core.health import HealthThresholds
-        from hrsg_ros.qos import diagnostics_qos
+        from hrsg_ros.qos import diagnostics_qos  # lazy: rclpy
 
         self._node = node
         self._collect = collect
@@ -96,8 +94,6 @@ class HealthReporter:
 
     def publish(self) -> HealthReport:
         """Build and publish one report now (also called by the timer)."""
-        from hrsg_core.health import build_health_report
-
         now = self._clock.now()
         steady_ns = self._steady.now().nanoseconds
         if self._t0_ns is None:

@@ -17,6 +17,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
@@ -96,8 +97,6 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
 
 def _self_activate(node: Any) -> int:
     """Configure and activate ``node`` in-process; 0, or 2 (configuration error) / 1."""
-    from rclpy.lifecycle import TransitionCallbackReturn
-
     for transition in (node.trigger_configure, node.trigger_activate):
         if transition() != TransitionCallbackReturn.SUCCESS:
             print(f"{node.get_name()}: {node.failure or 'lifecycle transition failed'}",

@@ -92,9 +92,9 @@ class DomainInUse(ConfigError):
 def live_hrsg_nodes(domain_id: int, window_s: float = PROBE_S) -> list[str]:
     """Nodes named ``hrsg_*`` discovered on ``domain_id`` within ``window_s`` (stops at the
     first), as ``namespace/name``, sorted; the probe's own node excluded."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
+    import rclpy  # lazy: rclpy
+    from rclpy.context import Context  # lazy: rclpy
+    from rclpy.signals import SignalHandlerOptions  # lazy: rclpy
 
     context = Context()
     rclpy.init(context=context, domain_id=domain_id,

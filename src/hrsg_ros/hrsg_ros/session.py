@@ -251,11 +251,11 @@ class GraphSession:
     def __init__(self, label: str, node_name: str, domain_id: int, sigs: Signals,
                  say: Callable[[str], None], connect_timeout_s: float = 60.0,
                  grace_s: float = 8.0, namespace: RunNamespace | None = None) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.signals import SignalHandlerOptions
+        import rclpy  # lazy: rclpy
+        from rclpy.context import Context  # lazy: rclpy
+        from rclpy.signals import SignalHandlerOptions  # lazy: rclpy
 
-        from hrsg_ros.entry import make_executor
+        from hrsg_ros.entry import make_executor  # lazy: rclpy
 
         self.label = label
         self.say = say
@@ -396,7 +396,7 @@ class GraphSession:
         """Wait until ``missing()`` is empty, then call the std_srvs/Trigger ``service`` (its
         plain name, resolved in the run's namespace) until it accepts. ``guard()`` may raise to
         abort (called every loop)."""
-        from std_srvs.srv import Trigger
+        from std_srvs.srv import Trigger  # lazy: rclpy
 
         client = self.node.create_client(Trigger, self.namespace.resolve(service))
         future: Any = None

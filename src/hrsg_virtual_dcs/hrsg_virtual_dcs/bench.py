@@ -10,6 +10,7 @@ The ROS graph between the gateway and the controller is not in this figure (``--
 from __future__ import annotations
 
 import asyncio
+import socket
 import tempfile
 import threading
 import time
@@ -31,8 +32,6 @@ CONFIGS: tuple[tuple[float, int, int], ...] = ((1.0, 0, 20), (10.0, 0, 100), (1.
 
 
 def _free_port() -> int:
-    import socket
-
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])

@@ -45,6 +45,7 @@ from asyncua.server.user_managers import UserManager
 from asyncua.ua.ua_binary import struct_from_binary, uatcp_to_binary
 
 from hrsg_core.config import ConfigError
+from hrsg_virtual_dcs.pki import check_password
 
 ROLE_GATEWAY = "gateway"
 ROLE_READ_ONLY = "read-only"
@@ -112,8 +113,6 @@ class PasswordUsers(UserManager):
 
     def get_user(self, iserver: Any, username: str | None = None, password: str | None = None,
                  certificate: Any = None) -> User | None:
-        from hrsg_virtual_dcs.pki import check_password
-
         rec = self.users.get(username or "")
         if rec is not None and password and check_password(rec, password):
             return DcsUser(role=UserRole.User, name=username, dcs_role=rec["role"])
