@@ -53,6 +53,8 @@ from typing import Any
 import numpy as np
 
 from hrsg_controller.authority import x1_diagnosed_faulty
+from hrsg_controller.factory import make_controller
+from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics
@@ -74,7 +76,9 @@ from hrsg_core.trace import (
     TraceStream,
     append_trace_rows,
 )
+from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
 from hrsg_harness.run_inputs import NODE_SECTIONS, NodeConfigs, node_configs
+from hrsg_observer.guarded import GuardedObserver
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
@@ -101,7 +105,7 @@ def limit_torch_threads(n: int | None = 1) -> int | None:
                               f"must be a positive integer, got {env!r}") from None
     if n is None:
         return None
-    import torch
+    import torch  # lazy: torch
 
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
@@ -155,13 +159,9 @@ class ClosedLoop:
                  safety_params_file: str | Path | None = None,
                  torch_threads: int | None = 1, estimator: str = "pinn") -> None:
         limit_torch_threads(torch_threads)
-        from hrsg_controller.factory import make_controller
-        from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
-        from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
-        from hrsg_observer.guarded import GuardedObserver
-        from hrsg_pinn.estimators import guarded, make_fault_estimator
-        from hrsg_pinn.guard import GuardConfig
-        from hrsg_pinn.validated import ValidatedEstimator
+        from hrsg_pinn.estimators import guarded, make_fault_estimator  # lazy: torch
+        from hrsg_pinn.guard import GuardConfig  # lazy: torch
+        from hrsg_pinn.validated import ValidatedEstimator  # lazy: torch
 
         if node_params_file is not None:
             params_file: Path | str = Path(node_params_file)

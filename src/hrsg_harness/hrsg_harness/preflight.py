@@ -41,6 +41,7 @@ import functools
 import importlib
 import math
 import os
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,10 @@ from typing import Any, TypeVar
 
 import yaml
 
+from hrsg_controller.factory import PARAMETER_SPECS as CONTROLLER_SPECS
+from hrsg_controller.factory import controller_config
+from hrsg_controller.safety import PARAMETER_SPECS as CONTROLLER_SAFETY_SPECS
+from hrsg_controller.safety import SafetyConfig
 from hrsg_core.config import ConfigError
 from hrsg_core.names import (
     NODE_CONTROLLER,
@@ -67,6 +72,10 @@ from hrsg_core.validation import (
     ValveSafetyConfig,
 )
 from hrsg_core.validation import PARAMETER_SPECS as VALIDATION_SPECS
+from hrsg_diagnosis.config import PARAMETER_SPECS as DIAGNOSIS_SPECS
+from hrsg_diagnosis.config import DiagnosisConfig
+from hrsg_observer.smo import PARAMETER_SPECS as OBSERVER_SPECS
+from hrsg_observer.smo import SmoConfig
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario
 
@@ -123,17 +132,14 @@ class PreflightResult:
 def core_specs(node: str) -> tuple[ParamSpec, ...]:
     """Algorithm parameters of ``node`` (config/nodes.yaml), from the cores' PARAMETER_SPECS."""
     if node == NODE_OBSERVER:
-        from hrsg_observer.smo import PARAMETER_SPECS
-        return tuple(PARAMETER_SPECS)
+        return tuple(OBSERVER_SPECS)
     if node == NODE_PINN:
-        from hrsg_pinn.estimator import PARAMETER_SPECS
+        from hrsg_pinn.estimator import PARAMETER_SPECS  # lazy: torch
         return tuple(PARAMETER_SPECS)
     if node == NODE_CONTROLLER:
-        from hrsg_controller.factory import PARAMETER_SPECS
-        return tuple(PARAMETER_SPECS)
+        return tuple(CONTROLLER_SPECS)
     if node == NODE_DIAGNOSIS:    # config/diagnosis.yaml; the run's file may override them
-        from hrsg_diagnosis.config import PARAMETER_SPECS
-        return tuple(PARAMETER_SPECS)
+        return tuple(DIAGNOSIS_SPECS)
     return ()                     # the plant's numbers live in plant.yaml and the scenario
 
 
@@ -153,11 +159,10 @@ def safety_specs(node: str) -> tuple[ParamSpec, ...]:
     if node == NODE_OBSERVER:
         return tuple(VALIDATION_SPECS) + tuple(OBSERVER_SAFETY_SPECS)
     if node == NODE_PINN:
-        from hrsg_pinn.guard import PARAMETER_SPECS
+        from hrsg_pinn.guard import PARAMETER_SPECS  # lazy: torch
         return tuple(VALIDATION_SPECS) + tuple(PARAMETER_SPECS)
     if node == NODE_CONTROLLER:
-        from hrsg_controller.safety import PARAMETER_SPECS
-        return tuple(VALIDATION_SPECS) + tuple(PARAMETER_SPECS)
+        return tuple(VALIDATION_SPECS) + tuple(CONTROLLER_SAFETY_SPECS)
     if node == NODE_DIAGNOSIS:
         return ()                 # judges every sample itself (hrsg_diagnosis.residual)
     return tuple(VALIDATION_SPECS) + tuple(VALVE_SAFETY_SPECS)
@@ -267,9 +272,7 @@ def _merge(documents: Sequence[Mapping[str, Mapping[str, Any]]], node: str) -> d
 
 def _core_loaders() -> dict[str, Callable[[Mapping[str, Any], Path], Any]]:
     """The cores' own config builders (they add cross-field checks to the spec tables)."""
-    from hrsg_controller.factory import controller_config
-    from hrsg_observer.smo import SmoConfig
-    from hrsg_pinn.estimator import PinnConfig
+    from hrsg_pinn.estimator import PinnConfig  # lazy: torch
 
     return {NODE_OBSERVER: lambda p, f: SmoConfig.from_params(p, f),
             NODE_PINN: lambda p, f: PinnConfig.from_params(p, f),
@@ -327,8 +330,7 @@ def preflight(scenario: str | Path, scenario_overrides: Sequence[str] = (),
         validations[node] = ValidationConfig.from_params(sub, u_max, homes[FILE_SAFETY], node)
     safety = files.safety
     ObserverSafetyConfig.from_params(_sub(merged[NODE_OBSERVER], "safety."), safety, NODE_OBSERVER)
-    from hrsg_controller.safety import SafetyConfig
-    from hrsg_pinn.guard import GuardConfig
+    from hrsg_pinn.guard import GuardConfig  # lazy: torch
     GuardConfig.from_params(_sub(merged[NODE_PINN], "safety."), safety, NODE_PINN)
     ctrl = SafetyConfig.from_params(_sub(merged[NODE_CONTROLLER], "safety."), safety,
                                     NODE_CONTROLLER)
@@ -368,8 +370,6 @@ def _check_diagnosis(docs: Sequence[Mapping[str, Mapping[str, Any]]], file: Path
                      graph_file: Path | str) -> dict[str, Any]:
     """The diagnosis node's merged parameters: its shell parameters (graph.yaml + the run's) and
     config/diagnosis.yaml under the run's ``--set hrsg_diagnosis.*`` items; ConfigError."""
-    from hrsg_diagnosis.config import DiagnosisConfig
-
     doc = check_params_document(read_params_document(file), FILE_NODES, file)
     if NODE_DIAGNOSIS not in doc:
         raise ConfigError(file, NODE_DIAGNOSIS, "missing section (the diagnosis parameters)")
@@ -523,8 +523,6 @@ __all__ = ["preflight", "PreflightFiles", "PreflightResult", "check_params_docum
 
 def _main(argv: Sequence[str] | None = None) -> int:
     """``python -m hrsg_harness.preflight SCENARIO [key=value ...]``: 0 if ok, 2 on ConfigError."""
-    import sys
-
     args = list(sys.argv[1:] if argv is None else argv)
     if not args:
         print("usage: python -m hrsg_harness.preflight SCENARIO [key=value ...]", file=sys.stderr)
