@@ -66,10 +66,10 @@ def summary_dict(ident: Identification) -> dict[str, Any]:
 
 def plot_fit(ident: Identification, path: Path) -> None:
     """Measured vs simulated x1 and the residuals over the stretches."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib
 
     rec = ident.record
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(11, 6), sharex=True,

@@ -24,6 +24,7 @@ from hrsg_core.names import (
     TOPIC_RECOMMENDATION,
     TOPIC_STATE,
 )
+from hrsg_live import node as live_node  # foxglove: loaded only with --live
 from hrsg_live.address import LiveAddress
 from hrsg_msgs.msg import FaultEstimate as FaultMsg
 from hrsg_msgs.msg import StateEstimate as StateMsg
@@ -120,8 +121,6 @@ class _Evaluator:
 
     def __init__(self, node: Any, n: int, nodes: Sequence[str], depth: int,
                  recorder: bool, feeds: Feeds, live: bool = False) -> None:
-
-
         self.node = node
         self.n = n
         self.nodes = tuple(nodes)
@@ -298,8 +297,6 @@ def run_replay_graph(spec: str, cfg: ReplayConfig, *, tags: str | Path | None = 
                         description=source.description, nodes=cfg.nodes),
                     expected_samples=n), env, echo=say), last=True)
             if live is not None:
-                from hrsg_live import node as live_node  # foxglove: loaded only with --live
-
                 session.add(ManagedProcess(names.NODE_LIVE, live_node.command(
                     live, str(setpoint_file), depth=depth), env, echo=say), last=True,
                     optional=True)

@@ -38,10 +38,25 @@ from typing import Any
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import check_entry_name
 from hrsg_core.signals import setpoint_in_force
-from hrsg_plant_sim.model import ModelConfig
-from hrsg_replay.inprocess import ReplayResult
-from hrsg_replay.plan import ALL_NODES, ReplayConfig
+from hrsg_diagnosis.config import load_diagnosis_config
+from hrsg_diagnosis.diagnoser import make_diagnoser
+from hrsg_diagnosis.outputs import write_outputs
+from hrsg_diagnosis.timeline import Timeline
+from hrsg_historian.dcs_tags import load_tag_map
+from hrsg_plant_sim.model import ModelConfig, load_model_config
+from hrsg_replay.csv_source import CsvSource
+from hrsg_replay.inprocess import ReplayResult, replay_inprocess
+from hrsg_replay.plan import (
+    ALL_NODES,
+    Feeds,
+    ReplayConfig,
+    ReplayError,
+    load_replay_params,
+    plan_setpoint,
+)
 from hrsg_replay.sources import RecordedSource, ReplaySample
+from hrsg_sweep.engine import Engine
+from hrsg_sweep.progress import ProgressBar
 
 MIN_CHUNK_S = 60.0
 #: The file backfill writes into OUT beside the unit directories.
@@ -160,8 +175,6 @@ def chunk_task(chunk: Chunk, source: RecordedSource, cfg: ReplayConfig,
 
 def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Replay one chunk in this process; returns the kept part of the outputs and wall time."""
-    from hrsg_replay.inprocess import replay_inprocess
-
     src = RecordedSource(task.samples, [], task.dt_s, None)
     src.description = f"unit {task.chunk.unit} chunk {task.chunk.index}"
     t0 = time.perf_counter()
@@ -176,9 +189,6 @@ def stitch(source: UnitSource, cfg: ReplayConfig, parts: Sequence[Mapping[str, A
            wall_s: float, model_cfg: ModelConfig | None = None
            ) -> tuple[ReplayResult, list[dict[str, Any]]]:
     """One ReplayResult over the whole unit from its chunk outputs, and the seam steps."""
-    from hrsg_plant_sim.model import load_model_config
-    from hrsg_replay.plan import Feeds, plan_setpoint
-
     parts = sorted(parts, key=lambda p: p["chunk"].index)
     states: list[Any] = []
     faults: list[Any] = []
@@ -213,10 +223,6 @@ def diagnose_unit(task: tuple[str, RecordedSource, float | None, ModelConfig | N
     """The diagnosis of one unit's record, in order: ``(unit, source, setpoint_c or None,
     model config or None)`` -> ``{"unit", "timeline", "forecast"}``
     (hrsg_diagnosis.timeline.Timeline, Forecast)."""
-    from hrsg_diagnosis.config import load_diagnosis_config
-    from hrsg_diagnosis.diagnoser import make_diagnoser
-    from hrsg_diagnosis.timeline import Timeline
-
     unit, source, setpoint_c, model_cfg = task
     diag = make_diagnoser(load_diagnosis_config(), model_cfg)
     ref = diag.setpoint_c if setpoint_c is None else setpoint_c
@@ -239,11 +245,6 @@ def load_inputs(cfg: ReplayConfig, units: Mapping[str, RecordedSource]
     """The plant model (config/plant.yaml or ``$HRSG_PLANT_FILE``) and the node parameters of
     ``cfg``, checked by replaying the first samples of the first unit here (ConfigError, or
     :class:`hrsg_replay.plan.ReplayError` as ConfigError, before any cluster starts)."""
-    from hrsg_diagnosis.config import load_diagnosis_config
-    from hrsg_plant_sim.model import load_model_config
-    from hrsg_replay.inprocess import replay_inprocess
-    from hrsg_replay.plan import ReplayError, load_replay_params
-
     mc = load_model_config()
     params = load_replay_params(cfg)
     load_diagnosis_config()
@@ -265,9 +266,6 @@ def load_inputs(cfg: ReplayConfig, units: Mapping[str, RecordedSource]
 def load_units(inputs: Mapping[str, Sequence[Path]],
                tags: str | Path | None) -> dict[str, UnitSource]:
     """Read every export (ConfigError for a bad tag map or an export with nothing to replay)."""
-    from hrsg_historian.dcs_tags import load_tag_map
-    from hrsg_replay.csv_source import CsvSource
-
     tag_map = load_tag_map(tags)
     units: dict[str, UnitSource] = {}
     for unit, paths in inputs.items():
@@ -293,12 +291,8 @@ def run_backfill(units: Mapping[str, UnitSource], cfg: ReplayConfig, out: str | 
     the backfill.json document. A chunk whose task fails makes its unit fail (reported in the
     document, nothing written for that unit); the other units are written.
     """
-    from hrsg_plant_sim.model import load_model_config
-    from hrsg_replay.outputs import write_replay_outputs
-    from hrsg_replay.plan import load_replay_params
-    from hrsg_sweep.engine import Engine
-    from hrsg_sweep.progress import ProgressBar
-    from hrsg_sweep.store import write_json
+    from hrsg_replay.outputs import write_replay_outputs  # lazy: rclpy
+    from hrsg_sweep.store import write_json  # lazy: pyarrow
 
     mc = model_cfg if model_cfg is not None else load_model_config()
     params = dict(node_params) if node_params is not None else load_replay_params(cfg)
@@ -358,8 +352,6 @@ def run_backfill(units: Mapping[str, UnitSource], cfg: ReplayConfig, out: str | 
 def _write_diagnosis(res: Mapping[str, Any] | None, src: RecordedSource, unit_dir: Path,
                      plots: bool) -> dict[str, Any]:
     """Write ``unit_dir/diagnosis/`` from a :func:`diagnose_unit` result; its JSON entry."""
-    from hrsg_diagnosis.outputs import write_outputs
-
     if res is None or "timeline" not in res:
         return {"error": (res or {}).get("error", "not run")}
     tl, out = res["timeline"], unit_dir / "diagnosis"

@@ -23,11 +23,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import yaml
+
 from hrsg_core.config import ConfigError
-from hrsg_sweep.engine import Engine, auto_batch_size, batches
+from hrsg_core.rundir import check_out_dir
+from hrsg_sweep.engine import Engine, auto_batch_size, batches, check_scheduler_reachable
 from hrsg_sweep.progress import ProgressBar
 from hrsg_sweep.spec import RunSpec, SweepSpec, expand_runs, parse_sweep_spec, spec_digest
 from hrsg_sweep.store import ResultStore
+from hrsg_sweep.summary import write_summary
 from hrsg_sweep.work import STATUS_FAILED, failed_row, run_batch
 
 
@@ -55,10 +59,6 @@ def run_campaign(spec: SweepSpec, out: str | Path, *, scheduler: str | None = No
     ``on_task(engine, tasks_done)`` is called after each stored task (measurements, tests).
     Raises ConfigError for an ``--out`` that holds another campaign.
     """
-    from hrsg_core.rundir import check_out_dir
-    from hrsg_sweep.engine import check_scheduler_reachable
-    from hrsg_sweep.summary import write_summary
-
     t0 = time.perf_counter()
     check_out_dir(out, force=True)
     check_scheduler_reachable(scheduler)
@@ -118,8 +118,6 @@ def _entered(engine: Engine) -> Iterator[Engine]:
 def check_same_limits(spec: SweepSpec, out: Path) -> None:
     """ConfigError (``--resume``) if the campaign stored in ``out`` (its spec.yaml) has other
     ``limits`` than ``spec``."""
-    import yaml
-
     stored = out / "spec.yaml"
     if not stored.is_file():
         return

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import os
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -54,7 +55,7 @@ def tls_security(address: str) -> Any:
     """The ``distributed.Security`` of a ``tls://`` scheduler from Dask's configuration
     (``distributed.comm.tls.ca-file``, ``.client.cert``, ``.client.key``, e.g. the
     ``DASK_DISTRIBUTED__COMM__TLS__CA_FILE`` environment variables); ConfigError without them."""
-    from distributed.security import Security
+    from distributed.security import Security  # lazy: dask
 
     sec = Security()
     if not (getattr(sec, "tls_ca_file", None) and getattr(sec, "tls_client_cert", None)):
@@ -67,8 +68,6 @@ def tls_security(address: str) -> Any:
 def check_scheduler_reachable(address: str | None, timeout_s: float = REACH_TIMEOUT_S) -> None:
     """ConfigError unless something accepts a TCP connection at the scheduler's HOST:PORT
     within ``timeout_s`` (None: the embedded cluster, nothing to check)."""
-    import socket
-
     if address is None:
         return
     check_scheduler(address)
@@ -101,7 +100,7 @@ class Engine:
         self.client: Any = None
 
     def __enter__(self) -> Engine:
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster  # lazy: dask
 
         if self.scheduler is None:
             self.cluster = LocalCluster(
@@ -143,7 +142,7 @@ class Engine:
     def map_unordered(self, fn: Callable[[T], Any], items: Sequence[T], *,
                       prefix: str = "hrsg") -> Iterator[tuple[T, Any, str | None]]:
         """Run ``fn`` over ``items`` on the cluster; yield ``(item, result, error)`` as done."""
-        from distributed import as_completed
+        from distributed import as_completed  # lazy: dask
 
         if self.client is None:
             raise RuntimeError("Engine used outside its with-block")

@@ -31,6 +31,7 @@ parameter checks on the extreme values of every variable.
 """
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import math
@@ -45,7 +46,9 @@ import yaml
 
 from hrsg_core.config import ConfigError
 from hrsg_core.params import read_yaml_file
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop
+from hrsg_harness.run_inputs import resolve_run_inputs
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import resolve_scenario
 
 TOP_KEYS = ("name", "scenario", "runs", "master_seed", "batch_size", "variants", "variables",
@@ -469,10 +472,6 @@ def validate_runs(spec: SweepSpec) -> int:
     parameters, controller) of each; returns how many were checked. Raises ConfigError naming
     the spec file, the variable and value, then the scenario/node key and its allowed range.
     """
-    from hrsg_harness.closed_loop import ClosedLoop
-    from hrsg_harness.run_inputs import resolve_run_inputs
-    from hrsg_plant_sim.model import load_model_config
-
     base = {v.name: v.extremes()[0] for v in spec.variables}
     probes: list[tuple[str, dict[str, float]]] = [("", base)]
     for v in spec.variables:
@@ -501,8 +500,6 @@ def validate_runs(spec: SweepSpec) -> int:
 
 def spec_digest(spec: SweepSpec) -> str:
     """A fingerprint of what the runs depend on (resume refuses a different spec)."""
-    import hashlib
-
     runs = [(r.controller, r.formulation, r.set_items) for r in expand_runs(spec)]
     doc = json.dumps({"scenario": spec.scenario, "runs": runs}, sort_keys=True)
     return hashlib.sha256(doc.encode()).hexdigest()[:16]

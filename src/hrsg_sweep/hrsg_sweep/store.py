@@ -23,6 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hrsg_core.config import ConfigError
+from hrsg_core.metrics import json_safe
 from hrsg_sweep.spec import METRICS
 
 INT_COLUMNS: tuple[str, ...] = ("run_id", "cell", "draw", "seed")
@@ -169,8 +170,6 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 def write_json(path: Path, doc: Any) -> None:
     """``doc`` as JSON (no NaN: they become null), atomically."""
-    from hrsg_core.metrics import json_safe
-
     _atomic_write(path, (json.dumps(json_safe(doc), indent=1, allow_nan=False) + "\n").encode())
 
 

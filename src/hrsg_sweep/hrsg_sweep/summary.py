@@ -199,10 +199,10 @@ def render_markdown(doc: Mapping[str, Any]) -> str:
 def plot_summary(doc: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
                  out: Path) -> list[Path]:
     """Histograms per summary metric (variants overlaid) and one map heat map per variant."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib
 
     paths: list[Path] = []
     for key, label in SUMMARY_METRICS:

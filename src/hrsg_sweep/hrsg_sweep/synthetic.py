@@ -10,6 +10,9 @@ import datetime as dt
 from pathlib import Path
 from typing import Any
 
+from hrsg_harness.closed_loop import ClosedLoop
+from hrsg_plant_sim.scenario import load_scenario
+
 TAGS_YAML = """\
 # Tag map of the SYNTHETIC exports these tests write (SI units, one column per signal).
 timestamp: {column: Timestamp, format: auto, utc_offset_h: 0.0}
@@ -31,9 +34,6 @@ constants: {d3: 0.0}
 def write_export(directory: Path, name: str, *, duration_s: float, start: str = "2024-03-01",
                  phi_end: float = 0.4) -> Path:
     """Write ``directory/name.csv`` and ``directory/tags.yaml``; returns the CSV path."""
-    from hrsg_harness.closed_loop import ClosedLoop
-    from hrsg_plant_sim.scenario import load_scenario
-
     sc = load_scenario("short_test", [f"duration_s={duration_s}", "warmup_s=0",
                                        f"fault.phi=[[0, 0.0], [{duration_s / 4}, 0.0], "
                                        f"[{duration_s}, {phi_end}]]"])

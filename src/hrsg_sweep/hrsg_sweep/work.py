@@ -10,6 +10,7 @@ it is never retried. :func:`run_batch` runs a list of runs in order (one Dask ta
 from __future__ import annotations
 
 import functools
+import json
 import math
 import os
 import shlex
@@ -18,6 +19,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from hrsg_harness.closed_loop import ClosedLoop
+from hrsg_harness.run_inputs import resolve_run_inputs
+from hrsg_plant_sim.model import load_model_config
 from hrsg_sweep.spec import METRICS, RunSpec
 
 STATUS_OK = "ok"
@@ -26,8 +30,6 @@ STATUS_FAILED = "failed"
 
 @functools.cache
 def _model_cfg() -> Any:
-    from hrsg_plant_sim.model import load_model_config
-
     return load_model_config()
 
 
@@ -41,8 +43,6 @@ def _number(v: Any) -> float:
 
 def base_row(run: RunSpec) -> dict[str, Any]:
     """The identifying columns of a run's row (spec, seed, reproduce command)."""
-    import json
-
     return {"run_id": run.run_id, "cell": run.cell, "draw": run.draw, "variant": run.variant,
             "controller": run.controller, "formulation": run.formulation,
             "scenario": run.scenario, "seed": run.seed,
@@ -58,9 +58,6 @@ def failed_row(run: RunSpec, error: str, worker: str = "") -> dict[str, Any]:
 
 def run_one(run: RunSpec) -> dict[str, Any]:
     """Run one campaign run in this process; never raises for a failing run (module docstring)."""
-    from hrsg_harness.closed_loop import ClosedLoop
-    from hrsg_harness.run_inputs import resolve_run_inputs
-
     worker = f"{socket.gethostname()}:{os.getpid()}"
     t0 = time.perf_counter()
     try:
