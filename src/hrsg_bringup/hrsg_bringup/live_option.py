@@ -10,6 +10,8 @@ import argparse
 import sys
 from typing import Any
 
+from hrsg_live.address import check_port_free, exposure_warning, parse_live
+
 LIVE_HELP = ("serve every topic and the derived channels read-only over the Foxglove WebSocket "
              "protocol (connect Foxglove to ws://HOST:PORT, docs/live.md; host default "
              "127.0.0.1; another host exposes plant data)")
@@ -27,7 +29,6 @@ def live_address(args: argparse.Namespace, prog: str) -> Any:
     ConfigError."""
     if args.live is None:
         return None
-    from hrsg_live.address import check_port_free, exposure_warning, parse_live
 
     address = parse_live(args.live)
     warning = exposure_warning(address)

@@ -42,13 +42,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from hrsg_bags.provenance import simulator_custom_data
 from hrsg_core import names
 from hrsg_core.config import ConfigError, check_choice
+from hrsg_core.health import Level
+from hrsg_core.metrics import compute_metrics
 from hrsg_core.params import split_set_items
 from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import Trace, TraceBuilder
+from hrsg_harness.preflight import check_respawn, preflight
+from hrsg_live import node as live_node
 from hrsg_live.address import LiveAddress
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
+from hrsg_recorder import recorder as bag_recorder
+from hrsg_ros import qos as qos_mod
 from hrsg_ros.gate import (
     format_required_subscribers,
     missing_endpoints,
@@ -142,7 +152,6 @@ class GraphRunConfig:
         check_choice("--mode", self.mode, names.TIMING_MODES)
         if not (0.01 <= self.rate <= 1000.0):
             raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
-        from hrsg_harness.preflight import check_respawn
 
         check_respawn(self.mode, self.respawn, self.respawn_delay_s, self.max_respawns)
 
@@ -250,17 +259,14 @@ class _TraceCollector:
     def __init__(self, node: Any, scenario: Scenario, depth: int, oracle: bool,
                  recorder: bool, say: Callable[[str], None], diagnosis: bool = False,
                  live: bool = False) -> None:
-        from diagnostic_msgs.msg import DiagnosticArray
-
-        from hrsg_msgs.msg import (
+        from hrsg_msgs.msg import (  # lazy: rclpy
             FaultEstimate,
             PlantMeasurement,
             PlantTruth,
             StateEstimate,
             ValveCommand,
         )
-        from hrsg_ros import convert as convert
-        from hrsg_ros import qos as qos_mod
+        from hrsg_ros import convert as convert  # lazy: rclpy
 
         self.node = node
         n = scenario.n_samples
@@ -307,7 +313,7 @@ class _TraceCollector:
                 (ValveCommand, names.TOPIC_COMMAND, convert.command_from_msg,
                  self._record_command)]
         if diagnosis:
-            from hrsg_msgs.msg import ValveHealth as ValveHealthMsg
+            from hrsg_msgs.msg import ValveHealth as ValveHealthMsg  # lazy: rclpy
 
             data.append((ValveHealthMsg, names.TOPIC_VALVE_HEALTH, convert.valve_health_from_msg,
                          self._record_valve_health))
@@ -345,8 +351,6 @@ class _TraceCollector:
     def publish_respawn(self, node: str, count: int, max_count: int, status: int,
                         pid: int | None) -> None:
         """DiagnosticStatus ``hrsg_orchestrator: respawn`` on /diagnostics (recorded)."""
-        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-
         st = DiagnosticStatus(level=DiagnosticStatus.WARN, name=DIAG_RESPAWN,
                               message=f"respawned {node} ({count}/{max_count}) after exit {status}",
                               hardware_id=node)
@@ -415,7 +419,6 @@ def run_preflight(scenario_file: Path, scenario_overrides: Sequence[str],
     """
     if importlib.util.find_spec("hrsg_harness.preflight") is None:
         return []
-    from hrsg_harness.preflight import preflight
 
     return list(preflight(scenario_file, scenario_overrides, run_params=run_params).warnings)
 
@@ -463,16 +466,11 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
-                from hrsg_bags.provenance import simulator_custom_data
-                from hrsg_recorder import recorder as bag_recorder
-
                 session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
                     cfg.record_dir, recorded_topics(cfg.diagnosis),
                     custom_data=simulator_custom_data(), expected_samples=scenario.n_samples),
                     env, echo=say), last=True)
             if cfg.live is not None:
-                from hrsg_live import node as live_node
-
                 session.add(ManagedProcess(names.NODE_LIVE, live_node.command(
                     cfg.live, str(scenario_file), scen_over, depth=depth), env, echo=say),
                     last=True, optional=True)
@@ -504,8 +502,6 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
                     say(f"hrsg run: warning: {p.name} exited with status {p.poll()} at shutdown")
         built = trace.builder.build()
         wall_s = float(trace.plant_status.get("loop_wall_s", t_done - t_started))
-        from hrsg_core.metrics import compute_metrics
-        from hrsg_plant_sim.model import load_model_config
         metrics = compute_metrics(built, scenario, wall_s, valve=load_model_config().valve)
         return GraphRunResult(scenario=scenario, trace=built, metrics=metrics, wall_s=wall_s,
                               startup_s=t_started - t0, plant_stats=dict(trace.plant_status),
@@ -521,7 +517,6 @@ def valve_health_summary(h: ValveHealth | None, count: int) -> dict[str, Any] | 
     and how many ValveHealth messages arrived."""
     if h is None:
         return None
-    from hrsg_core.health import Level
 
     def num(v: float) -> float | None:
         return float(v) if math.isfinite(v) else None

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import PLANT_FILE_ENV
+from hrsg_plant_sim.model import check_feasible, load_model_config
 
 HELP = ("plant model file (e.g. the plant.yaml of hrsg identify), or a config dir holding "
         "plant.yaml, instead of config/plant.yaml")
@@ -30,8 +31,6 @@ def plant_file(arg: Path) -> Path:
     Raises :class:`ConfigError` naming the file and the first bad key, or a model that cannot
     run at its nominal disturbances (:func:`hrsg_plant_sim.model.check_feasible`).
     """
-    from hrsg_plant_sim.model import check_feasible, load_model_config
-
     path = arg / "plant.yaml" if arg.is_dir() else arg
     if not path.is_file():
         raise ConfigError("--plant", str(arg), "is not a plant.yaml file or a dir holding one")

@@ -37,8 +37,10 @@ Target checks (all on the formulation ``default``, controller ``smc`` unless sta
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import math
 import time
+import traceback
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,11 +53,13 @@ from hrsg_bringup.report_dt import compute_periods, period_scenarios, sample_per
 from hrsg_bringup.report_peers import compute_peers, fault_kind, render_peers
 from hrsg_bringup.report_valve import FIGURE as VALVE_FIGURE
 from hrsg_bringup.report_valve import plot_tradeoff, valve_section
-from hrsg_core.metrics import DATA_LABEL, json_safe
+from hrsg_core.metrics import DATA_LABEL, json_safe, metrics_document
 from hrsg_core.names import CONTROLLER_ORACLE
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
+from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, run_closed_loop
 from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, list_scenarios, load_scenario
+from hrsg_sweep.engine import Engine
 
 TEST_ONLY_SCENARIOS: tuple[str, ...] = ("short_test",)
 MAX_WORKERS = 2
@@ -97,10 +101,6 @@ def run_job(job: Job) -> dict[str, Any]:
     exceptions themselves need not survive pickling back to the parent, and one failed run must
     not stop or hang the grid).
     """
-    import traceback
-
-    from hrsg_core.metrics import metrics_document
-    from hrsg_harness.closed_loop import run_closed_loop
 
     try:
         sc = load_scenario(job.scenario)
@@ -120,8 +120,6 @@ def _fmt(v: Any, digits: int = 4, key: str = "") -> str:
 
 def valve_range_allows(scenario_name: str) -> tuple[bool, str]:
     """Whether the quasi-steady command holding the setpoint stays in [0, u_max] after warm-up."""
-    from hrsg_plant_sim.plant import Plant
-
     sc = load_scenario(scenario_name)
     cfg = load_model_config()
     dem = Plant(sc, cfg).quasi_steady_demand()
@@ -297,7 +295,6 @@ def compute_report(*, scenarios: Sequence[str] | None = None,
     jobs.sort(key=lambda j: -facts[j.scenario]["duration_s"])
     workers = max(1, min(int(workers), MAX_WORKERS, len(jobs)))
     results: list[dict[str, Any]] = []
-    from hrsg_sweep.engine import Engine
 
     with Engine(workers=workers) as engine:
         for i, (job, r, lost) in enumerate(engine.map_unordered(run_job, jobs, prefix="report"), 1):
@@ -331,14 +328,12 @@ def compute_report(*, scenarios: Sequence[str] | None = None,
 def write_report(res: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
     """Write results.md, results.json and (if the grid ran the default scenario's SMC)
     figures/ of a :func:`compute_report` result into ``out_dir``; returns the figure paths."""
-    import json
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     docs, traces, plots_for = res["docs"], res["traces"], res["plots_for"]
     paths: list[Path] = []
     if plots_for is not None:
-        from hrsg_bringup.plots import plot_paper_figures
+        from hrsg_bringup.plots import plot_paper_figures  # lazy: matplotlib
 
         sc = load_scenario(plots_for)
         paths = list(plot_paper_figures(traces["smc"], out / "figures", controller="smc",

@@ -25,6 +25,7 @@ from hrsg_core.names import (
     CONTROLLER_PI_FF_FTC,
     CONTROLLER_SMC,
 )
+from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_plant_sim.scenario import load_scenario
 
 #: Sample periods of the tables, s.
@@ -51,8 +52,6 @@ class PeriodJob:
 def run_period_job(job: PeriodJob) -> dict[str, Any]:
     """One run (in a worker): ``{"job", "row": {key: value of _KEYS}, "error"}``; on any
     exception ``row`` None and ``error`` ``{"type", "message"}``."""
-    from hrsg_harness.closed_loop import run_closed_loop
-
     try:
         sc = load_scenario(job.scenario, [f"dt_s={job.dt_s}"])
         m = run_closed_loop(sc, job.controller, "default").metrics

@@ -39,7 +39,9 @@ from hrsg_core.names import (
     CONTROLLER_SMC,
     ESTIMATORS,
 )
+from hrsg_harness.closed_loop import ClosedLoop, percentiles_us
 from hrsg_plant_sim.scenario import load_scenario
+from hrsg_sweep.engine import Engine
 
 #: Controllers of the controller table, in column order.
 TABLE_CONTROLLERS: tuple[str, ...] = (CONTROLLER_SMC, CONTROLLER_PI, CONTROLLER_PID,
@@ -75,8 +77,6 @@ class _CpuTimed:
 def run_estimator_job(job: EstimatorJob) -> dict[str, Any]:
     """One timed run of ``smc`` with ``job.estimator`` (in a worker): ``{"job", "row", "error"}``
     with ``row`` the table's values, or ``error`` ``{"type", "message"}``."""
-    from hrsg_harness.closed_loop import ClosedLoop, percentiles_us
-
     try:
         sc = load_scenario(job.scenario)
         loop = ClosedLoop(sc, CONTROLLER_SMC, "default", estimator=job.estimator)
@@ -100,8 +100,6 @@ def run_grid(fn: Callable[[Any], dict[str, Any]], jobs: Sequence[Any], workers: 
     """Run ``fn`` (``job -> {"row", "error"}``) over dataclass ``jobs`` on the Dask engine of
     ``hrsg sweep``: ``{"rows": {job's field values: row}, "failed": [job's fields + error]}``;
     a task lost with its worker is a failure (TaskLost). Progress lines say ``[prefix i/n]``."""
-    from hrsg_sweep.engine import Engine
-
     rows: dict[tuple[Any, ...], dict[str, Any]] = {}
     failed: list[dict[str, Any]] = []
     if not jobs:

@@ -56,10 +56,10 @@ def plot_tradeoff(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
                   scenarios: Sequence[str], path: str | Path) -> Path:
     """The trade-off figure (module docstring) as a PNG at ``path``; returns the path."""
     os.environ.setdefault("MPLBACKEND", "Agg")
-    import matplotlib
+    import matplotlib  # lazy: matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -78,7 +78,7 @@ def plot_tradeoff(docs: Mapping[tuple[str, str, str], Mapping[str, Any]],
         ax.set_xlabel(f"{label} (dashed: healthy-operation limit {limit:g})")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("IAE after warm-up, degC*s")
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # lazy: matplotlib
 
     handles = [Line2D([], [], marker=m, linestyle="", color="0.5", markeredgecolor="k", label=c)
                for c, m in MARKERS.items()]

@@ -29,7 +29,11 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
+from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
+from hrsg_core.rundir import check_out_dir
+from hrsg_sweep.engine import Engine, check_scheduler_reachable
 
 COMMAND = "backfill"
 HELP = ("historian CSV exports of several units/months through observer + PINN + shadow "
@@ -37,8 +41,6 @@ HELP = ("historian CSV exports of several units/months through observer + PINN +
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
-
     p.add_argument("csv", nargs="+", metavar="[UNIT=]CSV", help="historian CSV exports")
     p.add_argument("--out", required=True, type=Path, help="output directory (new or empty)")
     p.add_argument("--tags", type=Path, default=None, help="tag map (default config/dcs_tags.yaml)")
@@ -59,15 +61,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of the embedded cluster (default: one per CPU)")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
-    from hrsg_bringup.plant_option import add_plant_argument
 
     add_plant_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bringup.plant_option import apply_plant_argument
-    from hrsg_core.rundir import check_out_dir
-    from hrsg_sweep.backfill import (
+    from hrsg_sweep.backfill import (  # lazy: torch
         load_inputs,
         load_units,
         parse_inputs,
@@ -75,7 +74,6 @@ def main(args: argparse.Namespace) -> int:
         replay_config,
         run_backfill,
     )
-    from hrsg_sweep.engine import Engine, check_scheduler_reachable
 
     prog = "hrsg backfill"
     try:

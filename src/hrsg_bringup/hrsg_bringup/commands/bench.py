@@ -50,7 +50,13 @@ import numpy as np
 
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import json_safe
-from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS, ClosedLoop, percentiles_us
+from hrsg_harness.closed_loop import (
+    CONTROLLERS,
+    FORMULATIONS,
+    ClosedLoop,
+    limit_torch_threads,
+    percentiles_us,
+)
 from hrsg_plant_sim.scenario import DEFAULT_SCENARIO, load_scenario
 
 COMMAND = "bench"
@@ -68,9 +74,7 @@ class BenchOptions:
 
 
 def section_environment(opt: BenchOptions) -> dict[str, Any]:
-    import torch
-
-    from hrsg_harness.closed_loop import limit_torch_threads
+    import torch  # lazy: torch
 
     limit_torch_threads(opt.torch_threads)
     return {"python": platform.python_version(), "platform": platform.platform(),

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from hrsg_core.config import ConfigError
+from hrsg_dcs_gateway.security import Pki
 
 COMMAND = "dcs-pki"
 HELP = "create the OPC UA certificates, trust lists and gateway credentials (hrsg dcs-pki init DIR)"
@@ -29,8 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_dcs_gateway.security import Pki
-    from hrsg_virtual_dcs.pki import init_pki, readonly_credentials
+    from hrsg_virtual_dcs.pki import init_pki, readonly_credentials  # lazy: asyncua
 
     try:
         root = init_pki(args.dir, user=args.user, force=args.force,

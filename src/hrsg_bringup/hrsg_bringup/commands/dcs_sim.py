@@ -35,7 +35,19 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hrsg_bags.schemas import HRSG_TOPIC_TYPES
+from hrsg_bringup.live_option import add_live_argument, live_address
+from hrsg_core import names
 from hrsg_core.config import ConfigError
+from hrsg_core.metrics import json_safe
+from hrsg_core.names import SIGNAL_X2
+from hrsg_core.rundir import check_out_dir, save_run
+from hrsg_dcs_gateway.security import Pki, check_endpoint
+from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
+from hrsg_live.bridge import LiveBridge, now_ns
+from hrsg_live.derive import SCHEMAS, LiveDeriver
+from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+from hrsg_virtual_dcs.dcs import VirtualDcs, load_operator_script
 
 COMMAND = "dcs-sim"
 HELP = "virtual DCS: OPC UA server over the plant simulator and the plant PID (synthetic data)"
@@ -67,7 +79,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true",
                    help="write into a non-empty --out (its dcs_summary.json/dcs_trace.csv are "
                         "replaced)")
-    from hrsg_bringup.live_option import add_live_argument
 
     add_live_argument(p)
 
@@ -102,13 +113,9 @@ def attach_live(server: Any, address: Any) -> Any:
     (:data:`hrsg_core.names.LIVE_DCS_BLOCK`) go to a live-view server at ``address``; returns
     the started :class:`hrsg_live.bridge.LiveBridge` (close it after the run)."""
 
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import serialize_message  # lazy: rclpy
 
-    from hrsg_bags.schemas import HRSG_TOPIC_TYPES
-    from hrsg_core import names
-    from hrsg_live.bridge import LiveBridge, now_ns
-    from hrsg_live.derive import SCHEMAS, LiveDeriver
-    from hrsg_ros import convert
+    from hrsg_ros import convert  # lazy: rclpy
 
     topics = {t: HRSG_TOPIC_TYPES[t] for t in (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH)}
     derived = {names.LIVE_CONTROL_ERROR: SCHEMAS[names.LIVE_CONTROL_ERROR],
@@ -145,8 +152,6 @@ def x2_served_note(server: Any) -> str:
     """One line when the x2 transmitter's tag and the scenario disagree (the map has a tag,
     not ``if_present``, the plant has no transmitter for, or the other way round: that tag is
     not served), else ''."""
-    from hrsg_core.names import SIGNAL_X2
-
     spec = server.tags.optional.get(SIGNAL_X2)
     measured = server.dcs.scenario.sensor.x2_measured
     if spec is not None and not measured and not spec.if_present:
@@ -183,14 +188,8 @@ async def serve(server: Any) -> int | None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_core.metrics import json_safe
-    from hrsg_core.rundir import check_out_dir, save_run
-    from hrsg_dcs_gateway.security import Pki, check_endpoint
-    from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
-    from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
-    from hrsg_virtual_dcs.dcs import VirtualDcs, load_operator_script
-    from hrsg_virtual_dcs.security import load_users
-    from hrsg_virtual_dcs.server import DcsServer
+    from hrsg_virtual_dcs.security import load_users  # lazy: asyncua
+    from hrsg_virtual_dcs.server import DcsServer  # lazy: asyncua
 
     prog = "hrsg dcs-sim"
     try:
@@ -216,7 +215,6 @@ def main(args: argparse.Namespace) -> int:
         server = DcsServer(dcs, load_opcua_tag_map(args.tag_map), args.endpoint, pki=pki,
                            insecure=args.insecure, rate=args.rate, extra_tags=args.extra_tags,
                            data_types=parse_data_types(args.data_types))
-        from hrsg_bringup.live_option import live_address
 
         live = live_address(args, prog)
     except ConfigError as exc:

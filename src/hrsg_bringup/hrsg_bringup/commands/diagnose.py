@@ -29,9 +29,16 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from hrsg_bags.errors import BagError
+from hrsg_bags.provenance import INTERRUPTED_BY, is_interrupted
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import check_out_dir
 from hrsg_core.signals import setpoint_in_force
+from hrsg_diagnosis.config import load_diagnosis_config
+from hrsg_diagnosis.diagnoser import make_diagnoser
+from hrsg_diagnosis.outputs import write_outputs
+from hrsg_diagnosis.timeline import Timeline
 
 COMMAND = "diagnose"
 HELP = ("diagnose the spray valve (loss of effectiveness, passing, stuck) and the outlet "
@@ -47,20 +54,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--setpoint", type=float, default=None,
                    help="outlet setpoint, degC (default config/diagnosis.yaml)")
     p.add_argument("--force", action="store_true", help="replace the outputs in a non-empty --out")
-    from hrsg_bringup.plant_option import add_plant_argument
 
     add_plant_argument(p)
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bags.errors import BagError
-    from hrsg_bags.provenance import INTERRUPTED_BY, is_interrupted
-    from hrsg_bringup.plant_option import apply_plant_argument
-    from hrsg_diagnosis.config import load_diagnosis_config
-    from hrsg_diagnosis.diagnoser import make_diagnoser
-    from hrsg_diagnosis.outputs import write_outputs
-    from hrsg_diagnosis.timeline import Timeline
-    from hrsg_replay.bag_source import open_source
+    from hrsg_replay.bag_source import open_source  # lazy: rclpy
 
     prog = "hrsg diagnose"
     err = sys.stderr

@@ -46,8 +46,25 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hrsg_bags.provenance import SYNTHETIC, data_kind
+from hrsg_bringup.live_option import add_live_argument, live_address
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core import names
 from hrsg_core.config import ConfigError
+from hrsg_core.rundir import check_new_dir
+from hrsg_dcs_gateway.security import (
+    SERVER_URI,
+    Pki,
+    check_endpoint,
+    read_credentials,
+    secret_mode_problems,
+)
+from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
+from hrsg_harness.preflight import check_domain_id
+from hrsg_plant_sim.model import load_model_config
+from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
+from hrsg_ros.isolation import claim_domain
+from hrsg_ros.procs import ManagedProcess
 
 COMMAND = "gateway"
 HELP = "run observer, PINN and controller beside a DCS over OPC UA (shadow or active mode)"
@@ -65,7 +82,7 @@ RECORDED_TOPICS: tuple[str, ...] = (names.TOPIC_MEASUREMENT, names.TOPIC_STATE,
 
 def graph_nodes(diagnosis: bool) -> dict[str, str]:
     """Node name -> module of the gateway's graph, in bring-up order (the gateway last)."""
-    from hrsg_ros.session import DIAGNOSIS_NODE
+    from hrsg_ros.session import DIAGNOSIS_NODE  # lazy: rclpy
 
     nodes = dict(GRAPH_NODES)
     if not diagnosis:
@@ -75,8 +92,6 @@ def graph_nodes(diagnosis: bool) -> dict[str, str]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from hrsg_bringup.plant_option import add_plant_argument
-
     p.add_argument("--endpoint", required=True, help="opc.tcp URL of the DCS server")
     p.add_argument("--mode", choices=("shadow", "active"), default="shadow",
                    help="shadow (default): advisory tags only; active: RemoteOut + Heartbeat "
@@ -106,7 +121,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also run the valve diagnosis node (beyond the paper); the advisory "
                         "health tag then carries the valve's level")
     add_plant_argument(p)
-    from hrsg_bringup.live_option import add_live_argument
 
     add_live_argument(p)
 
@@ -129,7 +143,7 @@ def run_parameters(args: argparse.Namespace, scenario_file: Path, dt_s: float,
                                  confirm_timeout_s=float(args.confirm_timeout)),
     }
     if args.diagnosis:
-        from hrsg_ros.session import add_diagnosis
+        from hrsg_ros.session import add_diagnosis  # lazy: rclpy
 
         add_diagnosis(doc, dict(rt, scenario=str(scenario_file)))
     return {node: {"ros__parameters": values} for node, values in doc.items()}
@@ -139,9 +153,7 @@ def is_virtual_dcs(pki: Path | None) -> bool:
     """True if the pinned server certificate is the virtual DCS's (its data are synthetic)."""
     if pki is None:
         return False
-    from cryptography import x509
-
-    from hrsg_dcs_gateway.security import SERVER_URI, Pki
+    from cryptography import x509  # lazy: cryptography
 
     cert = x509.load_der_x509_certificate(Pki(pki, "client").pinned_server_cert.read_bytes())
     try:
@@ -167,8 +179,6 @@ def _check(args: argparse.Namespace) -> None:
             raise ConfigError(flag, str(value), f"must be a number in [{lo:g}, {hi:g}]")
     if args.max_respawns < 0:
         raise ConfigError("--max-respawns", str(args.max_respawns), "must be >= 0")
-    from hrsg_core.rundir import check_new_dir
-    from hrsg_dcs_gateway.security import check_endpoint
 
     check_endpoint(args.endpoint)
     if args.record is not None:
@@ -180,10 +190,7 @@ def preflight(args: argparse.Namespace, say: Any) -> Any:
     map, PKI files, credentials and their modes; returns the BridgeConfig for
     :func:`check_server`. ConfigError names what to fix. Shadow mode warns (``say``) about a
     secret others may read."""
-    from hrsg_dcs_gateway.bridge import BridgeConfig
-    from hrsg_dcs_gateway.security import Pki, read_credentials, secret_mode_problems
-    from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
-    from hrsg_plant_sim.model import load_model_config
+    from hrsg_dcs_gateway.bridge import BridgeConfig  # lazy: asyncua
 
     tags = load_opcua_tag_map(args.tag_map, load_model_config().valve.u_max_kg_s)
     pki = Pki(args.pki, "client") if args.pki is not None else None
@@ -205,7 +212,7 @@ def check_server(cfg: Any, timeout_s: float) -> None:
     """One connection with the full check of every mapped node (a server still starting is
     waited for ``timeout_s``), then disconnect; ConfigError naming the endpoint and what to
     fix."""
-    from hrsg_dcs_gateway.bridge import BridgeError, OpcUaBridge
+    from hrsg_dcs_gateway.bridge import BridgeError, OpcUaBridge  # lazy: asyncua
 
     bridge = OpcUaBridge(cfg)
     try:
@@ -216,12 +223,7 @@ def check_server(cfg: Any, timeout_s: float) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bringup.plant_option import apply_plant_argument
-    from hrsg_harness.preflight import check_domain_id
-    from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
-    from hrsg_ros.isolation import claim_domain
-    from hrsg_ros.procs import ManagedProcess
-    from hrsg_ros.session import (
+    from hrsg_ros.session import (  # lazy: rclpy
         GraphError,
         GraphSession,
         Interrupted,
@@ -244,7 +246,6 @@ def main(args: argparse.Namespace) -> int:
         requested = requested_domain(check_domain_id(args.domain_id))
         scenario_file = resolve_scenario(args.scenario)
         scenario = load_scenario(scenario_file)
-        from hrsg_bringup.live_option import live_address
 
         live = live_address(args, prog)
         claim = claim_domain(requested, share_option=None)
@@ -297,8 +298,7 @@ def main(args: argparse.Namespace) -> int:
             for name, module in nodes.items():
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if args.record is not None:
-                from hrsg_bags.provenance import SYNTHETIC, data_kind
-                from hrsg_recorder import recorder as bag_recorder
+                from hrsg_recorder import recorder as bag_recorder  # lazy: rclpy
 
                 synthetic = is_virtual_dcs(args.pki)
                 custom = {SYNTHETIC: str(synthetic).lower(), "hrsg_data": data_kind(synthetic),
@@ -309,7 +309,7 @@ def main(args: argparse.Namespace) -> int:
                     args.record, topics, custom_data=custom, report_links=False), env,
                     echo=say), last=True)
             if live is not None:
-                from hrsg_live import node as live_node
+                from hrsg_live import node as live_node  # lazy: rclpy
 
                 session.add(ManagedProcess(names.NODE_LIVE, live_node.command(
                     live, str(scenario_file)), env, echo=say), last=True, optional=True)
@@ -357,9 +357,9 @@ def main(args: argparse.Namespace) -> int:
 def watch_fatal(node: Any) -> list[str]:
     """A list that gets the gateway's ``fatal`` text (/diagnostics, status
     ``hrsg_dcs_gateway: dcs``) as soon as it reports one."""
-    from diagnostic_msgs.msg import DiagnosticArray
+    from diagnostic_msgs.msg import DiagnosticArray  # lazy: rclpy
 
-    from hrsg_ros.qos import diagnostics_qos
+    from hrsg_ros.qos import diagnostics_qos  # lazy: rclpy
 
     got: list[str] = []
     name = f"{names.NODE_GATEWAY}: dcs"

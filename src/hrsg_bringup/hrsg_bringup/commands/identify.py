@@ -35,6 +35,8 @@ from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
 from hrsg_core.rundir import check_out_dir
+from hrsg_identify.record import IdentifyError
+from hrsg_plant_sim.model import load_model_config
 
 COMMAND = "identify"
 HELP = ("identify the plant model (eq. 2: K1, K2, K3, m_in with confidence intervals) from "
@@ -66,7 +68,7 @@ OUTPUT_NAMES = ("identify_fit.png", "identify.json", "identify.md", "plant.yaml"
 
 def _plan_targets(path: Path) -> list[str]:
     """The test plan's targets of an earlier identify.json; ValueError with the reason."""
-    from hrsg_identify.fit import PARAMS
+    from hrsg_identify.fit import PARAMS  # lazy: scipy
 
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -103,12 +105,10 @@ def _commit(staging: Path, out: Path) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_identify.pipeline import identify
-    from hrsg_identify.plan import DEFAULT_BAND_C
-    from hrsg_identify.plantfile import write_plant_yaml
-    from hrsg_identify.record import IdentifyError
-    from hrsg_identify.report import check_lines, write_report
-    from hrsg_plant_sim.model import load_model_config
+    from hrsg_identify.pipeline import identify  # lazy: scipy
+    from hrsg_identify.plan import DEFAULT_BAND_C  # lazy: scipy
+    from hrsg_identify.plantfile import write_plant_yaml  # lazy: scipy
+    from hrsg_identify.report import check_lines, write_report  # lazy: scipy
 
     prog = "hrsg identify"
     err = sys.stderr

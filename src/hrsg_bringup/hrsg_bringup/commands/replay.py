@@ -36,7 +36,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hrsg_bags.errors import BagError
+from hrsg_bringup.commands.run import add_share_domain_argument, graph_failure
+from hrsg_bringup.live_option import add_live_argument, live_address
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
+from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
+from hrsg_core.rundir import add_output_arguments, check_outputs, save_run
+from hrsg_harness.preflight import check_graph_options
+from hrsg_replay.plan import ALL_NODES, ReplayConfig, ReplayError, parse_nodes
 
 COMMAND = "replay"
 HELP = ("replay a bag's measurements through observer/PINN/controller (open loop, shadow "
@@ -45,10 +53,6 @@ HELP = ("replay a bag's measurements through observer/PINN/controller (open loop
 
 def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
     """Arguments shared by ``hrsg replay`` and (``csv``) ``hrsg replay-csv``."""
-    from hrsg_bringup.plant_option import add_plant_argument
-    from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
-    from hrsg_replay.plan import ALL_NODES
-
     add_plant_argument(p)
 
     p.add_argument("--nodes", default=",".join(ALL_NODES),
@@ -72,7 +76,6 @@ def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
     p.add_argument("--params", type=Path, default=None, metavar="FILE",
                    help="ros__parameters file for observer/PINN/controller "
                         "(default config/nodes.yaml)")
-    from hrsg_core.rundir import add_output_arguments
 
     add_output_arguments(p, out_help="write metrics.json, trace.csv and the figures here",
                          record_help="record the replay's topics into a bag directory")
@@ -88,8 +91,6 @@ def add_common_arguments(p: argparse.ArgumentParser, csv: bool = False) -> None:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID, 0..232 (default: $ROS_DOMAIN_ID, else a free one in "
                         "1..101)")
-    from hrsg_bringup.commands.run import add_share_domain_argument
-    from hrsg_bringup.live_option import add_live_argument
 
     add_share_domain_argument(p)
     add_live_argument(p)
@@ -182,14 +183,11 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
                        tags: Path | None = None, dt_s: float | None = None) -> int:
     """The shared body of ``hrsg replay`` / ``hrsg replay-csv`` (``tags``, ``dt_s``: the CSV's
     tag map and resample period); returns the exit status."""
-    from hrsg_bags.errors import BagError
-    from hrsg_bringup.plant_option import apply_plant_argument
-    from hrsg_replay.analysis import replay_metrics
-    from hrsg_replay.graph_replay import run_replay_graph
-    from hrsg_replay.inprocess import replay_inprocess
-    from hrsg_replay.outputs import write_replay_bag, write_replay_outputs
-    from hrsg_replay.plan import ReplayConfig, ReplayError, parse_nodes
-    from hrsg_replay.regression import compare_with_recording
+    from hrsg_replay.analysis import replay_metrics  # lazy: torch
+    from hrsg_replay.graph_replay import run_replay_graph  # lazy: torch
+    from hrsg_replay.inprocess import replay_inprocess  # lazy: torch
+    from hrsg_replay.outputs import write_replay_bag, write_replay_outputs  # lazy: torch
+    from hrsg_replay.regression import compare_with_recording  # lazy: torch
 
     err = sys.stderr
     if apply_plant_argument(args, prog):
@@ -199,20 +197,17 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
                               formulation=args.formulation, estimator=args.estimator,
                               scenario=args.scenario,
                               setpoint_c=args.setpoint_c, params_file=args.params)
-        from hrsg_pinn.estimators import load_peer_config
+        from hrsg_pinn.estimators import load_peer_config  # lazy: torch
 
         load_peer_config()           # config/estimators.yaml, read by the estimator
         if args.max_samples is not None and args.max_samples < 1:
             raise ConfigError("--max-samples", str(args.max_samples), "must be >= 1")
-        from hrsg_core.rundir import check_outputs
-        from hrsg_harness.preflight import check_graph_options
 
         args.domain_id = check_graph_options(args.domain_id, args.timeout, args.connect_timeout)
         check_outputs(out=args.out, record=args.record, force=args.force)
         if args.live is not None and args.in_process:
             raise ConfigError("--live", args.live, "serves the ROS graph's topics; --in-process "
                               "runs no graph (drop one of the two)")
-        from hrsg_bringup.live_option import live_address
 
         live = live_address(args, prog)
     except ConfigError as exc:
@@ -220,15 +215,14 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
         return 2
     try:
         if args.in_process:
-            from hrsg_replay.bag_source import open_source
+            from hrsg_replay.bag_source import open_source  # lazy: rclpy
 
             source = open_source(spec, tags=tags, dt_s=dt_s, max_samples=args.max_samples)
             result = replay_inprocess(source, cfg, timed=True)
             if args.record is not None:
                 write_replay_bag(result, args.record)
         else:
-            from hrsg_bringup.commands.run import graph_failure
-            from hrsg_ros.session import GraphError
+            from hrsg_ros.session import GraphError  # lazy: rclpy
 
             try:
                 result = run_replay_graph(spec, cfg, tags=tags, dt_s=dt_s,
@@ -245,8 +239,6 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
         return 2
     comparison = compare_with_recording(result)
     if args.out is not None:
-        from hrsg_core.rundir import save_run
-
         args.out, doc = save_run(args.out, lambda d: write_replay_outputs(
             result, d, plots=not args.no_plots, comparison=comparison), force=args.force,
             warn=lambda line: print(f"{prog}: {line}", file=err))

@@ -22,7 +22,9 @@ from typing import Any
 
 from hrsg_bags.provenance import data_label
 from hrsg_bringup.commands.replay import add_common_arguments, run_replay_command
-from hrsg_core.config import ConfigError
+from hrsg_core.config import ConfigError, check_sample_period
+from hrsg_historian.dcs_tags import load_tag_map
+from hrsg_replay.csv_source import CsvSource
 
 COMMAND = "replay-csv"
 HELP = ("replay a DCS historian CSV export (counted data-quality report, invalid samples "
@@ -40,10 +42,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_core.config import check_sample_period
-    from hrsg_historian.dcs_tags import load_tag_map
-    from hrsg_replay.csv_source import CsvSource
-
     prog = "hrsg replay-csv"
     err = sys.stderr
     if not args.file.is_file():

@@ -53,6 +53,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from hrsg_bringup.commands.sim import COMPARISON_CONTROLLER, COMPARISON_DIR, format_table, write_run
 from hrsg_bringup.live_option import add_live_argument, live_address
 from hrsg_bringup.orchestrator import (
     CONTROLLERS,
@@ -62,9 +63,16 @@ from hrsg_bringup.orchestrator import (
     run_graph,
     split_overrides,
 )
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core import names
 from hrsg_core.config import ConfigError
-from hrsg_core.rundir import add_output_arguments
+from hrsg_core.metrics import metrics_document, write_metrics_json
+from hrsg_core.metrics import run_validity as judge
+from hrsg_core.rundir import add_output_arguments, check_outputs, estimate_run_bytes, save_run
+from hrsg_core.trace import write_trace_csv
+from hrsg_harness.closed_loop import ClosedLoop, RunResult
+from hrsg_harness.preflight import RESPAWNABLE, check_graph_options, load_validity_limits
+from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import list_scenarios
 from hrsg_ros.session import GraphError, Interrupted, dump_parameters
 
@@ -82,7 +90,6 @@ EPILOG = ("exit status: 0 run complete and valid; 1 a node failed, the graph did
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.epilog = EPILOG
-    from hrsg_bringup.plant_option import add_plant_argument
 
     add_plant_argument(p)
     p.add_argument("--scenario", required=True,
@@ -152,13 +159,6 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
                   validity: tuple[bool, str | None] = (True, None)) -> tuple[Path, dict[str, Any]]:
     """metrics.json, trace.csv, run_params.yaml and the figures (as hrsg sim), atomically
     (:func:`hrsg_core.rundir.save_run`); returns (the directory written, the document)."""
-    from hrsg_bringup.commands.sim import COMPARISON_CONTROLLER, COMPARISON_DIR, write_run
-    from hrsg_core.metrics import metrics_document, write_metrics_json
-    from hrsg_core.rundir import save_run
-    from hrsg_core.trace import write_trace_csv
-    from hrsg_harness.closed_loop import ClosedLoop, RunResult
-    from hrsg_plant_sim.model import load_model_config
-
     scenario = res.scenario
     ref: RunResult | None = None
     if compare and cfg.controller != COMPARISON_CONTROLLER:
@@ -175,7 +175,7 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
         if ref is not None:
             write_run(ref, tmp / COMPARISON_DIR, cfg.formulation)
         if plots:
-            from hrsg_bringup.plots import plot_paper_figures
+            from hrsg_bringup.plots import plot_paper_figures  # lazy: matplotlib
 
             plot_paper_figures(
                 res.trace, tmp, controller=cfg.controller,
@@ -191,9 +191,6 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
 
 def run_validity(res: GraphRunResult) -> tuple[bool, str | None]:
     """``(valid, invalid_reason)`` of a graph run against config/graph.yaml's limits."""
-    from hrsg_core.metrics import run_validity as judge
-    from hrsg_harness.preflight import load_validity_limits
-
     limits = load_validity_limits()
     st = res.plant_stats
     n = res.scenario.n_samples
@@ -215,9 +212,6 @@ def graph_failure(prog: str, exc: GraphError) -> int:
 def respawn_nodes(args: argparse.Namespace) -> tuple[str, ...]:
     """The nodes to respawn: ``--respawn`` as given, none with ``--no-respawn`` or in lockstep,
     else (realtime) every respawnable node. Raises ConfigError for both options at once."""
-    from hrsg_core.config import ConfigError
-    from hrsg_harness.preflight import RESPAWNABLE
-
     if args.no_respawn:
         if args.respawn is not None:
             raise ConfigError("--no-respawn", "--respawn " + args.respawn,
@@ -230,11 +224,7 @@ def respawn_nodes(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bringup.plant_option import apply_plant_argument
-    from hrsg_core.metrics import metrics_document
-    from hrsg_core.rundir import check_outputs, estimate_run_bytes
-    from hrsg_harness.preflight import check_graph_options, load_validity_limits
-    from hrsg_pinn.estimators import load_peer_config
+    from hrsg_pinn.estimators import load_peer_config  # lazy: torch
 
     err = sys.stderr
     if apply_plant_argument(args, "hrsg run"):
@@ -262,7 +252,6 @@ def main(args: argparse.Namespace) -> int:
         return 2
     except GraphError as exc:
         return graph_failure("hrsg run", exc)
-    from hrsg_bringup.commands.sim import format_table
 
     valid, reason = run_validity(res)
     where = args.out

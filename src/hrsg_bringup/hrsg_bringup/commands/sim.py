@@ -41,12 +41,16 @@ from pathlib import Path
 from typing import Any
 
 from hrsg_bringup.compare import format_metric
+from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import metrics_document, write_metrics_json
 from hrsg_core.names import ESTIMATORS
 from hrsg_core.rundir import add_output_arguments, check_out_dir, estimate_run_bytes, save_run
 from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import write_trace_csv
+from hrsg_diagnosis.diagnoser import make_diagnoser
+from hrsg_diagnosis.outputs import write_outputs
+from hrsg_diagnosis.timeline import Timeline
 from hrsg_harness.closed_loop import (
     CONTROLLERS,
     FORMULATIONS,
@@ -88,8 +92,6 @@ TABLE_ROWS: tuple[tuple[str, str], ...] = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from hrsg_bringup.plant_option import add_plant_argument
-
     add_plant_argument(p)
     p.add_argument("--scenario", required=True,
                    help=f"scenario file or shipped name ({', '.join(list_scenarios())})")
@@ -175,9 +177,6 @@ class DiagnosisFeed:
     controller distrusts x1 at k+1 on a diagnosed transmitter fault: ``ClosedLoop.run``)."""
 
     def __init__(self, model_cfg: Any) -> None:
-        from hrsg_diagnosis.diagnoser import make_diagnoser
-        from hrsg_diagnosis.timeline import Timeline
-
         self.diagnoser = make_diagnoser(model_cfg=model_cfg)   # ConfigError: diagnosis.yaml
         self.timeline = Timeline()
 
@@ -188,8 +187,6 @@ class DiagnosisFeed:
 
     def write(self, out: Path, source: str, dt_s: float) -> None:
         """diagnosis.png, .md, .json into ``out``."""
-        from hrsg_diagnosis.outputs import write_outputs
-
         write_outputs(self.timeline, out, source, self.diagnoser.forecast(), dt_s, [])
 
 
@@ -205,8 +202,6 @@ def _run(loop: ClosedLoop, staging: Path | None, label: str,
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bringup.plant_option import apply_plant_argument
-
     err = sys.stderr
     if apply_plant_argument(args, "hrsg sim"):
         return 2
@@ -244,7 +239,7 @@ def main(args: argparse.Namespace) -> int:
             if feed is not None:
                 feed.write(d, f"hrsg sim {scenario.name} (synthetic)", scenario.dt_s)
             if not args.no_plots:
-                from hrsg_bringup.plots import plot_paper_figures
+                from hrsg_bringup.plots import plot_paper_figures  # lazy: matplotlib
 
                 plot_paper_figures(
                     result.trace, d, controller=args.controller,

@@ -26,6 +26,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hrsg_core.config import ConfigError
+from hrsg_sweep.engine import Engine
+from hrsg_sweep.spec import load_sweep_spec, validate_runs
 
 COMMAND = "sweep"
 HELP = "Monte-Carlo campaign over a sweep spec on Dask (synthetic data): results, summary, verdict"
@@ -45,9 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_sweep.campaign import run_campaign
-    from hrsg_sweep.engine import Engine
-    from hrsg_sweep.spec import load_sweep_spec, validate_runs
+    from hrsg_sweep.campaign import run_campaign  # lazy: pyarrow
 
     prog = "hrsg sweep"
     try:

@@ -60,9 +60,11 @@ import sys
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
+
+from rosgraph_msgs.msg import Clock
 
 from hrsg_bags.cdr import DeterministicCdr
 from hrsg_bags.errors import BagError
@@ -157,8 +159,6 @@ def inputs_digest(scenario: Scenario, model_cfg: ModelConfig,
                   node_params: Mapping[str, Mapping[str, Any]], controller: str,
                   formulation: str) -> str:
     """sha256 of the parsed inputs of a run (canonical JSON; file comments and paths excluded)."""
-    from dataclasses import asdict
-
     doc = {
         "scenario": dict(scenario.raw), "overrides": list(scenario.overrides),
         "model": {"params": asdict(model_cfg.params), "nominal": asdict(model_cfg.nominal),
@@ -181,7 +181,7 @@ def record_closed_loop(scenario: Scenario, controller: str = DEFAULT_CONTROLLER,
     wrappers, same order of operations as the graph, docs/CONTRACTS.md); its ``on_sample``
     callback keeps every signal of every sample.
     """
-    from hrsg_plant_sim.node import closing_truth
+    from hrsg_plant_sim.node import closing_truth  # lazy: rclpy
 
     mc = model_cfg if model_cfg is not None else load_model_config()
     params = dict(node_params) if node_params is not None else load_node_params()
@@ -233,9 +233,8 @@ def write_signals_bag(bag_dir: str | Path, samples: Sequence[SampleSignals],
                       compression: str = COMPRESSION) -> BagSummary:
     """The bag of per-sample signals: :data:`BAG_TOPICS` per sample, in the graph's order,
     stamped and logged at the sample time, deterministic bytes (:class:`DeterministicCdr`)."""
-    from rosgraph_msgs.msg import Clock
 
-    from hrsg_ros import convert as convert
+    from hrsg_ros import convert as convert  # lazy: rclpy
 
     bag_dir = Path(bag_dir)
     cdr = DeterministicCdr()
