@@ -350,7 +350,6 @@ def read_dcs_csv_text(text: str, tag_map: DcsTagMap, *, source: str = "<text>",
     lines = text.replace("\x00", "").replace("\r\n", "\n").replace("\r", "\n").split("\n")
     if lines and lines[-1] == "":
         lines.pop()
-    report.lines_total = len(lines)
     header = _read_header(lines, tag_map, report)
     if header is None:
         return empty_result(report)

@@ -40,7 +40,6 @@ class DcsLogReport:
     """Everything that was wrong with an export, counted, with line numbers."""
 
     source: str
-    lines_total: int = 0
     data_rows: int = 0
     rows_used: int = 0
     header_line: int | None = None

@@ -98,7 +98,6 @@ class LiveNode(ShellNode):
         self.deriver = LiveDeriver()
         self._subs: dict[str, Any] = {}
         self._links: Any = None
-        self._last_drops = 0
         self._status_timer: Any = None
 
     def configure(self) -> None:

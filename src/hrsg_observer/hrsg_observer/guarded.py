@@ -29,7 +29,6 @@ from hrsg_core.validation import (
     Reason,
     StateEstimateMonitor,
     ValidationConfig,
-    Verdict,
 )
 from hrsg_observer.smo import SlidingModeObserver, SmoConfig, make_observer
 from hrsg_plant_sim.model import ModelConfig
@@ -50,7 +49,6 @@ class GuardedObserver:
         self.validator = MeasurementValidator(validation)
         self.monitor = StateEstimateMonitor(safety)
         self.smo: SlidingModeObserver | None = None
-        self.last_verdict: Verdict | None = None
         self._held: StateEstimate | None = None
 
     def step(self, meas: Measurement, phi_hat_prev: float, now_s: float,
@@ -61,7 +59,6 @@ class GuardedObserver:
         ``leak_hat_kg_s``: the diagnosis's leak of sample k-1 (SlidingModeObserver.step).
         """
         verdict = self.validator.check(meas, now_s)
-        self.last_verdict = verdict
         if not verdict.ok:
             if verdict.reason in DROP_REASONS:
                 return None

@@ -28,7 +28,7 @@ from hrsg_core.config import ConfigError
 from hrsg_core.names import ESTIMATORS
 from hrsg_core.params import load_ros_parameters
 from hrsg_core.paths import config_path
-from hrsg_core.schema import ParamSpec, ParamTable, section
+from hrsg_core.schema import ParamTable, section
 from hrsg_core.signals import FaultEstimate, Measurement, StateEstimate
 from hrsg_pinn.config import NODE_NAME, PinnConfig, pinn_config
 from hrsg_pinn.ekf import EkfFaultEstimator, EkfParams
@@ -65,10 +65,6 @@ class PeerConfig(ParamTable, node=NODE_NAME):
 
     rls: RlsParams = section()
     ekf: EkfParams = section()
-
-
-#: The peers' parameters (config/estimators.yaml).
-PEER_SPECS: tuple[ParamSpec, ...] = PeerConfig.specs()
 
 
 def check_estimator(name: Any, file: str | Path = "(command line)",

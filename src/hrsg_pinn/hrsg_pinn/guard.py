@@ -41,7 +41,7 @@ import math
 import os
 import tempfile
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -355,9 +355,3 @@ class GuardedEstimator:
         self.estimator.load_state_dict(d)
         self._good_state = copy.deepcopy(self.estimator.state_dict())
         self._good_norm = weight_norm(self.estimator)
-
-    def with_config(self, **changes: Any) -> GuardedEstimator:
-        """Change guard parameters in place (e.g. ``checkpoint_path`` set by the node shell);
-        returns self."""
-        self.cfg = replace(self.cfg, **changes)
-        return self

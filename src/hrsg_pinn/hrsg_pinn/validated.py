@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from hrsg_core.signals import STATUS_INVALID_INPUT, FaultEstimate, Measurement, StateEstimate
-from hrsg_core.validation import MeasurementValidator, Reason, ValidationConfig, Verdict
+from hrsg_core.validation import MeasurementValidator, Reason, ValidationConfig
 from hrsg_pinn.guard import GuardedEstimator
 
 DROP_REASONS: frozenset[Reason] = frozenset({Reason.DUPLICATE, Reason.OUT_OF_ORDER})
@@ -24,7 +24,6 @@ class ValidatedEstimator:
     def __init__(self, guard: GuardedEstimator, validation: ValidationConfig) -> None:
         self.guard = guard
         self.validator = MeasurementValidator(validation)
-        self.last_verdict: Verdict | None = None
 
     @property
     def phi_hat(self) -> float:
@@ -37,7 +36,6 @@ class ValidatedEstimator:
         ``now_s``: the caller's clock, s (sim time in lockstep).
         """
         verdict = self.validator.check(meas, now_s)
-        self.last_verdict = verdict
         if verdict.ok:
             return self.guard.step(meas, est)
         if verdict.reason in DROP_REASONS:

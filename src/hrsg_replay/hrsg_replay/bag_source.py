@@ -67,8 +67,6 @@ class BagSource(RecordedSource):
                 by_index[topic][int(sig.sample_index)] = sig
         if not meas_list:
             raise BagError(f"{self.bag_dir}: no {TOPIC_MEASUREMENT} messages to replay")
-        self.topics_present = sorted(t for t in topics
-                                     if (meas_list if t == TOPIC_MEASUREMENT else by_index[t]))
         truths, states = by_index[TOPIC_TRUTH], by_index[TOPIC_STATE]
         faults, commands = by_index[TOPIC_FAULT], by_index[TOPIC_COMMAND]
         measurements = sorted(meas_list, key=lambda m: m.sample_index)

@@ -38,8 +38,6 @@ from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
 from hrsg_virtual_dcs.valve_block import REMOTE, ValveBlock
 
-#: Operator action kinds of a script.
-ACTIONS: tuple[str, ...] = ("permissive", "setpoint_c")
 #: Setpoints an operator script may set (degC); also the EURange of the setpoint tag.
 SETPOINT_RANGE_C: tuple[float, float] = (300.0, 650.0)
 

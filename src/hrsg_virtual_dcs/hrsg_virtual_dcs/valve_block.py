@@ -40,7 +40,6 @@ class ValveBlock:
     u_max_kg_s: float
     mode: str = LOCAL
     out_kg_s: float = 0.0
-    remote_cycles: int = 0
     sheds: list[Shed] = field(default_factory=list)
     entries: list[float] = field(default_factory=list)    # DCS times of LOCAL -> REMOTE
     _last_beat: int | None = None
@@ -68,7 +67,6 @@ class ValveBlock:
             if self.mode != REMOTE:
                 self.entries.append(now_s)
             self.mode = REMOTE
-            self.remote_cycles += 1
             self.out_kg_s = min(max(remote_out_kg_s, 0.0), self.u_max_kg_s)
             return self.out_kg_s
         self.out_kg_s = min(max(pid_out_kg_s, 0.0), self.u_max_kg_s)
