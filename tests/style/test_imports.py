@@ -4,7 +4,8 @@ An import inside a function body (at any depth) must carry a reason comment from
 vocabulary on one of its lines:
 
 * ``# lazy: <dep>`` — an optional heavy dependency (or a ROS one a command must not load to print
-  ``--help`` or refuse bad input), ``<dep>`` one of :data:`LAZY_DEPS`;
+  ``--help`` or refuse bad input), ``<dep>`` one of :data:`LAZY_DEPS`; ``startup`` is an hrsg
+  module kept off what ``hrsg --help`` loads (cli.py imports every command module);
 * ``# cycle: <text>`` — a real import cycle, the text naming the modules of the cycle.
 
 Every offender is reported as ``file:line: statement``.
@@ -20,7 +21,7 @@ SRC = ROOT / "src"
 
 #: The heavy or start-up-critical dependencies a function may import lazily.
 LAZY_DEPS: frozenset[str] = frozenset({
-    "torch", "dask", "asyncua", "foxglove", "matplotlib", "rclpy", "scipy", "pyarrow",
+    "torch", "dask", "asyncua", "foxglove", "matplotlib", "rclpy", "scipy", "pyarrow", "startup",
     "cryptography",
 })
 

@@ -52,12 +52,9 @@ from hrsg_core.metrics import compute_metrics
 from hrsg_core.params import split_set_items
 from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import Trace, TraceBuilder
-from hrsg_harness.preflight import check_respawn, preflight
-from hrsg_live import node as live_node
 from hrsg_live.address import LiveAddress
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import Scenario, load_scenario, resolve_scenario
-from hrsg_recorder import recorder as bag_recorder
 from hrsg_ros import qos as qos_mod
 from hrsg_ros.gate import (
     format_required_subscribers,
@@ -152,6 +149,7 @@ class GraphRunConfig:
         check_choice("--mode", self.mode, names.TIMING_MODES)
         if not (0.01 <= self.rate <= 1000.0):
             raise ConfigError("--rate", str(self.rate), "must be in [0.01, 1000]")
+        from hrsg_harness.preflight import check_respawn  # lazy: startup
 
         check_respawn(self.mode, self.respawn, self.respawn_delay_s, self.max_respawns)
 
@@ -419,6 +417,7 @@ def run_preflight(scenario_file: Path, scenario_overrides: Sequence[str],
     """
     if importlib.util.find_spec("hrsg_harness.preflight") is None:
         return []
+    from hrsg_harness.preflight import preflight  # lazy: startup
 
     return list(preflight(scenario_file, scenario_overrides, run_params=run_params).warnings)
 
@@ -466,11 +465,15 @@ def run_graph(cfg: GraphRunConfig, echo: Callable[[str], None] | None = None) ->
             for name, module in modules:
                 session.add(ManagedProcess(name, node_argv(module, files), env, echo=say))
             if cfg.record_dir is not None:
+                from hrsg_recorder import recorder as bag_recorder  # lazy: startup
+
                 session.add(ManagedProcess(names.NODE_RECORDER, bag_recorder.command(
                     cfg.record_dir, recorded_topics(cfg.diagnosis),
                     custom_data=simulator_custom_data(), expected_samples=scenario.n_samples),
                     env, echo=say), last=True)
             if cfg.live is not None:
+                from hrsg_live import node as live_node  # lazy: startup
+
                 session.add(ManagedProcess(names.NODE_LIVE, live_node.command(
                     cfg.live, str(scenario_file), scen_over, depth=depth), env, echo=say),
                     last=True, optional=True)

@@ -54,7 +54,6 @@ import numpy as np
 
 from hrsg_controller.authority import x1_diagnosed_faulty
 from hrsg_controller.factory import make_controller
-from hrsg_controller.safety import ControllerSafetyConfig, SafeController, SafetyConfig
 from hrsg_core import names
 from hrsg_core.config import ConfigError
 from hrsg_core.metrics import MetricsAccumulator, compute_metrics
@@ -78,7 +77,6 @@ from hrsg_core.trace import (
 )
 from hrsg_core.validation import ObserverSafetyConfig, ValidationConfig
 from hrsg_harness.run_inputs import NODE_SECTIONS, NodeConfigs, node_configs
-from hrsg_observer.guarded import GuardedObserver
 from hrsg_plant_sim.model import ModelConfig, load_model_config
 from hrsg_plant_sim.plant import Plant
 from hrsg_plant_sim.scenario import Scenario
@@ -159,6 +157,12 @@ class ClosedLoop:
                  safety_params_file: str | Path | None = None,
                  torch_threads: int | None = 1, estimator: str = "pinn") -> None:
         limit_torch_threads(torch_threads)
+        from hrsg_controller.safety import (  # lazy: startup
+            ControllerSafetyConfig,
+            SafeController,
+            SafetyConfig,
+        )
+        from hrsg_observer.guarded import GuardedObserver  # lazy: startup
         from hrsg_pinn.estimators import guarded, make_fault_estimator  # lazy: torch
         from hrsg_pinn.guard import GuardConfig  # lazy: torch
         from hrsg_pinn.validated import ValidatedEstimator  # lazy: torch

@@ -25,15 +25,14 @@ from typing import Any
 
 from hrsg_harness.closed_loop import run_closed_loop
 from hrsg_plant_sim.scenario import load_scenario
-from hrsg_sweep.spec import expand_runs, parse_sweep_spec
-from hrsg_sweep.synthetic import write_export
-from hrsg_sweep.work import run_one
 
 BENCH_RUNS = 40
 BACKFILL_H = 2.0
 
 
 def _bench_spec(runs: int) -> Any:
+    from hrsg_sweep.spec import parse_sweep_spec  # lazy: startup
+
     raw = {"name": "bench", "scenario": "short_test", "runs": runs // 2, "master_seed": 1,
            "variants": [{"controller": "smc"}, {"controller": "pi"}],
            "variables": {"size": {"uniform": [0.2, 0.6]}, "k1": {"uniform": [0.97, 1.03]}},
@@ -44,6 +43,8 @@ def _bench_spec(runs: int) -> Any:
 
 def section_sweep(opt: Any = None, runs: int = BENCH_RUNS) -> dict[str, Any]:
     from hrsg_sweep.campaign import run_campaign  # lazy: pyarrow
+    from hrsg_sweep.spec import expand_runs  # lazy: startup
+    from hrsg_sweep.work import run_one  # lazy: startup
 
     spec = _bench_spec(runs)
     load0 = os.getloadavg()[0]
@@ -68,6 +69,7 @@ def section_sweep(opt: Any = None, runs: int = BENCH_RUNS) -> dict[str, Any]:
 def section_backfill(opt: Any = None, hours: float = BACKFILL_H) -> dict[str, Any]:
     from hrsg_replay.inprocess import replay_inprocess  # lazy: torch
     from hrsg_sweep.backfill import load_units, replay_config, run_backfill  # lazy: torch
+    from hrsg_sweep.synthetic import write_export  # lazy: startup
 
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="hrsg-bench-backfill-") as tmp:

@@ -33,7 +33,6 @@ from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
 from hrsg_core.rundir import check_out_dir
-from hrsg_sweep.engine import Engine, check_scheduler_reachable
 
 COMMAND = "backfill"
 HELP = ("historian CSV exports of several units/months through observer + PINN + shadow "
@@ -74,6 +73,7 @@ def main(args: argparse.Namespace) -> int:
         replay_config,
         run_backfill,
     )
+    from hrsg_sweep.engine import Engine, check_scheduler_reachable  # lazy: startup
 
     prog = "hrsg backfill"
     try:

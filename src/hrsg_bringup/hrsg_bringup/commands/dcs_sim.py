@@ -44,8 +44,6 @@ from hrsg_core.names import SIGNAL_X2
 from hrsg_core.rundir import check_out_dir, save_run
 from hrsg_dcs_gateway.security import Pki, check_endpoint
 from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
-from hrsg_live.bridge import LiveBridge, now_ns
-from hrsg_live.derive import SCHEMAS, LiveDeriver
 from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 from hrsg_virtual_dcs.dcs import VirtualDcs, load_operator_script
 
@@ -115,6 +113,8 @@ def attach_live(server: Any, address: Any) -> Any:
 
     from rclpy.serialization import serialize_message  # lazy: rclpy
 
+    from hrsg_live.bridge import LiveBridge, now_ns  # lazy: startup
+    from hrsg_live.derive import SCHEMAS, LiveDeriver  # lazy: startup
     from hrsg_ros import convert  # lazy: rclpy
 
     topics = {t: HRSG_TOPIC_TYPES[t] for t in (names.TOPIC_MEASUREMENT, names.TOPIC_TRUTH)}

@@ -36,9 +36,6 @@ from hrsg_core.config import ConfigError
 from hrsg_core.rundir import check_out_dir
 from hrsg_core.signals import setpoint_in_force
 from hrsg_diagnosis.config import load_diagnosis_config
-from hrsg_diagnosis.diagnoser import make_diagnoser
-from hrsg_diagnosis.outputs import write_outputs
-from hrsg_diagnosis.timeline import Timeline
 
 COMMAND = "diagnose"
 HELP = ("diagnose the spray valve (loss of effectiveness, passing, stuck) and the outlet "
@@ -59,6 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_diagnosis.diagnoser import make_diagnoser  # lazy: startup
+    from hrsg_diagnosis.outputs import write_outputs  # lazy: startup
+    from hrsg_diagnosis.timeline import Timeline  # lazy: startup
     from hrsg_replay.bag_source import open_source  # lazy: rclpy
 
     prog = "hrsg diagnose"

@@ -60,7 +60,6 @@ from hrsg_dcs_gateway.security import (
     secret_mode_problems,
 )
 from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
-from hrsg_harness.preflight import check_domain_id
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 from hrsg_ros.isolation import claim_domain
@@ -223,6 +222,7 @@ def check_server(cfg: Any, timeout_s: float) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_harness.preflight import check_domain_id  # lazy: startup
     from hrsg_ros.session import (  # lazy: rclpy
         GraphError,
         GraphSession,

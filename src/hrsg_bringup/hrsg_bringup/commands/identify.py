@@ -35,7 +35,6 @@ from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.paths import config_path
 from hrsg_core.rundir import check_out_dir
-from hrsg_identify.record import IdentifyError
 from hrsg_plant_sim.model import load_model_config
 
 COMMAND = "identify"
@@ -108,6 +107,7 @@ def main(args: argparse.Namespace) -> int:
     from hrsg_identify.pipeline import identify  # lazy: scipy
     from hrsg_identify.plan import DEFAULT_BAND_C  # lazy: scipy
     from hrsg_identify.plantfile import write_plant_yaml  # lazy: scipy
+    from hrsg_identify.record import IdentifyError  # lazy: startup
     from hrsg_identify.report import check_lines, write_report  # lazy: scipy
 
     prog = "hrsg identify"

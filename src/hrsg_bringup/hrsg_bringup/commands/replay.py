@@ -43,7 +43,6 @@ from hrsg_bringup.plant_option import add_plant_argument, apply_plant_argument
 from hrsg_core.config import ConfigError
 from hrsg_core.names import FORMULATIONS, REPLAY_CONTROLLERS
 from hrsg_core.rundir import add_output_arguments, check_outputs, save_run
-from hrsg_harness.preflight import check_graph_options
 from hrsg_replay.plan import ALL_NODES, ReplayConfig, ReplayError, parse_nodes
 
 COMMAND = "replay"
@@ -202,6 +201,7 @@ def run_replay_command(args: argparse.Namespace, spec: str, prog: str,
         load_peer_config()           # config/estimators.yaml, read by the estimator
         if args.max_samples is not None and args.max_samples < 1:
             raise ConfigError("--max-samples", str(args.max_samples), "must be >= 1")
+        from hrsg_harness.preflight import check_graph_options  # lazy: startup
 
         args.domain_id = check_graph_options(args.domain_id, args.timeout, args.connect_timeout)
         check_outputs(out=args.out, record=args.record, force=args.force)

@@ -11,7 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from hrsg_bringup.report import compute_report, write_report
 from hrsg_core.config import ConfigError
 from hrsg_core.rundir import add_output_arguments, check_out_dir, save_run
 from hrsg_harness.closed_loop import CONTROLLERS, FORMULATIONS
@@ -33,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_bringup.report import compute_report, write_report  # lazy: startup
+
     err = sys.stderr
     try:
         check_out_dir(args.out, force=args.force)

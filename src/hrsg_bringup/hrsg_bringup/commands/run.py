@@ -71,7 +71,6 @@ from hrsg_core.metrics import run_validity as judge
 from hrsg_core.rundir import add_output_arguments, check_outputs, estimate_run_bytes, save_run
 from hrsg_core.trace import write_trace_csv
 from hrsg_harness.closed_loop import ClosedLoop, RunResult
-from hrsg_harness.preflight import RESPAWNABLE, check_graph_options, load_validity_limits
 from hrsg_plant_sim.model import load_model_config
 from hrsg_plant_sim.scenario import list_scenarios
 from hrsg_ros.session import GraphError, Interrupted, dump_parameters
@@ -191,6 +190,8 @@ def write_outputs(res: GraphRunResult, cfg: GraphRunConfig, out: Path, compare: 
 
 def run_validity(res: GraphRunResult) -> tuple[bool, str | None]:
     """``(valid, invalid_reason)`` of a graph run against config/graph.yaml's limits."""
+    from hrsg_harness.preflight import load_validity_limits  # lazy: startup
+
     limits = load_validity_limits()
     st = res.plant_stats
     n = res.scenario.n_samples
@@ -212,6 +213,8 @@ def graph_failure(prog: str, exc: GraphError) -> int:
 def respawn_nodes(args: argparse.Namespace) -> tuple[str, ...]:
     """The nodes to respawn: ``--respawn`` as given, none with ``--no-respawn`` or in lockstep,
     else (realtime) every respawnable node. Raises ConfigError for both options at once."""
+    from hrsg_harness.preflight import RESPAWNABLE  # lazy: startup
+
     if args.no_respawn:
         if args.respawn is not None:
             raise ConfigError("--no-respawn", "--respawn " + args.respawn,
@@ -224,6 +227,7 @@ def respawn_nodes(args: argparse.Namespace) -> tuple[str, ...]:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_harness.preflight import check_graph_options, load_validity_limits  # lazy: startup
     from hrsg_pinn.estimators import load_peer_config  # lazy: torch
 
     err = sys.stderr

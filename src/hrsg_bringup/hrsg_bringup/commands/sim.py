@@ -48,9 +48,6 @@ from hrsg_core.names import ESTIMATORS
 from hrsg_core.rundir import add_output_arguments, check_out_dir, estimate_run_bytes, save_run
 from hrsg_core.signals import ValveHealth
 from hrsg_core.trace import write_trace_csv
-from hrsg_diagnosis.diagnoser import make_diagnoser
-from hrsg_diagnosis.outputs import write_outputs
-from hrsg_diagnosis.timeline import Timeline
 from hrsg_harness.closed_loop import (
     CONTROLLERS,
     FORMULATIONS,
@@ -177,6 +174,9 @@ class DiagnosisFeed:
     controller distrusts x1 at k+1 on a diagnosed transmitter fault: ``ClosedLoop.run``)."""
 
     def __init__(self, model_cfg: Any) -> None:
+        from hrsg_diagnosis.diagnoser import make_diagnoser  # lazy: startup
+        from hrsg_diagnosis.timeline import Timeline  # lazy: startup
+
         self.diagnoser = make_diagnoser(model_cfg=model_cfg)   # ConfigError: diagnosis.yaml
         self.timeline = Timeline()
 
@@ -187,6 +187,8 @@ class DiagnosisFeed:
 
     def write(self, out: Path, source: str, dt_s: float) -> None:
         """diagnosis.png, .md, .json into ``out``."""
+        from hrsg_diagnosis.outputs import write_outputs  # lazy: startup
+
         write_outputs(self.timeline, out, source, self.diagnoser.forecast(), dt_s, [])
 
 

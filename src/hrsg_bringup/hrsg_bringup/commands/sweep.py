@@ -26,8 +26,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hrsg_core.config import ConfigError
-from hrsg_sweep.engine import Engine
-from hrsg_sweep.spec import load_sweep_spec, validate_runs
 
 COMMAND = "sweep"
 HELP = "Monte-Carlo campaign over a sweep spec on Dask (synthetic data): results, summary, verdict"
@@ -48,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from hrsg_sweep.campaign import run_campaign  # lazy: pyarrow
+    from hrsg_sweep.engine import Engine  # lazy: startup
+    from hrsg_sweep.spec import load_sweep_spec, validate_runs  # lazy: startup
 
     prog = "hrsg sweep"
     try:

@@ -21,7 +21,6 @@ from hrsg_bags.errors import BagError
 from hrsg_bringup.live_option import add_live_argument, live_address
 from hrsg_core.config import ConfigError
 from hrsg_live.address import DEFAULT_PORT
-from hrsg_live.view import SPEED_RANGE, play_bag, servable_topics
 
 COMMAND = "view"
 HELP = ("serve a recorded bag to Foxglove over the live view's WebSocket at 1x..100x, with "
@@ -40,6 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from hrsg_live.view import SPEED_RANGE, play_bag, servable_topics  # lazy: startup
+
     prog = "hrsg view"
 
     def say(line: str) -> None:
