@@ -7,9 +7,7 @@
     u = v / (1 - phih + eps)                  then clamp to the valve range [0, u_max]
 
 One-sided: whenever x1 <= x1_ref the command is exactly 0 (before the valve's rate limit, which
-only slows the closing). Known shortcomings (docs/method-notes.md "SMC integral action"): no
-integral action, so holding x1 needs s = delta v_needed / k > 0, a steady offset; with
-measurement noise the boundary-layer gain k/delta on the raw measurement moves the valve a lot.
+only slows the closing).
 
 ``default`` formulation — same one-sided, fault-compensating structure, completed the way sliding
 mode control is normally built (u = u_eq + u_sw) plus what a control engineer adds::
@@ -40,23 +38,10 @@ mode control is normally built (u = u_eq + u_sw) plus what a control engineer ad
            at its lower limit (or rate-limited downward) and e < 0; kept within
            [-v_ff, (1 - phih + eps) u_max - v_ff].
 
-The equivalent control holds x1 at the setpoint without the steady offset of eq. 7, and because
-it lives in effective-spray units the division by ``1 - phih`` re-scales it as soon as the fault
-estimate changes (fault compensation without re-integrating). ``delta`` leaves gain margin
-for a plant slower than the model: k/delta = 0.25 kg/s per degC on the filtered x1_hat
-(config/nodes.yaml; why: docs/method-notes.md "Healthy operation and the realistic family").
-
-What one-sidedness means in the default formulation (tested in tests/unit/test_smc.py):
-
-* R1 the boundary-layer term is <= 0 whenever s <= 0 (with tau_s = 0: whenever x1f <= x1_ref),
-  exactly 0 with cold_ratio = 0: below the setpoint it never adds spray;
-* R2 while x1f < x1_ref, the feedback can only reduce the spray: z decreases at ki |e| (unless
-  the valve is already closing at its stroke rate), so with constant measured disturbances and
-  x1f at or below ``x1_ref - e0`` the held spray closes completely within ``v_eq / (ki e0)`` s
-  (sooner by the boundary-layer term below the setpoint);
-* R3 from closed (v_eq = 0) and cold, the command stays 0: below the setpoint the spray can only
-  rise through the model feedforward answering a measured rise of the heat input (d1..d7) or of
-  the setpoint — never through the feedback terms.
+One-sided in the default formulation (rules R1-R3, tested in tests/unit/test_smc.py): the
+boundary-layer term is <= 0 whenever s <= 0; while x1f < x1_ref the feedback only reduces the
+spray; from closed and cold the command stays 0. Why this law and these numbers:
+docs/method-notes.md "One-sided SMC".
 
 Variants (factory names): ``smc`` (phih from the PINN), ``smc-oracle`` (the harness passes the
 true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compensation).
