@@ -411,12 +411,10 @@ class _TraceCollector:
 
 def run_preflight(scenario_file: Path, scenario_overrides: Sequence[str],
                   run_params: Mapping[str, Any]) -> list[str]:
-    """hrsg_harness.preflight over every file the nodes will read (if that module exists).
+    """hrsg_harness.preflight over every file the nodes will read.
 
     Raises ConfigError for the first problem; returns the warnings.
     """
-    if importlib.util.find_spec("hrsg_harness.preflight") is None:
-        return []
     from hrsg_harness.preflight import preflight  # lazy: startup
 
     return list(preflight(scenario_file, scenario_overrides, run_params=run_params).warnings)

@@ -38,7 +38,6 @@ check on, which would reject a perfectly steady simulated x1).
 from __future__ import annotations
 
 import functools
-import importlib
 import math
 import os
 import sys
@@ -145,13 +144,9 @@ def core_specs(node: str) -> tuple[ParamSpec, ...]:
 
 def shell_specs(node: str) -> tuple[ParamSpec, ...]:
     """Node-shell parameters of ``node`` (config/graph.yaml and the run's parameters)."""
-    graph = importlib.import_module("hrsg_ros.parameters")
-    by_node = getattr(graph, "SHELL_SPECS_BY_NODE", None)
-    if isinstance(by_node, Mapping) and node in by_node:
-        return tuple(by_node[node])
-    own = {NODE_PLANT: "PLANT_SHELL_SPECS", NODE_OBSERVER: "OBSERVER_SHELL_SPECS",
-           NODE_PINN: "PINN_SHELL_SPECS", NODE_CONTROLLER: "CONTROLLER_SHELL_SPECS"}[node]
-    return tuple(getattr(graph, "COMMON_SHELL_SPECS", ())) + tuple(getattr(graph, own, ()))
+    from hrsg_ros.parameters import SHELL_SPECS_BY_NODE  # lazy: rclpy
+
+    return tuple(SHELL_SPECS_BY_NODE[node])
 
 
 def safety_specs(node: str) -> tuple[ParamSpec, ...]:
