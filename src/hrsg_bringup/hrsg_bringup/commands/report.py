@@ -32,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bringup.report import compute_report, write_report
+    from hrsg_bringup.report import compute_report, write_report  # lazy: startup
 
     err = sys.stderr
     try:

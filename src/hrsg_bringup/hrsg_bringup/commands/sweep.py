@@ -45,9 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_sweep.campaign import run_campaign
-    from hrsg_sweep.engine import Engine
-    from hrsg_sweep.spec import load_sweep_spec, validate_runs
+    from hrsg_sweep.campaign import run_campaign  # lazy: pyarrow
+    from hrsg_sweep.engine import Engine  # lazy: startup
+    from hrsg_sweep.spec import load_sweep_spec, validate_runs  # lazy: startup
 
     prog = "hrsg sweep"
     try:

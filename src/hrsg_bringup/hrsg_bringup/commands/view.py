@@ -17,7 +17,9 @@ import sys
 import threading
 from pathlib import Path
 
-from hrsg_bringup.live_option import add_live_argument
+from hrsg_bags.errors import BagError
+from hrsg_bringup.live_option import add_live_argument, live_address
+from hrsg_core.config import ConfigError
 from hrsg_live.address import DEFAULT_PORT
 
 COMMAND = "view"
@@ -37,10 +39,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from hrsg_bags.errors import BagError
-    from hrsg_bringup.live_option import live_address
-    from hrsg_core.config import ConfigError
-    from hrsg_live.view import SPEED_RANGE, play_bag, servable_topics
+    from hrsg_live.view import SPEED_RANGE, play_bag, servable_topics  # lazy: startup
 
     prog = "hrsg view"
 
