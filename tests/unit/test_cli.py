@@ -62,3 +62,19 @@ def test_atomic_run_dir_replaces_files_in_existing_dir(tmp_path) -> None:
     assert (out / "keep.txt").read_text() == "mine"
     assert (out / "sub" / "a.csv").read_text() == "a"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_named_command_loads_only_its_module_and_parses_as_the_whole_parser() -> None:
+    """Every module's COMMAND is its file name with '-' for '_' (what ``main`` relies on to
+    load one module), and its one-module parser takes what the full parser takes."""
+    for mod in cli.load_command_modules():
+        name = mod.__name__
+        assert cli.command_module([mod.COMMAND, "--help"]) == name
+        assert name.rsplit(".", 1)[1] == mod.COMMAND.replace("-", "_")
+    assert cli.command_module([]) is None and cli.command_module(["--help"]) is None
+    assert cli.command_module(["no-such-command"]) is None
+    argv = ["sim", "--scenario", "short_test", "--controller", "pid", "--out", "x"]
+    one = cli.build_parser(cli.load_command_modules([cli.command_module(argv)])).parse_args(argv)
+    full = cli.build_parser().parse_args(argv)
+    assert {k: v for k, v in vars(one).items() if k != "_command_main"} == \
+        {k: v for k, v in vars(full).items() if k != "_command_main"}

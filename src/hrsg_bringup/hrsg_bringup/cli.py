@@ -67,9 +67,23 @@ def build_parser(modules: Sequence[ModuleType] | None = None) -> argparse.Argume
     return parser
 
 
+def command_module(argv: Sequence[str]) -> str | None:
+    """The module of the subcommand ``argv`` names first (``replay-csv`` ->
+    ``hrsg_bringup.commands.replay_csv``), or None (no subcommand, an option, an unknown name)."""
+    if not argv or argv[0].startswith("-"):
+        return None
+    name = "hrsg_bringup.commands." + argv[0].replace("-", "_")
+    return name if name in COMMAND_MODULES else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hrsg`` console script; returns the exit code."""
-    parser = build_parser()
+    """Entry point of the ``hrsg`` console script; returns the exit code.
+
+    A named subcommand loads its own module only (start-up); ``hrsg --help`` and an unknown
+    name load every module, so the help and argparse's error list every command."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    one = command_module(argv)
+    parser = build_parser(load_command_modules((one,)) if one else None)
     args = parser.parse_args(argv)
     try:
         return int(args._command_main(args))
