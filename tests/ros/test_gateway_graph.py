@@ -24,11 +24,8 @@ from hrsg_virtual_dcs.pki import init_pki
 
 pytestmark = pytest.mark.slow
 
-#: Runs one ``hrsg`` subcommand, importing only its own module (as ``hrsg CMD ...`` does).
-RUNNER = ("import sys, importlib; from hrsg_bringup.cli import build_parser; "
-          "cmd = sys.argv[1]; m = importlib.import_module('hrsg_bringup.commands.' + "
-          "cmd.replace('-', '_')); a = build_parser([m]).parse_args(sys.argv[1:]); "
-          "sys.exit(a._command_main(a))")
+#: The ``hrsg`` command as a user runs it (a named command loads only its own module).
+HRSG = (sys.executable, "-m", "hrsg_bringup.cli")
 RATE = 10.0
 U_MAX = 8.0
 ABRUPT = ["duration_s=250", "warmup_s=50", "fault.phi=[[0, 0.0], [100, 0.0], [100, 0.571]]"]
@@ -36,7 +33,7 @@ DEGRADATION = ["duration_s=250", "warmup_s=50", "fault.phi=[[0, 0.0], [50, 0.0],
 
 
 def hrsg(*argv: str) -> list[str]:
-    return [sys.executable, "-c", RUNNER, *argv]
+    return [*HRSG, *argv]
 
 
 @dataclass

@@ -49,10 +49,8 @@ from hrsg_virtual_dcs.pki import init_pki
 pytestmark = pytest.mark.slow
 
 JS_DIR = Path(__file__).resolve().parents[1] / "js" / "opcua_server"
-RUNNER = ("import sys, importlib; from hrsg_bringup.cli import build_parser; "
-          "cmd = sys.argv[1]; m = importlib.import_module('hrsg_bringup.commands.' + "
-          "cmd.replace('-', '_')); a = build_parser([m]).parse_args(sys.argv[1:]); "
-          "sys.exit(a._command_main(a))")
+#: The ``hrsg`` command as a user runs it (a named command loads only its own module).
+HRSG = (sys.executable, "-m", "hrsg_bringup.cli")
 RATE = 10.0
 SCENARIO = "short_test"
 
@@ -185,7 +183,7 @@ def gateway(url: str, pki: Path, mode: str, duration_s: float, *extra: str,
     """Run ``hrsg gateway``; (exit code, stdout, stderr). ``until``: Ctrl-C as soon as it holds
     (the server saw what the test needs; ``duration_s`` is then only the upper bound)."""
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
-        proc = subprocess.Popen([sys.executable, "-c", RUNNER, "gateway", "--endpoint", url,
+        proc = subprocess.Popen([*HRSG, "gateway", "--endpoint", url,
                                  "--pki", str(pki), "--mode", mode, "--scenario", scenario,
                                  "--rate", str(RATE), "--duration", str(duration_s),
                                  "--connect-timeout", "60", *extra],

@@ -11,7 +11,6 @@ import re
 import signal
 import socket
 import subprocess
-import sys
 import threading
 import time
 
@@ -25,7 +24,7 @@ from hrsg_plant_sim.scenario import load_scenario, resolve_scenario
 from hrsg_virtual_dcs.dcs import VirtualDcs
 from hrsg_virtual_dcs.pki import init_pki
 from hrsg_virtual_dcs.server import DcsServer
-from test_gateway_graph import RUNNER
+from test_gateway_graph import HRSG
 
 pytestmark = pytest.mark.slow
 RATE = 10.0
@@ -49,7 +48,7 @@ def test_x2_reaches_the_measurement_and_a_bad_x2_warns_without_shedding(tmp_path
     asyncio.run_coroutine_threadsafe(server.start(), loop).result(30)
     ran = asyncio.run_coroutine_threadsafe(server.run(stop), loop)
     bag = tmp_path / "bag"
-    gw = subprocess.Popen([sys.executable, "-c", RUNNER, "gateway", "--endpoint", url, "--pki",
+    gw = subprocess.Popen([*HRSG, "gateway", "--endpoint", url, "--pki",
                            str(pki), "--mode", "active", "--scenario", "short_test", "--rate",
                            str(RATE), "--duration", "80", "--record", str(bag)],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

@@ -20,14 +20,12 @@ from hrsg_bringup.cli import build_parser
 from hrsg_bringup.commands import dcs_pki, dcs_sim
 from hrsg_virtual_dcs.security import load_users
 
-RUNNER = ("import sys, importlib; from hrsg_bringup.cli import build_parser; "
-          "cmd = sys.argv[1]; m = importlib.import_module('hrsg_bringup.commands.' + "
-          "cmd.replace('-', '_')); a = build_parser([m]).parse_args(sys.argv[1:]); "
-          "sys.exit(a._command_main(a))")
+#: The ``hrsg`` command as a user runs it (a named command loads only its own module).
+HRSG = (sys.executable, "-m", "hrsg_bringup.cli")
 
 
 def hrsg(*argv: str) -> list[str]:
-    return [sys.executable, "-c", RUNNER, *argv]
+    return [*HRSG, *argv]
 
 
 def run_main(module, argv: list[str], capsys) -> tuple[int, list[str]]:

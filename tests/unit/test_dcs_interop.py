@@ -24,16 +24,14 @@ from hrsg_dcs_gateway.tagmap import load_opcua_tag_map
 
 ROOT = Path(__file__).resolve().parents[2]
 CLIENT_DIR = ROOT / "tests" / "js" / "opcua_client"
-RUNNER = ("import sys, importlib; from hrsg_bringup.cli import build_parser; "
-          "cmd = sys.argv[1]; m = importlib.import_module('hrsg_bringup.commands.' + "
-          "cmd.replace('-', '_')); a = build_parser([m]).parse_args(sys.argv[1:]); "
-          "sys.exit(a._command_main(a))")
+#: The ``hrsg`` command as a user runs it (a named command loads only its own module).
+HRSG = (sys.executable, "-m", "hrsg_bringup.cli")
 
 pytestmark = pytest.mark.slow
 
 
 def hrsg(*argv: str) -> list[str]:
-    return [sys.executable, "-c", RUNNER, *argv]
+    return [*HRSG, *argv]
 
 
 def free_port() -> int:
