@@ -14,13 +14,14 @@ export MPLBACKEND=Agg
 cmd=(python -m pytest -q -p no:cacheprovider --durations=15)
 # Tests run on HRSG_TEST_WORKERS parallel pytest-xdist workers (default: cores + 1, since most
 # graph and OPC UA tests wait on the clock or a peer as much as they compute; 1 runs them in one
-# process). Each test that starts ROS leases its own ROS_DOMAIN_ID (tests/conftest.py `domain`),
+# process; tests/conftest.py orders them longest first and --dist load hands each free worker the
+# next one). Each test that starts ROS leases its own ROS_DOMAIN_ID (tests/conftest.py `domain`),
 # servers take free ports, outputs go to per-test tmp_path: the tests stay independent.
 workers="${HRSG_TEST_WORKERS:-$(( $(nproc) + 1 ))}"
 case "$workers" in
   ''|*[!0-9]*|0) echo "run-tests: HRSG_TEST_WORKERS=$workers: expected a whole number >= 1" >&2; exit 2 ;;
 esac
-if [ "$workers" -gt 1 ]; then cmd+=(-n "$workers" --dist worksteal); fi
+if [ "$workers" -gt 1 ]; then cmd+=(-n "$workers" --dist load); fi
 cmd+=("$@")
 if [ "${HRSG_NO_NETNS:-0}" != "1" ] && unshare -n true 2>/dev/null; then
   echo "run-tests: running inside a private network namespace (unshare -n, lo only)"

@@ -3,6 +3,7 @@
 * every test under ``tests/ros/`` is marked ``ros`` (``-m "not ros"`` runs the ROS-free part);
 * every test of a module in :data:`HEAVY_MODULES` is marked ``heavy`` (``make check`` leaves
   them out; ``make test`` runs them);
+* tests run longest first (slow, ROS, heavy, the rest), for the parallel workers;
 * ``tests/ros`` is importable (its helper modules: graph_helpers, msg_samples);
 * ``domain`` gives a test its own ROS_DOMAIN_ID for as long as it runs;
 * every test ends with the process's ``$HRSG_PLANT_FILE`` as it found it: a command run
@@ -43,6 +44,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.ros)
         if path.stem in HEAVY_MODULES:
             item.add_marker(pytest.mark.heavy)
+    # Longest first, so parallel workers (scripts/run-tests.sh) do not end on a slow test begun
+    # late: slow, then ROS, then heavy, then the rest; file order within each group.
+    def rank(item: pytest.Item) -> int:
+        for i, mark in enumerate(("slow", "ros", "heavy")):
+            if item.get_closest_marker(mark) is not None:
+                return i
+        return 3
+    items.sort(key=rank)
 
 
 @pytest.fixture(autouse=True)
