@@ -130,7 +130,12 @@ def test_graph_that_does_not_connect_fails_with_a_clear_message() -> None:
     text = run.text()
     assert status == 1, text
     assert "the graph did not connect within 1 s" in text
-    assert "no publisher hrsg_plant_sim" in text or "service not available" in text
+    # which phase 1 s reaches depends on how fast the node processes start (machine load): the
+    # message names a node of the graph and what it waits for, whichever phase that is
+    after = text.split("the graph did not connect within 1 s:", 1)[1]
+    assert re.search(r"hrsg_(plant_sim|observer|pinn|controller|recorder)\S*: (lifecycle "
+                     r"service not available \(process starting\)|\w+ pending \(state \w+\))"
+                     r"|no publisher hrsg_plant_sim|service not available", after), text
     assert not any(pid_alive(p) for p in run.child_pids().values())
 
 
