@@ -4,58 +4,18 @@ Paper eq. 4: ``phih = PINN(x1, x2h, u; W)`` with a sigmoid output; eq. 5: physic
 residual of the x2 line of eq. 2, plus a weight penalty; eq. 6: a gradient step at every sample on
 a sliding window. Parameters: :mod:`hrsg_pinn.config` (windows in seconds, turned into sample
 counts for the stream's dt_s by :func:`hrsg_pinn.config.sample_plan`). Two formulations
-(``formulation``; reasons and measurements in docs/method-notes.md "PINN"):
+(``formulation``): ``paper`` (as printed: the SMO's x2h in the residual, plain gradient descent,
+one update every sample) and ``default`` (residual from measured signals, excitation gate,
+anchored bias-dominated network with Adam, guards, change detection, confidence in [0, 1]).
 
-``paper`` (as printed)
-    MLP ``(x1, x2h, u) -> tanh -> 1 -> sigmoid``; residual over the last ``paper.window_s`` of
-    samples ``(x2h_k - x2h_{k-1})/dt - K3[(d2 + (1-phih)u)(d4 - x2h) - (1-phih)u(d4 - d5) + m_in
-    d6]`` with x2h the SMO's estimate (midpoint of the interval) and u the interval's command;
-    plain gradient descent (``lr``); penalty ``lam_reg * sum(W^2)``; one update every sample.
-    Weights start from torch's nn.Linear initialisation (seeded). Confidence is 1 once it has
-    updated; ``excitation_kg_s`` reports the command.
-
-``default``
-    Same network and physics (:func:`hrsg_plant_sim.model.x2_rate_c_s`), with:
-
-    * **Residual from measured signals**: x2 and dx2/dt from the measured x1 through the x1 line
-      of eq. 2 inverted (:func:`hrsg_plant_sim.model.x2_from_x1_rate`)::
-
-          x2_m     = x1 + (x1'/K2 - K1 d1 + d3) / d7
-          x2dot_m  = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2,   q = d3 - K1 d1
-
-      x1, x1', x1'' (and q', d7') from a Savitzky-Golay fit (``sg_order``) over ``sg_window_s``,
-      evaluated ``sg_delay_s`` before the newest sample, at sample c. Where the newest
-      ``x2_sg_window_s`` of samples all have a measured x2 (``Measurement.x2_c``: an
-      attemperator-outlet transmitter), x2_m and x2dot_m are its own SG fit (``x2_sg_order``,
-      evaluated ``x2_sg_delay_s`` before the newest: no x1'' to smooth, so a shorter window),
-      the transmitter's lag ``x2_lag_s`` undone (:func:`hrsg_pinn.residual.measured_row`). The
-      row pairs it with the disturbances of sample c and ``u_c = (u_cmd(c) + u_cmd(c+1))/2``.
-      The residual ``x2dot_m - x2_rate(x2_m, (1-phih) u_c, d_c)`` is scaled by ``K3 u_max (d4 -
-      d5)``. The SMO's x2_hat is a network input only.
-    * **Excitation gate**: a sample trains only if every command in its SG window is at least
-      ``u_gate_kg_s`` and their span at most ``u_span_max_kg_s``; otherwise phih is held
-      (status HOLD).
-    * **Window**: excited rows within ``window_s`` of the newest, optionally recency-weighted
-      (``window_tau_s``); ``steps_per_s`` Adam steps per second of excited data once
-      ``min_excited_s`` of excited rows are present.
-    * **Anchored, bias-dominated network**: initial weights ~ N(0, ``init_weight_std``), output
-      bias ``logit(phi_init)``; Adam with ``lr`` on the output bias and ``lr * weight_lr_ratio``
-      on the rest; penalty ``lam_reg ||W - W0||^2 + lam_reg_bias (b - b0)^2``; the output bias is
-      projected onto ``b >= logit(phi_floor)`` after each step.
-    * **Guards**: non-finite input (x1, u, d1..d7, t, dt or x2_hat): rejected, not buffered, SG
-      window restarted (status INVALID_INPUT); a gap in time or a new dt_s also restarts it.
-      Non-finite loss or gradient: last good weights restored, Adam moments cleared (status
-      RESTORED). A step moving phih by more than ``max_phi_rate_per_s * dt_s`` is shrunk along
-      its direction to exactly that (counted in ``n_clipped``).
-    * **Change detection** (``change_threshold`` > 0; 0 = off): after each update the newest
-      row's residual at the new phih feeds :class:`hrsg_pinn.residual.ChangeDetector`; on a
-      detected change the rows older than ``change_keep_s`` are dropped (the window re-opens).
-    * **Confidence** in [0, 1]: ``min(1, n_window dt / window_s)`` at each update, decaying as
-      ``exp(-(t - t_last_excited) / confidence_tau_s)`` while held.
-
+Outputs per sample: phih in [0, 1], a status (HOLD, INVALID_INPUT, RESTORED), a confidence in
+[0, 1] and ``excitation_kg_s``; non-finite input is rejected (status INVALID_INPUT).
 Network inputs (both): ``(x1 - setpoint)/feature_scale_c``, ``(x2 - x2_nominal)/feature_scale_c``,
 ``u/u_max`` with setpoint and x2_nominal from config/plant.yaml. The network and the closed-form
 loss live in :mod:`hrsg_pinn.network`, the row buffers in :mod:`hrsg_pinn.buffers`.
+
+Rationale and the two formulations in full: docs/method-notes.md, "PINN fault estimator",
+``hrsg_pinn/estimator.py``.
 """
 from __future__ import annotations
 
