@@ -7,50 +7,16 @@ estimate, fault estimate) and the inner controller and guarantees, whatever the 
   ``rate_limit_kg_s2 * dt_s`` per sample (the valve's own stroke limit, config/plant.yaml);
 * ``step`` never raises (an exception of the inner controller is caught and handled as a fault).
 
-Input handling, in order, at every :meth:`SafeController.step`:
+Each :meth:`SafeController.step` checks the measurement
+(:class:`~hrsg_core.validation.MeasurementValidator`), the state estimate and the fault estimate
+(compensation only: dropped to ``phi_hat = 0`` when unusable, capped at ``phi_max``) and the inner
+controller's output; a failed check runs the safe action ``safety.safe_action``
+(``fallback-pi``, ``hold`` or ``fixed``) until ``recovery_samples`` good samples, then the inner
+controller resumes bumplessly. ``ValveCommand.mode`` names what produced the command: the inner
+mode (``smc``, ``smc:phi0-fault-stale``) or ``<action>:<reason>`` (``hold:measurement-non-finite``).
 
-1. The measurement goes through a :class:`~hrsg_core.validation.MeasurementValidator`
-   (NaN/inf, ranges, frozen x1, duplicate / out-of-order ``sample_index``). A rejected sample
-   is *unusable*: neither the inner controller nor a PI can act on it, so the command is held
-   (``hold``) or goes to the fixed opening (``fixed``); ``fallback-pi`` also holds (its
-   integrator is frozen). If measurements stay unusable for longer than ``hold_timeout_s``
-   (on the caller's clock), the command ramps to ``fixed_opening_kg_s``.
-2. The state estimate must belong to this sample, be ``valid`` and finite, with
-   ``|e1| <= max_abs_e1_c``; otherwise the inner controller is not trusted (reason
-   ``estimate-*``) and the configured safe action runs on the good measurement.
-3. The fault estimate is *compensation only*: when it is missing, older than
-   ``fault_max_age_samples`` samples, non-finite, or flagged ``STATUS_INVALID_INPUT``, the inner
-   controller runs with ``phi_hat = 0`` (no compensation: the fault-unaware controller, never a
-   stale high value). A usable estimate is capped at ``phi_max`` (bounds the gain 1/(1-phi)).
-4. The inner controller's output must be finite (and it must not raise); otherwise the safe
-   action runs (reason ``inner-non-finite`` / ``inner-error``).
-
-Safe actions (``safety.safe_action``):
-
-* ``fallback-pi``: the tuned PI from :mod:`hrsg_controller.factory` (``fallback_factory()``,
-  called once at construction so a bad configuration fails at start-up), engaged bumplessly:
-  ``reset(u_last)`` sets its integrator so that its output equals the last command at zero
-  error. It needs a usable measurement; without one it holds.
-* ``hold``: the last command.
-* ``fixed``: ``fixed_opening_kg_s``.
-
-Hysteresis: once degraded, the controller stays in the safe action until ``recovery_samples``
-consecutive good samples (usable measurement and state estimate) have been seen; the inner
-controller is not stepped meanwhile (a PID inner would wind up on commands it does not apply).
-Then the inner controller is reset bumplessly from the last command (:func:`bumpless_init`)
-and stepped again; if it fails at once, the safe action resumes
-and the count starts over. The rate limit smooths every switch.
-
-``ValveCommand.mode`` says what produced the command:
-
-* normal: the inner controller's mode (``smc``, ``pid`` ...); with ``:phi0-<reason>`` appended
-  when the fault estimate was dropped (e.g. ``smc:phi0-fault-stale``);
-* degraded: ``<action>:<reason>``, e.g. ``fallback-pi:estimate-invalid``,
-  ``hold:measurement-non-finite``, ``fixed:measurement-stale``, ``fallback-pi:recovering``.
-
-The first command is initialised from the valve's current command ``u_cmd_kg_s`` of the first
-usable measurement (bumpless take-over from the DCS); before any usable measurement the last
-command is taken as ``fixed_opening_kg_s``.
+Input order, safe actions, hysteresis and the first command in full: docs/method-notes.md,
+"Safety layer", ``hrsg_controller/safety.py``.
 """
 from __future__ import annotations
 

@@ -7,52 +7,18 @@ map and connects (:class:`~hrsg_dcs_gateway.bridge.OpcUaBridge`; a missing tag o
 connection fails it with what to fix, nothing written); ``activate`` starts the cycle timer;
 ``deactivate`` stops it (so the heartbeat stops and the DCS sheds); ``cleanup`` disconnects.
 
-A sample is taken when a new DCS scan arrived (every measurement tag has a newer source
-timestamp; polled every tenth of ``dt_s / rate``) or 1.5 periods passed without one; the first
-sample waits for every measurement tag's first value, at most ``staleness_s``. Sample k
-counts on from the previous one (re-aligned to round((wall - epoch_s) rate / dt_s) after a
-gap of more than 2, so a respawned gateway continues the numbering). Per sample:
+Per DCS sample k it publishes ``/clock`` = k dt_s and ``/hrsg/measurement``, writes the advisory
+tags (both modes) and, in ``active`` only, ``RemoteOut`` then ``Heartbeat`` + 1 when the
+controller's command for sample k arrived and :class:`~hrsg_dcs_gateway.handover.Handover`
+allows it; ``shadow`` never writes either. Subscribes ``/hrsg/valve_command`` (shadow:
+``/hrsg/valve_recommendation``), ``/hrsg/state_estimate``, ``/hrsg/fault_estimate``,
+``/hrsg/valve_health`` and ``/diagnostics``. Publishes status ``hrsg_dcs_gateway: dcs`` on
+/diagnostics every ``diagnostics_period_s``. A refused write or an unconfirmed handover stops
+every write for good: status ERROR with key ``fatal`` (``hrsg gateway`` exits 2 on it).
+Never blocks in a callback: values go into fields, network I/O to the bridge's thread.
 
-1. ``/clock`` = k dt_s (the gateway is the clock source, like the plant), then
-   ``/hrsg/measurement`` built from the newest tag values (:func:`quality.build_measurement`:
-   Bad/Uncertain, stale, NaN, out-of-range -> NaN; counted per reason on /diagnostics), its
-   ``setpoint_c`` the operator setpoint (block tag ``setpoint``, TIC-501.SP) read Good and
-   fresh, else the last valid one (:class:`quality.SetpointHold`): logged as a WARNING once
-   when it is held and again when a valid value returns, the status WARN while held (key
-   ``setpoint_held``); each change of the setpoint in force is logged; its ``x2_c`` the x2
-   transmitter's value where the tag map has one (:class:`quality.OptionalReading`): an
-   invalid value is NaN for that sample, the status WARN (key ``x2``, counts ``x2_invalid.*``)
-   and one WARNING per episode naming the tag (the status is published at once at its start
-   and end), and it never blocks the handover (an ``if_present`` tag the server lacks: NaN,
-   logged once, status OK);
-2. advisory tags (both modes): the controller's newest command, phi_hat, x2_hat, health
-   (:func:`~hrsg_dcs_gateway.advisory.advisory_health`: the gateway's own level raised to the
-   level of the newest ``/hrsg/valve_health`` of the valve diagnosis, when one arrived) and,
-   when the tag map has them, that ValveHealth's class code
-   (:func:`~hrsg_dcs_gateway.advisory.valve_class_code`) and estimated leak;
-3. ``active`` only, when the controller's command for sample k arrives:
-   :class:`~hrsg_dcs_gateway.handover.Handover` decides (the DCS's block mode read back: the
-   handover is ``following`` only while the DCS reports REMOTE); if allowed, write
-   ``RemoteOut`` then ``Heartbeat`` + 1 (once per sample; the heartbeat wraps at the maximum
-   of the server's DataType). Without a fresh command nothing is written.
-   ``shadow`` never writes either.
-
-A write the DCS refuses (any StatusCode not Good, :attr:`OpcUaBridge.refused`) or a handover
-the DCS does not confirm within ``confirm_timeout_s`` stops every write for good: logged once
-(tag and StatusCode), ``Advisory.Health`` written ERROR (unless that is the refused tag), and
-the status ``hrsg_dcs_gateway: dcs`` is ERROR with the key ``fatal`` (``hrsg gateway`` ends on
-it with that line, exit 2).
-
-Subscribes the controller's output (``/hrsg/valve_command``; shadow:
-``/hrsg/valve_recommendation``),
-``/hrsg/state_estimate``, ``/hrsg/fault_estimate``, ``/hrsg/valve_health`` and ``/diagnostics``
-(an ERROR of any other node blocks the handover; the valve diagnosis's does not: it is about the
-valve, and reaches the health tag through ValveHealth). A status that was ERROR counts until the
-same status reports a lower level (at the next sample the health tag follows), or, for a node
-that stopped reporting, for 1.5 report periods (``diagnostics_period_s``). Never blocks in a
-callback: values go into fields, network I/O to the bridge's thread. Status
-``hrsg_dcs_gateway: dcs`` on /diagnostics every ``diagnostics_period_s`` (and at once when
-writes stop for good); the health tag's level and its causes are logged on each change.
+Sample timing, quality, setpoint hold and diagnostics in full: docs/method-notes.md, "Beside a
+DCS", ``hrsg_dcs_gateway/node.py``.
 """
 from __future__ import annotations
 

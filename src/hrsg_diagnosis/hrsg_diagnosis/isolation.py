@@ -1,55 +1,17 @@
 """Fault isolation: one class with a confidence and an alarm level per sample.
 
-Candidate class, first rule that holds (``conf`` = the parameter confidences of
-:class:`hrsg_diagnosis.estimate.ParamEstimate`, ``c_min`` = ``min_confidence``)::
+Input per sample: the parameter estimate (:class:`hrsg_diagnosis.estimate.ParamEstimate`: phi,
+leak and their confidences), the fit residuals, the x2 check (:class:`hrsg_diagnosis.residual.X1FromX2`),
+the position test (:class:`PositionTest`) and the stiction fit (:mod:`hrsg_diagnosis.stiction`).
+Output: a class out of healthy, stiction, loss_of_effectiveness, passing_valve, stuck,
+sensor_fault_x1, unknown, model_mismatch, with a confidence in [0, 1], an alarm level
+(OK/WARN/ERROR) and ``judged`` (false before ``warmup_s`` of valid data or with no estimate:
+the class is held). The candidate is the first rule of an ordered table that holds; it is
+published once it has held for ``confirm_s`` (stuck: ``stuck_confirm_s``), with hysteresis
+(``clear_fraction``) on the thresholds.
 
-    sensor_fault_x1        frozen transmitter: the x1 fit-residual RMS below frozen_ratio x the
-                           learned healthy RMS (armed once that is >= min_noise_c)
-    sensor_fault_x1        where x2 is measured: the x1 transmitter disagrees with the x1 the
-                           measured x2 predicts (:class:`hrsg_diagnosis.residual.X1FromX2`;
-                           confidence min(1, |deviation| / (2 x1_tol_c)))
-    stuck / sensor_fault_x1  the spray does not follow the command: over stuck_window_s the
-                           command travelled >= stuck_travel_kg_s and the least-squares slope of
-                           the effective spray on the command is <= stuck_slope_max. If the
-                           measured outlet meanwhile tracked the setpoint (RMS |x1 - ref| <=
-                           track_tol_c over track_window_s) while the command travelled >=
-                           u_travel_min_kg_s, the valve cannot be what is wrong (a loop that
-                           works with a valve without effect): sensor_fault_x1. If the outlet
-                           is off the setpoint now (mean |x1 - ref| over the newest quarter of
-                           track_window_s > track_tol_c): stuck. (A compensated abrupt loss of
-                           effectiveness also moves the command with the spray held, but the
-                           outlet recovers.)
-    passing_valve          leak >= leak_warn_frac u_max (conf_leak >= c_min)
-    loss_of_effectiveness  phi >= phi_warn, conf_phi >= c_min (with the class published, the
-                           two thresholds above are multiplied by clear_fraction: hysteresis)
-    passing_valve          phi <= -phi_excess while spraying (conf_phi >= c_min: more spray
-                           than commanded, which only an additive leak gives)
-    unknown                phi >= 1 + phi_impossible or leak <= -leak_impossible_frac u_max
-                           (with confidence): no valve behaves so
-    healthy                otherwise, if phi or the leak is seen (conf >= c_min); with
-                           neither seen the published class stays
-    model_mismatch         instead of passing_valve, loss_of_effectiveness or unknown from the
-                           estimate while the valve position feedback follows the command
-                           (``position_ok`` True: :class:`PositionTest`; None, no position
-                           verdict, keeps a published model_mismatch): the plant model, not
-                           the valve, is off (the hysteresis of the class it replaces holds)
-    stiction               instead of healthy, stuck or model_mismatch while the stiction fit
-                           (:mod:`hrsg_diagnosis.stiction`) sees S and J (its confidence >=
-                           c_min); loss_of_effectiveness, passing_valve and unknown stand (the
-                           S/J estimate is reported with them). A published stiction the fit no
-                           longer sees becomes healthy
-
-A published fault stays while its evidence cannot be re-judged (stuck or sensor_fault_x1:
-no command travel; passing_valve: neither parameter seen; loss_of_effectiveness: phi not
-seen; with x2 measured a published sensor_fault_x1 is re-judged on every sample the x2 check
-judges). A candidate is published once it has held for ``confirm_s`` (stuck:
-``stuck_confirm_s``; else the previous class stays, with confidence 0.5). Before
-``warmup_s`` of valid data, or with no estimate, the sample is not judged (class held,
-``judged`` false). Levels: healthy OK; stiction WARN; loss_of_effectiveness WARN, ERROR at
-phi >= trend.phi_threshold; passing_valve WARN, ERROR at leak >= trend.leak_threshold_frac
-u_max or when the outlet is cold (``cold_margin_c`` below the setpoint) with the spray closed
-(command <= ``closed_frac`` u_max); stuck and sensor_fault_x1 ERROR; unknown and
-model_mismatch WARN.
+The rule table, when a published fault stays, and the levels in full: docs/method-notes.md,
+"Valve and sensor diagnosis", ``hrsg_diagnosis/isolation.py``.
 """
 from __future__ import annotations
 

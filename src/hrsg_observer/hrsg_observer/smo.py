@@ -1,53 +1,25 @@
 """Sliding mode observer of the superheater/desuperheater states (paper eq. 3).
 
-Continuous-time law (paper eq. 3 with the second injection driven by ``e1``, see below)::
+Continuous-time law (paper eq. 3 with the second injection driven by ``e1``)::
 
     e1        = y - x1h                                   (y = measured x1)
     dx1h/dt   = K2 (K1 d1 + d7 (x2h - x1h) - d3)                     + lam1 sat(e1 / delta1)
     dx2h/dt   = K3 [ d2 (d4 - x2h) + (1 - phih) u (d5 - x2h) + m_in d6 ] + lam2 sat(e1 / delta2)
 
-``sat(z) = max(-1, min(1, z))``. The printed eq. 3 injects ``sat(e2/delta2)`` in the second
-line, but ``e2 = x2 - x2h`` is not measurable; the paper's text says the second injection uses
-``e1`` and so do we (docs/method-notes.md, "SMO e2 -> e1"). The plant terms are evaluated by
-:mod:`hrsg_plant_sim.model` (the one home of the physics).
+``sat(z) = max(-1, min(1, z))``. Where the plant measures x2 (``Measurement.x2_c`` finite and
+passing ``|y2 - x2h| <= x2_check_c``) the x2 line injects ``x2_lam sat(e2 / x2_delta)`` instead.
+The plant terms are evaluated by :mod:`hrsg_plant_sim.model` (the one home of the physics).
 
-Where the plant measures x2 (an attemperator-outlet transmitter: ``Measurement.x2_c`` finite),
-e2 is measurable and the x2 line injects it, as eq. 3 is printed, with its own gain and layer::
-
-    dx2h/dt   = K3 [ ... ] + x2_lam sat(e2 / x2_delta),     e2 = y2 - x2h
-
-over an interval whose both ends carry a measured x2 that passes the observer's check
-(``|y2 - x2h| <= x2_check_c`` at the sample, x2h before the interval's propagation: a reading
-that far from the model is a transmitter fault, not steam); otherwise the interval runs the
-e1-driven line above. Without a measured x2 every number is as without this extension.
-
-Discretisation (what :meth:`SlidingModeObserver.step` does at sample k, docs/CONTRACTS.md step 2):
-
-* The interval is [t_{k-1}, t_k] with length ``h_k = t_k - t_{k-1}`` (``meas.dt_s`` if the time
-  stamps are not increasing). It is split into ``n`` equal RK4 substeps,
-  ``n = max(substeps, ceil(h_k * rho / max_h_rho))`` where ``rho`` is the spectral radius of the
-  observer's linearised error dynamics inside the boundary layer (``[[-(K2 d7 + lam1/delta1),
-  K2 d7], [-lam2/delta2, -K3 (d2 + u)]]``), so the stiff injection gains never make RK4 unstable.
-* ``u = meas_k.u_cmd_kg_s`` (the command the valve held over the interval: exact zero-order hold)
-  and ``phih = phi_hat_{k-1}`` (held), clipped to [0, 1].
-* Extension beyond the paper (issue #13): an optional additive leak ``leak_hat_kg_s`` (the
-  diagnosis's estimate of sample k-1, held) makes the effective spray ``(1 - phih) u + leak``;
-  the default 0.0 leaves every number of eq. 3 unchanged (bit for bit).
-* Disturbances d1..d7 and the measured output ``y`` are linearly interpolated between sample k-1
-  and sample k (first-order hold, ``disturbance_interp: foh``): both samples are known when step k
-  runs, and the FOH is the most accurate causal reconstruction of signals the plant sees as
-  continuous. ``previous`` (hold sample k-1's values) and ``current`` (hold sample k's) are the
-  alternatives; ``y`` is interpolated in every case. On the first call there is no interval: the
-  observer only reports its initial state.
-* ``y2`` (the measured x2) is linearly interpolated between the samples like ``y``.
-* The reported ``e1_c`` is the output error at t_k after the propagation, ``y_k - x1h(t_k)``: the
-  error that drives the injection at the start of the next interval (in this continuous-injection
-  observer the "update" is the propagation itself).
-
-Invalid input (non-finite ``x1`` or disturbance): the interval is propagated open loop (no
-injection, previous valid disturbances held) and the estimate is marked ``valid=False``.
-
+:meth:`SlidingModeObserver.step` at sample k (docs/CONTRACTS.md step 2) propagates over
+[t_{k-1}, t_k] with RK4 substeps (enough for the stiff injection gains), ``u = meas_k.u_cmd_kg_s``,
+``phih = phi_hat_{k-1}`` clipped to [0, 1], an optional additive leak ``leak_hat_kg_s`` (default
+0.0), disturbances by ``disturbance_interp`` (``foh``, ``previous``, ``current``); it reports
+x1h, x2h (degC) and ``e1_c = y_k - x1h(t_k)``. Invalid input (non-finite ``x1`` or disturbance):
+the interval is propagated open loop and the estimate is marked ``valid=False``.
 Gain conditions of the paper's section 4 are evaluated by :func:`check_gain_conditions`.
+
+Rationale (e2 -> e1, the x2 extension, the discretisation in full): docs/method-notes.md,
+"Sliding mode observer", ``hrsg_observer/smo.py``.
 """
 from __future__ import annotations
 

@@ -3,51 +3,20 @@
 A scenario fixes everything the simulator varies over time: setpoint, the disturbances d1..d7 of
 paper eq. 2 (as multipliers on / offsets to the nominal values of config/plant.yaml, or absolute),
 the fault ``phi`` of eq. 2 and a stuck-open ``leak`` (not in the paper's model), sensor noise,
-model mismatch and the seed. Layout::
-
-    name: pareh_sar_valve_degradation_1h
-    duration_s: 3600          # samples t_k = k dt_s, k = 0 .. n_samples-1, n = floor(duration/dt)
-    dt_s: 1.0                 # within hrsg_core.config.SAMPLE_PERIOD_RANGE_S ([0.5, 10] s)
-    warmup_s: 300             # excluded from metrics (default 0)
-    converge_window_s: 300    # after each phi jump, excluded from phi_rmse only (default 300)
-    seed: 7                   # default 0
-    setpoint_c: 540.0         # number or PWL [[t_s, value], ...] (required)
-    initial: {x1_c: 540.0, x2_c: 497.0}      # optional, default: steady state at t = 0
-    disturbances:             # optional; per d1..d7 one of {scale, offset} (both allowed) or value
-      d1: {scale: [[0, 1.0], [1200, 1.0], [1500, 1.05]]}
-      d4: {offset: [[0, 0.0], [2000, 4.0]]}
-      d2: {value: [[0, 60.0]]}
-      drift: {d1_rel: 0.005, d4_c: 1.0, tau_s: 600}
-    fault: {phi: [[0, 0.0], [600, 0.0], [3600, 0.6]], leak: [[0, 0.0]]}
-    noise: {x1_c: 0.1, x2_c: 0.1}   # transmitter noise std, degC (default 0.1 each)
-    plant_mismatch: {K1: 1.0, K2: 1.0, K3: 1.0}
-    actuator: {stiction_s_pct: 2.0, stiction_j_pct: 1.0, deadband_pct: 0.0, lag_s: 2.0,
-               resolution_pct: 0.1}          # valve mechanics, % of range (default: ideal)
-    sensor: {x1_lag_s: 20.0, x1_resolution_c: 0.1,   # thermowell (default: ideal)
-             x2_measured: true, x2_lag_s: 5.0}     # attemperator-outlet TT (default: none)
-    plant: {model: lumped, lumps: 6, transport_delay_s: 5.0}   # default: two_state, no delay
-
-The fidelity sections ``actuator``, ``sensor`` and ``plant`` default to today's ideal plant
-(every key 0, ``model: two_state``), which the simulator then runs bit for bit as without them;
-their meaning is in :mod:`hrsg_plant_sim.instruments` and :mod:`hrsg_plant_sim.lumped`.
-``lumps`` is required with ``model: lumped`` and refused with ``two_state``.
+model mismatch and the seed. Keys: ``name``, ``duration_s``, ``dt_s`` (within
+hrsg_core.config.SAMPLE_PERIOD_RANGE_S), ``warmup_s``, ``converge_window_s``, ``seed``,
+``setpoint_c`` (required), ``initial``, ``disturbances``, ``fault``, ``noise``,
+``plant_mismatch`` and the fidelity sections ``actuator``, ``sensor``, ``plant`` (default: the
+ideal two-state plant, run bit for bit as without them; ``lumps`` is required with
+``model: lumped`` and refused with ``two_state``).
 
 PWL semantics: linear between points, held outside them; two points at one t are a jump (the
 value at that t is the later point's). Every profile may also be given as a bare number.
 
-Choices made here (docs/method-notes.md):
-- ``d6`` (dd4/dt) is derived from the d4 profile unless ``d6`` is given explicitly:
-  :meth:`Scenario.disturbances_at` returns the profile's right-hand slope; the simulator uses the
-  slope of d4 (drift included) over each sample interval, which is the same number when the d4
-  breakpoints lie on the sample grid (true for every shipped scenario).
-- ``d7`` is an exogenous measured flow profile, default the nominal 62 kg/s; it is NOT tied to
-  d2 + u (that would make eq. 2's x1 line depend on u, which the paper's model does not have).
-  Scenarios that move the steam flow scale d2 and d7 together.
-- Combined ranges (nominal x scale + offset) are checked where the nominal is known, by
-  :meth:`Scenario.check_against` (the simulator calls it).
-
 Every error is a :class:`hrsg_core.config.ConfigError` naming file, key and allowed range
 (numbers and sections checked by :func:`hrsg_core.config.check_number` / ``check_mapping``).
+The annotated layout and the choices for d6, d7 and combined ranges: docs/method-notes.md,
+"Plant and simulator", ``hrsg_plant_sim/scenario.py``.
 """
 from __future__ import annotations
 

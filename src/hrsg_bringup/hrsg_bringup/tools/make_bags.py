@@ -4,50 +4,21 @@
 
     python -m hrsg_bringup.tools.make_bags [--out bags] [--only NAME ...] [--force]
 
-One rosbag2 (v9, MCAP) directory per event, each the closed loop of its scenario
-(config/scenarios/<name>.yaml) with the default controller (``smc``, formulation ``default``),
-run in-process over the same cores, in the same order, as the lockstep ROS graph
-(docs/CONTRACTS.md):
-
-=================================  ============================================================
-bag                                event (synthetic; the plant data is not public)
-=================================  ============================================================
-pareh_sar_valve_degradation_1h     1-hour gradual valve degradation, phi 0 -> 0.6
-abrupt_571                         "commanded 70 %, got 40 %": phi jumps to 0.571 at 900 s
-leak_15_shutdown                   valve stuck ~15 % open during a shutdown (additive leak)
-=================================  ============================================================
-
-Topics (per sample k, stamped with the sample time t_k = k dt_s, in the order the graph
-publishes them): /clock, /hrsg/truth, /hrsg/measurement (x1, d1..d7, the command the valve
-received u_cmd_kg_s and the measured valve position valve_pos_kg_s with the position noise of
-config/plant.yaml, so phi_true = 1 - valve_pos/u_cmd can be computed), /hrsg/state_estimate,
+One rosbag2 (v9, MCAP) directory per event (``pareh_sar_valve_degradation_1h``, ``abrupt_571``,
+``leak_15_shutdown``), each the closed loop of its scenario (config/scenarios/<name>.yaml) with
+the default controller (``smc``, formulation ``default``), run in-process over the same cores, in
+the same order, as the lockstep ROS graph (docs/CONTRACTS.md). Topics (per sample k, stamped
+t_k = k dt_s): /clock, /hrsg/truth, /hrsg/measurement, /hrsg/state_estimate,
 /hrsg/fault_estimate, /hrsg/valve_command; after the last sample the closing /hrsg/truth.
-
-Bit-identical on regeneration
------------------------------
-* Every time in the file is a sample time: MCAP log time = publish time = header stamp, so
-  metadata.yaml's ``starting_time`` is 0 and its ``duration`` the run's length. Nothing reads
-  the wall clock.
-* Messages are serialized by :class:`DeterministicCdr` (``rosbags``' CDR serializer, with the
-  bag's own schemas), not by ``rclpy.serialization``: rmw's serializer leaves the CDR alignment
-  padding bytes uninitialised (two serializations of the same message differ), so bags written
-  through :func:`hrsg_recorder.offline.write_bag` are not reproducible byte for byte. The messages
-  themselves are built by :mod:`hrsg_ros.convert`, as the nodes build them.
-* ``custom_data`` holds only strings derived from the inputs: ``hrsg_synthetic: "true"``, the
-  scenario, controller, formulation, sample count and period, the generating command, why the
-  bags were last regenerated (``hrsg_reason``, :data:`REGENERATION_REASON`), and
-  ``hrsg_inputs_sha256``, a hash of the PARSED inputs (scenario, plant model, node parameters;
-  comments do not count) — no path, host, user or date. The MCAP header names the writer
-  library with the ``mcap`` version (pinned in requirements.lock).
-* The bag is written to a temporary directory and renamed into place; the MCAP file name is
-  ``<name>_0.mcap`` whatever the directory was called while writing.
-* ``bags/SHA256SUMS`` lists the sha256 of every bag's ``.mcap`` and ``metadata.yaml``
-  (``cd bags && sha256sum -c SHA256SUMS``); tests/unit/test_make_bags.py regenerates the bags
-  and compares.
+Bit-identical on regeneration; ``bags/SHA256SUMS`` lists the sha256 of every bag's ``.mcap``
+and ``metadata.yaml`` (tests/unit/test_make_bags.py regenerates the bags and compares).
 
 The numbers depend on the code, config/ and the numerical libraries (torch, numpy); after an
 intended change of any of them, regenerate and commit the bags (and review the replay tests'
 diff, which names the first sample, topic and field that moved).
+
+The events, the topics' fields and how the bags stay bit-identical: docs/method-notes.md, "Bags",
+``hrsg_bringup/tools/make_bags.py``.
 """
 from __future__ import annotations
 
