@@ -5,45 +5,23 @@ config/graph.yaml``. Algorithm parameters: the ``hrsg_controller`` section of co
 (:data:`hrsg_controller.factory.PARAMETER_SPECS`); shell parameters (``controller``,
 ``formulation``, ``scenario``): config/graph.yaml.
 
-Subscribes ``/hrsg/measurement``, ``/hrsg/state_estimate``, ``/hrsg/fault_estimate``; publishes
-``/hrsg/valve_command`` (parameter ``shadow: true``: only ``/hrsg/valve_recommendation``, with
-``shadow = true``, and no /hrsg/valve_command publisher). docs/CONTRACTS.md step 4:
-``cmd_k = controller.step(meas_k, est_k, fault_k, x1_ref(t_k))``.
-
-Parameter ``valve_health_input: true`` (default false): also subscribes ``/hrsg/valve_health``
-(the diagnosis) and publishes ``hrsg_controller: heating authority`` on /diagnostics
-(:mod:`hrsg_controller.authority`: WARN when a passing valve keeps the outlet more than
-``heating_authority_margin_c`` below the setpoint with the spray closed) on every level change
-and every ``diagnostics_period_s``. Advice only: the command does not depend on it. With
-``sensor_fault_action: true`` as well, a judged ``sensor_fault_x1`` ERROR of health_{k-1}
-(:func:`hrsg_controller.authority.x1_diagnosed_faulty`) makes meas_k unusable for the safety
-layer (``hold:measurement-x1-diagnosed``, as the harness with ``sensor_fault_action``); in
-lockstep sample k then also waits for health_{k-1}.
+Subscribes ``/hrsg/measurement``, ``/hrsg/state_estimate``, ``/hrsg/fault_estimate`` (and
+``/hrsg/truth`` for ``smc-oracle`` only, ``/hrsg/valve_health`` with ``valve_health_input:
+true``); publishes ``/hrsg/valve_command`` (parameter ``shadow: true``: only
+``/hrsg/valve_recommendation``, with ``shadow = true``) and, with ``valve_health_input``,
+``hrsg_controller: heating authority`` on /diagnostics (advice only). docs/CONTRACTS.md step 4:
+``cmd_k = controller.step(meas_k, est_k, fault_k, x1_ref(t_k))``, x1_ref_k the measured
+``meas_k.setpoint_c``, where that is NaN the scenario's schedule.
 
 Controllers (parameter ``controller``, built by :func:`hrsg_controller.factory.make_controller`):
-``smc`` (default), ``pid`` (the plant's baseline), ``pi``, ``smc-nofault`` (phi_hat = 0) and
-``smc-oracle``, which compensates with the TRUE fault: it additionally subscribes
-``/hrsg/truth`` and replaces phi_hat by ``truth_k.phi`` (confidence 1), exactly as the in-process
-harness does. /hrsg/truth is evaluation-only data; smc-oracle is an evaluation device (the
-upper bound on what fault estimation can buy), never a deployable controller. No other
-controller subscribes to /hrsg/truth.
+``smc`` (default), ``pid``, ``pi``, ``pi-ff``, ``pi-ff-ftc``, ``smc-nofault`` and ``smc-oracle``
+(an evaluation device compensating with the TRUE fault, never deployable). Modes ``lockstep``
+(sample k once all its inputs are present, strictly in order) and ``realtime`` (a fault estimate
+triggers its sample's step; never goes back in time). A managed lifecycle node
+(:class:`hrsg_ros.lifecycle.ShellNode`); ``deactivate`` hands back: no command until activated.
 
-The setpoint x1_ref_k is the measured one, ``meas_k.setpoint_c`` (the operator's, as the source
-gives it: the simulator's schedule, the DCS tag, a historian column), where that is NaN the
-scenario's schedule (parameter ``scenario``, plus ``scenario_overrides``) sampled on the sample
-grid (:func:`hrsg_core.signals.setpoint_in_force`, as the harness does). Nothing else of the
-scenario is used.
-
-* ``lockstep``: every input is buffered by ``sample_index``; sample k is processed once meas_k,
-  est_k and fault_k (and truth_k for smc-oracle) are present, strictly in order.
-* ``realtime``: a fault estimate triggers the step of its sample with that sample's
-  measurement and state estimate (both precede it in the data flow); smc-oracle uses the truth
-  of that sample, or the newest truth when it has not arrived yet. Never goes back in time.
-
-A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the
-parameters and builds the safe controller, ``activate`` starts commanding, ``deactivate``
-hands back: no command is published until it is activated again, and the plant side keeps
-its own fallback for a stale command (``safety.command_loss_action``).
+Inputs, setpoint, modes and lifecycle in full: docs/method-notes.md, "One-sided SMC",
+``hrsg_controller/node.py``.
 """
 from __future__ import annotations
 

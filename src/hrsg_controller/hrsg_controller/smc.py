@@ -9,42 +9,17 @@
 One-sided: whenever x1 <= x1_ref the command is exactly 0 (before the valve's rate limit, which
 only slows the closing).
 
-``default`` formulation — same one-sided, fault-compensating structure, completed the way sliding
-mode control is normally built (u = u_eq + u_sw) plus what a control engineer adds::
-
-    x1f  = lowpass(x1_hat, x1_filter_tau_s)  (SMO, eq. 3; falls back to the measurement if the
-           estimate is invalid)
-    e    = x1f - x1_ref
-    s    = e + tau_s * x1dot_hat,  x1dot_hat = K2 (K1 d1 + d7 (x2_hat - x1_hat) - d3)  (eq. 2 with
-           the SMO's states, no numerical differentiation; tau_s = 0 in config, see
-           docs/method-notes.md)
-    v_sw = k min(1, (s - gap) / delta)                 if s > gap
-           k cold_ratio max(-1, (s + gap) / delta)     if s < -gap   (<= 0: takes spray away)
-           0                                           otherwise
-           (boundary-layer term with a gap: it stays 0 within the filtered noise; gap =
-           max(gap_c, gap_noise_ratio sqrt(lowpass(e1^2, noise_tau_s))), e1 the SMO's output
-           error; cold_ratio = 0 is the one-sided switching term of eq. 7)
-    v_ff = lowpass(play(max(0, spray_for_setpoint(x1_ref, d, d6 = 0)), feedforward_band_kg_s),
-                   feedforward_tau_s)
-           (model equivalent control: the effective spray eq. 2 needs in steady state at the
-           setpoint under the measured d1..d5, d7; ``model_feedforward``; 0 if disabled)
-    v_eq = max(0, v_ff + z)                                (equivalent control, effective kg/s)
-    u    = (v_eq + v_sw) / (1 - phih + eps),  clamp to [0, u_max], valve rate limit
-           (phih: phi_hat through a play operator of half-width ``phi_band``; the factory
-           builds ``smc-oracle``, whose phi is the truth, with phi_band = 0)
-    z   <- z + ki dt gap(e, integral_gap_c)    (integral correction of the equivalent control
-           for model mismatch and unmeasured disturbances), with conditional anti-windup:
-           frozen while the output is at its upper limit (or rate-limited upward) and e > 0, or
-           at its lower limit (or rate-limited downward) and e < 0; kept within
-           [-v_ff, (1 - phih + eps) u_max - v_ff].
-
-One-sided in the default formulation (rules R1-R3, tested in tests/unit/test_smc.py): the
-boundary-layer term is <= 0 whenever s <= 0; while x1f < x1_ref the feedback only reduces the
-spray; from closed and cold the command stays 0. Why this law and these numbers:
-docs/method-notes.md "One-sided SMC".
+``default`` formulation — same one-sided, fault-compensating structure as u = u_eq + u_sw on the
+SMO's filtered x1_hat: a boundary-layer switching term with a noise-scaled gap, a model
+feedforward (the effective spray eq. 2 needs at the setpoint) and an integral correction with
+conditional anti-windup; ``u = (v_eq + v_sw) / (1 - phih + eps)``, clamped to [0, u_max] and the
+valve rate limit. One-sided (rules R1-R3, tests/unit/test_smc.py): while x1f < x1_ref the
+feedback only reduces the spray; from closed and cold the command stays 0.
 
 Variants (factory names): ``smc`` (phih from the PINN), ``smc-oracle`` (the harness passes the
 true phi), ``smc-nofault`` (phih forced to 0: the same law without fault compensation).
+Output: the valve command u in kg/s. The default law in full, and why this law and these
+numbers: docs/method-notes.md, "One-sided SMC", ``hrsg_controller/smc.py``.
 """
 from __future__ import annotations
 

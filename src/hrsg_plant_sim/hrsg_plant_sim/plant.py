@@ -1,49 +1,20 @@
 """The simulated superheater/desuperheater plant (paper eq. 2) behind a faulty spray valve.
 
 Per sample k (docs/CONTRACTS.md): :meth:`Plant.measure` gives the measurement and the truth at
-t_k; :meth:`Plant.apply` takes the command u_k, moves the valve and integrates eq. 2 over
-[t_k, t_k+1). Decisions (see docs/method-notes.md):
+t_k (also at k = n_samples, the closing sample, and idempotent within a sample);
+:meth:`Plant.apply` takes the command u_k (kg/s), clamps it to [0, u_max], rate-limits it
+(config/plant.yaml ``valve``; the value ``Measurement.u_cmd_kg_s`` reports), moves the valve and
+integrates eq. 2 (fixed-step RK4, the MISMATCHED parameters
+``params.scaled(**scenario.plant_mismatch)``) over [t_k, t_k+1). Effective spray:
+``min(u_max, (1 - phi) u + leak u_max)``. Sample 0 reports the valve's pre-history command (the
+steady state's) so a bumpless controller can start from it. Reproducible sample for sample from
+``scenario.seed``; memory of one block of signals (:data:`BLOCK_SAMPLES`) whatever the duration;
+the ranges of the signals with drift are checked over the whole run before sample 0. The
+fidelity sections (``actuator``, ``sensor``, ``plant``) are ideal by default, and then such runs
+are bit for bit those without the keys.
 
-- Valve: command clamped to [0, u_max], then rate-limited (config/plant.yaml ``valve``) against
-  the previous command; the clamped, rate-limited value is what ``Measurement.u_cmd_kg_s``
-  reports (the DCS output block's value), so eq. 2 with ``(1 - phi) u_cmd`` is exact for it.
-- Fault: effective spray ``min(u_max, (1 - phi) u + leak u_max)`` (eq. 2 plus an additive
-  stuck-open leak); ``phi`` and ``leak`` are taken at t_k and held over the interval, so a jump
-  at t_j acts from the interval starting at t_j.
-- Disturbances: first-order hold (linear from their t_k to their t_k+1 values) for d1..d5, d7;
-  ``d6`` is held at its t_k value, which (unless the scenario gives d6) is the slope of d4 over
-  the interval, (d4_k+1 - d4_k)/dt, drift included, so d6 is exactly dd4/dt inside the plant.
-- Drift: exact-discretised Ornstein-Uhlenbeck, starting at 0 at t = 0; d1 multiplied by
-  (1 + w1), d4 plus w4.
-- Integration: fixed-step RK4, ``model_cfg.substeps`` substeps, plain floats, with the
-  MISMATCHED parameters ``params.scaled(**scenario.plant_mismatch)``.
-- Initial state: ``scenario.initial`` or the steady state at t = 0 (d6 from the profile, not
-  the drift's first increment) with the spray that holds the setpoint, clamped to what the
-  valve can give under phi(0) and leak(0). The valve starts at the command of that steady state
-  (also with an explicit ``initial``), and sample 0 reports it as ``u_cmd_kg_s`` (the valve's
-  pre-history; docs/CONTRACTS.md said 0), so a bumpless controller can start from it.
-- :meth:`Plant.measure` also works at k = n_samples, after the last :meth:`Plant.apply` (the
-  closing sample: truth of the last interval's effective spray, for the trace).
-- Randomness: numpy Generators from ``SeedSequence(scenario.seed).spawn(3)``: sensor noise,
-  valve-position noise, drift (normals 0 .. n-1 for d1, n .. 2n-1 for d4); drawn in order block
-  by block (:func:`signal_blocks`), so a run is reproducible sample for sample, independent of
-  the block size, and :meth:`measure` is idempotent within a sample.
-- Memory: the plant holds one block of signals (:data:`BLOCK_SAMPLES`), whatever the duration;
-  the ranges of the signals with drift are checked over the whole run before sample 0.
-- Measured valve position = the actual spray-flow equivalent (the effective spray above) plus
-  Gaussian transmitter noise (not clipped, so it is unbiased near 0).
-- Fidelity (scenario ``actuator``, ``sensor``, ``plant``; all ideal by default, and then none of
-  the code below runs, so such runs are bit for bit those without the keys):
-  ``actuator``: the clamped, rate-limited command drives the valve mechanics
-  (:class:`hrsg_plant_sim.instruments.ValveMechanics`: positioner lag, deadband, S/J stiction,
-  resolution); the valve's own position (:attr:`Plant.valve_position_kg_s`) replaces the
-  command in the effective spray, so the truth's ``u_eff_kg_s`` and the measured valve
-  position are those of the position the valve really took. ``sensor``: the measured x1 is the
-  thermowell's lagged, quantised reading plus the noise. ``plant.model: lumped``: the N-cell
-  superheater (:mod:`hrsg_plant_sim.lumped`) replaces eq. 2's x1 line, integrated with the
-  same first-order hold. ``plant.transport_delay_s``: the effective spray reaches the
-  attemperator that much later (a fractional delay of the sampled spray, linear between
-  samples); the truth and the valve position report the spray at the valve.
+Decisions (valve, fault, disturbances, drift, integration, initial state, randomness, memory,
+valve position, fidelity): docs/method-notes.md, "Plant and simulator", ``hrsg_plant_sim/plant.py``.
 """
 from __future__ import annotations
 

@@ -10,39 +10,17 @@
              [--respawn NODE,...|all | --no-respawn] [--respawn-delay S] [--max-respawns N]
 
 Starts hrsg_plant_sim, hrsg_observer, hrsg_pinn and hrsg_controller as separate processes
-(:mod:`hrsg_bringup.orchestrator`), waits until the graph is connected, starts the plant,
-builds the trace from the topics, stops everything, prints the metrics table and (with
-``--out``) writes the same ``metrics.json``, ``trace.csv`` and figures as ``hrsg sim`` (plus
-``run_params.yaml``, the node parameters of the run, and a ``graph`` block in metrics.json).
-The PID comparison curves of the figures come from an in-process PID run, as in ``hrsg sim``
-(``--no-compare`` skips it).
-
-``--diagnosis`` adds the valve diagnosis node (hrsg_diagnosis, beyond the paper): ValveHealth on
-/hrsg/valve_health for every sample (recorded with ``--record``), its summary on /diagnostics,
-the observer takes its leak estimate and the controller says when a passing valve leaves it
-unable to heat; the final verdict is printed and kept in metrics.json's ``graph`` block. In
-lockstep the run equals ``hrsg sim --diagnosis`` bit for bit.
-
-``--live [HOST:]PORT`` adds the live view (:mod:`hrsg_live.node`): every topic and the derived
-channels, read-only, over the Foxglove WebSocket protocol (host 127.0.0.1 unless given; another
-host prints a one-line warning that it exposes plant data); docs/live.md.
-
-``--set`` keys starting with a node name set that node's ROS parameter
-(``--set hrsg_controller.smc_default.k_kg_s=2``); every other key overrides the scenario
-(``--set duration_s=600``).
-
-Before any process starts: the configuration (preflight), ``ROS_DOMAIN_ID`` / ``--domain-id``
-(0..232), ``--timeout`` / ``--connect-timeout`` (> 0 s) and the output paths (``--out`` new or
-empty unless ``--force``, ``--record`` new; parents writable, room for the outputs:
-:func:`hrsg_core.rundir.check_outputs`). A run with more late ticks or missed commands than
-config/graph.yaml allows (``hrsg_orchestrator.validity``) is written with ``"valid": false``
-and ``"invalid_reason"`` in metrics.json.
+(:mod:`hrsg_bringup.orchestrator`), runs the plant, prints the metrics table and (with ``--out``)
+writes the same ``metrics.json``, ``trace.csv`` and figures as ``hrsg sim`` (plus
+``run_params.yaml`` and a ``graph`` block in metrics.json). Everything is checked before any
+process starts.
 
 Exit status: 0 run complete; 1 a node failed, the graph did not connect, or the run stalled /
 exceeded ``--timeout`` (the message names the node and shows its last log lines); 2 invalid
 configuration (nothing started); 3 the run completed but is invalid (late ticks / missed
 commands); 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM. All child processes are stopped
-in every case.
+in every case. The options in full: docs/method-notes.md, "Command line and tools",
+``hrsg_bringup/commands/run.py``.
 """
 from __future__ import annotations
 
