@@ -8,37 +8,17 @@ At sample k (t_k = k dt_s)::
     cmd_k   = controller.step(meas_k, est_k, fault_for_controller_k, x1_ref(t_k))
     plant.apply(cmd_k.u_kg_s)
 
-* ``phi_hat_{-1}`` (for k = 0) is the estimator's initial ``phi_hat``.
-* The observer starts from a guess, never from the truth: :func:`hrsg_observer.smo.make_observer`
-  at the first measurement (x1_hat = the measured x1_0, x2_hat = the steady x2 the NOMINAL model
-  implies for it and the measured disturbances, plus ``x2_init_offset_c``) — the same call the
-  observer node makes, so harness and graph start identically.
-* The controller sees the PINN's FaultEstimate, except ``smc-oracle``, which gets a copy with
-  ``phi_hat = truth_k.phi`` (and confidence 1): the upper bound on what estimation can buy.
-  ``smc-nofault`` gets the PINN's estimate too; the factory's controller ignores it (phi_hat = 0).
-* ``x1_ref(t_k)`` is the measured setpoint ``meas_k.setpoint_c`` (the scenario's setpoint
-  profile sampled on the sample grid, which the plant measures), else that profile
-  (:func:`hrsg_core.signals.setpoint_in_force`, as the controller node); never the truth.
-* The safety layer runs as in the node shells (docs/method-notes.md, Safety layer; parameters:
-  config/safety.yaml): the observer is :class:`hrsg_observer.guarded.GuardedObserver`
-  (measurement validator before the SMO, divergence monitor and re-initialisation), the PINN
-  :class:`hrsg_pinn.validated.ValidatedEstimator` (validator + :class:`hrsg_pinn.guard.
-  GuardedEstimator`, no checkpoint file), the controller :class:`hrsg_controller.safety.
-  SafeController` (fallback PI, clamp, rate limit). ``now_s`` of every core is the sample time
-  ``t_k`` (the sim time at which lockstep nodes see sample k). On healthy data the wrappers
-  change nothing.
-* The observer and the PINN use the NOMINAL model (config/plant.yaml); only the plant applies
-  the scenario's ``plant_mismatch``.
+The cores are wrapped in the same safety layer as the node shells (config/safety.yaml), the
+observer starts from a guess (the same call the observer node makes), ``smc-oracle`` gets the
+true phi, ``x1_ref`` is the measured setpoint else the scenario's, the observer and the PINN use
+the NOMINAL model. torch runs single-threaded unless ``torch_threads=None`` or
+``HRSG_TORCH_THREADS``; results do not depend on it. The trace is collected into preallocated
+arrays (:class:`~hrsg_core.trace.TraceBuilder`), or, with ``trace_csv``, streamed to that file
+with the metrics computed online (:class:`~hrsg_core.metrics.MetricsAccumulator`) and a bounded
+decimated copy (:class:`~hrsg_core.trace.DecimatedTrace`): memory independent of the duration.
 
-* torch runs single-threaded (``torch.set_num_threads(1)``, process-global) unless the caller
-  passes ``torch_threads=None`` or sets ``HRSG_TORCH_THREADS`` (why: docs/method-notes.md, long
-  runs and torch threads). Results do not depend on it.
-
-The loop itself allocates nothing per sample except the cores' own return values; the trace is
-collected into preallocated arrays (:class:`~hrsg_core.trace.TraceBuilder`), or, with
-``trace_csv``, streamed to that file in blocks with the metrics computed online
-(:class:`~hrsg_core.metrics.MetricsAccumulator`) and a bounded decimated copy kept for plots
-(:class:`~hrsg_core.trace.DecimatedTrace`): memory independent of the run's duration.
+The loop's conventions in full: docs/method-notes.md, "Closed-loop harness and preflight",
+``hrsg_harness/closed_loop.py``.
 """
 from __future__ import annotations
 

@@ -10,32 +10,14 @@ plant, ``activate`` enables its publishers, ``deactivate`` pauses the realtime t
 Publishes, per sample k (t_k = k dt_s): ``/clock`` = t_k, ``/hrsg/truth`` (evaluation only:
 the observer, PINN and controller never read it, except the documented smc-oracle variant) and
 ``/hrsg/measurement`` (what a DCS would give). Subscribes ``/hrsg/valve_command``.
-Serves ``/hrsg_plant_sim/start`` (std_srvs/Trigger). Publishes its run status on ``/diagnostics``.
+Serves ``/hrsg_plant_sim/start`` (std_srvs/Trigger; refused, with the unmatched topics, until
+the start check passes; ``autostart: true`` starts on its own). Publishes its run status on
+``/diagnostics``. Modes ``lockstep`` (numbers of the in-process harness) and ``realtime``
+(a steady timer every ``dt_s / rate`` wall seconds); ``use_sim_time: false`` (it is the clock).
+Test hooks ``test_hooks.*`` (off in config/graph.yaml, :mod:`hrsg_ros.fault_hooks`).
 
-The plant is the clock source, so it does NOT run on sim time (``use_sim_time: false``); it paces
-itself by a steady (monotonic) ROS clock in realtime mode and by the arrival of commands in
-lockstep mode:
-
-* ``lockstep``: publish sample k, wait until the command for sample k arrived, ``apply`` it
-  (integrate [t_k, t_k+1)), publish sample k+1, ... Deterministic: the numbers are those of the
-  in-process harness (docs/CONTRACTS.md).
-* ``realtime``: a steady timer ticks every ``dt_s / rate`` wall seconds; at tick j it applies the
-  newest command received so far (a late command is used late), integrates and publishes sample
-  j. Loop latency (measurement publish -> command arrival, both on the plant's steady clock) and
-  ticks that had to reuse an older command are reported on /diagnostics at the end.
-
-Start: nothing is published before ``/hrsg_plant_sim/start`` is called (the session calls it
-once the graph is active and connected); the call is refused, with the list of unmatched
-topics, until the start check of :class:`hrsg_ros.gate.StartGate` passes (``start_subscribers``,
-which ``hrsg run`` fills in; input: a matched valve-command publisher). ``autostart: true``
-starts on its own, once active, as soon as that check passes (for running the nodes by hand).
-
-TEST HOOKS (``test_hooks.*``, off in config/graph.yaml, :mod:`hrsg_ros.fault_hooks`): drop,
-delay, NaN, spike or freeze the published measurements (docs/reliability.md).
-
-After the last sample (``n_samples`` commands applied) the plant publishes the closing truth
-(sample index ``n_samples``, the spray over the last interval) and the ``finished`` status, then
-idles until SIGINT/SIGTERM.
+Pacing, start and the closing sample in full: docs/method-notes.md, "Plant and simulator",
+``hrsg_plant_sim/node.py``.
 """
 from __future__ import annotations
 

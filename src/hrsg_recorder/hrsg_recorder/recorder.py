@@ -8,37 +8,16 @@ As a process::
 As a class inside another rclpy process: ``BagRecorder(node, DIR, {topic: type}).start()``,
 spin the node, then ``close()``.
 
-Behaviour
----------
-* Every topic is subscribed with ``raw=True``: the CDR bytes are written untouched. Reliable,
-  volatile, keep-last ``depth`` (default 1000) unless the topic is listed as best-effort.
-  An incompatible publisher is reported on stderr (``recorder: WARNING incompatible QoS``),
-  never silently missed.
-* Log time = DDS reception time (system clock, ns); publish time = the message's header stamp
-  (``Clock.clock`` for /clock); sequence = publisher's DDS sequence number. See
-  :mod:`hrsg_bags.writer` for the bag format.
-* A topic's MCAP channel is created at its first message, with the offered QoS profiles of the
-  publishers the graph knows at that moment (``get_publishers_info_by_topic``, as rosbag2) and
-  the publisher's type hash. Topics that never got a message are added at close with the
-  profiles known then (message_count 0), so metadata.yaml lists every requested topic.
-* Chunks close at ``chunk_size_bytes`` or every ``chunk_period_s`` (steady clock), so a
-  SIGKILL loses at most the last ``chunk_period_s`` of data: ``python -m hrsg_bags
-  recover DIR`` restores the rest.
-* Provenance (:mod:`hrsg_bags.provenance`): ``--custom-data KEY=VALUE ...`` go to metadata.yaml's
-  ``custom_data``; a recording closed with fewer /hrsg/measurement messages than
-  ``--expect-samples N`` (without it: any recording) is marked ``hrsg_interrupted: "true"``
-  with the samples it holds and the stamp of the last.
-* The process (:class:`RecorderNode`, a managed lifecycle node; ``--managed``: it waits for
-  the lifecycle manager, else it configures and activates itself) prints ``recorder: ready``
-  (stdout, flushed) once every subscription exists, ``recorder: matched TOPIC publishers=N``
-  when a topic first has a publisher, and on SIGINT/SIGTERM drains pending messages, closes
-  the bag (summary + metadata.yaml) and prints ``recorder: closed DIR messages=N``. Exit code
-  0 on a clean close.
-* ``--report-links``: the recorder also publishes its subscriptions' MATCHED publisher counts on
-  /diagnostics (status ``<node>: links``, one key/value per topic, sent whenever a count
-  changes; :class:`hrsg_ros.gate.LinkReporter`, parsed by :func:`hrsg_ros.gate.parse_links`).
-  Whoever starts the data flow (``hrsg replay --record``) waits for these counts as well as
-  for the publishers' own link reports.
+Every topic is subscribed with ``raw=True`` (the CDR bytes written untouched), reliable unless
+listed as best-effort; an incompatible publisher is reported on stderr. Chunks close at
+``chunk_size_bytes`` or every ``chunk_period_s``, so a SIGKILL loses at most the last
+``chunk_period_s`` (``python -m hrsg_bags recover DIR`` restores the rest). Options
+``--custom-data KEY=VALUE``, ``--expect-samples N``, ``--managed``, ``--report-links``. The
+process prints ``recorder: ready``, ``recorder: matched TOPIC publishers=N`` and, on
+SIGINT/SIGTERM, ``recorder: closed DIR messages=N``; exit code 0 on a clean close.
+
+Behaviour in full (QoS, times, channels, provenance, link reports): docs/method-notes.md,
+"Bags", ``hrsg_recorder/recorder.py``.
 """
 from __future__ import annotations
 
