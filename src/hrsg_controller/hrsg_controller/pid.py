@@ -9,33 +9,19 @@ range ``0 .. u_max`` (config/plant.yaml) and, by default, to the valve's stroke 
 (:mod:`hrsg_controller.base`). Sample time: the measurement's ``dt_s``.
 
 Discrete law at sample k (``xf`` = the controlled temperature, optionally first-order filtered
-with time constant ``filter_tau_s``, exact discretisation ``xf += (1 - exp(-dt/tau)) (x - xf)``)::
+with time constant ``filter_tau_s``)::
 
     e_k  = xf_k - x1_ref_k
     v_k  = Kc e_k + I_k + Kc Td (xf_k - xf_{k-1}) / dt           (kg/s)
     u_k  = valve_output(v_k)                                       (clamp + rate limit)
-    I_{k+1} = I_k + Kc dt / Ti e_k    unless the output is at its upper limit and e_k > 0,
-                                      or at its lower limit and e_k < 0 (conditional
-                                      integration: the integrator never winds up while the
-                                      valve is saturated and starts unwinding as soon as e
-                                      changes sign), and I is kept within [0, u_max].
+    I_{k+1} = I_k + Kc dt / Ti e_k    unless the output is saturated in the direction of e_k;
+                                      I is kept within [0, u_max].
 
-``pid`` — the paper's Kp = 1.5, Ki = 96, Kd = 0, read as a DCS PI block
-    (docs/method-notes.md "PID interpretation"): Kp = 1.5 % valve per degC (Kc = 1.5/100 u_max
-    kg/s per degC) and 96 = integral (reset) time Ti = 96 s. :func:`pid_interpretation` gives the
-    numbers behind this reading: against our nominal model (gain -5.23 degC/(kg/s) =
-    -0.42 degC/%, time constants 80.6 s and 9.7 s) the loop gain is 0.63 and Ti = 96 s sits next
-    to the dominant 80.6 s time constant (the classic "reset time = process time constant"
-    tuning), a stable, deliberately gentle loop (closed-loop time constant ~2 min); the literal
-    Ki = 96 %/(degC s) (Ti = Kp/Ki = 0.016 s) gives a closed loop with poles in the right half
-    plane — no plant runs that.
-
-``pi`` — the strong industrial baseline, tuned by the SIMC rules (Skogestad 2003) from a
-    step-response identification of our nominal model (:func:`identify_process`): second-order
-    process ``k / ((T1 s + 1)(T2 s + 1))`` reduced by the half rule to first order plus delay,
-    ``T1' = T1 + T2/2``, ``theta = T2/2 + dt/2`` (the ZOH's half sample), then
-    ``Kc = T1' / (|k| (tau_c + theta))``, ``Ti = min(T1', 4 (tau_c + theta))`` with the
-    closed-loop time constant ``tau_c`` from config.
+``pid``: the paper's Kp = 1.5, Ki = 96, Kd = 0 read as a DCS PI block (Kc = 1.5/100 u_max kg/s
+per degC, Ti = 96 s; :func:`pid_interpretation`). ``pi``: SIMC-tuned (Skogestad 2003) from a
+step-response identification of the nominal model (:func:`identify_process`). The readings,
+the numbers behind them and the tuning rules: docs/method-notes.md, "PID interpretation",
+``hrsg_controller/pid.py``.
 """
 from __future__ import annotations
 

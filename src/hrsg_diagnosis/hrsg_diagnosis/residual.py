@@ -1,40 +1,20 @@
 """Effective spray and outlet-temperature fit residual from measured signals only (no observer).
 
 :class:`SprayInversion` keeps the last Savitzky-Golay window of samples ``(t, dt, x1, u,
-d1..d7)`` and, once it is full, evaluates at the window's centre sample (the PINN's
-residual, :mod:`hrsg_pinn.estimator` ``default``):
-
-* x2 and dx2/dt from the x1 line of eq. 2 inverted (:func:`hrsg_plant_sim.model.
-  x2_from_x1_rate`; x1, x1', x1'', ``q = d3 - K1 d1`` and d7 from the SG fit, ``q'``/``d7'``
-  their SG derivatives)::
-
-      x2_m    = x1 + (x1'/K2 - K1 d1 + d3) / d7
-      x2dot_m = x1' + (x1''/K2 + q') / d7 - (x1'/K2 + q) d7' / d7^2
-
-* the effective spray from the x2 line, affine in it (:func:`hrsg_plant_sim.model.
-  x2_rate_c_s`)::
-
-      u_eff_m = (x2dot_m - x2_rate(x2_m, 0, d)) / (x2_rate(x2_m, 1, d) - x2_rate(x2_m, 0, d))
-
-  paired with the command ``u_c = (u_k + u_k+1) / 2`` held around that sample.
-
+d1..d7)`` and, once it is full, evaluates at the window's centre sample the effective spray
+``u_eff_m`` (kg/s) from eq. 2 inverted (x2 from the x1 line, then the x2 line, affine in the
+spray), paired with the command ``u_c = (u_k + u_k+1) / 2`` held around that sample.
 :class:`FitResidual` is the RMS residual of a degree-2 polynomial fit of x1 over a short
 window, scaled to an estimate of the transmitter noise std (zero for a frozen transmitter).
 A gap in time, a new sample period or a non-finite sample restarts both windows.
 
 Where the plant has an attemperator-outlet transmitter (``Measurement.x2_c`` finite):
+:class:`X2SprayInversion` (the effective spray from the measured x2 alone, so an x1 transmitter
+fault does not enter it) and :class:`X1FromX2` (x1 predicted from the measured x2, and the x1
+transmitter's windowed residual against it, less a learned bias, checked against a tolerance).
+Without x2 both return None and keep no state.
 
-* :class:`X2SprayInversion`: the effective spray from the x2 line alone, x2 and dx2/dt from
-  the SG fit of the measured x2 (no x1, so an x1 transmitter fault does not enter it)::
-
-      u_eff_m = (x2dot_s - x2_rate(x2_s, 0, d)) / (x2_rate(x2_s, 1, d) - x2_rate(x2_s, 0, d))
-
-* :class:`X1FromX2`: x1 predicted from the measured x2 and d1, d3, d7 by the x1 line of eq. 2
-  (:func:`hrsg_plant_sim.model.x1_rate_c_s`, exact over each sample period with x2 the mean of
-  its two ends and d held, started at the steady x1 of the measured x2), and the x1
-  transmitter's windowed residual against it, less a learned bias (the steady error of the
-  model), checked against a tolerance.
-  Without x2 both return None and keep no state.
+The formulas: docs/method-notes.md, "Valve and sensor diagnosis", ``hrsg_diagnosis/residual.py``.
 """
 from __future__ import annotations
 

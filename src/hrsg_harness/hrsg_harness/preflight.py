@@ -6,34 +6,17 @@
 1. config/plant.yaml (:func:`hrsg_plant_sim.model.load_model_config`);
 2. the scenario, with its overrides (:func:`hrsg_plant_sim.scenario.load_scenario`), and its
    combined disturbance signals against the plant's nominal values (``check_against``);
-3. the ROS parameter files in the order the nodes get them -- config/graph.yaml (node-shell
-   parameters, the only file with a ``/**`` section), config/nodes.yaml (algorithm parameters),
-   config/safety.yaml (validation and safety) and the run's own parameters (``run_params``, the
-   document ``hrsg run`` writes):
+3. the ROS parameter files in the order the nodes get them (config/graph.yaml, config/nodes.yaml,
+   config/safety.yaml, the run's own ``run_params``): structure, every key declared for that
+   node and file, type and range, every declared parameter set after the ROS merge, and the
+   cores' own loaders accept the merged values;
+4. cross-checks between files (safe valve openings, the scenario's ``dt_s`` and setpoint within
+   the nodes' validation ranges).
 
-   * each file exists, is valid YAML, is a mapping of node sections (one of the four node
-     names, or ``/**`` and ``hrsg_orchestrator`` in graph.yaml only; anything else is a typo
-     ROS would silently ignore)
-     with a ``ros__parameters`` mapping;
-   * every key of a section is a declared parameter of that node *for that file* (the
-     :class:`~hrsg_core.schema.ParamSpec` tables of the cores, of the shells in
-     :mod:`hrsg_ros.parameters`, and of the safety layer), of the right type and in range;
-   * after merging the files as ROS does (later files win; ``/**`` before the node's own
-     section), every declared parameter of every node has a value;
-   * the cores' own loaders accept the merged values (cross-field checks, e.g. an odd
-     Savitzky-Golay window);
-
-4. cross-checks between files: safe valve openings within the valve range of plant.yaml; the
-   scenario's ``dt_s`` within every node's ``validation.dt_min_s .. dt_max_s``; its setpoint
-   within ``validation.x1_min_c .. x1_max_c``.
-
-Before a graph run also: the environment and options no parameter file holds
-(:func:`check_graph_options`: ``ROS_DOMAIN_ID`` / ``--domain-id`` in 0..232, timeouts > 0 s),
-and the run validity limits of config/graph.yaml's ``hrsg_orchestrator`` section
-(:func:`load_validity_limits`).
-
-Non-fatal findings are returned as warnings (e.g. a noise-free scenario with the frozen-sensor
-check on, which would reject a perfectly steady simulated x1).
+Before a graph run also :func:`check_graph_options` (``ROS_DOMAIN_ID`` / ``--domain-id`` in
+0..232, timeouts > 0 s) and :func:`load_validity_limits`. Non-fatal findings are returned as
+warnings. Each check in full: docs/method-notes.md, "Closed-loop harness and preflight",
+``hrsg_harness/preflight.py``.
 """
 from __future__ import annotations
 
