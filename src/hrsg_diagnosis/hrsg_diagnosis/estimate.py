@@ -1,38 +1,20 @@
 """Two-parameter valve fault estimate: loss of effectiveness ``phi`` and additive leak.
 
-Model (linear in both parameters): ``u_eff = (1 - phi) u + leak``, with ``u_eff`` the
+Model (linear in both parameters): ``u_eff = (1 - phi) u + leak`` (kg/s), with ``u_eff`` the
 effective spray implied by the measured outlet temperature
-(:class:`hrsg_diagnosis.residual.SprayInversion`) and ``u`` the command. In closed loop the
-controller holds ``u_eff`` near the spray the outlet needs, so a slowly growing phi moves ``u``
-with ``u_eff`` fixed: one regression over both parameters would read that as a valve that does
-not follow its command. Each parameter is therefore learned in the regime that shows it, by
-its own :class:`hrsg_pinn.rls.RecursiveLeastSquares` (one parameter each, forgetting
-``exp(-dt / forgetting_tau_s)``, trace cap ``p_max``; values normalised by ``u_max``)::
+(:class:`hrsg_diagnosis.residual.SprayInversion`) and ``u`` the command. Each parameter is
+learned in the regime that shows it (leak with the valve closed or low, ``u <= u_low_kg_s``;
+phi while spraying) by its own :class:`hrsg_pinn.rls.RecursiveLeastSquares` (forgetting
+``exp(-dt / forgetting_tau_s)``, trace cap ``p_max``, values normalised by ``u_max``); the
+spraying residual is also read as an additive ``excess`` (kg/s). Points with a command span
+above ``u_span_max_kg_s`` are not learned.
 
-    valve closed or low (u <= u_low_kg_s): (u_eff - (1 - phi) u) / u_max = leak / u_max
-    valve spraying      (u >  u_low_kg_s): (u_eff - u - leak) / u_max   = -phi u / u_max
-                                           (u_eff - u - leak) / u_max   = excess / u_max
+Output per parameter: the value, a standard deviation and a confidence
+``1 / (1 + (std / tol)^2)``. A two-sided :class:`hrsg_pinn.cusum.Cusum` (``change_drift``,
+``change_threshold``) on the standardised error re-opens the covariance on a change.
 
-The third line is the same spraying-regime residual read as an additive excess (kg/s) instead
-of a fraction of the command: a leak that appears while the valve is open adds spray that does
-not scale with u. The excess is reported only from a change declared on it (below) until the
-next closed-regime sample (there the leak itself is learned); otherwise it is 0 with an
-infinite standard deviation.
-
-Standard deviations are ``sqrt(P s2)`` with ``s2`` a running variance of that RLS's normalised
-prediction error ``e^2 / (1 + h^2 P / lam)`` (the a-priori error of an RLS has variance
-``s2 (1 + h^2 P / lam)``: the part due to an uncertain parameter is not counted as noise;
-each term capped at ``3^2 s2``; weight ``max(dt / noise_tau_s, 1 / n)`` over the first n
-updates, the mean of those so far, so no single first error sets the scale);
-confidence ``1 / (1 + (std / tol)^2)``: the parameter not seen in the current regime loses
-confidence as its covariance grows. Points with a command span above ``u_span_max_kg_s``
-(valve stroking) are not learned.
-
-Change detection: the two-sided :class:`hrsg_pinn.cusum.Cusum` (``change_drift``,
-``change_threshold``) on the standardised error ``z = e / sqrt(s2 (1 + h^2 P / lam))``; on a
-change the covariance is re-opened to ``p_max`` (what was learned before the change is forgotten;
-estimate kept, CUSUM cleared), so an abrupt change (a leak appearing while the valve sprays)
-is learned in a few samples instead of ``forgetting_tau_s``.
+Why one regression per regime, the excess, the variance estimate and the change detection in
+full: docs/method-notes.md, "Valve and sensor diagnosis", ``hrsg_diagnosis/estimate.py``.
 """
 from __future__ import annotations
 

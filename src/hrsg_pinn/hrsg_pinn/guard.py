@@ -1,38 +1,20 @@
 """Divergence guard and checkpointing around the online PINN (:class:`PinnFaultEstimator`).
 
 ROS-free. :class:`GuardedEstimator` has the estimator's interface (``step(meas, est) ->
-FaultEstimate``) and adds a second line of defence on top of the estimator's own per-step guard
-(which catches a non-finite loss/gradient and too large a phi step inside ``_guarded_update``):
+FaultEstimate``) and adds a second line of defence on top of the estimator's own per-step guard.
+After every ``estimator.step`` it judges the result; a *bad* one (exception, non-finite phi_hat,
+loss or weights, weights above ``weight_norm_max`` or growing faster than ``weight_growth_max``,
+phi_hat outside ``[0, phi_max]`` or faster than ``max_phi_rate_per_s``) restores the
+estimator's complete state to the last good sample and returns the last good estimate with
+``status = STATUS_RESTORED``; after ``max_consecutive_restores`` in a row, ``confidence = 0``.
+A good result is passed through unchanged and becomes the new restore point.
 
-After every ``estimator.step`` the guard judges the result; it is *bad* when
+Checkpointing: every ``checkpoint_interval_samples`` good samples and on :meth:`checkpoint`,
+written atomically (``torch.save``, fsync, ``os.replace``); :meth:`resume_from` loads it with
+``torch.load(weights_only=True)``.
 
-* the step raised an exception (``exception``);
-* ``phi_hat`` is not finite (``phi-non-finite``);
-* a learning step was taken (``learning_active``) and its ``loss`` is not finite
-  (``loss-non-finite``; a NaN loss without learning is the message's "no update" convention);
-* the L2 norm of the network weights is not finite or above ``weight_norm_max``
-  (``weights-exploding``), or grew by more than ``weight_growth_max`` times since the last good
-  sample (``weights-growth``; judged against ``max(last good norm, weight_norm_floor)``, because
-  the default formulation's weights are bias-dominated and the bias crosses 0 when phi_hat
-  passes 0.5, where an ordinary step can double a near-zero norm);
-* ``phi_hat`` left the plausible band ``[0, phi_max]`` (``phi-out-of-band``);
-* ``phi_hat`` moved faster than ``max_phi_rate_per_s`` since the last good sample
-  (``phi-rate``), judged over ``max(dt_s, t_s - t_last_good)``.
-
-On a bad result the guard restores the estimator's *complete* state (weights, optimizer,
-buffers) to the copy taken at the last good sample, so the offending sample's data is dropped
-from the training window too (otherwise the same row would make the next steps diverge again),
-and returns the last good estimate with ``status = STATUS_RESTORED``, ``learning_active =
-False`` and the offending ``loss``. After ``max_consecutive_restores`` restores in a row the
-estimate is published with ``confidence = 0`` (the health report turns ERROR) until a good
-sample arrives. A good result is passed through unchanged and becomes the new restore point.
-
-Checkpointing: every ``checkpoint_interval_samples`` good samples, and on :meth:`checkpoint`,
-the last good state plus the guard's own state is written with ``torch.save`` to a temporary file
-in the target directory, flushed, fsync'ed and moved into place with ``os.replace`` (atomic: a
-reader sees the old or the new file, never a torn one). :meth:`resume_from` loads it (with
-``torch.load(weights_only=True)``: a checkpoint cannot execute code) so a restarted PINN
-continues exactly where the checkpoint was taken.
+The checks with their reasons and why the state is restored whole: docs/method-notes.md,
+"Safety layer", ``hrsg_pinn/guard.py``.
 """
 from __future__ import annotations
 
