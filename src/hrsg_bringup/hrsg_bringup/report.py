@@ -3,36 +3,19 @@
 Writes into the output directory (default docs/results):
 
 * ``results.md`` — "synthetic data" header, the full metrics table, a paper-vs-default
-  side-by-side of the SMC, and the check of the issue's targets (met / not met, with numbers);
-  then the controllers and the fault estimators side by side (:mod:`hrsg_bringup.report_peers`)
-  and, per faulty scenario, the default against pi-ff, pi-ff-ftc and the oracle at every sample
+  side-by-side of the SMC, the check of the issue's targets (met / not met, with numbers), the
+  controllers and the fault estimators side by side (:mod:`hrsg_bringup.report_peers`) and,
+  per faulty scenario, the default against pi-ff, pi-ff-ftc and the oracle at every sample
   period (:mod:`hrsg_bringup.report_dt`);
 * ``results.json`` — every run's metrics document (as in ``hrsg sim``'s metrics.json);
-* ``figures/*.png`` — the six paper figures for the default scenario (SMC default vs PID),
-  only when the default scenario is among the scenarios run, and the valve-duty trade-off
-  (:mod:`hrsg_bringup.report_valve`: IAE against reversals/h and strokes/h) of every run,
-  when the grid has two controllers or more.
+* ``figures/*.png`` — the six paper figures for the default scenario (when it is run) and the
+  valve-duty trade-off (:mod:`hrsg_bringup.report_valve`) when the grid has two controllers or more.
 
 Scenarios: config/scenarios/*.yaml except the test-only :data:`TEST_ONLY_SCENARIOS`. Runs are
 spread over at most 2 worker processes, one thread each, by the Dask engine of ``hrsg sweep``
-(:class:`hrsg_sweep.engine.Engine`: an embedded LocalCluster on 127.0.0.1; the harness runs
-torch single-threaded, so two workers do not oversubscribe the 2 cores).
+(:class:`hrsg_sweep.engine.Engine`: an embedded LocalCluster on 127.0.0.1).
 
-Target checks (all on the formulation ``default``, controller ``smc`` unless stated):
-
-1. phi RMSE after convergence <= 0.03 (<= 0.06 for a scenario with model mismatch), every
-   scenario; ``phi_rmse`` already leaves out the convergence window after each jump.
-2. Convergence <= 150 s after an abrupt fault (scenarios with a phi jump > 0.05).
-3. phi_hat drift < 0.02 while the valve is commanded closed (scenarios where it closes after
-   warm-up; "not exercised" elsewhere).
-4. x2 RMSE <= 0.5 degC, every scenario.
-5. SMC IAE within 5 % of smc-oracle's (IAE_smc <= 1.05 IAE_oracle), every scenario.
-6. Under faults (phi > 0 or a leak at some time): SMC IAE <= 0.8 x PI's, with valve travel
-   <= 1.5 x PI's (the tuned PI, ``pi``).
-7. 100 % of samples within +-1 degC after warm-up, on scenarios where the valve range allows it:
-   the quasi-steady spray command that holds the setpoint (:meth:`Plant.quasi_steady_demand`)
-   lies inside [0, u_max] at every sample after warm-up. Scenarios where it does not are listed
-   as "not applicable" with the reason.
+The seven target checks: docs/method-notes.md, "Command line and tools", ``hrsg_bringup/report.py``.
 """
 from __future__ import annotations
 

@@ -10,27 +10,11 @@ numpy array), which :func:`write_trace_csv` / :func:`read_trace_csv` store as ``
 :class:`~hrsg_core.metrics.MetricsAccumulator` and :class:`DecimatedTrace`), so its memory does
 not grow with the run's length.
 
-Row k (t_k = k dt) holds:
-
-* ``t_s`` = meas_k.t_s; ``x1_c``, ``x2_c``, ``phi``, ``leak``, ``x1_ref_c`` from truth_k
-  (``leak`` is the stuck-open fraction of the valve range, truth_k.leak_frac);
-* ``x1_meas_c`` and ``d1 .. d7`` from meas_k (the noisy measurement the cores saw);
-* ``x1_hat_c``, ``x2_hat_c`` from est_k; ``phi_hat``, ``phi_confidence`` from fault_k;
-* ``u_cmd_kg_s`` = cmd_k.u_kg_s: the command computed at sample k, applied over
-  [t_k, t_{k+1});
-* ``u_eff_kg_s``: the spray that entered the steam over that SAME interval [t_k, t_{k+1}), i.e.
-  truth_{k+1}.u_eff_kg_s. The last row's interval ends after the run: the in-process harness
-  records the plant's effective spray after its last ``apply`` (``record_final_u_eff``, or a
-  truth with sample_index n); a recording without it (e.g. a graph run whose plant stops at
-  sample n-1) leaves the last row's ``u_eff_kg_s`` NaN, which the metrics skip.
-
-Extras after the 20 fixed columns: ``sample_index``, ``e1_c`` (SMO output error),
-``est_valid``, ``learning_active``, ``fault_status``, ``pinn_loss``, ``excitation_kg_s``,
-``v_unclamped_kg_s``, ``phi_hat_used`` (what the controller compensated with), ``mode``,
-``saturated``, ``valve_pos_kg_s``, ``valve_pos_valid``, ``u_meas_cmd_kg_s`` (meas_k.u_cmd_kg_s,
-the command the valve received over [t_{k-1}, t_k)), ``x2_meas_c`` (meas_k.x2_c, the measured
-attemperator-outlet temperature; NaN without a transmitter). A sample whose signal was never
-recorded holds NaN (float columns), -1 (int), False (bool) or "" (str).
+Row k (t_k = k dt): 20 fixed columns (``t_s``, truth, measurement, estimates, ``u_cmd_kg_s`` =
+cmd_k applied over [t_k, t_{k+1}), ``u_eff_kg_s`` the spray over that same interval, NaN on the
+last row of a recording without the closing truth), then the extras. A sample whose signal was
+never recorded holds NaN (float columns), -1 (int), False (bool) or "" (str).
+Every column: docs/method-notes.md, "Run outputs, valid runs and long runs", ``hrsg_core/trace.py``.
 """
 from __future__ import annotations
 

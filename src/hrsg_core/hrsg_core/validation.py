@@ -7,30 +7,14 @@ to notice that samples stopped arriving. The validator never modifies the measur
 keeps its own book-keeping (last index seen, last arrival time, frozen-value run, counters).
 
 Rejection reasons (:class:`Reason`), checked in this order so one sample gets exactly one:
+``duplicate`` / ``out-of-order``, ``non-finite``, ``out-of-range``, ``frozen`` (disabled by
+``frozen_samples = 0``), ``stale-sample`` (optional). :meth:`MeasurementValidator.check_age`
+reports ``stale`` (no accepted sample for more than ``stale_multiple * dt_s``) or ``no-data``.
 
-1. ``duplicate`` / ``out-of-order``: ``sample_index`` equal to / below the last index seen.
-   A forward gap (missed samples) is accepted and counted in ``gaps`` / ``missed_samples``.
-2. ``non-finite``: NaN/inf (or a non-number) in any field a consumer uses: ``t_s``, ``dt_s``,
-   ``x1_c``, ``d1..d7``, ``u_cmd_kg_s``, and ``valve_pos_kg_s`` when ``valve_pos_valid``.
-3. ``out-of-range``: outside the configured physical ranges (:class:`ValidationConfig`).
-4. ``frozen``: ``x1_c`` bit-identical for ``frozen_samples`` consecutive samples (the N-th
-   identical sample and every further one are rejected). A real transmitter always shows noise
-   or at least quantisation steps within that many samples; the noise-free simulator or a
-   compressed historian export does not, so ``frozen_samples = 0`` disables the check.
-5. ``stale-sample`` (optional): the sample's own stamp is older than ``sample_lag_multiple``
-   sample periods on the caller's clock (only when the caller passes ``stamp_s`` in the same
-   time base as ``now_s``).
-
-Staleness of the *stream* (no accepted sample for more than ``stale_multiple * dt_s`` on the
-caller's clock) is reported by :meth:`MeasurementValidator.check_age`, reason ``stale``; before
-the first accepted sample it reports ``no-data``.
-
-The ``validation`` mapping of config/safety.yaml (one per node, ``ros__parameters``) builds a
-:class:`ValidationConfig` through :meth:`ValidationConfig.from_params` (a node's whole
-parameter mapping, only ``validation.*`` read), :meth:`ValidationConfig.from_mapping` (the
-sub-mapping itself) or :func:`load_validation_config` (from the file); every key is described
-in :data:`PARAMETER_SPECS`, which node shells use to declare ROS parameters and
-hrsg_harness.preflight uses to reject unknown keys and out-of-range values.
+The ``validation`` mapping of config/safety.yaml builds a :class:`ValidationConfig`
+(:meth:`ValidationConfig.from_params`, :meth:`ValidationConfig.from_mapping`,
+:func:`load_validation_config`); every key is described in :data:`PARAMETER_SPECS`.
+Each reason in full: docs/method-notes.md, "Safety layer", ``hrsg_core/validation.py``.
 """
 from __future__ import annotations
 

@@ -1,36 +1,24 @@
 """``hrsg bench``: benchmark figures as JSON on stdout.
 
 Sections, in order. By default only the fast in-process ones (:data:`SECTIONS`) run; the
-optional groups are opt-in (``--graph``, ``--replay``, or name them in ``--sections``)::
+optional groups are opt-in (``--graph``, ``--replay``, ``--long-run``, ``--sweep``, ``--dcs``,
+or name them in ``--sections``)::
 
     hrsg bench                      # environment, components, harness
     hrsg bench --graph --replay     # ... plus graph_lockstep, graph_realtime, replay
     hrsg bench --sections harness graph_lockstep
 
-
-* ``environment`` — interpreter, torch and numpy versions, CPU count, torch threads;
-* ``components`` — per-sample step time of each core measured over one timed in-process run of
-  the scenario (default: the 1-hour default scenario, SMC, formulation default): plant
-  (measure + apply), SMO, PINN (all samples; update samples = ``learning_active``; held
-  samples), controller, trace recording; p50 / p99 / mean in microseconds;
-* ``harness`` — the un-instrumented harness on the same scenario: wall time and real-time
-  factor (simulated s per wall s), plus process CPU time and the CPU-based factor and the
-  1-minute load average (on shared cores the wall figure depends on the other load);
-* ``--graph`` (:mod:`hrsg_dev.bench_graph`): ``graph_lockstep`` and ``graph_realtime``,
-  the node graph as separate processes (minutes; run inside ``unshare -n``);
-* ``--replay`` (:mod:`hrsg_dev.bench_replay`): ``replay``, the 1-hour bag through
-  observer + PINN in lockstep, next to the closed-loop harness;
-* ``--long-run`` (:mod:`hrsg_dev.bench_long_run`): ``long_run_memory``, peak RSS of
-  ``hrsg sim`` for a 1 h and a 24 h run, and ``bag_read_memory``, peak memory of reading a
-  synthetic 1 h and 24 h bag streamed and whole (minutes);
-* ``--sweep`` (:mod:`hrsg_sweep.bench`): ``sweep`` and ``backfill``, the Dask engine's
-  throughput with 1 and 2 local workers and its overhead per run, back-fill vs replay (minutes);
-* ``--dcs`` (:mod:`hrsg_virtual_dcs.bench`): ``dcs_latency``, DCS tag change -> RemoteOut
-  written over secured OPC UA, p50/p99, at rate 1 and 10, with 14 and 514 subscribed tags.
+Default sections: ``environment``, ``components`` (per-sample step time of each core, p50 /
+p99 / mean in microseconds), ``harness`` (wall time and real-time factor). Opt-in: ``--graph``
+(:mod:`hrsg_dev.bench_graph`), ``--replay`` (:mod:`hrsg_dev.bench_replay`), ``--long-run``
+(:mod:`hrsg_dev.bench_long_run`), ``--sweep`` (:mod:`hrsg_sweep.bench`), ``--dcs``
+(:mod:`hrsg_virtual_dcs.bench`).
 
 Adding a section: put ``name -> callable(BenchOptions) -> dict`` into :data:`SECTIONS` (runs by
 default), or ship a module listed in :data:`SECTION_MODULES` exporting ``SECTIONS: dict[str,
 callable]`` (loaded if the module exists; opt-in through the flag named there).
+What each section measures: docs/method-notes.md, "Command line and tools",
+``hrsg_bringup/commands/bench.py``.
 """
 from __future__ import annotations
 

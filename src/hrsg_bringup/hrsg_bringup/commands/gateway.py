@@ -7,32 +7,18 @@
         [--no-respawn] [--domain-id N] [--plant FILE] [--diagnosis]
 
 Starts ``hrsg_observer``, ``hrsg_pinn``, ``hrsg_controller`` and ``hrsg_dcs_gateway`` (and the
-recorder with ``--record``; the bag is labelled synthetic when the pinned server certificate
-is the virtual DCS's) through the one graph session (:class:`hrsg_ros.session.GraphSession`:
-processes, lifecycle bring-up in data-flow order with the gateway last, supervision), realtime
-only. Respawn is on (every node, up to ``--max-respawns`` each; ``--no-respawn`` turns it off).
-``--scenario`` only gives the controller the sample period and the setpoint schedule it
-follows until the DCS's setpoint tag has been read valid (the DCS gives everything else, the
-operator setpoint included: docs/dcs.md "Setpoint"). ``shadow``: the controller publishes only
-its recommendation and the gateway writes only advisory tags. ``active`` refuses
-``--insecure``. Runs until ``--duration`` wall seconds have passed (0: until SIGINT).
-Credentials: :mod:`hrsg_dcs_gateway.security` (file or environment, never argv).
-``--diagnosis`` adds the valve diagnosis node (as ``hrsg
-run --diagnosis``): the observer takes its leak estimate, the controller says when a passing
-valve leaves it unable to heat, and the advisory health tag carries the valve's level.
-``--plant``: the plant model of every node
-(:mod:`hrsg_bringup.plant_option`). The ROS domain is claimed as for ``hrsg run``
-(:func:`hrsg_ros.isolation.claim_domain`, never shared: the gateway keeps the plain names).
-Before any process starts (:func:`preflight`): the arguments, the tag map (``--tag-map``, as
-config/dcs_opcua.yaml), the PKI files, the credentials and their file modes (group/other
-readable: refused in active mode, a warning in shadow mode), ``--record`` not existing yet.
-Before any node is configured (:func:`check_server`, while the processes import): one
-connection to the server that checks every mapped node (exists, DataType, EngineeringUnits,
-EURange; :mod:`hrsg_dcs_gateway.bridge`); the processes' output is held until it passed, and
-on a refusal they are stopped unconfigured. While running, a write the DCS refuses or a handover
-it does not confirm ends the run (status ``fatal`` of the gateway on /diagnostics).
+recorder with ``--record``) through :class:`hrsg_ros.session.GraphSession`, realtime only, with
+respawn on unless ``--no-respawn``. ``shadow``: the controller publishes only its recommendation
+and the gateway writes only advisory tags. ``active`` refuses ``--insecure``. Runs until
+``--duration`` wall seconds have passed (0: until SIGINT). Credentials:
+:mod:`hrsg_dcs_gateway.security` (file or environment, never argv). Arguments, tag map, PKI,
+credentials and ``--record`` are checked before any process starts (:func:`preflight`), the
+server's mapped nodes before any node is configured (:func:`check_server`).
 Exit 2 for a bad argument, a domain in use, a refused connection or tag map, a refused write or
 an unconfirmed handover (one line with what to fix), 1 when a node fails for good, 0 otherwise.
+
+The options and checks in full: docs/method-notes.md, "Beside a DCS",
+``hrsg_bringup/commands/gateway.py``.
 """
 from __future__ import annotations
 
