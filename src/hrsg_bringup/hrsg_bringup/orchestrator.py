@@ -1,34 +1,21 @@
 """``hrsg run``: the four nodes as separate processes in ONE graph session, plus a trace collector.
 
-What :func:`run_graph` does, in order:
-
-1. Loads the scenario (with ``--set`` overrides) to know ``n_samples``; claims a ROS domain
-   (:func:`hrsg_ros.isolation.claim_domain`: the user's ``ROS_DOMAIN_ID``/``--domain-id``,
-   refused with :class:`~hrsg_ros.isolation.DomainInUse` while another hrsg run or graph is
-   live there unless ``share_domain``; else a free random one in 1..101) and keeps DDS on
-   loopback. With ``share_domain`` every process runs in the namespace ``/hrsg_run_<id>``.
-2. Writes the run's parameter file ``run_params.yaml`` (timing mode, scenario, controller,
-   formulation, rate, node parameter overrides), and starts ``python -m <pkg>.node
-   --ros-args --params-file config/graph.yaml --params-file config/nodes.yaml --params-file
-   config/safety.yaml --params-file run_params.yaml`` for the plant, SMO, PINN and controller
-   (and the recorder with ``--record``) in a :class:`~hrsg_ros.session.GraphSession`.
-3. The session configures, then activates every node (lifecycle, data-flow order), waits
-   until the graph is connected (every expected endpoint discovered, every publisher's link
-   report complete, the collector's subscriptions matched) and calls
-   ``/hrsg_plant_sim/start``, which the plant refuses until its own start check passes.
-4. The collector (:class:`_TraceCollector`, subscriptions on the session's node) feeds every
-   received message into a :class:`~hrsg_core.trace.TraceBuilder`, until the plant reports
-   ``finished`` on /diagnostics and (lockstep) every sample of every topic has arrived, or
-   (realtime) a short drain deadline has passed.
-5. The session stops the children, and :func:`run_graph` returns the trace, the metrics
-   (:func:`hrsg_core.metrics.compute_metrics`) and the plant's run statistics.
+:func:`run_graph` loads the scenario (with ``--set`` overrides), claims a ROS domain
+(:func:`hrsg_ros.isolation.claim_domain`; DDS on loopback), writes ``run_params.yaml``, starts
+the plant, SMO, PINN and controller (and the recorder with ``--record``) as ``python -m
+<pkg>.node`` in a :class:`~hrsg_ros.session.GraphSession`, brings them up, starts the plant,
+collects every message into a :class:`~hrsg_core.trace.TraceBuilder`, stops the children, and
+returns the trace, the metrics (:func:`hrsg_core.metrics.compute_metrics`) and the plant's run
+statistics.
 
 Failures raise :class:`~hrsg_ros.session.GraphError` subclasses naming the node and showing
 its last log lines (all in :mod:`hrsg_ros.session`): a child that exits (``NodeFailure``), a
 lifecycle transition that fails (``TransitionError``), a graph that does not connect
-(``ConnectTimeout``), a run that stalls or exceeds ``timeout_s`` (``RunTimeout``).
-SIGINT/SIGTERM raise ``Interrupted`` after the children are stopped. No child process
-outlives :func:`run_graph`.
+(``ConnectTimeout``), a run that stalls or exceeds ``timeout_s`` (``RunTimeout``); a domain in
+use :class:`~hrsg_ros.isolation.DomainInUse`. SIGINT/SIGTERM raise ``Interrupted`` after the
+children are stopped. No child process outlives :func:`run_graph`.
+
+The steps in full: docs/method-notes.md, "Command line and tools", ``hrsg_bringup/orchestrator.py``.
 """
 from __future__ import annotations
 

@@ -7,29 +7,17 @@
         --ros-args --params-file config/graph.yaml ...
 
 Node ``hrsg_player``. The samples are those of :class:`hrsg_replay.bag_source.BagSource` /
-``hrsg_replay.sources.CsvSource`` (invalid ones skipped, the rest renumbered), so the player,
-the in-process replay and the evaluator in ``hrsg replay`` see the same sequence. Per replay
+``hrsg_replay.sources.CsvSource`` (invalid ones skipped, the rest renumbered). Per replay
 sample k it publishes ``/clock`` = t_k, then (``--publish-state``, ``--publish-fault``) the
-RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k for nodes that are not
-replayed, then ``/hrsg/measurement`` (all through :mod:`hrsg_ros.convert`, stamped t_k; RELIABLE
-+ TRANSIENT_LOCAL, depth ``qos_depth``).
+RECORDED /hrsg/state_estimate and /hrsg/fault_estimate of sample k, then ``/hrsg/measurement``
+(stamped t_k; RELIABLE + TRANSIENT_LOCAL, depth ``qos_depth``). It subscribes the ``--pace``
+topics and publishes sample k only while ``k < done + window`` (default 16). A managed lifecycle
+node (:class:`hrsg_ros.lifecycle.ShellNode`). Nothing is published before ``/hrsg_player/start``
+(std_srvs/Trigger; refused until the start check passes); at the end it publishes ``finished``
+on /diagnostics (``hrsg_player: run``) and idles until SIGINT/SIGTERM.
 
-Lockstep pacing: it subscribes to the outputs of the replayed nodes (``--pace``, e.g.
-/hrsg/fault_estimate) and publishes sample k only while ``k < done + window``, where ``done`` is
-the number of leading samples for which EVERY paced topic has delivered its output. The nodes
-process samples strictly in order from their per-sample buffers, so the window (default 16,
-below ``qos_depth``) changes only the speed, never the numbers; it saves the per-sample
-round trip that a window of 1 would cost.
-
-A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` checks the
-options against ``qos_depth``, reads the samples and creates publishers, pacing subscriptions
-and the start gate; ``activate`` enables the publishers.
-
-Start: nothing is published before ``/hrsg_player/start`` (std_srvs/Trigger) is called; it is
-refused until the start check of :class:`hrsg_ros.gate.StartGate` passes
-(``--start-subscribers``; inputs: every paced topic has a matched publisher). After the last
-output arrived the player publishes ``finished`` (with ``loop_wall_s``, the time from start to
-the last output) on /diagnostics (``hrsg_player: run``) and idles until SIGINT/SIGTERM.
+Pacing, lifecycle and start in full: docs/method-notes.md, "Replay of recorded events",
+``hrsg_replay/player.py``.
 """
 from __future__ import annotations
 

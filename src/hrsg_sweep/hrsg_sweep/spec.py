@@ -1,26 +1,10 @@
 """Sweep spec files (config/sweeps/*.yaml): schema, validation, expansion into seeded runs.
 
-Layout::
-
-    name: mc_short                 # [A-Za-z0-9_.-]
-    scenario: short_test           # base scenario: shipped name or file
-    runs: 20                       # Monte-Carlo draws per grid cell
-    master_seed: 2026
-    batch_size: 4                  # runs per Dask task (default: chosen from the campaign size)
-    variants:                      # what to compare; every draw runs once per variant
-      - {controller: smc}                       # name defaults to controller[/formulation]
-      - {name: pi, controller: pi, formulation: default, set: {}}
-    variables:                     # drawn per run (numbers only)
-      fault_size: {grid: [0.3, 0.5]}                      # every value, crossed with other grids
-      k1: {uniform: [0.97, 1.03]}              # also: normal: [mean, std] + clip: [lo, hi]
-      noise: {choice: [0.05, 0.1]}
-    set:                           # --set paths (scenario keys or node.param); "$name" = a variable
-      plant_mismatch.K1: $k1
-      fault.phi: [[0, 0.0], [100, 0.0], [100, $fault_size]]
-      noise.x1_c: $noise
-    limits:                        # the verdict (a failed run violates every limit)
-      - {metric: max_abs_err_c, max: 1.0, fraction: 0.99}
-    summary: {worst: 5, map: {x: fault_size, y: k1, metric: max_abs_err_c, bins: 4}}
+Keys: ``name`` ([A-Za-z0-9_.-]), ``scenario`` (shipped name or file), ``runs`` (Monte-Carlo draws
+per grid cell), ``master_seed``, ``batch_size`` (runs per Dask task), ``variants`` (what to
+compare: ``controller``, ``formulation``, ``name``, ``set``), ``variables`` (drawn per run:
+``grid``, ``uniform``, ``normal`` + ``clip``, ``choice``), ``set`` (--set paths; ``"$name"`` = a
+variable), ``limits`` (``metric``, ``max``, ``fraction``: the verdict) and ``summary``.
 
 Seeds: ``numpy.random.SeedSequence(master_seed).spawn(cells * runs)``; draw d of grid cell c uses
 child ``c * runs + d`` for its variables and for the scenario ``seed`` (unless ``set`` fixes
@@ -28,6 +12,8 @@ child ``c * runs + d`` for its variables and for the scenario ``seed`` (unless `
 re-run task gives the same numbers. Every error is a :class:`ConfigError` naming the spec file
 and key (:func:`load_sweep_spec`); :func:`validate_runs` also runs the scenario and node
 parameter checks on the extreme values of every variable.
+
+An annotated layout: docs/method-notes.md, "Campaigns and back-fills", ``hrsg_sweep/spec.py``.
 """
 from __future__ import annotations
 
