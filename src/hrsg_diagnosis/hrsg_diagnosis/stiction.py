@@ -1,32 +1,20 @@
 """Valve stiction from routine closed-loop data: S and J by curve fitting of the pv-op relation.
 
 Method: separable least squares of the two-parameter stiction model of Choudhury, Thornhill &
-Shah (Control Eng. Practice 13 (2005) 641-658) between the controller output (op, the spray
-command) and the valve's response (Jelali, "Estimation of valve stiction in control loops
-using separable least-squares and global search algorithms", J. Process Control 18 (2008)
-632-642): for every (S, J) of a grid (:class:`hrsg_plant_sim.instruments.StictionSJBatch`
-driven by the command) the response is fitted as ``a x_SJ + b`` by linear least squares; the
-pair with the least squared error wins. The response is the valve position where it is mapped
-(valid), else the effective spray the diagnosis inverts from x1 (a lagged and noisier view of
-the same flow: the model output then passes a first-order lag from :data:`X1_LAGS_S`, fitted
-too). All in % of the valve range.
+Shah (2005) between the controller output (op, the spray command) and the valve's response
+(Jelali 2008): for every (S, J) of a grid (:class:`hrsg_plant_sim.instruments.StictionSJBatch`)
+the response is fitted as ``a x_SJ + b`` by linear least squares; the pair with the least
+squared error wins. The response is the valve position where it is mapped (valid), else the
+effective spray the diagnosis inverts from x1 (through a fitted lag from :data:`X1_LAGS_S`).
+All in % of the valve range.
 
-Over a window of ``window_s`` (evaluated every ``period_s``) stiction is **seen** when
+Output over each window of ``window_s`` (evaluated every ``period_s``): S and J (%), whether
+stiction is **seen** (``s_min_pct``, ``min_gain``, ``min_slips``), a confidence in [0, 1] and
+the S standard deviation. Healthy valves (S = 0), noisy positions and slow loss of
+effectiveness (``a`` < 1) leave the gain near 0 and raise nothing.
 
-* the best S is at least ``s_min_pct`` and inside the grid (an S at its upper edge is a valve
-  that does not move at all: the response test's ``stuck``),
-* the fit explains at least ``min_gain`` of the squared error the linear model (S = J = 0:
-  response = a op + b) leaves (gain = 1 - SSE_SJ / SSE_lin), and
-* the command reversed and travelled more than S (a slip after a reversal in the best model)
-  at least ``min_slips`` times: without reversals larger than S, S cannot be seen.
-
-Confidence: 0 unless seen; else 0.5 at the thresholds of gain and slips rising to 1 at twice
-them (the smaller of the two). The S interval is the profile-likelihood one: the S values
-whose best SSE over J stays within ``SSE_min (1 + 3.84 / n_eff)`` (n_eff: samples over the
-residuals' integrated autocorrelation time), its width / 3.92 the standard deviation (at
-least the grid's step / sqrt(12)).
-Healthy valves (S = 0), noisy positions and slow loss of effectiveness (``a`` < 1) leave the
-gain near 0 and raise nothing.
+References, the three conditions, the confidence and the S interval: docs/method-notes.md,
+"Valve and sensor diagnosis", ``hrsg_diagnosis/stiction.py``.
 """
 from __future__ import annotations
 

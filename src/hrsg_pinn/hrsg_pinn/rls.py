@@ -2,32 +2,19 @@
 
 Model: ``target_k = regressor_k . theta + noise``. :class:`RecursiveLeastSquares` minimises
 ``sum_i forgetting^(k-i) (target_i - regressor_i . theta)^2`` recursively (forgetting in (0, 1];
-1 = no forgetting). One update, with ``P`` the covariance and ``lam`` the forgetting factor::
-
-    e = y - h . theta          s = lam + h' P h          k = P h / s
-    theta <- theta + k e
-    P <- [(I - k h') P (I - k h')' + lam k k'] / lam      (Joseph form, then symmetrised)
-
-The Joseph form keeps ``P`` symmetric positive semi-definite in floating point, where the
-textbook ``(P - k h' P) / lam`` can lose definiteness. Two safeguards against the windup of
-``P`` while the regressor carries no information (``P`` grows as ``1/lam`` per update in the
-unexcited directions): its trace is capped at ``n * p_max`` (``P`` scaled down), and ``reset``
-re-opens it to ``p0 I``. Optional box bounds project ``theta`` after each update.
-
+1 = no forgetting), with the Joseph-form covariance update, its trace capped at ``n * p_max``,
+``reset`` re-opening it to ``p0 I`` and optional box bounds on ``theta``.
 Shared by the phi estimator :class:`RlsFaultEstimator` below (one parameter) and the valve
 diagnosis (``[phi, leak]``: effective spray ``(1 - phi) u + leak`` is linear in both).
 
 :class:`RlsFaultEstimator` (``estimator: rls``) fits phi to the default PINN's measured-signal
-residual (:mod:`hrsg_pinn.residual`: ``a + phi b = 0`` per row, so target ``a``, regressor
-``-b``) with the PINN's excitation gate, bounds and confidence:
+residual (:mod:`hrsg_pinn.residual`) with the PINN's excitation gate (otherwise phi_hat is held,
+status HOLD), bounds ``[default.phi_floor, rls.phi_max]``, rate limit and confidence; forgetting
+``exp(-dt_s / rls.memory_s)`` per update; ``loss``: the squared a-priori residual of the row
+(dimensionless).
 
-* a row updates only when the gate is open and ``default.min_excited_s`` of excited rows are
-  in the last ``default.window_s``; otherwise phi_hat is held (status HOLD);
-* forgetting factor ``exp(-dt_s / rls.memory_s)`` per update (memory in seconds, so the same at
-  every dt_s); phi_hat within ``[default.phi_floor, rls.phi_max]``, and moving at most
-  ``default.max_phi_rate_per_s * dt_s`` per sample;
-* confidence ``min(1, n_window dt / window_s) exp(-(t - t_last_excited) / confidence_tau_s)``,
-  as the PINN's; ``loss``: the squared a-priori residual of the row (dimensionless).
+The update equations, why the Joseph form and the safeguards: docs/method-notes.md, "Fair
+peers", ``hrsg_pinn/rls.py``.
 """
 from __future__ import annotations
 

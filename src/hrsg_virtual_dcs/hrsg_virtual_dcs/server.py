@@ -3,30 +3,19 @@
 Every cycle (``dt_s / rate`` wall seconds) :meth:`DcsServer.tick` reads what the gateway wrote
 (``RemoteOut``, ``Heartbeat``), steps the :class:`~hrsg_virtual_dcs.dcs.VirtualDcs` and
 publishes every tag in its engineering unit with StatusCode Good and the source timestamp of the
-cycle.
-
-The x2 transmitter (the tag map's optional ``x2_c`` tag, TT-502.PV) is served only when the
-scenario's plant has one (``sensor.x2_measured: true``), from its measurement (lag, resolution,
-noise of the scenario): a DCS without that transmitter has no such node
+cycle. The x2 transmitter (TT-502.PV) is served only when the scenario's plant has one
 (:attr:`DcsServer.serves_x2`).
 
-Address space (OPC UA Part 8): analog values are ``AnalogItemType`` variables with the
-properties ``0:EngineeringUnits`` (EUInformation, UNECE code, :mod:`hrsg_core.unece`) and
-``0:EURange`` (the tag map's ``range`` in the tag's unit, else :func:`eu_range`); the mode,
-permissive, heartbeat, health and valve class are ``BaseDataVariableType``. DataTypes: those of
-:func:`hrsg_dcs_gateway.tagmap.served_type` (Double; String for the mode, Boolean for the
-permissive, UInt32 heartbeat, Int32 health and valve class) unless ``data_types`` says
-otherwise (:func:`check_data_types`). Clients may write only
-``RemoteOut``, ``Heartbeat`` and the advisory tags, and only as a ``gateway`` user
-(:mod:`hrsg_virtual_dcs.security`); :attr:`DcsServer.writes` counts the accepted client writes
-per tag, :attr:`DcsServer.refused` the refused ones per tag and StatusCode.
+Address space per OPC UA Part 8 (``AnalogItemType`` with ``0:EngineeringUnits`` and
+``0:EURange``; DataTypes of :func:`hrsg_dcs_gateway.tagmap.served_type` unless ``data_types``
+says otherwise, :func:`check_data_types`). Clients may write only ``RemoteOut``, ``Heartbeat``
+and the advisory tags, and only as a ``gateway`` user (:mod:`hrsg_virtual_dcs.security`);
+:attr:`DcsServer.writes` counts the accepted client writes per tag, :attr:`DcsServer.refused`
+the refused ones per tag and StatusCode. Security (default): only Basic256Sha256 +
+SignAndEncrypt; ``insecure=True`` (tests only) offers only the unsecured endpoint and prints a
+warning. Fault injection for tests: :meth:`DcsServer.inject` (StatusCode, stale, NaN).
 
-Security (default): only Basic256Sha256 + SignAndEncrypt (:mod:`hrsg_virtual_dcs.security`);
-``insecure=True`` (tests only) offers only the unsecured endpoint with anonymous ``gateway``
-access and prints a warning.
-
-Fault injection for tests: :meth:`DcsServer.inject` sets a tag's StatusCode, freezes its source
-timestamp (stale) or replaces its value by NaN.
+The address space in full: docs/method-notes.md, "Beside a DCS", ``hrsg_virtual_dcs/server.py``.
 """
 from __future__ import annotations
 
