@@ -1,21 +1,9 @@
 """Closed-loop metrics: pure functions of a :class:`~hrsg_core.trace.Trace` and its scenario.
 
-Conventions (all metrics):
-
-* Only samples with ``t_s >= scenario.warmup_s`` count ("after warm-up").
-* Tracking metrics use the TRUE outlet temperature ``x1_c`` (not the noisy ``x1_meas_c``):
-  the error is ``e = x1_c - x1_ref_c`` in degC (positive = too hot).
-* Integrals are rectangle sums over samples, ``sum(f_k) * dt_s``: row k stands for the
-  interval [t_k, t_{k+1}) (this is exact for ``spray_kg``, whose row-k value is the spray over
-  that interval, see :mod:`hrsg_core.trace`).
-* A *jump* is a step of the true fault ``phi`` larger than :data:`JUMP_THRESHOLD` (0.05) as
-  listed by the scenario's fault profile (ramps and oscillations are not jumps, however steep).
-  ``phi_rmse`` leaves out the ``scenario.converge_window_s`` after each jump and nothing else.
-* Undefined values are ``None`` in the metrics dict and ``null`` in metrics.json (never NaN),
-  each with a reason string beside it (:data:`REASON_KEYS`, e.g. ``valve_travel_reason``);
-  e.g. ``phi_converge_s`` is ``null`` with ``phi_converge_status = "no_jump"`` when the
-  scenario has no jump, and ``null`` with ``"not_converged"`` when some jump's estimate never
-  settled within :data:`CONVERGE_TOL` (0.05) before the next jump / the end of the run.
+Only samples with ``t_s >= scenario.warmup_s`` count; tracking metrics use the TRUE outlet
+temperature ``x1_c``, error ``e = x1_c - x1_ref_c`` in degC (positive = too hot); integrals are
+rectangle sums ``sum(f_k) * dt_s``. Undefined values are ``None`` in the metrics dict and
+``null`` in metrics.json (never NaN), each with a reason string beside it (:data:`REASON_KEYS`).
 
 Metric list (:func:`compute_metrics` keys): ``iae_c_s``, ``ise_c2_s``, ``max_abs_err_c``,
 ``frac_within_1c``, ``overshoot_c``, ``spray_kg``, ``valve_travel_kg_s``, ``phi_rmse``,
@@ -26,7 +14,8 @@ the valve's range and stroke rate: ``valve=``): ``valve_reversals``, ``valve_rev
 oscillation of x1 (:class:`hrsg_core.duty.OscillationDetector`): ``x1_osc_index``,
 ``x1_oscillating``, ``x1_load_disturbances_per_h``. :class:`MetricsAccumulator` computes them
 from chunks of rows (long runs, memory independent of duration); :func:`compute_metrics` is one
-chunk.
+chunk. The conventions in full: docs/method-notes.md, "Run outputs, valid runs and long runs",
+``hrsg_core/metrics.py``.
 """
 from __future__ import annotations
 

@@ -9,24 +9,16 @@
         [--record OUT] [--out DIR] [--in-process] [--max-samples N] [--shadow] [--check]
         [--domain-id N [--share-domain]] [--timeout S] [--window N] [--no-plots]
 
-Feeds the bag's /hrsg/measurement (x1, disturbances, valve command and position) to the chosen
-nodes, started as separate processes (:func:`hrsg_replay.graph_replay.run_replay_graph`), in
-lockstep, as fast as they go; nodes not chosen are fed from the bag's recorded topic. The
-controller always runs in SHADOW mode (``--shadow`` is the default and the only mode: it
-publishes its recommendation on /hrsg/valve_recommendation with shadow=true and commands
-nothing). ``--in-process`` runs the same replay on the cores directly, without ROS (the
-reference the graph replay equals). ``--record OUT`` records the replay's topics (graph: the
-recorder process; in-process: written directly, stamped with sample times).
-
-Prints and (``--out DIR``) writes ``metrics.json`` (phi_hat vs phi_true = 1 - valve_pos/u_cmd:
-RMSE, lag, time to within 0.05; shadow recommendation vs the DCS command; regression against the
-estimates recorded in the bag), ``trace.csv`` (the columns of ``hrsg sim`` where they exist) and
-the figures (:data:`hrsg_replay.figures.REPLAY_FIGURES`). ``--check`` exits 1 unless the
-replayed nodes reproduce the recorded values exactly (float64), printing the first differences
-with topic, sample, time and both values.
+Feeds the bag's /hrsg/measurement to the chosen nodes (separate processes, lockstep,
+:func:`hrsg_replay.graph_replay.run_replay_graph`; ``--in-process``: the cores directly); nodes
+not chosen are fed from the bag's recorded topic. The controller always runs in SHADOW mode.
+Prints and (``--out DIR``) writes ``metrics.json``, ``trace.csv`` and the figures
+(:data:`hrsg_replay.figures.REPLAY_FIGURES`). ``--check`` exits 1 unless the replayed nodes
+reproduce the recorded values exactly (float64), printing the first differences.
 
 Exit status: 0 done; 1 the replay graph failed or ``--check`` found a difference; 2 invalid
-arguments or an unreadable source; 130 / 143 interrupted.
+arguments or an unreadable source; 130 / 143 interrupted. The options and outputs in full:
+docs/method-notes.md, "Command line and tools", ``hrsg_bringup/commands/replay.py``.
 """
 from __future__ import annotations
 

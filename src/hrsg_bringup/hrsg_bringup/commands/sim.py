@@ -7,26 +7,16 @@
              [--params FILE] [--diagnosis]
              [--no-compare] [--no-plots] --out DIR
 
-Writes ``DIR/metrics.json``, ``DIR/trace.csv`` and the six figures (:mod:`hrsg_bringup.plots`);
-unless ``--no-compare`` (or the controller is ``pid`` itself) it also runs the plant's PID on the
-same scenario for the paper's comparison figures and writes that run to ``DIR/comparison_pid/``
-(its own metrics.json and trace.csv). Prints a short metrics table. ``--diagnosis`` also runs
-the valve diagnosis (:mod:`hrsg_diagnosis`, beyond the paper) on the measurement; the observer
-takes its leak estimate of the sample before, as in ``hrsg run --diagnosis``; it writes
-``diagnosis.png``, ``diagnosis.md`` and ``diagnosis.json`` as ``hrsg diagnose`` does.
+Writes ``DIR/metrics.json``, ``DIR/trace.csv`` and the six figures (:mod:`hrsg_bringup.plots`),
+unless ``--no-compare`` the plant's PID run to ``DIR/comparison_pid/``, and with ``--diagnosis``
+``diagnosis.png``, ``diagnosis.md`` and ``diagnosis.json``. Prints a short metrics table.
+Every input is validated before anything runs: a bad input prints ``hrsg sim: error: <file or
+option>: <key or path>: <problem, allowed range>`` and exits 2 with nothing written. A run of
+more than :data:`STREAM_MIN_SAMPLES` samples streams trace.csv (memory independent of its
+duration); one longer than :data:`PROGRESS_AFTER_S` prints progress on stderr.
 
-Every input is validated before anything runs: a bad scenario, ``--set`` override, node
-parameter file, plant config or output directory prints ``hrsg sim: error: <file or option>:
-<key or path>: <problem, allowed range>`` and exits 2 with nothing written
-(:mod:`hrsg_core.rundir`: ``--out`` must not be empty or the current directory, its parents
-must be directories, writable, with room for the outputs; a non-empty DIR needs ``--force``,
-which clears the outputs of the earlier run). Outputs go to a temp dir renamed into place at
-the end; if DIR cannot be written then, they go to a named temp dir, printed on stderr.
-
-A run of more than :data:`STREAM_MIN_SAMPLES` samples streams trace.csv to disk while it runs,
-computes the metrics online and plots a decimated copy (memory independent of its duration);
-a run that lasts longer than :data:`PROGRESS_AFTER_S` prints its progress on stderr at most
-every :data:`PROGRESS_EVERY_S` seconds.
+Outputs, checks and streaming in full: docs/method-notes.md, "Command line and tools",
+``hrsg_bringup/commands/sim.py``.
 """
 from __future__ import annotations
 
