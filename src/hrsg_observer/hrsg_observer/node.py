@@ -6,26 +6,16 @@ config/graph.yaml``. Algorithm parameters: the ``hrsg_observer`` section of conf
 lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` reads the parameters
 and builds the guarded observer, ``activate`` enables the state-estimate publisher.
 
-Subscribes ``/hrsg/measurement`` and ``/hrsg/fault_estimate``; publishes
-``/hrsg/state_estimate``. Never reads ``/hrsg/truth``.
+Subscribes ``/hrsg/measurement`` and ``/hrsg/fault_estimate`` (with the shell parameter
+``diagnosis_leak`` also ``/hrsg/valve_health``, whose leak of sample k-1 enters the effective
+spray); publishes ``/hrsg/state_estimate``. Never reads ``/hrsg/truth``.
+Order of operations (docs/CONTRACTS.md step 2): ``est_k = smo.step(meas_k, phi_hat_{k-1})``;
+``lockstep`` processes sample k strictly in order once its inputs are present, ``realtime``
+every newer measurement at once with the newest fault estimate. The observer itself is created
+at the first processed measurement (:func:`hrsg_observer.smo.make_observer`, the harness's call).
 
-Order of operations (docs/CONTRACTS.md step 2): ``est_k = smo.step(meas_k, phi_hat_{k-1})``.
-With the shell parameter ``diagnosis_leak`` (``hrsg run --diagnosis``; beyond the paper) the
-observer also subscribes ``/hrsg/valve_health`` and adds its ``observer_leak_kg_s`` of sample
-k-1 to the effective spray (0 at k = 0), as the harness with a leak estimator does.
-
-* ``lockstep``: measurements and fault estimates are buffered by ``sample_index``; sample k is
-  processed once meas_k and fault_{k-1} (with ``diagnosis_leak`` also health_{k-1}) are
-  present, strictly in order k = 0, 1, 2, ... (never depending on the DDS arrival order across
-  the topics). For k = 0, phi_hat_{-1} is the PINN's initial estimate, as in the in-process
-  harness: the ``initial_phi_hat`` parameter, or with -1 the ``phi_hat_prior`` parameter of the
-  hrsg_pinn node, fetched at start-up.
-* ``realtime``: every measurement newer than the last one is processed at once with the newest
-  fault estimate received so far (or the prior, or 0 before the prior is known) and the newest
-  leak.
-
-The observer itself is created at the first processed measurement
-(:func:`hrsg_observer.smo.make_observer`, the harness's call).
+Lockstep/realtime inputs and phi_hat_{-1} in full: docs/method-notes.md, "Sliding mode
+observer", ``hrsg_observer/node.py``.
 """
 from __future__ import annotations
 

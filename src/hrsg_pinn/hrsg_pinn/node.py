@@ -8,23 +8,15 @@ config/graph.yaml, among them ``estimator`` (pinn | rls | ekf: :mod:`hrsg_pinn.e
 Subscribes ``/hrsg/measurement`` and ``/hrsg/state_estimate``; publishes
 ``/hrsg/fault_estimate`` (phi_hat in (0, 1), confidence, learning flag, loss). It learns online
 at every sample (:meth:`~hrsg_pinn.estimator.PinnFaultEstimator.step`, docs/CONTRACTS.md step 3:
-``fault_k = pinn.step(meas_k, est_k)``). Never reads ``/hrsg/truth``.
-
-* ``lockstep``: both inputs are buffered by ``sample_index``; sample k is processed once meas_k
-  and est_k are present, strictly in order.
-* ``realtime``: a state estimate is processed as soon as it arrives, with the measurement of the
-  same sample (every estimate follows its measurement; one whose measurement was lost is
-  skipped), never going back in time.
-
-The node runs torch with one intra-op thread: five graph processes share the CPU and the
-network's tensors are far too small to gain from threads (an idle OpenMP pool spinning would
-only slow the other nodes); the lockstep equality tests confirm the numbers do not change.
-
-Read-only parameter ``phi_hat_prior`` (declared on ``configure``): the estimator's initial
-phi_hat, which the observer uses as phi_hat_{-1} at sample 0 (as the in-process harness does).
+``fault_k = pinn.step(meas_k, est_k)``). Never reads ``/hrsg/truth``. ``lockstep``: sample k
+once meas_k and est_k are present, strictly in order; ``realtime``: each state estimate at once
+with its sample's measurement. torch runs with one intra-op thread. Read-only parameter
+``phi_hat_prior`` (declared on ``configure``): the estimator's initial phi_hat.
 A managed lifecycle node (:class:`hrsg_ros.lifecycle.ShellNode`): ``configure`` builds the
 guarded estimator (resuming a checkpoint if one is set and present), ``activate`` enables the
 fault-estimate publisher, ``cleanup``/``shutdown`` write the checkpoint.
+
+Modes and the one torch thread: docs/method-notes.md, "PINN fault estimator", ``hrsg_pinn/node.py``.
 """
 from __future__ import annotations
 

@@ -1,31 +1,19 @@
 """Historian back-fill: DCS CSV exports of several units / months through the estimators in
 parallel chunks, stitched into one trace and report per unit.
 
-* **Units**: an input ``UNIT=PATH`` belongs to UNIT, a bare ``PATH`` to the unit named by its
-  file stem. The files of one unit are read with :class:`hrsg_replay.sources.CsvSource` (tag map,
-  validation and skipping as ``hrsg replay-csv``), put in the order of their first timestamp and
-  joined on one time axis (``t_s`` from the first file's first kept sample); files of one unit
-  that overlap in time are an error. The time between two files is a gap like any other.
-* **Chunks**: the unit's kept samples are cut into chunks of ``chunk_s`` of recording time; the
-  replay of chunk j starts ``overlap_s`` earlier (warm-up: observer and PINN start fresh there,
-  as at the start of any replay) and only its samples from the chunk's own start on are kept.
-  Each chunk is one Dask task (:func:`run_chunk`: :func:`hrsg_replay.inprocess.replay_inprocess`
-  with observer + PINN + the controller in shadow mode), so chunks of every unit run in
-  parallel. The stitched outputs are written as ``hrsg replay-csv`` writes them
-  (:func:`hrsg_replay.outputs.write_replay_outputs`: metrics.json, trace.csv, figures) into
-  ``OUT/<unit>/``, plus ``OUT/backfill.json`` (per unit: files, samples, chunks, the phi_hat
-  step at each chunk seam, wall time, simulated hours per wall hour).
-* The valve and sensor diagnosis (:mod:`hrsg_diagnosis`) runs over each unit's whole record
-  as one task per unit (its trend and forecast need the history in order; it is cheap next to
-  the estimator), written to ``OUT/<unit>/diagnosis/`` as ``hrsg diagnose`` writes it.
-* The setpoint of the shadow controller and of the diagnosis is a constant (``setpoint_c``,
-  default that of config/plant.yaml).
-* The plant model and the node parameters are read once, in the calling process
-  (:func:`load_inputs`, which also replays the first samples of a unit as a dry run so a bad
-  parameter fails before any cluster starts), and sent with every task: workers read no
-  config file of their own, so ``--plant`` and ``--params`` hold on a remote cluster too.
-* A unit name becomes ``OUT/<unit>/``: :func:`hrsg_core.rundir.check_entry_name` (one plain
-  path component, not ``backfill.json``).
+Inputs ``UNIT=PATH`` or a bare ``PATH`` (unit = file stem), read with
+:class:`hrsg_replay.sources.CsvSource` and joined per unit on one time axis (overlapping files
+of one unit are an error). Each unit is cut into chunks of ``chunk_s`` with ``overlap_s`` of
+warm-up, one Dask task each (:func:`run_chunk`: observer + PINN + the controller in shadow
+mode), so chunks of every unit run in parallel; the valve and sensor diagnosis runs as one task
+per unit. Outputs: ``OUT/<unit>/`` as ``hrsg replay-csv`` writes them (metrics.json, trace.csv,
+figures), ``OUT/<unit>/diagnosis/`` and ``OUT/backfill.json``. The setpoint is a constant
+(``setpoint_c``). The plant model and node parameters are read once in the calling process
+(:func:`load_inputs`, with a dry run so a bad parameter fails before any cluster starts) and
+sent with every task. A unit name must pass :func:`hrsg_core.rundir.check_entry_name`.
+
+Units, chunks and seams in full: docs/method-notes.md, "Campaigns and back-fills",
+``hrsg_sweep/backfill.py``.
 """
 from __future__ import annotations
 
