@@ -7,10 +7,8 @@ Interface (docs/CONTRACTS.md step 4)::
     reset(u_init_kg_s: float | None = None) -> None
 
 ``phi_hat`` may be the number or the PINN's FaultEstimate (its ``phi_hat`` is used); the
-baselines ignore it. Bumpless start: after ``reset()`` (``u_init_kg_s=None``) a controller with
-an integrator initialises it at its first sample from ``meas.u_cmd_kg_s`` (the command the valve
-already holds; the simulator reports the pre-history at sample 0), like a DCS block switched
-from manual to automatic with output tracking; ``reset(u)`` initialises it to ``u`` instead.
+baselines ignore it. Bumpless start: after ``reset()`` an integrator is initialised at the first
+sample from ``meas.u_cmd_kg_s`` (the command the valve already holds); ``reset(u)`` sets ``u``.
 
 Sign convention for every controller: error ``e = x1 - x1_ref`` (degC); too hot (e > 0) opens
 the spray. Output: spray command in kg/s; valve range ``0 .. u_max`` (config/plant.yaml).
@@ -21,10 +19,8 @@ last command if that is not finite) to ``rate_limit_kg_s2 * dt`` — the valve's
 so the controller's anti-windup sees what the valve will really do. ``saturated`` is true if
 either limit acted.
 
-Valve-friendly shaping shared by the default SMC and ``pi-ff`` (docs/method-notes.md, "Valve
-duty"): :class:`FeedforwardShaper` (a play operator, then a first-order filter, on the model
-feedforward: open loop, so it cannot limit-cycle); the filter, play operator and gap action
-themselves are :mod:`hrsg_core.shaping`.
+Valve-friendly shaping shared by the default SMC and ``pi-ff``: :class:`FeedforwardShaper`
+(rationale: docs/method-notes.md, "Valve duty", ``hrsg_controller/base.py``).
 """
 from __future__ import annotations
 

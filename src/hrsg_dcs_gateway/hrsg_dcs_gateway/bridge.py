@@ -4,27 +4,22 @@ The event loop runs in a daemon thread; callers never block on the network:
 :meth:`OpcUaBridge.snapshot` copies the newest values (a lock, no I/O) and :meth:`OpcUaBridge.write`
 schedules a write with :func:`asyncio.run_coroutine_threadsafe` and returns at once.
 
-* Connect: Basic256Sha256 + SignAndEncrypt with the gateway's certificate, the server
-  certificate PINNED from ``client/trusted/server.der`` (never taken from an unsecured
-  GetEndpoints reply; that reply is only compared with the pinned one to say what to fix when
-  the secured connection fails), user name + password
-  (:func:`hrsg_dcs_gateway.security.read_credentials`).
-  ``insecure=True`` connects without security (refused by active mode, tests only).
+* Connect: Basic256Sha256 + SignAndEncrypt, the server certificate PINNED from
+  ``client/trusted/server.der``, user name + password; ``insecure=True`` (tests only).
 * At every connect every tag of the map must exist on the server (an ``if_present`` tag
   may be absent: :attr:`OpcUaBridge.absent`, not subscribed) with a DataType the map
   allows, the EngineeringUnits (UNECE UnitId, else display name) of the map's unit and an
   EURange the map's ranges fit (:func:`check_nodes`, :func:`compare_node`); else
   :class:`BridgeError` names the tag, what the map expects and what the server has, and
   nothing is written.
-* Values arrive by subscription (publishing interval ``period_s``; data-change trigger
-  StatusValueTimestamp, so a constant value keeps its source timestamp fresh) into the
-  newest-value table;
-  a lost connection clears it (so nothing old looks fresh), and the bridge reconnects with
-  back-off and subscribes again. Writes are DataValues without timestamps, in the DataType the
-  server reported at connect (:func:`encode`).
+* Values arrive by subscription into the newest-value table; a lost connection clears it and
+  the bridge reconnects. Writes use the DataType the server reported at connect (:func:`encode`).
 * The first write the server answers with a StatusCode that is not Good latches
   :attr:`OpcUaBridge.refused` (tag and StatusCode): every later write is dropped (except those
   marked ``after_refusal``, the health tag's ERROR).
+
+Connect and subscription in full: docs/method-notes.md, "Beside a DCS",
+``hrsg_dcs_gateway/bridge.py``.
 """
 from __future__ import annotations
 

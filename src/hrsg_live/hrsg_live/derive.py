@@ -20,9 +20,8 @@ channel update (``(channel, record)`` pairs, channel names in :mod:`hrsg_core.na
 * ``LIVE_VALVE_VERDICT`` per ValveHealth (``--diagnosis``): ``fault_class``, confidence,
   level, ``judged``, ``message``.
 
-Non-finite floats become ``None`` (JSON null). Each field's schema names one JSON type (a
-number field says so in its ``description``): Foxglove's and Lichtblick's JSON Schema readers
-refuse a list of types such as ``["number", "null"]`` and then show nothing of the channel.
+Non-finite floats become ``None`` (JSON null); each field's schema names one JSON type (why:
+docs/method-notes.md, "Live view", ``hrsg_live/derive.py``).
 """
 from __future__ import annotations
 

@@ -4,13 +4,9 @@ Process (eq. 2 of :mod:`hrsg_plant_sim.model`, the one home of the physics), phi
 
     x1' = x1_rate(x1, x2, d)          x2' = x2_rate(x2, (1 - phi) u, d)          phi' = w_phi
 
-Measurement: the measured x1 with variance ``ekf.r_x1_c2``. Over each sample interval the
-command the valve held (``meas.u_cmd_kg_s`` of the new sample) and the previous sample's
-disturbances are held; the prediction takes ``ekf.substeps`` explicit Euler steps per dt_s with
-the state transition ``I + h A`` per step and ``P <- F P F' + Q h``, ``Q = diag(q_x1, q_x2,
-q_phi)`` per second. The Jacobian ``A`` is taken from eq. 2 by unit differences in each state
-(exact: eq. 2 is affine in each of x1, x2 and the effective spray separately). The update uses
-the Joseph form (symmetric positive semi-definite in floating point).
+Measurement: the measured x1 with variance ``ekf.r_x1_c2``; ``ekf.substeps`` Euler steps per
+dt_s, Joseph-form update. The prediction and the Jacobian: docs/method-notes.md, "Fair peers",
+``hrsg_pinn/ekf.py``.
 
 Output contract (as the PINN's):
 

@@ -13,16 +13,9 @@ outlet temperature, sheds, accepted and refused client writes per tag; strict JS
 no value) and writes it to ``DIR/dcs_summary.json``, with one row per cycle in
 ``DIR/dcs_trace.csv``. A run stopped by a signal is written too, marked ``"interrupted":
 true``, and exits 128 + the signal number.
-``--permissive`` switches the operator permissive on at t = 0; ``--script`` schedules operator
-actions (YAML list of ``{t_s, permissive}`` / ``{t_s, setpoint_c}``, 0 <= t_s < the scenario's
-end). ``--data-type`` serves a tag as another OPC UA DataType (e.g. ``heartbeat=Int32``, as
-many DCSs type a heartbeat). ``--insecure``: test only, warns at every start. The x2
-transmitter's tag (TT-502.PV) is served only with ``--set sensor.x2_measured=true`` (a note
-says when the map and the scenario disagree). Exit 2 with one
-line for a bad argument or file, an unusable ``--out`` or an endpoint that cannot be served,
-before the scenario runs. ``--live``: the virtual DCS's own signals (its measurement and
-truth with their ros2msg schemas, the control error, the valve block per cycle) over the live
-view's Foxglove WebSocket (:func:`attach_live`, docs/live.md).
+Exit 2 with one line for a bad argument or file, an unusable ``--out`` or an endpoint that
+cannot be served, before the scenario runs. ``--insecure``: test only, warns at every start.
+The options in full: docs/method-notes.md, "Beside a DCS", ``hrsg_bringup/commands/dcs_sim.py``.
 """
 from __future__ import annotations
 
