@@ -1,8 +1,9 @@
 """Fault isolation: one class with a confidence and an alarm level per sample.
 
 Input per sample: the parameter estimate (:class:`hrsg_diagnosis.estimate.ParamEstimate`: phi,
-leak and their confidences), the fit residuals, the x2 check (:class:`hrsg_diagnosis.residual.X1FromX2`),
-the position test (:class:`PositionTest`) and the stiction fit (:mod:`hrsg_diagnosis.stiction`).
+leak and their confidences), the fit residuals, the x2 check
+(:class:`hrsg_diagnosis.residual.X1FromX2`), the position test (:class:`PositionTest`) and the
+stiction fit (:mod:`hrsg_diagnosis.stiction`).
 Output: a class out of healthy, stiction, loss_of_effectiveness, passing_valve, stuck,
 sensor_fault_x1, unknown, model_mismatch, with a confidence in [0, 1], an alarm level
 (OK/WARN/ERROR) and ``judged`` (false before ``warmup_s`` of valid data or with no estimate:
