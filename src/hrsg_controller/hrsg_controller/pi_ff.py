@@ -19,10 +19,9 @@ filtered; gains Kc, Ti of the SIMC-tuned ``pi``, :func:`hrsg_controller.pid.simc
 Bumpless start: at the first sample after ``reset()``, I = D u0 - v_ff with u0 the valve's
 current command (or ``reset(u0)``), so the first command equals u0 at zero error.
 
-No gain schedule on steam flow (why: docs/method-notes.md, "Fair peers",
-``hrsg_controller/pi_ff.py``).
 Parameters: the ``pi`` section (gains, filter, x1 source) and the ``pi_ff`` section (eps,
-feedforward filter, gap): the same valve-friendly shaping as the default SMC.
+feedforward filter, gap): the same valve-friendly shaping as the default SMC. No gain schedule
+on steam flow (why: docs/method-notes.md, "Fair peers", ``hrsg_controller/pi_ff.py``).
 """
 from __future__ import annotations
 
