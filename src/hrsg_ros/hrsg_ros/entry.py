@@ -23,6 +23,11 @@ from rclpy.utilities import remove_ros_args
 
 from hrsg_core.config import ConfigError
 
+#: Seconds a node may take from SIGINT/SIGTERM to its exit; then the kernel ends it (SIGALRM,
+#: default action), so a node never outlives its orchestrator (parent-death SIGTERM) even if
+#: its clean shutdown blocks.
+STOP_BOUND_S = 12
+
 
 def make_executor(context: Context | None = None) -> Executor:
     """rclpy's events executor (``rclpy.experimental``): callbacks one at a time, in arrival
@@ -43,15 +48,18 @@ def run_node(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
     ``args``: the process arguments for rclpy (default ``sys.argv``); ``executor_factory``:
     the executor (default :func:`make_executor`; a node whose callbacks take the message info
     needs rclpy's SingleThreadedExecutor, which delivers it). The node waits for its
-    lifecycle manager (``autostart``: configures and activates itself). SIGINT and SIGTERM
-    only set a flag; the node's callbacks are then served ``node.drain_s`` more seconds, and
-    it goes through its lifecycle shutdown and is destroyed in order. Returns the exit status:
-    0 after SIGINT/SIGTERM, 2 for a configuration error (one line on stderr), 1 if the node
-    failed (traceback or error line on stderr).
+    lifecycle manager (``autostart``: configures and activates itself). SIGINT and SIGTERM set a
+    flag and bound the stop to :data:`STOP_BOUND_S`; the node's callbacks are then served
+    ``node.drain_s`` more seconds, and it goes through its lifecycle shutdown and is destroyed
+    in order. Returns the exit status: 0 after SIGINT/SIGTERM, 2 for a configuration error (one
+    line on stderr), 1 if the node failed (traceback or error line on stderr).
     """
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
+        if not stop.is_set():   # the stop is bounded: SIGALRM's default action ends the process
+            signal.signal(signal.SIGALRM, signal.SIG_DFL)
+            signal.alarm(STOP_BOUND_S)
         stop.set()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
