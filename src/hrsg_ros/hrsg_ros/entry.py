@@ -25,7 +25,8 @@ from hrsg_core.config import ConfigError
 
 #: Seconds a node may take from SIGINT/SIGTERM to its exit; then the kernel ends it (SIGALRM,
 #: default action), so a node never outlives its orchestrator (parent-death SIGTERM) even if
-#: its clean shutdown blocks.
+#: its clean shutdown blocks. The alarm stays armed past :func:`run_node`'s return, on purpose:
+#: it is the process's main, and a stop can also block in interpreter exit (thread joins).
 STOP_BOUND_S = 12
 
 
